@@ -1,0 +1,39 @@
+"""A growable, preallocated row buffer: amortised O(1) appends, no per-sample
+allocation once warm."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class RowBuffer:
+    """Rows of ``width`` float64 values; ``view()`` is the filled part (no copy)."""
+
+    def __init__(self, width: int, capacity: int = 4096) -> None:
+        self._data = np.empty((capacity, width))
+        self.n = 0
+
+    def append(self, rows: np.ndarray) -> None:
+        m = rows.shape[0]
+        if self.n + m > self._data.shape[0]:
+            cap = max(2 * self._data.shape[0], self.n + m)
+            grown = np.empty((cap, self._data.shape[1]))
+            grown[: self.n] = self._data[: self.n]
+            self._data = grown
+        self._data[self.n : self.n + m] = rows
+        self.n += m
+
+    def view(self) -> np.ndarray:
+        return self._data[: self.n]
+
+    def truncate(self, n: int) -> None:
+        self.n = min(self.n, n)
+
+    def drop_front(self, keep_from: int) -> None:
+        """Keep rows from ``keep_from`` on (moved to the front)."""
+        rest = self.n - keep_from
+        self._data[:rest] = self._data[keep_from : self.n]
+        self.n = rest
+
+    def clear(self) -> None:
+        self.n = 0
