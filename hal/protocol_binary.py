@@ -1,0 +1,166 @@
+"""Binary protocol v1 of the serial ADC boards: encoder and streaming decoder.
+
+Frame (little-endian fields; see docs/protocol.md)::
+
+    0      1     2..5        6..7     8 .. 8+3N-1          +2            +1
+    SOF    LEN   counter u32 din u16  N x count i24         CRC-16 (BE)   EOF
+    0xA5   6+3N                                             over LEN..counts  0x5A
+
+For N = 6 channels a frame is 29 bytes; at 500 Hz that is 14,500 B/s = 145 kbit/s
+on an 8N1 line: 115200 baud is too slow, 230400 the minimum, 460800 the default.
+
+CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor), sent
+high byte first, so the CRC over LEN..CRC inclusive is zero for a good frame.
+``binascii.crc_hqx`` computes exactly this at C speed.
+"""
+
+from __future__ import annotations
+
+import binascii
+
+import numpy as np
+
+from hal.frames import FrameBlock
+from hal.health import CounterTrack, Health
+
+SOF = 0xA5
+EOF = 0x5A
+HEADER = 2  # SOF, LEN
+FIXED = 6  # counter u32 + din u16
+COUNTER_BITS = 32
+
+
+def frame_length(nch: int = 6) -> int:
+    """Bytes in one frame of ``nch`` channels."""
+    return HEADER + FIXED + 3 * nch + 3
+
+
+def crc16_ccitt(data: bytes, init: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE of ``data`` (check value of b"123456789" is 0x29B1)."""
+    return binascii.crc_hqx(data, init)
+
+
+def encode_frames(counter, din, counts) -> bytes:
+    """Encode k frames: ``counter`` (k,) ints (taken modulo 2**32), ``din`` (k,)
+    uint16, ``counts`` (k, nch) ints clipped to the signed 24-bit range."""
+    counts = np.atleast_2d(np.asarray(counts, dtype=np.int64))
+    k, nch = counts.shape
+    L = frame_length(nch)
+    out = np.zeros((k, L), dtype=np.uint8)
+    out[:, 0] = SOF
+    out[:, 1] = FIXED + 3 * nch
+    c = np.asarray(counter, dtype=np.int64) & 0xFFFFFFFF
+    for b in range(4):
+        out[:, 2 + b] = (c >> (8 * b)) & 0xFF
+    d = np.asarray(din, dtype=np.int64) & 0xFFFF
+    out[:, 6] = d & 0xFF
+    out[:, 7] = d >> 8
+    v = np.clip(counts, -(1 << 23), (1 << 23) - 1) & 0xFFFFFF
+    for b in range(3):
+        out[:, 8 + b : 8 + 3 * nch : 3] = (v >> (8 * b)) & 0xFF
+    out[:, L - 1] = EOF
+    for r in range(k):
+        crc = binascii.crc_hqx(out[r, 1 : L - 3].tobytes(), 0xFFFF)
+        out[r, L - 3] = crc >> 8
+        out[r, L - 2] = crc & 0xFF
+    return out.tobytes()
+
+
+def encode_block(block: FrameBlock) -> bytes:
+    """Wire bytes of a :class:`FrameBlock` (host times are not transmitted)."""
+    return encode_frames(block.counter, block.din, block.counts)
+
+
+class BinaryDecoder:
+    """Streaming decoder: feed it whatever the port returned, get the good frames.
+
+    Resynchronises by scanning for SOF with ``bytearray.find`` and checking LEN,
+    EOF and CRC of each candidate; a candidate that fails is skipped one byte at a
+    time, so a frame hidden behind garbage or a dropped byte is still found. The
+    accepted frames are then unpacked in one vectorised numpy gather. Partial
+    frames wait for the next :meth:`feed`. Nothing raises on bad input: it is
+    counted in :attr:`health` (``invalid_bytes``, ``crc_errors``, ``counter_gaps``,
+    ``lost_frames``, ``duplicates``, ``counter_resets``).
+    """
+
+    def __init__(self, nch: int = 6, health: Health | None = None):
+        self.nch = nch
+        self.L = frame_length(nch)
+        self.health = health if health is not None else Health()
+        self.track = CounterTrack(self.health, COUNTER_BITS)
+        self._buf = bytearray()
+        self._sof = bytes([SOF])
+
+    def feed(self, data: bytes, host_time: float = 0.0) -> FrameBlock:
+        """Decode ``data`` received at ``host_time`` (s, CLOCK_MONOTONIC)."""
+        buf = self._buf
+        buf += data
+        self.health.bytes += len(data)
+        n, L = len(buf), self.L
+        lenb, eof = FIXED + 3 * self.nch, EOF
+        find, crc, sof = buf.find, binascii.crc_hqx, self._sof
+        offs: list[int] = []
+        append = offs.append
+        bad = crcerr = 0
+        i = 0
+        mv = memoryview(buf)
+        try:
+            while True:
+                j = find(sof, i)
+                if j < 0:
+                    bad += n - i
+                    i = n
+                    break
+                if j + L > n:  # partial frame: wait unless its LEN already rules it out
+                    if j + 1 < n and buf[j + 1] != lenb:
+                        bad += j + 1 - i
+                        i = j + 1
+                        continue
+                    bad += j - i
+                    i = j
+                    break
+                if buf[j + 1] == lenb and buf[j + L - 1] == eof:
+                    if crc(mv[j + 1 : j + L - 1], 0xFFFF) == 0:
+                        bad += j - i
+                        append(j)
+                        i = j + L
+                        continue
+                    crcerr += 1
+                bad += j + 1 - i
+                i = j + 1
+            block = self._unpack(buf, offs, host_time)
+        finally:
+            mv.release()
+        del buf[:i]
+        self.health.invalid_bytes += bad
+        self.health.crc_errors += crcerr
+        return block
+
+    def _unpack(self, buf: bytearray, offs: list[int], host_time: float) -> FrameBlock:
+        k, nch = len(offs), self.nch
+        if k == 0:
+            return FrameBlock.empty(0, nch)
+        arr = np.frombuffer(buf, dtype=np.uint8)
+        o = np.asarray(offs, dtype=np.intp)
+        if o[-1] - o[0] == (k - 1) * self.L:  # contiguous run: a reshape, no gather
+            rows = arr[o[0] : o[0] + k * self.L].reshape(k, self.L)
+        else:
+            rows = arr[o[:, None] + np.arange(self.L)]
+        raw = np.ascontiguousarray(rows[:, 2:6]).view("<u4").ravel().astype(np.int64)
+        din = np.ascontiguousarray(rows[:, 6:8]).view("<u2").ravel().copy()
+        c = rows[:, 8 : 8 + 3 * nch].reshape(k, nch, 3).astype(np.int32)
+        counts = c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16)
+        counts = (counts ^ 0x800000) - 0x800000
+        del arr, rows
+        wide, keep = self.track.process(raw, host_time)
+        blk = FrameBlock(
+            wide, np.full(k, host_time, dtype=np.float64), counts.astype(np.int32), din
+        )
+        if not keep.all():
+            blk = blk[keep]
+        self.health.frames += len(blk)
+        return blk
+
+    def reset(self) -> None:
+        """Forget a partial frame (after the device was reopened)."""
+        self._buf.clear()

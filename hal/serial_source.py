@@ -1,0 +1,116 @@
+"""Serial ADC boards over pyserial: binary protocol v1 and the ASCII line protocol.
+
+Reads whatever the port has (at least one byte, waiting up to the read timeout),
+stamps it with ``time.monotonic()`` right after the read returned and hands it to
+the streaming decoder. A vanished device (USB unplugged) is counted in
+``read_errors`` and reopened every ``reconnect_s`` by path, which is why
+``/dev/serial/by-id/...`` paths are preferred: they survive renumbering.
+"""
+
+from __future__ import annotations
+
+import time
+
+import serial
+
+from hal.config import AsciiSerialSourceConfig, SerialSourceConfig
+from hal.frames import FrameBlock
+from hal.protocol_ascii import AsciiDecoder
+from hal.protocol_binary import BinaryDecoder
+from hal.source import Source, SourceError
+
+
+class SerialSource(Source):
+    """Binary protocol v1 on a serial port (``kind = "serial"``)."""
+
+    kind = "serial"
+    Config = SerialSourceConfig
+
+    def __init__(self, config: SerialSourceConfig):
+        super().__init__(config)
+        self.decoder = self._make_decoder()
+        self._port: serial.Serial | None = None
+        self._closed = True
+        self._next_retry = 0.0
+
+    def _make_decoder(self):
+        return BinaryDecoder(self.nch, self._health)
+
+    def _connect(self) -> serial.Serial:
+        c = self.config
+        return serial.Serial(
+            c.port, baudrate=c.baud, timeout=0.05, exclusive=c.exclusive, write_timeout=1.0
+        )
+
+    def open(self) -> None:
+        if self._port is not None:
+            return
+        try:
+            self._port = self._connect()
+        except (serial.SerialException, OSError, ValueError) as e:
+            raise SourceError(f"cannot open serial port {self.config.port!r}: {e}") from e
+        self._closed = False
+
+    def _poll(self, timeout: float) -> FrameBlock:
+        if self._closed:
+            return FrameBlock.empty(0, self.nch)
+        if self._port is None:
+            self._reconnect(timeout)
+            if self._port is None:
+                return FrameBlock.empty(0, self.nch)
+        port = self._port
+        try:
+            port.timeout = max(timeout, 0.0)
+            data = port.read(max(1, min(port.in_waiting, 1 << 16)) or 1)
+            now = time.monotonic()
+            if port.in_waiting:
+                data += port.read(port.in_waiting)
+                now = time.monotonic()
+        except (serial.SerialException, OSError, TypeError):
+            # TypeError: pyserial on a closed fd; all mean "the device went away".
+            self._health.read_errors += 1
+            self._drop_port()
+            return FrameBlock.empty(0, self.nch)
+        if not data:
+            return FrameBlock.empty(0, self.nch)
+        return self.decoder.feed(data, now)
+
+    def _drop_port(self) -> None:
+        try:
+            if self._port is not None:
+                self._port.close()
+        except Exception:  # noqa: BLE001 - closing a dead port may fail any way it likes
+            pass
+        self._port = None
+        self._next_retry = time.monotonic() + self.config.reconnect_s
+        self.decoder.reset()
+
+    def _reconnect(self, timeout: float) -> None:
+        wait = self._next_retry - time.monotonic()
+        if wait > 0:
+            time.sleep(min(wait, timeout))
+            if time.monotonic() < self._next_retry:
+                return
+        try:
+            self._port = self._connect()
+            self._health.reconnects += 1
+        except (serial.SerialException, OSError, ValueError):
+            self._next_retry = time.monotonic() + self.config.reconnect_s
+
+    def close(self) -> None:
+        self._closed = True
+        if self._port is not None:
+            try:
+                self._port.close()
+            finally:
+                self._port = None
+
+
+class AsciiSerialSource(SerialSource):
+    """``$IMU`` text lines on a serial port (``kind = "serial-ascii"``)."""
+
+    kind = "serial-ascii"
+    Config = AsciiSerialSourceConfig
+
+    def _make_decoder(self):
+        return AsciiDecoder(self.nch, self._health)
