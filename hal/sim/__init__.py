@@ -1,0 +1,151 @@
+"""The simulated trailer: route, motion, truth and sensors of a survey.
+
+``simulate()`` is the one entry point; the parts are importable for studies:
+``route`` (geometry), ``profile`` (s(t) with stops), ``truth`` (analytic motion
+and ideal sensor signals), ``sensors`` (error models and presets).
+
+Frames and units as in ``ins``: fixed frame Σ(XYZ) X magnetic north, Y west, Z up,
+origin at the start; body x forward, y left, z up; SI inside.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ins.earth import Earth
+
+from .profile import Profile
+from .route import Route, RouteError, load_route
+from .sensors import (
+    ACCEL_PRESETS,
+    GYRO_PRESETS,
+    TERMS,
+    SensorModel,
+    Vibration,
+    accel_model,
+    gyro_model,
+)
+from .truth import Truth, compute_truth
+
+__all__ = [
+    "ACCEL_PRESETS",
+    "GYRO_PRESETS",
+    "TERMS",
+    "Profile",
+    "Route",
+    "RouteError",
+    "SensorModel",
+    "SimRun",
+    "Truth",
+    "Vibration",
+    "accel_model",
+    "compute_truth",
+    "gyro_model",
+    "load_route",
+    "simulate",
+]
+
+# Random streams of one seed: each sensor and the road keep their own draws.
+ACCEL_STREAM, GYRO_STREAM, VIBRATION_STREAM = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class SimRun:
+    """One simulated survey.
+
+    ``samples`` (n,7) float64: t (s), ax ay az (specific force, body, m/s²),
+    gx gy gz (angular rate, body, rad/s), as the sensors output them.
+    ``marks``: [(kind, t)], kind "go" or "stop", the true moments (s, not snapped
+    to samples) motion starts and ends. ``q0`` true initial attitude quaternion
+    [w,x,y,z] of C_b^f and ``euler0`` (roll, pitch, yaw) rad. ``saturated``:
+    samples clipped per axis, {"accel": (3,), "gyro": (3,)}. ``vibration`` (n,6):
+    the road's specific force and angular rate that entered the sensors.
+    """
+
+    truth: Truth
+    samples: np.ndarray
+    marks: list[tuple[str, float]]
+    earth: Earth
+    route: Route
+    profile: Profile
+    accel: SensorModel
+    gyro: SensorModel
+    seed: int | None
+    rate: float
+    saturated: dict
+    vibration: np.ndarray
+
+    @property
+    def q0(self) -> np.ndarray:
+        return self.truth.q[0]
+
+    @property
+    def euler0(self) -> np.ndarray:
+        return self.truth.euler[0]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.samples[:, 0]
+
+
+def simulate(
+    route="paper",
+    speed: float = 1.4,
+    interval: float | None = 10.0,
+    stay: float = 5.0,
+    gyro="fog",
+    accel="ja5v",
+    seed: int | None = 1,
+    rate: float = 500.0,
+    earth: Earth | None = None,
+    align: float = 10.0,
+    final_stay: float = 5.0,
+    vibration: bool | Vibration = True,
+    a_peak: float = 0.8,
+    uniform: bool = False,
+) -> SimRun:
+    """Simulate one survey of ``route`` (name, TOML path or Route).
+
+    ``speed`` cruise speed m/s; ``interval`` m between stops (None: nonstop);
+    ``stay`` s at each stop; ``align`` s standstill before the first go;
+    ``final_stay`` s at the end; ``a_peak`` peak acceleration of the ramps m/s²;
+    ``gyro``/``accel`` a preset name (``GYRO_PRESETS``/``ACCEL_PRESETS``) or a
+    SensorModel; ``vibration`` True (default road), False, or a Vibration;
+    ``earth`` defaults to ``Earth()`` (latitude 35.7°, the study's Chiba);
+    ``rate`` Hz sample rate; ``seed`` keys every random draw.
+    """
+    rt = load_route(route)
+    earth = Earth() if earth is None else earth
+    prof = Profile(
+        rt.length, speed=speed, interval=interval, stay=stay, align=align,
+        final_stay=final_stay, a_peak=a_peak, uniform=uniform,
+    )  # fmt: skip
+    n = int(np.floor(prof.duration * rate + 1e-9)) + 1
+    t = np.arange(n) / rate
+    truth = compute_truth(rt, prof, earth, t)
+    if vibration is True:
+        vibration = Vibration()
+    if vibration:
+        vib_f, vib_w = vibration.generate(truth.speed, rate, seed, VIBRATION_STREAM)
+    else:
+        vib_f = vib_w = None
+    am, gm = accel_model(accel), gyro_model(gyro)
+    f, sat_a = am.apply(truth.f_b, rate, seed, ACCEL_STREAM, vib_f)
+    w, sat_g = gm.apply(truth.w_ib_b, rate, seed, GYRO_STREAM, vib_w)
+    vib = np.zeros((n, 6)) if vib_f is None else np.column_stack([vib_f, vib_w])
+    return SimRun(
+        truth=truth,
+        samples=np.column_stack([t, f, w]),
+        marks=prof.marks,
+        earth=earth,
+        route=rt,
+        profile=prof,
+        accel=am,
+        gyro=gm,
+        seed=seed,
+        rate=rate,
+        saturated={"accel": sat_a, "gyro": sat_g},
+        vibration=vib,
+    )

@@ -1,0 +1,367 @@
+"""Error models of the inertial sensors, per axis, seeded and reproducible.
+
+A triad's output, from the ideal signal x (n,3) (specific force m/s² or body rate
+rad/s, body axes) and the platform's vibration v (n,3, same units):
+
+    u = (I + diag(scale_factor) + misalignment) (x + v)
+    y = lowpass_bandwidth(u + white noise) + bias + bias_gm(t) + bias_rw(t)
+    y = quantise(clip(y, ±range), resolution)
+
+The white noise enters ahead of the sensor's output filter (continuous white
+noise through the first-order filter, sampled exactly), so its spectrum is
+band-limited like the real sensor's, its variance is N^2 pi f_c, and its
+low-frequency density (the angle or velocity random walk) is ``noise_density``
+whatever the bandwidth. The signal's low-pass is the first-order response at
+``bandwidth`` Hz discretised exactly for an input linear between samples.
+Every random term draws from its own generator, keyed by (seed, sensor, term),
+so switching one term off leaves the others' realisations unchanged: the
+error-budget study can add terms one at a time.
+
+About "resolution": the paper's 0.06 °/s (FOG) and 0.1 °/s (vibration gyro) are
+resolutions of analogue-output sensors read by a 24-bit ADC. Read as a
+quantisation step, 0.06 °/s would hide the Earth rate (0.004 °/s) and the FOG's
+z bias entirely, yet the paper measured that bias to 0.001 °/s by averaging; so
+the physical reading is a noise floor: the 1-sigma output noise within the
+sensor's band. The presets take it so (``noise_density = resolution /
+sqrt(pi * bandwidth)``), and quantise only at the ADC step (2 range / 2^24),
+where the noise dithers it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numba
+import numpy as np
+
+G0 = 9.80665  # m/s^2 per G, the unit of the accelerometer's datasheet
+DEG = math.pi / 180.0
+ADC_BITS = 24
+
+# Term keys for the per-term random streams (stable: changing them changes runs).
+_STREAM = {"noise": 1, "bias_gm": 2, "bias_rw": 3}
+TERMS = (
+    "bias", "bias_rw", "bias_gm", "noise", "scale_factor", "misalignment",
+    "bandwidth", "resolution", "range",
+)  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _lowpass(x, a, c):  # pragma: no cover - compiled
+    """First-order low-pass, exact for x linear between samples:
+    y_k = a y_{k-1} + (1 - c) x_k + (c - a) x_{k-1}, a = exp(-w dt), c = (1 - a)/(w dt).
+    Starts in steady state (the sensor was on long before the survey)."""
+    y = np.empty_like(x)
+    for j in range(x.shape[1]):
+        y[0, j] = x[0, j]
+        for k in range(1, x.shape[0]):
+            y[k, j] = a * y[k - 1, j] + (1.0 - c) * x[k, j] + (c - a) * x[k - 1, j]
+    return y
+
+
+@numba.njit(cache=True)
+def _ar1(w, phi):  # pragma: no cover - compiled
+    """b_k = phi b_{k-1} + w_k, b_0 = w_0 (the initial state)."""
+    b = np.empty_like(w)
+    for j in range(w.shape[1]):
+        acc = w[0, j]
+        b[0, j] = acc
+        for k in range(1, w.shape[0]):
+            acc = phi * acc + w[k, j]
+            b[k, j] = acc
+    return b
+
+
+def _vec3(v) -> np.ndarray:
+    a = np.broadcast_to(np.asarray(v, dtype=float), (3,)).copy()
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """One triad's errors, SI units of its quantity q (m/s² or rad/s), per axis.
+
+    ``bias`` (3,) q: constant. ``bias_rw`` (3,) q/√s: random walk of the bias
+    (rate random walk), from 0. ``bias_gm_sigma`` (3,) q and ``bias_gm_tau`` s:
+    first-order Gauss-Markov bias instability, starting at 0 (the constant bias is
+    the value at turn-on) and wandering with that steady-state sigma.
+    ``noise_density`` (3,) q/√Hz: white noise (ARW/VRW coefficient).
+    ``scale_factor`` (3,) fractional error. ``misalignment`` (3,3) rad, small,
+    off-diagonal: row i is axis i's sensitivity to the other axes. ``bandwidth`` Hz
+    or None: first-order -3 dB frequency. ``resolution`` q or None: quantisation
+    step. ``range`` q or None: saturation at ±range.
+    """
+
+    name: str = "custom"
+    bias: np.ndarray = field(default_factory=lambda: _vec3(0.0))
+    bias_rw: np.ndarray = field(default_factory=lambda: _vec3(0.0))
+    bias_gm_sigma: np.ndarray = field(default_factory=lambda: _vec3(0.0))
+    bias_gm_tau: float = 100.0
+    noise_density: np.ndarray = field(default_factory=lambda: _vec3(0.0))
+    scale_factor: np.ndarray = field(default_factory=lambda: _vec3(0.0))
+    misalignment: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+    bandwidth: float | None = None
+    resolution: float | None = None
+    range: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("bias", "bias_rw", "bias_gm_sigma", "noise_density", "scale_factor"):
+            object.__setattr__(self, name, _vec3(getattr(self, name)))
+        m = np.array(self.misalignment, dtype=float).reshape(3, 3)
+        np.fill_diagonal(m, 0.0)  # the diagonal is the scale factor's
+        object.__setattr__(self, "misalignment", m)
+        for name in ("bandwidth", "resolution", "range"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise ValueError(f"sensor {self.name}: {name} must be > 0 or None, got {v}")
+        if not self.bias_gm_tau > 0:
+            raise ValueError(f"sensor {self.name}: bias_gm_tau must be > 0")
+
+    def without(self, *terms: str) -> SensorModel:
+        """A copy with the named error terms (see ``TERMS``) switched off."""
+        off = {}
+        for t in terms:
+            if t not in TERMS:
+                raise ValueError(f"unknown sensor error term {t!r} (known: {TERMS})")
+            if t == "bias_gm":
+                off["bias_gm_sigma"] = 0.0
+            elif t == "misalignment":
+                off[t] = np.zeros((3, 3))
+            elif t in ("bandwidth", "resolution", "range"):
+                off[t] = None
+            elif t == "noise":
+                off["noise_density"] = 0.0
+            else:
+                off[t] = 0.0
+        return replace(self, name=f"{self.name}-{'-'.join(terms)}" if terms else self.name, **off)
+
+    def only(self, *terms: str) -> SensorModel:
+        """A copy with only the named error terms left on (e.g. ``only("bias")``)."""
+        for t in terms:
+            if t not in TERMS:
+                raise ValueError(f"unknown sensor error term {t!r} (known: {TERMS})")
+        m = self.without(*(t for t in TERMS if t not in terms))
+        return replace(m, name=f"{self.name}[{','.join(terms)}]")
+
+    def apply(
+        self,
+        x: np.ndarray,
+        rate: float,
+        seed: int | None = 0,
+        stream: int = 0,
+        vibration: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Sensor output (n,3) from the ideal signal ``x`` (n,3) sampled at ``rate``
+        Hz, and the number of saturated samples per axis (3,). ``stream`` keys this
+        sensor's random draws apart from other sensors of the same ``seed``."""
+        x = np.asarray(x, dtype=float)
+        n, dt = len(x), 1.0 / rate
+
+        def rng(term: str) -> np.random.Generator:
+            return np.random.default_rng(
+                np.random.SeedSequence(seed, spawn_key=(stream, _STREAM[term]))
+            )
+
+        u = x if vibration is None else x + vibration
+        m = np.eye(3) + np.diag(self.scale_factor) + self.misalignment
+        if np.any(m != np.eye(3)):
+            u = u @ m.T
+        if self.bandwidth is not None:
+            wdt = 2.0 * math.pi * self.bandwidth * dt
+            a = math.exp(-wdt)
+            u = _lowpass(np.ascontiguousarray(u), a, (1.0 - a) / wdt)
+        y = u + self.bias if np.any(self.bias) else u.copy()
+        if np.any(self.noise_density):
+            w = rng("noise").standard_normal((n, 3))
+            if self.bandwidth is None:
+                y += w * (self.noise_density / math.sqrt(dt))
+            else:
+                # continuous white noise through the sensor's filter, sampled
+                # exactly: AR(1) with stationary variance N^2 pi f_c, started in it
+                sig = self.noise_density * math.sqrt(math.pi * self.bandwidth)
+                w[1:] *= sig * math.sqrt(1.0 - a * a)
+                w[0] *= sig
+                y += _ar1(w, a)
+        if np.any(self.bias_gm_sigma):
+            phi = math.exp(-dt / self.bias_gm_tau)
+            w = rng("bias_gm").standard_normal((n, 3)) * (
+                self.bias_gm_sigma * math.sqrt(1.0 - phi * phi)
+            )
+            w[0] = 0.0  # starts at the turn-on bias
+            y += _ar1(w, phi)
+        if np.any(self.bias_rw):
+            w = rng("bias_rw").standard_normal((n, 3)) * (self.bias_rw * math.sqrt(dt))
+            w[0] = 0.0
+            y += np.cumsum(w, axis=0)
+        saturated = np.zeros(3, dtype=np.int64)
+        if self.range is not None:
+            saturated = np.count_nonzero(np.abs(y) > self.range, axis=0)
+            np.clip(y, -self.range, self.range, out=y)
+        if self.resolution is not None:
+            y = np.round(y / self.resolution) * self.resolution
+        return y, saturated
+
+
+@dataclass(frozen=True)
+class Vibration:
+    """Road vibration of the trailer on asphalt: band-limited Gaussian specific
+    force (``accel_rms``, m/s², x y z) and angular rate (``gyro_rms``, rad/s, about
+    x y z), flat between ``band`` Hz, at ``ref_speed`` m/s; the rms scales as
+    (speed/ref_speed)**``exponent`` and is exactly zero at rest.
+
+    Defaults (the paper gives no spectrum): a small-wheeled trailer at walking
+    pace on asphalt, 3-40 Hz (tyre, axle and frame modes), 0.03 G vertical and
+    0.01 G horizontal, 1 °/s in roll and pitch, 0.3 °/s in yaw; plausible orders of
+    magnitude for a light trailer, to be replaced by a measured spectrum.
+    """
+
+    accel_rms: tuple[float, float, float] = (0.1, 0.1, 0.3)
+    gyro_rms: tuple[float, float, float] = (1.0 * DEG, 1.0 * DEG, 0.3 * DEG)
+    band: tuple[float, float] = (3.0, 40.0)
+    ref_speed: float = 1.4
+    exponent: float = 1.0
+
+    def generate(
+        self, speed: np.ndarray, rate: float, seed: int | None = 0, stream: int = 2
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(specific force (n,3) m/s², angular rate (n,3) rad/s) for the along-route
+        ``speed`` (n,) m/s sampled at ``rate`` Hz."""
+        speed = np.asarray(speed, dtype=float)
+        n = len(speed)
+        env = (np.abs(speed) / self.ref_speed) ** self.exponent
+        env[speed == 0.0] = 0.0
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream, 0)))
+        m = 1 << max(1, (n - 1).bit_length())  # a power of two: fast FFT at any n
+        white = rng.standard_normal((m, 6))
+        spec = np.fft.rfft(white, axis=0)
+        f = np.fft.rfftfreq(m, 1.0 / rate)
+        spec[(f < self.band[0]) | (f > self.band[1])] = 0.0
+        band = np.fft.irfft(spec, n=m, axis=0)[:n]
+        std = band.std(axis=0)
+        band /= np.where(std > 0, std, 1.0)
+        rms = np.concatenate([self.accel_rms, self.gyro_rms])
+        out = band * rms * env[:, None]
+        return out[:, :3], out[:, 3:]
+
+
+def _adc_step(full_range: float) -> float:
+    return 2.0 * full_range / 2**ADC_BITS
+
+
+def _from_resolution(sigma: float, bandwidth: float) -> float:
+    """Noise density (q/√Hz) whose output through a first-order filter at
+    ``bandwidth`` Hz has 1-sigma ``sigma``: sigma^2 = N^2 pi f_c."""
+    return sigma / math.sqrt(math.pi * bandwidth)
+
+
+def ja5v() -> SensorModel:
+    """JA-5V servo accelerometer triad (paper table 1 and table 4).
+
+    From the paper: biases 0.005, 0.020, -0.002 m/s² (table 4); range ±2 G;
+    resolution < 1e-4 G "with LP filter", read as the 1-sigma output noise in the
+    band of that filter. Assumed: the LP filter (the anti-alias filter ahead of
+    the 500 Hz ADC) at 50 Hz, hence noise density 1e-4 G/sqrt(pi*50) = 8 µg/√Hz,
+    typical of a servo (force-balance) accelerometer; bias instability 20 µg over
+    a 300 s correlation time, typical of the class over minutes; scale-factor
+    residual after calibrating the 5 V/G ±3% sensitivity: ≤0.1%; misalignment
+    ≤0.5 mrad (mounting of the hand-built box, plus the < 0.01% lateral
+    sensitivity of table 1); quantisation at the 24-bit ADC step over ±2 G.
+    """
+    rng = 2.0 * G0
+    return SensorModel(
+        name="ja5v",
+        bias=[0.005, 0.020, -0.002],
+        bias_gm_sigma=20e-6 * G0,
+        bias_gm_tau=300.0,
+        noise_density=_from_resolution(1e-4 * G0, 50.0),
+        scale_factor=[8e-4, -5e-4, 3e-4],
+        misalignment=[[0, 3e-4, -2e-4], [-4e-4, 0, 5e-4], [2e-4, -3e-4, 0]],
+        bandwidth=50.0,
+        resolution=_adc_step(rng),
+        range=rng,
+    )
+
+
+def fog() -> SensorModel:
+    """JG-35FD fiber-optic gyro triad (paper table 3 and table 4).
+
+    From the paper: biases 0.053, 0.018, 0.004 °/s (table 4); DC-20 Hz (first
+    order at 20 Hz); range ±90 °/s; resolution 0.06 °/s, read as the 1-sigma output
+    noise within the 20 Hz band (see the module note), hence noise density
+    0.06/sqrt(pi*20) = 0.0076 °/s/√Hz = 0.45 °/√h, a plausible angle random walk
+    for an open-loop FOG of this class. Assumed: bias instability 3 °/h over 100 s
+    (typical of low-grade open-loop FOGs, 1-10 °/h); scale-factor residual ≤0.1%;
+    misalignment ≤1 mrad (mounting); quantisation at the 24-bit ADC step.
+    """
+    rng = 90.0 * DEG
+    return SensorModel(
+        name="fog",
+        bias=np.array([0.053, 0.018, 0.004]) * DEG,
+        bias_gm_sigma=3.0 / 3600.0 * DEG,
+        bias_gm_tau=100.0,
+        noise_density=_from_resolution(0.06 * DEG, 20.0),
+        scale_factor=[5e-4, -8e-4, 1e-3],
+        misalignment=[[0, 8e-4, -5e-4], [-6e-4, 0, 1e-3], [4e-4, -7e-4, 0]],
+        bandwidth=20.0,
+        resolution=_adc_step(rng),
+        range=rng,
+    )
+
+
+def vibration_gyro() -> SensorModel:
+    """ENV-05A piezoelectric vibrating gyro triad (paper table 2 and table 4).
+
+    From the paper: biases 0.788, 0.639, 0.082 °/s (table 4); DC-7 Hz (first order
+    at 7 Hz); range ±90 °/s; resolution 0.1 °/s, read as the 1-sigma output noise
+    within the 7 Hz band, hence 0.1/sqrt(pi*7) = 0.021 °/s/√Hz = 1.3 °/√h.
+    Assumed: bias instability 0.03 °/s over 100 s (vibrating gyros of this class
+    drift with temperature by far more; over a few minutes at constant
+    temperature a few hundredths of °/s); scale-factor residual ≤1% after
+    calibration (its sensitivity tolerance is tens of percent); misalignment and
+    cross-axis sensitivity ≤5 mrad; quantisation at the 24-bit ADC step.
+    """
+    rng = 90.0 * DEG
+    return SensorModel(
+        name="vibration",
+        bias=np.array([0.788, 0.639, 0.082]) * DEG,
+        bias_gm_sigma=0.03 * DEG,
+        bias_gm_tau=100.0,
+        noise_density=_from_resolution(0.1 * DEG, 7.0),
+        scale_factor=[1e-2, -7e-3, 5e-3],
+        misalignment=[[0, 4e-3, -3e-3], [-5e-3, 0, 2e-3], [3e-3, -4e-3, 0]],
+        bandwidth=7.0,
+        resolution=_adc_step(rng),
+        range=rng,
+    )
+
+
+def perfect(name: str = "perfect") -> SensorModel:
+    """No errors at all: the output is the ideal signal, bit for bit."""
+    return SensorModel(name=name)
+
+
+ACCEL_PRESETS = {"ja5v": ja5v, "perfect": perfect}
+GYRO_PRESETS = {"fog": fog, "vibration": vibration_gyro, "perfect": perfect}
+
+
+def accel_model(model="ja5v") -> SensorModel:
+    """An accelerometer model from a preset name or a SensorModel (as is)."""
+    return _pick(model, ACCEL_PRESETS, "accelerometer")
+
+
+def gyro_model(model="fog") -> SensorModel:
+    """A gyro model from a preset name or a SensorModel (as is)."""
+    return _pick(model, GYRO_PRESETS, "gyro")
+
+
+def _pick(model, presets, what) -> SensorModel:
+    if isinstance(model, SensorModel):
+        return model
+    if model is None:
+        return perfect()
+    try:
+        return presets[str(model)]()
+    except KeyError:
+        raise ValueError(f"unknown {what} preset {model!r} (have: {sorted(presets)})") from None
