@@ -1,0 +1,206 @@
+"""The daemon's configuration: one TOML file, validated by pydantic models.
+
+Sections (every one optional, every unknown key rejected)::
+
+    [source]       hal.config.SourceConfig      (default: the fake board on a pty)
+    calibration = "config/calibration.toml"     (or an inline [calibration] table)
+    [button]       hal.config.ButtonConfig
+    [navigation]   NavigationConfig             (ins.navigator.NavConfig; angles in degrees)
+    [stream]       StreamConfig                 (ZeroMQ PUB)
+    [control]      ControlConfig                (ZeroMQ REP, localhost)
+    [recording]    RecordingConfig
+    [daemon]       DaemonSection                (ring buffer, batching, status)
+
+:func:`load_config` raises :class:`ConfigError` whose message names every bad field
+with its reason, e.g. ``stream.pos_rate_hz: Input should be less than or equal to 500``.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from hal.config import ButtonConfig, CalibrationConfig, FakeSourceConfig, SourceConfig
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be used; the message names the fields."""
+
+
+class NavigationConfig(_Model):
+    """What the navigator needs (see ins.navigator.NavConfig); angles in degrees."""
+
+    strategy: Literal["stop-and-go", "nonstop"] = "stop-and-go"
+    bias_correction: bool = True
+    bias_window: float = Field(1.0, gt=0, description="s of standstill averaged before a go")
+    gravity: Literal["measured", "normal"] = "measured"
+    heading: float = Field(0.0, description="initial heading, deg clockwise from magnetic north")
+    latitude: float = Field(35.7, ge=-90, le=90, description="deg")
+    height: float = Field(0.0, description="m above the ellipsoid")
+    declination: float = Field(0.0, ge=-180, le=180, description="magnetic declination, deg")
+    align_seconds: float | None = Field(None, gt=0, description="start without a go mark, s")
+    max_gap: float = Field(0.02, gt=0, description="a longer step while moving invalidates, s")
+
+    def nav_config(self):
+        from ins.navigator import NavConfig
+
+        return NavConfig(**self.model_dump())
+
+
+class StreamConfig(_Model):
+    """The ZeroMQ PUB socket(s) positions, segments, events and status go out on."""
+
+    endpoints: list[str] = Field(
+        ["tcp://127.0.0.1:5557"], min_length=1, description="PUB bind addresses"
+    )
+    ipc: bool = Field(True, description="also bind ipc://$RUNTIME_DIRECTORY/stream.sock")
+    pos_rate_hz: float = Field(50.0, gt=0, le=500, description="pos messages per second")
+    sndhwm: int = Field(1000, ge=1, description="messages queued per subscriber, then dropped")
+
+    @field_validator("endpoints")
+    @classmethod
+    def _zmq_addr(cls, v: list[str]) -> list[str]:
+        for e in v:
+            if "://" not in e:
+                raise ValueError(f"{e!r} is not a ZeroMQ endpoint (tcp://host:port, ipc://path)")
+        return v
+
+
+class ControlConfig(_Model):
+    """The REP socket for marks, status, new survey and re-level (localhost only)."""
+
+    endpoint: str = Field("tcp://127.0.0.1:5558", description="REP bind address")
+
+    @field_validator("endpoint")
+    @classmethod
+    def _local(cls, v: str) -> str:
+        if v.startswith("tcp://"):
+            host = v[6:].rsplit(":", 1)[0]
+            if host not in ("127.0.0.1", "localhost", "[::1]", "::1"):
+                raise ValueError(f"control must listen on localhost, not {host!r}")
+        elif not v.startswith("ipc://"):
+            raise ValueError(f"{v!r}: use tcp://127.0.0.1:PORT or ipc://PATH")
+        return v
+
+
+class RecordingConfig(_Model):
+    """Every survey recorded to its own directory under ``directory``."""
+
+    enabled: bool = True
+    directory: str | None = Field(
+        None, description="None: $STATE_DIRECTORY/recordings or ~/.local/state/insd/recordings"
+    )
+    fsync_interval: float = Field(1.0, gt=0, le=1.0, description="flush+fsync period, s")
+
+    def root(self) -> Path:
+        if self.directory:
+            return Path(self.directory).expanduser()
+        state = os.environ.get("STATE_DIRECTORY", "").split(":")[0]
+        if state:
+            return Path(state) / "recordings"
+        base = os.environ.get("XDG_STATE_HOME") or os.path.expanduser("~/.local/state")
+        return Path(base) / "insd" / "recordings"
+
+
+class DaemonSection(_Model):
+    """The acquisition and processing loop."""
+
+    ring_seconds: float = Field(30.0, gt=0, description="ring buffer capacity, s of samples")
+    read_frames: int = Field(256, ge=1, description="frames asked of the source per read")
+    batch_ms: float = Field(10.0, gt=0, le=200, description="navigator wakes this often, ms")
+    status_interval: float = Field(1.0, gt=0, description="status messages, s")
+    laps: int | None = Field(
+        None, ge=1, description="fake board: stop after this many laps (None: run until stopped)"
+    )
+    lap_surveys: bool = Field(True, description="fake board: each lap is a new survey")
+    reopen_backoff: tuple[float, float] = Field(
+        (0.5, 8.0), description="first and longest wait before reopening a device, s"
+    )
+    status_line: Literal["auto", "on", "off"] = "auto"
+
+
+class DaemonConfig(_Model):
+    """The whole ``insd run`` configuration."""
+
+    source: SourceConfig = FakeSourceConfig()
+    calibration: str | CalibrationConfig | None = Field(
+        None, description="TOML path or inline table; None: config/calibration.toml"
+    )
+    button: ButtonConfig = ButtonConfig()
+    navigation: NavigationConfig = NavigationConfig()
+    stream: StreamConfig = StreamConfig()
+    control: ControlConfig = ControlConfig()
+    recording: RecordingConfig = RecordingConfig()
+    daemon: DaemonSection = DaemonSection()
+
+    def calibration_config(self) -> CalibrationConfig:
+        """The calibration the config names, loaded (the fake board's, if it is fake)."""
+        from hal.calibration import Calibration
+
+        cal = self.calibration
+        if cal is None and getattr(self.source, "kind", "") == "fake":
+            cal = getattr(self.source, "calibration", None)
+        if isinstance(cal, CalibrationConfig):
+            return cal
+        try:
+            return Calibration.load(cal).config
+        except FileNotFoundError as e:
+            raise ConfigError(f"calibration: file not found: {cal}") from e
+        except ValidationError as e:
+            raise ConfigError(format_errors(e, prefix=f"calibration ({cal})")) from e
+
+
+def format_errors(e: ValidationError, prefix: str = "") -> str:
+    """One line per error: ``section.field: reason``."""
+    lines = []
+    for err in e.errors():
+        loc = ".".join(str(p) for p in err["loc"] if not _is_tag(p))
+        if prefix:
+            loc = f"{prefix}.{loc}" if loc else prefix
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key (not allowed)"
+        lines.append(f"{loc or '(top level)'}: {msg}")
+    return "\n".join(lines)
+
+
+def _is_tag(p) -> bool:
+    # discriminated unions add the tag ("fake", "serial", ...) to the location
+    from hal.config import BUILTIN_KINDS
+
+    return isinstance(p, str) and (p in BUILTIN_KINDS or p == "plugin" or "[" in p)
+
+
+def parse_config(data: dict) -> DaemonConfig:
+    """Validate a config mapping (raises :class:`ConfigError`)."""
+    try:
+        return DaemonConfig.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(format_errors(e)) from e
+
+
+def load_config(path: str | Path | None) -> DaemonConfig:
+    """Read and validate a TOML config file; ``None`` gives the embedded default."""
+    if path is None:
+        return DaemonConfig()
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError as e:
+        raise ConfigError(f"{path}: no such file") from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    cfg = parse_config(data)
+    if isinstance(cfg.calibration, str) and not os.path.isabs(cfg.calibration):
+        rel = Path(path).parent / cfg.calibration
+        if rel.exists() and not Path(cfg.calibration).exists():
+            cfg = cfg.model_copy(update={"calibration": str(rel)})
+    return cfg

@@ -1,0 +1,164 @@
+"""The stream's messages: pydantic models, one per topic.
+
+Every message on the PUB socket is two frames ``[topic, JSON]``. Every payload has
+``schema`` (``"insd.<topic>/<version>"``, bumped on an incompatible change) and
+``seq`` (per topic, +1 per message since the daemon started: a gap tells a
+subscriber it lost messages). The JSON Schemas are exported to ``schemas/`` by
+:func:`export_schemas` (``python -m daq.payloads schemas``) for downstream apps.
+
+Frames and units: fixed frame X magnetic north, Y west, Z up (m), so
+``northing = x``, ``westing = y``, ``easting = -y``, ``elevation = z``;
+velocities m/s; angles degrees (heading clockwise from magnetic north);
+``t`` is the board timebase (sample counter / rate, s); ``host_time`` the host's
+CLOCK_MONOTONIC at receipt of the sample (s); ``utc`` that instant as Unix time.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+SCHEMA_VERSION = 1
+TOPICS = ("pos", "seg", "event", "status")
+
+
+class _Msg(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    schema_: str = Field(alias="schema", description="insd.<topic>/<version>")
+    seq: int = Field(ge=0, description="per-topic message counter since the daemon started")
+
+    def to_json(self) -> bytes:
+        return self.model_dump_json(by_alias=True).encode()
+
+
+def _schema(topic: str) -> str:
+    return f"insd.{topic}/{SCHEMA_VERSION}"
+
+
+class PosMsg(_Msg):
+    """One navigation state (topic ``pos``), at ``stream.pos_rate_hz``."""
+
+    schema_: Literal["insd.pos/1"] = Field("insd.pos/1", alias="schema")
+    survey: str = Field(description="survey id (its recording directory's name)")
+    t: float = Field(description="board time, s (sample counter / rate)")
+    counter: int = Field(description="board sample counter (widened)")
+    host_time: float = Field(description="host CLOCK_MONOTONIC at receipt, s")
+    utc: float = Field(description="receipt as Unix time, s")
+    x: float = Field(description="fixed frame X (north), m")
+    y: float = Field(description="fixed frame Y (west), m")
+    z: float = Field(description="fixed frame Z (up), m")
+    northing: float
+    westing: float
+    easting: float
+    elevation: float
+    vx: float
+    vy: float
+    vz: float
+    roll: float = Field(description="deg")
+    pitch: float = Field(description="deg")
+    heading: float = Field(description="deg clockwise from magnetic north, [0, 360)")
+    segment: int = Field(description="0 while aligning, n in segment n and the stop after it")
+    phase: Literal["align", "moving", "stopped"]
+    moving: bool
+    valid: bool = Field(description="False after a gap while moving, until the next stop")
+    flags: int = Field(description="ins.strapdown FLAG_* bits of the sample")
+
+
+class SegMsg(_Msg):
+    """The ZUPT-corrected trajectory of a segment, at its stop (topic ``seg``)."""
+
+    schema_: Literal["insd.seg/1"] = Field("insd.seg/1", alias="schema")
+    survey: str
+    index: int
+    t_go: float
+    t_stop: float
+    v_drift: list[float] = Field(description="velocity removed at the stop, m/s (X, Y, Z)")
+    bias: list[float] = Field(description="sensor biases used: ax ay az (m/s^2) gx gy gz (rad/s)")
+    valid: bool
+    decimation: int = Field(description="every k-th sample of the segment is listed")
+    t: list[float]
+    pos: list[list[float]] = Field(description="(x, y, z) per listed sample, m")
+    end: list[float] = Field(description="corrected position at the stop, m")
+
+
+class EventMsg(_Msg):
+    """A stop or go mark (accepted or rejected), or an incident (topic ``event``)."""
+
+    schema_: Literal["insd.event/1"] = Field("insd.event/1", alias="schema")
+    survey: str
+    kind: str = Field(
+        description="stop | go | survey-start | survey-end | gap | overflow | device | relevel"
+    )
+    t: float | None = Field(None, description="board time of the event, s")
+    source: str = Field("daemon", description="din (board input) | gpio | software | daemon")
+    accepted: bool = True
+    detail: str = ""
+
+
+class StatusMsg(_Msg):
+    """Once a second (topic ``status``)."""
+
+    schema_: Literal["insd.status/1"] = Field("insd.status/1", alias="schema")
+    survey: str
+    uptime: float = Field(description="s since the daemon started")
+    device: str = Field(description="opening | streaming | silent | lost | closed")
+    sample_rate: float = Field(description="frames per second over the last interval")
+    frames: int
+    crc_errors: int
+    invalid_bytes: int
+    gaps: int = Field(description="counter gaps seen by the source")
+    lost_frames: int
+    reconnects: int
+    ring_fill: float = Field(description="0..1")
+    ring_overflows: int = Field(description="frames lost because the ring was full")
+    pub_drops: int = Field(description="messages the PUB socket could not queue")
+    phase: str
+    segment: int
+    valid: bool
+    position: list[float] = Field(description="latest x, y, z, m")
+    marks: int
+    marks_rejected: int
+    recording: str | None
+
+
+MODELS: dict[str, type[_Msg]] = {
+    "pos": PosMsg,
+    "seg": SegMsg,
+    "event": EventMsg,
+    "status": StatusMsg,
+}
+
+
+def parse(topic: str | bytes, data: bytes | str) -> _Msg:
+    """Validate a received message against its model."""
+    if isinstance(topic, bytes):
+        topic = topic.decode()
+    return MODELS[topic].model_validate_json(data)
+
+
+def json_schemas() -> dict[str, dict]:
+    return {t: m.model_json_schema(by_alias=True) for t, m in MODELS.items()}
+
+
+def export_schemas(directory: str | Path) -> list[Path]:
+    """Write ``<topic>.schema.json`` for every topic; returns the paths."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    out = []
+    for topic, sch in json_schemas().items():
+        sch = {"$id": f"insd.{topic}/{SCHEMA_VERSION}", **sch}
+        p = d / f"{topic}.schema.json"
+        p.write_text(json.dumps(sch, indent=2, sort_keys=True) + "\n")
+        out.append(p)
+    return out
+
+
+if __name__ == "__main__":  # python -m daq.payloads schemas [DIR]
+    if len(sys.argv) >= 2 and sys.argv[1] == "schemas":
+        target = sys.argv[2] if len(sys.argv) > 2 else "schemas"
+        for p in export_schemas(target):
+            print(p)

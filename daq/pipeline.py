@@ -1,0 +1,170 @@
+"""One survey's processing, frames in, messages out: the part live and replay share.
+
+``Pipeline.feed(block)`` records the frames, calibrates them, derives board-input
+marks, runs the navigator and emits ``pos`` (decimated by the sample counter, so
+the same samples are published live and in replay) and ``seg`` messages.
+``Pipeline.software_mark`` records a mark with its stream position before handing
+it to the navigator. Nothing here reads a clock: given the same records it gives
+the same messages, bit for bit (the navigator is batch-invariant).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from daq.payloads import EventMsg, PosMsg, SegMsg
+from hal.button import DinButton
+from hal.calibration import Calibration
+from hal.frames import FrameBlock
+from ins.navigator import ALIGN, PHASE_NAMES, MarkError, NavConfig, Navigator
+
+RAD2DEG = 180.0 / math.pi
+Emit = Callable[[str, object], None]
+
+
+class Pipeline:
+    """Navigation of one survey; messages go to ``emit(topic, msg)``."""
+
+    def __init__(
+        self,
+        nav_config: NavConfig,
+        calibration: Calibration,
+        survey: str,
+        emit: Emit,
+        seq: dict[str, int],
+        rate_hz: float = 500.0,
+        pos_rate_hz: float = 50.0,
+        button: DinButton | None = None,
+        utc_offset: float = 0.0,
+        recorder=None,
+    ):
+        self.nav_config = nav_config
+        self.nav = Navigator(nav_config)
+        self.cal = calibration
+        self.survey = survey
+        self.emit = emit
+        self.seq = seq
+        self.rate = rate_hz
+        self.step = max(1, int(round(rate_hz / pos_rate_hz)))
+        self.button = button
+        self.utc_offset = utc_offset
+        self.recorder = recorder
+        self.position = 0  # frames fed so far
+        self.last_counter: int | None = None
+        self.gaps = 0
+        self.marks = 0
+        self.marks_rejected = 0
+        self.segments = 0
+        self.state = {"t": None, "pos": [0.0, 0.0, 0.0], "phase": "align", "segment": 0,
+                      "valid": True}  # fmt: skip
+        self._samples = np.empty((1024, 7))
+
+    def _next(self, topic: str) -> int:
+        s = self.seq[topic]
+        self.seq[topic] = s + 1
+        return s
+
+    # ------------------------------------------------------------------ marks
+    def software_mark(self, kind: str, t: float, source: str = "software") -> bool:
+        """A mark from outside the frames (control socket, GPIO): recorded, then applied."""
+        if self.recorder is not None:
+            self.recorder.mark(kind, t, source, self.position)
+        return self._mark(kind, t, source)
+
+    def _mark(self, kind: str, t: float, source: str) -> bool:
+        try:
+            self.nav.mark(kind, t)
+        except MarkError as e:
+            self.marks_rejected += 1
+            self._event(kind, t, source, accepted=False, detail=str(e))
+            return False
+        self.marks += 1
+        self._event(kind, t, source)
+        return True
+
+    def _event(self, kind: str, t, source: str, accepted: bool = True, detail: str = "") -> None:
+        self.emit("event", EventMsg(seq=self._next("event"), survey=self.survey, kind=kind, t=t,
+                                    source=source, accepted=accepted, detail=detail))  # fmt: skip
+
+    def relevel(self) -> tuple[bool, str]:
+        """Restart the leveling (before the first go only): a fresh navigator."""
+        if self.nav.phase != ALIGN:
+            return False, "re-level is possible only while aligning (before the first go)"
+        if self.recorder is not None:
+            self.recorder.event(kind="relevel")
+        self.nav = Navigator(self.nav_config)
+        self._event("relevel", self.state["t"], "software")
+        return True, "leveling restarted"
+
+    # ------------------------------------------------------------------ frames
+    def feed(self, blk: FrameBlock) -> None:
+        n = len(blk)
+        if n == 0:
+            return
+        if self.recorder is not None:
+            self.recorder.frames_block(blk)
+        if n > self._samples.shape[0]:
+            self._samples = np.empty((max(n, 2 * self._samples.shape[0]), 7))
+        s = self._samples[:n]
+        np.divide(blk.counter, self.rate, out=s[:, 0])
+        s[:, 1:7] = self.cal.apply(blk.counts)
+        self._check_gap(blk)
+        if self.button is not None:
+            for m in self.button.process(blk):
+                self._mark(m.kind, m.counter / self.rate, m.source)
+        st = self.nav.process(s)
+        self._publish(blk, st)
+        for seg in self.nav.pop_segments():
+            self._segment(seg)
+        self.position += n
+
+    def _check_gap(self, blk: FrameBlock) -> None:
+        c0, c1, n = int(blk.counter[0]), int(blk.counter[-1]), len(blk)
+        expect = c0 if self.last_counter is None else self.last_counter + 1
+        lost = (c1 - expect + 1) - n
+        self.last_counter = c1
+        if lost > 0:
+            self.gaps += 1
+            self._event("gap", c0 / self.rate, "daemon", detail=f"{lost} samples missing")
+
+    def _publish(self, blk: FrameBlock, st) -> None:
+        idx = np.flatnonzero(blk.counter % self.step == 0)
+        last = len(blk) - 1
+        self.state = {"t": float(st.t[last]), "pos": st.pos[last].tolist(),
+                      "phase": PHASE_NAMES[int(st.phase[last])], "segment": int(st.segment[last]),
+                      "valid": bool(st.valid[last])}  # fmt: skip
+        if idx.size == 0:
+            return
+        from ins.attitude import euler_from_quat
+
+        eul = euler_from_quat(st.quat[idx]) * RAD2DEG
+        for k, i in enumerate(idx.tolist()):
+            x, y, z = st.pos[i].tolist()
+            vx, vy, vz = st.vel[i].tolist()
+            roll, pitch, yaw = eul[k].tolist()
+            ph = int(st.phase[i])
+            ht = float(blk.host_time[i])
+            msg = PosMsg(
+                seq=self._next("pos"), survey=self.survey, t=float(st.t[i]),
+                counter=int(blk.counter[i]), host_time=ht, utc=ht + self.utc_offset,
+                x=x, y=y, z=z, northing=x, westing=y, easting=-y, elevation=z,
+                vx=vx, vy=vy, vz=vz, roll=roll, pitch=pitch, heading=(-yaw) % 360.0,
+                segment=int(st.segment[i]), phase=PHASE_NAMES[ph], moving=ph == 1,
+                valid=bool(st.valid[i]), flags=int(st.flags[i]),
+            )  # fmt: skip
+            self.emit("pos", msg)
+
+    def _segment(self, seg) -> None:
+        self.segments += 1
+        k = self.step
+        msg = SegMsg(
+            seq=self._next("seg"), survey=self.survey, index=int(seg.index),
+            t_go=float(seg.t_go), t_stop=float(seg.t_stop), v_drift=seg.v_drift.tolist(),
+            bias=np.asarray(seg.bias).tolist(), valid=bool(seg.valid), decimation=k,
+            t=seg.t[::k].tolist(), pos=seg.pos[::k].tolist(),
+            end=seg.pos[-1].tolist() if len(seg.pos) else [0.0, 0.0, 0.0],
+        )  # fmt: skip
+        self.emit("seg", msg)

@@ -1,0 +1,55 @@
+"""The daemon's config: defaults that run, errors that name the field, no unknown keys."""
+
+from __future__ import annotations
+
+import pytest
+
+from daq.config import ConfigError, DaemonConfig, load_config, parse_config
+
+
+def test_the_embedded_default_is_the_fake_board_stop_and_go():
+    cfg = DaemonConfig()
+    assert cfg.source.kind == "fake" and cfg.source.pace == "realtime"
+    assert cfg.navigation.strategy == "stop-and-go"
+    assert cfg.stream.endpoints == ["tcp://127.0.0.1:5557"] and cfg.stream.pos_rate_hz == 50
+    assert cfg.calibration_config().accel.sensitivity == [5.0, 5.0, 5.0]
+
+
+@pytest.mark.parametrize(
+    "data,field,reason",
+    [
+        ({"stream": {"pos_rate_hz": 600}}, "stream.pos_rate_hz", "less than or equal to 500"),
+        ({"stream": {"pos_rte_hz": 50}}, "stream.pos_rte_hz", "unknown key"),
+        ({"navigaton": {}}, "navigaton", "unknown key"),
+        ({"source": {"kind": "serial"}}, "source.port", "required"),
+        ({"source": {"kind": "fake", "speed": 0}}, "source.speed", "greater than 0"),
+        ({"source": {"kind": "serial", "port": "/dev/x", "baud": 115200}}, "source.baud", "230400"),
+        ({"control": {"endpoint": "tcp://0.0.0.0:5558"}}, "control.endpoint", "localhost"),
+        ({"navigation": {"strategy": "zupt"}}, "navigation.strategy", "stop-and-go"),
+        ({"recording": {"fsync_interval": 5}}, "recording.fsync_interval", "1"),
+        ({"button": {"mode": "tap"}}, "button.mode", "toggle"),
+    ],
+)
+def test_bad_config_names_the_field_and_the_reason(data, field, reason):
+    with pytest.raises(ConfigError) as e:
+        parse_config(data)
+    line = next(ln for ln in str(e.value).splitlines() if ln.startswith(field + ":"))
+    assert reason in line
+
+
+def test_shipped_configs_validate():
+    from pathlib import Path
+
+    files = [*Path("config").glob("insd*.toml"), *Path("config/examples").glob("*.toml")]
+    assert files
+    for f in files:
+        load_config(f)
+
+
+def test_unreadable_files_are_config_errors(tmp_path):
+    with pytest.raises(ConfigError, match="no such file"):
+        load_config(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[stream\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
