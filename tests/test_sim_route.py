@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st_
 
 from hal.sim.route import ROUTES_DIR, Route, RouteError, Waypoint, load_route
 
@@ -114,3 +116,45 @@ def test_bad_toml_names_the_field(tmp_path, body, field):
     p.write_text(body)
     with pytest.raises(RouteError, match=field):
         Route.from_toml(p)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st_.lists(
+        st_.tuples(
+            st_.floats(20.0, 80.0), st_.floats(-2.5, 2.5), st_.floats(-0.08, 0.08)
+        ),
+        min_size=1,
+        max_size=5,
+    ),
+    st_.floats(3.0, 30.0),
+)
+def test_random_routes_are_smooth_and_reach_their_end(legs, radius):
+    """Any polyline (leg length, turn, grade) either builds a smooth route that
+    ends at its last waypoint heading along its last leg, or is refused clearly."""
+    pts, heading = [Waypoint(0.0, 0.0, 0.0)], 0.0
+    for length, turn, grade in legs:
+        heading += turn
+        p = pts[-1]
+        pts.append(Waypoint(p.x + length * math.cos(heading), p.y + length * math.sin(heading),
+                            p.z + grade * length))  # fmt: skip
+    try:
+        rt = Route(pts, bend_radius=radius, vertical_curve=8.0)
+    except RouteError as exc:
+        assert "waypoint[" in str(exc)
+        return
+    end = rt.evaluate([rt.length])
+    np.testing.assert_allclose(end.r[0], [pts[-1].x, pts[-1].y, pts[-1].z], atol=1e-9)
+    last = math.atan2(pts[-1].y - pts[-2].y, pts[-1].x - pts[-2].x)
+    assert math.remainder(end.heading[0] - last, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+    s = np.linspace(0.0, rt.length, 20001)
+    ev = rt.evaluate(s)
+    ds = s[1] - s[0]
+    assert np.max(np.abs(ev.heading_s)) <= 1.0 / radius * (1 + 1e-9)
+    assert np.max(np.abs(np.diff(np.unwrap(ev.heading)))) <= ds / radius * 1.01
+    eps = 1e-4  # central differences over ±eps: truncation ~eps² κ'/6, tiny even at R = 3 m
+    sm = np.clip(s[::50], eps, rt.length - eps)
+    fd = (rt.evaluate(sm + eps).r - rt.evaluate(sm - eps).r) / (2 * eps)
+    np.testing.assert_allclose(fd, rt.evaluate(sm).tangent, atol=1e-6)
+    chord = np.linalg.norm(np.diff(ev.r, axis=0), axis=1).sum()
+    assert chord == pytest.approx(rt.length, rel=1e-6)
