@@ -215,6 +215,11 @@ class Vibration:
     pace on asphalt, 3-40 Hz (tyre, axle and frame modes), 0.03 G vertical and
     0.01 G horizontal, 1 °/s in roll and pitch, 0.3 °/s in yaw; plausible orders of
     magnitude for a light trailer, to be replaced by a measured spectrum.
+
+    It is added to the sensors' inputs, not to the truth: a zero-mean jitter
+    (no content below ``band[0]``) that the trajectory does not follow, and the
+    specific force is not made kinematically consistent with the angular jitter
+    (its gravity projection is left out: about g x 0.02° at 10 Hz, negligible).
     """
 
     accel_rms: tuple[float, float, float] = (0.1, 0.1, 0.3)
