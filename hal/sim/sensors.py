@@ -219,7 +219,8 @@ class Vibration:
     It is added to the sensors' inputs, not to the truth: a zero-mean jitter
     (no content below ``band[0]``) that the trajectory does not follow, and the
     specific force is not made kinematically consistent with the angular jitter
-    (its gravity projection is left out: about g x 0.02° at 10 Hz, negligible).
+    (its gravity projection, about g x 0.02° = 3e-3 m/s² rms at 10 Hz, is left
+    out; it is as zero-mean as the jitter itself).
     """
 
     accel_rms: tuple[float, float, float] = (0.1, 0.1, 0.3)
