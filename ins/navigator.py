@@ -153,9 +153,10 @@ class Navigator:
         self._t_first: float | None = None
         self._pending: deque[tuple[str, float]] = deque()
         self._expect = "go"  # the kind of the next mark, after the pending ones
+        self._clean = True
         self._rest = RowBuffer(7)  # accepted raw samples of the current standstill
-        self._seg_raw = RowBuffer(7)  # raw samples of the current segment
-        self._seg_out = RowBuffer(12)  # states of the current segment (+ accepted flag)
+        # states of the current segment, with their raw samples (strapdown.OUT_COLS)
+        self._seg_out = RowBuffer(strapdown.OUT_COLS)
         self._segments: list[Segment] = []
         self._t_go = 0.0
         self.counts = {"samples": 0, "rejected": 0, "gaps": 0, "marks": 0}
@@ -165,7 +166,7 @@ class Navigator:
 
     # ------------------------------------------------------------------ buffers
     def _alloc(self, n: int) -> None:
-        self._out = np.empty((n, 12))
+        self._out = np.empty((n, strapdown.OUT_COLS))
         self._flags = np.zeros(n, np.uint8)
         self._ok = np.zeros(n, np.bool_)
         self._tclean = np.empty(n)
@@ -210,15 +211,12 @@ class Navigator:
             if t < seg[0, 0] - EPS_T:
                 raise MarkError(f"stop mark at t={t:.3f} s: before the current segment")
             k = min(k, seg.shape[0] - 1)
-            raw_after = self._seg_raw.view()[k + 1 :]
-            ok_after = seg[k + 1 :, 11] > 0.5
-            after = raw_after[ok_after].copy()
+            after = seg[k + 1 :][seg[k + 1 :, 11] > 0.5, 12:19].copy()
             row = seg[k]
             self._state[0:4] = row[7:11]
             self._state[4:7] = row[4:7]
             self._state[7:10] = row[1:4]
             self._seg_out.truncate(k + 1)
-            self._seg_raw.truncate(k + 1)
             self._to_stopped(float(row[0]))
             if after.shape[0]:
                 self._rest.append(after)
@@ -234,9 +232,9 @@ class Navigator:
             self._rest.truncate(j)
             self._to_moving(float(again[0, 0]) if again.shape[0] else t)
             if again.shape[0]:
-                scratch = np.empty((again.shape[0], 12))
+                scratch = np.empty((again.shape[0], strapdown.OUT_COLS))
                 flags = np.zeros(again.shape[0], np.uint8)
-                self._integrate(again, scratch, flags, np.ones(again.shape[0], np.bool_))
+                self._integrate(again, scratch, flags)
 
     # ------------------------------------------------------------------ samples
     def process(self, samples: np.ndarray) -> StateBlock:
@@ -249,7 +247,8 @@ class Navigator:
             self._alloc(max(n, 2 * self._out.shape[0]))
         ok, tclean = self._ok[:n], self._tclean[:n]
         t_before = self._t_last
-        self._t_last = strapdown.screen(samples, self._t_last, tclean, ok)
+        self._t_last, nbad = strapdown.screen(samples, self._t_last, tclean, ok)
+        self._clean = nbad == 0
         if self._t_first is None and self._t_last > t_before:
             self._start(float(samples[int(np.argmax(ok)), 0]))
         self.counts["samples"] += n
@@ -300,17 +299,17 @@ class Navigator:
             self.config.strategy == "nonstop" and self.phase == STOPPED
         )
         if integrating:
-            self._integrate(samples[i:j], self._out[i:j], self._flags[i:j], ok)
+            nflag = self._integrate(samples[i:j], self._out[i:j], self._flags[i:j])
             self._segno[i:j] = self.segment
             self._phase[i:j] = self.phase
-            self._valid[i:j] = self._valid_after(i, j)
+            self._valid[i:j] = self._valid_after(i, j) if nflag else self.valid
         else:
             out = self._out[i:j]
             out[:, 0] = self._tclean[i:j]
             out[:, 1:4] = self._state[7:10]
             out[:, 4:7] = 0.0
             out[:, 7:11] = self._state[0:4]
-            if ok.all():
+            if self._clean or ok.all():
                 self._rest.append(samples[i:j])
                 self._flags[i:j] = 0
             else:
@@ -329,18 +328,17 @@ class Navigator:
             self._phase[i:j] = self.phase
             self._valid[i:j] = self.valid
 
-    def _integrate(self, samples, out, flags, ok) -> None:
+    def _integrate(self, samples, out, flags) -> int:
         nflag = strapdown.integrate(
             self._state, self._params, self.bias, samples, out, flags, self.config.max_gap
         )
-        out[:, 11] = ok
         if nflag:
             gaps = int(np.count_nonzero(flags & strapdown.FLAG_GAP))
             self.counts["gaps"] += gaps
             self.counts["rejected"] += nflag - gaps
         if self.config.strategy == "stop-and-go":
-            self._seg_raw.append(samples)
             self._seg_out.append(out)
+        return nflag
 
     def _valid_after(self, i: int, j: int) -> np.ndarray | bool:
         gap = self._flags[i:j] & strapdown.FLAG_GAP
@@ -370,7 +368,6 @@ class Navigator:
             self._state[17] = 0.0  # the go sample primes the integrator
             self._state[10] = rest[-1, 0] if rest.shape[0] else -math.inf
         self._rest.clear()
-        self._seg_raw.clear()
         self._seg_out.clear()
         self.phase = MOVING
         self.segment += 1
@@ -414,7 +411,6 @@ class Navigator:
                 )
                 self._state[7:10] = pos[-1]
             self._state[4:7] = 0.0
-            self._seg_raw.clear()
             self._seg_out.clear()
             self.valid = True
         self.phase = STOPPED

@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 STATE_SIZE = 18
-OUT_COLS = 11  # t, r(3), v(3), q(4)
+OUT_COLS = 19  # t, r(3), v(3), q(4), accepted (1.0/0.0), the raw sample (7)
 
 FLAG_REJECTED = 1  # NaN/inf in the sample: not integrated
 FLAG_BACKWARDS = 2  # time not after the previous sample: not integrated
@@ -45,8 +45,11 @@ def new_state() -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def _write(out, i, t, s):
+def _write(out, i, t, s, raw, accepted):
     out[i, 0] = t
+    out[i, 11] = accepted
+    for j in range(7):
+        out[i, 12 + j] = raw[j]
     for j in range(3):
         out[i, 1 + j] = s[7 + j]
         out[i, 4 + j] = s[4 + j]
@@ -60,7 +63,8 @@ def integrate(state, params, bias, samples, out, flags, max_gap):
 
     ``params`` is ``Earth.params()``: Ω (3), |g0| (1), gravity gradient (9).
     ``bias`` holds accelerometer (0:3) and gyro (3:6) biases to subtract.
-    Writes one row of ``out`` (t, r, v, q) and one ``flags`` byte per sample.
+    Writes one row of ``out`` (t, r, v, q, accepted, raw sample: OUT_COLS) and one
+    ``flags`` byte per sample.
     Returns the number of samples flagged.
     """
     ox, oy, oz = params[0], params[1], params[2]
@@ -91,7 +95,7 @@ def integrate(state, params, bias, samples, out, flags, max_gap):
         if fl != 0:
             flags[i] = fl
             nflag += 1
-            _write(out, i, state[10], state)
+            _write(out, i, state[10], state, samples[i], 0.0)
             continue
         if state[17] == 0.0:
             # first sample of a segment: nothing to integrate yet
@@ -100,7 +104,7 @@ def integrate(state, params, bias, samples, out, flags, max_gap):
             state[14], state[15], state[16] = wx, wy, wz
             state[17] = 1.0
             flags[i] = 0
-            _write(out, i, t, state)
+            _write(out, i, t, state, samples[i], 1.0)
             continue
         dt = t - state[10]
         if dt > max_gap:
@@ -210,7 +214,7 @@ def integrate(state, params, bias, samples, out, flags, max_gap):
         state[10] = t
         state[11], state[12], state[13] = fx, fy, fz
         state[14], state[15], state[16] = wx, wy, wz
-        _write(out, i, t, state)
+        _write(out, i, t, state, samples[i], 1.0)
     return nflag
 
 
@@ -220,8 +224,10 @@ def screen(samples, t_last, t_clean, ok):
 
     Writes ``ok[i]`` (sample finite and later than every earlier accepted one) and
     ``t_clean[i]``, a non-decreasing time for locating marks (the last accepted
-    time where a sample is rejected). Returns the last accepted time.
+    time where a sample is rejected). Returns the last accepted time and the
+    number of samples rejected.
     """
+    nbad = 0
     for i in range(samples.shape[0]):
         good = True
         for j in range(7):
@@ -233,6 +239,8 @@ def screen(samples, t_last, t_clean, ok):
             good = False
         if good:
             t_last = t
+        else:
+            nbad += 1
         ok[i] = good
         t_clean[i] = t_last
-    return t_last
+    return t_last, nbad

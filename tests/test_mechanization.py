@@ -19,7 +19,7 @@ def integrate_from(truth, samples, earth):
     state[0:4] = truth["quat"][0] if truth["quat"].ndim == 2 else truth["quat"]
     state[4:7] = truth["vel"][0]
     state[7:10] = truth["pos"][0]
-    out = np.empty((len(samples), 12))
+    out = np.empty((len(samples), strapdown.OUT_COLS))
     flags = np.zeros(len(samples), np.uint8)
     strapdown.integrate(state, earth.params(), np.zeros(6), samples, out, flags, 0.02)
     return out
@@ -73,7 +73,7 @@ def test_earth_rate_and_gravity_field_are_each_worth_decimetres():
         state = strapdown.new_state()
         state[0:4] = truth["quat"]
         state[4:7] = truth["vel"][0]
-        out = np.empty((len(samples), 12))
+        out = np.empty((len(samples), strapdown.OUT_COLS))
         flags = np.zeros(len(samples), np.uint8)
         strapdown.integrate(state, params, np.zeros(6), samples, out, flags, 0.02)
         return np.linalg.norm(out[-1, 1:4] - truth["pos"][-1])

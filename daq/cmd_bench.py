@@ -1,0 +1,115 @@
+"""``insd bench``: how fast this machine runs the pipeline, and with what margin
+over the 500 Hz the trailer needs. Figures, not pass/fail."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from ins.navigator import NavConfig, Navigator
+
+RATE = 500.0
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="measure throughput (mechanization, decoders, daemon)",
+        description="Print samples per second of the navigator (batches of 1, 50 and "
+        "100,000), decoder frames per second, and with 'daemon' the live daemon's cost.",
+    )
+    p.add_argument(
+        "what",
+        nargs="*",
+        default=["nav", "decoders"],
+        help="any of: nav, decoders, daemon (default: nav decoders)",
+    )
+    p.add_argument("--laps", type=int, default=8, help="laps of the paper route to navigate")
+    p.add_argument("--seconds", type=float, default=60.0, help="daemon benchmark duration")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=main)
+
+
+def laps_data(laps: int):
+    """The paper route surveyed stop-and-go ``laps`` times back to back (samples, marks)."""
+    from hal.sim import simulate
+
+    sim = simulate(seed=1)
+    period = sim.samples[-1, 0] + 1.0 / RATE
+    blocks, marks = [], []
+    for lap in range(laps):
+        b = sim.samples.copy()
+        b[:, 0] += lap * period
+        blocks.append(b)
+        marks += [(k, t + lap * period) for k, t in sim.marks]
+    # each lap starts at rest where the last ended: a later lap's first go follows a stop
+    return np.vstack(blocks), marks, sim.earth
+
+
+def bench_nav(laps: int) -> dict:
+    samples, marks, earth = laps_data(laps)
+    warm = Navigator(NavConfig(strategy="nonstop", align_seconds=0.01), earth)
+    warm.process(samples[:100])  # compile the kernels outside the timing
+    out = {"survey_samples": int(len(samples)), "survey_minutes": len(samples) / RATE / 60}
+    for batch in (100_000, 50, 1):
+        nav = Navigator(NavConfig(), earth)
+        for m in marks:
+            nav.mark(*m)
+        n = len(samples) if batch > 1 else min(len(samples), 200_000)
+        quarter = []
+        t0 = time.perf_counter()
+        mark_t = t0
+        for i in range(0, n, batch):
+            nav.process(samples[i : i + batch])
+            if i >= (len(quarter) + 1) * n // 4 - batch and len(quarter) < 3:
+                now = time.perf_counter()
+                quarter.append(n / 4 / (now - mark_t))
+                mark_t = now
+        total = time.perf_counter() - t0
+        quarter.append(n / 4 / (time.perf_counter() - mark_t))
+        out[f"batch_{batch}"] = {
+            "samples_per_s": n / total,
+            "x_realtime": n / total / RATE,
+            "first_quarter": quarter[0],
+            "last_quarter": quarter[-1],
+        }
+    return out
+
+
+def main(args: argparse.Namespace) -> int:
+    report: dict = {}
+    if "nav" in args.what:
+        report["nav"] = bench_nav(args.laps)
+    if "decoders" in args.what:
+        try:
+            from hal import bench as hal_bench
+        except ImportError:
+            report["decoders"] = "not available"
+        else:
+            report["decoders"] = hal_bench.run_bench()
+    if "daemon" in args.what:
+        from daq import bench_daemon
+
+        report["daemon"] = bench_daemon.run(seconds=args.seconds)
+    if args.json:
+        json.dump(report, sys.stdout, indent=1)
+        print()
+        return 0
+    if "nav" in report:
+        r = report["nav"]
+        print(f"navigator, stop-and-go on {r['survey_minutes']:.0f} min of the paper route:")
+        for b in (100_000, 50, 1):
+            x = r[f"batch_{b}"]
+            print(
+                f"  batches of {b:>6}: {x['samples_per_s']:>12,.0f} samples/s "
+                f"({x['x_realtime']:,.0f}x real time; first quarter {x['first_quarter']:,.0f}, "
+                f"last {x['last_quarter']:,.0f})"
+            )
+    for key in ("decoders", "daemon"):
+        if key in report:
+            print(f"{key}: {json.dumps(report[key], indent=1)}")
+    return 0

@@ -1,0 +1,87 @@
+"""``insd replay``: navigate recorded or external data.
+
+A CSV file (header ``t,ax,ay,az,gx,gy,gz`` with optional ``mark`` and truth
+columns ``x_true,y_true,z_true``; see README) is processed as a survey. A directory
+is a recording of ``insd run`` and is replayed exactly (daq.replay).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+from daq.navargs import add_nav_arguments, nav_config
+from daq.tables import TableError, read_samples, write_table
+from ins import metrics
+from ins.navigator import MarkError
+from ins.survey import run_survey
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "replay",
+        help="navigate a CSV of samples, or replay a recording directory",
+        description="Process external data (CSV) or replay a recording made by `insd run`.",
+    )
+    p.add_argument("path", help="samples CSV file, or a recording directory")
+    p.add_argument("--out", metavar="FILE.csv", help="write positions per sample")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    add_nav_arguments(p)
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    if os.path.isdir(args.path):
+        from daq import replay  # the recording format belongs to the daemon
+
+        return replay.main(args)
+    try:
+        samples, marks, truth = read_samples(args.path)
+        result = run_survey(samples, marks, nav_config(args))
+    except (OSError, TableError, MarkError, ValueError) as exc:
+        print(f"insd replay: {exc}", file=sys.stderr)
+        return 2
+    st = result.states
+    if args.out:
+        eul = st.euler()
+        cols = {"t": st.t}
+        cols.update({c: st.pos[:, i] for i, c in enumerate("xyz")})
+        cols.update({f"v{c}": st.vel[:, i] for i, c in enumerate("xyz")})
+        cols.update({c: eul[:, i] for i, c in enumerate(("roll", "pitch", "yaw"))})
+        cols.update({f"{c}_corrected": result.corrected[:, i] for i, c in enumerate("xyz")})
+        cols.update(segment=st.segment, moving=st.moving.astype(int), valid=st.valid.astype(int))
+        write_table(args.out, cols)
+    k = result.end_index(marks)
+    out = {
+        "samples": len(st),
+        "segments": len(result.segments),
+        "duration_s": float(st.t[-1] - st.t[0]),
+        "end_estimate": [float(v) for v in st.pos[k]],
+        "rejected": result.navigator.counts["rejected"],
+        "gaps": result.navigator.counts["gaps"],
+        "problems": result.problems,
+    }
+    if truth is not None:
+        out["eps_h"] = metrics.eps_h(st.pos[k], truth[k])
+        out["eps_v"] = metrics.eps_v(st.pos[k], truth[k])
+        ok = np.isfinite(truth).all(axis=1)
+        out["max_h"] = metrics.max_h(result.corrected[ok], truth[ok])
+    if args.json:
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        e = out["end_estimate"]
+        line = (
+            f"{out['samples']} samples, {out['segments']} segments, end at "
+            f"N {e[0]:.3f} W {e[1]:.3f} Z {e[2]:.3f} m"
+        )
+        if truth is not None:
+            line += f", eps_h {out['eps_h']:.3f} m, eps_v {out['eps_v']:.3f} m"
+        print(line)
+    for p in result.problems:
+        print(f"warning: {p}", file=sys.stderr)
+    return 0

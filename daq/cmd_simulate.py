@@ -1,0 +1,146 @@
+"""``insd simulate``: one survey of the simulated trailer, as fast as the machine can."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from daq.navargs import add_nav_arguments, nav_config
+from daq.tables import SAMPLE_COLUMNS, write_table
+from ins import metrics
+from ins.attitude import euler_from_quat
+from ins.survey import run_survey
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a survey of the trailer and navigate it",
+        description="Simulate one survey (route, motion, sensors) and run the navigator on it.",
+    )
+    p.add_argument("--route", default="paper", help="built-in route name or a route TOML file")
+    p.add_argument("--speed", type=float, default=1.4, help="cruise speed, m/s")
+    p.add_argument(
+        "--interval",
+        type=float,
+        default=None,
+        metavar="M",
+        help="metres between stops (default 10 for stop-and-go, none for nonstop)",
+    )
+    p.add_argument("--stay", type=float, default=5.0, metavar="S", help="seconds at each stop")
+    p.add_argument(
+        "--align", type=float, default=10.0, metavar="S", help="standstill before the first go, s"
+    )
+    p.add_argument("--gyro", default="fog", help="gyro preset: fog, vibration, perfect")
+    p.add_argument("--accel", default="ja5v", help="accelerometer preset: ja5v, perfect")
+    p.add_argument("--no-vibration", action="store_true", help="a perfectly smooth road")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--mark-error",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="shift every mark by this much (s; + late, - early)",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument(
+        "--out", metavar="FILE.csv", help="write samples, marks, truth and estimate per sample"
+    )
+    add_nav_arguments(p)
+    p.set_defaults(func=main)
+
+
+def simulate_and_navigate(args: argparse.Namespace):
+    from hal.sim import simulate
+
+    interval = args.interval
+    if interval is None and args.strategy == "stop-and-go":
+        interval = 10.0
+    sim = simulate(
+        route=args.route, speed=args.speed, interval=interval, stay=args.stay,
+        gyro=args.gyro, accel=args.accel, seed=args.seed, align=args.align,
+        vibration=not args.no_vibration, earth=nav_config(args).earth(),
+    )  # fmt: skip
+    marks = [(k, t + args.mark_error) for k, t in sim.marks]
+    t_end = sim.samples[-1, 0]
+    marks = [(k, min(max(t, 0.0), t_end)) for k, t in marks]
+    result = run_survey(sim.samples, marks, nav_config(args), sim.earth)
+    return sim, marks, result
+
+
+def summary(sim, marks, result) -> dict:
+    k = result.end_index(sim.marks)
+    est, true = result.states.pos, sim.truth.r
+    gos = [t for kind, t in sim.marks if kind == "go"]
+    stops = [t for kind, t in sim.marks if kind == "stop"]
+    nav = result.navigator
+    return {
+        "eps_h": metrics.eps_h(est[k], true[k]),
+        "eps_v": metrics.eps_v(est[k], true[k]),
+        "max_h": metrics.max_h(result.corrected, true),
+        "max_h_realtime": metrics.max_h(est, true),
+        "distance_m": float(sim.route.length),
+        "horizontal_m": float(metrics.horizontal_distance(true)[-1]),
+        "duration_s": float(stops[-1] - gos[0]) if gos and stops else float(sim.samples[-1, 0]),
+        "samples": int(len(sim.samples)),
+        "segments": len(result.segments),
+        "end_estimate": [float(v) for v in est[k]],
+        "end_true": [float(v) for v in true[k]],
+        "rejected": nav.counts["rejected"],
+        "gaps": nav.counts["gaps"],
+        "problems": result.problems,
+    }
+
+
+def main(args: argparse.Namespace) -> int:
+    sim, marks, result = simulate_and_navigate(args)
+    out = summary(sim, marks, result)
+    out.update(
+        {
+            "route": args.route, "speed": args.speed, "strategy": args.strategy,
+            "bias_correction": args.bias_correction, "gyro": args.gyro, "seed": args.seed,
+        }
+    )  # fmt: skip
+    if args.out:
+        write_csv(args.out, sim, marks, result)
+    if args.json:
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(
+            f"{args.route}: {out['distance_m']:.1f} m in {out['duration_s']:.1f} s, "
+            f"{args.strategy}, {args.gyro} gyros, bias correction "
+            f"{'on' if args.bias_correction else 'off'}, seed {args.seed}\n"
+            f"  eps_h {out['eps_h']:.3f} m   eps_v {out['eps_v']:.3f} m   "
+            f"max_h {out['max_h']:.3f} m   ({out['samples']} samples, "
+            f"{out['segments']} segments)"
+        )
+    return 0
+
+
+def write_csv(path, sim, marks, result) -> None:
+    st = result.states
+    n = len(st)
+    mark_col = np.full(n, "", dtype=object)
+    for kind, t in marks:
+        mark_col[min(int(np.searchsorted(sim.samples[:, 0], t - 1e-9)), n - 1)] = kind
+    cols = {name: sim.samples[:, i] for i, name in enumerate(SAMPLE_COLUMNS)}
+    cols["mark"] = mark_col
+    for i, c in enumerate("xyz"):
+        cols[f"{c}_true"] = sim.truth.r[:, i]
+    for i, c in enumerate("xyz"):
+        cols[c] = st.pos[:, i]
+    for i, c in enumerate("xyz"):
+        cols[f"{c}_corrected"] = result.corrected[:, i]
+    eul = st.euler()
+    true_eul = euler_from_quat(sim.truth.q)
+    for i, c in enumerate(("roll", "pitch", "yaw")):
+        cols[c] = eul[:, i]
+        cols[f"{c}_true"] = true_eul[:, i]
+    cols["segment"] = st.segment
+    cols["moving"] = st.moving.astype(int)
+    cols["valid"] = st.valid.astype(int)
+    write_table(path, cols)
