@@ -29,7 +29,7 @@ import numpy as np
 
 from . import strapdown
 from .alignment import gravity_from_rest, level, rest_biases
-from .attitude import euler_from_quat
+from .attitude import euler_from_quat, level_from_specific_force, quat_from_euler
 from .buffers import RowBuffer
 from .earth import Earth
 from .zupt import correct_segment
@@ -414,6 +414,22 @@ class Navigator:
             self._seg_out.clear()
             self.valid = True
         self.phase = STOPPED
+
+    def relevel(self, min_seconds: float = 0.5) -> bool:
+        """Re-level the attitude (roll, pitch; yaw kept) from the standstill so far.
+
+        Only at rest (aligning, or stopped in stop-and-go) with at least
+        ``min_seconds`` of accepted samples; returns whether it was done.
+        """
+        rest = self._rest.view()
+        if self.phase == MOVING or rest.shape[0] < 2 or self.config.strategy == "nonstop":
+            return False
+        if rest[-1, 0] - rest[0, 0] < min_seconds:
+            return False
+        roll, pitch = level_from_specific_force(rest[:, 1:4].mean(axis=0))
+        yaw = float(euler_from_quat(self._state[0:4])[2])
+        self._state[0:4] = quat_from_euler(roll, pitch, yaw)
+        return True
 
     # ------------------------------------------------------------------ results
     def pop_segments(self) -> list[Segment]:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from ins import strapdown
+from ins.attitude import euler_from_quat
 from ins.earth import Earth
 from ins.navigator import ALIGN, MOVING, STOPPED, MarkError, NavConfig, Navigator
 from ins.zupt import correct_segment
@@ -201,3 +202,22 @@ def test_bias_correction_removes_a_constant_bias():
     assert err_with < 0.005
     assert err_without > 100 * err_with
     assert with_bc.bias[3:] == pytest.approx(np.radians([0.053, 0.018, 0.004]), abs=1e-9)
+
+
+def test_relevel_at_a_stop_takes_the_new_tilt_and_keeps_the_heading():
+    earth = Earth()
+    samples, marks = stop_and_go_data(earth)
+    nav = Navigator(NavConfig(), earth)
+    for m in marks[:2]:
+        nav.mark(*m)
+    n_stop = int(np.searchsorted(samples[:, 0], marks[1][1])) + 1
+    nav.process(samples[:n_stop])
+    assert not nav.relevel()  # nothing at rest yet
+    # during the stay someone props the trailer up: 2 degrees nose up
+    tilted = motion.rest(2.0, earth, pitch=math.radians(2.0), at=(100.0, 0, 0))
+    tilted[:, 0] += samples[n_stop, 0] - tilted[0, 0]
+    nav.process(tilted)
+    assert nav.relevel()
+    roll, pitch, yaw = euler_from_quat(nav.quaternion)
+    assert pitch == pytest.approx(math.radians(2.0), abs=1e-6)
+    assert yaw == pytest.approx(0.0, abs=1e-9)
