@@ -29,7 +29,7 @@ import numpy as np
 
 from . import strapdown
 from .alignment import gravity_from_rest, level, rest_biases
-from .attitude import euler_from_quat, level_from_specific_force, quat_from_euler
+from .attitude import euler_from_quat, level_from_specific_force, quat_from_euler, quat_mul
 from .buffers import RowBuffer
 from .earth import Earth
 from .zupt import correct_segment
@@ -428,7 +428,13 @@ class Navigator:
             return False
         roll, pitch = level_from_specific_force(rest[:, 1:4].mean(axis=0))
         yaw = float(euler_from_quat(self._state[0:4])[2])
-        self._state[0:4] = quat_from_euler(roll, pitch, yaw)
+        # Level against the local vertical, which away from the origin is tilted
+        # by about d/R from the fixed frame's Z: turn Z onto it.
+        up = -self.earth.gravity(self._state[7:10])
+        up /= np.linalg.norm(up)
+        tilt = np.array([1.0 + up[2], -up[1], up[0], 0.0])  # half-way quaternion Z -> up
+        tilt /= np.linalg.norm(tilt)
+        self._state[0:4] = quat_mul(tilt, quat_from_euler(roll, pitch, yaw))
         return True
 
     # ------------------------------------------------------------------ results
