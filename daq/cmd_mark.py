@@ -1,0 +1,39 @@
+"""``insd mark stop|go``, ``insd survey new``, ``insd relevel``: requests to the daemon."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def _common(p) -> None:
+    p.add_argument("--endpoint", "-e", default="tcp://127.0.0.1:5558", help="control socket")
+    p.add_argument("--timeout", type=float, default=2.0, help="s to wait for the daemon")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("mark", help="mark a stop or a go now (software button)")
+    p.add_argument("kind", choices=["stop", "go"])
+    _common(p)
+    p.set_defaults(func=lambda a: request(a, "mark", kind=a.kind))
+    p = sub.add_parser("survey", help="control the survey: `insd survey new` starts a new one")
+    p.add_argument("action", choices=["new"])
+    _common(p)
+    p.set_defaults(func=lambda a: request(a, "new-survey"))
+    p = sub.add_parser("relevel", help="restart the leveling (while aligning)")
+    _common(p)
+    p.set_defaults(func=lambda a: request(a, "relevel"))
+
+
+def request(args, cmd: str, **kw) -> int:
+    from daq.client import Control, DaemonUnreachable
+
+    try:
+        reply = Control(args.endpoint, args.timeout).request(cmd, **kw)
+    except DaemonUnreachable as e:
+        print(f"insd: {e} (is the daemon running?)", file=sys.stderr)
+        return 3
+    print(json.dumps(reply))
+    if not reply.get("ok"):
+        return 1
+    return 0 if reply.get("accepted", True) else 1

@@ -1,0 +1,36 @@
+"""``insd subscribe [--topic pos] [--endpoint ...]``: print stream messages as JSON lines."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("subscribe", help="print the daemon's stream as JSON lines")
+    p.add_argument("--topic", "-t", action="append", choices=["pos", "seg", "event", "status"],
+                   help="topic to print (repeatable; default: all)")  # fmt: skip
+    p.add_argument("--endpoint", "-e", default="tcp://127.0.0.1:5557")
+    p.add_argument("--count", "-n", type=int, help="exit after this many messages")
+    p.add_argument("--timeout", type=float, help="exit after this many seconds of silence")
+    p.add_argument("--validate", action="store_true", help="check each against its schema")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from daq.client import subscribe
+
+    n = 0
+    try:
+        for topic, data in subscribe(args.endpoint, args.topic, args.timeout,
+                                     validate=args.validate, raw=True):  # fmt: skip
+            sys.stdout.write(f'{{"topic": {json.dumps(topic)}, "payload": {data.decode()}}}\n')
+            sys.stdout.flush()
+            n += 1
+            if args.count and n >= args.count:
+                break
+    except BrokenPipeError:
+        return 0
+    except KeyboardInterrupt:
+        return 0
+    return 0 if n or not args.timeout else 1

@@ -1,0 +1,221 @@
+"""End to end with real processes: ``insd run`` as a subprocess on the fake board over a
+pty, a real ZeroMQ subscriber, marks through the control socket, SIGTERM, and a replay of
+the recording that equals, byte for byte, what was streamed."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import zmq
+
+from daq.client import Control
+from daq.replay import find_recordings, replay_messages
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Daemon:
+    """``insd run --config`` in a subprocess with a subscriber attached."""
+
+    def __init__(self, tmp_path: Path, toml: str):
+        self.stream = f"tcp://127.0.0.1:{free_port()}"
+        self.control = f"tcp://127.0.0.1:{free_port()}"
+        self.rec = tmp_path / "rec"
+        cfg = tmp_path / "insd.toml"
+        cfg.write_text(
+            toml
+            + f'\n[stream]\nendpoints = ["{self.stream}"]\nipc = false\n'
+            + f'[control]\nendpoint = "{self.control}"\n'
+            + f'[recording]\ndirectory = "{self.rec}"\n'
+        )
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        env.pop("NOTIFY_SOCKET", None)
+        self.log = open(tmp_path / "daemon.log", "w+")  # noqa: SIM115
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
+            cwd=ROOT, env=env, stdout=self.log, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+        self.ctx = zmq.Context()
+        self.sub = self.ctx.socket(zmq.SUB)
+        self.sub.setsockopt(zmq.SUBSCRIBE, b"")
+        self.sub.setsockopt(zmq.RCVHWM, 0)
+        self.sub.connect(self.stream)
+        self.got: list[tuple[str, bytes]] = []
+        self.ctl = Control(self.control, timeout=5.0, context=self.ctx)
+
+    def pump(self, seconds: float = 0.0, until=None, timeout: float = 30.0) -> dict | None:
+        """Receive for ``seconds``, or until ``until(topic, msg)`` is true (returns msg)."""
+        end = time.monotonic() + (seconds if until is None else timeout)
+        while time.monotonic() < end:
+            if self.proc.poll() is not None:
+                raise AssertionError(f"daemon exited {self.proc.returncode}:\n{self.output()}")
+            if self.sub.poll(50):
+                topic, data = self.sub.recv_multipart()
+                self.got.append((topic.decode(), data))
+                if until is not None:
+                    m = json.loads(data)
+                    if until(topic.decode(), m):
+                        return m
+        if until is not None:
+            raise AssertionError(f"timed out waiting; daemon said:\n{self.output()}")
+        return None
+
+    def messages(self, topic: str) -> list[dict]:
+        return [json.loads(d) for t, d in self.got if t == topic]
+
+    def output(self) -> str:
+        self.log.flush()
+        self.log.seek(0)
+        return self.log.read()
+
+    def terminate(self) -> float:
+        t0 = time.monotonic()
+        self.proc.send_signal(signal.SIGTERM)
+        self.proc.wait(5.0)
+        dt = time.monotonic() - t0
+        while self.sub.poll(200):
+            topic, data = self.sub.recv_multipart()
+            self.got.append((topic.decode(), data))
+        return dt
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self.sub.close(0)
+        self.ctx.term()
+        self.log.close()
+
+
+@pytest.fixture
+def daemon_factory(tmp_path):
+    made = []
+
+    def make(toml):
+        d = Daemon(tmp_path, toml)
+        made.append(d)
+        return d
+
+    yield make
+    for d in made:
+        d.close()
+
+
+FAST_NO_BUTTON = """
+[source]
+kind = "fake"
+pace = "fast"
+[button]
+source = "none"
+"""
+
+
+def test_stream_marks_sigterm_and_a_replay_equal_to_the_stream(daemon_factory):
+    d = daemon_factory(FAST_NO_BUTTON)
+    d.pump(until=lambda t, m: t == "status" and m["device"] == "streaming")
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "align")
+    go = d.ctl.mark("go")
+    assert go["ok"] and go["accepted"], go
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "moving" and m["t"] > go["t"] + 5)
+    stop = d.ctl.mark("stop")
+    assert stop["ok"] and stop["accepted"], stop
+    seg = d.pump(until=lambda t, m: t == "seg")
+    assert seg["index"] == 1 and seg["t_go"] >= go["t"] and seg["t_stop"] >= stop["t"] - 0.01
+    twice = d.ctl.mark("stop")  # a second stop contradicts the survey: rejected, no crash
+    assert twice["ok"] and not twice["accepted"]
+    rej = d.pump(until=lambda t, m: t == "event" and m["kind"] == "stop" and not m["accepted"])
+    assert "stop without a go" in rej["detail"]
+    st = d.ctl.status()
+    assert st["ok"] and st["marks"] == 2 and st["marks_rejected"] == 1
+    d.pump(0.3)
+    assert d.terminate() < 2.0
+    assert d.proc.returncode == 0, d.output()
+
+    pos = d.messages("pos")
+    assert len(pos) > 100
+    seqs = [m["seq"] for m in pos]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # nothing lost on the way
+    assert {m["phase"] for m in pos} >= {"align", "moving", "stopped"}
+    # every message validates against its model
+    from daq.payloads import parse
+
+    for t, data in d.got[:50] + d.got[-50:]:
+        parse(t, data)
+
+    surveys = {m["survey"] for m in pos}
+    dirs = {p.name: p for p in find_recordings(d.rec)}
+    assert surveys <= set(dirs)
+    streamed = {(m["survey"], m["seq"]): data for (t, data), m in
+                zip([g for g in d.got if g[0] == "pos"], pos, strict=True)}  # fmt: skip
+    streamed_seg = [data for t, data in d.got if t == "seg"]
+    matched, replay_seg = 0, []
+    for sid in surveys:
+        meta = json.loads((dirs[sid] / "meta.json").read_text())
+        assert meta["complete"]  # closed cleanly by SIGTERM
+        for t, data in replay_messages(dirs[sid], ("pos", "seg")):
+            if t == "seg":
+                replay_seg.append(data)
+                continue
+            key = (sid, json.loads(data)["seq"])
+            if key in streamed:
+                assert streamed.pop(key) == data  # bit for bit: same bytes
+                matched += 1
+    assert not streamed, f"{len(streamed)} streamed positions the replay did not give"
+    assert matched == len(pos)
+    assert replay_seg[: len(streamed_seg)] == streamed_seg
+
+
+def test_a_vanishing_device_is_reported_reopened_and_invalidates_until_the_next_stop(
+    daemon_factory,
+):
+    d = daemon_factory(
+        """
+[source]
+kind = "fake"
+pace = "realtime"
+[source.faults]
+vanish_at = 12.0
+vanish_for = 1.0
+"""
+    )
+    d.pump(until=lambda t, m: t == "event" and m["detail"].endswith("-> lost"), timeout=30)
+    st = d.ctl.status()
+    assert st["device"] == "lost"
+    d.pump(until=lambda t, m: t == "event" and m["detail"] == "lost -> streaming", timeout=10)
+    back = d.pump(until=lambda t, m: t == "status", timeout=3)
+    assert back["device"] == "streaming" and back["reconnects"] >= 1 and back["lost_frames"] > 0
+    seg = d.pump(until=lambda t, m: t == "seg", timeout=20)
+    assert seg["index"] == 1 and not seg["valid"]
+    after = d.pump(until=lambda t, m: t == "pos" and m["t"] > seg["t_stop"] + 0.5, timeout=5)
+    assert after["valid"] and after["phase"] == "stopped"
+    assert d.terminate() < 2.0 and d.proc.returncode == 0
+    gaps = [m for m in d.messages("event") if m["kind"] == "gap"]
+    assert len(gaps) == 1 and 12.0 < gaps[0]["t"] < 14.5
+    dev = [m["detail"] for m in d.messages("event") if m["kind"] == "device"]
+    assert any("-> lost" in x for x in dev) and any("lost -> streaming" in x for x in dev)
+    pos = [m for m in d.messages("pos") if m["survey"] == seg["survey"]]
+    moving_after_gap = [m for m in pos if gaps[0]["t"] <= m["t"] <= seg["t_stop"]]
+    assert moving_after_gap and not any(m["valid"] for m in moving_after_gap)
+    assert all(m["valid"] for m in pos if m["t"] < 12.0)
+    # nothing recorded before the vanish was lost: the recording is continuous up to it
+    import numpy as np
+
+    from daq.recorder import Recording
+
+    (rec_dir,) = find_recordings(d.rec)
+    c = np.concatenate([b.counter for b in Recording(rec_dir).frames()])
+    assert c[0] == 0 and np.all(np.diff(c[c < 12 * 500]) == 1)
