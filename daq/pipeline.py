@@ -19,7 +19,7 @@ from daq.payloads import EventMsg, PosMsg, SegMsg
 from hal.button import DinButton
 from hal.calibration import Calibration
 from hal.frames import FrameBlock
-from ins.navigator import ALIGN, PHASE_NAMES, MarkError, NavConfig, Navigator
+from ins.navigator import PHASE_NAMES, MarkError, NavConfig, Navigator
 
 RAD2DEG = 180.0 / math.pi
 Emit = Callable[[str, object], None]
@@ -90,14 +90,14 @@ class Pipeline:
                                     source=source, accepted=accepted, detail=detail))  # fmt: skip
 
     def relevel(self) -> tuple[bool, str]:
-        """Restart the leveling (before the first go only): a fresh navigator."""
-        if self.nav.phase != ALIGN:
-            return False, "re-level is possible only while aligning (before the first go)"
+        """Re-level the attitude from the standstill so far (aligning or stopped; heading
+        kept). Recorded at its stream position, so replay re-levels at the same sample."""
         if self.recorder is not None:
             self.recorder.event(kind="relevel")
-        self.nav = Navigator(self.nav_config)
-        self._event("relevel", self.state["t"], "software")
-        return True, "leveling restarted"
+        ok = self.nav.relevel()
+        detail = "re-levelled" if ok else "not at rest long enough (or moving): not re-levelled"
+        self._event("relevel", self.state["t"], "software", accepted=ok, detail=detail)
+        return ok, detail
 
     # ------------------------------------------------------------------ frames
     def feed(self, blk: FrameBlock) -> None:
