@@ -46,23 +46,29 @@ class PtyPair:
         Returns the bytes written (fewer if the host stopped reading)."""
         view, done = memoryview(data), 0
         while done < len(data):
-            _, w, _ = select.select([], [self.master_fd], [], timeout)
-            if not w:
+            fd = self.master_fd
+            if fd < 0:  # unplugged meanwhile (another thread)
                 break
             try:
-                done += os.write(self.master_fd, view[done:])
+                _, w, _ = select.select([], [fd], [], timeout)
+                if not w:
+                    break
+                done += os.write(fd, view[done:])
             except BlockingIOError:
                 continue
+            except (OSError, ValueError):
+                break
         return done
 
     def read(self, timeout: float = 0.0, n: int = 4096) -> bytes:
         """What the host wrote to the slave, waiting up to ``timeout`` s."""
-        r, _, _ = select.select([self.master_fd], [], [], timeout)
-        if not r:
+        fd = self.master_fd
+        if fd < 0:
             return b""
         try:
-            return os.read(self.master_fd, n)
-        except OSError:
+            r, _, _ = select.select([fd], [], [], timeout)
+            return os.read(fd, n) if r else b""
+        except (OSError, ValueError):
             return b""
 
     def vanish(self) -> None:
