@@ -1,0 +1,231 @@
+"""``insd calibrate accel|gyro``: fit the calibration file from a board or a recording.
+
+    insd calibrate accel --port /dev/serial/by-id/usb-insd_ADC6-if00 -o config/calibration.toml
+    insd calibrate accel --from session.npz --latitude 35.69
+    insd calibrate accel --fake                 # a simulated board with known errors
+    insd calibrate gyro --from turn.npz --axis z --angle 360
+    insd calibrate gyro --port /dev/serial/by-id/... --bias-only
+
+On a live board the accelerometer procedure is guided: it names the face to put up,
+shows progress while it collects, and repeats a face if the board was not still or the
+wrong face was up. Recordings: ``.npz`` with ``counts`` (n, nch) (optionally
+``rate_hz``), ``.npy`` counts, or a binary-protocol byte log (``.bin``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hal.calibrate import (
+    CalibrationError,
+    face_up,
+    fit_accel_from_counts,
+    fit_gyro_bias,
+    fit_gyro_scale,
+    fit_six_position,
+    still_mask,
+)
+from hal.calibration import Calibration
+from hal.config import AXES
+from hal.frames import FrameBlock
+
+FACE_WORDS = {
+    "+x": "front end (+x) UP",
+    "-x": "front end (+x) DOWN",
+    "+y": "left side (+y) UP",
+    "-y": "left side (+y) DOWN",
+    "+z": "top (+z) UP, normal position",
+    "-z": "top (+z) DOWN, upside down",
+}
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("calibrate", help="fit accelerometer / gyro calibration")
+    sub = p.add_subparsers(dest="sensor", metavar="SENSOR", required=True)
+    for name, hlp in (("accel", "six-position accelerometer fit"), ("gyro", "gyro bias / scale")):
+        q = sub.add_parser(name, help=hlp)
+        src = q.add_mutually_exclusive_group(required=True)
+        src.add_argument(
+            "--port", help="live serial board (binary protocol), e.g. /dev/serial/by-id/..."
+        )
+        src.add_argument(
+            "--from", dest="recording", help="recording: .npz / .npy counts or .bin log"
+        )
+        src.add_argument("--fake", action="store_true", help="a simulated board with known errors")
+        q.add_argument("--baud", type=int, default=460800)
+        q.add_argument("--rate", type=float, default=500.0, help="sample rate, Hz")
+        q.add_argument(
+            "--calibration", help="start from this TOML (default config/calibration.toml)"
+        )
+        q.add_argument("-o", "--output", help="write the fitted calibration here")
+        q.add_argument("--seconds", type=float, default=5.0, help="live: seconds to collect")
+        q.add_argument("--yes", action="store_true", help="live: do not wait for Enter")
+        if name == "accel":
+            g = q.add_mutually_exclusive_group()
+            g.add_argument("--g-local", type=float, help="local gravity, m/s^2")
+            g.add_argument("--latitude", type=float, help="degrees; local gravity from it")
+        else:
+            q.add_argument("--axis", default="z", choices=["x", "y", "z"])
+            q.add_argument("--angle", type=float, default=360.0, help="turn, deg (right-handed)")
+            q.add_argument("--bias-only", action="store_true", help="standstill bias only")
+        q.set_defaults(func=run)
+
+
+def _g_local(args) -> float:
+    if getattr(args, "g_local", None):
+        return args.g_local
+    if getattr(args, "latitude", None) is not None:
+        from ins.earth import normal_gravity
+
+        return normal_gravity(math.radians(args.latitude))
+    return 9.80665
+
+
+def load_recording(path: str) -> tuple[np.ndarray, float | None]:
+    """Counts (n, nch) and the rate if the file says."""
+    p = Path(path)
+    if p.suffix == ".npz":
+        with np.load(p) as z:
+            if "counts" not in z:
+                raise CalibrationError(f"{path}: no 'counts' array (has {sorted(z.files)})")
+            return z["counts"], float(z["rate_hz"]) if "rate_hz" in z else None
+    if p.suffix == ".npy":
+        return np.load(p), None
+    from hal.protocol_binary import BinaryDecoder
+
+    blk = BinaryDecoder().feed(p.read_bytes())
+    return blk.counts, None
+
+
+def _fake_counts(args, cal: Calibration) -> np.ndarray:
+    """The simulated board's session, through a pty and the real decoder."""
+    from hal.config import CalibrationConfig
+    from hal.fake import FakeBoard
+    from hal.fake_calibration import six_position_counts, turn_counts
+    from hal.source import open_source
+
+    d = cal.config.model_dump()
+    d["accel"]["sensitivity"] = [5.12, 4.88, 5.07]
+    d["accel"]["offset"] = [0.011, -0.018, 0.006]
+    d["gyro"]["sensitivity"] = [0.1013, 0.0991, 0.1024]
+    d["gyro"]["offset"] = [0.005, -0.002, 0.0004]
+    true = Calibration(CalibrationConfig.model_validate(d))
+    if args.sensor == "accel":
+        counts = six_position_counts(true, g_local=_g_local(args))
+    else:
+        counts = turn_counts(true, axis=args.axis, angle_deg=args.angle)
+    si = true.apply(counts)
+    t = np.arange(len(si)) / args.rate
+    board = FakeBoard(np.column_stack([t, si]), [], true, args.rate)
+    pty = board.serve_pty("binary", pace="fast", start=False)
+    src = open_source({"kind": "serial", "port": pty.path})
+    board.start()
+    try:
+        got, deadline = [], time.monotonic() + 30
+        while sum(map(len, got)) < len(si) and time.monotonic() < deadline:
+            got.append(src.read(10000, timeout=0.1))
+    finally:
+        board.stop.set()
+        src.close()
+        pty.close()
+    print(
+        f"fake board: true accel sensitivity {true.config.accel.sensitivity} V/G, "
+        f"gyro {true.config.gyro.sensitivity} V/(deg/s)"
+    )
+    return FrameBlock.concat(got).counts
+
+
+def _collect(src, seconds: float, rate: float) -> np.ndarray:
+    n = int(seconds * rate)
+    got, have = [], 0
+    deadline = time.monotonic() + seconds * 3 + 2
+    while have < n and time.monotonic() < deadline:
+        b = src.read(n - have, timeout=0.2)
+        got.append(b)
+        have += len(b)
+        bar = int(30 * have / n)
+        print(f"\r  [{'#' * bar}{'.' * (30 - bar)}] {100 * have // n:3d} %", end="", flush=True)
+    print()
+    if have < n:
+        raise CalibrationError(f"board sent only {have} of {n} samples (check the port)")
+    return FrameBlock.concat(got).counts
+
+
+def _guided_accel(args, cal: Calibration):
+    from hal.source import open_source
+
+    src = open_source({"kind": "serial", "port": args.port, "baud": args.baud})
+    faces = {}
+    try:
+        for face in AXES:
+            while True:
+                print(f"Put the board with its {FACE_WORDS[face]} and hold it still.")
+                if not args.yes:
+                    input("  press Enter when it rests ... ")
+                else:
+                    time.sleep(0.5)
+                src.read(100000, timeout=0.05)  # drop what came while it was handled
+                counts = _collect(src, args.seconds, args.rate)
+                si = cal.apply(counts)
+                still = still_mask(si, args.rate).mean()
+                seen = face_up(si[:, :3].mean(axis=0))
+                if still < 0.9:
+                    print(f"  the board moved ({100 * still:.0f} % still); again.")
+                elif seen != face:
+                    print(f"  that was {FACE_WORDS[seen]}; again.")
+                else:
+                    faces[face] = cal.volts(counts[:, cal.config.accel.channels]).mean(axis=0)
+                    print(f"  {face} done ({len(faces)}/6).")
+                    break
+    finally:
+        src.close()
+    return fit_six_position(cal.config, faces, _g_local(args))
+
+
+def run(args) -> int:
+    try:
+        cal = Calibration.load(args.calibration)
+        if args.sensor == "accel" and args.port:
+            fitted, report = _guided_accel(args, cal)
+        else:
+            if args.fake:
+                counts, rate = _fake_counts(args, cal), args.rate
+            elif args.recording:
+                counts, rate = load_recording(args.recording)
+                rate = rate or args.rate
+            else:
+                from hal.source import open_source
+
+                src = open_source({"kind": "serial", "port": args.port, "baud": args.baud})
+                try:
+                    what = (
+                        "stand still"
+                        if args.bias_only
+                        else (f"still 3 s, turn {args.angle:g} deg about {args.axis}, still 3 s")
+                    )
+                    print(f"Gyro: {what}. Collecting {args.seconds:g} s.")
+                    if not args.yes:
+                        input("  press Enter to start ... ")
+                    counts, rate = _collect(src, args.seconds, args.rate), args.rate
+                finally:
+                    src.close()
+            if args.sensor == "accel":
+                fitted, report = fit_accel_from_counts(cal, counts, rate, _g_local(args))
+            elif args.bias_only:
+                fitted, report = fit_gyro_bias(cal, counts)
+            else:
+                fitted, report = fit_gyro_scale(cal, counts, args.axis, args.angle, rate)
+    except (CalibrationError, OSError, ValueError) as e:
+        print(f"insd calibrate: {e}", file=sys.stderr)
+        return 1
+    print(report)
+    if args.output:
+        header = f"written by insd calibrate {args.sensor} on {time.strftime('%Y-%m-%d %H:%M')}\n"
+        Calibration(fitted).save(args.output, header + str(report))
+        print(f"wrote {args.output}")
+    return 0
