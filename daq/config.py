@@ -115,7 +115,16 @@ class DaemonSection(_Model):
 
     ring_seconds: float = Field(30.0, gt=0, description="ring buffer capacity, s of samples")
     read_frames: int = Field(256, ge=1, description="frames asked of the source per read")
-    batch_ms: float = Field(10.0, gt=0, le=200, description="navigator wakes this often, ms")
+    read_period_ms: float = Field(
+        20.0, ge=0, le=50, description="shortest interval between source reads, ms (0: at once)"
+    )
+    batch_ms: float = Field(
+        10.0,
+        gt=0,
+        le=200,
+        description="the navigator runs at least this often, ms; at once "
+        "when a frame due for publishing arrives",
+    )
     status_interval: float = Field(1.0, gt=0, description="status messages, s")
     laps: int | None = Field(
         None, ge=1, description="fake board: stop after this many laps (None: run until stopped)"

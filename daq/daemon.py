@@ -77,8 +77,21 @@ def open_fake(cfg, cal: Calibration):
 class Acquisition(threading.Thread):
     """Source -> ring, never blocking on the consumer."""
 
-    def __init__(self, source: Source, ring: FrameRing, ctx: zmq.Context, backoff, read_frames):
+    def __init__(
+        self,
+        source: Source,
+        ring: FrameRing,
+        ctx: zmq.Context,
+        backoff,
+        read_frames: int,
+        read_period: float = 0.005,
+        publish_step: int = 10,
+        batch: float = 0.01,
+    ):
         super().__init__(name="acquisition", daemon=True)
+        self.read_period = read_period
+        self.publish_step = publish_step
+        self.batch = batch
         self.source = source
         self.ring = ring
         self.ctx = ctx
@@ -97,6 +110,8 @@ class Acquisition(threading.Thread):
         ping.setsockopt(zmq.LINGER, 0)
         ping.connect("inproc://ring")
         wait = self.backoff[0]
+        last_read = last_ping = 0.0
+        step = self.publish_step
         try:
             while not self.stop.is_set():
                 self.heartbeat += 1
@@ -109,15 +124,27 @@ class Acquisition(threading.Thread):
                         self.stop.wait(wait)
                         wait = min(2 * wait, self.backoff[1])
                         continue
+                if self.read_period:
+                    # let a few frames gather in the kernel: fewer, larger reads
+                    pause = last_read + self.read_period - time.monotonic()
+                    if pause > 0 and self.stop.wait(pause):
+                        break
+                    last_read = time.monotonic()
                 blk = self.source.read(self.read_frames, timeout=0.05)
-                if len(blk):
+                n = len(blk)
+                if n:
                     self.ring.write(blk)
-                    self.frames += len(blk)
-                    self.last_frame_at = time.monotonic()
-                    try:
-                        ping.send(b"", zmq.NOBLOCK)
-                    except zmq.Again:
-                        pass  # the loop has a ping pending already
+                    self.frames += n
+                    now = self.last_frame_at = time.monotonic()
+                    # wake the navigator at once for a frame that will be published,
+                    # else let frames gather for up to a batch period
+                    due = int(blk.counter[-1]) // step != (int(blk.counter[0]) - 1) // step
+                    if due or now - last_ping >= self.batch:
+                        last_ping = now
+                        try:
+                            ping.send(b"", zmq.NOBLOCK)
+                        except zmq.Again:
+                            pass  # the loop has a ping pending already
         finally:
             ping.close()
             try:
@@ -386,8 +413,12 @@ class Daemon:
             return 1
         pull = self.ctx.socket(zmq.PULL)
         pull.bind("inproc://ring")
-        self.acq = Acquisition(self.source, self.ring, self.ctx, cfg.daemon.reopen_backoff,
-                               cfg.daemon.read_frames)  # fmt: skip
+        self.acq = Acquisition(
+            self.source, self.ring, self.ctx, cfg.daemon.reopen_backoff, cfg.daemon.read_frames,
+            read_period=cfg.daemon.read_period_ms / 1000,
+            publish_step=max(1, int(round(self.rate / cfg.stream.pos_rate_hz))),
+            batch=cfg.daemon.batch_ms / 1000,
+        )  # fmt: skip
         old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGTERM, signal.SIGINT)}
         self.acq.start()
         poller = zmq.Poller()
@@ -402,7 +433,7 @@ class Daemon:
         self._rate_measured = 0.0
         frames_at_status = 0
         hb_at_wd, loops = self.acq.heartbeat, 0
-        timeout_ms = max(1, int(cfg.daemon.batch_ms))
+        timeout_ms = 50  # the acquisition thread pings when frames are due
         try:
             while not self._stop:
                 try:

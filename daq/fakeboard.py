@@ -35,7 +35,12 @@ PRESS_S = 0.1
 class FakeBoard:
     """Writes laps of the simulated survey to a pty; ``path`` is the host side."""
 
-    def __init__(self, config: FakeSourceConfig, calibration: Calibration | None = None):
+    def __init__(
+        self,
+        config: FakeSourceConfig,
+        calibration: Calibration | None = None,
+        link: str | None = None,
+    ):
         from hal.sim import simulate
 
         if config.transport not in ("serial", "serial-ascii"):
@@ -57,8 +62,8 @@ class FakeBoard:
             i = int(np.ceil(t * self.rate - 1e-9))
             self.din[i : i + press] |= 1
         self.encode = encode_frames if config.transport == "serial" else encode_lines
-        self._dir = tempfile.mkdtemp(prefix="insd-fake-")
-        self.pty = PtyPair(link=os.path.join(self._dir, "ttyFAKE0"))
+        self._dir = None if link else tempfile.mkdtemp(prefix="insd-fake-")
+        self.pty = PtyPair(link=link or os.path.join(self._dir, "ttyFAKE0"))
         self.path = self.pty.path
         self.sent = 0
         self._stop = threading.Event()
@@ -75,9 +80,26 @@ class FakeBoard:
         i = c % self.lap_samples
         return c, self.din[i], self.counts[i]
 
+    def _lap_bytes(self, lap: int) -> tuple[bytes, np.ndarray]:
+        """The wire bytes of lap ``lap`` and the byte offset of each frame (encoded once
+        per lap, so the 500 Hz writer only slices)."""
+        c0 = lap * self.lap_samples
+        if self.encode is encode_frames:
+            data = self.encode(*self.frames(c0, c0 + self.lap_samples))
+            L = len(data) // self.lap_samples
+            offs = np.arange(self.lap_samples + 1) * L
+        else:
+            parts = [self.encode(*self.frames(c, c + 1)) for c in range(c0, c0 + self.lap_samples)]
+            offs = np.concatenate(([0], np.cumsum([len(p) for p in parts])))
+            data = b"".join(parts)
+        return data, offs
+
     def _run(self) -> None:
         f = self.config.faults
         vanish_at = None if f.vanish_at is None else int(f.vanish_at * self.rate)
+        n = self.lap_samples
+        lap, (data, offs) = 0, self._lap_bytes(0)
+        view = memoryview(data)
         t0 = time.monotonic()
         c = 0
         while not self._stop.is_set():
@@ -91,17 +113,57 @@ class FakeBoard:
                 continue
             if due > c:
                 due = min(due, c + 2000)
-                self.pty.write(self.encode(*self.frames(c, due)), timeout=0.5)
-                self.sent += due - c
-                c = due
+                while c < due:
+                    if c // n != lap:
+                        lap = c // n
+                        data, offs = self._lap_bytes(lap)
+                        view = memoryview(data)
+                    hi = min(due, (lap + 1) * n)
+                    self.pty.write(view[offs[c - lap * n] : offs[hi - lap * n]], timeout=0.5)
+                    self.sent += hi - c
+                    c = hi
             self._stop.wait(0.004 if self.pace == 1.0 else 0.002)
+
+    def wait(self) -> None:
+        while self._thread.is_alive():
+            self._thread.join(0.5)
 
     def stop(self) -> None:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(2.0)
         self.pty.close()
-        try:
-            os.rmdir(self._dir)
-        except OSError:
-            pass
+        if self._dir:
+            try:
+                os.rmdir(self._dir)
+            except OSError:
+                pass
+
+
+def main(argv=None) -> int:
+    """``python -m daq.fakeboard --link PATH [--fast]``: serve the fake board on a pty
+    behind the symlink PATH until SIGTERM (a board in its own process, for benchmarks
+    and for pointing a ``kind = "serial"`` config at)."""
+    import argparse
+    import signal
+
+    ap = argparse.ArgumentParser(prog="python -m daq.fakeboard")
+    ap.add_argument("--link", required=True, help="symlink to the pty's host side")
+    ap.add_argument("--fast", action="store_true")
+    ap.add_argument("--ascii", action="store_true", help="the $IMU line protocol")
+    a = ap.parse_args(argv)
+    cfg = FakeSourceConfig(pace="fast" if a.fast else "realtime",
+                           transport="serial-ascii" if a.ascii else "serial")  # fmt: skip
+    board = FakeBoard(cfg, link=a.link)
+    signal.signal(signal.SIGTERM, lambda *_: board._stop.set())
+    board.start()
+    try:
+        board.wait()
+    except KeyboardInterrupt:
+        pass
+    board.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

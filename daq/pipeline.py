@@ -22,6 +22,18 @@ from hal.frames import FrameBlock
 from ins.navigator import PHASE_NAMES, MarkError, NavConfig, Navigator
 
 RAD2DEG = 180.0 / math.pi
+
+
+def euler_deg(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) in degrees of one quaternion, by ins.attitude's convention
+    (``C_b^f = Rz(yaw) Ry(-pitch) Rx(roll)``), in scalar math: a published sample
+    costs ~1 us here instead of ~60 us through the stacked numpy version."""
+    roll = math.atan2(2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(min(1.0, max(-1.0, 2.0 * (x * z - w * y))))
+    yaw = math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+    return roll * RAD2DEG, pitch * RAD2DEG, yaw * RAD2DEG
+
+
 Emit = Callable[[str, object], None]
 
 
@@ -126,9 +138,15 @@ class Pipeline:
         expect = c0 if self.last_counter is None else self.last_counter + 1
         lost = (c1 - expect + 1) - n
         self.last_counter = c1
-        if lost > 0:
+        if lost > 0:  # rare: find where, report the first sample after the hole
             self.gaps += 1
-            self._event("gap", c0 / self.rate, "daemon", detail=f"{lost} samples missing")
+            c = blk.counter
+            if c0 != expect:
+                after = c0
+            else:
+                after = int(c[int(np.argmax(np.diff(c) > 1)) + 1])
+            self._event("gap", after / self.rate, "daemon",
+                        detail=f"{lost} samples missing before this one")  # fmt: skip
 
     def _publish(self, blk: FrameBlock, st) -> None:
         idx = np.flatnonzero(blk.counter % self.step == 0)
@@ -136,15 +154,10 @@ class Pipeline:
         self.state = {"t": float(st.t[last]), "pos": st.pos[last].tolist(),
                       "phase": PHASE_NAMES[int(st.phase[last])], "segment": int(st.segment[last]),
                       "valid": bool(st.valid[last])}  # fmt: skip
-        if idx.size == 0:
-            return
-        from ins.attitude import euler_from_quat
-
-        eul = euler_from_quat(st.quat[idx]) * RAD2DEG
-        for k, i in enumerate(idx.tolist()):
+        for i in idx.tolist():
             x, y, z = st.pos[i].tolist()
             vx, vy, vz = st.vel[i].tolist()
-            roll, pitch, yaw = eul[k].tolist()
+            roll, pitch, yaw = euler_deg(*st.quat[i].tolist())
             ph = int(st.phase[i])
             ht = float(blk.host_time[i])
             msg = PosMsg(

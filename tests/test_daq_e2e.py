@@ -219,3 +219,30 @@ vanish_for = 1.0
     (rec_dir,) = find_recordings(d.rec)
     c = np.concatenate([b.counter for b in Recording(rec_dir).frames()])
     assert c[0] == 0 and np.all(np.diff(c[c < 12 * 500]) == 1)
+
+
+def test_a_recording_cut_off_by_a_kill_replays_up_to_its_last_whole_record(daemon_factory):
+    import warnings
+
+    from daq.recorder import RecordingWarning
+
+    d = daemon_factory(FAST_NO_BUTTON)
+    d.pump(until=lambda t, m: t == "pos" and m["t"] > 5.0)
+    assert d.ctl.mark("go")["accepted"]
+    d.pump(1.5)  # > fsync interval: some of it is on disk
+    d.proc.kill()  # power loss: no clean close
+    d.proc.wait(5)
+    streamed = {json.loads(x)["seq"]: x for t, x in d.got if t == "pos"}
+    (rec_dir,) = find_recordings(d.rec)
+    meta = json.loads((rec_dir / "meta.json").read_text())
+    assert not meta["complete"]
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        replayed = [x for t, x in replay_messages(rec_dir, ("pos",))]
+    assert any(issubclass(x.category, RecordingWarning) for x in w)
+    assert len(replayed) > 100
+    # what was replayed is exactly what was streamed, up to where the recording ends
+    common = [x for x in replayed if json.loads(x)["seq"] in streamed]
+    assert len(common) > 50
+    assert all(streamed[json.loads(x)["seq"]] == x for x in common)
+    assert any(json.loads(x)["phase"] == "moving" for x in common)

@@ -1,0 +1,171 @@
+"""``insd bench daemon``: the daemon at 500 Hz real time on the fake board, measured.
+
+Starts the fake board in its own process (``python -m daq.fakeboard``: the simulated
+trailer's wire bytes on a pty, real time, stop-and-go) and ``insd run`` as a subprocess
+reading it as a serial board (so the figures are the daemon's, not the simulator's),
+attaches one subscriber that reads everything and one that
+connects and never reads, and after a warm-up measures for ``seconds``:
+
+- ``cpu_percent``: the daemon's user+system CPU time / wall time, % of one core
+  (the fake board's writer thread runs inside the daemon and is included);
+- ``peak_rss_mb``: the daemon's VmHWM;
+- ``latency_ms_p50/p99``: sample receipt on the host (``host_time`` of a ``pos``
+  message, CLOCK_MONOTONIC, stamped when the read returned) to its arrival at the
+  reading subscriber; ``latency_from_board_ms_p50/p99`` the same from the sample's
+  earliest possible arrival (the lower envelope of arrival - counter/rate), which adds
+  the board's write period and the daemon's read period;
+- ``drops``: frames lost by the daemon (ring overflows + counter gaps) plus
+  ``pos`` messages the reading subscriber missed (``seq`` gaps), with the other
+  subscriber stalled all along. Targets: CPU <= 5 %, RSS <= 80 MB, p99 <= 5 ms, 0 drops.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import zmq
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGETS = {"cpu_percent": 5.0, "peak_rss_mb": 80.0, "latency_ms_p99": 5.0, "drops": 0}
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _peak_rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def run(seconds: float = 60.0, pos_rate_hz: float = 50.0, warmup: float = 3.0) -> dict:
+    """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures."""
+    stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
+    with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
+        link = f"{tmp}/ttyFAKE"
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        env.pop("NOTIFY_SOCKET", None)
+        board = subprocess.Popen([sys.executable, "-m", "daq.fakeboard", "--link", link],
+                                 cwd=ROOT, env=env)  # fmt: skip
+        cfg = Path(tmp) / "bench.toml"
+        cfg.write_text(
+            f'calibration = "{ROOT / "config" / "calibration.toml"}"\n'
+            f'[source]\nkind = "serial"\nport = "{link}"\n'
+            f'[stream]\nendpoints = ["{stream}"]\nipc = false\npos_rate_hz = {pos_rate_hz}\n'
+            f'[control]\nendpoint = "{control}"\n[recording]\ndirectory = "{tmp}/rec"\n'
+        )
+        t_wait = time.monotonic() + 60
+        while not os.path.exists(link) and time.monotonic() < t_wait:
+            time.sleep(0.05)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
+            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        ctx = zmq.Context()
+        sub = ctx.socket(zmq.SUB)
+        sub.setsockopt(zmq.SUBSCRIBE, b"")
+        sub.connect(stream)
+        stalled = ctx.socket(zmq.SUB)  # connects, subscribes to everything, never reads
+        stalled.setsockopt(zmq.RCVHWM, 10)
+        stalled.setsockopt(zmq.SUBSCRIBE, b"")
+        stalled.connect(stream)
+        try:
+            return _measure(proc, sub, seconds, warmup)
+        finally:
+            for p in (proc, board):
+                p.send_signal(signal.SIGTERM)
+                try:
+                    p.wait(5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+            sub.close(0)
+            stalled.close(0)
+            ctx.term()
+
+
+def _measure(proc, sub, seconds: float, warmup: float) -> dict:
+    deadline = time.monotonic() + 120
+    while not sub.poll(100):  # imports, numba load, fake board start
+        if proc.poll() is not None or time.monotonic() > deadline:
+            raise RuntimeError("the daemon did not start streaming")
+    t_warm = time.monotonic() + warmup
+    while time.monotonic() < t_warm:
+        if sub.poll(50):
+            sub.recv_multipart()
+    cpu0, t0 = _cpu_seconds(proc.pid), time.monotonic()
+    lat, seqs, status, board = [], [], None, []
+    end = t0 + seconds
+    while (now := time.monotonic()) < end:
+        if not sub.poll(max(1, int((end - now) * 1000))):
+            continue
+        topic, data = sub.recv_multipart()
+        rx = time.monotonic()
+        if topic == b"pos":
+            m = json.loads(data)
+            lat.append(rx - m["host_time"])
+            board.append(rx - m["t"])
+            seqs.append(m["seq"])
+        elif topic == b"status":
+            status = json.loads(data)
+    wall = time.monotonic() - t0
+    cpu = _cpu_seconds(proc.pid) - cpu0
+    rss = _peak_rss_mb(proc.pid)
+    lat_ms = np.asarray(lat) * 1e3
+    seq = np.asarray(seqs)
+    b = np.asarray(board)
+    b_ms = (b - b.min()) * 1e3 if b.size else b
+    missed = int((np.diff(seq) - 1).clip(0).sum()) if seq.size > 1 else 0
+    s = status or {}
+    lost = int(s.get("ring_overflows", 0)) + int(s.get("lost_frames", 0))
+    return {
+        "seconds": round(wall, 1),
+        "cpu_percent": round(100 * cpu / wall, 2),
+        "peak_rss_mb": round(rss, 1),
+        "latency_ms_p50": round(float(np.percentile(lat_ms, 50)), 3) if lat else None,
+        "latency_ms_p99": round(float(np.percentile(lat_ms, 99)), 3) if lat else None,
+        "latency_ms_max": round(float(lat_ms.max()), 3) if lat else None,
+        "latency_from_board_ms_p50": round(float(np.percentile(b_ms, 50)), 3) if lat else None,
+        "latency_from_board_ms_p99": round(float(np.percentile(b_ms, 99)), 3) if lat else None,
+        "pos_messages": len(lat),
+        "sample_rate_hz": s.get("sample_rate"),
+        "drops": lost + missed,
+        "frames_lost": lost,
+        "pos_missed_by_subscriber": missed,
+        "pub_drops": s.get("pub_drops"),
+        "stalled_subscriber": True,
+        "targets": TARGETS,
+    }
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="insd bench daemon")
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--pos-rate", type=float, default=50.0)
+    a = ap.parse_args(argv)
+    print(json.dumps(run(a.seconds, a.pos_rate), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
