@@ -32,11 +32,12 @@ from .alignment import gravity_from_rest, level, rest_biases
 from .attitude import euler_from_quat, level_from_specific_force, quat_from_euler, quat_mul
 from .buffers import RowBuffer
 from .earth import Earth
+from .imunoise import ImuNoise
 from .zupt import correct_segment
 
 ALIGN, MOVING, STOPPED = 0, 1, 2
 PHASE_NAMES = ("align", "moving", "stopped")
-STRATEGIES = ("nonstop", "stop-and-go")
+STRATEGIES = ("nonstop", "stop-and-go", "smoother")
 GRAVITY_SOURCES = ("measured", "normal")
 EPS_T = 1e-9  # s: a mark at a sample's time belongs to that sample
 
@@ -59,6 +60,17 @@ class NavConfig:
         without a go mark (for data with no button).
     max_gap: a step longer than this while moving (s) invalidates positions.
     max_rest_buffer: seconds of standstill kept for alignment and retroactive marks.
+
+    Strategy "smoother" only (see ``ins.smoothnav``): ``noise`` the sensors' noise
+    model, from which the filter's process and measurement noise follow;
+    ``epoch_samples`` samples per filter epoch; ``zupt_sigma`` (m/s) of a
+    zero-velocity update; ``settle`` s of zero-velocity updates in a stay before its
+    segment is smoothed and published; ``detector_window`` (samples) and
+    ``detector_threshold`` (in units of the sensor model's noise variance, about 6
+    at rest) of the stationarity detector; ``heading_sigma`` (deg) of the initial
+    heading; ``refine_marks``: move button marks to where the data says motion
+    ended or began (whole-survey processing); ``max_history`` s of samples kept for
+    re-smoothing after a known point.
     """
 
     strategy: str = "stop-and-go"
@@ -72,6 +84,15 @@ class NavConfig:
     align_seconds: float | None = None
     max_gap: float = 0.02
     max_rest_buffer: float = 60.0
+    noise: ImuNoise = field(default_factory=ImuNoise)
+    epoch_samples: int = 10
+    zupt_sigma: float = 0.005
+    settle: float = 1.0
+    detector_window: int = 25
+    detector_threshold: float = 30.0
+    heading_sigma: float = 0.05
+    refine_marks: bool = True
+    max_history: float = 1200.0
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
@@ -86,6 +107,12 @@ class NavConfig:
             raise ValueError("align_seconds: must be > 0 s")
         if not self.max_gap > 0:
             raise ValueError("max_gap: must be > 0 s")
+        if not 1 <= self.epoch_samples <= 1000:
+            raise ValueError("epoch_samples: must be within [1, 1000]")
+        if not 2 <= self.detector_window <= 256:
+            raise ValueError("detector_window: must be within [2, 256] samples")
+        if not (self.zupt_sigma > 0 and self.settle >= 0 and self.detector_threshold > 0):
+            raise ValueError("zupt_sigma, detector_threshold: must be > 0; settle >= 0")
 
     def earth(self) -> Earth:
         return Earth(math.radians(self.latitude), self.height, math.radians(self.declination))
@@ -104,6 +131,14 @@ class StateBlock:
     phase: np.ndarray  # (n,) uint8: ALIGN, MOVING, STOPPED
     valid: np.ndarray  # (n,) bool: False after a gap while moving, until the next stop
     flags: np.ndarray  # (n,) uint8: strapdown.FLAG_* bits
+    sigma_h: np.ndarray | None = None  # (n,) m, 1-sigma horizontal (sqrt of the XY variances)
+    sigma_v: np.ndarray | None = None  # (n,) m, 1-sigma vertical; NaN: no covariance
+
+    def __post_init__(self) -> None:
+        if self.sigma_h is None:
+            self.sigma_h = np.full(self.t.shape[0], np.nan)
+        if self.sigma_v is None:
+            self.sigma_v = np.full(self.t.shape[0], np.nan)
 
     def __len__(self) -> int:
         return self.t.shape[0]
@@ -134,6 +169,9 @@ class Segment:
     v_drift: np.ndarray
     bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
     valid: bool = True
+    sigma_h: np.ndarray | None = None  # (m,) m, smoothed 1-sigma horizontal ("smoother")
+    sigma_v: np.ndarray | None = None  # (m,) m, smoothed 1-sigma vertical
+    cov: np.ndarray | None = None  # (m, 3, 3) m^2, smoothed position covariance
 
 
 class Navigator:
@@ -173,6 +211,7 @@ class Navigator:
         self._segno = np.empty(n, np.int32)
         self._phase = np.empty(n, np.uint8)
         self._valid = np.empty(n, np.bool_)
+        self._sig = np.full((n, 2), np.nan)
 
     # ------------------------------------------------------------------ marks
     def mark(self, kind: str, t: float) -> None:
@@ -272,6 +311,7 @@ class Navigator:
         return StateBlock(
             out[:n, 0], out[:n, 1:4], out[:n, 4:7], out[:n, 7:11],
             self._segno[:n], self._phase[:n], self._valid[:n], self._flags[:n],
+            self._sig[:n, 0], self._sig[:n, 1],
         )  # fmt: skip
 
     def _start(self, t0: float) -> None:
@@ -457,3 +497,15 @@ class Navigator:
     @property
     def quaternion(self) -> np.ndarray:
         return self._state[0:4].copy()
+
+
+def make_navigator(config: NavConfig | None = None, earth: Earth | None = None):
+    """The navigator for ``config.strategy``: ``Navigator`` for "nonstop" and
+    "stop-and-go", ``ins.smoothnav.SmootherNavigator`` for "smoother". Both have the
+    same face (mark, process, pop_segments, position)."""
+    config = config or NavConfig()
+    if config.strategy == "smoother":
+        from .smoothnav import SmootherNavigator
+
+        return SmootherNavigator(config, earth)
+    return Navigator(config, earth)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .navigator import EPS_T, MarkError, NavConfig, Navigator, Segment, StateBlock
+from .navigator import EPS_T, MarkError, NavConfig, Navigator, Segment, StateBlock, make_navigator
 
 
 @dataclass
@@ -21,6 +21,7 @@ class SurveyResult:
     corrected: np.ndarray  # (n, 3) positions after the ZUPT of each segment
     navigator: Navigator
     problems: list[str] = field(default_factory=list)
+    marks: list = field(default_factory=list)  # the marks used (after refinement)
 
     def end_index(self, marks) -> int:
         """Index of the sample at the final stop (the survey's end point), or the
@@ -50,24 +51,61 @@ def run_survey(
     config: NavConfig | None = None,
     earth=None,
     batch: int | None = None,
+    known_points=(),
 ) -> SurveyResult:
-    """Process a whole recording (n, 7) with its marks [(kind, t)]."""
+    """Process a whole recording (n, 7) with its marks [(kind, t)], or ``"auto"``
+    to find the stops in the data. With strategy "smoother", button marks are
+    refined to the data (``config.refine_marks``) and ``known_points``
+    [(t, r (3,) m, sigma m)] become position updates from time t (the platform
+    must be at rest there)."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
     if samples.ndim != 2 or samples.shape[1] != 7 or samples.shape[0] == 0:
         raise ValueError(f"samples: expected a non-empty (n, 7) array, got {samples.shape}")
     finite_t = samples[np.isfinite(samples[:, 0]), 0]
     if finite_t.size == 0:
         raise ValueError("samples: no sample has a finite time")
-    nav = Navigator(config, earth)
-    for kind, t in check_marks(marks, float(finite_t.min()), float(finite_t.max())):
+    config = config or NavConfig()
+    nav = make_navigator(config, earth)
+    problems: list[str] = []
+    smoother = config.strategy == "smoother"
+    if isinstance(marks, str):
+        if marks != "auto":
+            raise ValueError(f"marks: {marks!r}: expected a list of (kind, t) or 'auto'")
+        from .stationarity import auto_marks
+
+        marks = auto_marks(samples, config.noise, config.detector_window,
+                           config.detector_threshold)  # fmt: skip
+    marks = check_marks(marks, float(finite_t.min()), float(finite_t.max()))
+    if smoother and config.refine_marks and marks:
+        from .stationarity import refine_marks
+
+        marks, notes = refine_marks(samples, marks, config.noise, config.detector_window,
+                                    config.detector_threshold)  # fmt: skip
+        problems += notes
+    for kind, t in marks:
         nav.mark(kind, t)
+    known = sorted(known_points or (), key=lambda k: k[0])
+    cuts = [int(np.searchsorted(samples[:, 0], k[0])) for k in known]
     blocks = []
     step = batch or samples.shape[0]
-    for i in range(0, samples.shape[0], step):
-        blocks.append(nav.process(samples[i : i + step]).copy())
+    i, n = 0, samples.shape[0]
+    while i < n:
+        j = min(i + step, n)
+        if cuts and cuts[0] < j:
+            j = max(cuts[0], i)
+        if j > i:
+            blocks.append(nav.process(samples[i:j]).copy())
+        while cuts and cuts[0] <= j:
+            cuts.pop(0)
+            _, r, sigma = known.pop(0)
+            nav.known_point(r, sigma)
+        i = j
+    if hasattr(nav, "finish"):
+        nav.finish()
     states = blocks[0] if len(blocks) == 1 else _concat(blocks)
     segments = nav.pop_segments()
-    return SurveyResult(states, segments, stitch(states, segments), nav, list(nav.problems))
+    problems += nav.problems
+    return SurveyResult(states, segments, stitch(states, segments), nav, problems, marks)
 
 
 def stitch(states: StateBlock, segments: list[Segment]) -> np.ndarray:

@@ -1,0 +1,365 @@
+"""The 15-state error-state Kalman filter beside the strap-down mechanization.
+
+Error state (estimate minus truth), fixed frame unless noted:
+  0:3   dr   position, m
+  3:6   dv   velocity, m/s
+  6:9   phi  attitude: C_est = (I + [phi x]) C_true, rad
+  9:12  dba  accelerometer bias (body), m/s^2
+  12:15 dbg  gyro bias (body), rad/s
+
+Continuous error dynamics (f = C f_b the specific force, Omega the Earth rate,
+G the gravity gradient):
+  dr'  = dv
+  dv'  = G dr - 2 Omega x dv - f x phi - C dba + C w_a
+  phi' = -Omega x phi - C dbg + C w_g
+  db'  = w_b   (a random walk with the bias instability's spectral density 2 s^2/tau:
+               the turn-on bias is a constant, so the error must not decay)
+with w_a, w_g the white noises of the sensor model's densities.
+
+The mechanization runs per sample (``ins.strapdown.integrate``); the covariance is
+propagated once per *epoch* of ``m`` accepted samples (10 at 500 Hz: 50 Hz) with
+Phi = I + F dt + (F dt)^2 / 2 and Q = G Qc G^T dt. At an epoch whose samples were
+all marked stationary, the filter takes
+- ZUPT: the velocity is zero (sigma ``zupt_sigma``),
+- ZARU: the epoch's mean bias-corrected rate equals the Earth rate in body axes
+  (noise density^2 / dt, the white noise averaged over the epoch),
+- a known point, when one is pending: the position equals its coordinates,
+as scalar updates, then feeds the estimate back (closed loop) and zeroes it. Each
+epoch's Phi, predicted and updated covariances and applied correction are recorded
+for the Rauch-Tung-Striebel smoother (``ins.smoother``).
+
+All operations run in the same order whatever the batch split.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import strapdown
+
+NX = 15
+# accumulator slots (float64[ACC_SIZE])
+A_COUNT, A_TPREV, A_W, A_F, A_STAT, A_EPOCH, A_NSTAY, A_KNOWN, A_KR, A_KS = (
+    0, 1, 2, 5, 8, 9, 10, 11, 12, 15
+)  # fmt: skip
+A_SETTLE = 18  # stop after the epoch where the stay's stationary updates reach this count
+A_HELD = 19  # samples of the epoch whose attitude was held (at rest)
+ACC_SIZE = 20
+# filter settings (float64[CFG_SIZE])
+C_M, C_ZUPT, C_GAMMA, C_WIN, C_SA, C_SG = 0, 1, 2, 3, 4, 5
+CFG_SIZE = 6
+DET_MAX = 256  # largest detector window, samples
+
+
+def new_acc() -> np.ndarray:
+    a = np.zeros(ACC_SIZE)
+    a[A_TPREV] = -np.inf
+    a[A_STAT] = 1.0
+    a[A_SETTLE] = -1.0
+    return a
+
+
+@njit(cache=True, nogil=True)
+def _dcm(q, c):
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    c[0, 0] = 1 - 2 * (y * y + z * z)
+    c[0, 1] = 2 * (x * y - w * z)
+    c[0, 2] = 2 * (x * z + w * y)
+    c[1, 0] = 2 * (x * y + w * z)
+    c[1, 1] = 1 - 2 * (x * x + z * z)
+    c[1, 2] = 2 * (y * z - w * x)
+    c[2, 0] = 2 * (x * z - w * y)
+    c[2, 1] = 2 * (y * z + w * x)
+    c[2, 2] = 1 - 2 * (x * x + y * y)
+
+
+@njit(cache=True, nogil=True)
+def _mm(a, b, out):
+    n = a.shape[0]
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += a[i, k] * b[k, j]
+            out[i, j] = s
+
+
+@njit(cache=True, nogil=True)
+def _mmt(a, b, out):
+    """out = a b^T"""
+    n = a.shape[0]
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += a[i, k] * b[j, k]
+            out[i, j] = s
+
+
+@njit(cache=True, nogil=True)
+def transition(c, f, params, noise, dt, mfrac, phi, qd):
+    """Phi (15x15) and Q (15x15) of one epoch of length ``dt`` with attitude ``c``
+    (C_b^f) and mean fixed-frame specific force ``f``; ``mfrac`` is the fraction
+    of the epoch whose attitude was integrated from the gyros (not held at rest)."""
+    ox, oy, oz = params[0], params[1], params[2]
+    F = np.zeros((NX, NX))
+    for i in range(3):
+        F[i, 3 + i] = 1.0
+        for j in range(3):
+            F[3 + i, j] = params[4 + 3 * i + j]
+            F[3 + i, 9 + j] = -c[i, j]
+            F[6 + i, 12 + j] = -c[i, j] * mfrac
+    # -2 Omega x (velocity), -Omega x (attitude)
+    W = np.array([[0.0, -oz, oy], [oz, 0.0, -ox], [-oy, ox, 0.0]])
+    for i in range(3):
+        for j in range(3):
+            F[3 + i, 3 + j] = -2.0 * W[i, j]
+            F[6 + i, 6 + j] = -W[i, j]
+    # -f x phi = [phi]... : -[f x] phi
+    F[3, 7], F[3, 8] = f[2], -f[1]
+    F[4, 6], F[4, 8] = -f[2], f[0]
+    F[5, 6], F[5, 7] = f[1], -f[0]
+    for i in range(NX):
+        for j in range(NX):
+            F[i, j] *= dt
+    F2 = np.empty((NX, NX))
+    _mm(F, F, F2)
+    for i in range(NX):
+        for j in range(NX):
+            phi[i, j] = F[i, j] + 0.5 * F2[i, j]
+        phi[i, i] += 1.0
+    for i in range(NX):
+        for j in range(NX):
+            qd[i, j] = 0.0
+    for i in range(3):
+        for j in range(3):
+            sa = 0.0
+            sg = 0.0
+            for k in range(3):
+                sa += c[i, k] * noise[k] * c[j, k]
+                sg += c[i, k] * noise[3 + k] * c[j, k]
+            qd[3 + i, 3 + j] = sa * dt
+            qd[6 + i, 6 + j] = sg * dt * mfrac
+        qd[9 + i, 9 + i] = noise[6 + i] * dt
+        qd[12 + i, 12 + i] = noise[9 + i] * dt
+
+
+@njit(cache=True, nogil=True)
+def propagate(P, phi, qd, tmp):
+    """P <- Phi P Phi^T + Q (in place)."""
+    _mm(phi, P, tmp)
+    _mmt(tmp, phi, P)
+    for i in range(NX):
+        for j in range(i, NX):
+            v = 0.5 * (P[i, j] + P[j, i]) + qd[i, j]
+            P[i, j] = v
+            P[j, i] = v
+
+
+@njit(cache=True, nogil=True)
+def scalar_update(P, x, j, sign, z, r):
+    """Measurement z = sign * x[j] + noise(var r): update x and P in place."""
+    s = P[j, j] + r
+    if not s > 0.0:
+        return
+    innov = z - sign * x[j]
+    k = np.empty(NX)
+    for i in range(NX):
+        k[i] = sign * P[i, j] / s
+    row = np.empty(NX)
+    for i in range(NX):
+        row[i] = sign * P[j, i]
+    for i in range(NX):
+        x[i] += k[i] * innov
+        for m in range(NX):
+            P[i, m] -= k[i] * row[m]
+    for i in range(NX):
+        for m in range(i + 1, NX):
+            v = 0.5 * (P[i, m] + P[m, i])
+            P[i, m] = v
+            P[m, i] = v
+
+
+@njit(cache=True, nogil=True)
+def apply_correction(state, bias, x):
+    """Feed the error estimate x back into the mechanization state and biases."""
+    for i in range(3):
+        state[7 + i] -= x[i]
+        state[4 + i] -= x[3 + i]
+        bias[i] -= x[9 + i]
+        bias[3 + i] -= x[12 + i]
+        # the held previous sample was corrected with the old bias
+        state[11 + i] += x[9 + i]
+        state[14 + i] += x[12 + i]
+    # q_true = exp(-phi/2) (x) q_est
+    hw, hx, hy, hz = 1.0, -0.5 * x[6], -0.5 * x[7], -0.5 * x[8]
+    qw, qx, qy, qz = state[0], state[1], state[2], state[3]
+    nw = hw * qw - hx * qx - hy * qy - hz * qz
+    nx = hw * qx + hx * qw + hy * qz - hz * qy
+    ny = hw * qy - hx * qz + hy * qw + hz * qx
+    nz = hw * qz + hx * qy - hy * qx + hz * qw
+    inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    state[0], state[1], state[2], state[3] = nw * inv, nx * inv, ny * inv, nz * inv
+
+
+@njit(cache=True, nogil=True)
+def window_stat(buf, nfill, win, sa, sg):
+    """Stationarity statistic of the last ``win`` raw samples in the ring ``buf``
+    (DET_MAX, 6): mean over the window of the squared deviations from the window
+    mean, accelerometers over sa^2 and gyros over sg^2 (about 6 at rest)."""
+    n = min(nfill, win)
+    if n < 2:
+        return 0.0
+    total = 0.0
+    for ch in range(6):
+        m = 0.0
+        for k in range(n):
+            m += buf[(nfill - 1 - k) % DET_MAX, ch]
+        m /= n
+        s = 0.0
+        for k in range(n):
+            d = buf[(nfill - 1 - k) % DET_MAX, ch] - m
+            s += d * d
+        total += s / (sa * sa if ch < 3 else sg * sg)
+    return total / (n - 1)
+
+
+@njit(cache=True, nogil=True)
+def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
+        out, flags, sig, stat, epoch_id, max_gap,
+        rec_phi, rec_pp, rec_pf, rec_dx, rec_t, rec_upd):  # fmt: skip
+    """Integrate ``samples`` (n, 7) and run the filter over them.
+
+    ``phase_ok``: the marks say the platform is at rest (ZUPT/ZARU allowed where
+    the detector agrees). Writes per sample the mechanization row ``out``, ``flags``,
+    ``sig`` (sigma_h, sigma_v from the current covariance), ``stat`` (detector says
+    stationary) and ``epoch_id`` (the epoch that closes the sample's interval).
+    Records each closed epoch in the ``rec_*`` arrays.
+    Returns (samples consumed, epochs recorded, samples flagged): it stops early
+    right after the epoch at which the stay's stationary-update count reaches
+    ``acc[A_SETTLE]``.
+    """
+    m = int(cfg[C_M])
+    win = int(cfg[C_WIN])
+    gamma = cfg[C_GAMMA]
+    rz = cfg[C_ZUPT] * cfg[C_ZUPT]
+    ne = 0
+    nflag = 0
+    c = np.empty((3, 3))
+    phi = np.empty((NX, NX))
+    qd = np.empty((NX, NX))
+    tmp = np.empty((NX, NX))
+    x = np.zeros(NX)
+    row = np.empty((1, 7))
+    n = samples.shape[0]
+    i = 0
+    while i < n:
+        # detector on the raw sample (before integrating it: a sample at rest is
+        # integrated with its attitude held)
+        good = True
+        for ch in range(7):
+            if not math.isfinite(samples[i, ch]):
+                good = False
+        s_ok = False
+        if good and samples[i, 0] > state[10]:
+            slot = det_n[0] % DET_MAX
+            for ch in range(6):
+                det[slot, ch] = samples[i, 1 + ch]
+            det_n[0] += 1
+            s_ok = det_n[0] >= win and window_stat(det, det_n[0], win, cfg[C_SA], cfg[C_SG]) < gamma
+        hold = s_ok and phase_ok and state[17] != 0.0
+        if hold:
+            # at rest the true rate is the Earth rate: hold the attitude
+            _dcm(state[0:4], c)
+            for ch in range(4):
+                row[0, ch] = samples[i, ch]
+            for k in range(3):
+                row[0, 4 + k] = bias[3 + k] + (
+                    c[0, k] * params[0] + c[1, k] * params[1] + c[2, k] * params[2]
+                )
+            fl = strapdown.integrate(state, params, bias, row, out[i : i + 1], flags[i : i + 1],
+                                     max_gap)  # fmt: skip
+            for ch in range(3):
+                out[i, 16 + ch] = samples[i, 4 + ch]
+        else:
+            fl = strapdown.integrate(
+                state, params, bias, samples[i : i + 1], out[i : i + 1], flags[i : i + 1], max_gap
+            )
+        nflag += fl
+        epoch_id[i] = acc[A_EPOCH] + 1.0
+        sig[i, 0] = math.sqrt(max(P[0, 0] + P[1, 1], 0.0))
+        sig[i, 1] = math.sqrt(max(P[2, 2], 0.0))
+        if flags[i] & (strapdown.FLAG_REJECTED | strapdown.FLAG_BACKWARDS):
+            stat[i] = False
+            i += 1
+            continue
+        stat[i] = s_ok
+        t = samples[i, 0]
+        if acc[A_TPREV] == -np.inf:
+            acc[A_TPREV] = t  # the go sample: the start of the first epoch
+            i += 1
+            continue
+        if not (s_ok and phase_ok):
+            acc[A_STAT] = 0.0
+        for k in range(3):
+            acc[A_F + k] += samples[i, 1 + k] - bias[k]
+            acc[A_W + k] += samples[i, 4 + k] - bias[3 + k]
+        acc[A_COUNT] += 1.0
+        if hold:
+            acc[A_HELD] += 1.0
+        i += 1
+        if acc[A_COUNT] < m:
+            continue
+        # ---------------------------------------------------------- epoch
+        dt = t - acc[A_TPREV]
+        cnt = acc[A_COUNT]
+        _dcm(state[0:4], c)
+        fb = np.empty(3)
+        wb = np.empty(3)
+        for k in range(3):
+            fb[k] = acc[A_F + k] / cnt
+            wb[k] = acc[A_W + k] / cnt
+        f = np.zeros(3)
+        for r in range(3):
+            for k in range(3):
+                f[r] += c[r, k] * fb[k]
+        transition(c, f, params, noise, dt, 1.0 - acc[A_HELD] / cnt, phi, qd)
+        propagate(P, phi, qd, tmp)
+        rec_phi[ne] = phi
+        rec_pp[ne] = P
+        for k in range(NX):
+            x[k] = 0.0
+        upd = 0.0
+        if acc[A_STAT] > 0.5:
+            upd = 1.0
+            for k in range(3):
+                scalar_update(P, x, 3 + k, 1.0, state[4 + k], rz)
+            # ZARU: mean corrected rate minus the Earth rate in body axes = -dbg
+            for k in range(3):
+                e_b = c[0, k] * params[0] + c[1, k] * params[1] + c[2, k] * params[2]
+                scalar_update(P, x, 12 + k, -1.0, wb[k] - e_b, noise[3 + k] / dt)
+            if acc[A_KNOWN] > 0.5:
+                for k in range(3):
+                    scalar_update(P, x, k, 1.0, state[7 + k] - acc[A_KR + k], acc[A_KS + k])
+                acc[A_KNOWN] = 0.0
+                upd = 2.0
+            apply_correction(state, bias, x)
+            acc[A_NSTAY] += 1.0
+        rec_pf[ne] = P
+        rec_dx[ne] = x
+        rec_t[ne] = t
+        rec_upd[ne] = upd
+        ne += 1
+        acc[A_EPOCH] += 1.0
+        acc[A_COUNT] = 0.0
+        acc[A_TPREV] = t
+        acc[A_STAT] = 1.0
+        acc[A_HELD] = 0.0
+        for k in range(6):
+            acc[A_W + k] = 0.0
+        if upd > 0.0 and acc[A_NSTAY] == acc[A_SETTLE]:
+            break
+    return i, ne, nflag

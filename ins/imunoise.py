@@ -1,0 +1,93 @@
+"""What the filter knows about the sensors: white-noise densities, bias stability and
+turn-on bias, from which its process and measurement noise are derived.
+
+The defaults are the study's sensors (JA-5V accelerometers, JG-35FD fiber-optic
+gyros; see ``hal.sim.sensors`` for where each number comes from). Another sensor
+set is described with ``ImuNoise.from_models(accel, gyro)``, which reads any
+object with the attributes of a sensor error model (``noise_density``,
+``bias_gm_sigma``, ``bias_gm_tau``, ``bias``, ``bandwidth``): ``ins`` imports no
+device code.
+
+Units: accelerometer terms in m/s^2 (densities m/s^2/sqrt(Hz)), gyro terms in
+rad/s (densities rad/s/sqrt(Hz)), times in s, bandwidths in Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+G0 = 9.80665
+DEG = math.pi / 180.0
+
+
+def _v3(v) -> tuple[float, float, float]:
+    a = np.broadcast_to(np.asarray(v, dtype=float), (3,))
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    """Noise of one accelerometer triad and one gyro triad, per axis.
+
+    ``*_density``: white noise (velocity / angle random walk), q/sqrt(Hz).
+    ``*_bandwidth``: the sensor's output low-pass (Hz), sets the per-sample
+    in-band noise ``density * sqrt(pi * bandwidth)`` the stationarity detector uses.
+    ``*_instability`` and ``*_tau``: first-order Gauss-Markov bias wander (q, s).
+    ``*_bias``: turn-on bias 1-sigma (q): the prior of what alignment cannot separate.
+    """
+
+    accel_density: tuple[float, float, float] = (7.8e-5,) * 3
+    accel_bandwidth: float = 50.0
+    accel_instability: tuple[float, float, float] = (20e-6 * G0,) * 3
+    accel_tau: float = 300.0
+    accel_bias: tuple[float, float, float] = (0.02,) * 3
+    gyro_density: tuple[float, float, float] = (0.06 * DEG / math.sqrt(math.pi * 20.0),) * 3
+    gyro_bandwidth: float = 20.0
+    gyro_instability: tuple[float, float, float] = (3.0 / 3600.0 * DEG,) * 3
+    gyro_tau: float = 100.0
+    gyro_bias: tuple[float, float, float] = (0.053 * DEG,) * 3
+
+    def __post_init__(self) -> None:
+        for name in ("accel_density", "accel_instability", "accel_bias", "gyro_density",
+                     "gyro_instability", "gyro_bias"):  # fmt: skip
+            object.__setattr__(self, name, _v3(getattr(self, name)))
+        for name in ("accel_bandwidth", "gyro_bandwidth", "accel_tau", "gyro_tau"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ImuNoise.{name}: must be > 0")
+
+    @classmethod
+    def from_models(cls, accel, gyro) -> ImuNoise:
+        """From two sensor error models (duck-typed, see the module docstring)."""
+
+        def terms(m, default_bw):
+            bias = np.abs(np.asarray(m.bias, float))
+            return (
+                _v3(m.noise_density),
+                float(m.bandwidth or default_bw),
+                _v3(np.maximum(np.asarray(m.bias_gm_sigma, float), 1e-12)),
+                float(m.bias_gm_tau),
+                _v3(np.full(3, max(float(bias.max()), 1e-12))),
+            )
+
+        a, g = terms(accel, 250.0), terms(gyro, 250.0)
+        return cls(*a, *g)
+
+    def sample_sigma(self) -> tuple[float, float]:
+        """Per-sample 1-sigma in-band noise (accelerometer m/s^2, gyro rad/s), the
+        largest axis: what the stationarity detector expects at rest."""
+        sa = max(self.accel_density) * math.sqrt(math.pi * self.accel_bandwidth)
+        sg = max(self.gyro_density) * math.sqrt(math.pi * self.gyro_bandwidth)
+        return sa, sg
+
+    def vector(self) -> np.ndarray:
+        """The flat float64 vector the filter kernel reads:
+        accel density^2 (3), gyro density^2 (3), accel bias-wander spectral
+        density 2 s^2 / tau (3), gyro (3), 1/tau accel, 1/tau gyro."""
+        a_d = np.square(self.accel_density)
+        g_d = np.square(self.gyro_density)
+        a_b = 2.0 * np.square(self.accel_instability) / self.accel_tau
+        g_b = 2.0 * np.square(self.gyro_instability) / self.gyro_tau
+        return np.concatenate([a_d, g_d, a_b, g_b, [1.0 / self.accel_tau, 1.0 / self.gyro_tau]])

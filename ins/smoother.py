@@ -1,0 +1,120 @@
+"""Rauch-Tung-Striebel smoothing of the closed-loop error-state filter.
+
+The filter of ``ins.eskf`` records per epoch k: Phi_k (from k-1 to k), the
+predicted covariance P-_k, the updated covariance P+_k and the correction dx_k it
+fed back. After each feedback the filtered error relative to the corrected
+nominal is zero, so the smoothed error e_k (estimate minus truth, relative to the
+nominal *after* epoch k's correction) obeys
+
+    e_N = 0,  A_k = P+_k Phi_{k+1}^T (P-_{k+1})^-1,
+    e_k = A_k (e_{k+1} + dx_{k+1}),
+    P_k = P+_k + A_k (P_{k+1} - P-_{k+1}) A_k^T,
+
+where e_{k+1} + dx_{k+1} is the smoothed error relative to the nominal *before*
+the correction at k+1, the one the interval (k, k+1] was integrated on. A sample
+inside that interval takes the linear blend of e_k and e_{k+1} + dx_{k+1}.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .eskf import NX, _mm, _mmt
+
+
+@njit(cache=True, nogil=True)
+def _solve_spd(a, b, out):
+    """out = a^-1 b for symmetric positive definite a (n x n), b (n x n): Cholesky
+    on the diagonally scaled matrix (variances span many decades)."""
+    n = a.shape[0]
+    d = np.empty(n)
+    for i in range(n):
+        d[i] = 1.0 / math.sqrt(max(a[i, i], 1e-300))
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = a[i, j] * d[i] * d[j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                L[i, i] = math.sqrt(max(s, 1e-18))
+            else:
+                L[i, j] = s / L[j, j]
+    for col in range(b.shape[1]):
+        y = np.empty(n)
+        for i in range(n):
+            s = b[i, col] * d[i]
+            for k in range(i):
+                s -= L[i, k] * y[k]
+            y[i] = s / L[i, i]
+        for i in range(n - 1, -1, -1):
+            s = y[i]
+            for k in range(i + 1, n):
+                s -= L[k, i] * out[k, col]
+            out[i, col] = s / L[i, i]
+        for i in range(n):
+            out[i, col] *= d[i]
+
+
+@njit(cache=True, nogil=True)
+def rts(phi, pp, pf, dx, a, b, es, ps):
+    """Smooth epochs a..b (inclusive; b the last filtered one): writes the smoothed
+    errors ``es`` (b-a+1, 15) and covariances ``ps`` (b-a+1, 15, 15)."""
+    nb = b - a
+    for j in range(NX):
+        es[nb, j] = 0.0
+    ps[nb] = pf[b]
+    tmp = np.empty((NX, NX))
+    at = np.empty((NX, NX))
+    am = np.empty((NX, NX))
+    dp = np.empty((NX, NX))
+    for k in range(b - 1, a - 1, -1):
+        kk = k - a
+        # A^T = (P-_{k+1})^-1 Phi_{k+1} P+_k
+        _mm(phi[k + 1], pf[k], tmp)
+        _solve_spd(pp[k + 1], tmp, at)
+        for i in range(NX):
+            for j in range(NX):
+                am[i, j] = at[j, i]
+        for i in range(NX):
+            s = 0.0
+            for j in range(NX):
+                s += am[i, j] * (es[kk + 1, j] + dx[k + 1, j])
+            es[kk, i] = s
+        for i in range(NX):
+            for j in range(NX):
+                dp[i, j] = ps[kk + 1, i, j] - pp[k + 1, i, j]
+        _mm(am, dp, tmp)
+        _mmt(tmp, am, dp)
+        for i in range(NX):
+            for j in range(i, NX):
+                v = pf[k, i, j] + 0.5 * (dp[i, j] + dp[j, i])
+                ps[kk, i, j] = v
+                ps[kk, j, i] = v
+
+
+@njit(cache=True, nogil=True)
+def correct_samples(rows, eid, a, es, dx, ps, et, pos, vel, cov):
+    """Smoothed positions and velocities of sample rows (m, >=7: t, r, v) whose
+    intervals are the epochs ``eid`` (in a+1..b, epoch times ``et``): the nominal
+    minus the smoothed error blended across the interval, and the blended position
+    covariance (m, 3, 3)."""
+    for s in range(rows.shape[0]):
+        e = int(eid[s])
+        k0 = e - 1 - a
+        k1 = e - a
+        span = et[e] - et[e - 1]
+        u = (rows[s, 0] - et[e - 1]) / span if span > 0.0 else 1.0
+        u = min(max(u, 0.0), 1.0)
+        for j in range(3):
+            lo = es[k0, j]
+            hi = es[k1, j] + dx[e, j]
+            pos[s, j] = rows[s, 1 + j] - (lo + u * (hi - lo))
+            lo = es[k0, 3 + j]
+            hi = es[k1, 3 + j] + dx[e, 3 + j]
+            vel[s, j] = rows[s, 4 + j] - (lo + u * (hi - lo))
+            for i in range(3):
+                cov[s, i, j] = (1.0 - u) * ps[k0, i, j] + u * ps[k1, i, j]

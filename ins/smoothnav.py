@@ -1,0 +1,356 @@
+"""Strategy "smoother": the error-state filter with ZUPT and ZARU throughout every
+stay, and a Rauch-Tung-Striebel smoother over each segment at each stop.
+
+Same face as ``ins.navigator.Navigator`` (``mark``, ``process`` -> StateBlock,
+``pop_segments``, ``position``), plus ``known_point`` and ``finish``.
+
+- Alignment as for the paper's strategies (leveling, measured gravity, rest biases)
+  at the first go; the filter starts there with a covariance that knows leveling
+  absorbs the horizontal accelerometer biases into the tilt.
+- The mechanization never pauses: in a stay the filter's updates hold it. An epoch
+  (``epoch_samples`` samples) takes ZUPT and ZARU when the marks say stopped *and*
+  the stationarity detector agrees on every sample of it, so a stop pressed early
+  or a go pressed late costs no wrong update.
+- ``settle`` seconds of updates into each stay (or at the go, if the stay was
+  shorter), the smoother runs back over everything since the previous stay's
+  settle point and publishes it as that segment (``pop_segments``), with smoothed
+  1-sigma and position covariance. The filter's own state is not changed by it, so
+  the real-time output does not depend on when smoothing happens.
+- A known point (``known_point``) becomes a position update at the next stationary
+  epoch; at that stay's settle point the smoother runs back to the previous known
+  point (or the start) and republishes every segment since, spreading the closure.
+- Real-time states carry the filter's 1-sigma (``sigma_h``, ``sigma_v``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import eskf, strapdown
+from .buffers import RowBuffer
+from .eskf import NX
+from .navigator import ALIGN, EPS_T, MOVING, STOPPED, MarkError, NavConfig, Navigator, Segment
+from .smoother import correct_samples, rts
+
+HIST_COLS = 8  # t, r(3), v(3), epoch id
+
+
+class _Epochs:
+    """Growable per-epoch records of the filter (global epoch index - offset)."""
+
+    def __init__(self, cap: int = 1024) -> None:
+        self.offset = 0
+        self.n = 0
+        self._grow(cap)
+
+    def _grow(self, cap: int) -> None:
+        old = getattr(self, "phi", None)
+        new = {
+            "phi": np.empty((cap, NX, NX)), "pp": np.empty((cap, NX, NX)),
+            "pf": np.empty((cap, NX, NX)), "dx": np.empty((cap, NX)),
+            "t": np.empty(cap), "upd": np.empty(cap),
+        }  # fmt: skip
+        for k, v in new.items():
+            if old is not None:
+                v[: self.n] = getattr(self, k)[: self.n]
+            setattr(self, k, v)
+
+    def reserve(self, extra: int) -> None:
+        if self.n + extra > self.phi.shape[0]:
+            self._grow(max(2 * self.phi.shape[0], self.n + extra))
+
+    def drop_before(self, e: int) -> None:
+        """Forget epochs before global index ``e``."""
+        k = e - self.offset
+        if k <= 0:
+            return
+        for name in ("phi", "pp", "pf", "dx", "t", "upd"):
+            a = getattr(self, name)
+            a[: self.n - k] = a[k : self.n]
+        self.n -= k
+        self.offset = e
+
+
+class SmootherNavigator(Navigator):
+    """Streaming error-state filter and RTS smoother (see the module docstring)."""
+
+    def __init__(self, config: NavConfig | None = None, earth=None) -> None:
+        cfg = config or NavConfig(strategy="smoother")
+        super().__init__(cfg, earth)
+        self.noise = cfg.noise
+        sa, sg = self.noise.sample_sigma()
+        self._nv = self.noise.vector()
+        self._cfgv = np.array(
+            [cfg.epoch_samples, cfg.zupt_sigma, cfg.detector_threshold,
+             cfg.detector_window, sa, sg]
+        )  # fmt: skip
+        self.P = np.zeros((NX, NX))
+        self._acc = eskf.new_acc()
+        self._det = np.zeros((eskf.DET_MAX, 6))
+        self._det_n = np.zeros(1, np.int64)
+        self._hist = RowBuffer(HIST_COLS)
+        self._ep = _Epochs()
+        self._smooth_end = 0  # global epoch up to which segments are published
+        self._anchor = 0  # epoch of the last known point (or the start)
+        self._known_in_window = False
+        self._windows: list[tuple[int, int, int, float, float, bool]] = []
+        self._t_stop = math.nan
+        self._settle_epochs = 50
+        self._stay_done = True
+        self.known_points_used = 0
+
+    def _alloc(self, n: int) -> None:
+        super()._alloc(n)
+        self._stat = np.zeros(n, np.bool_)
+        self._eid = np.zeros(n)
+
+    # ------------------------------------------------------------------ inputs
+    def known_point(self, r, sigma=0.005) -> None:
+        """The platform stands on a point of known coordinates ``r`` (m, fixed frame)
+        with 1-sigma ``sigma`` (m, scalar or per axis): a position update at the
+        next epoch at rest."""
+        r = np.asarray(r, float).reshape(3)
+        s = np.broadcast_to(np.asarray(sigma, float), (3,))
+        if not (np.all(np.isfinite(r)) and np.all(s > 0)):
+            raise ValueError("known point: coordinates must be finite and sigma > 0")
+        self._acc[eskf.A_KNOWN] = 1.0
+        self._acc[eskf.A_KR : eskf.A_KR + 3] = r
+        self._acc[eskf.A_KS : eskf.A_KS + 3] = s * s
+
+    # ------------------------------------------------------------------ running
+    def _run(self, samples: np.ndarray, i: int, j: int) -> None:
+        if j <= i:
+            return
+        if self.phase == ALIGN:
+            super()._run(samples, i, j)
+            self._sig[i:j] = np.nan
+            return
+        self._filter(samples[i:j], self._out[i:j], self._flags[i:j], self._sig[i:j],
+                     self._stat[i:j], self._eid[i:j], self._valid[i:j])  # fmt: skip
+        self._segno[i:j] = self.segment
+        self._phase[i:j] = self.phase
+
+    def _filter(self, samples, out, flags, sig, stat, eid, valid=None) -> None:
+        k, n = 0, samples.shape[0]
+        m = int(self._cfgv[eskf.C_M])
+        phase_ok = self.phase == STOPPED
+        while k < n:
+            ep = self._ep
+            ep.reserve((n - k) // m + 2)
+            e0 = ep.n
+            used, ne, nflag = eskf.run(
+                self._state, self._params, self.bias, self.P, self._acc, self._nv,
+                self._cfgv, self._det, self._det_n, samples[k:], phase_ok,
+                out[k:], flags[k:], sig[k:], stat[k:], eid[k:], self.config.max_gap,
+                ep.phi[e0:], ep.pp[e0:], ep.pf[e0:], ep.dx[e0:], ep.t[e0:], ep.upd[e0:],
+            )  # fmt: skip
+            ep.n += ne
+            if ne and np.any(ep.upd[e0 : e0 + ne] > 1.5):
+                self._known_in_window = True
+                self.known_points_used += 1
+            rows = out[k : k + used]
+            h = np.empty((used, HIST_COLS))
+            h[:, 0:7] = rows[:, 0:7]
+            h[:, 7] = eid[k : k + used]
+            self._hist.append(h)
+            if nflag:
+                fl = flags[k : k + used]
+                gaps = int(np.count_nonzero(fl & strapdown.FLAG_GAP))
+                self.counts["gaps"] += gaps
+                self.counts["rejected"] += nflag - gaps
+                if gaps and self.valid:
+                    self.valid = False
+                    if valid is not None:
+                        valid[k : k + used] = np.cumsum(fl & strapdown.FLAG_GAP) == 0
+                elif valid is not None:
+                    valid[k : k + used] = self.valid
+            elif valid is not None:
+                valid[k : k + used] = self.valid
+            k += used
+            if (
+                self._acc[eskf.A_SETTLE] >= 0
+                and self._acc[eskf.A_NSTAY] >= self._acc[eskf.A_SETTLE]
+            ):
+                self._acc[eskf.A_SETTLE] = -1.0
+                self._smooth_stay()
+
+    # ------------------------------------------------------------------ marks
+    def _retro(self, kind: str, t: float) -> None:
+        """A mark behind the last sample: the filter cannot un-integrate, so the
+        phase changes from here on (the detector gating covers the difference)."""
+        if kind == "stop":
+            self._to_stopped(self._t_last)
+            return
+        if self.phase != ALIGN:
+            self._to_moving(self._t_last)
+            return
+        rest = self._rest.view()
+        if rest.shape[0] == 0 or t < rest[0, 0] - EPS_T:
+            raise MarkError(f"go mark at t={t:.3f} s: before the current stay")
+        j = int(np.searchsorted(rest[:, 0], t - EPS_T))
+        again = rest[j:].copy()
+        self._rest.truncate(j)
+        self._to_moving(float(again[0, 0]) if again.shape[0] else t)
+        if again.shape[0]:
+            n = again.shape[0]
+            self._filter(again, np.empty((n, strapdown.OUT_COLS)), np.zeros(n, np.uint8),
+                         np.empty((n, 2)), np.zeros(n, np.bool_), np.zeros(n))  # fmt: skip
+
+    def _to_moving(self, t_go: float) -> None:
+        if self.phase == ALIGN:
+            rest = self._rest.view()
+            self._align(rest)
+            self._start_filter(rest, t_go)
+        elif not self._stay_done:
+            self._smooth_stay()
+        self._acc[eskf.A_SETTLE] = -1.0
+        self._rest.clear()
+        self.phase = MOVING
+        self.segment += 1
+        self._t_go = t_go
+
+    def _to_stopped(self, t_stop: float) -> None:
+        self.phase = STOPPED
+        self._t_stop = t_stop
+        self._acc[eskf.A_NSTAY] = 0.0
+        self._acc[eskf.A_SETTLE] = float(self._settle_epochs)
+        self._stay_done = False
+        self.valid = True
+
+    def _start_filter(self, rest: np.ndarray, t_go: float) -> None:
+        cfg, nz = self.config, self.noise
+        span = float(rest[-1, 0] - rest[0, 0]) if rest.shape[0] > 1 else 0.0
+        rate = (rest.shape[0] - 1) / span if span > 0 else 500.0
+        self._settle_epochs = max(1, int(math.ceil(cfg.settle * rate / cfg.epoch_samples)))
+        self._state[4:7] = 0.0
+        self._state[17] = 0.0
+        self._state[10] = rest[-1, 0] if rest.shape[0] else -math.inf
+        self.P = initial_covariance(self._state[0:4], nz, self.earth.gamma0, max(span, 0.1),
+                                    cfg.heading_sigma, cfg.zupt_sigma, cfg.gravity)  # fmt: skip
+        self._acc = eskf.new_acc()
+        ep = self._ep
+        ep.reserve(1)
+        ep.phi[0], ep.pp[0], ep.pf[0] = np.eye(NX), self.P, self.P
+        ep.dx[0], ep.t[0], ep.upd[0] = 0.0, t_go, 0.0
+        ep.n = 1
+
+    # ------------------------------------------------------------------ smoothing
+    def _smooth_stay(self) -> None:
+        self._stay_done = True
+        self._smooth(self.segment, self._t_go, self._t_stop)
+
+    def finish(self) -> None:
+        """Smooth and publish whatever is not yet (call at the end of a survey)."""
+        if self.phase != ALIGN:
+            t_stop = self._t_stop if self.phase == STOPPED else self._t_last
+            self._stay_done = True
+            self._smooth(self.segment, self._t_go, t_stop)
+
+    def _smooth(self, index: int, t_go: float, t_stop: float) -> None:
+        ep = self._ep
+        b = ep.offset + ep.n - 1  # last closed epoch
+        a = self._smooth_end
+        if b <= a:
+            return
+        resmooth = self._known_in_window and self._anchor < a
+        lo = self._anchor if resmooth else a
+        m = b - lo + 1
+        es = np.empty((m, NX))
+        ps = np.empty((m, NX, NX))
+        o = ep.offset
+        rts(ep.phi[: ep.n], ep.pp[: ep.n], ep.pf[: ep.n], ep.dx[: ep.n], lo - o, b - o, es, ps)
+        hist = self._hist.view()
+        eid = hist[:, 7]
+        s0 = int(np.searchsorted(eid, lo + 0.5))
+        s1 = int(np.searchsorted(eid, b + 0.5))
+        rows = hist[s0:s1]
+        pos = np.empty((rows.shape[0], 3))
+        vel = np.empty((rows.shape[0], 3))
+        cov = np.empty((rows.shape[0], 3, 3))
+        correct_samples(rows, rows[:, 7] - o, lo - o, es, ep.dx[: ep.n], ps, ep.t[: ep.n],
+                        pos, vel, cov)  # fmt: skip
+        windows = ([w for w in self._windows if w[0] >= lo] if resmooth else []) + [
+            (a, b, index, t_go, t_stop, self.valid)
+        ]
+        for wa, wb, idx, tg, ts, ok in windows:
+            p0 = int(np.searchsorted(rows[:, 7], wa + 0.5))
+            p1 = int(np.searchsorted(rows[:, 7], wb + 0.5))
+            if p1 <= p0:
+                continue
+            sl = slice(p0, p1)
+            k_stop = min(p0 + int(np.searchsorted(rows[sl, 0], ts - EPS_T)), p1 - 1)
+            self._segments.append(
+                Segment(
+                    idx,
+                    tg,
+                    ts,
+                    rows[sl, 0].copy(),
+                    pos[sl].copy(),
+                    vel[sl].copy(),
+                    rows[k_stop, 4:7] - vel[k_stop],
+                    self.bias.copy(),
+                    ok,
+                    np.sqrt(np.maximum(cov[sl, 0, 0] + cov[sl, 1, 1], 0.0)),
+                    np.sqrt(np.maximum(cov[sl, 2, 2], 0.0)),
+                    cov[sl].copy(),
+                )  # fmt: skip
+            )
+        self._windows.append((a, b, index, t_go, t_stop, self.valid))
+        self._smooth_end = b
+        if self._known_in_window:
+            self._anchor = b
+            self._known_in_window = False
+            self._windows = []
+        else:
+            # keep at most max_history seconds for a later re-smoothing
+            t_keep = ep.t[ep.n - 1] - self.config.max_history
+            k = int(np.searchsorted(ep.t[: ep.n], t_keep))
+            if k > 0 and ep.offset + k > self._anchor:
+                self._anchor = ep.offset + k
+                self._windows = [w for w in self._windows if w[0] >= self._anchor]
+        keep = min(self._anchor, self._smooth_end)
+        ep.drop_before(keep)
+        s_keep = int(np.searchsorted(self._hist.view()[:, 7], keep + 0.5))
+        if s_keep:
+            self._hist.drop_front(s_keep)
+
+
+def initial_covariance(q, noise, g, t_align, heading_sigma_deg, zupt_sigma, gravity):
+    """Error covariance at the end of alignment (15x15).
+
+    Leveling makes the bias-corrected specific force exactly vertical, so a
+    horizontal accelerometer bias b shows up as a tilt: phi = T b with
+    phi_x = -(C b)_y / g, phi_y = (C b)_x / g, and the error -f x phi - C b = 0.
+    The turn-on bias sets b's spread; with measured gravity the vertical bias is
+    absorbed into |g| and only its wander remains. Gyro biases: the mean over the
+    standstill (white noise averaged over ``t_align``) plus their wander.
+    """
+    from .attitude import dcm_from_quat
+
+    c = dcm_from_quat(q)
+    sb = np.array(noise.accel_bias, float)
+    if gravity == "measured":
+        sb[2] = noise.accel_instability[2]
+    # accelerometer bias expressed in the fixed frame, then the tilt it causes
+    # b_f = C b; phi = T b with T = S C, S picks the rows
+    s = np.zeros((3, 3))
+    s[0, 1] = -1.0 / g
+    s[1, 0] = 1.0 / g
+    t = s @ c
+    pb = np.diag(sb**2)
+    P = np.zeros((NX, NX))
+    P[0:3, 0:3] = np.eye(3) * 1e-10
+    P[3:6, 3:6] = np.eye(3) * zupt_sigma**2 * 1e-2
+    P[6:9, 6:9] = t @ pb @ t.T
+    P[6:9, 9:12] = t @ pb
+    P[9:12, 6:9] = (t @ pb).T
+    P[9:12, 9:12] = pb
+    gd = np.square(noise.gyro_density) / t_align + np.square(noise.gyro_instability)
+    # the tilt also carries the gyro-bias-driven drift of the standstill: small
+    P[6, 6] += 1e-10
+    P[7, 7] += 1e-10
+    P[8, 8] += math.radians(heading_sigma_deg) ** 2
+    P[12:15, 12:15] = np.diag(gd)
+    return P

@@ -1,0 +1,146 @@
+"""Stops found in the data: a stationarity detector and what it is used for.
+
+The statistic (of the GLRT/SHOE family, with the unknown mean estimated): over a
+trailing window of W raw samples, the sample variance of each accelerometer axis
+over the sensor's in-band noise variance sa^2, plus each gyro axis over sg^2, summed
+(``ins.eskf.window_stat``). At rest it is about 6 whatever the biases and the tilt;
+moving, a trailer on asphalt vibrates (tenths of m/s^2, degrees per second) and it
+is hundreds to thousands. Note that an IMU cannot tell a stop from a perfectly
+smooth cruise: the detector relies on the road's vibration, as the trailer does.
+
+- ``stationary_stat``: the statistic per sample (trailing window, as live);
+- ``refine_marks``: move each button mark to where motion really began (go) or
+  ended (stop), within ``max_shift`` s; flag a mark the data contradicts;
+- ``auto_marks``: marks from the data alone (``--marks auto``).
+
+The threshold is in units of the sensor model's noise (``ImuNoise.sample_sigma``);
+onsets are located by backtracking to where the statistic last was below a lower
+threshold (hysteresis), since motion from rest starts gently.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .eskf import window_stat
+
+
+@njit(cache=True, nogil=True)
+def _stat(samples, win, sa, sg, out):
+    buf = np.zeros((256, 6))
+    for i in range(samples.shape[0]):
+        for ch in range(6):
+            buf[i % 256, ch] = samples[i, 1 + ch]
+        out[i] = window_stat(buf, i + 1, win, sa, sg) if i + 1 >= win else np.inf
+
+
+def stationary_stat(samples: np.ndarray, noise, win: int = 25) -> np.ndarray:
+    """Detector statistic per sample (n,), trailing window of ``win`` samples
+    (inf until the window is full; NaN samples make their windows inf)."""
+    samples = np.ascontiguousarray(samples, dtype=np.float64)
+    sa, sg = noise.sample_sigma()
+    out = np.empty(samples.shape[0])
+    _stat(samples, int(win), sa, sg, out)
+    out[~np.isfinite(out)] = np.inf
+    return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) index runs where mask is True."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0], strict=True))
+
+
+def _onset(stat, k, low):
+    """Backtrack from a detection at k to the last sample below ``low``."""
+    j = k
+    while j > 0 and stat[j - 1] >= low:
+        j -= 1
+    return max(j - 1, 0)
+
+
+def _rest_start(stat, k, low, win):
+    """First sample of rest for a quiet run found at k (the window's lag removed)."""
+    j = k
+    while j + 1 < len(stat) and stat[j] >= low:
+        j += 1
+    return max(j - win + 1, 0)
+
+
+def refine_marks(samples, marks, noise, win=25, threshold=30.0, max_shift=1.0,
+                 min_rest=0.5, low_ratio=0.4):  # fmt: skip
+    """Marks moved to the data, and notes on the marks the data contradicts.
+
+    A go moves to the sample where motion began (the detector's first persistent
+    detection within ``max_shift`` s of the mark, backtracked to where the statistic
+    was last below ``low_ratio * threshold``); a stop to the first sample of a rest
+    of at least ``min_rest`` s within ``max_shift`` s. A mark with nothing of the
+    kind near it is kept as it is and noted.
+    """
+    t = samples[:, 0]
+    stat = stationary_stat(samples, noise, win)
+    still = stat < threshold
+    low = low_ratio * threshold
+    dt = float(np.median(np.diff(t[: min(len(t), 1000)]))) if len(t) > 1 else 0.002
+    n_rest = max(1, int(round(min_rest / dt)))
+    out, notes = [], []
+    for kind, tm in marks:
+        a = int(np.searchsorted(t, tm - max_shift))
+        b = int(np.searchsorted(t, tm + max_shift))
+        new = None
+        if kind == "go":
+            mv = np.nonzero(~still[a:b])[0]
+            for c in mv:
+                k = a + c
+                if np.mean(~still[k : k + n_rest]) > 0.9:
+                    new = t[_onset(stat, k, low)]
+                    break
+            if new is not None and new < tm - max_shift:
+                new = tm - max_shift
+        else:
+            cs = np.concatenate([[0], np.cumsum(still[a : b + n_rest])])
+            ok = np.nonzero(cs[n_rest:] - cs[:-n_rest] == n_rest)[0]
+            ok = ok[ok < b - a]
+            if ok.size:
+                new = t[max(_rest_start(stat, a + int(ok[0]), low, win), a)]
+        if new is None:
+            notes.append(f"{kind} mark at t={tm:.3f} s: the data shows no "
+                         f"{'start of motion' if kind == 'go' else 'rest'} within "
+                         f"{max_shift:g} s; kept as marked")  # fmt: skip
+            new = tm
+        out.append((kind, float(new)))
+    # refinement must not reorder the marks
+    for i in range(1, len(out)):
+        if out[i][1] <= out[i - 1][1]:
+            notes.append(f"{out[i][0]} mark at t={marks[i][1]:.3f} s: refinement would "
+                         "reorder the marks; kept as marked")  # fmt: skip
+            out[i] = (out[i][0], float(marks[i][1]))
+    return out, notes
+
+
+def auto_marks(samples, noise, win=25, threshold=30.0, min_stay=1.0, min_move=0.5,
+               low_ratio=0.4):  # fmt: skip
+    """Stop/go marks from the data alone: rests of at least ``min_stay`` s
+    separated by motion of at least ``min_move`` s. The first rest is the
+    alignment; the survey's first go ends it."""
+    t = samples[:, 0]
+    stat = stationary_stat(samples, noise, win)
+    still = stat < threshold
+    low = low_ratio * threshold
+    dt = float(np.median(np.diff(t[: min(len(t), 1000)]))) if len(t) > 1 else 0.002
+    moving = ~still
+    # drop short motion blips, then short rests
+    for a, b in _runs(moving):
+        if (b - a) * dt < min_move:
+            moving[a:b] = False
+    rests = [(a, b) for a, b in _runs(~moving) if (b - a) * dt >= min_stay or a == 0]
+    marks = []
+    for i, (a, b) in enumerate(rests):
+        if i > 0:
+            marks.append(("stop", float(t[_rest_start(stat, a, low, win)])))
+        if b < len(t):
+            marks.append(("go", float(t[_onset(stat, b, low)])))
+    if marks and marks[-1][0] == "go":
+        marks.pop()
+    return marks

@@ -1,0 +1,97 @@
+"""Strategy "smoother": the error-state filter, its smoother and its covariance, on
+the simulated trailer."""
+
+import numpy as np
+import pytest
+
+from hal.sim import simulate
+from hal.sim.sensors import accel_model, gyro_model
+from ins import metrics
+from ins.imunoise import ImuNoise
+from ins.navigator import STRATEGIES, NavConfig, make_navigator
+from ins.smoothnav import SmootherNavigator
+from ins.survey import run_survey
+
+
+def smoother_cfg(sim, **kw):
+    return NavConfig(strategy="smoother", noise=ImuNoise.from_models(sim.accel, sim.gyro), **kw)
+
+
+def end_error(sim, r):
+    k = r.end_index(sim.marks)
+    return metrics.eps_h(r.corrected[k], sim.truth.r[k]), k
+
+
+def test_strategy_and_factory():
+    assert "smoother" in STRATEGIES
+    assert isinstance(make_navigator(NavConfig(strategy="smoother")), SmootherNavigator)
+    assert not isinstance(make_navigator(NavConfig()), SmootherNavigator)
+
+
+def test_zaru_estimates_a_constant_gyro_bias_within_its_sigma():
+    # constant biases only (no wander), so the truth at the end is the turn-on bias
+    gyro = gyro_model("fog").without("bias_gm", "bias_rw", "scale_factor", "misalignment")
+    accel = accel_model("ja5v").without("bias_gm", "bias_rw")
+    sim = simulate(interval=10.0, seed=4, gyro=gyro, accel=accel)
+    r = run_survey(sim.samples, sim.marks, smoother_cfg(sim), sim.earth)
+    nav = r.navigator
+    err = nav.bias[3:6] - gyro.bias
+    sigma = np.sqrt(np.diag(nav.P)[12:15])
+    assert np.all(np.abs(err) < 3 * sigma), (err, sigma)
+    # and the stays taught it more than the alignment alone (1/sqrt(10 s) of noise)
+    assert np.all(sigma < np.array(ImuNoise().gyro_density) / np.sqrt(10.0))
+
+
+@pytest.mark.parametrize("interval", [30.0, 50.0])
+def test_smoothed_segments_beat_the_paper_zupt(interval):
+    ours, paper = [], []
+    for seed in (1, 2, 3):
+        sim = simulate(interval=interval, seed=seed)
+        ours.append(end_error(sim, run_survey(sim.samples, sim.marks, smoother_cfg(sim),
+                                              sim.earth))[0])  # fmt: skip
+        paper.append(end_error(sim, run_survey(sim.samples, sim.marks, NavConfig(),
+                                               sim.earth))[0])  # fmt: skip
+    assert np.median(ours) < 0.5 * np.median(paper), (ours, paper)
+
+
+def test_states_carry_sigma_and_paper_strategies_nan():
+    sim = simulate(interval=20.0, seed=2)
+    r = run_survey(sim.samples, sim.marks, smoother_cfg(sim), sim.earth)
+    moving = r.states.moving
+    assert np.all(np.isfinite(r.states.sigma_h[moving]))
+    assert np.all(r.states.sigma_h[moving] > 0) and np.all(r.states.sigma_v[moving] > 0)
+    # uncertainty grows while moving, the stays hold it
+    seg = r.segments[1]
+    assert seg.sigma_h is not None and seg.cov.shape == (len(seg.t), 3, 3)
+    r0 = run_survey(sim.samples, sim.marks, NavConfig(), sim.earth)
+    assert np.all(np.isnan(r0.states.sigma_h))
+
+
+def test_batch_invariance():
+    sim = simulate(interval=10.0, seed=5)
+    samples = sim.samples[:20000]
+    marks = [m for m in sim.marks if m[1] < samples[-1, 0]]
+    cfg = smoother_cfg(sim, refine_marks=False)
+    whole = run_survey(samples, marks, cfg, sim.earth)
+    parts = run_survey(samples, marks, cfg, sim.earth, batch=777)
+    assert np.array_equal(whole.states.pos, parts.states.pos)
+    assert np.array_equal(whole.states.sigma_h, parts.states.sigma_h, equal_nan=True)
+    assert np.array_equal(whole.corrected, parts.corrected)
+
+
+def test_known_point_closes_the_traverse():
+    sim = simulate(interval=20.0, seed=3)
+    cfg = smoother_cfg(sim)
+    free = run_survey(sim.samples, sim.marks, cfg, sim.earth)
+    e_free, k = end_error(sim, free)
+    t_stop = [t for kind, t in sim.marks if kind == "stop"][-1]
+    # the end point is a control point: coordinates known to 5 mm
+    known = [(t_stop + 0.5, sim.truth.r[k], 0.005)]
+    closed = run_survey(sim.samples, sim.marks, cfg, sim.earth, known_points=known)
+    e_closed, _ = end_error(sim, closed)
+    assert e_closed < 0.02 < e_free
+    # the smoother spread the closure back: the route's middle improved too
+    mid = len(sim.samples) // 2
+    d_free = np.hypot(*(free.corrected[mid] - sim.truth.r[mid])[:2])
+    d_closed = np.hypot(*(closed.corrected[mid] - sim.truth.r[mid])[:2])
+    assert d_closed < d_free
