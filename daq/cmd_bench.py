@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from ins.navigator import NavConfig, Navigator
+from ins.navigator import NavConfig, Navigator, make_navigator
 
 RATE = 500.0
 
@@ -80,10 +80,32 @@ def bench_nav(laps: int) -> dict:
     return out
 
 
+def bench_smoother(laps: int) -> dict:
+    """Filter plus smoother (strategy "smoother") over the same laps, whole batches."""
+    samples, marks, earth = laps_data(laps)
+    warm = Navigator(NavConfig(strategy="nonstop", align_seconds=0.01), earth)
+    warm.process(samples[:100])
+    warm = make_navigator(NavConfig(strategy="smoother"), earth)
+    for m in marks[:4]:
+        warm.mark(*m)
+    warm.process(samples[: int(marks[3][1] * RATE) + 600])  # compile outside the timing
+    warm.finish()
+    nav = make_navigator(NavConfig(strategy="smoother"), earth)
+    for m in marks:
+        nav.mark(*m)
+    t0 = time.perf_counter()
+    for i in range(0, len(samples), 100_000):
+        nav.process(samples[i : i + 100_000])
+    nav.finish()
+    total = time.perf_counter() - t0
+    return {"samples_per_s": len(samples) / total, "segments": len(nav.pop_segments())}
+
+
 def main(args: argparse.Namespace) -> int:
     report: dict = {}
     if "nav" in args.what:
         report["nav"] = bench_nav(args.laps)
+        report["smoother"] = bench_smoother(args.laps)
     if "decoders" in args.what:
         try:
             from hal import bench as hal_bench
@@ -109,6 +131,12 @@ def main(args: argparse.Namespace) -> int:
                 f"({x['x_realtime']:,.0f}x real time; first quarter {x['first_quarter']:,.0f}, "
                 f"last {x['last_quarter']:,.0f})"
             )
+    if "smoother" in report:
+        x = report["smoother"]
+        print(
+            f"filter + smoother (strategy smoother), batches of 100000: "
+            f"{x['samples_per_s']:>12,.0f} samples/s ({x['samples_per_s'] / RATE:,.0f}x real time)"
+        )
     for key in ("decoders", "daemon"):
         if key in report:
             print(f"{key}: {json.dumps(report[key], indent=1)}")
