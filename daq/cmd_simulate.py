@@ -12,6 +12,7 @@ from daq.navargs import add_nav_arguments, nav_config
 from daq.tables import SAMPLE_COLUMNS, write_table
 from ins import metrics
 from ins.attitude import euler_from_quat
+from ins.navigator import NavConfig
 from ins.survey import run_survey
 
 
@@ -54,20 +55,46 @@ def register(sub) -> None:
 
 
 def simulate_and_navigate(args: argparse.Namespace):
+    return simulate_survey(
+        nav_config(args), route=args.route, speed=args.speed, interval=args.interval,
+        stay=args.stay, align=args.align, gyro=args.gyro, accel=args.accel, seed=args.seed,
+        vibration=not args.no_vibration, mark_error=args.mark_error,
+    )  # fmt: skip
+
+
+def simulate_survey(
+    nav: NavConfig,
+    *,
+    route="paper",
+    speed: float = 1.4,
+    interval: float | None = None,
+    stay: float = 5.0,
+    align: float = 10.0,
+    gyro="fog",
+    accel="ja5v",
+    seed: int | None = 1,
+    vibration: bool = True,
+    mark_error: float = 0.0,
+):
+    """Simulate one survey and navigate it with ``nav``: (sim, marks used, result).
+
+    ``interval`` None means 10 m for stop-and-go and no stops for nonstop; every
+    mark is shifted by ``mark_error`` s (+ late, - early) and kept inside the data.
+    ``gyro``/``accel`` are preset names or SensorModels. Shared by ``insd simulate``
+    and the study (``insd experiment``) so both evaluate a run the same way.
+    """
     from hal.sim import simulate
 
-    interval = args.interval
-    if interval is None and args.strategy == "stop-and-go":
+    if interval is None and nav.strategy != "nonstop":
         interval = 10.0
     sim = simulate(
-        route=args.route, speed=args.speed, interval=interval, stay=args.stay,
-        gyro=args.gyro, accel=args.accel, seed=args.seed, align=args.align,
-        vibration=not args.no_vibration, earth=nav_config(args).earth(),
+        route=route, speed=speed, interval=interval, stay=stay, gyro=gyro, accel=accel,
+        seed=seed, align=align, vibration=vibration, earth=nav.earth(),
     )  # fmt: skip
-    marks = [(k, t + args.mark_error) for k, t in sim.marks]
+    marks = [(k, t + mark_error) for k, t in sim.marks]
     t_end = sim.samples[-1, 0]
     marks = [(k, min(max(t, 0.0), t_end)) for k, t in marks]
-    result = run_survey(sim.samples, marks, nav_config(args), sim.earth)
+    result = run_survey(sim.samples, marks, nav, sim.earth)
     return sim, marks, result
 
 
