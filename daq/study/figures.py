@@ -106,9 +106,10 @@ def fig7(plt, tracks, path):
             _plan(ax, st["est"], color="tab:red", lw=1.2, label="stop-and-go, 10 m", zorder=3)
         if ns:
             _plan(ax, ns["est"], color="tab:blue", lw=1.2, ls=":", label="nonstop, 1.4 m/s")
+        _plan_axes(ax, f"({'ab'[GYROS.index(g)]}) {GYRO_NAMES[g]}")
+        ax.set_aspect("equal", adjustable="box")
         ax.set_xlim(*lim[0])
         ax.set_ylim(*lim[1])
-        _plan_axes(ax, f"({'ab'[GYROS.index(g)]}) {GYRO_NAMES[g]}")
         ax.legend(fontsize=8, loc="best")
     fig.suptitle(
         "Fig. 7: stop-and-go (10 m stops, 5 s stays) vs nonstop, 1.4 m/s (seed 1; the "
@@ -120,10 +121,14 @@ def fig7(plt, tracks, path):
     plt.close(fig)
 
 
-def _limits(true, est=None, margin=15.0):
+def _limits(true, est=None, margin=15.0, width_per_height=1.25):
+    """Plan limits around the route (and ``est``), widened to the panel's shape."""
     pts = true if est is None else np.vstack([true, est])
     e, n = -pts[:, 1], pts[:, 0]
-    return (e.min() - margin, e.max() + margin), (n.min() - margin, n.max() + margin)
+    ylim = (n.min() - margin, n.max() + margin)
+    half = max(e.max() - e.min() + 2 * margin, width_per_height * (ylim[1] - ylim[0])) / 2
+    mid = (e.max() + e.min()) / 2
+    return (mid - half, mid + half), ylim
 
 
 def fig_interval(plt, stats, path, intervals=INTERVALS):
