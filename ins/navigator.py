@@ -304,6 +304,11 @@ class Navigator:
                 t_mark = float(tclean[idx])
                 if kind == "stop":
                     self._to_stopped(t_mark)
+                    if self.config.strategy == "stop-and-go":
+                        # the stop sample is where the trailer stands: show it corrected
+                        self._out[idx, 1:4] = self._state[7:10]
+                        self._out[idx, 4:7] = 0.0
+                        self._phase[idx] = STOPPED
                 else:
                     self._to_moving(t_mark)
             i = j

@@ -221,3 +221,17 @@ def test_relevel_at_a_stop_takes_the_new_tilt_and_keeps_the_heading():
     roll, pitch, yaw = euler_from_quat(nav.quaternion)
     assert pitch == pytest.approx(math.radians(2.0), abs=1e-6)
     assert yaw == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_stop_sample_shows_the_corrected_end_of_its_segment():
+    earth = Earth()
+    samples, marks = stop_and_go_data(earth)
+    biased = samples.copy()
+    biased[:, 1] += 0.003  # drift for the ZUPT to remove
+    nav, (st,) = survey(biased, marks, NavConfig(bias_correction=False), earth)
+    seg = nav.pop_segments()[0]
+    k = int(np.searchsorted(st.t, marks[1][1] - 1e-9))
+    assert np.linalg.norm(seg.v_drift) > 1e-3
+    assert np.array_equal(st.pos[k], seg.pos[-1])
+    assert st.phase[k] == STOPPED and not st.vel[k].any()
+    assert st.phase[k - 1] == MOVING

@@ -50,7 +50,6 @@ def run_one(config: RunConfig, seed: int, track: bool = False) -> dict:
     """One survey: the configuration's columns, seed, eps_h, eps_v, max_h,
     duration; with ``track`` also decimated estimated and true trajectories."""
     from daq.cmd_simulate import simulate_survey, summary
-    from ins import metrics
 
     sim, marks, result = simulate_survey(
         nav_config(config), speed=config.speed, interval=config.interval,
@@ -66,8 +65,6 @@ def run_one(config: RunConfig, seed: int, track: bool = False) -> dict:
         "eps_v": s["eps_v"],
         "max_h": s["max_h"],
         "duration": s["duration_s"],
-        # the end point after the final segment's ZUPT (the stay's held position)
-        "eps_h_zupt": metrics.eps_h(result.corrected[k], sim.truth.r[k]),
         "segments": s["segments"],
     }
     if track:

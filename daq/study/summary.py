@@ -20,7 +20,6 @@ CSV_COLUMNS = [f.name for f in fields(RunConfig)] + [
     "eps_h",
     "eps_v",
     "max_h",
-    "eps_h_zupt",
     "segments",
     "duration",
 ]
@@ -36,7 +35,7 @@ def write_results_csv(path, results, studies_of) -> None:
             row.update(
                 studies="+".join(studies_of[c]), seed=r["seed"], eps_h=f"{r['eps_h']:.6g}",
                 eps_v=f"{r['eps_v']:.6g}", max_h=f"{r['max_h']:.6g}",
-                eps_h_zupt=f"{r['eps_h_zupt']:.6g}", segments=r["segments"],
+                segments=r["segments"],
                 duration=f"{r['duration']:.3f}",
             )  # fmt: skip
             w.writerow([row[k] for k in CSV_COLUMNS])
@@ -322,9 +321,9 @@ def assumptions() -> list[str]:
         "we sample at 500 Hz, so 500 samples).",
         '- |g| is measured at the alignment standstill (`gravity="measured"`) unless the '
         "row says `g normal`.",
-        "- eps_h/eps_v are the shared evaluation of `insd simulate`: the real-time estimate at "
-        "the sample of the final stop mark. For stop-and-go that sample is still before the "
-        "final segment's ZUPT; `results.csv` also has `eps_h_zupt`, the corrected end point.",
+        "- eps_h/eps_v are the shared evaluation of `insd simulate`: the estimate at the "
+        "sample of the final stop mark, which for stop-and-go is the end of the final "
+        "segment after its ZUPT.",
         "- Trajectories in the figures are those of the first seed; nonstop curves are the "
         "real-time positions, stop-and-go curves the ZUPT-corrected ones.",
         "- Each configuration is run with seeds 1..N; every run is a fresh simulation "
