@@ -11,12 +11,14 @@ import argparse
 import json
 import os
 import sys
+import tomllib
 
 import numpy as np
 
 from daq.navargs import add_nav_arguments, nav_config
 from daq.tables import TableError, read_samples, write_table
 from ins import metrics
+from ins.knownpoints import parse_known_points
 from ins.navigator import MarkError
 from ins.survey import run_survey
 
@@ -30,8 +32,30 @@ def register(sub) -> None:
     p.add_argument("path", help="samples CSV file, or a recording directory")
     p.add_argument("--out", metavar="FILE.csv", help="write positions per sample")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument(
+        "--marks", choices=("file", "auto"), default="file",
+        help="stops from the CSV's mark column, or found in the data",
+    )  # fmt: skip
+    p.add_argument(
+        "--known-points", metavar="FILE.toml",
+        help="control points; the CSV's 'point' column names the one a stop stands on",
+    )  # fmt: skip
     add_nav_arguments(p)
     p.set_defaults(func=main)
+
+
+def known_point_updates(points, path) -> list:
+    """[(t, r, sigma)] for the CSV's named points, from the control-point TOML."""
+    if not points:
+        return []
+    if not path:
+        raise ValueError("the CSV names known points: give --known-points FILE.toml")
+    with open(path, "rb") as fh:
+        table = parse_known_points(tomllib.load(fh))
+    missing = sorted({name for name, _ in points} - set(table))
+    if missing:
+        raise ValueError(f"{path}: no known point named {', '.join(missing)}")
+    return [(t, table[name].r, table[name].sigma) for name, t in points]
 
 
 def main(args: argparse.Namespace) -> int:
@@ -40,11 +64,17 @@ def main(args: argparse.Namespace) -> int:
 
         return replay.main(args)
     try:
-        samples, marks, truth = read_samples(args.path)
-        result = run_survey(samples, marks, nav_config(args))
+        table = read_samples(args.path)
+        known = known_point_updates(table.points, args.known_points)
+        marks = "auto" if args.marks == "auto" else table.marks
+        cfg = nav_config(args)
+        if known and cfg.strategy != "smoother":
+            raise ValueError("known points need --strategy smoother")
+        result = run_survey(table.samples, marks, cfg, known_points=known)
     except (OSError, TableError, MarkError, ValueError) as exc:
         print(f"insd replay: {exc}", file=sys.stderr)
         return 2
+    marks, truth = result.marks, table.truth
     st = result.states
     if args.out:
         eul = st.euler()
@@ -60,14 +90,14 @@ def main(args: argparse.Namespace) -> int:
         "samples": len(st),
         "segments": len(result.segments),
         "duration_s": float(st.t[-1] - st.t[0]),
-        "end_estimate": [float(v) for v in st.pos[k]],
+        "end_estimate": [float(v) for v in result.corrected[k]],
         "rejected": result.navigator.counts["rejected"],
         "gaps": result.navigator.counts["gaps"],
         "problems": result.problems,
     }
     if truth is not None:
-        out["eps_h"] = metrics.eps_h(st.pos[k], truth[k])
-        out["eps_v"] = metrics.eps_v(st.pos[k], truth[k])
+        out["eps_h"] = metrics.eps_h(result.corrected[k], truth[k])
+        out["eps_v"] = metrics.eps_v(result.corrected[k], truth[k])
         ok = np.isfinite(truth).all(axis=1)
         out["max_h"] = metrics.max_h(result.corrected[ok], truth[ok])
     if args.json:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 
@@ -12,6 +13,7 @@ from daq.navargs import add_nav_arguments, nav_config
 from daq.tables import SAMPLE_COLUMNS, write_table
 from ins import metrics
 from ins.attitude import euler_from_quat
+from ins.imunoise import ImuNoise
 from ins.navigator import NavConfig
 from ins.survey import run_survey
 
@@ -46,6 +48,10 @@ def register(sub) -> None:
         metavar="S",
         help="shift every mark by this much (s; + late, - early)",
     )
+    p.add_argument(
+        "--marks", choices=("button", "auto"), default="button",
+        help="stops from the button (the simulated marks), or found in the data",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument(
         "--out", metavar="FILE.csv", help="write samples, marks, truth and estimate per sample"
@@ -59,6 +65,7 @@ def simulate_and_navigate(args: argparse.Namespace):
         nav_config(args), route=args.route, speed=args.speed, interval=args.interval,
         stay=args.stay, align=args.align, gyro=args.gyro, accel=args.accel, seed=args.seed,
         vibration=not args.no_vibration, mark_error=args.mark_error,
+        auto_marks=args.marks == "auto",
     )  # fmt: skip
 
 
@@ -75,11 +82,13 @@ def simulate_survey(
     seed: int | None = 1,
     vibration: bool = True,
     mark_error: float = 0.0,
+    auto_marks: bool = False,
 ):
     """Simulate one survey and navigate it with ``nav``: (sim, marks used, result).
 
     ``interval`` None means 10 m for stop-and-go and no stops for nonstop; every
-    mark is shifted by ``mark_error`` s (+ late, - early) and kept inside the data.
+    mark is shifted by ``mark_error`` s (+ late, - early) and kept inside the data;
+    ``auto_marks`` ignores the button and finds the stops in the data.
     ``gyro``/``accel`` are preset names or SensorModels. Shared by ``insd simulate``
     and the study (``insd experiment``) so both evaluate a run the same way.
     """
@@ -91,24 +100,31 @@ def simulate_survey(
         route=route, speed=speed, interval=interval, stay=stay, gyro=gyro, accel=accel,
         seed=seed, align=align, vibration=vibration, earth=nav.earth(),
     )  # fmt: skip
-    marks = [(k, t + mark_error) for k, t in sim.marks]
-    t_end = sim.samples[-1, 0]
-    marks = [(k, min(max(t, 0.0), t_end)) for k, t in marks]
+    if nav.strategy == "smoother":
+        # a filter is told its sensors' noise: here, the simulated sensors'
+        nav = dataclasses.replace(nav, noise=ImuNoise.from_models(sim.accel, sim.gyro))
+    if auto_marks:
+        marks = "auto"
+    else:
+        marks = [(k, t + mark_error) for k, t in sim.marks]
+        t_end = sim.samples[-1, 0]
+        marks = [(k, min(max(t, 0.0), t_end)) for k, t in marks]
     result = run_survey(sim.samples, marks, nav, sim.earth)
-    return sim, marks, result
+    return sim, result.marks, result
 
 
 def summary(sim, marks, result) -> dict:
     k = result.end_index(sim.marks)
-    est, true = result.states.pos, sim.truth.r
+    # the surveyed trajectory: after each segment's ZUPT or smoothing
+    est, true = result.corrected, sim.truth.r
     gos = [t for kind, t in sim.marks if kind == "go"]
     stops = [t for kind, t in sim.marks if kind == "stop"]
     nav = result.navigator
     return {
         "eps_h": metrics.eps_h(est[k], true[k]),
         "eps_v": metrics.eps_v(est[k], true[k]),
-        "max_h": metrics.max_h(result.corrected, true),
-        "max_h_realtime": metrics.max_h(est, true),
+        "max_h": metrics.max_h(est, true),
+        "max_h_realtime": metrics.max_h(result.states.pos, true),
         "distance_m": float(sim.route.length),
         "horizontal_m": float(metrics.horizontal_distance(true)[-1]),
         "duration_s": float(stops[-1] - gos[0]) if gos and stops else float(sim.samples[-1, 0]),

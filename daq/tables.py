@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -17,8 +18,16 @@ class TableError(ValueError):
     """A CSV that cannot be read as survey data; the message names line and column."""
 
 
-def read_samples(path) -> tuple[np.ndarray, list[tuple[str, float]], np.ndarray | None]:
-    """Read a sample CSV: (samples (n, 7), marks [(kind, t)], truth (n, 3) or None).
+@dataclass
+class SampleTable:
+    samples: np.ndarray  # (n, 7) t, f (m/s^2), w (rad/s)
+    marks: list[tuple[str, float]]  # from the optional 'mark' column
+    truth: np.ndarray | None  # (n, 3) from x_true, y_true, z_true
+    points: list[tuple[str, float]]  # (name, t) from the optional 'point' column
+
+
+def read_samples(path) -> SampleTable:
+    """Read a sample CSV: samples, marks, truth and known-point names.
 
     Empty cells and ``nan`` are kept as NaN (the navigator flags and skips those
     samples); text that is not a number is an error naming its line and column.
@@ -34,12 +43,13 @@ def read_samples(path) -> tuple[np.ndarray, list[tuple[str, float]], np.ndarray 
             raise TableError(f"{path}: line 1: missing column(s) {', '.join(missing)}")
         idx = [header.index(c) for c in SAMPLE_COLUMNS]
         mark_i = header.index("mark") if "mark" in header else None
+        point_i = header.index("point") if "point" in header else None
         truth_i = (
             [header.index(c) for c in TRUTH_COLUMNS]
             if all(c in header for c in TRUTH_COLUMNS)
             else None
         )
-        rows, truth, marks = [], [], []
+        rows, truth, marks, points = [], [], [], []
         for line, rec in enumerate(reader, start=2):
             if not rec or all(not c.strip() for c in rec):
                 continue
@@ -58,9 +68,11 @@ def read_samples(path) -> tuple[np.ndarray, list[tuple[str, float]], np.ndarray 
                             f"{path}: line {line}: column 'mark': {kind!r} is not 'stop' or 'go'"
                         )
                     marks.append((kind, rows[-1][0]))
+            if point_i is not None and rec[point_i].strip():
+                points.append((rec[point_i].strip(), rows[-1][0]))
     if not rows:
         raise TableError(f"{path}: no data rows")
-    return np.array(rows), marks, (np.array(truth) if truth_i else None)
+    return SampleTable(np.array(rows), marks, np.array(truth) if truth_i else None, points)
 
 
 def _number(text: str, path, line: int, col: str) -> float:

@@ -81,3 +81,45 @@ def test_console_script_runs_as_a_real_process():
         capture_output=True, text=True, timeout=120, check=True,
     )  # fmt: skip
     assert json.loads(proc.stdout)["samples"] > 50_000
+
+
+def with_point_column(src, dst, name, at_time):
+    """Copy a simulate CSV, naming a known point on the sample at ``at_time``."""
+    lines = src.read_text().splitlines()
+    t_col = lines[0].split(",").index("t")
+    out = [lines[0] + ",point"]
+    for line in lines[1:]:
+        t = float(line.split(",")[t_col])
+        out.append(line + ("," + name if abs(t - at_time) < 1e-6 else ","))
+    dst.write_text("\n".join(out) + "\n")
+
+
+def test_replay_with_a_known_end_point_closes_on_it(tmp_path, capsys):
+    csv = tmp_path / "run.csv"
+    sim = run_json(capsys, "simulate", "--seed", "2", "--interval", "30", "--json",
+                   "--out", str(csv))  # fmt: skip
+    data = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding=None)
+    stop_t = data["t"][data["mark"] == "stop"][-1]
+    t_end = data["t"][-1]
+    with_point_column(csv, tmp_path / "kp.csv", "END", min(stop_t + 1.0, t_end))
+    end = sim["end_true"]
+    (tmp_path / "points.toml").write_text(
+        f"[points.END]\nnorth = {end[0]}\nwest = {end[1]}\nup = {end[2]}\nsigma = 0.003\n"
+    )
+    free = run_json(capsys, "replay", str(csv), "--json", "--strategy", "smoother")
+    fixed = run_json(capsys, "replay", str(tmp_path / "kp.csv"), "--json", "--strategy",
+                     "smoother", "--known-points", str(tmp_path / "points.toml"))  # fmt: skip
+    assert fixed["eps_h"] < 0.02 < free["eps_h"]
+    # a point the file names but the table lacks is a clear error
+    (tmp_path / "other.toml").write_text("[points.BM7]\nnorth = 0\nwest = 0\nup = 0\n")
+    assert main(["replay", str(tmp_path / "kp.csv"), "--strategy", "smoother",
+                 "--known-points", str(tmp_path / "other.toml")]) == 2  # fmt: skip
+    assert "no known point named END" in capsys.readouterr().err
+
+
+def test_simulate_with_auto_marks_finds_the_stops(capsys):
+    button = run_json(capsys, "simulate", "--strategy", "smoother", "--interval", "30", "--json")
+    auto = run_json(capsys, "simulate", "--strategy", "smoother", "--interval", "30",
+                    "--marks", "auto", "--json")  # fmt: skip
+    assert auto["segments"] == button["segments"]
+    assert auto["eps_h"] < 1.5 * button["eps_h"] + 0.05

@@ -29,21 +29,11 @@ def accel_variant(name: str):
 
 
 def nav_config(c: RunConfig):
-    """The navigator's configuration of a run. A filtering strategy (``smoother``)
-    is told the sensors' noise, taken from the same models the simulator uses."""
-    from dataclasses import fields
-
+    """The navigator's configuration of a run (a filtering strategy is told the
+    simulated sensors' noise by ``simulate_survey``)."""
     from ins.navigator import NavConfig
 
-    kw = {}
-    if c.strategy == "smoother" and "noise" in {f.name for f in fields(NavConfig)}:
-        from hal.sim.sensors import gyro_model
-        from ins.imunoise import ImuNoise
-
-        kw["noise"] = ImuNoise.from_models(accel_variant(c.accel), gyro_model(c.gyro))
-    return NavConfig(
-        strategy=c.strategy, bias_correction=c.bias_correction, gravity=c.gravity, **kw
-    )
+    return NavConfig(strategy=c.strategy, bias_correction=c.bias_correction, gravity=c.gravity)
 
 
 def run_one(config: RunConfig, seed: int, track: bool = False) -> dict:
