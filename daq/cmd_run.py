@@ -70,7 +70,11 @@ def _overrides(cfg, args):
         if args.laps:
             data["daemon"]["laps"] = args.laps
         if args.fast:
+            # hal's fast pace is as fast as the pty takes it (~100k frames/s): give the
+            # ring a whole lap so the navigator's pauses (a stop's correction, an fsync)
+            # do not overflow it
             data["source"]["pace"] = "fast"
+            data["daemon"]["ring_seconds"] = max(300.0, data["daemon"]["ring_seconds"])
     return parse_config(data)
 
 

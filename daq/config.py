@@ -114,7 +114,7 @@ class DaemonSection(_Model):
     """The acquisition and processing loop."""
 
     ring_seconds: float = Field(30.0, gt=0, description="ring buffer capacity, s of samples")
-    read_frames: int = Field(256, ge=1, description="frames asked of the source per read")
+    read_frames: int = Field(1024, ge=1, description="frames asked of the source per read")
     read_period_ms: float = Field(
         20.0, ge=0, le=50, description="shortest interval between source reads, ms (0: at once)"
     )

@@ -46,32 +46,12 @@ log = logging.getLogger("insd")
 VERSION = "0.1.0"
 
 
-def open_fake(cfg, cal: Calibration):
-    """The fake board's source, its lap length (samples) and a stopper.
+def open_fake(cfg):
+    """The fake board's source (hal's, lap after lap) and its lap length in samples."""
+    from daq.lapsource import LapSource
 
-    hal's fake backend when it is there, else daq's interim :class:`FakeBoard` on a
-    pty read through hal's serial source (the real decoder either way)."""
-    try:
-        import hal.fake  # noqa: F401
-    except ModuleNotFoundError:
-        from daq.fakeboard import FakeBoard
-        from hal.config import AsciiSerialSourceConfig, SerialSourceConfig
-
-        board = FakeBoard(cfg, cal)
-        scfg = SerialSourceConfig if cfg.transport == "serial" else AsciiSerialSourceConfig
-        src = make_source(scfg(port=board.path, rate_hz=cfg.rate_hz, nch=cfg.nch,
-                               reconnect_s=0.2))  # fmt: skip
-        src.open()  # before the board starts talking: no frame is lost to the open's flush
-        board.start()
-        return src, board.lap_samples, board.stop
-    src = make_source(cfg)
-    lap = getattr(src, "lap_samples", None)
-    if lap is None:
-        from hal.sim import simulate
-
-        lap = simulate(route=cfg.route, speed=cfg.speed, interval=cfg.interval, stay=cfg.stay,
-                       gyro=cfg.gyro, seed=cfg.seed, rate=cfg.rate_hz).samples.shape[0]  # fmt: skip
-    return src, int(lap), lambda: None
+    src = LapSource(cfg)
+    return src, src.lap_samples
 
 
 class Acquisition(threading.Thread):
@@ -111,7 +91,9 @@ class Acquisition(threading.Thread):
         ping.connect("inproc://ring")
         wait = self.backoff[0]
         last_read = last_ping = 0.0
+        full = False
         step = self.publish_step
+        rate = float(getattr(self.source, "rate_hz", 500.0))
         try:
             while not self.stop.is_set():
                 self.heartbeat += 1
@@ -124,7 +106,7 @@ class Acquisition(threading.Thread):
                         self.stop.wait(wait)
                         wait = min(2 * wait, self.backoff[1])
                         continue
-                if self.read_period:
+                if self.read_period and not full:
                     # let a few frames gather in the kernel: fewer, larger reads
                     pause = last_read + self.read_period - time.monotonic()
                     if pause > 0 and self.stop.wait(pause):
@@ -132,6 +114,9 @@ class Acquisition(threading.Thread):
                     last_read = time.monotonic()
                 blk = self.source.read(self.read_frames, timeout=0.05)
                 n = len(blk)
+                # more came than a read period holds: behind (a burst, a fast source),
+                # so read again at once rather than let the kernel's buffer fill
+                full = n >= self.read_frames or n > 2 + 1.5 * self.read_period * rate
                 if n:
                     self.ring.write(blk)
                     self.frames += n
@@ -274,31 +259,33 @@ class Daemon:
         return n
 
     def _feed(self, blk) -> None:
+        n = self.lap_samples
+        laps = self.cfg.daemon.laps
         while len(blk):
+            if n:
+                lap_now = int(blk.counter[0]) // n
+                if lap_now != self.lap:  # the fake board began another lap
+                    self.lap = lap_now
+                    if laps and self.lap >= laps:
+                        log.info("%d lap(s) done", self.lap)
+                        self._end_survey()
+                        self._stop = True
+                        return
+                    if self.cfg.daemon.lap_surveys:
+                        self._end_survey()
             if self._new_survey_requested:
                 self._new_survey_requested = False
                 self._end_survey()
             if self.pipeline is None:
                 if self._stop:
-                    return  # the last lap is done: frames after it belong to no survey
+                    return  # shutting down: frames after the last lap belong to no survey
                 self._start_survey(int(blk.counter[0]))
-            if not self.lap_samples:
+            if not n:
                 self.pipeline.feed(blk)
                 return
-            boundary = (int(blk.counter[0]) // self.lap_samples + 1) * self.lap_samples
-            k = int(np.searchsorted(blk.counter, boundary))
+            k = int(np.searchsorted(blk.counter, (self.lap + 1) * n))
             self.pipeline.feed(blk[:k])
-            if k == len(blk):
-                return
             blk = blk[k:]
-            self.lap += 1
-            laps = self.cfg.daemon.laps
-            if self.cfg.daemon.lap_surveys or (laps and self.lap >= laps):
-                self._end_survey()
-            if laps and self.lap >= laps:
-                log.info("%d lap(s) done", self.lap)
-                self._stop = True
-                return
 
     def _board_time_now(self) -> float | None:
         now = time.monotonic()
@@ -390,9 +377,9 @@ class Daemon:
         cfg = self.cfg
         self.ctx = zmq.Context()
         if cfg.source.kind == "fake":
-            self.source, self.lap_samples, stop_board = open_fake(cfg.source, self.calibration)
+            self.source, self.lap_samples = open_fake(cfg.source)
         else:
-            self.source, stop_board = make_source(cfg.source), (lambda: None)
+            self.source = make_source(cfg.source)
         if cfg.button.source == "gpio":
             self._start_gpio()
         cap = int(math.ceil(cfg.daemon.ring_seconds * self.rate))
@@ -408,7 +395,6 @@ class Daemon:
             rep.bind(cfg.control.endpoint)
         except zmq.ZMQError as e:
             log.error("cannot bind the stream or control socket: %s", e)
-            stop_board()
             self.ctx.destroy(0)
             return 1
         pull = self.ctx.socket(zmq.PULL)
@@ -465,6 +451,9 @@ class Daemon:
                     if state == "lost" or self.device == "lost":
                         log.warning("device %s -> %s", self.device, state)
                     self._event("device", detail=f"{self.device} -> {state}")
+                    if state == "lost" and self.pipeline is not None:
+                        self._drain()
+                        self.pipeline.device_gap(f"device lost ({self.device} -> lost)")
                     self.device = state
                 if self.recorder is not None:
                     self.recorder.tick(now)
@@ -482,7 +471,6 @@ class Daemon:
             self.notifier.stopping()
             self.acq.stop.set()
             self.acq.join(1.0)
-            stop_board()
             self._drain()
             self._end_survey()
             for s, h in old.items():

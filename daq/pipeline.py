@@ -73,6 +73,7 @@ class Pipeline:
         self.state = {"t": None, "pos": [0.0, 0.0, 0.0], "phase": "align", "segment": 0,
                       "valid": True}  # fmt: skip
         self._samples = np.empty((1024, 7))
+        self._gap_t: float | None = None  # a device loss: invalid until the next stop
 
     def _next(self, topic: str) -> int:
         s = self.seq[topic]
@@ -111,6 +112,19 @@ class Pipeline:
         self._event("relevel", self.state["t"], "software", accepted=ok, detail=detail)
         return ok, detail
 
+    def device_gap(self, detail: str = "") -> None:
+        """The device vanished (or the link lost frames it cannot count): dead reckoning
+        across it is not trustworthy, so positions are published invalid from here to the
+        next stop, and the segment it falls in is marked invalid. Recorded at its stream
+        position, so replay does the same."""
+        if self.recorder is not None:
+            self.recorder.event(kind="device-gap", detail=detail)
+        t = self.state["t"]
+        if self._gap_t is None:
+            self._gap_t = -math.inf if t is None else t
+        self.gaps += 1
+        self._event("gap", t, "daemon", detail=detail or "device lost: invalid until the next stop")
+
     # ------------------------------------------------------------------ frames
     def feed(self, blk: FrameBlock) -> None:
         n = len(blk)
@@ -128,10 +142,27 @@ class Pipeline:
             for m in self.button.process(blk):
                 self._mark(m.kind, m.counter / self.rate, m.source)
         st = self.nav.process(s)
-        self._publish(blk, st)
-        for seg in self.nav.pop_segments():
+        segs = self.nav.pop_segments()
+        valid = st.valid
+        if self._gap_t is not None:
+            valid = self._overlay(st, segs)
+        self._publish(blk, st, valid)
+        for seg in segs:
             self._segment(seg)
         self.position += n
+
+    def _overlay(self, st, segs) -> np.ndarray:
+        """Validity with a device gap: False until the first stop after it."""
+        gap_t = self._gap_t
+        clear = math.inf
+        for seg in segs:
+            if seg.t_stop >= gap_t:
+                seg.valid = False
+                clear = min(clear, seg.t_stop)
+        valid = st.valid & ((st.t < gap_t) | (st.t > clear))
+        if clear < math.inf:
+            self._gap_t = None
+        return valid
 
     def _check_gap(self, blk: FrameBlock) -> None:
         c0, c1, n = int(blk.counter[0]), int(blk.counter[-1]), len(blk)
@@ -148,12 +179,12 @@ class Pipeline:
             self._event("gap", after / self.rate, "daemon",
                         detail=f"{lost} samples missing before this one")  # fmt: skip
 
-    def _publish(self, blk: FrameBlock, st) -> None:
+    def _publish(self, blk: FrameBlock, st, valid: np.ndarray) -> None:
         idx = np.flatnonzero(blk.counter % self.step == 0)
         last = len(blk) - 1
         self.state = {"t": float(st.t[last]), "pos": st.pos[last].tolist(),
                       "phase": PHASE_NAMES[int(st.phase[last])], "segment": int(st.segment[last]),
-                      "valid": bool(st.valid[last])}  # fmt: skip
+                      "valid": bool(valid[last])}  # fmt: skip
         for i in idx.tolist():
             x, y, z = st.pos[i].tolist()
             vx, vy, vz = st.vel[i].tolist()
@@ -166,7 +197,7 @@ class Pipeline:
                 x=x, y=y, z=z, northing=x, westing=y, easting=-y, elevation=z,
                 vx=vx, vy=vy, vz=vz, roll=roll, pitch=pitch, heading=(-yaw) % 360.0,
                 segment=int(st.segment[i]), phase=PHASE_NAMES[ph], moving=ph == 1,
-                valid=bool(st.valid[i]), flags=int(st.flags[i]),
+                valid=bool(valid[i]), flags=int(st.flags[i]),
             )  # fmt: skip
             self.emit("pos", msg)
 
