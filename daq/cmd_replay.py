@@ -88,7 +88,7 @@ def main(args: argparse.Namespace) -> int:
     k = result.end_index(marks)
     out = {
         "samples": len(st),
-        "segments": len(result.segments),
+        "segments": len({s.index for s in result.segments}),
         "duration_s": float(st.t[-1] - st.t[0]),
         "end_estimate": [float(v) for v in result.corrected[k]],
         "rejected": result.navigator.counts["rejected"],

@@ -129,7 +129,7 @@ def summary(sim, marks, result) -> dict:
         "horizontal_m": float(metrics.horizontal_distance(true)[-1]),
         "duration_s": float(stops[-1] - gos[0]) if gos and stops else float(sim.samples[-1, 0]),
         "samples": int(len(sim.samples)),
-        "segments": len(result.segments),
+        "segments": len({s.index for s in result.segments}),
         "end_estimate": [float(v) for v in est[k]],
         "end_true": [float(v) for v in true[k]],
         "rejected": nav.counts["rejected"],
