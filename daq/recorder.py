@@ -20,7 +20,8 @@ payload; then the payload:
 - ``EVENT`` (3): JSON incidents (gap, overflow, device state, relevel).
 - ``END`` (4): JSON totals, written by a clean close.
 
-Writes are buffered and flushed + fsynced at least every ``fsync_interval`` s.
+Writes are buffered, flushed at least every ``fsync_interval`` s and fsynced right
+after by a helper thread (so a slow card never stalls the navigator loop).
 A recording cut off mid-record (power loss) reads up to its last whole record;
 :class:`Recording` says so in ``truncated`` and warns.
 """
@@ -30,6 +31,7 @@ from __future__ import annotations
 import json
 import os
 import struct
+import threading
 import time
 import warnings
 import zlib
@@ -93,6 +95,23 @@ class Recorder:
         self.syncs = 0
         self.closed = False
         self._sync()
+        # fsync can take tens of ms on an SD card: a helper thread does it, so the
+        # navigator loop only pays for the flush (a write of about a second of frames)
+        self._want_sync = threading.Event()
+        self._syncer = threading.Thread(target=self._sync_loop, name="fsync", daemon=True)
+        self._syncer.start()
+
+    def _sync_loop(self) -> None:
+        while True:
+            self._want_sync.wait()
+            self._want_sync.clear()
+            if self.closed:
+                return
+            try:
+                os.fsync(self._fd)
+                self.syncs += 1
+            except OSError:
+                return
 
     def _write(self, rtype: int, payload: bytes) -> None:
         self._f.write(HEADER.pack(REC_MAGIC, rtype, 0, len(payload), zlib.crc32(payload)))
@@ -126,14 +145,17 @@ class Recorder:
         self._write(rtype, json.dumps(obj, sort_keys=True).encode())
 
     def tick(self, now: float | None = None) -> None:
-        """Flush and fsync if ``fsync_interval`` has passed (call often)."""
+        """Flush, and have it fsynced, if ``fsync_interval`` has passed (call often)."""
         now = time.monotonic() if now is None else now
         if now - self._last_sync >= self.fsync_interval:
-            self._sync(now)
+            self._f.flush()
+            self._last_sync = now
+            self._want_sync.set()
 
     def _sync(self, now: float | None = None) -> None:
         self._f.flush()
-        os.fsync(self._f.fileno())
+        self._fd = self._f.fileno()
+        os.fsync(self._fd)
         self._last_sync = time.monotonic() if now is None else now
         self.syncs += 1
 
@@ -142,8 +164,10 @@ class Recorder:
             return
         self._json(END, {"frames": self.frames, **totals})
         self._sync()
-        self._f.close()
         self.closed = True
+        self._want_sync.set()
+        self._syncer.join(1.0)
+        self._f.close()
         self.meta.update(
             {"ended_utc": time.time(), "frames": self.frames, "complete": True, **totals}
         )

@@ -141,7 +141,24 @@ def test_stream_marks_sigterm_and_a_replay_equal_to_the_stream(daemon_factory):
     rej = d.pump(until=lambda t, m: t == "event" and m["kind"] == "stop" and not m["accepted"])
     assert "stop without a go" in rej["detail"]
     st = d.ctl.status()
-    assert st["ok"] and st["marks"] == 2 and st["marks_rejected"] == 1
+    assert st["ok"] and st["marks"] == 2 and st["marks_rejected"] == 1 and st["segment"] == 1
+    bad = d.ctl.request("dance")
+    assert not bad["ok"] and "unknown command" in bad["error"]
+    assert not d.ctl.mark("sideways")["ok"]
+    # the same through the command line tools
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cli = [sys.executable, "-m", "daq.cli"]
+    r = subprocess.run([*cli, "status", "-e", d.control], env=env, cwd=ROOT,
+                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    assert r.returncode == 0 and "segment 1" in r.stdout and "streaming" in r.stdout, r.stderr
+    r = subprocess.run([*cli, "subscribe", "-e", d.stream, "-t", "status", "-n", "2",
+                        "--validate"], env=env, cwd=ROOT, capture_output=True, text=True,
+                       timeout=30)  # fmt: skip
+    lines = [json.loads(x) for x in r.stdout.splitlines()]
+    assert r.returncode == 0 and [x["topic"] for x in lines] == ["status", "status"]
+    r = subprocess.run([*cli, "mark", "stop", "-e", d.control], env=env, cwd=ROOT,
+                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    assert r.returncode == 1 and json.loads(r.stdout)["accepted"] is False  # still stopped
     d.pump(0.3)
     assert d.terminate() < 2.0
     assert d.proc.returncode == 0, d.output()

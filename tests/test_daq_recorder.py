@@ -42,9 +42,16 @@ def test_frames_and_marks_read_back_exactly_with_their_stream_position(tmp_path)
 
 def test_it_is_on_disk_within_the_fsync_interval_without_a_close(tmp_path):
     rec = make(tmp_path)
+    syncs = rec.syncs
     rec.tick(now=rec._last_sync + 1.0)  # a second later
     size = os.path.getsize(tmp_path / "s1" / "stream.rec")
-    assert size == rec.bytes
+    assert size == rec.bytes  # flushed at once
+    import time
+
+    t_end = time.monotonic() + 2.0
+    while rec.syncs == syncs and time.monotonic() < t_end:
+        time.sleep(0.01)
+    assert rec.syncs == syncs + 1  # and fsynced by the helper thread
     with pytest.warns(RecordingWarning, match="no end record"):
         r = Recording(tmp_path / "s1")
     assert r.n_frames == 50
