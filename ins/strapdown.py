@@ -1,4 +1,5 @@
-"""The strap-down kernel: one integration step per sample, compiled with numba.
+"""The strap-down kernel: one integration step per sample (compiled by numba, or
+plain Python on a lean daemon: see ``ins.jit``).
 
 State vector (float64[18]), all in the fixed frame Σ(XYZ) unless noted:
   0:4   q      attitude quaternion [w, x, y, z], body to fixed
@@ -27,7 +28,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from .jit import kernel
 
 STATE_SIZE = 18
 OUT_COLS = 19  # t, r(3), v(3), q(4), accepted (1.0/0.0), the raw sample (7)
@@ -44,7 +46,7 @@ def new_state() -> np.ndarray:
     return s
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def _write(out, i, t, s, raw, accepted):
     out[i, 0] = t
     out[i, 11] = accepted
@@ -57,7 +59,7 @@ def _write(out, i, t, s, raw, accepted):
         out[i, 7 + j] = s[j]
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def integrate(state, params, bias, samples, out, flags, max_gap):
     """Integrate ``samples`` (n, 7: t, f body m/s^2, w body rad/s) from ``state``.
 
@@ -218,7 +220,7 @@ def integrate(state, params, bias, samples, out, flags, max_gap):
     return nflag
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def screen(samples, t_last, t_clean, ok):
     """Screen a batch for rejected samples without integrating it.
 
