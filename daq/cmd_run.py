@@ -51,6 +51,14 @@ def run(args) -> int:
         print(json.dumps(cfg.model_dump(mode="json"), indent=2))
     if args.check or args.print_config:
         return 0
+    import os
+
+    from ins import jit
+
+    if "INSD_JIT" not in os.environ:
+        # numba costs ~60 MB; only the smoother needs it (the fake board's simulator
+        # loads it anyway). Plain and compiled kernels give bit-identical positions.
+        jit.resolve(cfg.navigation.strategy == "smoother" or cfg.source.kind == "fake")
     from daq.daemon import Daemon
 
     return Daemon(cfg, status_line=False if args.no_status_line else None).run()

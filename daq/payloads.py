@@ -66,6 +66,12 @@ class PosMsg(_Msg):
     moving: bool
     valid: bool = Field(description="False after a gap while moving, until the next stop")
     flags: int = Field(description="ins.strapdown FLAG_* bits of the sample")
+    sigma_h: float | None = Field(
+        None, description="1-sigma horizontal uncertainty, m (strategy smoother; else null)"
+    )
+    sigma_v: float | None = Field(
+        None, description="1-sigma vertical uncertainty, m (strategy smoother; else null)"
+    )
 
 
 class SegMsg(_Msg):

@@ -19,7 +19,7 @@ from daq.payloads import EventMsg, PosMsg, SegMsg
 from hal.button import DinButton
 from hal.calibration import Calibration
 from hal.frames import FrameBlock
-from ins.navigator import PHASE_NAMES, MarkError, NavConfig, Navigator
+from ins.navigator import PHASE_NAMES, MarkError, NavConfig, make_navigator
 
 RAD2DEG = 180.0 / math.pi
 
@@ -54,7 +54,7 @@ class Pipeline:
         recorder=None,
     ):
         self.nav_config = nav_config
-        self.nav = Navigator(nav_config)
+        self.nav = make_navigator(nav_config)
         self.cal = calibration
         self.survey = survey
         self.emit = emit
@@ -191,6 +191,7 @@ class Pipeline:
             roll, pitch, yaw = euler_deg(*st.quat[i].tolist())
             ph = int(st.phase[i])
             ht = float(blk.host_time[i])
+            sh, sv = float(st.sigma_h[i]), float(st.sigma_v[i])
             msg = PosMsg(
                 seq=self._next("pos"), survey=self.survey, t=float(st.t[i]),
                 counter=int(blk.counter[i]), host_time=ht, utc=ht + self.utc_offset,
@@ -198,6 +199,7 @@ class Pipeline:
                 vx=vx, vy=vy, vz=vz, roll=roll, pitch=pitch, heading=(-yaw) % 360.0,
                 segment=int(st.segment[i]), phase=PHASE_NAMES[ph], moving=ph == 1,
                 valid=bool(valid[i]), flags=int(st.flags[i]),
+                sigma_h=sh if sh == sh else None, sigma_v=sv if sv == sv else None,
             )  # fmt: skip
             self.emit("pos", msg)
 
