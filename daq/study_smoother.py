@@ -5,7 +5,11 @@ Measured per run: eps_h and eps_v at the final stop of the corrected trajectory
 (the published segments, stitched), and the horizontal NEES of that end point
 with the smoother's predicted position covariance (expectation 2).
 Tables: eps_h against stop interval for both methods; button marks jittered
-uniform +-``jitter`` s (refined by the detector) against exact marks; NEES.
+uniform +-``jitter`` s (refined by the detector) against exact marks; NEES; the
+smoother with the non-holonomic constraint (``NavConfig.nhc``) off and on (the
+simulated trailer follows its path exactly, with no side-slip, and its vibration is
+not kinematic: the simulator favours the constraint). Both methods are scored the
+same way: eps at the final stop (exact marks) of ``SurveyResult.corrected``.
 """
 
 from __future__ import annotations
@@ -24,7 +28,8 @@ INTERVALS = (10.0, 20.0, 30.0, 50.0)
 
 
 def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
-            refine: bool = True, speed: float = 1.4, gyro: str = "fog") -> dict:  # fmt: skip
+            refine: bool = True, speed: float = 1.4, gyro: str = "fog",
+            nhc: bool | None = None) -> dict:  # fmt: skip
     from hal.sim import simulate
 
     sim = simulate(interval=interval, seed=seed, speed=speed, gyro=gyro)
@@ -34,8 +39,9 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
         t_end = sim.samples[-1, 0]
         marks = [(k, float(min(max(t + rng.uniform(-jitter, jitter), 0.0), t_end)))
                  for k, t in marks]  # fmt: skip
+    kw = {} if nhc is None else {"nhc": nhc}
     cfg = NavConfig(strategy=strategy, noise=ImuNoise.from_models(sim.accel, sim.gyro),
-                    refine_marks=refine)  # fmt: skip
+                    refine_marks=refine, **kw)  # fmt: skip
     t0 = time.perf_counter()
     r = run_survey(sim.samples, marks, cfg, sim.earth)
     elapsed = time.perf_counter() - t0
@@ -45,7 +51,7 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
         "interval": interval, "seed": seed, "strategy": strategy, "jitter": jitter,
         "eps_h": metrics.eps_h(est, true), "eps_v": metrics.eps_v(est, true),
         "samples": len(sim.samples), "seconds": elapsed, "nees_h": math.nan,
-        "sigma_h": math.nan,
+        "sigma_h": math.nan, "nhc": cfg.nhc if strategy == "smoother" else None,
     }  # fmt: skip
     if strategy == "smoother":
         seg = next((s for s in reversed(r.segments)
@@ -60,43 +66,71 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
 
 
 def run_study(seeds: int = 10, intervals=INTERVALS, jitter: float = 0.3, progress=None):
+    """Rows: the paper's stop-and-go and the smoother with the non-holonomic
+    constraint off and on, at every interval; the smoother (default config) with
+    jittered marks at 10 m."""
     rows = []
-    jobs = [(iv, s, st, 0.0) for iv in intervals for st in ("stop-and-go", "smoother")
+    jobs = [(iv, s, st, 0.0, nhc) for iv in intervals
+            for st, nhc in (("stop-and-go", None), ("smoother", False), ("smoother", True))
             for s in range(1, seeds + 1)]  # fmt: skip
-    jobs += [(10.0, s, "smoother", jitter) for s in range(1, seeds + 1)]
-    for n, (iv, s, st, jt) in enumerate(jobs):
-        rows.append(one_run(iv, s, st, jt))
+    jobs += [(10.0, s, "smoother", jitter, None) for s in range(1, seeds + 1)]
+    for n, (iv, s, st, jt, nhc) in enumerate(jobs):
+        rows.append(one_run(iv, s, st, jt, nhc=nhc))
         if progress:
             progress(n + 1, len(jobs))
     return rows
 
 
 def summarize(rows) -> dict:
-    def med(strategy, interval, jitter=0.0, key="eps_h"):
-        v = [r[key] for r in rows if r["strategy"] == strategy and r["interval"] == interval
-             and r["jitter"] == jitter]  # fmt: skip
+    """Medians per interval; "smoother" is the default configuration
+    (``NavConfig().nhc``), "smoother_nhc_off"/"smoother_nhc_on" the two settings."""
+    default_nhc = NavConfig().nhc
+
+    def pick(strategy, interval=None, jitter=0.0, nhc=None):
+        return [r for r in rows if r["strategy"] == strategy and r["jitter"] == jitter
+                and (interval is None or r["interval"] == interval)
+                and (nhc is None or r.get("nhc", False) == nhc)]  # fmt: skip
+
+    def med(strategy, interval, jitter=0.0, key="eps_h", nhc=None):
+        v = [r[key] for r in pick(strategy, interval, jitter, nhc)]
         return float(np.median(v)) if v else math.nan
 
+    def nees(nhc, interval=None):
+        v = [r["nees_h"] for r in pick("smoother", interval, nhc=nhc)]
+        return float(np.nanmean(v)) if v else math.nan
+
     intervals = sorted({r["interval"] for r in rows})
-    table = {iv: {"paper": med("stop-and-go", iv), "smoother": med("smoother", iv),
+    table = {iv: {"paper": med("stop-and-go", iv),
+                  "smoother": med("smoother", iv, nhc=default_nhc),
+                  "smoother_nhc_off": med("smoother", iv, nhc=False),
+                  "smoother_nhc_on": med("smoother", iv, nhc=True),
                   "paper_v": med("stop-and-go", iv, key="eps_v"),
-                  "smoother_v": med("smoother", iv, key="eps_v")} for iv in intervals}  # fmt: skip
-    nees = [r["nees_h"] for r in rows if r["strategy"] == "smoother" and r["jitter"] == 0.0]
+                  "smoother_v": med("smoother", iv, key="eps_v", nhc=default_nhc),
+                  "nees_nhc_off": nees(False, iv), "nees_nhc_on": nees(True, iv),
+                  } for iv in intervals}  # fmt: skip
     jit = [r for r in rows if r["jitter"] > 0]
-    s = {"table": table, "nees_h_mean": float(np.nanmean(nees)) if nees else math.nan,
+    s = {"table": table, "default_nhc": default_nhc, "nees_h_mean": nees(default_nhc),
+         "nees_h_mean_nhc_off": nees(False), "nees_h_mean_nhc_on": nees(True),
          "nees_h_expected": 2.0}  # fmt: skip
     if 10.0 in table:
-        p10, s10 = table[10.0]["paper"], table[10.0]["smoother"]
+        p10 = table[10.0]["paper"]
+        s10 = table[10.0]["smoother"]
         s["ratio_paper10_smoother10"] = p10 / s10
+        for v in ("nhc_off", "nhc_on"):
+            s[f"ratio_paper10_smoother10_{v}"] = p10 / table[10.0][f"smoother_{v}"]
         if 50.0 in table:
             s["smoother50_over_paper10"] = table[50.0]["smoother"] / p10
+            for v in ("nhc_off", "nhc_on"):
+                s[f"smoother50_over_paper10_{v}"] = table[50.0][f"smoother_{v}"] / p10
         if jit:
             s["jitter"] = jit[0]["jitter"]
             s["smoother10_jittered"] = med("smoother", 10.0, jit[0]["jitter"])
             s["jitter_over_exact"] = s["smoother10_jittered"] / s10
-    sm = [r for r in rows if r["strategy"] == "smoother"]
-    if sm:
-        s["smoother_samples_per_s"] = sum(r["samples"] for r in sm) / sum(r["seconds"] for r in sm)
+    for v, flag in (("nhc_off", False), ("nhc_on", True)):
+        sm = pick("smoother", nhc=flag)
+        if sm:
+            s[f"smoother_samples_per_s_{v}"] = (sum(r["samples"] for r in sm)
+                                                / sum(r["seconds"] for r in sm))  # fmt: skip
     return s
 
 
@@ -106,8 +140,19 @@ def report(s: dict) -> str:
     for iv, row in s["table"].items():
         lines.append(f"| {iv:g} | {row['paper']:.3f} | {row['smoother']:.3f} | "
                      f"{row['paper_v']:.3f} | {row['smoother_v']:.3f} |")  # fmt: skip
-    for key in ("ratio_paper10_smoother10", "smoother50_over_paper10", "smoother10_jittered",
-                "jitter_over_exact", "nees_h_mean", "smoother_samples_per_s"):  # fmt: skip
+    lines += ["", f"Non-holonomic constraint (default: {'on' if s.get('default_nhc') else 'off'}):",
+              "", "| stop interval (m) | eps_h NHC off (m) | eps_h NHC on (m) | NEES_h off "
+              "| NEES_h on |", "|---|---|---|---|---|"]  # fmt: skip
+    for iv, row in s["table"].items():
+        lines.append(f"| {iv:g} | {row['smoother_nhc_off']:.3f} | {row['smoother_nhc_on']:.3f} | "
+                     f"{row['nees_nhc_off']:.2f} | {row['nees_nhc_on']:.2f} |")  # fmt: skip
+    lines.append("")
+    for key in ("ratio_paper10_smoother10", "ratio_paper10_smoother10_nhc_off",
+                "ratio_paper10_smoother10_nhc_on", "smoother50_over_paper10",
+                "smoother50_over_paper10_nhc_off", "smoother50_over_paper10_nhc_on",
+                "smoother10_jittered", "jitter_over_exact", "nees_h_mean",
+                "nees_h_mean_nhc_off", "nees_h_mean_nhc_on", "smoother_samples_per_s_nhc_off",
+                "smoother_samples_per_s_nhc_on"):  # fmt: skip
         if key in s:
             lines.append(f"- {key}: {s[key]:.3f}")
     return "\n".join(lines)
@@ -122,7 +167,10 @@ def figure(s: dict, path: str) -> None:
     iv = list(s["table"])
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.plot(iv, [s["table"][i]["paper"] for i in iv], "o-", label="paper (stop-and-go ZUPT)")
-    ax.plot(iv, [s["table"][i]["smoother"] for i in iv], "s-", label="ESKF + RTS smoother")
+    ax.plot(iv, [s["table"][i]["smoother_nhc_off"] for i in iv], "s-", label="ESKF + RTS smoother")
+    ax.plot(
+        iv, [s["table"][i]["smoother_nhc_on"] for i in iv], "^-", label="ESKF + RTS smoother, NHC"
+    )
     ax.set_yscale("log")
     ax.set_xlabel("stop interval (m)")
     ax.set_ylabel("median eps_h (m)")

@@ -24,7 +24,28 @@ all marked stationary, the filter takes
 - ZARU: the epoch's mean bias-corrected rate equals the Earth rate in body axes
   (noise density^2 / dt, the white noise averaged over the epoch),
 - a known point, when one is pending: the position equals its coordinates,
-as scalar updates, then feeds the estimate back (closed loop) and zeroes it. Each
+as scalar updates. At an epoch while moving (the marks say moving and the detector
+found no stationary sample in it), with the non-holonomic constraint on
+(``C_NHC`` > 0), a wheeled trailer neither slides sideways nor leaves the road:
+- NHC: the body-frame lateral (y) and vertical (z) velocities are zero. The
+  predicted body velocity is C^T v; with C_est = (I + [phi x]) C and
+  v_est = v + dv, to first order
+      C_est^T v_est - C^T v = C^T dv + C^T [v x] phi,
+  so row j (1: y, 2: z) is H = [0, c_j^T, (c_j x v)^T, 0, 0] with c_j the j-th
+  column of C (body axis j in the fixed frame), and z = (C_est^T v_est)_j.
+  Its noise (``C_NHC``, ``NavConfig.nhc_sigma``, 0.05 m/s by default) is an
+  assumption, not a sensor figure: taken as white at the epoch rate (50 Hz) it is a
+  spectral density sigma^2 dt = 5e-5 (m/s)^2 s, which equals 2 s^2 tau of a lateral
+  slip and sway of 1 cm/s rms correlated over 0.25 s (tyre scrub, frame and mount
+  sway on asphalt at walking pace). A constant yaw boresight of the IMU on the
+  trailer is not noise: it reads as v sin(delta) (2.4 cm/s per degree at 1.4 m/s)
+  and must be calibrated out. The simulator's trailer follows its path exactly
+  and its vibration is not kinematic, so it favours the constraint.
+  Within a segment the constraint ties the attitude to the velocity direction; it
+  cannot observe a heading error the velocity shares (a rotated segment), only the
+  velocity error a tilt or a heading drift since the segment's ramps causes.
+At either kind of epoch the filter then feeds the estimate back (closed loop) and
+zeroes it. Each
 epoch's Phi, predicted and updated covariances and applied correction are recorded
 for the Rauch-Tung-Striebel smoother (``ins.smoother``).
 
@@ -47,10 +68,12 @@ A_COUNT, A_TPREV, A_W, A_F, A_STAT, A_EPOCH, A_NSTAY, A_KNOWN, A_KR, A_KS = (
 )  # fmt: skip
 A_SETTLE = 18  # stop after the epoch where the stay's stationary updates reach this count
 A_HELD = 19  # samples of the epoch whose attitude was held (at rest)
-ACC_SIZE = 20
-# filter settings (float64[CFG_SIZE])
-C_M, C_ZUPT, C_GAMMA, C_WIN, C_SA, C_SG = 0, 1, 2, 3, 4, 5
-CFG_SIZE = 6
+A_ANYSTAT = 20  # 1.0 once a sample of the epoch was stationary by the detector
+ACC_SIZE = 21
+# filter settings (float64[CFG_SIZE]); C_NHC: 1-sigma (m/s) of the non-holonomic
+# constraint, 0.0 = off
+C_M, C_ZUPT, C_GAMMA, C_WIN, C_SA, C_SG, C_NHC = 0, 1, 2, 3, 4, 5, 6
+CFG_SIZE = 7
 DET_MAX = 256  # largest detector window, samples
 
 
@@ -184,6 +207,58 @@ def scalar_update(P, x, j, sign, z, r):
 
 
 @njit(cache=True, nogil=True)
+def row_update(P, x, h, z, r):
+    """Measurement z = h . x + noise(var r) for a general row ``h`` (NX): update x
+    and P in place."""
+    ph = np.empty(NX)
+    for i in range(NX):
+        s = 0.0
+        for m in range(NX):
+            s += P[i, m] * h[m]
+        ph[i] = s
+    s = r
+    innov = z
+    for i in range(NX):
+        s += h[i] * ph[i]
+        innov -= h[i] * x[i]
+    if not s > 0.0:
+        return
+    for i in range(NX):
+        k = ph[i] / s
+        x[i] += k * innov
+        for m in range(i, NX):
+            v = P[i, m] - k * ph[m]
+            P[i, m] = v
+            P[m, i] = v
+
+
+@njit(cache=True, nogil=True)
+def nhc_row(c, v, j, h):
+    """Row ``h`` (NX) of the non-holonomic constraint on body axis ``j`` (1: y,
+    2: z) for the nominal attitude ``c`` (C_b^f) and velocity ``v`` (fixed frame);
+    returns the measurement z = (C^T v)_j (the truth is 0). See the module docstring."""
+    for i in range(NX):
+        h[i] = 0.0
+    cx, cy, cz = c[0, j], c[1, j], c[2, j]
+    h[3], h[4], h[5] = cx, cy, cz
+    # c_j x v
+    h[6] = cy * v[2] - cz * v[1]
+    h[7] = cz * v[0] - cx * v[2]
+    h[8] = cx * v[1] - cy * v[0]
+    return cx * v[0] + cy * v[1] + cz * v[2]
+
+
+@njit(cache=True, nogil=True)
+def nhc_update(P, x, c, v, r):
+    """Non-holonomic constraint: body-frame lateral and vertical velocity zero
+    (noise var ``r``), two scalar updates."""
+    h = np.empty(NX)
+    for j in (1, 2):
+        z = nhc_row(c, v, j, h)
+        row_update(P, x, h, z, r)
+
+
+@njit(cache=True, nogil=True)
 def apply_correction(state, bias, x):
     """Feed the error estimate x back into the mechanization state and biases."""
     for i in range(3):
@@ -246,6 +321,7 @@ def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
     win = int(cfg[C_WIN])
     gamma = cfg[C_GAMMA]
     rz = cfg[C_ZUPT] * cfg[C_ZUPT]
+    rn = cfg[C_NHC] * cfg[C_NHC]
     ne = 0
     nflag = 0
     c = np.empty((3, 3))
@@ -304,6 +380,8 @@ def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
             continue
         if not (s_ok and phase_ok):
             acc[A_STAT] = 0.0
+        if s_ok:
+            acc[A_ANYSTAT] = 1.0
         for k in range(3):
             acc[A_F + k] += samples[i, 1 + k] - bias[k]
             acc[A_W + k] += samples[i, 4 + k] - bias[3 + k]
@@ -348,6 +426,12 @@ def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
                 upd = 2.0
             apply_correction(state, bias, x)
             acc[A_NSTAY] += 1.0
+        elif rn > 0.0 and not phase_ok and acc[A_ANYSTAT] < 0.5:
+            v = np.empty(3)
+            for k in range(3):
+                v[k] = state[4 + k]
+            nhc_update(P, x, c, v, rn)
+            apply_correction(state, bias, x)
         rec_pf[ne] = P
         rec_dx[ne] = x
         rec_t[ne] = t
@@ -358,6 +442,7 @@ def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
         acc[A_TPREV] = t
         acc[A_STAT] = 1.0
         acc[A_HELD] = 0.0
+        acc[A_ANYSTAT] = 0.0
         for k in range(6):
             acc[A_W + k] = 0.0
         if upd > 0.0 and acc[A_NSTAY] == acc[A_SETTLE]:

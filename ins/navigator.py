@@ -68,9 +68,12 @@ class NavConfig:
     segment is smoothed and published; ``detector_window`` (samples) and
     ``detector_threshold`` (in units of the sensor model's noise variance, about 6
     at rest) of the stationarity detector; ``heading_sigma`` (deg) of the initial
-    heading; ``refine_marks``: move button marks to where the data says motion
-    ended or began (whole-survey processing); ``max_history`` s of samples kept for
-    re-smoothing after a known point.
+    heading; ``nhc``: the non-holonomic constraint of a wheeled trailer while moving
+    (body-frame lateral and vertical velocity zero, 1-sigma ``nhc_sigma`` m/s, once
+    per epoch; see ``ins.eskf``; on by default: lower eps_h at 10-50 m stops in
+    ``insd study-smoother``, NEES no worse); ``refine_marks``: move button marks to
+    where the data says motion ended or began (whole-survey processing);
+    ``max_history`` s of samples kept for re-smoothing after a known point.
     """
 
     strategy: str = "stop-and-go"
@@ -91,6 +94,8 @@ class NavConfig:
     detector_window: int = 25
     detector_threshold: float = 30.0
     heading_sigma: float = 0.05
+    nhc: bool = True
+    nhc_sigma: float = 0.05
     refine_marks: bool = True
     max_history: float = 1200.0
 
@@ -113,6 +118,8 @@ class NavConfig:
             raise ValueError("detector_window: must be within [2, 256] samples")
         if not (self.zupt_sigma > 0 and self.settle >= 0 and self.detector_threshold > 0):
             raise ValueError("zupt_sigma, detector_threshold: must be > 0; settle >= 0")
+        if not self.nhc_sigma > 0:
+            raise ValueError("nhc_sigma: must be > 0 m/s")
 
     def earth(self) -> Earth:
         return Earth(math.radians(self.latitude), self.height, math.radians(self.declination))

@@ -84,7 +84,7 @@ class SmootherNavigator(Navigator):
         self._nv = self.noise.vector()
         self._cfgv = np.array(
             [cfg.epoch_samples, cfg.zupt_sigma, cfg.detector_threshold,
-             cfg.detector_window, sa, sg]
+             cfg.detector_window, sa, sg, cfg.nhc_sigma if cfg.nhc else 0.0]
         )  # fmt: skip
         self.P = np.zeros((NX, NX))
         self._acc = eskf.new_acc()

@@ -90,8 +90,9 @@ def test_known_point_closes_the_traverse():
     closed = run_survey(sim.samples, sim.marks, cfg, sim.earth, known_points=known)
     e_closed, _ = end_error(sim, closed)
     assert e_closed < 0.02 < e_free
-    # the smoother spread the closure back: the route's middle improved too
-    mid = len(sim.samples) // 2
-    d_free = np.hypot(*(free.corrected[mid] - sim.truth.r[mid])[:2])
-    d_closed = np.hypot(*(closed.corrected[mid] - sim.truth.r[mid])[:2])
-    assert d_closed < d_free
+    # the smoother spread the closure back: the whole route improved, not just its
+    # end (one sample in the middle may not: its error need not correlate with the end's)
+    def rms(r):
+        return np.sqrt(np.mean(np.sum((r.corrected - sim.truth.r)[:, :2] ** 2, axis=1)))
+
+    assert rms(closed) < 0.5 * rms(free), (rms(closed), rms(free))
