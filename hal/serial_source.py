@@ -1,14 +1,16 @@
 """Serial ADC boards over pyserial: binary protocol v1 and the ASCII line protocol.
 
-Reads whatever the port has (at least one byte, waiting up to the read timeout),
-stamps it with ``time.monotonic()`` right after the read returned and hands it to
-the streaming decoder. A vanished device (USB unplugged) is counted in
-``read_errors`` and reopened every ``reconnect_s`` by path, which is why
+Waits for the port with ``select`` (the port itself is non-blocking, so no
+per-read ``tcsetattr``), reads whatever it has, stamps it with ``time.monotonic()``
+right after the read returned and hands it to the streaming decoder. A vanished
+device (USB unplugged) is counted in ``read_errors`` and reopened every
+``reconnect_s`` by path, which is why
 ``/dev/serial/by-id/...`` paths are preferred: they survive renumbering.
 """
 
 from __future__ import annotations
 
+import select
 import time
 
 import serial
@@ -39,7 +41,7 @@ class SerialSource(Source):
     def _connect(self) -> serial.Serial:
         c = self.config
         return serial.Serial(
-            c.port, baudrate=c.baud, timeout=0.05, exclusive=c.exclusive, write_timeout=1.0
+            c.port, baudrate=c.baud, timeout=0, exclusive=c.exclusive, write_timeout=1.0
         )
 
     def open(self) -> None:
@@ -60,13 +62,13 @@ class SerialSource(Source):
                 return FrameBlock.empty(0, self.nch)
         port = self._port
         try:
-            port.timeout = max(timeout, 0.0)
-            data = port.read(max(1, min(port.in_waiting, 1 << 16)) or 1)
+            ready, _, _ = select.select([port.fileno()], [], [], max(timeout, 0.0))
+            if not ready:
+                return FrameBlock.empty(0, self.nch)
+            # readable with nothing waiting is a hang-up: read(1) raises for it
+            data = port.read(max(1, port.in_waiting))
             now = time.monotonic()
-            if port.in_waiting:
-                data += port.read(port.in_waiting)
-                now = time.monotonic()
-        except (serial.SerialException, OSError, TypeError):
+        except (serial.SerialException, OSError, TypeError, ValueError):
             # TypeError: pyserial on a closed fd; all mean "the device went away".
             self._health.read_errors += 1
             self._drop_port()
