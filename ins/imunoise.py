@@ -62,17 +62,19 @@ class ImuNoise:
     def from_models(cls, accel, gyro) -> ImuNoise:
         """From two sensor error models (duck-typed, see the module docstring)."""
 
-        def terms(m, default_bw):
+        def terms(m, default_bw, floor):
             bias = np.abs(np.asarray(m.bias, float))
             return (
-                _v3(m.noise_density),
+                # a perfect sensor still has some noise floor: keep the filter and
+                # the detector's statistics finite
+                _v3(np.maximum(np.asarray(m.noise_density, float), floor)),
                 float(m.bandwidth or default_bw),
                 _v3(np.maximum(np.asarray(m.bias_gm_sigma, float), 1e-12)),
                 float(m.bias_gm_tau),
                 _v3(np.full(3, max(float(bias.max()), 1e-12))),
             )
 
-        a, g = terms(accel, 250.0), terms(gyro, 250.0)
+        a, g = terms(accel, 250.0, 1e-6), terms(gyro, 250.0, 1e-8)
         return cls(*a, *g)
 
     def sample_sigma(self) -> tuple[float, float]:

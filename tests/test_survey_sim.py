@@ -66,3 +66,15 @@ def test_bias_correction_helps_stop_and_go(gyro):
     with_bc = eps(sim, NavConfig(bias_correction=True))[0]
     without = eps(sim, NavConfig(bias_correction=False))[0]
     assert with_bc < without / 3
+
+
+def test_smoother_with_perfect_sensors_reproduces_the_route():
+    """A sensor model with no noise at all must not break the filter or detector."""
+    from daq.cmd_simulate import simulate_survey
+
+    cfg = NavConfig(strategy="smoother")
+    sim, marks, r = simulate_survey(cfg, gyro="perfect", accel="perfect", vibration=False)
+    k = r.end_index(sim.marks)
+    assert metrics.eps_h(r.corrected[k], sim.truth.r[k]) < 1e-3
+    navigating = r.states.phase != 0  # no covariance before the filter starts at the go
+    assert np.isfinite(r.states.sigma_h[navigating]).all()
