@@ -1,8 +1,9 @@
-"""``insd experiment paper``: the paper's study in simulation, with its figures."""
+"""``insd experiment paper|smoother``: simulation studies, with their figures."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 
@@ -53,6 +54,21 @@ def register(sub) -> None:
     q.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=main)
+    r = exp.add_parser(
+        "smoother",
+        help="strategy 'smoother' against the paper's stop-and-go: eps_h against stop "
+        "interval, jittered marks with refinement, NEES",
+        description="Median eps_h over seeds against stop interval for the paper's ZUPT "
+        "and the ESKF + RTS smoother (with and without the non-holonomic constraint), "
+        "jittered marks with refinement, and NEES.",
+    )
+    r.add_argument("--seeds", type=_positive_int, default=10)
+    r.add_argument("--intervals", type=_floats, default=(10.0, 20.0, 30.0, 50.0),
+                   metavar="M,M,...")  # fmt: skip
+    r.add_argument("--jitter", type=float, default=0.3, help="mark jitter, +- s (uniform)")
+    r.add_argument("--out", metavar="DIR", help="write rows.json, summary.md and eps_h.png")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=smoother_main)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -76,4 +92,31 @@ def main(args: argparse.Namespace) -> int:
         f"{os.path.join(args.out, 'summary.md')}, results.csv and {len(out['figures'])} figures",
         file=sys.stderr,
     )
+    return 0
+
+
+def smoother_main(args: argparse.Namespace) -> int:
+    from daq.study.smoother import figure, report, run_study, summarize
+
+    intervals = args.intervals
+
+    def progress(i, n):
+        sys.stderr.write(f"\r{i}/{n} runs")
+        sys.stderr.flush()
+
+    rows = run_study(args.seeds, intervals, args.jitter, progress)
+    sys.stderr.write("\n")
+    s = summarize(rows)
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "rows.json"), "w") as f:
+            json.dump(rows, f, indent=1)
+        with open(os.path.join(args.out, "summary.md"), "w") as f:
+            f.write(report(s) + "\n")
+        figure(s, os.path.join(args.out, "eps_h.png"))
+    if args.json:
+        json.dump(s, sys.stdout, indent=1, default=str)
+        print()
+    else:
+        print(report(s))
     return 0

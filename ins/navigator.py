@@ -71,7 +71,7 @@ class NavConfig:
     heading; ``nhc``: the non-holonomic constraint of a wheeled trailer while moving
     (body-frame lateral and vertical velocity zero, 1-sigma ``nhc_sigma`` m/s, once
     per epoch; see ``ins.eskf``; on by default: lower eps_h at 10-50 m stops in
-    ``insd study-smoother``, NEES no worse); ``refine_marks``: move button marks to
+    ``insd experiment smoother``, NEES no worse); ``refine_marks``: move button marks to
     where the data says motion ended or began (whole-survey processing);
     ``max_history`` s of samples kept for re-smoothing after a known point.
     """

@@ -123,3 +123,15 @@ def test_simulate_with_auto_marks_finds_the_stops(capsys):
                     "--marks", "auto", "--json")  # fmt: skip
     assert auto["segments"] == button["segments"]
     assert auto["eps_h"] < 1.5 * button["eps_h"] + 0.05
+
+
+def test_experiment_smoother_compares_the_methods(tmp_path, capsys):
+    out = run_json(capsys, "experiment", "smoother", "--seeds", "1", "--intervals", "50",
+                   "--json", "--out", str(tmp_path))  # fmt: skip
+    assert (tmp_path / "summary.md").exists() and (tmp_path / "eps_h.png").exists()
+    assert "nees_h_mean" in out
+    rows = json.loads((tmp_path / "rows.json").read_text())
+    by = {(r["strategy"], r["nhc"]): r["eps_h"] for r in rows if r["jitter"] == 0.0}
+    # at 50 m stops the filter and smoother beat the paper's ZUPT by far, with or without NHC
+    assert by[("smoother", True)] < by[("stop-and-go", None)] / 3
+    assert by[("smoother", False)] < by[("stop-and-go", None)] / 3

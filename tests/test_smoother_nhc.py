@@ -87,6 +87,6 @@ def test_nhc_bounds_the_lateral_drift_of_a_long_straight_segment(seed):
 
 
 def test_nhc_config():
-    assert NavConfig().nhc  # on by default (see insd study-smoother)
+    assert NavConfig().nhc  # on by default (see insd experiment smoother)
     with pytest.raises(ValueError):
         NavConfig(strategy="smoother", nhc_sigma=0.0)
