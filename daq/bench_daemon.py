@@ -56,7 +56,12 @@ def _peak_rss_mb(pid: int) -> float:
     return float("nan")
 
 
-def run(seconds: float = 60.0, pos_rate_hz: float = 50.0, warmup: float = 3.0) -> dict:
+def run(
+    seconds: float = 60.0,
+    pos_rate_hz: float = 50.0,
+    warmup: float = 3.0,
+    read_period_ms: float | None = None,
+) -> dict:
     """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures."""
     stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
     with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
@@ -71,6 +76,7 @@ def run(seconds: float = 60.0, pos_rate_hz: float = 50.0, warmup: float = 3.0) -
             f'[source]\nkind = "serial"\nport = "{link}"\n'
             f'[stream]\nendpoints = ["{stream}"]\nipc = false\npos_rate_hz = {pos_rate_hz}\n'
             f'[control]\nendpoint = "{control}"\n[recording]\ndirectory = "{tmp}/rec"\n'
+            + ("" if read_period_ms is None else f"[daemon]\nread_period_ms = {read_period_ms}\n")
         )
         t_wait = time.monotonic() + 60
         while not os.path.exists(link) and time.monotonic() < t_wait:
@@ -162,8 +168,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="insd bench daemon")
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--pos-rate", type=float, default=50.0)
+    ap.add_argument("--read-period-ms", type=float, default=None, help="[daemon] read_period_ms")
     a = ap.parse_args(argv)
-    print(json.dumps(run(a.seconds, a.pos_rate), indent=2))
+    print(json.dumps(run(a.seconds, a.pos_rate, read_period_ms=a.read_period_ms), indent=2))
     return 0
 
 

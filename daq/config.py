@@ -116,7 +116,7 @@ class DaemonSection(_Model):
     ring_seconds: float = Field(30.0, gt=0, description="ring buffer capacity, s of samples")
     read_frames: int = Field(1024, ge=1, description="frames asked of the source per read")
     read_period_ms: float = Field(
-        20.0, ge=0, le=50, description="shortest interval between source reads, ms (0: at once)"
+        40.0, ge=0, le=50, description="shortest interval between source reads, ms (0: at once)"
     )
     batch_ms: float = Field(
         10.0,
