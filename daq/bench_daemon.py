@@ -60,7 +60,7 @@ def run(
     seconds: float = 60.0,
     pos_rate_hz: float = 50.0,
     warmup: float = 3.0,
-    read_period_ms: float | None = None,
+    read_period_ms: float | None = None, strategy: str | None = None,
 ) -> dict:
     """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures."""
     stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
@@ -77,6 +77,7 @@ def run(
             f'[stream]\nendpoints = ["{stream}"]\nipc = false\npos_rate_hz = {pos_rate_hz}\n'
             f'[control]\nendpoint = "{control}"\n[recording]\ndirectory = "{tmp}/rec"\n'
             + ("" if read_period_ms is None else f"[daemon]\nread_period_ms = {read_period_ms}\n")
+            + ("" if strategy is None else f'[navigation]\nstrategy = "{strategy}"\n')
         )
         t_wait = time.monotonic() + 60
         while not os.path.exists(link) and time.monotonic() < t_wait:
@@ -169,8 +170,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--pos-rate", type=float, default=50.0)
     ap.add_argument("--read-period-ms", type=float, default=None, help="[daemon] read_period_ms")
+    ap.add_argument("--strategy", default=None, help="[navigation] strategy")
     a = ap.parse_args(argv)
-    print(json.dumps(run(a.seconds, a.pos_rate, read_period_ms=a.read_period_ms), indent=2))
+    res = run(a.seconds, a.pos_rate, read_period_ms=a.read_period_ms, strategy=a.strategy)
+    print(json.dumps(res, indent=2))
     return 0
 
 
