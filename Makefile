@@ -13,7 +13,7 @@ $(BIN)/.installed: pyproject.toml
 	touch $@
 
 run: $(BIN)/.installed
-	$(BIN)/insd simulate --route paper --strategy stop-and-go --interval 10 --gyro fog --seed 1 --json
+	$(BIN)/insd run
 
 test: $(BIN)/.installed
 	$(BIN)/ruff check .
