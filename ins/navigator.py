@@ -267,20 +267,27 @@ class Navigator:
             if after.shape[0]:
                 self._rest.append(after)
         else:
-            rest = self._rest.view()
             if self.phase == MOVING or (self.config.strategy == "nonstop" and self.phase != ALIGN):
                 self._to_moving(t)
                 return
-            if rest.shape[0] == 0 or t < rest[0, 0] - EPS_T:
-                raise MarkError(f"go mark at t={t:.3f} s: before the current stay")
-            j = int(np.searchsorted(rest[:, 0], t - EPS_T))
-            again = rest[j:].copy()
-            self._rest.truncate(j)
-            self._to_moving(float(again[0, 0]) if again.shape[0] else t)
-            if again.shape[0]:
-                scratch = np.empty((again.shape[0], strapdown.OUT_COLS))
-                flags = np.zeros(again.shape[0], np.uint8)
-                self._integrate(again, scratch, flags)
+            self._late_go(t)
+
+    def _late_go(self, t: float) -> None:
+        """A go behind the last sample, at rest: the standstill's samples from the
+        go on are run again as moving (their real-time states were given as resting)."""
+        rest = self._rest.view()
+        if rest.shape[0] == 0 or t < rest[0, 0] - EPS_T:
+            raise MarkError(f"go mark at t={t:.3f} s: before the current stay")
+        j = int(np.searchsorted(rest[:, 0], t - EPS_T))
+        again = rest[j:].copy()
+        self._rest.truncate(j)
+        self._to_moving(float(again[0, 0]) if again.shape[0] else t)
+        if again.shape[0]:
+            self._rerun(again)
+
+    def _rerun(self, samples: np.ndarray) -> None:
+        n = samples.shape[0]
+        self._integrate(samples, np.empty((n, strapdown.OUT_COLS)), np.zeros(n, np.uint8))
 
     # ------------------------------------------------------------------ samples
     def process(self, samples: np.ndarray) -> StateBlock:

@@ -31,7 +31,7 @@ import numpy as np
 from . import eskf, strapdown
 from .buffers import RowBuffer
 from .eskf import NX
-from .navigator import ALIGN, EPS_T, MOVING, STOPPED, MarkError, NavConfig, Navigator, Segment
+from .navigator import ALIGN, EPS_T, MOVING, STOPPED, NavConfig, Navigator, Segment
 from .smoother import correct_samples, rts
 
 HIST_COLS = 8  # t, r(3), v(3), epoch id
@@ -186,17 +186,12 @@ class SmootherNavigator(Navigator):
         if self.phase != ALIGN:
             self._to_moving(self._t_last)
             return
-        rest = self._rest.view()
-        if rest.shape[0] == 0 or t < rest[0, 0] - EPS_T:
-            raise MarkError(f"go mark at t={t:.3f} s: before the current stay")
-        j = int(np.searchsorted(rest[:, 0], t - EPS_T))
-        again = rest[j:].copy()
-        self._rest.truncate(j)
-        self._to_moving(float(again[0, 0]) if again.shape[0] else t)
-        if again.shape[0]:
-            n = again.shape[0]
-            self._filter(again, np.empty((n, strapdown.OUT_COLS)), np.zeros(n, np.uint8),
-                         np.empty((n, 2)), np.zeros(n, np.bool_), np.zeros(n))  # fmt: skip
+        self._late_go(t)
+
+    def _rerun(self, samples: np.ndarray) -> None:
+        n = samples.shape[0]
+        self._filter(samples, np.empty((n, strapdown.OUT_COLS)), np.zeros(n, np.uint8),
+                     np.empty((n, 2)), np.zeros(n, np.bool_), np.zeros(n))  # fmt: skip
 
     def _to_moving(self, t_go: float) -> None:
         if self.phase == ALIGN:
