@@ -1,4 +1,5 @@
-"""``insd mark stop|go``, ``insd survey new``, ``insd relevel``: requests to the daemon."""
+"""``insd mark stop|go``, ``insd survey new``, ``insd relevel``, ``insd known-point NAME``:
+requests to the daemon."""
 
 from __future__ import annotations
 
@@ -23,6 +24,12 @@ def register(sub) -> None:
     p = sub.add_parser("relevel", help="restart the leveling (while aligning)")
     _common(p)
     p.set_defaults(func=lambda a: request(a, "relevel"))
+    p = sub.add_parser("known-point", help="the trailer stands on a control point (smoother)")
+    p.add_argument("name", help="a point of navigation.known_points, or any name with --at")
+    p.add_argument("--at", metavar="N,W,UP", help="its coordinates, m (fixed frame)")
+    p.add_argument("--sigma", type=float, help="its 1-sigma, m (default: the table's, 0.005)")
+    _common(p)
+    p.set_defaults(func=known_point)
 
 
 def request(args, cmd: str, **kw) -> int:
@@ -37,3 +44,18 @@ def request(args, cmd: str, **kw) -> int:
     if not reply.get("ok"):
         return 1
     return 0 if reply.get("accepted", True) else 1
+
+
+def known_point(args) -> int:
+    kw = {"name": args.name}
+    if args.at:
+        try:
+            kw["r"] = [float(v) for v in args.at.split(",")]
+        except ValueError:
+            kw["r"] = None
+        if kw["r"] is None or len(kw["r"]) != 3:
+            print("insd known-point: --at takes three numbers N,W,UP (m)", file=sys.stderr)
+            return 2
+    if args.sigma is not None:
+        kw["sigma"] = args.sigma
+    return request(args, "known-point", **kw)

@@ -39,6 +39,7 @@ def run(args) -> int:
         cfg = load_config(args.config)
         cfg = _overrides(cfg, args)
         cfg.calibration_config()
+        cfg.known_points_table()
     except ConfigError as e:
         where = args.config or "the embedded default config"
         print(f"insd: invalid configuration ({where}):", file=sys.stderr)

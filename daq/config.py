@@ -48,11 +48,23 @@ class NavigationConfig(_Model):
     declination: float = Field(0.0, ge=-180, le=180, description="magnetic declination, deg")
     align_seconds: float | None = Field(None, gt=0, description="start without a go mark, s")
     max_gap: float = Field(0.02, gt=0, description="a longer step while moving invalidates, s")
+    known_points: str | None = Field(
+        None, description="TOML file of control points (ins.knownpoints), strategy smoother"
+    )
+
+    @field_validator("known_points")
+    @classmethod
+    def _known_points_need_the_smoother(cls, v, info):
+        strategy = info.data.get("strategy")
+        if v and strategy != "smoother":
+            raise ValueError(f"control points are position updates of strategy 'smoother' "
+                             f"(strategy is {strategy!r})")  # fmt: skip
+        return v
 
     def nav_config(self):
         from ins.navigator import NavConfig
 
-        return NavConfig(**self.model_dump())
+        return NavConfig(**self.model_dump(exclude={"known_points"}))
 
 
 class StreamConfig(_Model):
@@ -166,6 +178,24 @@ class DaemonConfig(_Model):
         except ValidationError as e:
             raise ConfigError(format_errors(e, prefix=f"calibration ({cal})")) from e
 
+    def known_points_table(self) -> dict:
+        """The control points ``navigation.known_points`` names, by name
+        (``ins.knownpoints.KnownPoint``); {} without a file."""
+        from ins.knownpoints import parse_known_points
+
+        path = self.navigation.known_points
+        if not path:
+            return {}
+        try:
+            with open(path, "rb") as f:
+                return parse_known_points(tomllib.load(f))
+        except FileNotFoundError as e:
+            raise ConfigError(f"navigation.known_points: file not found: {path}") from e
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"navigation.known_points: {path}: not valid TOML: {e}") from e
+        except ValueError as e:
+            raise ConfigError(f"navigation.known_points: {path}: {e}") from e
+
 
 def format_errors(e: ValidationError, prefix: str = "") -> str:
     """One line per error: ``section.field: reason``."""
@@ -212,4 +242,10 @@ def load_config(path: str | Path | None) -> DaemonConfig:
         rel = Path(path).parent / cfg.calibration
         if rel.exists() and not Path(cfg.calibration).exists():
             cfg = cfg.model_copy(update={"calibration": str(rel)})
+    kp = cfg.navigation.known_points
+    if kp and not os.path.isabs(kp):
+        rel = Path(path).parent / kp
+        if rel.exists() and not Path(kp).exists():
+            nav = cfg.navigation.model_copy(update={"known_points": str(rel)})
+            cfg = cfg.model_copy(update={"navigation": nav})
     return cfg

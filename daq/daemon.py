@@ -145,6 +145,7 @@ class Daemon:
         self.cfg = cfg
         self.rate = float(cfg.source.rate_hz)
         self.calibration = Calibration(cfg.calibration_config())
+        self.known_points = cfg.known_points_table()
         self.notifier = Notifier()
         if status_line is None:
             mode = cfg.daemon.status_line
@@ -318,8 +319,35 @@ class Daemon:
                 return {"ok": False, "error": "no survey running"}
             ok, detail = self.pipeline.relevel()
             return {"ok": ok, "detail": detail} if ok else {"ok": False, "error": detail}
+        if cmd == "known-point":
+            return self._known_point(req)
         return {"ok": False, "error": f"unknown command {cmd!r} (mark, status, new-survey, "
-                "relevel)"}  # fmt: skip
+                "relevel, known-point)"}  # fmt: skip
+
+    def _known_point(self, req: dict) -> dict:
+        """``{"cmd": "known-point", "name": "BM1"}`` (a point of the config's table) or
+        with ``"r": [north, west, up]`` (m) and optional ``"sigma"`` (m)."""
+        name = req.get("name")
+        if not isinstance(name, str) or not name:
+            return {"ok": False, "error": "known-point: give the point's name"}
+        if self.pipeline is None:
+            return {"ok": False, "error": "no survey running"}
+        r, sigma = req.get("r"), req.get("sigma")
+        if r is None:
+            kp = self.known_points.get(name)
+            if kp is None:
+                have = ", ".join(sorted(self.known_points)) or "none: navigation.known_points"
+                return {"ok": False, "error": f"no known point {name!r} (have {have})"}
+            r, sigma = kp.r.tolist(), kp.sigma if sigma is None else sigma
+        try:
+            r = [float(v) for v in r]
+            sigma = 0.005 if sigma is None else float(sigma)
+        except (TypeError, ValueError):
+            return {"ok": False, "error": "known-point: r must be 3 numbers, sigma a number"}
+        if len(r) != 3:
+            return {"ok": False, "error": "known-point: r must be 3 numbers (north, west, up)"}
+        ok, detail = self.pipeline.known_point(name, r, sigma)
+        return {"ok": True, "accepted": ok, "detail": detail, "survey": self.survey}
 
     # ------------------------------------------------------------------ status
     def _status_dict(self) -> dict:

@@ -97,7 +97,8 @@ class EventMsg(_Msg):
     schema_: Literal["insd.event/1"] = Field("insd.event/1", alias="schema")
     survey: str
     kind: str = Field(
-        description="stop | go | survey-start | survey-end | gap | overflow | device | relevel"
+        description="stop | go | survey-start | survey-end | gap | overflow | device | relevel "
+        "| known-point"
     )
     t: float | None = Field(None, description="board time of the event, s")
     source: str = Field("daemon", description="din (board input) | gpio | software | daemon")

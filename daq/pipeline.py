@@ -71,7 +71,7 @@ class Pipeline:
         self.marks_rejected = 0
         self.segments = 0
         self.state = {"t": None, "pos": [0.0, 0.0, 0.0], "phase": "align", "segment": 0,
-                      "valid": True}  # fmt: skip
+                      "valid": True, "sigma_h": math.nan}  # fmt: skip
         self._samples = np.empty((1024, 7))
         self._gap_t: float | None = None  # a device loss: invalid until the next stop
 
@@ -110,6 +110,36 @@ class Pipeline:
         ok = self.nav.relevel()
         detail = "re-levelled" if ok else "not at rest long enough (or moving): not re-levelled"
         self._event("relevel", self.state["t"], "software", accepted=ok, detail=detail)
+        return ok, detail
+
+    def known_point(self, name: str, r, sigma: float) -> tuple[bool, str]:
+        """The trailer stands on control point ``name`` at ``r`` (m, fixed frame) with
+        1-sigma ``sigma`` (m): a position update of the smoother at this stop, and the
+        segments since the previous one republished. Only while stopped (a pending
+        update would otherwise land on whatever stop comes next). Recorded with its
+        coordinates at its stream position, so replay does the same."""
+        t = self.state["t"]
+        if not hasattr(self.nav, "known_point"):
+            ok, detail = False, f"needs strategy 'smoother' (not {self.nav_config.strategy!r})"
+        elif self.state["phase"] != "stopped":
+            ok, detail = False, f"the trailer is {self.state['phase']}: send it while stopped on it"
+        else:
+            try:
+                self.nav.known_point(r, sigma)
+            except ValueError as e:
+                ok, detail = False, str(e)
+            else:
+                x, y, z = (float(v) for v in r)
+                px, py, pz = self.state["pos"]
+                off = math.hypot(x - px, y - py)
+                ok, detail = True, (f"{name}: N {x:.3f} W {y:.3f} Z {z:.3f} m +- {sigma:g} m, "
+                                    f"{off:.3f} m horizontally and {z - pz:+.3f} m vertically "
+                                    f"from the estimate (its 1-sigma {self.state['sigma_h']:.3f} "
+                                    f"m horizontally)")  # fmt: skip
+                if self.recorder is not None:
+                    self.recorder.event(kind="known-point", name=name,
+                                        r=[x, y, z], sigma=float(sigma))  # fmt: skip
+        self._event("known-point", t, "software", accepted=ok, detail=detail)
         return ok, detail
 
     def device_gap(self, detail: str = "") -> None:
@@ -184,7 +214,7 @@ class Pipeline:
         last = len(blk) - 1
         self.state = {"t": float(st.t[last]), "pos": st.pos[last].tolist(),
                       "phase": PHASE_NAMES[int(st.phase[last])], "segment": int(st.segment[last]),
-                      "valid": bool(valid[last])}  # fmt: skip
+                      "valid": bool(valid[last]), "sigma_h": float(st.sigma_h[last])}  # fmt: skip
         for i in idx.tolist():
             x, y, z = st.pos[i].tolist()
             vx, vy, vz = st.vel[i].tolist()

@@ -60,6 +60,8 @@ def replay_messages(
             p._mark(r.data["kind"], float(r.data["t"]), r.data["source"])
         elif r.type == EVENT and r.data.get("kind") == "relevel":
             p.relevel()
+        elif r.type == EVENT and r.data.get("kind") == "known-point":
+            p.known_point(r.data["name"], r.data["r"], float(r.data["sigma"]))
         elif r.type == EVENT and r.data.get("kind") == "device-gap":
             p.device_gap(r.data.get("detail", ""))
         yield from out

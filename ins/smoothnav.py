@@ -110,7 +110,8 @@ class SmootherNavigator(Navigator):
     def known_point(self, r, sigma=0.005) -> None:
         """The platform stands on a point of known coordinates ``r`` (m, fixed frame)
         with 1-sigma ``sigma`` (m, scalar or per axis): a position update at the
-        next epoch at rest."""
+        next epoch at rest of this stay (dropped, with a problem noted, at the go if
+        none came)."""
         r = np.asarray(r, float).reshape(3)
         s = np.broadcast_to(np.asarray(sigma, float), (3,))
         if not (np.all(np.isfinite(r)) and np.all(s > 0)):
@@ -200,6 +201,12 @@ class SmootherNavigator(Navigator):
             self._start_filter(rest, t_go)
         elif not self._stay_done:
             self._smooth_stay()
+        if self._acc[eskf.A_KNOWN] > 0.5:
+            # given too late in the stay for an epoch at rest: it must not land on the
+            # next stop, which is another point
+            self._acc[eskf.A_KNOWN] = 0.0
+            self.problems.append(f"known point dropped: no epoch at rest after it (go at "
+                                 f"t={t_go:.3f} s)")  # fmt: skip
         self._acc[eskf.A_SETTLE] = -1.0
         self._rest.clear()
         self.phase = MOVING

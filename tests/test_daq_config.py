@@ -28,6 +28,7 @@ def test_the_embedded_default_is_the_fake_board_stop_and_go():
         ({"navigation": {"strategy": "zupt"}}, "navigation.strategy", "stop-and-go"),
         ({"recording": {"fsync_interval": 5}}, "recording.fsync_interval", "1"),
         ({"button": {"mode": "tap"}}, "button.mode", "toggle"),
+        ({"navigation": {"known_points": "p.toml"}}, "navigation.known_points", "'smoother'"),
     ],
 )
 def test_bad_config_names_the_field_and_the_reason(data, field, reason):
@@ -43,7 +44,9 @@ def test_shipped_configs_validate():
     files = [*Path("config").glob("insd*.toml"), *Path("config/examples").glob("*.toml")]
     assert files
     for f in files:
-        load_config(f)
+        cfg = load_config(f)
+        cfg.known_points_table()
+    assert load_config("config/examples/fake-smoother.toml").known_points_table()
 
 
 def test_unreadable_files_are_config_errors(tmp_path):
@@ -53,3 +56,18 @@ def test_unreadable_files_are_config_errors(tmp_path):
     bad.write_text("[stream\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_config(bad)
+
+
+def test_known_points_load_relative_to_the_config_and_errors_name_the_field(tmp_path):
+    (tmp_path / "points.toml").write_text("[points.BM1]\nnorth = 1.5\nwest = -2\nup = 0.25\n")
+    cfg = tmp_path / "insd.toml"
+    cfg.write_text('[navigation]\nstrategy = "smoother"\nknown_points = "points.toml"\n')
+    table = load_config(cfg).known_points_table()
+    assert list(table) == ["BM1"] and table["BM1"].r.tolist() == [1.5, -2.0, 0.25]
+    assert table["BM1"].sigma == 0.005
+    (tmp_path / "points.toml").write_text("[points.BM1]\nnorth = 1.5\nup = 0.25\n")
+    with pytest.raises(ConfigError, match=r"navigation.known_points: .*'BM1'.*west"):
+        load_config(cfg).known_points_table()
+    (tmp_path / "points.toml").unlink()
+    with pytest.raises(ConfigError, match="navigation.known_points: file not found"):
+        load_config(cfg).known_points_table()

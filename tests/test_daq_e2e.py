@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import zmq
 
@@ -232,7 +233,6 @@ vanish_for = 1.0
     assert moving_after_gap and not any(m["valid"] for m in moving_after_gap)
     assert all(m["valid"] for m in pos if m["t"] < gaps[0]["t"])
     # nothing recorded before the vanish was lost: the recording is continuous up to it
-    import numpy as np
 
     from daq.recorder import Recording
 
@@ -269,3 +269,59 @@ def test_a_recording_cut_off_by_a_kill_replays_up_to_its_last_whole_record(daemo
     assert len(common) > 50
     assert all(streamed[json.loads(x)["seq"]] == x for x in common)
     assert json.loads(common[-1])["seq"] > json.loads(common[0])["seq"]
+
+
+def test_a_known_point_at_a_stop_pulls_the_republished_segments_to_it_and_replays(
+    daemon_factory, tmp_path
+):
+    """The smoother in the daemon, on the fake board's own button: a control point sent
+    while stopped on it is a position update, the next stop republishes the segments
+    since with the closure spread, and the replay does the same, byte for byte."""
+    (tmp_path / "points.toml").write_text("[points.BM0]\nnorth = 0\nwest = 0\nup = 0\n")
+    d = daemon_factory(
+        f"""
+[source]
+kind = "fake"
+pace = "realtime"
+interval = 5.0
+stay = 4.0
+[navigation]
+strategy = "smoother"
+known_points = "{tmp_path / 'points.toml'}"
+"""
+    )
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "align", timeout=60)
+    early = d.ctl.request("known-point", name="BM0")  # aligning: the start is the origin
+    assert early["ok"] and not early["accepted"] and "align" in early["detail"]
+    assert not d.ctl.request("known-point", name="BM9")["ok"]  # not in the table
+    first = d.pump(until=lambda t, m: t == "seg" and m["index"] == 1, timeout=40)
+    at = d.pump(until=lambda t, m: t == "pos" and m["phase"] == "stopped", timeout=5)
+    # a control point 5 cm north of where the filter thinks the trailer stands, known
+    # far better than the filter knows its position after 5 m
+    r = [at["northing"] + 0.05, at["westing"], at["elevation"]]
+    kp = d.ctl.request("known-point", name="BM1", r=r, sigma=0.0005)
+    assert kp["ok"] and kp["accepted"], kp
+    import re
+
+    off = re.search(r"([0-9.]+) m horizontally and", kp["detail"])
+    assert off and abs(float(off.group(1)) - 0.05) < 0.003 and "1-sigma" in kp["detail"], kp
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "moving", timeout=10)
+    moving = d.ctl.request("known-point", name="BM0")
+    assert moving["ok"] and not moving["accepted"] and "moving" in moving["detail"]
+    d.pump(until=lambda t, m: t == "seg" and m["index"] == 2, timeout=30)
+    assert d.terminate() < 2.0 and d.proc.returncode == 0, d.output()
+
+    segs = [m for m in d.messages("seg") if m["survey"] == first["survey"]]
+    again = [m for m in segs if m["index"] == 1 and m["seq"] > first["seq"]]
+    assert len(again) == 1  # republished with the closure
+    end0, end1 = np.array(first["end"]), np.array(again[0]["end"])
+    assert np.linalg.norm(end1[:2] - np.array(r[:2])) < 0.005, (end0, end1, r)
+    assert 0.045 < end1[0] - end0[0] < 0.055
+    # the segment's start (the trailer at the origin) moved far less than its end
+    assert np.linalg.norm(np.array(again[0]["pos"][0]) - first["pos"][0]) < 0.01
+    events = [m for m in d.messages("event") if m["kind"] == "known-point"]
+    assert [e["accepted"] for e in events] == [False, True, False]
+    (rec_dir,) = [p for p in find_recordings(d.rec) if p.name == first["survey"]]
+    streamed = [x for t, x in d.got if t == "seg" and json.loads(x)["survey"] == rec_dir.name]
+    replayed = [x for t, x in replay_messages(rec_dir, ("seg",))]
+    assert replayed[: len(streamed)] == streamed

@@ -96,3 +96,17 @@ def test_known_point_closes_the_traverse():
         return np.sqrt(np.mean(np.sum((r.corrected - sim.truth.r)[:, :2] ** 2, axis=1)))
 
     assert rms(closed) < 0.5 * rms(free), (rms(closed), rms(free))
+
+
+def test_a_known_point_given_after_the_last_epoch_at_rest_is_dropped_not_moved_on():
+    sim = simulate(interval=20.0, seed=3)
+    cfg = smoother_cfg(sim)
+    free = run_survey(sim.samples, sim.marks, cfg, sim.earth)
+    t_go = [t for kind, t in free.marks if kind == "go"][2]  # as refined to the data
+    # 1 ms before a go: no whole epoch at rest is left, and the next stop is another
+    # point, so coordinates far from it must not be applied there
+    late = [(t_go - 0.001, np.array([50.0, 50.0, 5.0]), 0.005)]
+    r = run_survey(sim.samples, sim.marks, cfg, sim.earth, known_points=late)
+    assert any("known point dropped" in p for p in r.problems)
+    assert r.navigator.known_points_used == 0
+    assert np.array_equal(r.corrected, free.corrected)
