@@ -27,6 +27,9 @@ class PtyPair:
 
     def _make(self) -> None:
         self.master_fd, self._slave_fd = os.openpty()
+        # a blocking write to a full pty waits for the host to read, forever if the
+        # host is the same thread: non-blocking, ``write`` waits in select with a timeout
+        os.set_blocking(self.master_fd, False)
         tty.setraw(self._slave_fd, termios.TCSANOW)
         self.slave_name = os.ttyname(self._slave_fd)
         if self.link:

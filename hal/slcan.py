@@ -56,9 +56,10 @@ class SlcanAdapter:
                 else:
                     self.pty.write(b"\r")
 
-    def send(self, frames) -> int:
-        """Put ``(arbitration_id, data)`` frames on the line; returns bytes written."""
-        return self.pty.write(b"".join(slcan_frame(i, d) for i, d in frames))
+    def send(self, frames, timeout: float = 1.0) -> int:
+        """Put ``(arbitration_id, data)`` frames on the line, waiting up to ``timeout`` s
+        at a time for the host to read; returns bytes written."""
+        return self.pty.write(b"".join(slcan_frame(i, d) for i, d in frames), timeout)
 
     def close(self) -> None:
         self._stop.set()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import can
@@ -103,8 +104,14 @@ def test_over_slcan_on_a_pty():
         try:
             assert adapter.is_open.wait(2.0)
             assert b"S6" in adapter.commands  # 500 kbit/s
-            adapter.send(encode_can(c % 4096, d, x))
+            # 13 kB, more than a pty holds: the host reads while the adapter writes
+            sent = []
+            th = threading.Thread(target=lambda: sent.append(adapter.send(
+                encode_can(c % 4096, d, x), timeout=5.0)))  # fmt: skip
+            th.start()
             blk = read_n(src, 300)
+            th.join(10.0)
+            assert sent and sent[0] > 4096
         finally:
             src.close()
             adapter.close()
