@@ -66,6 +66,10 @@ def register(sub) -> None:
     r.add_argument("--intervals", type=_floats, default=(10.0, 20.0, 30.0, 50.0),
                    metavar="M,M,...")  # fmt: skip
     r.add_argument("--jitter", type=float, default=0.3, help="mark jitter, +- s (uniform)")
+    r.add_argument("--residuals", choices=["fixed", "drawn", "both"], default="both",
+                   help="sensor scale-factor and misalignment residuals: the presets' "
+                   "values (one instrument), drawn per seed (instruments of the kind), "
+                   "or both")  # fmt: skip
     r.add_argument("--out", metavar="DIR", help="write rows.json, summary.md and eps_h.png")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=smoother_main)
@@ -104,7 +108,8 @@ def smoother_main(args: argparse.Namespace) -> int:
         sys.stderr.write(f"\r{i}/{n} runs")
         sys.stderr.flush()
 
-    rows = run_study(args.seeds, intervals, args.jitter, progress)
+    sets = ("fixed", "drawn") if args.residuals == "both" else (args.residuals,)
+    rows = run_study(args.seeds, intervals, args.jitter, progress, residuals=sets)
     sys.stderr.write("\n")
     s = summarize(rows)
     if args.out:

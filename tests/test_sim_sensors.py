@@ -124,3 +124,23 @@ def test_unknown_term_and_preset_raise():
         fog().without("wobble")
     with pytest.raises(ValueError, match="unknown gyro preset"):
         simulate(gyro="laser")
+
+
+def test_drawn_residuals_are_one_instrument_per_seed_within_the_bounds():
+    base = ja5v()
+    a, b, again = base.drawn(1), base.drawn(2), base.drawn(1)
+    assert np.array_equal(a.scale_factor, again.scale_factor)
+    assert not np.array_equal(a.scale_factor, b.scale_factor)
+    assert np.all(np.abs(a.scale_factor) <= np.max(np.abs(base.scale_factor)))
+    assert np.all(np.abs(a.misalignment) <= np.max(np.abs(base.misalignment)))
+    assert np.all(np.diag(a.misalignment) == 0) and np.any(a.misalignment != 0)
+    assert np.array_equal(a.bias, base.bias) and np.array_equal(a.noise_density,
+                                                                base.noise_density)  # fmt: skip
+    fixed = simulate(interval=20.0, seed=4, residuals="fixed")
+    drawn = simulate(interval=20.0, seed=4, residuals="drawn")
+    assert np.array_equal(fixed.accel.scale_factor, base.scale_factor)
+    assert np.array_equal(drawn.accel.scale_factor, base.drawn(4, 0).scale_factor)
+    assert not np.array_equal(drawn.gyro.misalignment, fog().misalignment)
+    assert np.array_equal(drawn.truth.r, fixed.truth.r)  # the same survey, another box
+    with pytest.raises(ValueError, match="residuals"):
+        simulate(interval=20.0, seed=4, residuals="random")

@@ -25,14 +25,24 @@ from ins.navigator import NavConfig
 from ins.survey import run_survey
 
 INTERVALS = (10.0, 20.0, 30.0, 50.0)
+# "fixed": the presets' scale-factor and misalignment values, one instrument surveyed
+# again and again (seeds redraw only noise and wander); "drawn": those residuals drawn
+# per seed within their bounds, a Monte Carlo over instruments of the kind
+RESIDUALS = ("fixed", "drawn")
+RESIDUAL_TITLES = {
+    "fixed": "Sensor residuals fixed (one instrument: the presets' scale factors and "
+             "misalignments; seeds redraw noise and wander)",
+    "drawn": "Sensor residuals drawn per seed within their bounds (a Monte Carlo over "
+             "instruments of the kind)",
+}  # fmt: skip
 
 
 def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
             refine: bool = True, speed: float = 1.4, gyro: str = "fog",
-            nhc: bool | None = None) -> dict:  # fmt: skip
+            nhc: bool | None = None, residuals: str = "fixed") -> dict:  # fmt: skip
     from hal.sim import simulate
 
-    sim = simulate(interval=interval, seed=seed, speed=speed, gyro=gyro)
+    sim = simulate(interval=interval, seed=seed, speed=speed, gyro=gyro, residuals=residuals)
     marks = list(sim.marks)
     if jitter:
         rng = np.random.default_rng([seed, 77])
@@ -52,6 +62,7 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
         "eps_h": metrics.eps_h(est, true), "eps_v": metrics.eps_v(est, true),
         "samples": len(sim.samples), "seconds": elapsed, "nees_h": math.nan,
         "sigma_h": math.nan, "nhc": cfg.nhc if strategy == "smoother" else None,
+        "residuals": residuals,
     }  # fmt: skip
     if strategy == "smoother":
         seg = next((s for s in reversed(r.segments)
@@ -65,25 +76,39 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
     return out
 
 
-def run_study(seeds: int = 10, intervals=INTERVALS, jitter: float = 0.3, progress=None):
-    """Rows: the paper's stop-and-go and the smoother with the non-holonomic
-    constraint off and on, at every interval; the smoother (default config) with
-    jittered marks at 10 m."""
+def run_study(seeds: int = 10, intervals=INTERVALS, jitter: float = 0.3, progress=None,
+              residuals=RESIDUALS):  # fmt: skip
+    """Rows, for each sensor-residual set (``hal.sim.simulate(residuals=)``): the
+    paper's stop-and-go and the smoother at every interval and the smoother with
+    jittered marks at 10 m; with the fixed residuals also the smoother with the
+    non-holonomic constraint off and on."""
     rows = []
-    jobs = [(iv, s, st, 0.0, nhc) for iv in intervals
-            for st, nhc in (("stop-and-go", None), ("smoother", False), ("smoother", True))
-            for s in range(1, seeds + 1)]  # fmt: skip
-    jobs += [(10.0, s, "smoother", jitter, None) for s in range(1, seeds + 1)]
-    for n, (iv, s, st, jt, nhc) in enumerate(jobs):
-        rows.append(one_run(iv, s, st, jt, nhc=nhc))
+    jobs = []
+    for res in residuals:
+        variants = (("stop-and-go", None), ("smoother", False), ("smoother", True))
+        if res != "fixed":
+            variants = (("stop-and-go", None), ("smoother", None))
+        jobs += [(iv, s, st, 0.0, nhc, res) for iv in intervals for st, nhc in variants
+                 for s in range(1, seeds + 1)]  # fmt: skip
+        jobs += [(10.0, s, "smoother", jitter, None, res) for s in range(1, seeds + 1)]
+    for n, (iv, s, st, jt, nhc, res) in enumerate(jobs):
+        rows.append(one_run(iv, s, st, jt, nhc=nhc, residuals=res))
         if progress:
             progress(n + 1, len(jobs))
     return rows
 
 
 def summarize(rows) -> dict:
+    """``{residual set: summary}`` for each set in ``rows`` (see ``summarize_set``)."""
+    sets = [r for r in RESIDUALS if any(x.get("residuals", "fixed") == r for x in rows)]
+    return {r: summarize_set([x for x in rows if x.get("residuals", "fixed") == r])
+            for r in sets}  # fmt: skip
+
+
+def summarize_set(rows) -> dict:
     """Medians per interval; "smoother" is the default configuration
-    (``NavConfig().nhc``), "smoother_nhc_off"/"smoother_nhc_on" the two settings."""
+    (``NavConfig().nhc``), "smoother_nhc_off"/"smoother_nhc_on" the two settings
+    (NaN where not run)."""
     default_nhc = NavConfig().nhc
 
     def pick(strategy, interval=None, jitter=0.0, nhc=None):
@@ -135,17 +160,35 @@ def summarize(rows) -> dict:
 
 
 def report(s: dict) -> str:
+    """Markdown: a section per residual set."""
+    out = []
+    for res, one in s.items():
+        out += [f"### {RESIDUAL_TITLES.get(res, res)}", "", report_set(one), ""]
+    return "\n".join(out).rstrip()
+
+
+def report_set(s: dict) -> str:
     lines = ["| stop interval (m) | paper eps_h (m) | smoother eps_h (m) | paper eps_v (m) "
              "| smoother eps_v (m) |", "|---|---|---|---|---|"]  # fmt: skip
     for iv, row in s["table"].items():
         lines.append(f"| {iv:g} | {row['paper']:.3f} | {row['smoother']:.3f} | "
                      f"{row['paper_v']:.3f} | {row['smoother_v']:.3f} |")  # fmt: skip
-    lines += ["", f"Non-holonomic constraint (default: {'on' if s.get('default_nhc') else 'off'}):",
-              "", "| stop interval (m) | eps_h NHC off (m) | eps_h NHC on (m) | NEES_h off "
-              "| NEES_h on |", "|---|---|---|---|---|"]  # fmt: skip
-    for iv, row in s["table"].items():
-        lines.append(f"| {iv:g} | {row['smoother_nhc_off']:.3f} | {row['smoother_nhc_on']:.3f} | "
-                     f"{row['nees_nhc_off']:.2f} | {row['nees_nhc_on']:.2f} |")  # fmt: skip
+    both = all(not (math.isnan(r["smoother_nhc_off"]) or math.isnan(r["smoother_nhc_on"]))
+               for r in s["table"].values())  # fmt: skip
+    if both:
+        lines += ["", "Non-holonomic constraint (default: "
+                  f"{'on' if s.get('default_nhc') else 'off'}):", "",
+                  "| stop interval (m) | eps_h NHC off (m) | eps_h NHC on (m) | NEES_h off "
+                  "| NEES_h on |", "|---|---|---|---|---|"]  # fmt: skip
+        for iv, row in s["table"].items():
+            lines.append(f"| {iv:g} | {row['smoother_nhc_off']:.3f} | "
+                         f"{row['smoother_nhc_on']:.3f} | {row['nees_nhc_off']:.2f} | "
+                         f"{row['nees_nhc_on']:.2f} |")  # fmt: skip
+    else:
+        lines += ["", "| stop interval (m) | NEES_h (expected 2) |", "|---|---|"]
+        key = "nees_nhc_on" if s.get("default_nhc") else "nees_nhc_off"
+        for iv, row in s["table"].items():
+            lines.append(f"| {iv:g} | {row[key]:.2f} |")
     lines.append("")
     for key in ("ratio_paper10_smoother10", "ratio_paper10_smoother10_nhc_off",
                 "ratio_paper10_smoother10_nhc_on", "smoother50_over_paper10",
@@ -153,7 +196,7 @@ def report(s: dict) -> str:
                 "smoother10_jittered", "jitter_over_exact", "nees_h_mean",
                 "nees_h_mean_nhc_off", "nees_h_mean_nhc_on", "smoother_samples_per_s_nhc_off",
                 "smoother_samples_per_s_nhc_on"):  # fmt: skip
-        if key in s:
+        if key in s and not math.isnan(s[key]):
             lines.append(f"- {key}: {s[key]:.3f}")
     return "\n".join(lines)
 
@@ -164,17 +207,23 @@ def figure(s: dict, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    iv = list(s["table"])
-    fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.plot(iv, [s["table"][i]["paper"] for i in iv], "o-", label="paper (stop-and-go ZUPT)")
-    ax.plot(iv, [s["table"][i]["smoother_nhc_off"] for i in iv], "s-", label="ESKF + RTS smoother")
-    ax.plot(
-        iv, [s["table"][i]["smoother_nhc_on"] for i in iv], "^-", label="ESKF + RTS smoother, NHC"
-    )
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    style = {"fixed": "-", "drawn": "--"}
+    for res, one in s.items():
+        iv = list(one["table"])
+        tag = f" ({res})"
+        ls = style.get(res, ":")
+        ax.plot(iv, [one["table"][i]["paper"] for i in iv], "o" + ls, color="C0",
+                label="paper (stop-and-go ZUPT)" + tag)  # fmt: skip
+        ax.plot(iv, [one["table"][i]["smoother"] for i in iv], "^" + ls, color="C2",
+                label="ESKF + RTS smoother" + tag)  # fmt: skip
+        if res == "fixed" and not math.isnan(one["table"][iv[0]]["smoother_nhc_off"]):
+            ax.plot(iv, [one["table"][i]["smoother_nhc_off"] for i in iv], "s" + ls,
+                    color="C1", label="smoother, NHC off" + tag)  # fmt: skip
     ax.set_yscale("log")
     ax.set_xlabel("stop interval (m)")
     ax.set_ylabel("median eps_h (m)")
-    ax.legend()
+    ax.legend(fontsize=7)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -105,6 +105,7 @@ def simulate(
     vibration: bool | Vibration = True,
     a_peak: float = 0.8,
     uniform: bool = False,
+    residuals: str = "fixed",
 ) -> SimRun:
     """Simulate one survey of ``route`` (name, TOML path or Route).
 
@@ -114,8 +115,13 @@ def simulate(
     ``gyro``/``accel`` a preset name (``GYRO_PRESETS``/``ACCEL_PRESETS``) or a
     SensorModel; ``vibration`` True (default road), False, or a Vibration;
     ``earth`` defaults to ``Earth()`` (latitude 35.7°, the study's Chiba);
-    ``rate`` Hz sample rate; ``seed`` keys every random draw.
+    ``rate`` Hz sample rate; ``seed`` keys every random draw; ``residuals``
+    "fixed" (the models' scale-factor and misalignment values as given: one
+    instrument, surveyed again and again) or "drawn" (drawn per seed within their
+    bounds, ``SensorModel.drawn``: a Monte Carlo over instruments of the kind).
     """
+    if residuals not in ("fixed", "drawn"):
+        raise ValueError(f"residuals: 'fixed' or 'drawn', not {residuals!r}")
     rt = load_route(route)
     earth = Earth() if earth is None else earth
     prof = Profile(
@@ -132,6 +138,8 @@ def simulate(
     else:
         vib_f = vib_w = None
     am, gm = accel_model(accel), gyro_model(gyro)
+    if residuals == "drawn":
+        am, gm = am.drawn(seed, ACCEL_STREAM), gm.drawn(seed, GYRO_STREAM)
     f, sat_a = am.apply(truth.f_b, rate, seed, ACCEL_STREAM, vib_f)
     w, sat_g = gm.apply(truth.w_ib_b, rate, seed, GYRO_STREAM, vib_w)
     vib = np.zeros((n, 6)) if vib_f is None else np.column_stack([vib_f, vib_w])

@@ -40,7 +40,7 @@ DEG = math.pi / 180.0
 ADC_BITS = 24
 
 # Term keys for the per-term random streams (stable: changing them changes runs).
-_STREAM = {"noise": 1, "bias_gm": 2, "bias_rw": 3}
+_STREAM = {"noise": 1, "bias_gm": 2, "bias_rw": 3, "residuals": 4}
 TERMS = (
     "bias", "bias_rw", "bias_gm", "noise", "scale_factor", "misalignment",
     "bandwidth", "resolution", "range",
@@ -136,6 +136,19 @@ class SensorModel:
             else:
                 off[t] = 0.0
         return replace(self, name=f"{self.name}-{'-'.join(terms)}" if terms else self.name, **off)
+
+    def drawn(self, seed, stream: int = 0) -> SensorModel:
+        """One instrument of this kind: a copy whose scale-factor and misalignment
+        residuals are drawn uniformly within +- the largest of this model's own values
+        of each (the presets' values stand for their calibration bounds, e.g. <=0.1%,
+        <=0.5 mrad). Keyed by ``seed`` and ``stream``; the other terms are kept."""
+        ss = np.random.SeedSequence(seed, spawn_key=(stream, _STREAM["residuals"]))
+        rng = np.random.default_rng(ss)
+        sf = float(np.max(np.abs(self.scale_factor)))
+        mb = float(np.max(np.abs(self.misalignment)))
+        scale = rng.uniform(-sf, sf, 3)
+        mis = rng.uniform(-mb, mb, (3, 3))
+        return replace(self, name=f"{self.name}~{seed}", scale_factor=scale, misalignment=mis)
 
     def only(self, *terms: str) -> SensorModel:
         """A copy with only the named error terms left on (e.g. ``only("bias")``)."""
