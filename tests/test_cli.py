@@ -129,9 +129,14 @@ def test_experiment_smoother_compares_the_methods(tmp_path, capsys):
     out = run_json(capsys, "experiment", "smoother", "--seeds", "1", "--intervals", "50",
                    "--json", "--out", str(tmp_path))  # fmt: skip
     assert (tmp_path / "summary.md").exists() and (tmp_path / "eps_h.png").exists()
-    assert "nees_h_mean" in out
+    assert list(out) == ["fixed", "drawn"] and list(out["drawn"]["table"]) == ["50.0"]
+    assert out["fixed"]["nees_h_mean"] > 0 and out["drawn"]["nees_h_mean"] > 0
     rows = json.loads((tmp_path / "rows.json").read_text())
-    by = {(r["strategy"], r["nhc"]): r["eps_h"] for r in rows if r["jitter"] == 0.0}
+    by = {(r["strategy"], r["nhc"]): r["eps_h"] for r in rows
+          if r["jitter"] == 0.0 and r["residuals"] == "fixed"}  # fmt: skip
+    drawn = {r["strategy"]: r["eps_h"] for r in rows
+             if r["jitter"] == 0.0 and r["residuals"] == "drawn"}  # fmt: skip
+    assert drawn["smoother"] < drawn["stop-and-go"] / 3
     # at 50 m stops the filter and smoother beat the paper's ZUPT by far, with or without NHC
     assert by[("smoother", True)] < by[("stop-and-go", None)] / 3
     assert by[("smoother", False)] < by[("stop-and-go", None)] / 3

@@ -124,7 +124,7 @@ def summarize_set(rows) -> dict:
         v = [r["nees_h"] for r in pick("smoother", interval, nhc=nhc)]
         return float(np.nanmean(v)) if v else math.nan
 
-    intervals = sorted({r["interval"] for r in rows})
+    intervals = sorted({r["interval"] for r in rows if r["jitter"] == 0.0})
     table = {iv: {"paper": med("stop-and-go", iv),
                   "smoother": med("smoother", iv, nhc=default_nhc),
                   "smoother_nhc_off": med("smoother", iv, nhc=False),
