@@ -7,8 +7,8 @@ puts the stop/go button on the board's digital input 0 (a 0.2 s press at each ma
 for a toggle push button) or as GPIO edge events, and serves them
 
 - as binary v1 or ASCII lines on a pseudo-terminal (:meth:`serve_pty`),
-- as CAN frames on a python-can bus, e.g. ``virtual`` (:meth:`serve_can`) or through
-  an SLCAN adapter on a pty,
+- as CAN frames on a python-can bus, e.g. ``virtual`` (:meth:`serve_can`), or through
+  an SLCAN adapter on a pty (:meth:`serve_slcan`),
 
 paced in real time or as fast as the reader takes them, with faults on request.
 :class:`FakeSource` (``kind = "fake"``) wires a board to the real decoder.
@@ -202,6 +202,32 @@ class FakeBoard:
         th.start()
         return th
 
+    def serve_slcan(self, pace: str = "realtime", start: bool = True):
+        """Start sending the CAN layout through an SLCAN adapter on a new pty: the
+        host opens ``pty.path`` with python-can's ``slcan`` interface. Like a real
+        adapter it forwards nothing while the host has the channel closed (those
+        frames are lost; the host counts them by the counter). Returns (pty, adapter)."""
+        from hal.can_source import encode_can
+        from hal.slcan import SlcanAdapter
+
+        pty = PtyPair()
+        adapter = SlcanAdapter(pty)
+
+        def emit(a, b):
+            if not adapter.is_open.is_set():
+                return
+            keep = self._keep(a, b)
+            sl = np.arange(a, b)[keep]
+            adapter.send(encode_can(self.counter[sl] % 4096, self.din[sl], self.counts[sl]),
+                         timeout=5.0)  # fmt: skip
+
+        if start:
+            self.go.set()
+        threading.Thread(
+            target=self._paced, args=(pace, 5, emit), daemon=True, name="fake-slcan-board"
+        ).start()
+        return pty, adapter
+
     def block(self) -> FrameBlock:
         """All frames as a FrameBlock (host time = nominal sample time)."""
         return FrameBlock(
@@ -221,6 +247,7 @@ class FakeSource(Source):
         self.inner: Source | None = None
         self._bus = None
         self._pty: PtyPair | None = None
+        self._adapter = None
 
     def open(self) -> None:
         if self.inner is not None:
@@ -245,6 +272,10 @@ class FakeSource(Source):
             pty = self.board.serve_pty(proto, c.pace, start=False)
             self._pty = pty
             self.inner = make_source({"kind": c.transport, "port": pty.path, "reconnect_s": 0.1})
+        elif c.transport == "slcan":
+            self._pty, self._adapter = self.board.serve_slcan(c.pace, start=False)
+            self.inner = make_source({"kind": "can", "interface": "slcan",
+                                      "channel": self._pty.path, "bitrate": 500000})  # fmt: skip
         else:
             import can
 
@@ -272,6 +303,9 @@ class FakeSource(Source):
         if self._bus is not None:
             self._bus.shutdown()
             self._bus = None
+        if self._adapter is not None:
+            self._adapter.close()
+            self._adapter = None
         if self._pty is not None:
             self._pty.close()
             self._pty = None

@@ -325,3 +325,23 @@ known_points = "{tmp_path / 'points.toml'}"
     streamed = [x for t, x in d.got if t == "seg" and json.loads(x)["survey"] == rec_dir.name]
     replayed = [x for t, x in replay_messages(rec_dir, ("seg",))]
     assert replayed[: len(streamed)] == streamed
+
+
+def test_the_daemon_on_a_can_board_through_an_slcan_adapter(daemon_factory):
+    """The fake board's CAN layout through an SLCAN adapter on a pty, python-can's
+    slcan interface in the daemon: positions stream, the board's button marks the go,
+    and the recording replays to the same bytes."""
+    d = daemon_factory('[source]\nkind = "fake"\npace = "realtime"\ntransport = "slcan"\n')
+    d.pump(until=lambda t, m: t == "status" and m["device"] == "streaming", timeout=30)
+    go = d.pump(until=lambda t, m: t == "event" and m["kind"] == "go", timeout=30)
+    assert go["accepted"] and go["source"] == "din"
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "moving" and m["t"] > go["t"] + 1)
+    st = d.ctl.status()
+    assert st["crc_errors"] == 0 and st["ring_overflows"] == 0 and st["sample_rate"] > 400
+    assert d.terminate() < 2.0 and d.proc.returncode == 0, d.output()
+    pos = d.messages("pos")
+    assert all(m["valid"] for m in pos)
+    (rec_dir,) = find_recordings(d.rec)
+    streamed = {json.loads(x)["seq"]: x for t, x in d.got if t == "pos"}
+    replayed = {json.loads(x)["seq"]: x for t, x in replay_messages(rec_dir, ("pos",))}
+    assert len(streamed) > 100 and all(replayed[k] == x for k, x in streamed.items())

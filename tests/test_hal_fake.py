@@ -130,6 +130,18 @@ def test_gpio_button_events_from_the_fake_board(run):
     assert g.bounces == 2 * len(marks)
 
 
+def test_fake_board_through_an_slcan_adapter_on_a_pty():
+    src = make_source({"kind": "fake", "pace": "realtime", "transport": "slcan"})
+    src.open()
+    try:
+        blk = drain(src, 1000, timeout=20)
+    finally:
+        src.close()
+    # the adapter forwards from the host's open on: a run of consecutive samples
+    assert len(blk) >= 1000 and np.all(np.diff(blk.counter) == 1)
+    assert src.health()["frames"] >= 1000
+
+
 def test_fake_source_kind_serves_the_simulation():
     src = make_source({"kind": "fake", "pace": "fast", "transport": "serial"})
     src.open()
