@@ -73,7 +73,9 @@ class NavConfig:
     per epoch; see ``ins.eskf``; on by default: lower eps_h at 10-50 m stops in
     ``insd experiment smoother``, NEES no worse); ``refine_marks``: move button marks to
     where the data says motion ended or began (whole-survey processing);
-    ``max_history`` s of samples kept for re-smoothing after a known point.
+    ``max_history`` s of filter epochs kept for re-smoothing after a known point (a
+    closure spreads back to the previous known point, the start, or this far; about
+    5.4 kB per epoch, 80 MB for the default 300 s at 50 Hz epochs).
     """
 
     strategy: str = "stop-and-go"
@@ -97,7 +99,7 @@ class NavConfig:
     nhc: bool = True
     nhc_sigma: float = 0.05
     refine_marks: bool = True
-    max_history: float = 1200.0
+    max_history: float = 300.0
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:

@@ -62,9 +62,11 @@ class _Epochs:
             self._grow(max(2 * self.phi.shape[0], self.n + extra))
 
     def drop_before(self, e: int) -> None:
-        """Forget epochs before global index ``e``."""
+        """Forget epochs before global index ``e`` (at least: the arrays are compacted
+        only once a quarter of them is droppable, so a long survey's stops do not each
+        copy the whole history)."""
         k = e - self.offset
-        if k <= 0:
+        if k <= 0 or 4 * k < self.n:
             return
         for name in ("phi", "pp", "pf", "dx", "t", "upd"):
             a = getattr(self, name)
@@ -314,7 +316,7 @@ class SmootherNavigator(Navigator):
                 self._windows = [w for w in self._windows if w[0] >= self._anchor]
         keep = min(self._anchor, self._smooth_end)
         ep.drop_before(keep)
-        s_keep = int(np.searchsorted(self._hist.view()[:, 7], keep + 0.5))
+        s_keep = int(np.searchsorted(self._hist.view()[:, 7], ep.offset + 0.5))
         if s_keep:
             self._hist.drop_front(s_keep)
 

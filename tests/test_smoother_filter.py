@@ -110,3 +110,18 @@ def test_a_known_point_given_after_the_last_epoch_at_rest_is_dropped_not_moved_o
     assert any("known point dropped" in p for p in r.problems)
     assert r.navigator.known_points_used == 0
     assert np.array_equal(r.corrected, free.corrected)
+
+
+def test_history_kept_for_re_smoothing_is_bounded_and_changes_nothing_without_known_points():
+    import dataclasses
+
+    sim = simulate(interval=20.0, seed=3)
+    cfg = smoother_cfg(sim)
+    long_ = run_survey(sim.samples, sim.marks, cfg, sim.earth)
+    short = run_survey(sim.samples, sim.marks, dataclasses.replace(cfg, max_history=20.0),
+                       sim.earth)  # fmt: skip
+    assert np.array_equal(long_.corrected, short.corrected)
+    # 20 s of 50 Hz epochs, plus one segment and stay, plus the quarter compaction slack
+    kept = short.navigator._ep.n
+    assert kept < 4 / 3 * (20.0 + 25.0) * 50, kept
+    assert long_.navigator._ep.n > 2 * kept  # the survey is longer than the short history
