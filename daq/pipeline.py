@@ -117,8 +117,11 @@ class Pipeline:
         1-sigma ``sigma`` (m): a position update of the smoother at this stop, and the
         segments since the previous one republished. Only while stopped (a pending
         update would otherwise land on whatever stop comes next). Recorded with its
-        coordinates at its stream position, so replay does the same."""
+        coordinates at its stream position, accepted or not, so replay does the same."""
         t = self.state["t"]
+        x, y, z = (float(v) for v in r)
+        if self.recorder is not None:
+            self.recorder.event(kind="known-point", name=name, r=[x, y, z], sigma=float(sigma))
         if not hasattr(self.nav, "known_point"):
             ok, detail = False, f"needs strategy 'smoother' (not {self.nav_config.strategy!r})"
         elif self.state["phase"] != "stopped":
@@ -129,16 +132,12 @@ class Pipeline:
             except ValueError as e:
                 ok, detail = False, str(e)
             else:
-                x, y, z = (float(v) for v in r)
                 px, py, pz = self.state["pos"]
                 off = math.hypot(x - px, y - py)
                 ok, detail = True, (f"{name}: N {x:.3f} W {y:.3f} Z {z:.3f} m +- {sigma:g} m, "
                                     f"{off:.3f} m horizontally and {z - pz:+.3f} m vertically "
                                     f"from the estimate (its 1-sigma {self.state['sigma_h']:.3f} "
                                     f"m horizontally)")  # fmt: skip
-                if self.recorder is not None:
-                    self.recorder.event(kind="known-point", name=name,
-                                        r=[x, y, z], sigma=float(sigma))  # fmt: skip
         self._event("known-point", t, "software", accepted=ok, detail=detail)
         return ok, detail
 

@@ -322,9 +322,13 @@ known_points = "{tmp_path / 'points.toml'}"
     events = [m for m in d.messages("event") if m["kind"] == "known-point"]
     assert [e["accepted"] for e in events] == [False, True, False]
     (rec_dir,) = [p for p in find_recordings(d.rec) if p.name == first["survey"]]
-    streamed = [x for t, x in d.got if t == "seg" and json.loads(x)["survey"] == rec_dir.name]
-    replayed = [x for t, x in replay_messages(rec_dir, ("seg",))]
-    assert replayed[: len(streamed)] == streamed
+    streamed = {json.loads(x)["seq"]: x for t, x in d.got
+                if t == "seg" and json.loads(x)["survey"] == rec_dir.name}  # fmt: skip
+    replayed = {json.loads(x)["seq"]: x for t, x in replay_messages(rec_dir, ("seg",))}
+    assert len(streamed) == 3 and all(replayed[k] == x for k, x in streamed.items())
+    # every attempt is recorded, the rejected ones too, and replays the same way
+    ev = [json.loads(x) for t, x in replay_messages(rec_dir, ("event",))]
+    assert [e["accepted"] for e in ev if e["kind"] == "known-point"] == [False, True, False]
 
 
 def test_the_daemon_on_a_can_board_through_an_slcan_adapter(daemon_factory):
