@@ -37,6 +37,11 @@ class ImuNoise:
     in-band noise ``density * sqrt(pi * bandwidth)`` the stationarity detector uses.
     ``*_instability`` and ``*_tau``: first-order Gauss-Markov bias wander (q, s).
     ``*_bias``: turn-on bias 1-sigma (q): the prior of what alignment cannot separate.
+    ``accel_scale``, ``accel_misalignment``: 1-sigma of the accelerometers' residual
+    scale factor and misalignment after calibration (fraction, rad). Of these, the
+    along-track scale and the lateral axis' sensitivity to the along-track one are
+    invisible to zero-velocity updates; the filter carries them as a consider
+    covariance (``ins.smoothnav.consider_cov``).
     """
 
     accel_density: tuple[float, float, float] = (7.8e-5,) * 3
@@ -49,6 +54,9 @@ class ImuNoise:
     gyro_instability: tuple[float, float, float] = (3.0 / 3600.0 * DEG,) * 3
     gyro_tau: float = 100.0
     gyro_bias: tuple[float, float, float] = (0.053 * DEG,) * 3
+    # JA-5V after calibration: <=0.1 %, <=0.5 mrad, read as uniform bounds
+    accel_scale: float = 1e-3 / math.sqrt(3.0)
+    accel_misalignment: float = 5e-4 / math.sqrt(3.0)
 
     def __post_init__(self) -> None:
         for name in ("accel_density", "accel_instability", "accel_bias", "gyro_density",
@@ -57,6 +65,9 @@ class ImuNoise:
         for name in ("accel_bandwidth", "gyro_bandwidth", "accel_tau", "gyro_tau"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ImuNoise.{name}: must be > 0")
+        for name in ("accel_scale", "accel_misalignment"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"ImuNoise.{name}: must be >= 0")
 
     @classmethod
     def from_models(cls, accel, gyro) -> ImuNoise:
@@ -75,7 +86,11 @@ class ImuNoise:
             )
 
         a, g = terms(accel, 250.0, 1e-6), terms(gyro, 250.0, 1e-8)
-        return cls(*a, *g)
+        # the model's residuals stand for their bounds (as in SensorModel.drawn)
+        sf = float(np.max(np.abs(getattr(accel, "scale_factor", 0.0))))
+        mis = float(np.max(np.abs(getattr(accel, "misalignment", 0.0))))
+        return cls(*a, *g, accel_scale=sf / math.sqrt(3.0),
+                   accel_misalignment=mis / math.sqrt(3.0))  # fmt: skip
 
     def sample_sigma(self) -> tuple[float, float]:
         """Per-sample 1-sigma in-band noise (accelerometer m/s^2, gyro rad/s), the

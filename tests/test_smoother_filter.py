@@ -125,3 +125,26 @@ def test_history_kept_for_re_smoothing_is_bounded_and_changes_nothing_without_kn
     kept = short.navigator._ep.n
     assert kept < 4 / 3 * (20.0 + 25.0) * 50, kept
     assert long_.navigator._ep.n > 2 * kept  # the survey is longer than the short history
+
+
+def test_consider_covariance_is_the_zupt_invisible_error_of_scale_and_crab():
+    from ins.smoothnav import consider_cov
+
+    d = np.array([[151.0, -44.2, 5.5]])
+    c = consider_cov(d, 1e-3, 0.0)[0]
+    # a scale error of 1 sigma makes exactly s D: NEES 1 in its direction, 0 across it
+    e = 1e-3 * d[0]
+    assert np.allclose(c, np.outer(e, e))
+    c = consider_cov(d, 0.0, 1e-3)[0]
+    e = 1e-3 * np.array([44.2, 151.0, 0.0])  # a quarter turn of D
+    assert np.allclose(c, np.outer(e, e))
+    sim = simulate(interval=20.0, seed=3)
+    r = run_survey(sim.samples, sim.marks, smoother_cfg(sim), sim.earth)
+    k = r.end_index(sim.marks)
+    seg = r.segments[-1]
+    j = int(np.searchsorted(seg.t, sim.samples[k, 0] - 1e-9))
+    n = r.navigator.noise
+    assert n.accel_scale == pytest.approx(8e-4 / np.sqrt(3))  # from the model's bounds
+    extra = consider_cov(seg.pos[j : j + 1], n.accel_scale, n.accel_misalignment)[0]
+    # the published covariance carries it on top of the filter's own
+    assert np.trace(seg.cov[j][:2, :2]) > np.trace(extra[:2, :2]) > 0
