@@ -1,4 +1,4 @@
-"""The 15-state error-state Kalman filter beside the strap-down mechanization.
+"""The 18-state error-state Kalman filter beside the strap-down mechanization.
 
 Error state (estimate minus truth), fixed frame unless noted:
   0:3   dr   position, m
@@ -6,15 +6,23 @@ Error state (estimate minus truth), fixed frame unless noted:
   6:9   phi  attitude: C_est = (I + [phi x]) C_true, rad
   9:12  dba  accelerometer bias (body), m/s^2
   12:15 dbg  gyro bias (body), rad/s
+  15:18 dk   the accelerometers' sensitivity to the body-x specific force (body):
+             the x scale factor S_x and the misalignments M_yx, M_zx (the first
+             column of the triad's residual scale/misalignment matrix)
 
 Continuous error dynamics (f = C f_b the specific force, Omega the Earth rate,
 G the gravity gradient):
   dr'  = dv
-  dv'  = G dr - 2 Omega x dv - f x phi - C dba + C w_a
+  dv'  = G dr - 2 Omega x dv - f x phi - C dba - C dk f_bx + C w_a
   phi' = -Omega x phi - C dbg + C w_g
   db'  = w_b   (a random walk with the bias instability's spectral density 2 s^2/tau:
                the turn-on bias is a constant, so the error must not decay)
-with w_a, w_g the white noises of the sensor model's densities.
+  dk'  = 0     (calibration residuals: constants, prior from the sensor model)
+with w_a, w_g the white noises of the sensor model's densities. Why dk: the trailer
+moves along body x, so an error proportional to f_bx is invisible to a ZUPT on the
+flat (it scales the along-track distance, S_x D, and crabs it sideways, M_yx R90 D)
+and, left out, a grade changes it under the filter, which then reads it as a
+heading error. With dk the stops on different grades and the turns observe it.
 
 The mechanization runs per sample (``ins.strapdown.integrate``); the covariance is
 propagated once per *epoch* of ``m`` accepted samples (10 at 500 Hz: 50 Hz) with
@@ -61,7 +69,7 @@ from numba import njit
 
 from . import strapdown
 
-NX = 15
+NX = 18
 # accumulator slots (float64[ACC_SIZE])
 A_COUNT, A_TPREV, A_W, A_F, A_STAT, A_EPOCH, A_NSTAY, A_KNOWN, A_KR, A_KS = (
     0, 1, 2, 5, 8, 9, 10, 11, 12, 15
@@ -123,7 +131,7 @@ def _mmt(a, b, out):
 
 
 @njit(cache=True, nogil=True)
-def transition(c, f, params, noise, dt, mfrac, phi, qd):
+def transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
     """Phi (15x15) and Q (15x15) of one epoch of length ``dt`` with attitude ``c``
     (C_b^f) and mean fixed-frame specific force ``f``; ``mfrac`` is the fraction
     of the epoch whose attitude was integrated from the gyros (not held at rest)."""
@@ -135,6 +143,9 @@ def transition(c, f, params, noise, dt, mfrac, phi, qd):
             F[3 + i, j] = params[4 + 3 * i + j]
             F[3 + i, 9 + j] = -c[i, j]
             F[6 + i, 12 + j] = -c[i, j] * mfrac
+            # the accelerometers' sensitivity to the body-x specific force (scale S_x,
+            # crab M_yx, M_zx): delta f_b = k f_bx
+            F[3 + i, 15 + j] = -c[i, j] * fbx
     # -2 Omega x (velocity), -Omega x (attitude)
     W = np.array([[0.0, -oz, oy], [oz, 0.0, -ox], [-oy, ox, 0.0]])
     for i in range(3):
@@ -259,9 +270,10 @@ def nhc_update(P, x, c, v, r):
 
 
 @njit(cache=True, nogil=True)
-def apply_correction(state, bias, x):
+def apply_correction(state, bias, kx, x):
     """Feed the error estimate x back into the mechanization state and biases."""
     for i in range(3):
+        kx[i] -= x[15 + i]
         state[7 + i] -= x[i]
         state[4 + i] -= x[3 + i]
         bias[i] -= x[9 + i]
@@ -303,7 +315,7 @@ def window_stat(buf, nfill, win, sa, sg):
 
 
 @njit(cache=True, nogil=True)
-def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
+def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_ok,
         out, flags, sig, stat, epoch_id, max_gap,
         rec_phi, rec_pp, rec_pf, rec_dx, rec_t, rec_upd):  # fmt: skip
     """Integrate ``samples`` (n, 7) and run the filter over them.
@@ -347,23 +359,23 @@ def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
             det_n[0] += 1
             s_ok = det_n[0] >= win and window_stat(det, det_n[0], win, cfg[C_SA], cfg[C_SG]) < gamma
         hold = s_ok and phase_ok and state[17] != 0.0
+        # the specific force with the estimated body-x sensitivity taken out
+        for ch in range(7):
+            row[0, ch] = samples[i, ch]
+        fx = samples[i, 1] - bias[0]
+        for k in range(3):
+            row[0, 1 + k] -= kx[k] * fx
         if hold:
             # at rest the true rate is the Earth rate: hold the attitude
             _dcm(state[0:4], c)
-            for ch in range(4):
-                row[0, ch] = samples[i, ch]
             for k in range(3):
                 row[0, 4 + k] = bias[3 + k] + (
                     c[0, k] * params[0] + c[1, k] * params[1] + c[2, k] * params[2]
                 )
-            fl = strapdown.integrate(state, params, bias, row, out[i : i + 1], flags[i : i + 1],
-                                     max_gap)  # fmt: skip
-            for ch in range(3):
-                out[i, 16 + ch] = samples[i, 4 + ch]
-        else:
-            fl = strapdown.integrate(
-                state, params, bias, samples[i : i + 1], out[i : i + 1], flags[i : i + 1], max_gap
-            )
+        fl = strapdown.integrate(state, params, bias, row, out[i : i + 1], flags[i : i + 1],
+                                 max_gap)  # fmt: skip
+        for ch in range(6):
+            out[i, 13 + ch] = samples[i, 1 + ch]
         nflag += fl
         epoch_id[i] = acc[A_EPOCH] + 1.0
         sig[i, 0] = math.sqrt(max(P[0, 0] + P[1, 1], 0.0))
@@ -383,7 +395,7 @@ def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
         if s_ok:
             acc[A_ANYSTAT] = 1.0
         for k in range(3):
-            acc[A_F + k] += samples[i, 1 + k] - bias[k]
+            acc[A_F + k] += row[0, 1 + k] - bias[k]
             acc[A_W + k] += samples[i, 4 + k] - bias[3 + k]
         acc[A_COUNT] += 1.0
         if hold:
@@ -404,7 +416,7 @@ def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
         for r in range(3):
             for k in range(3):
                 f[r] += c[r, k] * fb[k]
-        transition(c, f, params, noise, dt, 1.0 - acc[A_HELD] / cnt, phi, qd)
+        transition(c, f, params, noise, dt, 1.0 - acc[A_HELD] / cnt, phi, qd, fb[0])
         propagate(P, phi, qd, tmp)
         rec_phi[ne] = phi
         rec_pp[ne] = P
@@ -424,14 +436,14 @@ def run(state, params, bias, P, acc, noise, cfg, det, det_n, samples, phase_ok,
                     scalar_update(P, x, k, 1.0, state[7 + k] - acc[A_KR + k], acc[A_KS + k])
                 acc[A_KNOWN] = 0.0
                 upd = 2.0
-            apply_correction(state, bias, x)
+            apply_correction(state, bias, kx, x)
             acc[A_NSTAY] += 1.0
         elif rn > 0.0 and not phase_ok and acc[A_ANYSTAT] < 0.5:
             v = np.empty(3)
             for k in range(3):
                 v[k] = state[4 + k]
             nhc_update(P, x, c, v, rn)
-            apply_correction(state, bias, x)
+            apply_correction(state, bias, kx, x)
         rec_pf[ne] = P
         rec_dx[ne] = x
         rec_t[ne] = t

@@ -38,10 +38,8 @@ class ImuNoise:
     ``*_instability`` and ``*_tau``: first-order Gauss-Markov bias wander (q, s).
     ``*_bias``: turn-on bias 1-sigma (q): the prior of what alignment cannot separate.
     ``accel_scale``, ``accel_misalignment``: 1-sigma of the accelerometers' residual
-    scale factor and misalignment after calibration (fraction, rad). Of these, the
-    along-track scale and the lateral axis' sensitivity to the along-track one are
-    invisible to zero-velocity updates; the filter carries them as a consider
-    covariance (``ins.smoothnav.consider_cov``).
+    scale factor and misalignment after calibration (fraction, rad): the prior of
+    the filter's body-x sensitivity states (``ins.eskf``, 15:18).
     """
 
     accel_density: tuple[float, float, float] = (7.8e-5,) * 3

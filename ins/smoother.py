@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .eskf import NX, _mm, _mmt
+from .eskf import _mm, _mmt
 
 
 @njit(cache=True, nogil=True)
@@ -62,7 +62,10 @@ def _solve_spd(a, b, out):
 @njit(cache=True, nogil=True)
 def rts(phi, pp, pf, dx, a, b, es, ps):
     """Smooth epochs a..b (inclusive; b the last filtered one): writes the smoothed
-    errors ``es`` (b-a+1, 15) and covariances ``ps`` (b-a+1, 15, 15)."""
+    errors ``es`` (b-a+1, nx) and covariances ``ps`` (b-a+1, nx, nx). The state
+    count comes from the arrays, not from ``ins.eskf.NX``: numba caches this kernel
+    by this file, and a global of another module would be frozen in it."""
+    NX = phi.shape[1]
     nb = b - a
     for j in range(NX):
         es[nb, j] = 0.0

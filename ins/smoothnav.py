@@ -102,12 +102,7 @@ class SmootherNavigator(Navigator):
         self._settle_epochs = 50
         self._stay_done = True
         self.known_points_used = 0
-        # consider covariance of the ZUPT-invisible accelerometer residuals: about the
-        # start, or the last known point
-        self._origin = np.zeros(3)
-        self._known_r = np.zeros(3)
-        self._ks = self.noise.accel_scale**2
-        self._kh = self._ks + self.noise.accel_misalignment**2
+        self._kx = np.zeros(3)
 
     def _alloc(self, n: int) -> None:
         super()._alloc(n)
@@ -126,7 +121,6 @@ class SmootherNavigator(Navigator):
             raise ValueError("known point: coordinates must be finite and sigma > 0")
         self._acc[eskf.A_KNOWN] = 1.0
         self._acc[eskf.A_KR : eskf.A_KR + 3] = r
-        self._known_r = r.copy()
         self._acc[eskf.A_KS : eskf.A_KS + 3] = s * s
 
     # ------------------------------------------------------------------ running
@@ -151,7 +145,7 @@ class SmootherNavigator(Navigator):
             ep.reserve((n - k) // m + 2)
             e0 = ep.n
             used, ne, nflag = eskf.run(
-                self._state, self._params, self.bias, self.P, self._acc, self._nv,
+                self._state, self._params, self.bias, self._kx, self.P, self._acc, self._nv,
                 self._cfgv, self._det, self._det_n, samples[k:], phase_ok,
                 out[k:], flags[k:], sig[k:], stat[k:], eid[k:], self.config.max_gap,
                 ep.phi[e0:], ep.pp[e0:], ep.pf[e0:], ep.dx[e0:], ep.t[e0:], ep.upd[e0:],
@@ -160,14 +154,7 @@ class SmootherNavigator(Navigator):
             if ne and np.any(ep.upd[e0 : e0 + ne] > 1.5):
                 self._known_in_window = True
                 self.known_points_used += 1
-                self._known_origin = self._known_r.copy()
             rows = out[k : k + used]
-            # real-time 1-sigma with the consider covariance (before a smoothing below
-            # can move its origin to a known point)
-            d = rows[:, 1:4] - self._origin
-            sg = sig[k : k + used]
-            sg[:, 0] = np.sqrt(sg[:, 0] ** 2 + self._kh * (d[:, 0] ** 2 + d[:, 1] ** 2))
-            sg[:, 1] = np.sqrt(sg[:, 1] ** 2 + self._ks * d[:, 2] ** 2)
             h = np.empty((used, HIST_COLS))
             h[:, 0:7] = rows[:, 0:7]
             h[:, 7] = eid[k : k + used]
@@ -248,6 +235,7 @@ class SmootherNavigator(Navigator):
         self.P = initial_covariance(self._state[0:4], nz, self.earth.gamma0, max(span, 0.1),
                                     cfg.heading_sigma, cfg.zupt_sigma, cfg.gravity)  # fmt: skip
         self._acc = eskf.new_acc()
+        self._kx[:] = 0.0
         ep = self._ep
         ep.reserve(1)
         ep.phi[0], ep.pp[0], ep.pf[0] = np.eye(NX), self.P, self.P
@@ -289,8 +277,6 @@ class SmootherNavigator(Navigator):
         cov = np.empty((rows.shape[0], 3, 3))
         correct_samples(rows, rows[:, 7] - o, lo - o, es, ep.dx[: ep.n], ps, ep.t[: ep.n],
                         pos, vel, cov)  # fmt: skip
-        cov += consider_cov(pos - self._origin, self.noise.accel_scale,
-                            self.noise.accel_misalignment)  # fmt: skip
         windows = ([w for w in self._windows if w[0] >= lo] if resmooth else []) + [
             (a, b, index, t_go, t_stop, self.valid)
         ]
@@ -323,7 +309,6 @@ class SmootherNavigator(Navigator):
             self._anchor = b
             self._known_in_window = False
             self._windows = []
-            self._origin = self._known_origin
         else:
             # keep at most max_history seconds for a later re-smoothing
             t_keep = ep.t[ep.n - 1] - self.config.max_history
@@ -336,23 +321,6 @@ class SmootherNavigator(Navigator):
         s_keep = int(np.searchsorted(self._hist.view()[:, 7], ep.offset + 0.5))
         if s_keep:
             self._hist.drop_front(s_keep)
-
-
-def consider_cov(d: np.ndarray, scale: float, mis: float) -> np.ndarray:
-    """Position covariance (n, 3, 3) of the accelerometer residuals no zero-velocity
-    update can see, at displacements ``d`` (n, 3) m from the last position fix.
-
-    The trailer moves along body x. An along-track scale error s turns every
-    velocity v into (1 + s) v, and the lateral axis' sensitivity m to the
-    along-track one adds m times the speed across the track; at each stop both
-    vanish, so the ZUPT leaves the position error s D + m R90 D (R90 a quarter turn
-    about Z), D the displacement since the fix. With 1-sigma ``scale`` and ``mis``:
-    scale^2 D D^T + mis^2 (R90 D)(R90 D)^T (horizontal part of R90 D only)."""
-    out = scale**2 * d[:, :, None] * d[:, None, :]
-    r = np.zeros_like(d)
-    r[:, 0], r[:, 1] = -d[:, 1], d[:, 0]
-    out += mis**2 * r[:, :, None] * r[:, None, :]
-    return out
 
 
 def initial_covariance(q, noise, g, t_align, heading_sigma_deg, zupt_sigma, gravity):
@@ -391,4 +359,7 @@ def initial_covariance(q, noise, g, t_align, heading_sigma_deg, zupt_sigma, grav
     P[7, 7] += 1e-10
     P[8, 8] += math.radians(heading_sigma_deg) ** 2
     P[12:15, 12:15] = np.diag(gd)
+    # the body-x sensitivity of the accelerometers (S_x, M_yx, M_zx)
+    P[15, 15] = noise.accel_scale**2
+    P[16, 16] = P[17, 17] = noise.accel_misalignment**2
     return P

@@ -127,24 +127,31 @@ def test_history_kept_for_re_smoothing_is_bounded_and_changes_nothing_without_kn
     assert long_.navigator._ep.n > 2 * kept  # the survey is longer than the short history
 
 
-def test_consider_covariance_is_the_zupt_invisible_error_of_scale_and_crab():
-    from ins.smoothnav import consider_cov
+@pytest.mark.parametrize("term", ["scale", "crab"])
+def test_the_along_track_scale_and_crab_of_the_accelerometers_are_estimated(term):
+    """An error proportional to the body-x specific force: the paper's ZUPT keeps
+    exactly s D (scale) or m R90 D (crab), D the displacement; the filter's body-x
+    sensitivity states see it across the route's grades and turns."""
+    import dataclasses
 
-    d = np.array([[151.0, -44.2, 5.5]])
-    c = consider_cov(d, 1e-3, 0.0)[0]
-    # a scale error of 1 sigma makes exactly s D: NEES 1 in its direction, 0 across it
-    e = 1e-3 * d[0]
-    assert np.allclose(c, np.outer(e, e))
-    c = consider_cov(d, 0.0, 1e-3)[0]
-    e = 1e-3 * np.array([44.2, 151.0, 0.0])  # a quarter turn of D
-    assert np.allclose(c, np.outer(e, e))
-    sim = simulate(interval=20.0, seed=3)
-    r = run_survey(sim.samples, sim.marks, smoother_cfg(sim), sim.earth)
-    k = r.end_index(sim.marks)
-    seg = r.segments[-1]
-    j = int(np.searchsorted(seg.t, sim.samples[k, 0] - 1e-9))
-    n = r.navigator.noise
-    assert n.accel_scale == pytest.approx(8e-4 / np.sqrt(3))  # from the model's bounds
-    extra = consider_cov(seg.pos[j : j + 1], n.accel_scale, n.accel_misalignment)[0]
-    # the published covariance carries it on top of the filter's own
-    assert np.trace(seg.cov[j][:2, :2]) > np.trace(extra[:2, :2]) > 0
+    from hal.sim.sensors import perfect
+
+    sf, mis = np.zeros(3), np.zeros((3, 3))
+    if term == "scale":
+        sf[0] = 1e-3
+    else:
+        mis[1, 0] = 1e-3
+    acc = dataclasses.replace(perfect(), scale_factor=sf, misalignment=mis)
+    sim = simulate(interval=20.0, seed=1, gyro="perfect", accel=acc)
+    k = None
+    err = {}
+    for strategy in ("stop-and-go", "smoother"):
+        cfg = NavConfig(strategy=strategy, noise=ImuNoise.from_models(sim.accel, sim.gyro))
+        r = run_survey(sim.samples, sim.marks, cfg, sim.earth)
+        k = r.end_index(sim.marks)
+        err[strategy] = r.corrected[k] - sim.truth.r[k]
+    d = sim.truth.r[k] - sim.truth.r[0]
+    expect = 1e-3 * (d if term == "scale" else np.array([-d[1], d[0], 0.0]))
+    assert np.linalg.norm(err["stop-and-go"][:2] - expect[:2]) < 0.1 * np.linalg.norm(expect[:2])
+    assert np.linalg.norm(err["smoother"][:2]) < 0.2 * np.linalg.norm(expect[:2]), err
+
