@@ -272,14 +272,15 @@ def nhc_update(P, x, c, v, r):
 @njit(cache=True, nogil=True)
 def apply_correction(state, bias, kx, x):
     """Feed the error estimate x back into the mechanization state and biases."""
+    fx_prev = state[11]
     for i in range(3):
         kx[i] -= x[15 + i]
         state[7 + i] -= x[i]
         state[4 + i] -= x[3 + i]
         bias[i] -= x[9 + i]
         bias[3 + i] -= x[12 + i]
-        # the held previous sample was corrected with the old bias
-        state[11 + i] += x[9 + i]
+        # the held previous sample was corrected with the old bias and sensitivity
+        state[11 + i] += x[9 + i] + x[15 + i] * fx_prev
         state[14 + i] += x[12 + i]
     # q_true = exp(-phi/2) (x) q_est
     hw, hx, hy, hz = 1.0, -0.5 * x[6], -0.5 * x[7], -0.5 * x[8]
