@@ -98,7 +98,7 @@ class EventMsg(_Msg):
     survey: str
     kind: str = Field(
         description="stop | go | survey-start | survey-end | gap | overflow | device | relevel "
-        "| known-point"
+        "| known-point | problem"
     )
     t: float | None = Field(None, description="board time of the event, s")
     source: str = Field("daemon", description="din (board input) | gpio | software | daemon")

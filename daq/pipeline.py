@@ -74,6 +74,7 @@ class Pipeline:
                       "valid": True, "sigma_h": math.nan}  # fmt: skip
         self._samples = np.empty((1024, 7))
         self._gap_t: float | None = None  # a device loss: invalid until the next stop
+        self._problems = 0  # navigator problems published so far
 
     def _next(self, topic: str) -> int:
         s = self.seq[topic]
@@ -96,7 +97,16 @@ class Pipeline:
             return False
         self.marks += 1
         self._event(kind, t, source)
+        self._report_problems()
         return True
+
+    def _report_problems(self) -> None:
+        """What the navigator noted and carried on from (marks dropped, a known point
+        that found no epoch at rest) goes out as a ``problem`` event."""
+        new = self.nav.problems[self._problems :]
+        for text in new:
+            self._event("problem", self.state["t"], "daemon", accepted=False, detail=text)
+        self._problems += len(new)
 
     def _event(self, kind: str, t, source: str, accepted: bool = True, detail: str = "") -> None:
         self.emit("event", EventMsg(seq=self._next("event"), survey=self.survey, kind=kind, t=t,
@@ -171,6 +181,7 @@ class Pipeline:
             for m in self.button.process(blk):
                 self._mark(m.kind, m.counter / self.rate, m.source)
         st = self.nav.process(s)
+        self._report_problems()
         segs = self.nav.pop_segments()
         valid = st.valid
         if self._gap_t is not None:
