@@ -54,8 +54,9 @@ found no stationary sample in it), with the non-holonomic constraint on
   velocity error a tilt or a heading drift since the segment's ramps causes.
 At either kind of epoch the filter then feeds the estimate back (closed loop) and
 zeroes it. Each
-epoch's Phi, predicted and updated covariances and applied correction are recorded
-for the Rauch-Tung-Striebel smoother (``ins.smoother``).
+epoch's Phi, process noise (packed, ``QC``), updated covariance and applied correction
+are recorded for the Rauch-Tung-Striebel smoother (``ins.smoother``), which rebuilds
+the predicted covariance from them.
 
 All operations run in the same order whatever the batch split.
 """
@@ -83,6 +84,9 @@ ACC_SIZE = 21
 C_M, C_ZUPT, C_GAMMA, C_WIN, C_SA, C_SG, C_NHC = 0, 1, 2, 3, 4, 5, 6
 CFG_SIZE = 7
 DET_MAX = 256  # largest detector window, samples
+# an epoch's Q is block-diagonal: velocity 3x3, attitude 3x3, the bias diagonal (6);
+# the smoother keeps it in QC floats and rebuilds P-_k = Phi P+_{k-1} Phi^T + Q from it
+QC = 24
 
 
 def new_acc() -> np.ndarray:
@@ -179,6 +183,32 @@ def transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
             qd[6 + i, 6 + j] = sg * dt * mfrac
         qd[9 + i, 9 + i] = noise[6 + i] * dt
         qd[12 + i, 12 + i] = noise[9 + i] * dt
+
+
+@njit(cache=True, nogil=True)
+def pack_q(qd, qc):
+    """The nonzero blocks of Q (NX x NX) into ``qc`` (QC)."""
+    for i in range(3):
+        for j in range(3):
+            qc[3 * i + j] = qd[3 + i, 3 + j]
+            qc[9 + 3 * i + j] = qd[6 + i, 6 + j]
+    for i in range(6):
+        qc[18 + i] = qd[9 + i, 9 + i]
+
+
+@njit(cache=True, nogil=True)
+def unpack_q(qc, qd):
+    """Q (NX x NX, zero elsewhere) from ``pack_q``'s ``qc``: bit for bit."""
+    n = qd.shape[0]
+    for i in range(n):
+        for j in range(n):
+            qd[i, j] = 0.0
+    for i in range(3):
+        for j in range(3):
+            qd[3 + i, 3 + j] = qc[3 * i + j]
+            qd[6 + i, 6 + j] = qc[9 + 3 * i + j]
+    for i in range(6):
+        qd[9 + i, 9 + i] = qc[18 + i]
 
 
 @njit(cache=True, nogil=True)
@@ -318,7 +348,7 @@ def window_stat(buf, nfill, win, sa, sg):
 @njit(cache=True, nogil=True)
 def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_ok,
         out, flags, sig, stat, epoch_id, max_gap,
-        rec_phi, rec_pp, rec_pf, rec_dx, rec_t, rec_upd):  # fmt: skip
+        rec_phi, rec_q, rec_pf, rec_dx, rec_t, rec_upd):  # fmt: skip
     """Integrate ``samples`` (n, 7) and run the filter over them.
 
     ``phase_ok``: the marks say the platform is at rest (ZUPT/ZARU allowed where
@@ -420,7 +450,7 @@ def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_
         transition(c, f, params, noise, dt, 1.0 - acc[A_HELD] / cnt, phi, qd, fb[0])
         propagate(P, phi, qd, tmp)
         rec_phi[ne] = phi
-        rec_pp[ne] = P
+        pack_q(qd, rec_q[ne])
         for k in range(NX):
             x[k] = 0.0
         upd = 0.0

@@ -75,7 +75,7 @@ class NavConfig:
     where the data says motion ended or began (whole-survey processing);
     ``max_history`` s of filter epochs kept for re-smoothing after a known point (a
     closure spreads back to the previous known point, the start, or this far; about
-    7.8 kB per epoch, 117 MB for the default 300 s at 50 Hz epochs).
+    5.4 kB per epoch, 81 MB for the default 300 s at 50 Hz epochs).
     """
 
     strategy: str = "stop-and-go"

@@ -1,7 +1,8 @@
 """Rauch-Tung-Striebel smoothing of the closed-loop error-state filter.
 
-The filter of ``ins.eskf`` records per epoch k: Phi_k (from k-1 to k), the
-predicted covariance P-_k, the updated covariance P+_k and the correction dx_k it
+The filter of ``ins.eskf`` records per epoch k: Phi_k (from k-1 to k), its process
+noise Q_k (from which the predicted covariance P-_k = Phi_k P+_{k-1} Phi_k^T + Q_k is
+rebuilt), the updated covariance P+_k and the correction dx_k it
 fed back. After each feedback the filtered error relative to the corrected
 nominal is zero, so the smoothed error e_k (estimate minus truth, relative to the
 nominal *after* epoch k's correction) obeys
@@ -22,7 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .eskf import _mm, _mmt
+from .eskf import _mm, _mmt, propagate, unpack_q
 
 
 @njit(cache=True, nogil=True)
@@ -60,13 +61,18 @@ def _solve_spd(a, b, out):
 
 
 @njit(cache=True, nogil=True)
-def rts(phi, pp, pf, dx, a, b, es, ps):
+def rts(phi, qc, pf, dx, a, b, es, ps):
     """Smooth epochs a..b (inclusive; b the last filtered one): writes the smoothed
-    errors ``es`` (b-a+1, nx) and covariances ``ps`` (b-a+1, nx, nx). The state
+    errors ``es`` (b-a+1, nx) and covariances ``ps`` (b-a+1, nx, nx). The predicted
+    covariance P-_{k+1} is rebuilt from P+_k, Phi_{k+1} and the packed Q_{k+1} (``qc``)
+    by the filter's own ``propagate``, so it is the filter's, bit for bit. The state
     count comes from the arrays, not from ``ins.eskf.NX``: numba caches this kernel
     by this file, and a global of another module would be frozen in it."""
     NX = phi.shape[1]
     nb = b - a
+    pp = np.empty((NX, NX))
+    qd = np.empty((NX, NX))
+    tmp2 = np.empty((NX, NX))
     for j in range(NX):
         es[nb, j] = 0.0
     ps[nb] = pf[b]
@@ -76,9 +82,14 @@ def rts(phi, pp, pf, dx, a, b, es, ps):
     dp = np.empty((NX, NX))
     for k in range(b - 1, a - 1, -1):
         kk = k - a
+        for i in range(NX):
+            for j in range(NX):
+                pp[i, j] = pf[k, i, j]
+        unpack_q(qc[k + 1], qd)
+        propagate(pp, phi[k + 1], qd, tmp2)
         # A^T = (P-_{k+1})^-1 Phi_{k+1} P+_k
         _mm(phi[k + 1], pf[k], tmp)
-        _solve_spd(pp[k + 1], tmp, at)
+        _solve_spd(pp, tmp, at)
         for i in range(NX):
             for j in range(NX):
                 am[i, j] = at[j, i]
@@ -89,7 +100,7 @@ def rts(phi, pp, pf, dx, a, b, es, ps):
             es[kk, i] = s
         for i in range(NX):
             for j in range(NX):
-                dp[i, j] = ps[kk + 1, i, j] - pp[k + 1, i, j]
+                dp[i, j] = ps[kk + 1, i, j] - pp[i, j]
         _mm(am, dp, tmp)
         _mmt(tmp, am, dp)
         for i in range(NX):
