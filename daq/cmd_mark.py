@@ -52,8 +52,8 @@ def known_point(args) -> int:
         try:
             kw["r"] = [float(v) for v in args.at.split(",")]
         except ValueError:
-            kw["r"] = None
-        if kw["r"] is None or len(kw["r"]) != 3:
+            kw["r"] = []
+        if len(kw["r"]) != 3:
             print("insd known-point: --at takes three numbers N,W,UP (m)", file=sys.stderr)
             return 2
     if args.sigma is not None:

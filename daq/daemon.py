@@ -339,13 +339,12 @@ class Daemon:
                 have = ", ".join(sorted(self.known_points)) or "none: navigation.known_points"
                 return {"ok": False, "error": f"no known point {name!r} (have {have})"}
             r, sigma = kp.r.tolist(), kp.sigma if sigma is None else sigma
-        try:
-            r = [float(v) for v in r]
-            sigma = 0.005 if sigma is None else float(sigma)
-        except (TypeError, ValueError):
-            return {"ok": False, "error": "known-point: r must be 3 numbers, sigma a number"}
-        if len(r) != 3:
-            return {"ok": False, "error": "known-point: r must be 3 numbers (north, west, up)"}
+        sigma = 0.005 if sigma is None else sigma
+        if not (isinstance(r, list | tuple) and len(r) == 3 and all(map(_is_number, r))
+                and _is_number(sigma)):  # fmt: skip
+            return {"ok": False, "error": "known-point: r must be 3 numbers (north, west, "
+                    "up, m) and sigma a number (m)"}  # fmt: skip
+        r, sigma = [float(v) for v in r], float(sigma)
         ok, detail = self.pipeline.known_point(name, r, sigma)
         return {"ok": True, "accepted": ok, "detail": detail, "survey": self.survey}
 
@@ -534,6 +533,11 @@ class Daemon:
             t = m.counter / self.rate if m.counter is not None else self._board_time_now()
             if t is not None:
                 self.pipeline.software_mark(m.kind, t, "gpio")
+
+
+def _is_number(v) -> bool:
+    """A JSON number (not a bool, a string or null)."""
+    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
 def default_state_hint(cfg: DaemonConfig) -> Path:

@@ -136,9 +136,11 @@ def _mmt(a, b, out):
 
 @njit(cache=True, nogil=True)
 def transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
-    """Phi (15x15) and Q (15x15) of one epoch of length ``dt`` with attitude ``c``
-    (C_b^f) and mean fixed-frame specific force ``f``; ``mfrac`` is the fraction
-    of the epoch whose attitude was integrated from the gyros (not held at rest)."""
+    """Phi and Q (NX x NX) of one epoch of length ``dt`` with attitude ``c`` (C_b^f),
+    mean fixed-frame specific force ``f`` and mean body-x specific force ``fbx``;
+    ``mfrac`` is the fraction of the epoch whose attitude was integrated from the gyros
+    (not held at rest). Q's nonzero blocks are the ones ``pack_q`` keeps: a new one
+    must go there too."""
     ox, oy, oz = params[0], params[1], params[2]
     F = np.zeros((NX, NX))
     for i in range(3):

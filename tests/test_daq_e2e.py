@@ -294,11 +294,16 @@ known_points = "{tmp_path / 'points.toml'}"
     early = d.ctl.request("known-point", name="BM0")  # aligning: the start is the origin
     assert early["ok"] and not early["accepted"] and "align" in early["detail"]
     assert not d.ctl.request("known-point", name="BM9")["ok"]  # not in the table
+    for bad in ({"r": [1, "a", 2]}, {"r": [1, 2]}, {"r": [1, 2, 3], "sigma": True}, {}):
+        reply = d.ctl.request("known-point", **({"name": "X"} | bad if bad else {}))
+        assert not reply["ok"] and "known-point" in reply["error"], reply
     first = d.pump(until=lambda t, m: t == "seg" and m["index"] == 1, timeout=40)
-    at = d.pump(until=lambda t, m: t == "pos" and m["phase"] == "stopped", timeout=5)
-    # a control point 5 cm north of where the filter thinks the trailer stands, known
-    # far better than the filter knows its position after 5 m
-    r = [at["northing"] + 0.05, at["westing"], at["elevation"]]
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "stopped", timeout=5)
+    # a control point 5 cm north of where the filter thinks the trailer stands now
+    # (the ZUPTs of the stay still move it by millimetres), known far better than the
+    # filter knows its position after 5 m
+    x, y, z = d.ctl.status()["position"]
+    r = [x + 0.05, y, z]
     kp = d.ctl.request("known-point", name="BM1", r=r, sigma=0.0005)
     assert kp["ok"] and kp["accepted"], kp
     import re

@@ -130,23 +130,23 @@ def test_gpio_button_events_from_the_fake_board(run):
     assert g.bounces == 2 * len(marks)
 
 
-def test_fake_board_through_an_slcan_adapter_on_a_pty():
-    src = make_source({"kind": "fake", "pace": "realtime", "transport": "slcan"})
+def read_fake(transport, pace, n):
+    """``n`` frames from ``kind = "fake"`` over ``transport``, and its health after."""
+    src = make_source({"kind": "fake", "pace": pace, "transport": transport})
     src.open()
     try:
-        blk = drain(src, 1000, timeout=20)
+        return drain(src, n, timeout=20), src.health()
     finally:
         src.close()
+
+
+def test_fake_board_through_an_slcan_adapter_on_a_pty():
+    blk, health = read_fake("slcan", "realtime", 1000)
     # the adapter forwards from the host's open on: a run of consecutive samples
     assert len(blk) >= 1000 and np.all(np.diff(blk.counter) == 1)
-    assert src.health()["frames"] >= 1000
+    assert health["frames"] >= 1000
 
 
 def test_fake_source_kind_serves_the_simulation():
-    src = make_source({"kind": "fake", "pace": "fast", "transport": "serial"})
-    src.open()
-    try:
-        blk = drain(src, 2000, timeout=20)
-    finally:
-        src.close()
+    blk, _ = read_fake("serial", "fast", 2000)
     assert len(blk) >= 2000 and blk.counter[0] == 0
