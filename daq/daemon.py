@@ -338,7 +338,9 @@ class Daemon:
             if kp is None:
                 have = ", ".join(sorted(self.known_points)) or "none: navigation.known_points"
                 return {"ok": False, "error": f"no known point {name!r} (have {have})"}
-            r, sigma = kp.r.tolist(), kp.sigma if sigma is None else sigma
+            r = kp.r.tolist()
+            if sigma is None:
+                sigma = kp.sigma
         sigma = 0.005 if sigma is None else sigma
         if not (isinstance(r, list | tuple) and len(r) == 3 and all(map(_is_number, r))
                 and _is_number(sigma)):  # fmt: skip

@@ -103,10 +103,11 @@ class Pipeline:
     def _report_problems(self) -> None:
         """What the navigator noted and carried on from (marks dropped, a known point
         that found no epoch at rest) goes out as a ``problem`` event."""
-        new = self.nav.problems[self._problems :]
-        for text in new:
-            self._event("problem", self.state["t"], "daemon", accepted=False, detail=text)
-        self._problems += len(new)
+        problems = self.nav.problems
+        while self._problems < len(problems):
+            self._event("problem", self.state["t"], "daemon", accepted=False,
+                        detail=problems[self._problems])  # fmt: skip
+            self._problems += 1
 
     def _event(self, kind: str, t, source: str, accepted: bool = True, detail: str = "") -> None:
         self.emit("event", EventMsg(seq=self._next("event"), survey=self.survey, kind=kind, t=t,

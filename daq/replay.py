@@ -23,7 +23,8 @@ from hal.config import CalibrationConfig
 
 
 class ReplayMismatch(RuntimeError):
-    """The recording's mark positions do not fit its frames (a corrupt recording)."""
+    """The recording's records do not fit together: a mark position beyond its frames, a
+    known-point record without its fields (a corrupt recording)."""
 
 
 def replay_messages(
@@ -61,7 +62,12 @@ def replay_messages(
         elif r.type == EVENT and r.data.get("kind") == "relevel":
             p.relevel()
         elif r.type == EVENT and r.data.get("kind") == "known-point":
-            p.known_point(r.data["name"], r.data["r"], float(r.data["sigma"]))
+            try:
+                name, at, sigma = str(r.data["name"]), list(r.data["r"]), float(r.data["sigma"])
+            except (KeyError, TypeError, ValueError):
+                raise ReplayMismatch(f"known-point record at position {p.position}: needs "
+                                     f"name, r and sigma ({r.data})") from None  # fmt: skip
+            p.known_point(name, at, sigma)
         elif r.type == EVENT and r.data.get("kind") == "device-gap":
             p.device_gap(r.data.get("detail", ""))
         yield from out

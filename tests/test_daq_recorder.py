@@ -79,3 +79,19 @@ def test_a_cut_off_recording_reads_up_to_its_last_whole_record(tmp_path):
         assert bool(r.truncated) == (cut not in (end_size, end_size + frame_rec))
         assert r.n_frames == frames, cut
         assert all(len(b) == 10 for b in r.frames())
+
+
+def test_a_known_point_record_without_its_fields_is_a_clear_replay_error(tmp_path):
+    from daq.config import DaemonConfig
+    from daq.replay import ReplayMismatch, main, replay_messages
+
+    cfg = DaemonConfig()
+    snap = {"daemon": cfg.model_dump(mode="json"),
+            "calibration": cfg.calibration_config().model_dump(mode="json")}  # fmt: skip
+    rec = Recorder(tmp_path / "s1", {"survey": "s1", "rate_hz": 500.0}, snap)
+    rec.frames_block(block(0, 10))
+    rec.event(kind="known-point", name="BM1", r=[1.0, 2.0, 3.0])  # no sigma
+    rec.close()
+    with pytest.raises(ReplayMismatch, match="known-point record at position 10"):
+        list(replay_messages(tmp_path / "s1"))
+    assert main(str(tmp_path / "s1")) == 2  # `insd replay` says so and exits non-zero
