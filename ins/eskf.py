@@ -66,9 +66,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from . import strapdown
+from .jit import kernel
 
 NX = 18
 # accumulator slots (float64[ACC_SIZE])
@@ -97,7 +97,7 @@ def new_acc() -> np.ndarray:
     return a
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def _dcm(q, c):
     w, x, y, z = q[0], q[1], q[2], q[3]
     c[0, 0] = 1 - 2 * (y * y + z * z)
@@ -111,7 +111,14 @@ def _dcm(q, c):
     c[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@njit(cache=True, nogil=True)
+# The plain twins (``ins.jit``): numpy for the plain mode, equal to the kernels to
+# rounding. Only where the loops would cost the 500 Hz path in Python: the matrix
+# products and updates, and the detector's window.
+def _np_mm(a, b, out):
+    np.matmul(a, b, out=out)
+
+
+@kernel(cache=True, nogil=True, plain=_np_mm)
 def _mm(a, b, out):
     n = a.shape[0]
     for i in range(n):
@@ -122,7 +129,11 @@ def _mm(a, b, out):
             out[i, j] = s
 
 
-@njit(cache=True, nogil=True)
+def _np_mmt(a, b, out):
+    np.matmul(a, b.T, out=out)
+
+
+@kernel(cache=True, nogil=True, plain=_np_mmt)
 def _mmt(a, b, out):
     """out = a b^T"""
     n = a.shape[0]
@@ -134,7 +145,29 @@ def _mmt(a, b, out):
             out[i, j] = s
 
 
-@njit(cache=True, nogil=True)
+def _np_transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
+    ox, oy, oz = params[0], params[1], params[2]
+    w = np.array([[0.0, -oz, oy], [oz, 0.0, -ox], [-oy, ox, 0.0]])
+    F = np.zeros((NX, NX))
+    F[0:3, 3:6] = np.eye(3)
+    F[3:6, 0:3] = params[4:13].reshape(3, 3)
+    F[3:6, 3:6] = -2.0 * w
+    F[3:6, 6:9] = [[0.0, f[2], -f[1]], [-f[2], 0.0, f[0]], [f[1], -f[0], 0.0]]
+    F[3:6, 9:12] = -c
+    F[3:6, 15:18] = -c * fbx
+    F[6:9, 6:9] = -w
+    F[6:9, 12:15] = -c * mfrac
+    F *= dt
+    phi[:] = F + 0.5 * (F @ F)
+    phi[np.diag_indices(NX)] += 1.0
+    qd[:] = 0.0
+    qd[3:6, 3:6] = (c * noise[0:3]) @ c.T * dt
+    qd[6:9, 6:9] = (c * noise[3:6]) @ c.T * dt * mfrac
+    qd[9:12, 9:12] = np.diag(noise[6:9] * dt)
+    qd[12:15, 12:15] = np.diag(noise[9:12] * dt)
+
+
+@kernel(cache=True, nogil=True, plain=_np_transition)
 def transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
     """Phi and Q (NX x NX) of one epoch of length ``dt`` with attitude ``c`` (C_b^f),
     mean fixed-frame specific force ``f`` and mean body-x specific force ``fbx``;
@@ -187,7 +220,7 @@ def transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
         qd[12 + i, 12 + i] = noise[9 + i] * dt
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def pack_q(qd, qc):
     """The nonzero blocks of Q (NX x NX) into ``qc`` (QC)."""
     for i in range(3):
@@ -198,7 +231,7 @@ def pack_q(qd, qc):
         qc[18 + i] = qd[9 + i, 9 + i]
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def unpack_q(qc, qd):
     """Q (NX x NX, zero elsewhere) from ``pack_q``'s ``qc``: bit for bit."""
     n = qd.shape[0]
@@ -213,7 +246,13 @@ def unpack_q(qc, qd):
         qd[9 + i, 9 + i] = qc[18 + i]
 
 
-@njit(cache=True, nogil=True)
+def _np_propagate(P, phi, qd, tmp):
+    np.matmul(phi, P, out=tmp)
+    np.matmul(tmp, phi.T, out=P)
+    P[:] = 0.5 * (P + P.T) + qd
+
+
+@kernel(cache=True, nogil=True, plain=_np_propagate)
 def propagate(P, phi, qd, tmp):
     """P <- Phi P Phi^T + Q (in place)."""
     _mm(phi, P, tmp)
@@ -225,7 +264,19 @@ def propagate(P, phi, qd, tmp):
             P[j, i] = v
 
 
-@njit(cache=True, nogil=True)
+def _np_scalar_update(P, x, j, sign, z, r):
+    s = P[j, j] + r
+    if not s > 0.0:
+        return
+    innov = z - sign * x[j]
+    k = sign * P[:, j] / s
+    row = sign * P[j, :]
+    x += k * innov
+    P -= np.outer(k, row)
+    P[:] = 0.5 * (P + P.T)
+
+
+@kernel(cache=True, nogil=True, plain=_np_scalar_update)
 def scalar_update(P, x, j, sign, z, r):
     """Measurement z = sign * x[j] + noise(var r): update x and P in place."""
     s = P[j, j] + r
@@ -249,7 +300,18 @@ def scalar_update(P, x, j, sign, z, r):
             P[m, i] = v
 
 
-@njit(cache=True, nogil=True)
+def _np_row_update(P, x, h, z, r):
+    ph = P @ h
+    s = r + h @ ph
+    if not s > 0.0:
+        return
+    k = ph / s
+    x += k * (z - h @ x)
+    P -= np.outer(k, ph)
+    P[:] = 0.5 * (P + P.T)
+
+
+@kernel(cache=True, nogil=True, plain=_np_row_update)
 def row_update(P, x, h, z, r):
     """Measurement z = h . x + noise(var r) for a general row ``h`` (NX): update x
     and P in place."""
@@ -275,7 +337,7 @@ def row_update(P, x, h, z, r):
             P[m, i] = v
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def nhc_row(c, v, j, h):
     """Row ``h`` (NX) of the non-holonomic constraint on body axis ``j`` (1: y,
     2: z) for the nominal attitude ``c`` (C_b^f) and velocity ``v`` (fixed frame);
@@ -291,7 +353,7 @@ def nhc_row(c, v, j, h):
     return cx * v[0] + cy * v[1] + cz * v[2]
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def nhc_update(P, x, c, v, r):
     """Non-holonomic constraint: body-frame lateral and vertical velocity zero
     (noise var ``r``), two scalar updates."""
@@ -301,7 +363,7 @@ def nhc_update(P, x, c, v, r):
         row_update(P, x, h, z, r)
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def apply_correction(state, bias, kx, x):
     """Feed the error estimate x back into the mechanization state and biases."""
     fx_prev = state[11]
@@ -325,7 +387,27 @@ def apply_correction(state, bias, kx, x):
     state[0], state[1], state[2], state[3] = nw * inv, nx * inv, ny * inv, nz * inv
 
 
-@njit(cache=True, nogil=True)
+def _np_window_stat(buf, nfill, win, sa, sg):
+    n = min(nfill, win)
+    if n < 2:
+        return 0.0
+    start = (nfill - n) % DET_MAX
+    if start + n <= DET_MAX:
+        w = buf[start : start + n]
+    else:
+        w = np.concatenate((buf[start:], buf[: start + n - DET_MAX]))
+    # sum of squared deviations per channel: sum(w^2) - n mean^2, on deviations from
+    # the newest sample so that gravity's 9.8 m/s^2 does not cancel away the noise
+    d = w - w[n - 1]
+    s1 = _add(d, 0)
+    ss = _add(d * d, 0) - s1 * s1 / n
+    return ((ss[0] + ss[1] + ss[2]) / (sa * sa) + (ss[3] + ss[4] + ss[5]) / (sg * sg)) / (n - 1)
+
+
+_add = np.add.reduce
+
+
+@kernel(cache=True, nogil=True, plain=_np_window_stat)
 def window_stat(buf, nfill, win, sa, sg):
     """Stationarity statistic of the last ``win`` raw samples in the ring ``buf``
     (DET_MAX, 6): mean over the window of the squared deviations from the window
@@ -347,7 +429,7 @@ def window_stat(buf, nfill, win, sa, sg):
     return total / (n - 1)
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True)
 def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_ok,
         out, flags, sig, stat, epoch_id, max_gap,
         rec_phi, rec_q, rec_pf, rec_dx, rec_t, rec_upd):  # fmt: skip

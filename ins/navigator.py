@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import jit, strapdown
+from . import strapdown
 from .alignment import gravity_from_rest, level, rest_biases
 from .attitude import euler_from_quat, level_from_specific_force, quat_from_euler, quat_mul
 from .buffers import RowBuffer
@@ -526,13 +526,6 @@ def make_navigator(config: NavConfig | None = None, earth: Earth | None = None):
     same face (mark, process, pop_segments, position)."""
     config = config or NavConfig()
     if config.strategy == "smoother":
-        try:
-            jit.resolve(True)  # the filter is numba code calling the strap-down kernel
-        except RuntimeError:
-            raise ValueError(
-                "strategy 'smoother' needs the compiled kernels; this process runs plain "
-                "ones (INSD_JIT=0)"
-            ) from None
         from .smoothnav import SmootherNavigator
 
         return SmootherNavigator(config, earth)

@@ -21,12 +21,53 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from .eskf import _mm, _mmt, propagate, unpack_q
+from .jit import kernel
 
 
-@njit(cache=True, nogil=True)
+# The plain twins (``ins.jit``): numpy, equal to the kernels to rounding.
+def _np_solve_spd(a, b, out):
+    d = 1.0 / np.sqrt(np.maximum(np.diagonal(a), 1e-300))
+    out[:] = d[:, None] * np.linalg.solve(a * d[:, None] * d[None, :], b * d[:, None])
+
+
+def _np_rts(phi, qc, pf, dx, a, b, es, ps):
+    nx = phi.shape[1]
+    nb = b - a
+    es[nb] = 0.0
+    ps[nb] = pf[b]
+    pp = np.empty((nx, nx))
+    qd = np.empty((nx, nx))
+    tmp = np.empty((nx, nx))
+    at = np.empty((nx, nx))
+    for k in range(b - 1, a - 1, -1):
+        kk = k - a
+        pp[:] = pf[k]
+        unpack_q(qc[k + 1], qd)
+        propagate(pp, phi[k + 1], qd, tmp)
+        _solve_spd(pp, phi[k + 1] @ pf[k], at)
+        am = at.T
+        es[kk] = am @ (es[kk + 1] + dx[k + 1])
+        dp = am @ (ps[kk + 1] - pp) @ at
+        ps[kk] = pf[k] + 0.5 * (dp + dp.T)
+
+
+def _np_correct_samples(rows, eid, a, es, dx, ps, et, pos, vel, cov):
+    e = eid.astype(np.int64)
+    k0, k1 = e - 1 - a, e - a
+    span = et[e] - et[e - 1]
+    safe = np.where(span > 0.0, span, 1.0)
+    u = np.where(span > 0.0, (rows[:, 0] - et[e - 1]) / safe, 1.0)
+    u = np.clip(u, 0.0, 1.0)[:, None]
+    for out, c in ((pos, 0), (vel, 3)):
+        lo = es[k0, c : c + 3]
+        hi = es[k1, c : c + 3] + dx[e, c : c + 3]
+        out[:] = rows[:, 1 + c : 4 + c] - (lo + u * (hi - lo))
+    cov[:] = (1.0 - u)[:, :, None] * ps[k0, 0:3, 0:3] + u[:, :, None] * ps[k1, 0:3, 0:3]
+
+
+@kernel(cache=True, nogil=True, plain=_np_solve_spd)
 def _solve_spd(a, b, out):
     """out = a^-1 b for symmetric positive definite a (n x n), b (n x n): Cholesky
     on the diagonally scaled matrix (variances span many decades)."""
@@ -60,7 +101,7 @@ def _solve_spd(a, b, out):
             out[i, col] *= d[i]
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True, plain=_np_rts)
 def rts(phi, qc, pf, dx, a, b, es, ps):
     """Smooth epochs a..b (inclusive; b the last filtered one): writes the smoothed
     errors ``es`` (b-a+1, nx) and covariances ``ps`` (b-a+1, nx, nx). The predicted
@@ -110,7 +151,7 @@ def rts(phi, qc, pf, dx, a, b, es, ps):
                 ps[kk, j, i] = v
 
 
-@njit(cache=True, nogil=True)
+@kernel(cache=True, nogil=True, plain=_np_correct_samples)
 def correct_samples(rows, eid, a, es, dx, ps, et, pos, vel, cov):
     """Smoothed positions and velocities of sample rows (m, >=7: t, r, v) whose
     intervals are the epochs ``eid`` (in a+1..b, epoch times ``et``): the nominal

@@ -21,12 +21,25 @@ threshold (hysteresis), since motion from rest starts gently.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from .eskf import window_stat
+from .jit import kernel
 
 
-@njit(cache=True, nogil=True)
+def _np_stat(samples, win, sa, sg, out):
+    """The plain twin of ``_stat`` (``ins.jit``): sliding windows in chunks."""
+    n = samples.shape[0]
+    out[: min(win - 1, n)] = np.inf
+    scale = np.array([sa * sa] * 3 + [sg * sg] * 3)
+    x = samples[:, 1:7]
+    for a in range(win - 1, n, 8192):
+        b = min(a + 8192, n)
+        w = np.lib.stride_tricks.sliding_window_view(x[a - win + 1 : b], win, axis=0)
+        d = w - w.mean(axis=2, keepdims=True)
+        out[a:b] = (np.einsum("ijk,ijk->ij", d, d) / scale).sum(axis=1) / (win - 1)
+
+
+@kernel(cache=True, nogil=True, plain=_np_stat)
 def _stat(samples, win, sa, sg, out):
     buf = np.zeros((256, 6))
     for i in range(samples.shape[0]):

@@ -1,17 +1,18 @@
-"""Compiled and plain kernels give bit-identical surveys (ins.jit)."""
+"""Compiled and plain kernels (ins.jit): the strap-down ones give bit-identical
+surveys; the filter's, whose plain twins are numpy, agree to rounding."""
 
 import json
 import os
 import subprocess
 import sys
 
+import numpy as np
+import pytest
+
 from daq.cli import main
 
 
-def test_plain_kernels_match_compiled_ones_bit_for_bit(capsys):
-    argv = ["simulate", "--strategy", "stop-and-go", "--interval", "50", "--seed", "5", "--json"]
-    assert main(argv) == 0
-    compiled = json.loads(capsys.readouterr().out)
+def _plain(argv):
     env = dict(os.environ, INSD_JIT="0")
     code = (
         "import sys; from daq.cli import main; from ins import jit; rc = main(sys.argv[1:]); "
@@ -21,7 +22,47 @@ def test_plain_kernels_match_compiled_ones_bit_for_bit(capsys):
         [sys.executable, "-c", code, *argv], capture_output=True, text=True, env=env,
         timeout=300, check=True,
     )  # fmt: skip
-    plain = json.loads(proc.stdout)
     assert "numba" not in proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_plain_kernels_match_compiled_ones_bit_for_bit(capsys):
+    argv = ["simulate", "--strategy", "stop-and-go", "--interval", "50", "--seed", "5", "--json"]
+    assert main(argv) == 0
+    compiled = json.loads(capsys.readouterr().out)
+    plain = _plain(argv)
     for key in ("eps_h", "eps_v", "max_h", "end_estimate"):
         assert plain[key] == compiled[key], key
+
+
+@pytest.mark.parametrize("marks", ["button", "auto"])
+def test_the_plain_filter_and_smoother_agree_with_the_compiled_ones(capsys, marks):
+    argv = ["simulate", "--strategy", "smoother", "--interval", "30", "--seed", "6",
+            "--marks", marks, "--json"]  # fmt: skip
+    assert main(argv) == 0
+    compiled = json.loads(capsys.readouterr().out)
+    plain = _plain(argv)
+    assert compiled["eps_h"] > 0.01  # a real error to agree on, not a zero
+    for key in ("eps_h", "eps_v", "max_h"):
+        assert plain[key] == pytest.approx(compiled[key], rel=1e-9, abs=1e-12), key
+    np.testing.assert_allclose(plain["end_estimate"], compiled["end_estimate"], atol=1e-9)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_kernels_of_a_module_imported_after_the_choice_are_bound(compiled):
+    # the daemon fixes the mode before it imports the navigator
+    code = f"""
+import numpy as np
+from ins import jit
+jit.resolve({compiled})
+from ins.navigator import NavConfig, make_navigator
+nav = make_navigator(NavConfig(strategy="smoother"))
+t = np.arange(2000) / 500.0
+s = np.zeros((2000, 7)); s[:, 0] = t; s[:, 3] = -9.8
+nav.process(s)
+print(float(np.abs(nav.position).max()))
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert float(proc.stdout) < 1e-3  # at rest, aligned: it stays put
