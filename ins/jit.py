@@ -1,11 +1,12 @@
 """Compiled or plain kernels, chosen once per process.
 
-The hot loops of ``ins.strapdown`` are plain Python written so that numba can
-compile them. Compiled, they run millions of samples a second (whole-file replay,
-studies); plain, they keep up with 500 Hz many times over in a fraction of the
-memory, since importing numba and LLVM costs the daemon about 60 MB of a small
-board's RAM. Both give bit-identical results: the same IEEE operations in the same
-order (no fast-math), which a test checks.
+The hot loops of ``ins`` (strap-down, filter, smoother, detector) are plain Python
+written so that numba can compile them. Compiled, they run millions of samples a
+second (whole-file replay, studies); plain, they keep up with 500 Hz in a fraction
+of the memory, since importing numba and loading its kernels costs the daemon about
+115 MB of a small board's RAM. The strap-down kernels give bit-identical results
+either way: the same IEEE operations in the same order (no fast-math), which a test
+checks.
 
 Kernels are decorated with :func:`kernel`; the choice is made at the first call of
 any of them (or by :func:`resolve`): compiled unless ``INSD_JIT=0`` in the
