@@ -57,9 +57,10 @@ def run(args) -> int:
     from ins import jit
 
     if "INSD_JIT" not in os.environ:
-        # numba costs ~60 MB; only the smoother needs it (the fake board's simulator
-        # loads it anyway). Plain and compiled kernels give bit-identical positions.
-        jit.resolve(cfg.navigation.strategy == "smoother" or cfg.source.kind == "fake")
+        # numba costs ~115 MB with its kernels loaded: a board's daemon runs the plain
+        # kernels (the fake board's simulator loads numba anyway, so it compiles).
+        # The recording notes which, for an exact replay.
+        jit.resolve(cfg.source.kind == "fake")
     from daq.daemon import Daemon
 
     return Daemon(cfg, status_line=False if args.no_status_line else None).run()

@@ -6,11 +6,20 @@ the first ``seq`` of each topic, so the replayed ``pos`` and ``seg`` messages ar
 byte-identical to the ones the daemon published (the navigator is batch-invariant;
 the marks reach it at the same point of the sample stream). A recording cut off by
 power loss replays up to its last whole record, with a warning.
+
+A smoother survey replays with the kernels it was recorded with (``meta.json``
+``kernels``: the filter's plain twins equal the compiled kernels to rounding, not
+bit for bit, see ``ins.jit``): this process's if it has not chosen yet or chose the
+same, else a child process (``python -m daq.replay DIR``) that runs the other.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -20,6 +29,7 @@ from daq.recorder import EVENT, FRAMES, MARK, Recording
 from hal.button import DinButton
 from hal.calibration import Calibration
 from hal.config import CalibrationConfig
+from ins import jit
 
 
 class ReplayMismatch(RuntimeError):
@@ -36,6 +46,13 @@ def replay_messages(
     cfg = DaemonConfig.model_validate(snap["daemon"])
     cal = Calibration(CalibrationConfig.model_validate(snap["calibration"]))
     meta = rec.meta
+    kernels = meta.get("kernels")
+    if cfg.navigation.strategy == "smoother" and kernels in ("compiled", "plain"):
+        want = kernels == "compiled"
+        if jit.compiled() not in (None, want):
+            yield from _in_child(path, topics, kernels)
+            return
+        jit.resolve(want)
     seq = {"pos": 0, "seg": 0, "event": 0, "status": 0} | dict(meta.get("seq_start", {}))
     out: list[tuple[str, bytes]] = []
 
@@ -72,6 +89,23 @@ def replay_messages(
             p.device_gap(r.data.get("detail", ""))
         yield from out
         out.clear()
+
+
+def _in_child(path, topics, kernels: str) -> Iterator[tuple[str, bytes]]:
+    env = dict(os.environ, INSD_JIT="1" if kernels == "compiled" else "0")
+    proc = subprocess.run(
+        [sys.executable, "-m", "daq.replay", str(path), ",".join(topics)],
+        capture_output=True, env=env, check=False,
+    )  # fmt: skip
+    if proc.returncode != 0:
+        raise ReplayMismatch(proc.stderr.decode(errors="replace").strip().splitlines()[-1])
+    for line in proc.stdout.splitlines():
+        kind, _, rest = line.partition(b" ")
+        if kind == b"W":
+            warnings.warn(rest.decode(), stacklevel=3)
+        else:
+            topic, _, msg = rest.partition(b" ")
+            yield topic.decode(), msg
 
 
 def replay_recording(path: str | Path, topic: str = "pos") -> list[dict]:
@@ -153,3 +187,18 @@ def main(args) -> int:
                   f"{e.get('northing', 0):.3f} W {e.get('westing', 0):.3f} "
                   f"Z {e.get('elevation', 0):.3f} m")  # fmt: skip
     return 0
+
+
+if __name__ == "__main__":
+    # the child of ``_in_child``: "M topic json" and "W warning" lines on stdout
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            msgs = replay_messages(sys.argv[1], tuple(sys.argv[2].split(",")))
+            lines = [b"M " + t.encode() + b" " + m for t, m in msgs]
+        except (OSError, ValueError, ReplayMismatch) as e:
+            print(f"{type(e).__name__}: {e}", file=sys.stderr)
+            sys.exit(2)
+    out = sys.stdout.buffer
+    out.writelines(b"W " + str(w.message).encode() + b"\n" for w in caught)
+    out.writelines(line + b"\n" for line in lines)

@@ -32,7 +32,7 @@ def free_port() -> int:
 class Daemon:
     """``insd run --config`` in a subprocess with a subscriber attached."""
 
-    def __init__(self, tmp_path: Path, toml: str):
+    def __init__(self, tmp_path: Path, toml: str, env: dict | None = None):
         self.stream = f"tcp://127.0.0.1:{free_port()}"
         self.control = f"tcp://127.0.0.1:{free_port()}"
         self.rec = tmp_path / "rec"
@@ -43,7 +43,7 @@ class Daemon:
             + f'[control]\nendpoint = "{self.control}"\n'
             + f'[recording]\ndirectory = "{self.rec}"\n'
         )
-        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
         env.pop("NOTIFY_SOCKET", None)
         self.log = open(tmp_path / "daemon.log", "w+")  # noqa: SIM115
         self.proc = subprocess.Popen(
@@ -106,8 +106,8 @@ class Daemon:
 def daemon_factory(tmp_path):
     made = []
 
-    def make(toml):
-        d = Daemon(tmp_path, toml)
+    def make(toml, env=None):
+        d = Daemon(tmp_path, toml, env)
         made.append(d)
         return d
 
@@ -239,6 +239,33 @@ vanish_for = 1.0
     (rec_dir,) = find_recordings(d.rec)
     c = np.concatenate([b.counter for b in Recording(rec_dir).frames()])
     assert c[0] == 0 and np.all(np.diff(c[c < 12 * 500]) == 1)
+
+
+def test_a_smoother_survey_run_on_plain_kernels_replays_to_its_bytes_here(daemon_factory):
+    """The daemon's filter on plain kernels (a board's daemon), this process compiled:
+    the replay runs the recorded kind in a child and gives the streamed bytes."""
+    d = daemon_factory(NO_BUTTON + '[navigation]\nstrategy = "smoother"\n', {"INSD_JIT": "0"})
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "align")
+    go = d.ctl.mark("go")
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "moving" and m["t"] > go["t"] + 2)
+    d.ctl.mark("stop")
+    d.pump(until=lambda t, m: t == "seg")
+    d.pump(0.3)
+    assert d.terminate() < 2.0 and d.proc.returncode == 0, d.output()
+    from ins import jit
+
+    assert jit.resolve() is True  # this test process runs compiled kernels
+    streamed = {(t, json.loads(x)["seq"]): x for t, x in d.got if t in ("pos", "seg")}
+    assert sum(t == "seg" for t, _ in streamed) == 1
+    matched = 0
+    for rec in find_recordings(d.rec):
+        assert json.loads((rec / "meta.json").read_text())["kernels"] == "plain"
+        for t, x in replay_messages(rec, ("pos", "seg")):
+            key = (t, json.loads(x)["seq"])
+            if key in streamed:
+                assert streamed.pop(key) == x
+                matched += 1
+    assert not streamed and matched > 100
 
 
 def test_a_recording_cut_off_by_a_kill_replays_up_to_its_last_whole_record(daemon_factory):
