@@ -54,9 +54,10 @@ found no stationary sample in it), with the non-holonomic constraint on
   velocity error a tilt or a heading drift since the segment's ramps causes.
 At either kind of epoch the filter then feeds the estimate back (closed loop) and
 zeroes it. Each
-epoch's Phi, process noise (packed, ``QC``), updated covariance and applied correction
-are recorded for the Rauch-Tung-Striebel smoother (``ins.smoother``), which rebuilds
-the predicted covariance from them.
+epoch's transition inputs (``TRC``), updated covariance (upper triangle, ``NP``) and
+applied correction are recorded for the Rauch-Tung-Striebel smoother
+(``ins.smoother``), which rebuilds Phi, Q and the predicted covariance from them:
+1.6 kB an epoch where Phi, Q and P kept whole take 5.4 kB.
 
 All operations run in the same order whatever the batch split.
 """
@@ -84,9 +85,10 @@ ACC_SIZE = 21
 C_M, C_ZUPT, C_GAMMA, C_WIN, C_SA, C_SG, C_NHC = 0, 1, 2, 3, 4, 5, 6
 CFG_SIZE = 7
 DET_MAX = 256  # largest detector window, samples
-# an epoch's Q is block-diagonal: velocity 3x3, attitude 3x3, the bias diagonal (6);
-# the smoother keeps it in QC floats and rebuilds P-_k = Phi P+_{k-1} Phi^T + Q from it
-QC = 24
+# per epoch the smoother keeps transition's inputs (TRC floats), from which it rebuilds
+# Phi and Q, and the updated covariance's upper triangle (NP floats)
+TRC = 28
+NP = NX * (NX + 1) // 2
 
 
 def new_acc() -> np.ndarray:
@@ -172,8 +174,8 @@ def transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
     """Phi and Q (NX x NX) of one epoch of length ``dt`` with attitude ``c`` (C_b^f),
     mean fixed-frame specific force ``f`` and mean body-x specific force ``fbx``;
     ``mfrac`` is the fraction of the epoch whose attitude was integrated from the gyros
-    (not held at rest). Q's nonzero blocks are the ones ``pack_q`` keeps: a new one
-    must go there too."""
+    (not held at rest). Anything new it reads must be recorded by
+    ``record_transition`` too."""
     ox, oy, oz = params[0], params[1], params[2]
     F = np.zeros((NX, NX))
     for i in range(3):
@@ -221,29 +223,61 @@ def transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
 
 
 @kernel(cache=True, nogil=True)
-def pack_q(qd, qc):
-    """The nonzero blocks of Q (NX x NX) into ``qc`` (QC)."""
+def record_transition(c, f, params, dt, mfrac, fbx, tr):
+    """What ``transition`` was given, into ``tr`` (TRC): c (9, row-major), f (3),
+    fbx, dt, mfrac, params (13), so that the smoother rebuilds Phi and Q exactly."""
     for i in range(3):
         for j in range(3):
-            qc[3 * i + j] = qd[3 + i, 3 + j]
-            qc[9 + 3 * i + j] = qd[6 + i, 6 + j]
-    for i in range(6):
-        qc[18 + i] = qd[9 + i, 9 + i]
+            tr[3 * i + j] = c[i, j]
+        tr[9 + i] = f[i]
+    tr[12], tr[13], tr[14] = fbx, dt, mfrac
+    for i in range(13):
+        tr[15 + i] = params[i]
 
 
 @kernel(cache=True, nogil=True)
-def unpack_q(qc, qd):
-    """Q (NX x NX, zero elsewhere) from ``pack_q``'s ``qc``: bit for bit."""
-    n = qd.shape[0]
-    for i in range(n):
-        for j in range(n):
-            qd[i, j] = 0.0
+def rebuild_transition(tr, noise, phi, qd):
+    """Phi and Q from ``record_transition``'s ``tr``: the filter's, bit for bit."""
+    c = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
-            qd[3 + i, 3 + j] = qc[3 * i + j]
-            qd[6 + i, 6 + j] = qc[9 + 3 * i + j]
-    for i in range(6):
-        qd[9 + i, 9 + i] = qc[18 + i]
+            c[i, j] = tr[3 * i + j]
+    transition(c, tr[9:12], tr[15:28], noise, tr[13], tr[14], phi, qd, tr[12])
+
+
+_IU = np.triu_indices(NX)
+
+
+def _np_pack_sym(a, p):
+    p[:] = a[_IU]
+
+
+@kernel(cache=True, nogil=True, plain=_np_pack_sym)
+def pack_sym(a, p):
+    """The upper triangle of symmetric ``a`` (NX x NX) into ``p`` (NP), row by row."""
+    n = a.shape[0]
+    k = 0
+    for i in range(n):
+        for j in range(i, n):
+            p[k] = a[i, j]
+            k += 1
+
+
+def _np_unpack_sym(p, a):
+    a[_IU] = p
+    a[_IU[1], _IU[0]] = p
+
+
+@kernel(cache=True, nogil=True, plain=_np_unpack_sym)
+def unpack_sym(p, a):
+    """``a`` (NX x NX) from ``pack_sym``'s ``p``: bit for bit."""
+    n = a.shape[0]
+    k = 0
+    for i in range(n):
+        for j in range(i, n):
+            a[i, j] = p[k]
+            a[j, i] = p[k]
+            k += 1
 
 
 def _np_propagate(P, phi, qd, tmp):
@@ -432,7 +466,7 @@ def window_stat(buf, nfill, win, sa, sg):
 @kernel(cache=True, nogil=True)
 def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_ok,
         out, flags, sig, stat, epoch_id, max_gap,
-        rec_phi, rec_q, rec_pf, rec_dx, rec_t, rec_upd):  # fmt: skip
+        rec_tr, rec_pf, rec_dx, rec_t, rec_upd):  # fmt: skip
     """Integrate ``samples`` (n, 7) and run the filter over them.
 
     ``phase_ok``: the marks say the platform is at rest (ZUPT/ZARU allowed where
@@ -531,10 +565,10 @@ def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_
         for r in range(3):
             for k in range(3):
                 f[r] += c[r, k] * fb[k]
-        transition(c, f, params, noise, dt, 1.0 - acc[A_HELD] / cnt, phi, qd, fb[0])
+        mfrac = 1.0 - acc[A_HELD] / cnt
+        transition(c, f, params, noise, dt, mfrac, phi, qd, fb[0])
+        record_transition(c, f, params, dt, mfrac, fb[0], rec_tr[ne])
         propagate(P, phi, qd, tmp)
-        rec_phi[ne] = phi
-        pack_q(qd, rec_q[ne])
         for k in range(NX):
             x[k] = 0.0
         upd = 0.0
@@ -559,7 +593,7 @@ def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_
                 v[k] = state[4 + k]
             nhc_update(P, x, c, v, rn)
             apply_correction(state, bias, kx, x)
-        rec_pf[ne] = P
+        pack_sym(P, rec_pf[ne])
         rec_dx[ne] = x
         rec_t[ne] = t
         rec_upd[ne] = upd

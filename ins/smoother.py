@@ -1,11 +1,11 @@
 """Rauch-Tung-Striebel smoothing of the closed-loop error-state filter.
 
-The filter of ``ins.eskf`` records per epoch k: Phi_k (from k-1 to k), its process
-noise Q_k (from which the predicted covariance P-_k = Phi_k P+_{k-1} Phi_k^T + Q_k is
-rebuilt), the updated covariance P+_k and the correction dx_k it
-fed back. After each feedback the filtered error relative to the corrected
-nominal is zero, so the smoothed error e_k (estimate minus truth, relative to the
-nominal *after* epoch k's correction) obeys
+The filter of ``ins.eskf`` records per epoch k the inputs of its transition (from
+which Phi_k, from k-1 to k, its process noise Q_k and the predicted covariance
+P-_k = Phi_k P+_{k-1} Phi_k^T + Q_k are rebuilt), the updated covariance P+_k
+(packed) and the correction dx_k it fed back. After each feedback the filtered
+error relative to the corrected nominal is zero, so the smoothed error e_k
+(estimate minus truth, relative to the nominal *after* epoch k's correction) obeys
 
     e_N = 0,  A_k = P+_k Phi_{k+1}^T (P-_{k+1})^-1,
     e_k = A_k (e_{k+1} + dx_{k+1}),
@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from .eskf import _mm, _mmt, propagate, unpack_q
+from .eskf import _mm, _mmt, propagate, rebuild_transition, unpack_sym
 from .jit import kernel
 
 
@@ -32,25 +32,28 @@ def _np_solve_spd(a, b, out):
     out[:] = d[:, None] * np.linalg.solve(a * d[:, None] * d[None, :], b * d[:, None])
 
 
-def _np_rts(phi, qc, pf, dx, a, b, es, ps):
-    nx = phi.shape[1]
+def _np_rts(tr, pf, dx, a, b, es, ps, noise):
+    nx = dx.shape[1]
     nb = b - a
     es[nb] = 0.0
-    ps[nb] = pf[b]
+    unpack_sym(pf[b], ps[nb])
+    pk = np.empty((nx, nx))
     pp = np.empty((nx, nx))
+    phi = np.empty((nx, nx))
     qd = np.empty((nx, nx))
     tmp = np.empty((nx, nx))
     at = np.empty((nx, nx))
     for k in range(b - 1, a - 1, -1):
         kk = k - a
-        pp[:] = pf[k]
-        unpack_q(qc[k + 1], qd)
-        propagate(pp, phi[k + 1], qd, tmp)
-        _solve_spd(pp, phi[k + 1] @ pf[k], at)
+        unpack_sym(pf[k], pk)
+        rebuild_transition(tr[k + 1], noise, phi, qd)
+        pp[:] = pk
+        propagate(pp, phi, qd, tmp)
+        _solve_spd(pp, phi @ pk, at)
         am = at.T
         es[kk] = am @ (es[kk + 1] + dx[k + 1])
         dp = am @ (ps[kk + 1] - pp) @ at
-        ps[kk] = pf[k] + 0.5 * (dp + dp.T)
+        ps[kk] = pk + 0.5 * (dp + dp.T)
 
 
 def _np_correct_samples(rows, eid, a, es, dx, ps, et, pos, vel, cov):
@@ -102,34 +105,38 @@ def _solve_spd(a, b, out):
 
 
 @kernel(cache=True, nogil=True, plain=_np_rts)
-def rts(phi, qc, pf, dx, a, b, es, ps):
+def rts(tr, pf, dx, a, b, es, ps, noise):
     """Smooth epochs a..b (inclusive; b the last filtered one): writes the smoothed
-    errors ``es`` (b-a+1, nx) and covariances ``ps`` (b-a+1, nx, nx). The predicted
-    covariance P-_{k+1} is rebuilt from P+_k, Phi_{k+1} and the packed Q_{k+1} (``qc``)
-    by the filter's own ``propagate``, so it is the filter's, bit for bit. The state
+    errors ``es`` (b-a+1, nx) and covariances ``ps`` (b-a+1, nx, nx). Phi_{k+1},
+    Q_{k+1} and the predicted covariance P-_{k+1} are rebuilt from the recorded
+    transition inputs ``tr`` and P+_k (``pf``, packed) by the filter's own
+    ``transition`` and ``propagate``, so they are the filter's, bit for bit. The state
     count comes from the arrays, not from ``ins.eskf.NX``: numba caches this kernel
     by this file, and a global of another module would be frozen in it."""
-    NX = phi.shape[1]
+    NX = dx.shape[1]
     nb = b - a
+    pk = np.empty((NX, NX))
     pp = np.empty((NX, NX))
+    phi = np.empty((NX, NX))
     qd = np.empty((NX, NX))
     tmp2 = np.empty((NX, NX))
     for j in range(NX):
         es[nb, j] = 0.0
-    ps[nb] = pf[b]
+    unpack_sym(pf[b], ps[nb])
     tmp = np.empty((NX, NX))
     at = np.empty((NX, NX))
     am = np.empty((NX, NX))
     dp = np.empty((NX, NX))
     for k in range(b - 1, a - 1, -1):
         kk = k - a
+        unpack_sym(pf[k], pk)
+        rebuild_transition(tr[k + 1], noise, phi, qd)
         for i in range(NX):
             for j in range(NX):
-                pp[i, j] = pf[k, i, j]
-        unpack_q(qc[k + 1], qd)
-        propagate(pp, phi[k + 1], qd, tmp2)
+                pp[i, j] = pk[i, j]
+        propagate(pp, phi, qd, tmp2)
         # A^T = (P-_{k+1})^-1 Phi_{k+1} P+_k
-        _mm(phi[k + 1], pf[k], tmp)
+        _mm(phi, pk, tmp)
         _solve_spd(pp, tmp, at)
         for i in range(NX):
             for j in range(NX):
@@ -146,7 +153,7 @@ def rts(phi, qc, pf, dx, a, b, es, ps):
         _mmt(tmp, am, dp)
         for i in range(NX):
             for j in range(i, NX):
-                v = pf[k, i, j] + 0.5 * (dp[i, j] + dp[j, i])
+                v = pk[i, j] + 0.5 * (dp[i, j] + dp[j, i])
                 ps[kk, i, j] = v
                 ps[kk, j, i] = v
 

@@ -46,10 +46,10 @@ class _Epochs:
         self._grow(cap)
 
     def _grow(self, cap: int) -> None:
-        old = getattr(self, "phi", None)
+        old = getattr(self, "tr", None)
         new = {
-            "phi": np.empty((cap, NX, NX)), "q": np.empty((cap, eskf.QC)),
-            "pf": np.empty((cap, NX, NX)), "dx": np.empty((cap, NX)),
+            "tr": np.empty((cap, eskf.TRC)), "pf": np.empty((cap, eskf.NP)),
+            "dx": np.empty((cap, NX)),
             "t": np.empty(cap), "upd": np.empty(cap),
         }  # fmt: skip
         for k, v in new.items():
@@ -58,8 +58,8 @@ class _Epochs:
             setattr(self, k, v)
 
     def reserve(self, extra: int) -> None:
-        if self.n + extra > self.phi.shape[0]:
-            self._grow(max(2 * self.phi.shape[0], self.n + extra))
+        if self.n + extra > self.tr.shape[0]:
+            self._grow(max(2 * self.tr.shape[0], self.n + extra))
 
     def drop_before(self, e: int) -> None:
         """Forget epochs before global index ``e`` (at least: the arrays are compacted
@@ -68,7 +68,7 @@ class _Epochs:
         k = e - self.offset
         if k <= 0 or 4 * k < self.n:
             return
-        for name in ("phi", "q", "pf", "dx", "t", "upd"):
+        for name in ("tr", "pf", "dx", "t", "upd"):
             a = getattr(self, name)
             a[: self.n - k] = a[k : self.n]
         self.n -= k
@@ -148,7 +148,7 @@ class SmootherNavigator(Navigator):
                 self._state, self._params, self.bias, self._kx, self.P, self._acc, self._nv,
                 self._cfgv, self._det, self._det_n, samples[k:], phase_ok,
                 out[k:], flags[k:], sig[k:], stat[k:], eid[k:], self.config.max_gap,
-                ep.phi[e0:], ep.q[e0:], ep.pf[e0:], ep.dx[e0:], ep.t[e0:], ep.upd[e0:],
+                ep.tr[e0:], ep.pf[e0:], ep.dx[e0:], ep.t[e0:], ep.upd[e0:],
             )  # fmt: skip
             ep.n += ne
             if ne and np.any(ep.upd[e0 : e0 + ne] > 1.5):
@@ -238,7 +238,8 @@ class SmootherNavigator(Navigator):
         self._kx[:] = 0.0
         ep = self._ep
         ep.reserve(1)
-        ep.phi[0], ep.q[0], ep.pf[0] = np.eye(NX), 0.0, self.P
+        ep.tr[0] = 0.0  # no transition into a segment's first epoch
+        eskf.pack_sym(self.P, ep.pf[0])
         ep.dx[0], ep.t[0], ep.upd[0] = 0.0, t_go, 0.0
         ep.n = 1
 
@@ -266,7 +267,7 @@ class SmootherNavigator(Navigator):
         es = np.empty((m, NX))
         ps = np.empty((m, NX, NX))
         o = ep.offset
-        rts(ep.phi[: ep.n], ep.q[: ep.n], ep.pf[: ep.n], ep.dx[: ep.n], lo - o, b - o, es, ps)
+        rts(ep.tr[: ep.n], ep.pf[: ep.n], ep.dx[: ep.n], lo - o, b - o, es, ps, self._nv)
         hist = self._hist.view()
         eid = hist[:, 7]
         s0 = int(np.searchsorted(eid, lo + 0.5))
