@@ -40,6 +40,7 @@ PHASE_NAMES = ("align", "moving", "stopped")
 STRATEGIES = ("nonstop", "stop-and-go", "smoother")
 GRAVITY_SOURCES = ("measured", "normal")
 EPS_T = 1e-9  # s: a mark at a sample's time belongs to that sample
+G_NOMINAL = 9.80665  # m/s^2: an alignment whose |f| is not within half of it fails
 
 
 class MarkError(ValueError):
@@ -196,6 +197,7 @@ class Navigator:
         self.segment = 0
         self.valid = True
         self.aligned = False
+        self.align_failed = False  # the standstill's specific force was not gravity
         self._t_last = -math.inf
         self._t_first: float | None = None
         self._pending: deque[tuple[str, float]] = deque()
@@ -440,6 +442,16 @@ class Navigator:
             self.aligned = False
             return
         f_mean = rest[:, 1:4].mean(axis=0)
+        fn = float(np.linalg.norm(f_mean))
+        if not 0.5 * G_NOMINAL < fn < 1.5 * G_NOMINAL:
+            # no level and no |g| from this: flag the survey rather than navigate on it
+            self.problems.append(
+                f"alignment: the specific force at rest is {fn:.3f} m/s^2, not gravity "
+                "(accelerometers dead, unpowered or miscalibrated?): positions invalid"
+            )
+            self.aligned, self.align_failed, self.valid = False, True, False
+            return
+        self.align_failed = False
         q = level(f_mean, math.radians(cfg.heading))
         if cfg.gravity == "measured":
             self.earth = self.earth.with_g0(gravity_from_rest(f_mean))
@@ -473,7 +485,7 @@ class Navigator:
                 self._state[7:10] = pos[-1]
             self._state[4:7] = 0.0
             self._seg_out.clear()
-            self.valid = True
+            self.valid = not self.align_failed
         self.phase = STOPPED
 
     def relevel(self, min_seconds: float = 0.5) -> bool:

@@ -222,7 +222,7 @@ class SmootherNavigator(Navigator):
         self._acc[eskf.A_NSTAY] = 0.0
         self._acc[eskf.A_SETTLE] = float(self._settle_epochs)
         self._stay_done = False
-        self.valid = True
+        self.valid = not self.align_failed
 
     def _start_filter(self, rest: np.ndarray, t_go: float) -> None:
         cfg, nz = self.config, self.noise

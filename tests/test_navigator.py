@@ -8,7 +8,7 @@ import pytest
 from ins import strapdown
 from ins.attitude import euler_from_quat
 from ins.earth import Earth
-from ins.navigator import ALIGN, MOVING, STOPPED, MarkError, NavConfig, Navigator
+from ins.navigator import ALIGN, MOVING, STOPPED, MarkError, NavConfig, Navigator, make_navigator
 from ins.zupt import correct_segment
 from tests import motion
 
@@ -235,3 +235,19 @@ def test_the_stop_sample_shows_the_corrected_end_of_its_segment():
     assert np.array_equal(st.pos[k], seg.pos[-1])
     assert st.phase[k] == STOPPED and not st.vel[k].any()
     assert st.phase[k - 1] == MOVING
+
+
+@pytest.mark.parametrize("strategy", ["stop-and-go", "smoother"])
+def test_a_standstill_that_is_not_gravity_fails_the_alignment_loudly(strategy):
+    """Dead accelerometers (0 m/s^2 at rest): no level, no |g| from it, no crash; the
+    survey is flagged invalid and says why, after its stop too."""
+    nav = make_navigator(NavConfig(strategy=strategy))
+    s = np.zeros((6000, 7))
+    s[:, 0] = np.arange(6000) / 500.0
+    nav.mark("go", 4.0)
+    nav.mark("stop", 8.0)
+    out = nav.process(s)
+    assert any("alignment" in p and "not gravity" in p for p in nav.problems), nav.problems
+    # judged at the go, when the standstill is over: from there on, nothing is valid
+    assert not out.valid[out.t >= 4.0].any() and out.valid[out.t < 3.0].all()
+    assert np.isfinite(out.pos).all()
