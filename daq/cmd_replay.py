@@ -85,7 +85,9 @@ def main(args: argparse.Namespace) -> int:
         cols.update({f"{c}_corrected": result.corrected[:, i] for i, c in enumerate("xyz")})
         cols.update(segment=st.segment, moving=st.moving.astype(int), valid=st.valid.astype(int))
         write_table(args.out, cols)
-    k = result.end_index(marks)
+    # the end point at the final stop as pressed (as `insd simulate` takes it at the
+    # true one); the smoother's refined marks may sit a few samples away
+    k = result.end_index(marks if args.marks == "auto" else table.marks)
     out = {
         "samples": len(st),
         "segments": len({s.index for s in result.segments}),

@@ -110,7 +110,9 @@ def simulate_survey(
         t_end = sim.samples[-1, 0]
         marks = [(k, min(max(t, 0.0), t_end)) for k, t in marks]
     result = run_survey(sim.samples, marks, nav, sim.earth)
-    return sim, result.marks, result
+    # the marks the survey was given (what a CSV carries as pressed; the smoother's
+    # refined ones are in result.marks), or with auto marks the detected ones
+    return sim, (result.marks if auto_marks else marks), result
 
 
 def summary(sim, marks, result) -> dict:

@@ -95,7 +95,9 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
     for name in names:
         c = np.asarray(columns[name])
         if c.dtype.kind in "fc":
-            cols.append(np.char.mod("%.12g", c))
+            # 17 digits: a float64 reads back to the same bits, so a replay of the
+            # CSV is the survey itself (the detector's decisions included)
+            cols.append(np.char.mod("%.17g", c))
         else:
             cols.append(c.astype(str))
     for i in range(n):

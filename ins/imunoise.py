@@ -42,7 +42,7 @@ class ImuNoise:
     the filter's body-x sensitivity states (``ins.eskf``, 15:18).
     """
 
-    accel_density: tuple[float, float, float] = (7.8e-5,) * 3
+    accel_density: tuple[float, float, float] = (1e-4 * G0 / math.sqrt(math.pi * 50.0),) * 3
     accel_bandwidth: float = 50.0
     accel_instability: tuple[float, float, float] = (20e-6 * G0,) * 3
     accel_tau: float = 300.0
@@ -52,8 +52,9 @@ class ImuNoise:
     gyro_instability: tuple[float, float, float] = (3.0 / 3600.0 * DEG,) * 3
     gyro_tau: float = 100.0
     gyro_bias: tuple[float, float, float] = (0.053 * DEG,) * 3
-    # JA-5V after calibration: <=0.1 %, <=0.5 mrad, read as uniform bounds
-    accel_scale: float = 1e-3 / math.sqrt(3.0)
+    # the JA-5V preset's largest residuals (8e-4, 0.5 mrad) read as uniform bounds, as
+    # from_models reads them: the defaults are from_models(ja5v(), fog()) exactly
+    accel_scale: float = 8e-4 / math.sqrt(3.0)
     accel_misalignment: float = 5e-4 / math.sqrt(3.0)
 
     def __post_init__(self) -> None:

@@ -22,6 +22,11 @@ def end_error(sim, r):
     return metrics.eps_h(r.corrected[k], sim.truth.r[k]), k
 
 
+def test_the_default_noise_is_the_study_sensors_so_a_replay_filters_as_the_simulation():
+    # a CSV or recording carries no sensor model: the replay's filter takes the defaults
+    assert ImuNoise() == ImuNoise.from_models(accel_model("ja5v"), gyro_model("fog"))
+
+
 def test_strategy_and_factory():
     assert "smoother" in STRATEGIES
     assert isinstance(make_navigator(NavConfig(strategy="smoother")), SmootherNavigator)
