@@ -38,7 +38,7 @@ class ConfigError(ValueError):
 class NavigationConfig(_Model):
     """What the navigator needs (see ins.navigator.NavConfig); angles in degrees."""
 
-    strategy: Literal["stop-and-go", "nonstop", "smoother"] = "stop-and-go"
+    strategy: Literal["stop-and-go", "nonstop", "smoother"] = "smoother"
     bias_correction: bool = True
     bias_window: float = Field(1.0, gt=0, description="s of standstill averaged before a go")
     gravity: Literal["measured", "normal"] = "measured"

@@ -9,7 +9,7 @@ from ins.navigator import GRAVITY_SOURCES, STRATEGIES, NavConfig
 
 def add_nav_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("navigation")
-    g.add_argument("--strategy", choices=STRATEGIES, default="stop-and-go")
+    g.add_argument("--strategy", choices=STRATEGIES, default="smoother")
     g.add_argument(
         "--bias-correction", action=argparse.BooleanOptionalAction, default=True,
         help="estimate sensor biases at rest and remove them in the next segment",

@@ -7,10 +7,10 @@ import pytest
 from daq.config import ConfigError, DaemonConfig, load_config, parse_config
 
 
-def test_the_embedded_default_is_the_fake_board_stop_and_go():
+def test_the_embedded_default_is_the_fake_board_with_the_smoother():
     cfg = DaemonConfig()
     assert cfg.source.kind == "fake" and cfg.source.pace == "realtime"
-    assert cfg.navigation.strategy == "stop-and-go"
+    assert cfg.navigation.strategy == "smoother"
     assert cfg.stream.endpoints == ["tcp://127.0.0.1:5557"] and cfg.stream.pos_rate_hz == 50
     assert cfg.calibration_config().accel.sensitivity == [5.0, 5.0, 5.0]
 
@@ -28,7 +28,8 @@ def test_the_embedded_default_is_the_fake_board_stop_and_go():
         ({"navigation": {"strategy": "zupt"}}, "navigation.strategy", "stop-and-go"),
         ({"recording": {"fsync_interval": 5}}, "recording.fsync_interval", "1"),
         ({"button": {"mode": "tap"}}, "button.mode", "toggle"),
-        ({"navigation": {"known_points": "p.toml"}}, "navigation.known_points", "'smoother'"),
+        ({"navigation": {"strategy": "stop-and-go", "known_points": "p.toml"}},
+         "navigation.known_points", "'smoother'"),
     ],
 )
 def test_bad_config_names_the_field_and_the_reason(data, field, reason):
