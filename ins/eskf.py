@@ -147,26 +147,36 @@ def _mmt(a, b, out):
             out[i, j] = s
 
 
+def _flat(r0, c0):
+    return [(r0 + i) * NX + c0 + j for i in range(3) for j in range(3)]
+
+
+# F's nonzero 3x3 blocks, in the order _np_transition fills them
+_F_IDX = np.array(
+    [k * NX + 3 + k for k in range(3)] + _flat(3, 0) + _flat(3, 3) + _flat(3, 6)
+    + _flat(3, 9) + _flat(3, 15) + _flat(6, 6) + _flat(6, 12)
+)  # fmt: skip
+_DIAG = np.arange(NX) * (NX + 1)
+_ONE3 = np.ones(3)
+
+
 def _np_transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
     ox, oy, oz = params[0], params[1], params[2]
-    w = np.array([[0.0, -oz, oy], [oz, 0.0, -ox], [-oy, ox, 0.0]])
+    w = np.array([0.0, -oz, oy, oz, 0.0, -ox, -oy, ox, 0.0])
+    fx = np.array([0.0, f[2], -f[1], -f[2], 0.0, f[0], f[1], -f[0], 0.0])
+    cf = c.ravel()
     F = np.zeros((NX, NX))
-    F[0:3, 3:6] = np.eye(3)
-    F[3:6, 0:3] = params[4:13].reshape(3, 3)
-    F[3:6, 3:6] = -2.0 * w
-    F[3:6, 6:9] = [[0.0, f[2], -f[1]], [-f[2], 0.0, f[0]], [f[1], -f[0], 0.0]]
-    F[3:6, 9:12] = -c
-    F[3:6, 15:18] = -c * fbx
-    F[6:9, 6:9] = -w
-    F[6:9, 12:15] = -c * mfrac
-    F *= dt
-    phi[:] = F + 0.5 * (F @ F)
-    phi[np.diag_indices(NX)] += 1.0
+    F.flat[_F_IDX] = np.concatenate(
+        (_ONE3, params[4:13], -2.0 * w, fx, -cf, -cf * fbx, -w, -cf * mfrac)
+    ) * dt
+    np.matmul(F, F, out=phi)
+    phi *= 0.5
+    phi += F
+    phi.flat[_DIAG] += 1.0
     qd[:] = 0.0
     qd[3:6, 3:6] = (c * noise[0:3]) @ c.T * dt
     qd[6:9, 6:9] = (c * noise[3:6]) @ c.T * dt * mfrac
-    qd[9:12, 9:12] = np.diag(noise[6:9] * dt)
-    qd[12:15, 12:15] = np.diag(noise[9:12] * dt)
+    qd.flat[_DIAG[9:15]] = noise[6:12] * dt
 
 
 @kernel(cache=True, nogil=True, plain=_np_transition)
@@ -464,6 +474,182 @@ def window_stat(buf, nfill, win, sa, sg):
 
 
 @kernel(cache=True, nogil=True)
+def close_epoch(state, params, bias, kx, P, acc, noise, t, phase_ok, rz, rn, tr, pf, dx):
+    """Close the epoch the accumulator ``acc`` holds, ending at sample time ``t``:
+    propagate P, take the epoch's updates (ZUPT, ZARU, known point at rest; NHC
+    rolling), feed the correction back, record it (``tr``, ``pf``, ``dx``) and reset
+    the accumulator. Returns the update kind (0 none or NHC, 1 at rest, 2 with a
+    known point)."""
+    c = np.empty((3, 3))
+    phi = np.empty((NX, NX))
+    qd = np.empty((NX, NX))
+    tmp = np.empty((NX, NX))
+    x = np.zeros(NX)
+    dt = t - acc[A_TPREV]
+    cnt = acc[A_COUNT]
+    _dcm(state[0:4], c)
+    fb = np.empty(3)
+    wb = np.empty(3)
+    for k in range(3):
+        fb[k] = acc[A_F + k] / cnt
+        wb[k] = acc[A_W + k] / cnt
+    f = np.zeros(3)
+    for r in range(3):
+        for k in range(3):
+            f[r] += c[r, k] * fb[k]
+    mfrac = 1.0 - acc[A_HELD] / cnt
+    transition(c, f, params, noise, dt, mfrac, phi, qd, fb[0])
+    record_transition(c, f, params, dt, mfrac, fb[0], tr)
+    propagate(P, phi, qd, tmp)
+    upd = 0.0
+    if acc[A_STAT] > 0.5:
+        upd = 1.0
+        for k in range(3):
+            scalar_update(P, x, 3 + k, 1.0, state[4 + k], rz)
+        # ZARU: mean corrected rate minus the Earth rate in body axes = -dbg
+        for k in range(3):
+            e_b = c[0, k] * params[0] + c[1, k] * params[1] + c[2, k] * params[2]
+            scalar_update(P, x, 12 + k, -1.0, wb[k] - e_b, noise[3 + k] / dt)
+        if acc[A_KNOWN] > 0.5:
+            for k in range(3):
+                scalar_update(P, x, k, 1.0, state[7 + k] - acc[A_KR + k], acc[A_KS + k])
+            acc[A_KNOWN] = 0.0
+            upd = 2.0
+        apply_correction(state, bias, kx, x)
+        acc[A_NSTAY] += 1.0
+    elif rn > 0.0 and not phase_ok and acc[A_ANYSTAT] < 0.5:
+        v = np.empty(3)
+        for k in range(3):
+            v[k] = state[4 + k]
+        nhc_update(P, x, c, v, rn)
+        apply_correction(state, bias, kx, x)
+    pack_sym(P, pf)
+    for k in range(NX):
+        dx[k] = x[k]
+    acc[A_EPOCH] += 1.0
+    acc[A_COUNT] = 0.0
+    acc[A_TPREV] = t
+    acc[A_STAT] = 1.0
+    acc[A_HELD] = 0.0
+    acc[A_ANYSTAT] = 0.0
+    for k in range(6):
+        acc[A_W + k] = 0.0
+    return upd
+
+
+def _np_run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_ok,
+            out, flags, sig, stat, epoch_id, max_gap,
+            rec_tr, rec_pf, rec_dx, rec_t, rec_upd):  # fmt: skip
+    """The plain twin of ``run``: the same steps, an epoch's samples at a time (the
+    detector's windows, the corrections and the sums in numpy; the strap-down kernel
+    called once per run of samples held or not). A held run's Earth rate takes the
+    attitude at the run's start, which holding keeps to rounding."""
+    n = samples.shape[0]
+    if n == 0:
+        return 0, 0, 0
+    m, win, gamma = int(cfg[C_M]), int(cfg[C_WIN]), cfg[C_GAMMA]
+    rz = cfg[C_ZUPT] * cfg[C_ZUPT]
+    rn = cfg[C_NHC] * cfg[C_NHC]
+    t = samples[:, 0]
+    # what the strap-down kernel accepts (finite, after the last accepted time) is what
+    # the detector takes; the common case, all of them, is checked first
+    if np.isfinite(samples).all() and t[0] > state[10] and (n == 1 or (t[1:] > t[:-1]).all()):
+        ok = np.ones(n, dtype=bool)
+        pushed = samples[:, 1:7]
+    else:
+        good = np.isfinite(samples).all(axis=1)
+        prev = np.maximum.accumulate(
+            np.concatenate(([state[10]], np.where(good, t, -np.inf)[:-1]))
+        )
+        ok = good & (t > prev)
+        pushed = samples[ok, 1:7]
+    n0 = int(det_n[0])
+    h0 = min(n0, win - 1)
+    kmin = win - 1 - h0  # the first pushed sample with a full window
+    s_ok = np.zeros(n, dtype=bool)
+    npu = pushed.shape[0]
+    if npu > kmin:
+        hist = det[(n0 - h0 + np.arange(h0)) % DET_MAX]
+        x = np.concatenate((hist, pushed))
+        # window sums from running sums of the deviations from the first row (a value
+        # near the window means: no cancellation against gravity's 9.8 m/s^2)
+        d = np.concatenate((np.zeros((1, 6)), x - x[0]))
+        s1 = np.cumsum(d, axis=0)
+        s2 = np.cumsum(d * d, axis=0)
+        a1 = s1[win:] - s1[:-win]
+        ss = (s2[win:] - s2[:-win]) - a1 * a1 / win
+        sa, sg = cfg[C_SA], cfg[C_SG]
+        st = (ss[:, 0:3].sum(axis=1) / (sa * sa) + ss[:, 3:6].sum(axis=1) / (sg * sg)) / (win - 1)
+        sp = np.zeros(npu, dtype=bool)
+        sp[kmin:] = st < gamma
+        s_ok[ok] = sp
+    if state[17] != 0.0:
+        hold = s_ok & phase_ok if phase_ok else s_ok & False
+    else:
+        primed = np.concatenate(([False], np.cumsum(ok)[:-1] > 0))
+        hold = s_ok & phase_ok & primed
+    counted = ok.copy()
+    if acc[A_TPREV] == -np.inf and ok.any():
+        first = int(np.argmax(ok))
+        counted[first] = False  # the go sample: it starts the first epoch
+        acc[A_TPREV] = t[first]
+    ccum = np.cumsum(counted)
+    rows = samples.copy()
+    c = np.empty((3, 3))
+    ne = nflag = i = 0
+    while i < n:
+        base = ccum[i - 1] if i > 0 else 0
+        jc = int(np.searchsorted(ccum, base + (m - acc[A_COUNT])))
+        closes = jc < n
+        j = jc + 1 if closes else n
+        r = rows[i:j]
+        fx = samples[i:j, 1] - bias[0]
+        r[:, 1:4] -= kx[None, :] * fx[:, None]
+        h = hold[i:j]
+        cuts = [i, *(i + 1 + np.flatnonzero(h[1:] != h[:-1])), j]
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            if hold[a]:
+                _dcm(state[0:4], c)
+                rows[a:b, 4:7] = bias[3:6] + (c[0] * params[0] + c[1] * params[1]
+                                              + c[2] * params[2])  # fmt: skip
+            nflag += strapdown.integrate(state, params, bias, rows[a:b], out[a:b], flags[a:b],
+                                         max_gap)  # fmt: skip
+        out[i:j, 13:19] = samples[i:j, 1:7]
+        epoch_id[i:j] = acc[A_EPOCH] + 1.0
+        sig[i:j, 0] = math.sqrt(max(P[0, 0] + P[1, 1], 0.0))
+        sig[i:j, 1] = math.sqrt(max(P[2, 2], 0.0))
+        stat[i:j] = s_ok[i:j] & ok[i:j]
+        cm = counted[i:j]
+        if cm.any():
+            so = s_ok[i:j][cm]
+            if not (so.all() and phase_ok):
+                acc[A_STAT] = 0.0
+            if so.any():
+                acc[A_ANYSTAT] = 1.0
+            acc[A_F : A_F + 3] += (r[cm, 1:4] - bias[0:3]).sum(axis=0)
+            acc[A_W : A_W + 3] += (samples[i:j][cm, 4:7] - bias[3:6]).sum(axis=0)
+            acc[A_COUNT] += float(cm.sum())
+            acc[A_HELD] += float(h[cm].sum())
+        i = j
+        if closes:
+            upd = close_epoch(state, params, bias, kx, P, acc, noise, t[j - 1], phase_ok, rz, rn,
+                              rec_tr[ne], rec_pf[ne], rec_dx[ne])  # fmt: skip
+            rec_t[ne] = t[j - 1]
+            rec_upd[ne] = upd
+            ne += 1
+            if upd > 0.0 and acc[A_NSTAY] == acc[A_SETTLE]:
+                break
+    # the detector keeps what was consumed
+    add = samples[:i][ok[:i], 1:7]
+    k = add.shape[0]
+    if k:
+        keep = add[-DET_MAX:]
+        det[(n0 + k - keep.shape[0] + np.arange(keep.shape[0])) % DET_MAX] = keep
+        det_n[0] = n0 + k
+    return i, ne, nflag
+
+
+@kernel(cache=True, nogil=True, plain=_np_run)
 def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_ok,
         out, flags, sig, stat, epoch_id, max_gap,
         rec_tr, rec_pf, rec_dx, rec_t, rec_upd):  # fmt: skip
@@ -486,10 +672,6 @@ def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_
     ne = 0
     nflag = 0
     c = np.empty((3, 3))
-    phi = np.empty((NX, NX))
-    qd = np.empty((NX, NX))
-    tmp = np.empty((NX, NX))
-    x = np.zeros(NX)
     row = np.empty((1, 7))
     n = samples.shape[0]
     i = 0
@@ -553,59 +735,11 @@ def run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, phase_
         if acc[A_COUNT] < m:
             continue
         # ---------------------------------------------------------- epoch
-        dt = t - acc[A_TPREV]
-        cnt = acc[A_COUNT]
-        _dcm(state[0:4], c)
-        fb = np.empty(3)
-        wb = np.empty(3)
-        for k in range(3):
-            fb[k] = acc[A_F + k] / cnt
-            wb[k] = acc[A_W + k] / cnt
-        f = np.zeros(3)
-        for r in range(3):
-            for k in range(3):
-                f[r] += c[r, k] * fb[k]
-        mfrac = 1.0 - acc[A_HELD] / cnt
-        transition(c, f, params, noise, dt, mfrac, phi, qd, fb[0])
-        record_transition(c, f, params, dt, mfrac, fb[0], rec_tr[ne])
-        propagate(P, phi, qd, tmp)
-        for k in range(NX):
-            x[k] = 0.0
-        upd = 0.0
-        if acc[A_STAT] > 0.5:
-            upd = 1.0
-            for k in range(3):
-                scalar_update(P, x, 3 + k, 1.0, state[4 + k], rz)
-            # ZARU: mean corrected rate minus the Earth rate in body axes = -dbg
-            for k in range(3):
-                e_b = c[0, k] * params[0] + c[1, k] * params[1] + c[2, k] * params[2]
-                scalar_update(P, x, 12 + k, -1.0, wb[k] - e_b, noise[3 + k] / dt)
-            if acc[A_KNOWN] > 0.5:
-                for k in range(3):
-                    scalar_update(P, x, k, 1.0, state[7 + k] - acc[A_KR + k], acc[A_KS + k])
-                acc[A_KNOWN] = 0.0
-                upd = 2.0
-            apply_correction(state, bias, kx, x)
-            acc[A_NSTAY] += 1.0
-        elif rn > 0.0 and not phase_ok and acc[A_ANYSTAT] < 0.5:
-            v = np.empty(3)
-            for k in range(3):
-                v[k] = state[4 + k]
-            nhc_update(P, x, c, v, rn)
-            apply_correction(state, bias, kx, x)
-        pack_sym(P, rec_pf[ne])
-        rec_dx[ne] = x
+        upd = close_epoch(state, params, bias, kx, P, acc, noise, t, phase_ok, rz, rn,
+                          rec_tr[ne], rec_pf[ne], rec_dx[ne])  # fmt: skip
         rec_t[ne] = t
         rec_upd[ne] = upd
         ne += 1
-        acc[A_EPOCH] += 1.0
-        acc[A_COUNT] = 0.0
-        acc[A_TPREV] = t
-        acc[A_STAT] = 1.0
-        acc[A_HELD] = 0.0
-        acc[A_ANYSTAT] = 0.0
-        for k in range(6):
-            acc[A_W + k] = 0.0
         if upd > 0.0 and acc[A_NSTAY] == acc[A_SETTLE]:
             break
     return i, ne, nflag

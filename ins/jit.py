@@ -15,8 +15,9 @@ environment or ``resolve(False)`` was called first.
 A kernel may name a ``plain`` twin: numpy code for the plain mode where the loops
 written for numba would be slow in Python (the filter's 18 x 18 matrix products).
 A twin computes the same thing but not in the same order, so a kernel with one is
-equal to its compiled self to rounding, not bit for bit: whoever must reproduce a
-result exactly (a replay) runs the mode it was made in.
+equal to its compiled self to rounding, not bit for bit (a survey's positions agree
+to nanometres): whoever must reproduce a result exactly (a replay) runs the mode it
+was made in.
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
 """Compiled and plain kernels (ins.jit): the strap-down ones give bit-identical
-surveys; the filter's, whose plain twins are numpy, agree to rounding."""
+surveys; the filter's, whose plain twins are numpy, agree to far below a millimetre
+(rounding, carried through a survey's filter and smoother)."""
 
 import json
 import os
@@ -44,8 +45,8 @@ def test_the_plain_filter_and_smoother_agree_with_the_compiled_ones(capsys, mark
     plain = _plain(argv)
     assert compiled["eps_h"] > 0.01  # a real error to agree on, not a zero
     for key in ("eps_h", "eps_v", "max_h"):
-        assert plain[key] == pytest.approx(compiled[key], rel=1e-9, abs=1e-12), key
-    np.testing.assert_allclose(plain["end_estimate"], compiled["end_estimate"], atol=1e-9)
+        assert plain[key] == pytest.approx(compiled[key], abs=1e-8), key  # 10 nm
+    np.testing.assert_allclose(plain["end_estimate"], compiled["end_estimate"], atol=1e-8)
 
 
 @pytest.mark.parametrize("compiled", [False, True])
@@ -66,3 +67,41 @@ print(float(np.abs(nav.position).max()))
                           timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert float(proc.stdout) < 1e-3  # at rest, aligned: it stays put
+
+
+_BAD_INPUT = """
+import json, sys
+import numpy as np
+from hal.sim import simulate
+from ins.navigator import NavConfig, make_navigator
+sim = simulate(interval=20.0, seed=3)
+s = sim.samples.copy()
+s[3000, 2] = np.nan          # a corrupt sample while aligning
+s[9000:9003, 5] = np.inf      # and a few while moving
+s[12000, 0] = s[11990, 0]     # a time stamp going backwards
+nav = make_navigator(NavConfig(strategy="smoother"))
+for kind, t in sim.marks:
+    nav.mark(kind, t)
+rng = np.random.default_rng(1)
+i, flags, stat, valid = 0, 0, 0, 0
+while i < len(s):
+    n = int(rng.integers(1, 60))
+    out = nav.process(s[i:i + n])
+    flags += int((out.flags != 0).sum()); valid += int(out.valid.sum())
+    i += n
+print(json.dumps({"pos": nav.position.tolist(), "flags": flags, "valid": valid,
+                  "segments": len(nav.pop_segments())}))
+"""
+
+
+def test_the_plain_filter_takes_bad_samples_and_any_batch_split_as_the_compiled_one():
+    got = {}
+    for mode in ("1", "0"):
+        proc = subprocess.run([sys.executable, "-c", _BAD_INPUT], capture_output=True, text=True,
+                              env=dict(os.environ, INSD_JIT=mode), timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        got[mode] = json.loads(proc.stdout)
+    compiled, plain = got["1"], got["0"]
+    assert compiled["flags"] == plain["flags"] >= 5  # the bad samples were flagged, alike
+    assert compiled["valid"] == plain["valid"] and compiled["segments"] == plain["segments"]
+    np.testing.assert_allclose(plain["pos"], compiled["pos"], atol=1e-8)
