@@ -48,6 +48,10 @@ class NavigationConfig(_Model):
     declination: float = Field(0.0, ge=-180, le=180, description="magnetic declination, deg")
     align_seconds: float | None = Field(None, gt=0, description="start without a go mark, s")
     max_gap: float = Field(0.02, gt=0, description="a longer step while moving invalidates, s")
+    max_history: float = Field(
+        120.0, ge=0, description="s of filter history a known point's closure spreads back "
+        "over (smoother; about 0.12 MB of memory per s)"
+    )  # fmt: skip
     known_points: str | None = Field(
         None, description="TOML file of control points (ins.knownpoints), strategy smoother"
     )

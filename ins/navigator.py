@@ -75,8 +75,8 @@ class NavConfig:
     ``insd experiment smoother``, NEES no worse); ``refine_marks``: move button marks to
     where the data says motion ended or began (whole-survey processing);
     ``max_history`` s of filter epochs kept for re-smoothing after a known point (a
-    closure spreads back to the previous known point, the start, or this far; about
-    5.4 kB per epoch, 81 MB for the default 300 s at 50 Hz epochs).
+    closure spreads back to the previous known point, the start, or this far; 1.6 kB
+    per epoch and 64 B per sample, 36 MB for the default 300 s at 50 Hz epochs).
     """
 
     strategy: str = "stop-and-go"
