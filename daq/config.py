@@ -49,7 +49,7 @@ class NavigationConfig(_Model):
     align_seconds: float | None = Field(None, gt=0, description="start without a go mark, s")
     max_gap: float = Field(0.02, gt=0, description="a longer step while moving invalidates, s")
     max_history: float = Field(
-        120.0, ge=0, description="s of filter history a known point's closure spreads back "
+        60.0, ge=0, description="s of filter history a known point's closure spreads back "
         "over (smoother; about 0.12 MB of memory per s)"
     )  # fmt: skip
     known_points: str | None = Field(

@@ -16,7 +16,7 @@ class RowBuffer:
     def append(self, rows: np.ndarray) -> None:
         m = rows.shape[0]
         if self.n + m > self._data.shape[0]:
-            cap = max(2 * self._data.shape[0], self.n + m)
+            cap = max(3 * self._data.shape[0] // 2, self.n + m)
             grown = np.empty((cap, self._data.shape[1]))
             grown[: self.n] = self._data[: self.n]
             self._data = grown
@@ -32,7 +32,10 @@ class RowBuffer:
     def drop_front(self, keep_from: int) -> None:
         """Keep rows from ``keep_from`` on (moved to the front)."""
         rest = self.n - keep_from
-        self._data[:rest] = self._data[keep_from : self.n]
+        if self._data.shape[0] > 2 * rest + 4096:  # a peak long gone is not kept
+            self._data = self._data[keep_from : self.n].copy()
+        else:
+            self._data[:rest] = self._data[keep_from : self.n]
         self.n = rest
 
     def clear(self) -> None:

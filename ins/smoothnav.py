@@ -59,20 +59,22 @@ class _Epochs:
 
     def reserve(self, extra: int) -> None:
         if self.n + extra > self.tr.shape[0]:
-            self._grow(max(2 * self.tr.shape[0], self.n + extra))
+            self._grow(max(3 * self.tr.shape[0] // 2, self.n + extra))
 
     def drop_before(self, e: int) -> None:
         """Forget epochs before global index ``e`` (at least: the arrays are compacted
-        only once a quarter of them is droppable, so a long survey's stops do not each
+        only once an eighth of them is droppable, so a long survey's stops do not each
         copy the whole history)."""
         k = e - self.offset
-        if k <= 0 or 4 * k < self.n:
+        if k <= 0 or 8 * k < self.n:
             return
         for name in ("tr", "pf", "dx", "t", "upd"):
             a = getattr(self, name)
             a[: self.n - k] = a[k : self.n]
         self.n -= k
         self.offset = e
+        if self.tr.shape[0] > 2 * self.n + 1024:  # a long survey's peak is not kept
+            self._grow(3 * self.n // 2 + 1024)
 
 
 class SmootherNavigator(Navigator):
