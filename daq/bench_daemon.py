@@ -4,7 +4,8 @@ Starts the fake board in its own process (``python -m daq.fakeboard``: the simul
 trailer's wire bytes on a pty, real time, stop-and-go) and ``insd run`` as a subprocess
 reading it as a serial board (so the figures are the daemon's, not the simulator's),
 attaches one subscriber that reads everything and one that
-connects and never reads, and after a warm-up measures for ``seconds``:
+connects and never reads, and after a warm-up measures for ``seconds`` (at most the
+fake board's one survey, about 270 s; the figures say how long they cover):
 
 - ``cpu_percent``: the daemon's user+system CPU time / wall time, % of one core
   (the fake board's writer thread runs inside the daemon and is included);
@@ -121,20 +122,26 @@ def _measure(proc, sub, seconds: float, warmup: float) -> dict:
     cpu0, t0 = _cpu_seconds(proc.pid), time.monotonic()
     lat, seqs, status, board = [], [], None, []
     end = t0 + seconds
+    last_pos = t0
     while (now := time.monotonic()) < end:
-        if not sub.poll(max(1, int((end - now) * 1000))):
+        if now - last_pos > 2.0:
+            # the fake board's one survey is over (about 270 s): stop measuring an
+            # idle daemon, and say so in "seconds"
+            break
+        if not sub.poll(max(1, min(500, int((end - now) * 1000)))):
             continue
         topic, data = sub.recv_multipart()
         rx = time.monotonic()
         if topic == b"pos":
+            last_pos = rx
             m = json.loads(data)
             lat.append(rx - m["host_time"])
             board.append(rx - m["t"])
             seqs.append(m["seq"])
         elif topic == b"status":
             status = json.loads(data)
-    wall = time.monotonic() - t0
     cpu = _cpu_seconds(proc.pid) - cpu0
+    wall = time.monotonic() - t0
     rss = _peak_rss_mb(proc.pid)
     lat_ms = np.asarray(lat) * 1e3
     seq = np.asarray(seqs)

@@ -105,3 +105,22 @@ def test_the_plain_filter_takes_bad_samples_and_any_batch_split_as_the_compiled_
     assert compiled["flags"] == plain["flags"] >= 5  # the bad samples were flagged, alike
     assert compiled["valid"] == plain["valid"] and compiled["segments"] == plain["segments"]
     np.testing.assert_allclose(plain["pos"], compiled["pos"], atol=1e-8)
+
+
+def test_a_boards_daemon_on_plain_kernels_never_loads_numba():
+    # numba and its kernels cost ~115 MB: a board's daemon must not pay it by accident
+    code = """
+import sys
+import numpy as np
+from ins import jit
+jit.resolve(False)
+import daq.cmd_run, daq.daemon, daq.replay
+from ins.navigator import NavConfig, make_navigator
+s = np.zeros((2000, 7)); s[:, 0] = np.arange(2000) / 500.0; s[:, 3] = -9.8
+make_navigator(NavConfig(strategy="smoother")).process(s)
+print("numba" in sys.modules)
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "False"
