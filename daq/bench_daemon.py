@@ -139,7 +139,9 @@ def _measure(proc, sub, seconds: float, warmup: float) -> dict:
             board.append(rx - m["t"])
             seqs.append(m["seq"])
         elif topic == b"status":
-            status = json.loads(data)
+            st = json.loads(data)
+            if status is None or st.get("sample_rate", 0.0) > 0.0:  # not the idle tail's
+                status = st
     cpu = _cpu_seconds(proc.pid) - cpu0
     wall = time.monotonic() - t0
     rss = _peak_rss_mb(proc.pid)
