@@ -11,6 +11,9 @@ def test_the_embedded_default_is_the_fake_board_with_the_smoother():
     cfg = DaemonConfig()
     assert cfg.source.kind == "fake" and cfg.source.pace == "realtime"
     assert cfg.navigation.strategy == "smoother"
+    # the board's memory: 60 s of filter history kept for known points, and it reaches
+    # the navigator
+    assert cfg.navigation.nav_config().max_history == 60.0
     assert cfg.stream.endpoints == ["tcp://127.0.0.1:5557"] and cfg.stream.pos_rate_hz == 50
     assert cfg.calibration_config().accel.sensitivity == [5.0, 5.0, 5.0]
 
@@ -30,6 +33,7 @@ def test_the_embedded_default_is_the_fake_board_with_the_smoother():
         ({"button": {"mode": "tap"}}, "button.mode", "toggle"),
         ({"navigation": {"strategy": "stop-and-go", "known_points": "p.toml"}},
          "navigation.known_points", "'smoother'"),
+        ({"navigation": {"max_history": -1}}, "navigation.max_history", "greater than or equal"),
     ],
 )
 def test_bad_config_names_the_field_and_the_reason(data, field, reason):
