@@ -98,7 +98,9 @@ def _in_child(path, topics, kernels: str) -> Iterator[tuple[str, bytes]]:
         capture_output=True, env=env, check=False,
     )  # fmt: skip
     if proc.returncode != 0:
-        raise ReplayMismatch(proc.stderr.decode(errors="replace").strip().splitlines()[-1])
+        err = proc.stderr.decode(errors="replace").strip().splitlines()
+        raise ReplayMismatch(f"the {kernels}-kernel replay failed (exit {proc.returncode}): "
+                             + (err[-1] if err else "no message"))  # fmt: skip
     for line in proc.stdout.splitlines():
         kind, _, rest = line.partition(b" ")
         if kind == b"W":
