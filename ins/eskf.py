@@ -160,7 +160,38 @@ _DIAG = np.arange(NX) * (NX + 1)
 _ONE3 = np.ones(3)
 
 
+def transitions(tr, noise):
+    """Phi and Q (K, NX, NX) of K epochs at once from their ``record_transition``
+    inputs ``tr`` (K, TRC), in numpy: the plain twin of ``transition``, stacked (the
+    plain RTS rebuilds a block of epochs with it)."""
+    k = tr.shape[0]
+    cf, f, fbx, dt, mfrac = tr[:, 0:9], tr[:, 9:12], tr[:, 12], tr[:, 13], tr[:, 14]
+    p = tr[:, 15:28]
+    z = np.zeros(k)
+    w = np.stack((z, -p[:, 2], p[:, 1], p[:, 2], z, -p[:, 0], -p[:, 1], p[:, 0], z), axis=1)
+    fx = np.stack((z, f[:, 2], -f[:, 1], -f[:, 2], z, f[:, 0], f[:, 1], -f[:, 0], z), axis=1)
+    vals = np.concatenate(
+        (np.ones((k, 3)), p[:, 4:13], -2.0 * w, fx, -cf, -cf * fbx[:, None], -w,
+         -cf * mfrac[:, None]), axis=1,
+    ) * dt[:, None]  # fmt: skip
+    F = np.zeros((k, NX * NX))
+    F[:, _F_IDX] = vals
+    F = F.reshape(k, NX, NX)
+    phi = F @ F
+    phi *= 0.5
+    phi += F
+    phi.reshape(k, -1)[:, _DIAG] += 1.0
+    c = cf.reshape(k, 3, 3)
+    ct = c.transpose(0, 2, 1)
+    qd = np.zeros((k, NX, NX))
+    qd[:, 3:6, 3:6] = (c * noise[0:3]) @ ct * dt[:, None, None]
+    qd[:, 6:9, 6:9] = (c * noise[3:6]) @ ct * dt[:, None, None] * mfrac[:, None, None]
+    qd.reshape(k, -1)[:, _DIAG[9:15]] = noise[6:12] * dt[:, None]
+    return phi, qd
+
+
 def _np_transition(c, f, params, noise, dt, mfrac, phi, qd, fbx=0.0):
+    # one epoch, on the 500 Hz path: three times faster than ``transitions`` of one
     ox, oy, oz = params[0], params[1], params[2]
     w = np.array([0.0, -oz, oy, oz, 0.0, -ox, -oy, ox, 0.0])
     fx = np.array([0.0, f[2], -f[1], -f[2], 0.0, f[0], f[1], -f[0], 0.0])
@@ -308,16 +339,22 @@ def propagate(P, phi, qd, tmp):
             P[j, i] = v
 
 
-def _np_scalar_update(P, x, j, sign, z, r):
-    s = P[j, j] + r
+def _np_row_update(P, x, h, z, r):
+    ph = P @ h
+    s = r + h @ ph
     if not s > 0.0:
         return
-    innov = z - sign * x[j]
-    k = sign * P[:, j] / s
-    row = sign * P[j, :]
-    x += k * innov
-    P -= np.outer(k, row)
+    k = ph / s
+    x += k * (z - h @ x)
+    P -= np.outer(k, ph)
     P[:] = 0.5 * (P + P.T)
+
+
+def _np_scalar_update(P, x, j, sign, z, r):
+    # a row update with a unit row: the same numbers
+    h = np.zeros(NX)
+    h[j] = sign
+    _np_row_update(P, x, h, z, r)
 
 
 @kernel(cache=True, nogil=True, plain=_np_scalar_update)
@@ -342,17 +379,6 @@ def scalar_update(P, x, j, sign, z, r):
             v = 0.5 * (P[i, m] + P[m, i])
             P[i, m] = v
             P[m, i] = v
-
-
-def _np_row_update(P, x, h, z, r):
-    ph = P @ h
-    s = r + h @ ph
-    if not s > 0.0:
-        return
-    k = ph / s
-    x += k * (z - h @ x)
-    P -= np.outer(k, ph)
-    P[:] = 0.5 * (P + P.T)
 
 
 @kernel(cache=True, nogil=True, plain=_np_row_update)
@@ -431,27 +457,27 @@ def apply_correction(state, bias, kx, x):
     state[0], state[1], state[2], state[3] = nw * inv, nx * inv, ny * inv, nz * inv
 
 
-def _np_window_stat(buf, nfill, win, sa, sg):
-    n = min(nfill, win)
-    if n < 2:
-        return 0.0
-    start = (nfill - n) % DET_MAX
-    if start + n <= DET_MAX:
-        w = buf[start : start + n]
-    else:
-        w = np.concatenate((buf[start:], buf[: start + n - DET_MAX]))
-    # sum of squared deviations per channel: sum(w^2) - n mean^2, on deviations from
-    # the newest sample so that gravity's 9.8 m/s^2 does not cancel away the noise
-    d = w - w[n - 1]
-    s1 = _add(d, 0)
-    ss = _add(d * d, 0) - s1 * s1 / n
-    return ((ss[0] + ss[1] + ss[2]) / (sa * sa) + (ss[3] + ss[4] + ss[5]) / (sg * sg)) / (n - 1)
+def window_stats(x, win, sa, sg):
+    """``window_stat`` of every full window of the rows ``x`` (m, 6) at once, in numpy
+    (the plain kernels' detector): (m - win + 1,), inf for a window holding a
+    non-finite value. From running sums of the deviations from the first row (near
+    the windows' means: no cancellation against gravity's 9.8 m/s^2)."""
+    bad = ~np.isfinite(x).all(axis=1)
+    if bad.any():
+        x = np.where(bad[:, None], 0.0, x)
+    d = np.concatenate((np.zeros((1, 6)), x - x[0]))
+    s1 = np.cumsum(d, axis=0)
+    s2 = np.cumsum(d * d, axis=0)
+    a1 = s1[win:] - s1[:-win]
+    ss = (s2[win:] - s2[:-win]) - a1 * a1 / win
+    st = (ss[:, 0:3].sum(axis=1) / (sa * sa) + ss[:, 3:6].sum(axis=1) / (sg * sg)) / (win - 1)
+    if bad.any():
+        nb = np.concatenate(([0], np.cumsum(bad)))
+        st[nb[win:] - nb[:-win] > 0] = np.inf
+    return st
 
 
-_add = np.add.reduce
-
-
-@kernel(cache=True, nogil=True, plain=_np_window_stat)
+@kernel(cache=True, nogil=True)
 def window_stat(buf, nfill, win, sa, sg):
     """Stationarity statistic of the last ``win`` raw samples in the ring ``buf``
     (DET_MAX, 6): mean over the window of the squared deviations from the window
@@ -570,24 +596,18 @@ def _np_run(state, params, bias, kx, P, acc, noise, cfg, det, det_n, samples, ph
     npu = pushed.shape[0]
     if npu > kmin:
         hist = det[(n0 - h0 + np.arange(h0)) % DET_MAX]
-        x = np.concatenate((hist, pushed))
-        # window sums from running sums of the deviations from the first row (a value
-        # near the window means: no cancellation against gravity's 9.8 m/s^2)
-        d = np.concatenate((np.zeros((1, 6)), x - x[0]))
-        s1 = np.cumsum(d, axis=0)
-        s2 = np.cumsum(d * d, axis=0)
-        a1 = s1[win:] - s1[:-win]
-        ss = (s2[win:] - s2[:-win]) - a1 * a1 / win
-        sa, sg = cfg[C_SA], cfg[C_SG]
-        st = (ss[:, 0:3].sum(axis=1) / (sa * sa) + ss[:, 3:6].sum(axis=1) / (sg * sg)) / (win - 1)
+        st = window_stats(np.concatenate((hist, pushed)), win, cfg[C_SA], cfg[C_SG])
         sp = np.zeros(npu, dtype=bool)
         sp[kmin:] = st < gamma
         s_ok[ok] = sp
-    if state[17] != 0.0:
-        hold = s_ok & phase_ok if phase_ok else s_ok & False
+    # held: stationary, the marks say at rest, and the integrator primed (by an earlier
+    # accepted sample)
+    if not phase_ok:
+        hold = np.zeros(n, dtype=bool)
+    elif state[17] != 0.0:
+        hold = s_ok
     else:
-        primed = np.concatenate(([False], np.cumsum(ok)[:-1] > 0))
-        hold = s_ok & phase_ok & primed
+        hold = s_ok & np.concatenate(([False], np.cumsum(ok)[:-1] > 0))
     counted = ok.copy()
     if acc[A_TPREV] == -np.inf and ok.any():
         first = int(np.argmax(ok))

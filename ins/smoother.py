@@ -23,14 +23,13 @@ import math
 import numpy as np
 
 from .eskf import (
-    _DIAG,
-    _F_IDX,
     _IU,
     NX,
     _mm,
     _mmt,
     propagate,
     rebuild_transition,
+    transitions,
     unpack_sym,
 )
 from .jit import kernel
@@ -44,36 +43,6 @@ def _np_solve_spd(a, b, out):
 
 _IU_FLAT = _IU[0] * NX + _IU[1]  # a packed covariance into a flat matrix, and its mirror
 _IL_FLAT = _IU[1] * NX + _IU[0]
-
-
-def _np_transitions(tr, noise):
-    """Phi and Q of many epochs at once from their recorded transition inputs ``tr``
-    (K, TRC): ``ins.eskf``'s plain transition, stacked."""
-    k = tr.shape[0]
-    nx = NX
-    cf, f, fbx, dt, mfrac = tr[:, 0:9], tr[:, 9:12], tr[:, 12], tr[:, 13], tr[:, 14]
-    p = tr[:, 15:28]
-    z = np.zeros(k)
-    w = np.stack((z, -p[:, 2], p[:, 1], p[:, 2], z, -p[:, 0], -p[:, 1], p[:, 0], z), axis=1)
-    fx = np.stack((z, f[:, 2], -f[:, 1], -f[:, 2], z, f[:, 0], f[:, 1], -f[:, 0], z), axis=1)
-    vals = np.concatenate(
-        (np.ones((k, 3)), p[:, 4:13], -2.0 * w, fx, -cf, -cf * fbx[:, None], -w,
-         -cf * mfrac[:, None]), axis=1,
-    ) * dt[:, None]  # fmt: skip
-    F = np.zeros((k, nx * nx))
-    F[:, _F_IDX] = vals
-    F = F.reshape(k, nx, nx)
-    phi = F @ F
-    phi *= 0.5
-    phi += F
-    phi.reshape(k, -1)[:, _DIAG] += 1.0
-    c = cf.reshape(k, 3, 3)
-    ct = c.transpose(0, 2, 1)
-    qd = np.zeros((k, nx, nx))
-    qd[:, 3:6, 3:6] = (c * noise[0:3]) @ ct * dt[:, None, None]
-    qd[:, 6:9, 6:9] = (c * noise[3:6]) @ ct * dt[:, None, None] * mfrac[:, None, None]
-    qd.reshape(k, -1)[:, _DIAG[9:15]] = noise[6:12] * dt[:, None]
-    return phi, qd
 
 
 def _np_rts(tr, pf, dx, a, b, es, ps, noise):
@@ -90,7 +59,7 @@ def _np_rts(tr, pf, dx, a, b, es, ps, noise):
         pk = np.empty((hi - lo, nx, nx))
         pk.reshape(hi - lo, -1)[:, _IU_FLAT] = pf[lo:hi]
         pk.reshape(hi - lo, -1)[:, _IL_FLAT] = pf[lo:hi]
-        phi, qd = _np_transitions(tr[lo + 1 : hi + 1], noise)
+        phi, qd = transitions(tr[lo + 1 : hi + 1], noise)
         pp = phi @ pk @ phi.transpose(0, 2, 1)
         pp = 0.5 * (pp + pp.transpose(0, 2, 1)) + qd
         # A^T = (P-_{k+1})^-1 Phi_{k+1} P+_k, on the diagonally scaled P-

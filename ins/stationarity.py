@@ -22,21 +22,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from .eskf import window_stat
+from .eskf import window_stat, window_stats
 from .jit import kernel
 
 
 def _np_stat(samples, win, sa, sg, out):
-    """The plain twin of ``_stat`` (``ins.jit``): sliding windows in chunks."""
+    """The plain twin of ``_stat`` (``ins.jit``), in chunks."""
     n = samples.shape[0]
     out[: min(win - 1, n)] = np.inf
-    scale = np.array([sa * sa] * 3 + [sg * sg] * 3)
-    x = samples[:, 1:7]
     for a in range(win - 1, n, 8192):
         b = min(a + 8192, n)
-        w = np.lib.stride_tricks.sliding_window_view(x[a - win + 1 : b], win, axis=0)
-        d = w - w.mean(axis=2, keepdims=True)
-        out[a:b] = (np.einsum("ijk,ijk->ij", d, d) / scale).sum(axis=1) / (win - 1)
+        out[a:b] = window_stats(samples[a - win + 1 : b, 1:7], win, sa, sg)
 
 
 @kernel(cache=True, nogil=True, plain=_np_stat)

@@ -124,3 +124,41 @@ print("numba" in sys.modules)
                           timeout=300)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "False"
+
+
+def test_the_plain_transitions_one_and_stacked_are_the_compiled_one():
+    # the filter's twin (one epoch) and the RTS's (a block) are two forms of one matrix
+    code = """
+import json, numpy as np
+from ins import jit
+jit.resolve(%s)
+from ins import eskf
+from ins.earth import Earth
+from ins.imunoise import ImuNoise
+rng = np.random.default_rng(2)
+nz = ImuNoise().vector()
+out = []
+trs = np.empty((5, eskf.TRC))
+for k in range(5):
+    c = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    f = rng.normal(size=3) + [0, 0, -9.8]
+    phi, qd = np.empty((18, 18)), np.empty((18, 18))
+    args = (c, f, Earth(0.6).params(), nz, 0.02, rng.uniform(), phi, qd, f[0])
+    eskf.transition(*args)
+    eskf.record_transition(c, f, args[2], 0.02, args[5], f[0], trs[k])
+    out.append([phi.tolist(), qd.tolist()])
+if not jit.compiled():
+    p, q = eskf.transitions(trs, nz)
+    out += [[p[k].tolist(), q[k].tolist()] for k in range(5)]
+print(json.dumps(out))
+"""
+    got = {}
+    for mode in ("True", "False"):
+        proc = subprocess.run([sys.executable, "-c", code % mode], capture_output=True,
+                              text=True, timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        got[mode] = np.array(json.loads(proc.stdout))
+    compiled, plain = got["True"], got["False"]
+    assert plain.shape[0] == 2 * compiled.shape[0] and np.abs(compiled[:, 0]).max() > 0.9
+    for part in (plain[:5], plain[5:]):  # the one-epoch twin, the stacked one
+        np.testing.assert_allclose(part, compiled, rtol=1e-12, atol=1e-22)

@@ -57,3 +57,23 @@ def test_survey_with_auto_marks_matches_button_marks():
     e_auto = metrics.eps_h(r.corrected[k], sim.truth.r[k])
     e_button = metrics.eps_h(r_button.corrected[k], sim.truth.r[k])
     assert e_auto < 1.3 * e_button + 0.05
+
+
+def test_the_numpy_window_statistic_is_the_kernels_and_a_bad_sample_spoils_only_its_windows():
+    from ins.eskf import DET_MAX, window_stat, window_stats
+
+    rng = np.random.default_rng(4)
+    x = rng.normal(0.0, 1e-3, (300, 6)) + [0.1, -0.2, -9.8, 1e-3, 0.0, 2e-3]
+    x[120:160] += rng.normal(0.0, 0.3, (40, 6))  # a bump of vibration
+    x[200, 4] = np.nan
+    win, sa, sg = 25, 1e-3, 1e-3
+    st = window_stats(x, win, sa, sg)
+    ref = np.empty(len(st))
+    for i in range(len(st)):
+        buf = np.zeros((DET_MAX, 6))
+        buf[:win] = x[i : i + win]
+        ref[i] = window_stat(buf, win, win, sa, sg)
+    spoiled = (np.arange(len(st)) + win > 200) & (np.arange(len(st)) <= 200)
+    assert np.isinf(st[spoiled]).all() and np.isfinite(st[~spoiled]).all()
+    np.testing.assert_allclose(st[~spoiled], ref[~spoiled], rtol=1e-6)
+    assert st[~spoiled].min() < 10 < st[120]  # at rest about 6, in the bump far above
