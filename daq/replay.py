@@ -46,8 +46,10 @@ def replay_messages(
     cfg = DaemonConfig.model_validate(snap["daemon"])
     cal = Calibration(CalibrationConfig.model_validate(snap["calibration"]))
     meta = rec.meta
-    kernels = meta.get("kernels")
-    if cfg.navigation.strategy == "smoother" and kernels in ("compiled", "plain"):
+    kernels = meta.get("kernels")  # absent in recordings older than the plain filter
+    if kernels not in (None, "compiled", "plain"):
+        raise ReplayMismatch(f"meta.json: kernels is {kernels!r}, not 'compiled' or 'plain'")
+    if cfg.navigation.strategy == "smoother" and kernels is not None:
         want = kernels == "compiled"
         if jit.compiled() not in (None, want):
             yield from _in_child(path, topics, kernels)

@@ -95,3 +95,18 @@ def test_a_known_point_record_without_its_fields_is_a_clear_replay_error(tmp_pat
     with pytest.raises(ReplayMismatch, match="known-point record at position 10"):
         list(replay_messages(tmp_path / "s1"))
     assert main(str(tmp_path / "s1")) == 2  # `insd replay` says so and exits non-zero
+
+
+def test_a_recording_naming_unknown_kernels_is_a_clear_replay_error(tmp_path):
+    from daq.config import DaemonConfig
+    from daq.replay import ReplayMismatch, main, replay_messages
+
+    cfg = DaemonConfig()
+    snap = {"daemon": cfg.model_dump(mode="json"),
+            "calibration": cfg.calibration_config().model_dump(mode="json")}  # fmt: skip
+    rec = Recorder(tmp_path / "s1", {"survey": "s1", "rate_hz": 500.0, "kernels": "fast"}, snap)
+    rec.frames_block(block(0, 10))
+    rec.close()
+    with pytest.raises(ReplayMismatch, match="kernels is 'fast'"):
+        list(replay_messages(tmp_path / "s1"))
+    assert main(str(tmp_path / "s1")) == 2
