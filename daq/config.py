@@ -264,7 +264,7 @@ class DaemonConfig(_Model):
     def _nmea_needs_the_map(self):
         """NMEA carries latitude and longitude: asked for explicitly without an origin
         on the Earth it is an error; on by default it is left off (``nmea_active``)."""
-        if "enabled" in self.nmea.model_fields_set and self.nmea.enabled:
+        if self.nmea.enabled:
             origin = self.navigation.origin
             if not (origin.geodetic or origin.point):
                 raise ValueError("nmea.enabled: NMEA needs the start point on the Earth: set "
@@ -274,7 +274,7 @@ class DaemonConfig(_Model):
     @property
     def nmea_active(self) -> bool:
         """Whether the daemon serves NMEA: enabled and the origin has a longitude."""
-        return self.nmea.enabled and self.navigation.origin.geodetic
+        return self.nmea.enabled is not False and self.navigation.origin.geodetic
 
     @model_validator(mode="before")
     @classmethod
@@ -511,6 +511,8 @@ def format_errors(e: ValidationError, prefix: str = "") -> str:
             loc, msg = named.group(1), msg[named.end():]
         elif named and loc.endswith(named.group(1)):  # said twice
             msg = msg[named.end():]
+        elif named and "." not in loc:  # a section's check names its field
+            loc, msg = f"{loc}.{named.group(1)}", msg[named.end():]
         lines.append(f"{loc}: {msg}" if loc else msg)
     return "\n".join(lines)
 

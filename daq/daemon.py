@@ -354,7 +354,7 @@ class Daemon:
             log.warning("the navigation loops run uncompiled (%s): correct but slow, the "
                         "smoother cannot keep up with 500 Hz; reinstall with a C compiler "
                         "at hand", ", ".join(slow))  # fmt: skip
-        if cfg.nmea.enabled and not cfg.nmea_active:
+        if cfg.nmea.enabled is None and not cfg.nmea_active:
             log.warning("no NMEA: the start point has no longitude (set [navigation.origin] "
                         "latitude and longitude, or [nmea] enabled = false)")  # fmt: skip
         if cfg.nmea_active:

@@ -280,7 +280,9 @@ class NmeaConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    enabled: bool = Field(True, description="serve NMEA 0183")
+    enabled: bool | None = Field(
+        None, description="serve NMEA 0183: true, false, or unset: on once the start point "
+        "has a longitude")  # fmt: skip
     endpoint: str = Field(DEFAULT_ENDPOINT, description="TCP listen address, tcp://HOST:PORT")
     rate_hz: float = Field(5.0, ge=1.0, le=10.0, description="fixes per second, 1..10")
     talker: Literal["GN", "IN"] = Field("GN", description="talker id of every sentence")
