@@ -51,6 +51,8 @@ def register(sub) -> None:
         "--mark-errors", type=_floats, default=None, metavar="S,S,...",
         help="mark timing errors of the timing study, s (default ±0.002..0.5 and 0)",
     )  # fmt: skip
+    q.add_argument("--dask", metavar="ADDRESS", help="run on this Dask scheduler "
+                   "(tcp://HOST:8786; workers with insd installed) instead of --jobs")  # fmt: skip
     q.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=main)
@@ -70,12 +72,31 @@ def register(sub) -> None:
                    help="sensor scale-factor and misalignment residuals: the presets' "
                    "values (one instrument), drawn per seed (instruments of the kind), "
                    "or both")  # fmt: skip
+    r.add_argument("--jobs", type=_positive_int, default=2,
+                   help="worker processes (1: run in-process)")  # fmt: skip
+    r.add_argument("--dask", metavar="ADDRESS", help="run on this Dask scheduler instead")
     r.add_argument("--out", metavar="DIR", help="write rows.json, summary.md and eps_h.png")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=smoother_main)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
+def _pool_errors(run):
+    """A study's command: an executor that cannot be had is a one-line error (exit 2)."""
+
+    def wrapped(args: argparse.Namespace) -> int:
+        from daq.study.pool import PoolError
+
+        try:
+            return run(args)
+        except PoolError as e:
+            print(f"insd experiment: {e}", file=sys.stderr)
+            return 2
+
+    return wrapped
+
+
+@_pool_errors
 def main(args: argparse.Namespace) -> int:
     from daq.study import run_paper
     from daq.study.configs import INTERVALS, MARK_ERRORS
@@ -90,6 +111,7 @@ def main(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         progress=not args.quiet,
         command=" ".join(argv),
+        dask=args.dask,
     )
     print(
         f"{len(out['results'])} runs in {out['wall']:.0f} s; wrote "
@@ -99,6 +121,7 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
+@_pool_errors
 def smoother_main(args: argparse.Namespace) -> int:
     from daq.study.smoother import figure, report, run_study, summarize
 
@@ -109,7 +132,8 @@ def smoother_main(args: argparse.Namespace) -> int:
         sys.stderr.flush()
 
     sets = ("fixed", "drawn") if args.residuals == "both" else (args.residuals,)
-    rows = run_study(args.seeds, intervals, args.jitter, progress, residuals=sets)
+    rows = run_study(args.seeds, intervals, args.jitter, progress, residuals=sets,
+                     jobs=args.jobs, dask=args.dask)  # fmt: skip
     sys.stderr.write("\n")
     s = summarize(rows)
     if args.out:

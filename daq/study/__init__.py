@@ -40,6 +40,7 @@ def run_paper(
     budget: bool = True,
     progress: bool = True,
     command: str = "insd experiment paper",
+    dask: str | None = None,
 ) -> dict:
     """Run every study, write results.csv, summary.md and the figures into ``out``.
     Returns {"results", "stats", "studies", "wall", "figures"}."""
@@ -57,7 +58,7 @@ def run_paper(
         if any(n in TRACKED_STUDIES for n in names)
         or (c.strategy in sg and c.interval == 10.0 and c.mark_error == 0.0)
     }  # fmt: skip
-    results = run_all(list(studies_of), range(1, seeds + 1), jobs, tracked, progress)
+    results = run_all(list(studies_of), range(1, seeds + 1), jobs, tracked, progress, dask)
     stats = Stats(results)
     tracks = {r["config"]: r["track"] for r in results if "track" in r}
     bud = None
@@ -79,7 +80,7 @@ def run_paper(
     wall = time.monotonic() - t0
     meta = {
         "command": command, "runs": len(results), "configs": len(studies_of), "seeds": seeds,
-        "jobs": jobs, "wall": wall, "figures": made,
+        "jobs": f"Dask at {dask}" if dask else jobs, "wall": wall, "figures": made,
     }  # fmt: skip
     write_summary(out / "summary.md", stats, studies, bud, meta, notes)
     return {"results": results, "stats": stats, "studies": studies, "wall": wall, "figures": made}

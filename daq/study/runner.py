@@ -3,13 +3,13 @@ spread over a process pool, evaluated like ``insd simulate`` does."""
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import replace
 
 import numpy as np
 
 from .configs import RunConfig
+from .pool import executor
 from .progress import Progress
 
 TRACK_STEP = 25  # samples: trajectories kept for the figures at 20 Hz
@@ -82,22 +82,24 @@ def run_all(
     jobs: int = 2,
     tracked=frozenset(),
     progress: bool = True,
+    dask: str | None = None,
 ) -> list[dict]:
     """Every configuration for every seed; ``tracked`` configurations keep the
-    trajectory of their first seed. Results in (configuration, seed) order."""
+    trajectory of their first seed. Results in (configuration, seed) order, the same
+    in this process, a pool of ``jobs`` processes or on the Dask cluster ``dask``."""
     seeds = list(seeds)
     tasks = [(c, s, c in tracked and s == seeds[0]) for c in configs for s in seeds]
     order = sorted(range(len(tasks)), key=lambda i: -_cost(tasks[i][0]))
     bar = Progress(len(tasks), "study ") if progress else None
     results: list[dict | None] = [None] * len(tasks)
     try:
-        if jobs <= 1:
-            for i in order:
-                results[i] = run_one(*tasks[i])
-                if bar:
-                    bar.update()
-        else:
-            with ProcessPoolExecutor(max_workers=min(jobs, os.cpu_count() or jobs)) as pool:
+        with executor(jobs, dask) as pool:
+            if pool is None:
+                for i in order:
+                    results[i] = run_one(*tasks[i])
+                    if bar:
+                        bar.update()
+            else:
                 futures = {pool.submit(run_one, *tasks[i]): i for i in order}
                 for fut in as_completed(futures):
                     results[futures[fut]] = fut.result()

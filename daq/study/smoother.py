@@ -77,24 +77,38 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
 
 
 def run_study(seeds: int = 10, intervals=INTERVALS, jitter: float = 0.3, progress=None,
-              residuals=RESIDUALS):  # fmt: skip
+              residuals=RESIDUALS, jobs: int = 1, dask: str | None = None):  # fmt: skip
     """Rows, for each sensor-residual set (``hal.sim.simulate(residuals=)``): the
     paper's stop-and-go and the smoother at every interval and the smoother with
     jittered marks at 10 m; with the fixed residuals also the smoother with the
     non-holonomic constraint off and on."""
-    rows = []
-    jobs = []
+    tasks = []
     for res in residuals:
         variants = (("stop-and-go", None), ("smoother", False), ("smoother", True))
         if res != "fixed":
             variants = (("stop-and-go", None), ("smoother", None))
-        jobs += [(iv, s, st, 0.0, nhc, res) for iv in intervals for st, nhc in variants
-                 for s in range(1, seeds + 1)]  # fmt: skip
-        jobs += [(10.0, s, "smoother", jitter, None, res) for s in range(1, seeds + 1)]
-    for n, (iv, s, st, jt, nhc, res) in enumerate(jobs):
-        rows.append(one_run(iv, s, st, jt, nhc=nhc, residuals=res))
-        if progress:
-            progress(n + 1, len(jobs))
+        tasks += [(iv, s, st, 0.0, nhc, res) for iv in intervals for st, nhc in variants
+                  for s in range(1, seeds + 1)]  # fmt: skip
+        tasks += [(10.0, s, "smoother", jitter, None, res) for s in range(1, seeds + 1)]
+    from concurrent.futures import as_completed
+
+    from .pool import executor
+
+    runs = [((iv, s, st, jt), {"nhc": nhc, "residuals": res})
+            for iv, s, st, jt, nhc, res in tasks]  # fmt: skip
+    rows = [None] * len(runs)
+    with executor(jobs, dask) as pool:
+        if pool is None:
+            for n, (a, kw) in enumerate(runs):
+                rows[n] = one_run(*a, **kw)
+                if progress:
+                    progress(n + 1, len(runs))
+        else:
+            futures = {pool.submit(one_run, *a, **kw): n for n, (a, kw) in enumerate(runs)}
+            for done, fut in enumerate(as_completed(futures)):
+                rows[futures[fut]] = fut.result()
+                if progress:
+                    progress(done + 1, len(runs))
     return rows
 
 
