@@ -32,8 +32,9 @@ import numpy as np
 from daq.geodesy import Origin, geodetic_to_grid, local_to_geodetic
 from ins.marks import PHASE_NAMES
 
-FORMATS = ("geojson", "gpx", "kml", "csv")
-SUFFIX = {"geojson": ".geojson", "gpx": ".gpx", "kml": ".kml", "csv": ".csv"}
+FORMATS = ("geojson", "gpx", "kml", "csv", "parquet", "arrow")
+SUFFIX = {"geojson": ".geojson", "gpx": ".gpx", "kml": ".kml", "csv": ".csv",
+          "parquet": ".parquet", "arrow": ".arrow"}  # fmt: skip
 
 #: The CSV's columns: name, unit and meaning (docs/outputs.md carries the same table).
 CSV_COLUMNS = (
@@ -216,6 +217,7 @@ def _heading(h: np.ndarray) -> np.ndarray:
     return np.round(h, 4) % 360.0
 
 
+_GEODETIC = ("geojson", "gpx", "kml")
 _PHASE_LABELS = np.array(list(PHASE_NAMES) + [""], dtype=object)
 
 
@@ -224,13 +226,16 @@ def write(track: Track, format: str, path) -> Path:
     path. ExportError when a geodetic format is asked of a track without an origin."""
     if format not in FORMATS:
         raise ExportError(f"format: {format!r} is not one of {', '.join(FORMATS)}")
-    if format != "csv" and track.origin is None:
+    if format in _GEODETIC and track.origin is None:
         raise ExportError(
             f"{format} needs the survey's origin on the Earth (latitude, longitude, height: "
             "navigation.origin); only csv can be written in local coordinates alone"
         )
     path = Path(path)
-    {"geojson": _geojson, "gpx": _gpx, "kml": _kml, "csv": _csv}[format](track, path)
+    if format in ("parquet", "arrow"):
+        _columnar(track, path, format)
+    else:
+        {"geojson": _geojson, "gpx": _gpx, "kml": _kml, "csv": _csv}[format](track, path)
     return path
 
 
@@ -453,6 +458,16 @@ def _csv(track: Track, path: Path) -> None:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(names)
         w.writerows(zip(*text, strict=True))
+
+
+def _columnar(track: Track, path: Path, format: str) -> None:
+    """The CSV's columns as Parquet or Arrow IPC (``format``): float64 as computed,
+    not rounded to the CSV's decimals; NaN where the CSV is empty."""
+    from daq.tables import write_table
+
+    cols = columns(track)
+    cols["heading"] = track.att[:, 2] % 360.0
+    write_table(path, {name: cols[name] for name, _, _ in CSV_COLUMNS}, format)
 
 
 def read_csv(path, origin: Origin | None = None) -> Track:

@@ -33,12 +33,10 @@ a box that moved is refused with a message saying where.
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import json
 import math
 import tomllib
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -46,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from daq.tables import SAMPLE_COLUMNS, TableError
+from daq.tables import SAMPLE_COLUMNS, read_samples
 
 CHANNELS = SAMPLE_COLUMNS[1:]  # ax ay az gx gy gz
 SENSORS = {"accel": CHANNELS[:3], "gyro": CHANNELS[3:]}
@@ -297,26 +295,11 @@ def analyse(
 
 
 def load_samples(path) -> np.ndarray:
-    """The (n, 7) samples t, ax, ay, az, gx, gy, gz of a CSV with that header (the
-    replay CSV of README; other columns are ignored, a UTF-8 BOM is accepted, empty
-    cells and ``nan`` read as NaN, which ``analyse`` refuses by line).
-
-    Read by Apache Arrow's multi-threaded CSV reader when pyarrow is installed, else
-    numpy's; a file either cannot parse is read again line by line so that the
-    ``TableError`` names the file, line and column. Sample i of the result is line
-    i + 2 of a file without blank lines.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise TableError(f"{path}: no such file")
-    idx = _header(path)
-    try:
-        data = _read_fast(path)
-    except _Unreadable:
-        data = _read_slow(path, idx)
-    if len(data) == 0:
-        raise TableError(f"{path}: no data rows")
-    return data
+    """The (n, 7) samples t, ax, ay, az, gx, gy, gz of a sample table (the replay
+    format of README, ``daq.tables``: CSV, Parquet or Arrow; other columns are ignored,
+    empty cells and ``nan`` read as NaN, which ``analyse`` refuses by line).
+    ``TableError`` names the file, line and column."""
+    return read_samples(path).samples
 
 
 # --- the Allan deviation and the fit ------------------------------------------------
@@ -795,86 +778,6 @@ def _check_still(data: np.ndarray, rate: float) -> None:
         f"the noise allows, the first at t = {t0 + k * w / rate:.6g} s ({what}); {still}: "
         "record a box standing still, or analyse that stretch alone"
     )
-
-
-# --- the CSV reader -----------------------------------------------------------------
-
-
-class _Unreadable(Exception):
-    """The fast reader gave up; the slow one names the line."""
-
-
-def _header(path: Path) -> list[int]:
-    with open(path, "rb") as fh:
-        head = fh.read(65536)
-    if b"\0" in head:
-        raise TableError(f"{path}: not a text CSV (binary data in its first bytes)")
-    try:
-        first = head.split(b"\n", 1)[0].decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise TableError(f"{path}: line 1: not UTF-8 text") from None
-    if not first.strip():
-        raise TableError(f"{path}: empty file, expected a header line")
-    header = [h.strip() for h in first.strip("\r").split(",")]
-    missing = [c for c in SAMPLE_COLUMNS if c not in header]
-    if missing:
-        raise TableError(f"{path}: line 1: missing column(s) {', '.join(missing)}")
-    return [header.index(c) for c in SAMPLE_COLUMNS]
-
-
-def _read_fast(path: Path) -> np.ndarray:
-    try:
-        import pyarrow as pa
-        import pyarrow.csv as pacsv
-    except ImportError:
-        return _read_numpy(path)
-    opts = pacsv.ConvertOptions(
-        include_columns=list(SAMPLE_COLUMNS),
-        column_types={c: pa.float64() for c in SAMPLE_COLUMNS},
-    )
-    try:
-        table = pacsv.read_csv(path, convert_options=opts)
-    except (pa.ArrowInvalid, pa.ArrowKeyError):
-        raise _Unreadable from None
-    cols = [table.column(c).to_numpy(zero_copy_only=False) for c in SAMPLE_COLUMNS]
-    return np.column_stack(cols).astype(float, copy=False) if len(cols[0]) else np.empty((0, 7))
-
-
-def _read_numpy(path: Path) -> np.ndarray:
-    idx = _header(path)
-    try:
-        with warnings.catch_warnings():  # an empty table is load_samples' own error
-            warnings.simplefilter("ignore", UserWarning)
-            return np.loadtxt(
-                path, delimiter=",", skiprows=1, usecols=idx, encoding="utf-8-sig", ndmin=2
-            )
-    except ValueError:
-        raise _Unreadable from None
-
-
-def _read_slow(path: Path, idx: list[int]) -> np.ndarray:
-    rows = []
-    with open(path, encoding="utf-8-sig", newline="") as fh:
-        reader = csv.reader(fh)
-        header = [h.strip() for h in next(reader)]
-        for line, rec in enumerate(reader, start=2):
-            if not rec or all(not c.strip() for c in rec):
-                continue
-            if len(rec) <= max(idx):
-                raise TableError(
-                    f"{path}: line {line}: {len(rec)} fields, the header has {len(header)}"
-                )
-            row = []
-            for i in idx:
-                text = rec[i].strip()
-                try:
-                    row.append(float(text) if text else math.nan)
-                except ValueError:
-                    raise TableError(
-                        f"{path}: line {line}: column {header[i]!r}: {text!r} is not a number"
-                    ) from None
-            rows.append(row)
-    return np.array(rows, dtype=float).reshape(-1, 7)
 
 
 # --- the IMU TOML -------------------------------------------------------------------

@@ -188,7 +188,7 @@ def main(args) -> int:
     dirs = find_recordings(path)
     if not dirs:
         print(f"insd replay: {path}: no recording (no stream.rec)", file=sys.stderr)
-        return 1
+        return 2
     out = getattr(args, "out", None)
     if out and len(dirs) > 1:
         names = ", ".join(d.name for d in dirs[:3]) + (", ..." if len(dirs) > 3 else "")
@@ -205,8 +205,9 @@ def main(args) -> int:
             results.append(summarize(d, [builder] if builder else (), strict))
             if out:
                 from daq.export import write
+                from daq.tables import table_format
 
-                write(recording_track(builder, results[-1]["_setup"], d), "csv", out)
+                write(recording_track(builder, results[-1]["_setup"], d), table_format(out), out)
         except RecordingError as e:  # names the file itself
             print(f"insd replay: {e}", file=sys.stderr)
             return 2

@@ -6,7 +6,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from daq import noisecal
+from daq import noisecal, tables
 from daq.noisecal import NoiseCalError, analyse, load_samples, plot
 from daq.tables import TableError
 from hal.sim.sensors import DEG, G0, SensorModel, mems_gyro
@@ -301,13 +301,14 @@ def _write(path, rows, header="t,ax,ay,az,gx,gy,gz", bom=False):
     return path
 
 
-@pytest.fixture(params=["arrow", "numpy"])
+@pytest.fixture(params=["arrow", "exact"])
 def reader(request, monkeypatch):
-    """load_samples through pyarrow when it is installed, and through numpy."""
-    if request.param == "numpy":
-        monkeypatch.setattr(noisecal, "_read_fast", noisecal._read_numpy)
-    else:
-        pytest.importorskip("pyarrow")
+    """load_samples through Arrow's reader, and through the exact line-by-line one."""
+    if request.param == "exact":
+        def refuse(*_):
+            raise tables._Unreadable
+
+        monkeypatch.setattr(tables, "_read_arrow", refuse)
     return load_samples
 
 

@@ -15,7 +15,7 @@ import sys
 from daq.cli.options import OptionError, add_nav_arguments, nav_config
 from daq.config import ConfigError, load_known_points
 from daq.postprocess import navigate, summary
-from daq.tables import TableError, read_samples
+from daq.tables import TableError, read_samples, table_format
 from ins.marks import MarkError
 
 
@@ -58,9 +58,11 @@ def register(sub) -> None:
         help="navigate a CSV of samples, or replay a recording directory",
         description="Process external data (CSV) or replay a recording made by `insd run`.",
     )
-    p.add_argument("path", help="samples CSV file, or a recording directory")
-    p.add_argument("--out", metavar="FILE.csv", help="write the trajectory, every sample, "
-                   "in the columns of `insd export --format csv` (docs/outputs.md)")
+    p.add_argument("path", help="a table of samples (CSV, .parquet, .arrow), or a recording "
+                   "directory")  # fmt: skip
+    p.add_argument("--out", metavar="FILE", help="write the trajectory, every sample, "
+                   "in the columns of `insd export --format csv` (docs/outputs.md); Parquet "
+                   "or Arrow IPC by the suffix (.parquet, .arrow)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--strict", action="store_true",
                    help="a recording: exit 2 on a damaged record rather than skip it with "
@@ -97,11 +99,12 @@ def main(args: argparse.Namespace) -> int:
         try:
             track = track_from_result(table, result, nav, points,
                                       name=os.path.basename(args.path))  # fmt: skip
-            write(track, "csv", args.out)
+            write(track, table_format(args.out), args.out)
         except (OSError, ValueError) as exc:
             print(f"insd replay: {exc}", file=sys.stderr)
             return 2
     out = summary(table, result, auto)
+    out["problems"] = table.notes + out["problems"]
     if args.json:
         json.dump(out, sys.stdout)
         sys.stdout.write("\n")
@@ -112,6 +115,6 @@ def main(args: argparse.Namespace) -> int:
         if "eps_h" in out:
             line += f", eps_h {out['eps_h']:.3f} m, eps_v {out['eps_v']:.3f} m"
         print(line)
-    for p in result.problems:
+    for p in out["problems"]:
         print(f"warning: {p}", file=sys.stderr)
     return 0

@@ -25,8 +25,9 @@ def register(sub) -> None:
     p.add_argument("--marks", choices=("button", "auto"), default="button",
                    help="stops from the button (the simulated marks), or found in the data")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    p.add_argument("--out", metavar="FILE.csv",
-                   help="write samples, marks, truth and estimate per sample")
+    p.add_argument("--out", metavar="FILE",
+                   help="write samples, marks, truth and estimate per sample: CSV, or "
+                   "Parquet / Arrow IPC by the suffix (.parquet, .arrow)")
     add_nav_arguments(p)
     p.set_defaults(func=main)
 

@@ -1,0 +1,145 @@
+"""Sample tables: Arrow's CSV reader and the exact line-by-line one agree; faults are
+named by line and column; Parquet and Arrow IPC keep float64; what the clock does is
+said."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from daq import tables
+from daq.cli import main
+from daq.tables import TableError, read_samples, write_table
+
+HEADER = "t,ax,ay,az,gx,gy,gz"
+
+
+@pytest.fixture(params=["arrow", "exact"])
+def read(request, monkeypatch):
+    """read_samples through Arrow, and with Arrow refusing every file (the exact reader)."""
+    if request.param == "exact":
+        def refuse(*_):
+            raise tables._Unreadable
+
+        monkeypatch.setattr(tables, "_read_arrow", refuse)
+    return read_samples
+
+
+def _random_columns(n=300, seed=3):
+    rng = np.random.default_rng(seed)
+    cols = {"t": np.arange(n) / 500.0}
+    for c in tables.SAMPLE_COLUMNS[1:]:
+        cols[c] = rng.normal(0, 1, n) * 10.0 ** rng.integers(-12, 3, n)
+    cols["mark"] = np.array([""] * n, dtype=object)
+    cols["mark"][[20, 150]] = ["go", "stop"]
+    cols["x_true"], cols["y_true"], cols["z_true"] = rng.normal(size=(3, n))
+    return cols
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet", ".arrow"])
+def test_a_written_table_reads_back_to_the_same_bits(read, tmp_path, suffix):
+    cols = _random_columns()
+    path = tmp_path / f"s{suffix}"
+    write_table(path, cols)
+    t = read(path)
+    want = np.column_stack([cols[c] for c in tables.SAMPLE_COLUMNS])
+    assert t.samples.tobytes() == want.tobytes()
+    assert t.truth.tobytes() == np.column_stack([cols["x_true"], cols["y_true"],
+                                                 cols["z_true"]]).tobytes()  # fmt: skip
+    assert t.marks == [("go", cols["t"][20]), ("stop", cols["t"][150])]
+    assert t.notes == []
+
+
+def test_both_readers_agree_on_nan_empty_cells_bom_and_points(tmp_path, monkeypatch):
+    text = ("\ufeff t , ax,ay,az,gx,gy,gz,mark,point\n"
+            "0,1,2,3,4,5,6,,\n0.002,nan,2,3,4,5,6, GO ,\n0.004,,2,3,4,inf,6,stop,P1\n"
+            "0.006,1e400,-0,3,4,5,6,,\n")  # fmt: skip
+    path = tmp_path / "s.csv"
+    path.write_text(text, encoding="utf-8")
+    fast = read_samples(path)
+    monkeypatch.setattr(tables, "_read_arrow", lambda *_: (_ for _ in ()).throw(
+        tables._Unreadable()))  # fmt: skip
+    exact = read_samples(path)
+    assert fast.samples.tobytes() == exact.samples.tobytes()
+    assert fast.marks == exact.marks == [("go", 0.002), ("stop", 0.004)]
+    assert fast.points == exact.points == [("P1", 0.004)]
+    assert np.isnan(fast.samples[1, 1]) and np.isnan(fast.samples[2, 1])
+    assert fast.samples[3, 1] == np.inf
+
+
+@pytest.mark.parametrize("text, message", [
+    (f"{HEADER}\n0,1,2,3,4,5,6\n0.02,1,2,x3,4,5,6\n", "line 3: column 'az': 'x3' is not a number"),
+    (f"{HEADER}\n0,1,2,3,4,5,6\n0.02,1,2\n", "line 3: 3 fields, the header has 7"),
+    (f"{HEADER},mark\n0,1,2,3,4,5,6,\n0.02,1,2,3,4,5,6,halt\n",
+     "line 3: column 'mark': 'halt' is not 'stop' or 'go'"),
+    ("t,ax,ay,gx,gy,gz\n0,1,2,4,5,6\n", r"line 1: missing column\(s\) az"),
+    ("", "empty file, expected a header line"),
+    (f"{HEADER}\n", "no data rows"),
+])  # fmt: skip
+def test_faults_are_named_by_line_and_column(read, tmp_path, text, message):
+    path = tmp_path / "s.csv"
+    path.write_text(text)
+    with pytest.raises(TableError, match=f"s.csv: {message}"):
+        read(path)
+
+
+def test_blank_lines_are_skipped_and_lines_still_counted(read, tmp_path):
+    path = tmp_path / "s.csv"
+    path.write_text(f"{HEADER}\n0,1,2,3,4,5,6\n\n,,,,,,\n0.02,1,2,3,4,5,6\n0.04,1,2,3,4,5,q\n")
+    with pytest.raises(TableError, match="line 6: column 'gz': 'q' is not a number"):
+        read(path)
+
+
+def test_binary_file_directory_and_missing_file(tmp_path):
+    path = tmp_path / "frames.csv"
+    path.write_bytes(b"\x00\x01\x02binary\xff\xfe" * 10)
+    with pytest.raises(TableError, match="frames.csv: not a text CSV"):
+        read_samples(path)
+    with pytest.raises(TableError, match="a directory, not a table of samples"):
+        read_samples(tmp_path)
+    with pytest.raises(TableError, match="nothing.csv: no such file"):
+        read_samples(tmp_path / "nothing.csv")
+    (tmp_path / "junk.parquet").write_bytes(b"PAR1 not really")
+    with pytest.raises(TableError, match="junk.parquet: not a readable parquet file"):
+        read_samples(tmp_path / "junk.parquet")
+
+
+def test_a_clock_that_steps_back_is_said_with_its_first_line(read, tmp_path):
+    t = np.r_[0:60, 35:75] / 500.0  # a step back of 25 samples' time at sample 60
+    cols = {c: np.zeros(100) for c in tables.SAMPLE_COLUMNS} | {"t": t}
+    path = tmp_path / "s.csv"
+    write_table(path, cols)
+    (note,) = read(path).notes
+    assert "steps back or repeats 1 time(s), first at line 62" in note
+    assert "the 25 sample(s) not later than one before them are dropped" in note
+
+
+def test_replay_reads_parquet_as_it_reads_csv(tmp_path, capsys):
+    import pyarrow.feather as feather
+
+    from daq.simulation import simulate_survey, write_csv
+    from hal.sim import Scenario
+    from ins.config import NavConfig
+
+    cfg = NavConfig(strategy="stop-and-go")
+    sim, marks, result = simulate_survey(cfg, Scenario(seed=2, speed=3.0))
+    write_csv(tmp_path / "s.csv", sim, marks, result)
+    write_csv(tmp_path / "s.parquet", sim, marks, result)
+    out = {}
+    for name in ("s.csv", "s.parquet"):
+        assert main(["replay", str(tmp_path / name), "--strategy", "stop-and-go",
+                     "--json", "--out", str(tmp_path / f"{name}.arrow")]) == 0  # fmt: skip
+        out[name] = capsys.readouterr().out
+    assert out["s.csv"] == out["s.parquet"]
+    a = feather.read_table(tmp_path / "s.csv.arrow")  # the export's columns
+    b = feather.read_table(tmp_path / "s.parquet.arrow")
+    assert a.column_names == b.column_names and a.num_rows == len(sim.samples)
+    for c in a.column_names:  # bit for bit, NaN included
+        x, y = (t.column(c).to_numpy(zero_copy_only=False) for t in (a, b))
+        assert (x.tobytes() == y.tobytes()) if x.dtype.kind == "f" else (x == y).all(), c
+    assert a.column("t").to_numpy().tobytes() == sim.samples[:, 0].tobytes()
+
+
+def test_replay_of_an_empty_directory_is_exit_2(tmp_path, capsys):
+    assert main(["replay", str(tmp_path)]) == 2
+    assert "no recording (no stream.rec)" in capsys.readouterr().err
