@@ -96,3 +96,69 @@ def smoother_batches(laps: int, batch: int = 20) -> dict:
     total = time.process_time() - t0
     rate = (len(samples) - batch) / total
     return {"samples_per_s": rate, "cpu_percent_at_500hz": 100.0 * RATE / rate}
+
+
+#: issue 14's targets for the files benchmark: replay's time over pandas' read of the
+#: same CSV, and replay's peak memory
+FILE_TARGETS = {"x_pandas": {"stop-and-go": 2.0, "smoother": 5.0}, "replay_peak_rss_mb": 300}
+
+
+def bench_files(laps: int, workdir) -> dict:
+    """The readers and the replay of a survey's CSV: seconds per million samples for
+    each reader (insd's CSV and Parquet, pandas' when it is installed) and, for each
+    strategy, ``insd replay``'s wall time and peak memory in a process of its own (as a
+    user runs it), against the time pandas takes only to read the same CSV."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from daq.tables import SAMPLE_COLUMNS, read_samples, write_table
+
+    samples, marks, _ = laps_data(laps)
+    n = len(samples)
+    mark = np.full(n, "", dtype=object)
+    for kind, t in marks:
+        mark[min(int(np.searchsorted(samples[:, 0], t - 1e-9)), n - 1)] = kind
+    cols = {c: samples[:, i] for i, c in enumerate(SAMPLE_COLUMNS)} | {"mark": mark}
+    work = Path(workdir)
+    csv_path, pq_path = work / "survey.csv", work / "survey.parquet"
+    write_table(csv_path, cols)
+    write_table(pq_path, cols)
+    per_m = 1e6 / n
+
+    def best(fn, k=2):
+        times = []
+        for _ in range(k):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        return min(times)
+
+    read = {"insd csv": best(lambda: read_samples(csv_path)) * per_m,
+            "insd parquet": best(lambda: read_samples(pq_path)) * per_m}  # fmt: skip
+    try:
+        import pandas as pd
+    except ImportError:
+        pandas_s = None
+    else:
+        pandas_s = best(lambda: pd.read_csv(csv_path))
+        read["pandas csv"] = pandas_s * per_m
+    replay = {}
+    # a process of its own reports its own peak (a child's ru_maxrss is every child's)
+    code = ("import resource, sys; from daq.cli import main; rc = main(sys.argv[1:]); "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
+            "sys.exit(rc)")  # fmt: skip
+    for strategy in ("stop-and-go", "smoother"):
+        t0 = time.perf_counter()
+        p = subprocess.run([sys.executable, "-c", code, "replay", str(csv_path), "--json",
+                            "--strategy", strategy], check=True, capture_output=True,
+                           text=True)  # fmt: skip
+        wall = time.perf_counter() - t0
+        replay[strategy] = {
+            "seconds": wall, "seconds_per_million": wall * per_m,
+            "peak_rss_mb": int(p.stderr.split()[-1]) / 1024,  # kB on Linux
+            "x_pandas": wall / pandas_s if pandas_s else None,
+        }  # fmt: skip
+    return {"samples": n, "csv_mb": csv_path.stat().st_size / 1e6,
+            "read_seconds_per_million": read, "replay": replay,
+            "targets": FILE_TARGETS}  # fmt: skip

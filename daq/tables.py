@@ -25,6 +25,7 @@ PARQUET = (".parquet", ".pq")
 ARROW = (".arrow", ".feather", ".ipc")
 SUFFIXES = (".csv", *PARQUET, *ARROW)
 _CHUNK = 1 << 16  # rows per block written: the text of a block, not of the survey
+_BLOCK = 1 << 20  # bytes per block read
 
 
 class TableError(ValueError):
@@ -107,18 +108,28 @@ def _read_arrow(path: Path, header: list[str]) -> SampleTable:
         raise _Unreadable  # duplicate names: the first one counts, as line by line
     numbers = [*SAMPLE_COLUMNS, *(TRUTH_COLUMNS if set(TRUTH_COLUMNS) <= set(header) else ())]
     texts = [c for c in ("mark", "point") if c in header]
-    read = pacsv.ReadOptions(column_names=header, skip_rows=1, encoding="utf8")
+    # blocks of 1 MB, streamed: what is held is the samples, not the file's text
+    read = pacsv.ReadOptions(column_names=header, skip_rows=1, encoding="utf8",
+                             block_size=_BLOCK)  # fmt: skip
     parse = pacsv.ParseOptions(ignore_empty_lines=False)  # so that row i is line i + 2
     conv = pacsv.ConvertOptions(
         include_columns=numbers + texts,
         column_types={c: pa.float64() for c in numbers} | {c: pa.string() for c in texts},
         null_values=[""], strings_can_be_null=False, quoted_strings_can_be_null=False,
     )  # fmt: skip
+    parts, row = [], 0
     try:
-        table = pacsv.read_csv(path, read, parse, conv)
+        for batch in pacsv.open_csv(path, read, parse, conv):
+            parts.append(_from_arrow(path, batch, numbers, texts, row))
+            row += batch.num_rows
     except (pa.ArrowInvalid, pa.ArrowKeyError, UnicodeDecodeError):
         raise _Unreadable from None
-    return _from_arrow(path, table, numbers, texts, exact=True)
+    if not parts:
+        return SampleTable(np.empty((0, 7)), [], None, [])
+    truth = np.concatenate([p.truth for p in parts]) if parts[0].truth is not None else None
+    samples = np.concatenate([p.samples for p in parts]) if len(parts) > 1 else parts[0].samples
+    return SampleTable(samples, [m for p in parts for m in p.marks], truth,
+                       [q for p in parts for q in p.points])  # fmt: skip
 
 
 def _read_columnar(path: Path, format: str) -> SampleTable:
@@ -143,10 +154,13 @@ def _read_columnar(path: Path, format: str) -> SampleTable:
         if not (pa.types.is_floating(kind) or pa.types.is_integer(kind)):
             raise TableError(f"{path}: column {c!r}: {kind} is not a number type")
     texts = [c for c in ("mark", "point") if c in header]
-    return _from_arrow(path, table, numbers, texts, exact=False)
+    return _from_arrow(path, table, numbers, texts, None)
 
 
-def _from_arrow(path, table, numbers, texts, exact: bool) -> SampleTable:
+def _from_arrow(path, table, numbers, texts, first_row: int | None) -> SampleTable:
+    """The columns of an Arrow table or batch; ``first_row``: the CSV row of its first
+    row (line numbers are row + 2), None for a columnar file (rows are rows)."""
+    exact = first_row is not None
     def floats(c):
         a = table.column(c).cast("float64").to_numpy(zero_copy_only=False)
         return a.astype(np.float64, copy=False)
@@ -167,7 +181,7 @@ def _from_arrow(path, table, numbers, texts, exact: bool) -> SampleTable:
             if not kind:
                 continue
             if kind not in MARK_KINDS:
-                where = f"line {i + 2}: " if exact else f"row {i}: "
+                where = f"line {first_row + i + 2}: " if exact else f"row {i}: "
                 raise TableError(f"{path}: {where}column 'mark': {kind!r} is not 'stop' or 'go'")
             marks.append((kind, float(samples[i, 0])))
     if "point" in texts:

@@ -143,3 +143,19 @@ def test_replay_reads_parquet_as_it_reads_csv(tmp_path, capsys):
 def test_replay_of_an_empty_directory_is_exit_2(tmp_path, capsys):
     assert main(["replay", str(tmp_path)]) == 2
     assert "no recording (no stream.rec)" in capsys.readouterr().err
+
+
+def test_blocks_of_the_streamed_reader_keep_line_numbers(tmp_path, monkeypatch):
+    monkeypatch.setattr(tables, "_BLOCK", 256)  # a block of a few lines
+    cols = _random_columns(200)
+    path = tmp_path / "s.csv"
+    write_table(path, cols)
+    t = read_samples(path)
+    want = np.column_stack([cols[c] for c in tables.SAMPLE_COLUMNS])
+    assert t.samples.tobytes() == want.tobytes() and len(t.marks) == 2
+    lines = path.read_text().splitlines()
+    lines[180] = lines[180].replace(",stop,", ",halt,", 1) if ",stop," in lines[180] else \
+        ",".join(lines[180].split(",")[:7] + ["halt"] + lines[180].split(",")[8:])  # fmt: skip
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(TableError, match="line 181: column 'mark': 'halt'"):
+        read_samples(path)

@@ -1,31 +1,34 @@
-"""``insd bench``: prints how fast this machine runs the pipeline (``daq.benchmarks``,
-``daq.bench_daemon``)."""
+"""``insd bench``: how fast this machine runs the pipeline (``daq.benchmarks``,
+``daq.bench_daemon``), as a table, or ``--json`` for machines."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import tempfile
 
-from daq.benchmarks import RATE, bench_nav, bench_smoother, smoother_batches
+from daq.benchmarks import RATE, bench_files, bench_nav, bench_smoother, smoother_batches
+
+WHAT = ("nav", "decoders", "files", "daemon")
 
 
 def register(sub) -> None:
     p = sub.add_parser(
         "bench",
-        help="measure throughput (mechanization, decoders, daemon)",
+        help="measure throughput and memory (navigator, decoders, files, daemon)",
         description="Print samples per second of the navigator (batches of 1, 50 and "
-        "100,000), decoder frames per second, and with 'daemon' the live daemon's cost.",
+        "100,000), decoder frames per second, the readers' and replay's time per million "
+        "samples with replay's peak memory ('files'), and with 'daemon' the live daemon's "
+        "cost. A table; --json for machines.",
     )
-    p.add_argument(
-        "what",
-        nargs="*",
-        default=["nav", "decoders"],
-        help="any of: nav, decoders, daemon (default: nav decoders)",
-    )
-    p.add_argument("--laps", type=int, default=8, help="laps of the paper route to navigate")
-    p.add_argument("--seconds", type=float, default=60.0, help="daemon benchmark duration")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("what", nargs="*", default=["nav", "decoders"], choices=WHAT,
+                   metavar="WHAT", help=f"any of: {', '.join(WHAT)} (default: nav decoders)")
+    p.add_argument("--laps", type=int, default=8,
+                   help="laps of the paper route to navigate (default: 8)")
+    p.add_argument("--seconds", type=float, default=60.0,
+                   help="daemon benchmark duration, s (default: 60)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=main)
 
 
@@ -36,12 +39,12 @@ def main(args: argparse.Namespace) -> int:
         report["smoother"] = bench_smoother(args.laps)
         report["smoother_daemon"] = smoother_batches(1)
     if "decoders" in args.what:
-        try:
-            from hal import bench as hal_bench
-        except ImportError:
-            report["decoders"] = "not available"
-        else:
-            report["decoders"] = hal_bench.run_bench()
+        from hal import bench as hal_bench
+
+        report["decoders"] = hal_bench.run_bench()
+    if "files" in args.what:
+        with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
+            report["files"] = bench_files(args.laps, tmp)
     if "daemon" in args.what:
         from daq import bench_daemon
 
@@ -49,31 +52,65 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         json.dump(report, sys.stdout, indent=1)
         print()
-        return 0
+    else:
+        print_table(rows(report))
+    return 0
+
+
+def rows(report: dict) -> list[tuple[str, str, str, str]]:
+    """(what, figure, unit, note) for each figure of ``report``."""
+    out = []
+
+    def add(what, value, unit, note="", fmt="{:,.0f}"):
+        out.append((what, "-" if value is None else fmt.format(value), unit, note))
+
     if "nav" in report:
         r = report["nav"]
-        print(f"navigator, stop-and-go on {r['survey_minutes']:.0f} min of the paper route:")
         for b in (100_000, 50, 1):
             x = r[f"batch_{b}"]
-            print(
-                f"  batches of {b:>6}: {x['samples_per_s']:>12,.0f} samples/s "
-                f"({x['x_realtime']:,.0f}x real time; first quarter {x['first_quarter']:,.0f}, "
-                f"last {x['last_quarter']:,.0f})"
-            )
+            add(f"navigator stop-and-go, batches of {b:,}", x["samples_per_s"], "samples/s",
+                f"{x['x_realtime']:,.0f}x real time")  # fmt: skip
     if "smoother" in report:
-        x = report["smoother"]
-        print(
-            f"filter + smoother (strategy smoother), batches of 100000: "
-            f"{x['samples_per_s']:>12,.0f} samples/s ({x['samples_per_s'] / RATE:,.0f}x real time)"
-        )
+        x = report["smoother"]["samples_per_s"]
+        add("filter + smoother, batches of 100,000", x, "samples/s",
+            f"{x / RATE:,.0f}x real time")  # fmt: skip
     if "smoother_daemon" in report:
         x = report["smoother_daemon"]
-        print(
-            f"filter + smoother in the daemon's batches of 20: "
-            f"{x['samples_per_s']:,.0f} samples/s, {x['cpu_percent_at_500hz']:.1f} % of a core "
-            f"at 500 Hz"
-        )
-    for key in ("decoders", "daemon"):
-        if key in report:
-            print(f"{key}: {json.dumps(report[key], indent=1)}")
-    return 0
+        add("filter + smoother, the daemon's batches of 20", x["samples_per_s"], "samples/s",
+            f"{x['cpu_percent_at_500hz']:.1f} % of a core at {RATE:g} Hz")  # fmt: skip
+    for name, x in report.get("decoders", {}).items():
+        add(f"decoder {name}", x["frames_per_s"], "frames/s",
+            f"{x['frames_per_s'] / RATE:,.0f}x real time")  # fmt: skip
+    if "files" in report:
+        f = report["files"]
+        for name, s in f["read_seconds_per_million"].items():
+            add(f"read {name}", s, "s per 1M samples", "", "{:.2f}")
+        for strategy, x in f["replay"].items():
+            target = f["targets"]["x_pandas"][strategy]
+            ratio = "" if x["x_pandas"] is None else \
+                f"{x['x_pandas']:.1f}x pandas' read (target {target:g}x)"  # fmt: skip
+            add(f"replay CSV, {strategy}", x["seconds_per_million"], "s per 1M samples", ratio,
+                "{:.2f}")  # fmt: skip
+            add(f"replay CSV, {strategy}: peak memory", x["peak_rss_mb"], "MB",
+                f"{f['samples']:,} samples (target {f['targets']['replay_peak_rss_mb']} MB on "
+                "any survey)", "{:.0f}")  # fmt: skip
+    if "daemon" in report:
+        d = report["daemon"]
+        t = d.get("targets", {})
+        add("daemon CPU", d["cpu_percent"], "% of a core", _target(t, "cpu_percent"), "{:.1f}")
+        add("daemon peak memory", d["peak_rss_mb"], "MB", _target(t, "peak_rss_mb"), "{:.0f}")
+        add("pos latency p50", d["latency_ms_p50"], "ms", "", "{:.2f}")
+        add("pos latency p99", d["latency_ms_p99"], "ms", _target(t, "latency_ms_p99"), "{:.2f}")
+        add("drops", d["drops"], "frames + pos", "with a stalled subscriber", "{:d}")
+    return out
+
+
+def _target(targets: dict, key: str) -> str:
+    return f"target <= {targets[key]:g}" if key in targets else ""
+
+
+def print_table(table: list[tuple[str, str, str, str]]) -> None:
+    widths = [max([len(r[i]) for r in table] + [len(h)])
+              for i, h in enumerate(("what", "figure", "unit", ""))]  # fmt: skip
+    for r in [("what", "figure", "unit", "")] + table:
+        print(f"{r[0]:<{widths[0]}}  {r[1]:>{widths[1]}}  {r[2]:<{widths[2]}}  {r[3]}".rstrip())
