@@ -195,3 +195,18 @@ def test_version_is_the_package_s(capsys):
         main(["--version"])
     assert e.value.code == 0
     assert capsys.readouterr().out.strip() == f"insd {version('insd')}"
+
+
+def test_bench_prints_a_table_and_json_for_machines(capsys):
+    assert main(["bench", "decoders"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split() == ["what", "figure", "unit"]
+    rows = {ln.split("  ")[0].strip(): ln for ln in out[1:]}
+    assert set(rows) == {"decoder binary", "decoder ascii", "decoder can"}
+    assert all("frames/s" in r and "{" not in r for r in rows.values())
+    assert main(["bench", "decoders", "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["decoders"]["binary"]["frames_per_s"] > 1000
+    with pytest.raises(SystemExit) as e:
+        main(["bench", "nonsense"])
+    assert e.value.code == 2
