@@ -51,7 +51,8 @@ def summary(table: SampleTable, result: SurveyResult, auto_marks: bool = False) 
     out = {
         "samples": len(st),
         "segments": len({s.index for s in result.segments}),
-        "duration_s": float(st.t[-1] - st.t[0]),
+        "duration_s": metrics.survey_duration(table.marks if not auto_marks else result.marks,
+                                              st.t),
         "end_estimate": [float(v) for v in result.corrected[k]],
         "rejected": result.navigator.counts["rejected"],
         "gaps": result.navigator.counts["gaps"],

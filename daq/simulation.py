@@ -11,7 +11,6 @@ from ins import metrics
 from ins.attitude import euler_from_quat
 from ins.config import NavConfig
 from ins.imunoise import ImuNoise
-from ins.marks import Mark
 from ins.survey import run_survey
 
 
@@ -41,8 +40,6 @@ def summary(sim, marks, result) -> dict:
     k = result.end_index(sim.marks)
     # the surveyed trajectory: after each segment's ZUPT or smoothing
     est, true = result.corrected, sim.truth.r
-    gos = [t for kind, t in sim.marks if kind == Mark.GO]
-    stops = [t for kind, t in sim.marks if kind == Mark.STOP]
     nav = result.navigator
     return {
         "eps_h": metrics.eps_h(est[k], true[k]),
@@ -51,7 +48,7 @@ def summary(sim, marks, result) -> dict:
         "max_h_realtime": metrics.max_h(result.states.pos, true),
         "distance_m": float(sim.route.length),
         "horizontal_m": float(metrics.horizontal_distance(true)[-1]),
-        "duration_s": float(stops[-1] - gos[0]) if gos and stops else float(sim.samples[-1, 0]),
+        "duration_s": metrics.survey_duration(sim.marks, sim.samples[:, 0]),
         "samples": int(len(sim.samples)),
         "segments": len({s.index for s in result.segments}),
         "end_estimate": [float(v) for v in est[k]],

@@ -108,7 +108,10 @@ class FakeSourceConfig(_SourceCommon, Scenario):
     kind: Literal["fake"] = "fake"
     transport: Literal["serial", "serial-ascii", "can", "slcan"] = "serial"
     pace: Literal["realtime", "fast"] = "realtime"
-    button: Literal["din", "gpio"] = "din"
+    button: Literal["din", "gpio", "off"] = Field(
+        "din", description="how the board presses stop and go at the route's stops: on its "
+        "digital input, as GPIO edges, or off (marks come only from insd mark, the page, a "
+        "real button)")  # fmt: skip
     calibration: str | None = Field(None, description="TOML; None = the nominal calibration "
                                     "(hal/data/calibration.toml)")  # fmt: skip
     faults: FaultConfig = FaultConfig()

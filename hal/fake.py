@@ -52,6 +52,7 @@ class FakeBoard:
         self.marks = list(marks)
         self.cal = calibration or Calibration.load()
         self.rate_hz = rate_hz
+        self.button = button
         self.faults = faults
         n = len(self.samples)
         self.counter = counter_start + np.arange(n, dtype=np.int64)
@@ -87,7 +88,7 @@ class FakeBoard:
 
         R, F = EdgeEvent.Type.RISING_EDGE.value, EdgeEvent.Type.FALLING_EDGE.value
         evs, seq = [], 0
-        for _, t in self.marks:
+        for _, t in self.marks if self.button != "off" else ():
             ts = t0_ns + int(t * 1e9)
             edges = [(R, ts)] + ([(F, ts + 300_000), (R, ts + 900_000)] if bounce else [])
             edges.append((F, ts + int(PRESS_S * 1e9)))

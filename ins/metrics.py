@@ -27,3 +27,17 @@ def horizontal_distance(pos) -> np.ndarray:
     p = np.asarray(pos, float)
     step = np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1]))
     return np.concatenate([[0.0], np.cumsum(step)])
+
+
+def survey_duration(marks, t) -> float:
+    """The survey's duration, s: from the first go to the last stop (without the
+    alignment before it and the standstill after it), each mark at the first sample at
+    or after it (where a sample table records it); the data's span ``t[-1] - t[0]`` when
+    the marks do not bound a survey. ``marks`` [(kind, t)], ``t`` the sample times."""
+    t = np.asarray(t)
+    gos = [tm for kind, tm in marks if kind == "go"]
+    stops = [tm for kind, tm in marks if kind == "stop"]
+    if gos and stops and stops[-1] > gos[0]:
+        a, b = np.minimum(np.searchsorted(t, [gos[0] - 1e-9, stops[-1] - 1e-9]), len(t) - 1)
+        return float(t[b] - t[a])
+    return float(t[-1] - t[0])

@@ -31,6 +31,7 @@ def test_simulate_out_then_replay_gives_the_same_survey(tmp_path, capsys):
     rep = run_json(capsys, "replay", str(csv), "--json", "--out", str(pos))
     assert rep["eps_h"] == pytest.approx(sim["eps_h"], abs=1e-6)
     assert rep["segments"] == sim["segments"]
+    assert rep["duration_s"] == sim["duration_s"] < rep["samples"] / 500.0 - 10  # go to stop
     from daq.export import CSV_COLUMNS, read_csv
 
     header = pos.read_text().splitlines()[0].split(",")
@@ -210,3 +211,33 @@ def test_bench_prints_a_table_and_json_for_machines(capsys):
     with pytest.raises(SystemExit) as e:
         main(["bench", "nonsense"])
     assert e.value.code == 2
+
+
+def test_run_check_says_what_it_checked(capsys):
+    assert main(["run", "--check", "--fake-button", "off", "--strategy", "stop-and-go"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("insd: configuration OK (the embedded default config)")
+    for part in ("source: fake the simulated trailer over serial, realtime, button off, 500 Hz",
+                 "navigation: stop-and-go, bias correction on",
+                 "start point lat 35.7, lon 139.7, h 40 m", "stream: tcp://127.0.0.1:5557",
+                 "control: tcp://", "nmea: tcp://127.0.0.1:10110", "recording: "):  # fmt: skip
+        assert part in out, part
+
+
+def test_a_fake_board_with_its_button_off_presses_nothing():
+    from hal.fake import FakeBoard
+    from hal.sim import Scenario
+
+    on = FakeBoard.from_sim(scenario=Scenario(seed=1))
+    off = FakeBoard.from_sim(scenario=Scenario(seed=1), button="off")
+    assert on.din.any() and not off.din.any()
+    assert (on.counts == off.counts).all()  # the same survey, only no presses
+    pytest.importorskip("gpiod")
+    assert on.gpio_events() and not off.gpio_events()
+
+
+def test_fake_button_is_for_the_fake_board_only(tmp_path, capsys):
+    cfg = tmp_path / "serial.toml"
+    cfg.write_text('[source]\nkind = "serial"\nport = "/dev/ttyUSB0"\n')
+    assert main(["run", "--check", "-c", str(cfg), "--fake-button", "off"]) == 2
+    assert "--fake-button: only for the fake board" in capsys.readouterr().err

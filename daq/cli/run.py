@@ -20,6 +20,9 @@ def register(sub) -> None:
     p.add_argument("--recordings", metavar="DIR", help="override [recording] directory")
     p.add_argument("--laps", type=int, help="fake board: stop after this many laps")
     p.add_argument("--fast", action="store_true", help="fake board: faster than real time")
+    p.add_argument("--fake-button", choices=("din", "gpio", "off"),
+                   help="fake board: how it presses stop and go itself (off: only `insd "
+                   "mark` and the page do; default: din, the board's input)")  # fmt: skip
     p.add_argument("--no-status-line", action="store_true", help="plain logs even on a tty")
     p.add_argument("-v", "--verbose", action="store_true")
     from daq.cli.options import add_nav_arguments
@@ -52,11 +55,43 @@ def run(args) -> int:
         import json
 
         print(json.dumps(cfg.model_dump(mode="json"), indent=2))
+    if args.check and not args.print_config:
+        print(f"insd: configuration OK ({args.config or 'the embedded default config'})")
+        for line in checked(cfg):
+            print(f"  {line}")
     if args.check or args.print_config:
         return 0
     from daq.daemon import Daemon
 
     return Daemon(cfg, status_line=False if args.no_status_line else None).run()
+
+
+def checked(cfg) -> list[str]:
+    """What ``--check`` looked at, one line a part, as the daemon will use it."""
+    src, nav = cfg.source, cfg.navigation
+    where = {"fake": lambda: f"the simulated trailer over {src.transport}, {src.pace}, "
+                              f"button {src.button}",
+             "serial": lambda: f"{src.port}", "serial-ascii": lambda: f"{src.port}",
+             "can": lambda: f"{src.interface} {src.channel}",
+             }.get(src.kind, lambda: "")()  # fmt: skip
+    cal = cfg.calibration if isinstance(cfg.calibration, str) else \
+        getattr(src, "calibration", None) or "the nominal calibration"  # fmt: skip
+    origin = nav.origin
+    place = (f"lat {origin.latitude:g}, lon {origin.longitude:g}, h {origin.height:g} m"
+             if origin.geodetic else f"latitude {origin.latitude:g} (no longitude: local only)")
+    imu = getattr(nav, "imu", None) or getattr(nav, "noise", None)
+    lines = [
+        f"source: {src.kind} {where}, {src.rate_hz:g} Hz, calibration {cal}",
+        f"button: {cfg.button.source} ({cfg.button.mode})",
+        f"navigation: {nav.strategy.value}, bias correction "
+        f"{'on' if nav.bias_correction else 'off'}, instrument "
+        f"{getattr(imu, 'name', None) or 'the study sensors'}; start point {place}",
+        f"stream: {', '.join(cfg.stream.endpoints)}",
+        f"control: {cfg.control.endpoint}",
+        f"nmea: {cfg.nmea.endpoint}" if cfg.nmea_active else "nmea: off",
+        f"recording: {cfg.recording.root()}" if cfg.recording.enabled else "recording: off",
+    ]
+    return lines
 
 
 def _overrides(cfg, args):
@@ -65,7 +100,7 @@ def _overrides(cfg, args):
     from ins.config import NavConfig
 
     nav = given_fields(NavConfig, args)
-    if not (args.recordings or args.laps or args.fast or nav):
+    if not (args.recordings or args.laps or args.fast or args.fake_button or nav):
         return cfg
     data = cfg.model_dump(mode="json", exclude_unset=False)
     for k, v in nav.items():
@@ -75,9 +110,12 @@ def _overrides(cfg, args):
             data["navigation"][k] = v.model_dump(mode="json") if hasattr(v, "model_dump") else v
     if args.recordings:
         data["recording"]["directory"] = args.recordings
-    if args.laps or args.fast:
+    if args.laps or args.fast or args.fake_button:
         if cfg.source.kind != "fake":
-            raise ConfigError("--laps/--fast: only for the fake board (source.kind = 'fake')")
+            raise ConfigError("--laps/--fast/--fake-button: only for the fake board "
+                              "(source.kind = 'fake')")  # fmt: skip
+        if args.fake_button:
+            data["source"]["button"] = args.fake_button
         if args.laps:
             data["daemon"]["laps"] = args.laps
         if args.fast:
