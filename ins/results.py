@@ -50,6 +50,17 @@ class StateBlock:
         return StateBlock(*(np.array(getattr(self, f)) for f in self.__dataclass_fields__))
 
     @staticmethod
+    def empty(n: int, like: StateBlock) -> StateBlock:
+        """``n`` rows of the fields of ``like`` (their dtypes and widths), uninitialised."""
+        return StateBlock(*(np.empty((n, *getattr(like, f).shape[1:]), getattr(like, f).dtype)
+                            for f in StateBlock.__dataclass_fields__))  # fmt: skip
+
+    def put(self, i: int, block: StateBlock) -> None:
+        """Copy ``block``'s rows into rows ``i ..`` of this one."""
+        for f in StateBlock.__dataclass_fields__:
+            getattr(self, f)[i : i + len(block)] = getattr(block, f)
+
+    @staticmethod
     def concat(blocks: list[StateBlock]) -> StateBlock:
         return StateBlock(*(np.concatenate([getattr(b, f) for b in blocks])
                             for f in StateBlock.__dataclass_fields__))  # fmt: skip

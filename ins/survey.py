@@ -16,6 +16,8 @@ from .marks import EPS_T, Mark, check_marks
 from .navigator import Navigator, make_navigator
 from .results import Segment, StateBlock
 
+BATCH = 1 << 16  # samples per navigator call of a whole survey
+
 
 @dataclass
 class SurveyResult:
@@ -76,22 +78,26 @@ def run_survey(
         nav.mark(kind, t)
     known = sorted(known_points or (), key=lambda k: k[0])
     cuts = [int(np.searchsorted(samples[:, 0], k[0])) for k in known]
-    blocks = []
-    step = batch or samples.shape[0]
+    # the navigator is batch-invariant: batches bound its work buffers, and each
+    # batch's states go straight into the survey's (no list of copies to join)
+    step = batch or BATCH
     i, n = 0, samples.shape[0]
+    states = None
     while i < n:
         j = min(i + step, n)
         if cuts and cuts[0] < j:
             j = max(cuts[0], i)
         if j > i:
-            blocks.append(nav.process(samples[i:j]).copy())
+            block = nav.process(samples[i:j])
+            if states is None:
+                states = StateBlock.empty(n, block)
+            states.put(i, block)
         while cuts and cuts[0] <= j:
             cuts.pop(0)
             _, r, sigma = known.pop(0)
             nav.known_point(r, sigma)
         i = j
     nav.finish()
-    states = blocks[0] if len(blocks) == 1 else StateBlock.concat(blocks)
     segments = nav.pop_segments()
     problems += nav.problems
     return SurveyResult(states, segments, stitch(states, segments), nav, problems, marks)
