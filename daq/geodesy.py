@@ -9,7 +9,7 @@ world:
 - :func:`local_to_enu`: Σ(XYZ) -> true-north ENU (east, north, up; m), by the magnetic
   declination (east positive: magnetic north lies this far east of true north).
 - :func:`local_to_geodetic`: Σ(XYZ) -> WGS84 latitude, longitude (deg) and ellipsoidal
-  height (m), through pymap3d's tangent plane and PROJ's geocentric conversion.
+  height (m), through pymap3d's tangent plane and its geocentric conversion.
 - :func:`local_to_grid`: Σ(XYZ) -> easting, northing of a projected grid named by an EPSG
   code (a UTM zone, a Japanese plane rectangular zone, ...), through a pyproj Transformer
   built once per grid and cached.
@@ -136,10 +136,11 @@ def plan_axes(xyz, declination: float) -> tuple[np.ndarray, np.ndarray]:
 
 def local_to_geodetic(xyz, origin: Origin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Σ(XYZ) positions (m) -> WGS84 (latitude deg, longitude deg, ellipsoidal height m),
-    each (n,). Exact through ECEF, no small-distance approximation: the origin's tangent
-    plane to ECEF by pymap3d ``enu2ecef``, ECEF to geodetic by PROJ (EPSG:4978 ->
-    EPSG:4979; the same result as pymap3d's ``ecef2geodetic`` to nanometres at a sixth of
-    its cost, which matters at the daemon's publish rate). NaN positions give NaN."""
+    each (n,). Exact through ECEF, no small-distance approximation: pymap3d's
+    ``enu2ecef`` from the origin's tangent plane, then its ``ecef2geodetic``. (PROJ's
+    geocentric conversion is three times faster, 60 against 175 us a call, but loading
+    PROJ costs the daemon 13 MB for 0.3 % of a core at its publish rate; it is loaded
+    only for a grid.) NaN positions give NaN."""
     import pymap3d
 
     enu = local_to_enu(xyz, origin.declination)
@@ -147,17 +148,10 @@ def local_to_geodetic(xyz, origin: Origin) -> tuple[np.ndarray, np.ndarray, np.n
         enu[:, 0], enu[:, 1], enu[:, 2], origin.latitude, origin.longitude, origin.height,
         deg=True,
     )  # fmt: skip
-    lon, lat, h = _ecef_transformer().transform(x, y, z)
+    lat, lon, h = pymap3d.ecef2geodetic(x, y, z, deg=True)
     lon = (np.asarray(lon, float) + 180.0) % 360.0 - 180.0  # across the antimeridian
-    return np.asarray(lat, float), lon, np.asarray(h, float)
-
-
-@functools.lru_cache(maxsize=1)
-def _ecef_transformer():
-    """WGS84 ECEF (m) -> WGS84 (lon, lat deg, ellipsoidal height m)."""
-    from pyproj import Transformer
-
-    return Transformer.from_crs("EPSG:4978", "EPSG:4979", always_xy=True)
+    return np.atleast_1d(np.asarray(lat, float)), np.atleast_1d(lon), \
+        np.atleast_1d(np.asarray(h, float))  # fmt: skip
 
 
 def geodetic_to_local(lat, lon, h, origin: Origin) -> np.ndarray:
