@@ -10,6 +10,7 @@ Sections (every one optional, every unknown key rejected)::
     [control]      ControlConfig                (ZeroMQ REP, localhost)
     [nmea]         daq.nmea.NmeaConfig          (NMEA 0183 over TCP / a pty, for gpsd)
     [recording]    RecordingConfig
+    [web]          daq.web.config.WebConfig     (the live page and its JSON API)
     [daemon]       DaemonSection                (ring buffer, batching, status)
 
 :func:`load_config` raises :class:`ConfigError` whose message names every bad field
@@ -28,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from daq.geodesy import Origin
 from daq.nmea import NmeaConfig
+from daq.web.config import WebConfig
 from hal.config import ButtonConfig, CalibrationConfig, FakeSourceConfig, SourceConfig
 from ins.config import NavConfig, Strategy
 
@@ -163,6 +165,7 @@ class DaemonConfig(_Model):
     control: ControlConfig = ControlConfig()
     nmea: NmeaConfig = NmeaConfig()
     recording: RecordingConfig = RecordingConfig()
+    web: WebConfig = WebConfig()
     daemon: DaemonSection = DaemonSection()
 
     @model_validator(mode="after")

@@ -94,6 +94,7 @@ class Daemon:
         self._gpio_marks: queue.SimpleQueue = queue.SimpleQueue()
         self._new_survey_requested = False
         self.nmea = None  # daq.nmea.NmeaFeed while serving NMEA
+        self.web = None  # daq.web.launcher.WebLauncher while serving the page
 
     # ------------------------------------------------------------------ surveys
     def _start_survey(self, first_counter: int | None) -> None:
@@ -116,8 +117,8 @@ class Daemon:
                 "first_counter": first_counter, "source": self.cfg.source.kind,
                 "complete": False,
             }  # fmt: skip
-            snapshot = {
-                "daemon": self.cfg.model_dump(mode="json"),
+            snapshot = {  # the page's token stays out of recordings
+                "daemon": self.cfg.model_dump(mode="json", exclude={"web": {"token"}}),
                 "calibration": self.calibration.config.model_dump(mode="json"),
             }
             root = self.cfg.recording.root()
@@ -300,6 +301,16 @@ class Daemon:
                 log.error("%s", e)
                 return 1
             self.nmea = NmeaFeed(cfg.nmea, cfg.navigation.origin, server)
+        if cfg.web.enabled:
+            from daq.web.launcher import WebError, WebLauncher
+
+            try:
+                self.web = WebLauncher(cfg, self.known_points, VERSION).bind()
+            except WebError as e:
+                log.error("%s", e)
+                if self.nmea is not None:
+                    self.nmea.server.close()
+                return 1
         self.ctx = zmq.Context()
         if cfg.source.kind == "fake":
             self.source, self.lap_samples = open_fake(cfg.source)
@@ -323,6 +334,8 @@ class Daemon:
             self.ctx.destroy(0)
             if self.nmea is not None:
                 self.nmea.server.close()
+            if self.web is not None:
+                self.web.close()
             return 1
         pull = self.ctx.socket(zmq.PULL)
         pull.bind("inproc://ring")
@@ -333,6 +346,10 @@ class Daemon:
             batch=cfg.daemon.batch_ms / 1000,
         )  # fmt: skip
         old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGTERM, signal.SIGINT)}
+        if self.web is not None:
+            from daq.web.launcher import connect_endpoint
+
+            self.web.start(connect_endpoint(self.pub.endpoints), cfg.control.endpoint)
         self.acq.start()
         poller = zmq.Poller()
         poller.register(rep, zmq.POLLIN)
@@ -394,6 +411,8 @@ class Daemon:
                     self._rate_measured = (self._frames_seen - frames_at_status) / dt
                     frames_at_status, last_status = self._frames_seen, now
                     self._status(now, dt)
+                    if self.web is not None and not self._stop:
+                        self.web.poll(now)
                 if wd and now - last_wd >= wd:
                     if self.acq.heartbeat != hb_at_wd and self.acq.is_alive() and loops:
                         self.notifier.watchdog()
@@ -401,6 +420,8 @@ class Daemon:
         finally:
             t0 = time.monotonic()
             self.notifier.stopping()
+            if self.web is not None:
+                self.web.stop()  # its shutdown overlaps the recording's close
             self.acq.stop.set()
             self.acq.join(1.0)
             self._drain()
@@ -415,6 +436,8 @@ class Daemon:
             self.ctx.destroy(0)
             if self.nmea is not None:
                 self.nmea.server.close()
+            if self.web is not None:
+                self.web.close()
             self.notifier.close()
             log.info("stopped in %.2f s", time.monotonic() - t0)
         return 0

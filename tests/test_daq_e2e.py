@@ -36,6 +36,7 @@ class Daemon:
         self.stream = f"tcp://127.0.0.1:{free_port()}"
         self.control = f"tcp://127.0.0.1:{free_port()}"
         self.nmea = f"tcp://127.0.0.1:{free_port()}"
+        self.web = f"http://127.0.0.1:{free_port()}"  # the live page (daq.web)
         self.rec = tmp_path / "rec"
         cfg = tmp_path / "insd.toml"
         cfg.write_text(
@@ -44,6 +45,7 @@ class Daemon:
             + f'[control]\nendpoint = "{self.control}"\n'
             + f'[recording]\ndirectory = "{self.rec}"\n'
             + ("" if "[nmea]" in toml else f'[nmea]\nendpoint = "{self.nmea}"\n')
+            + ("" if "[web]" in toml else f"[web]\nport = {self.web.rsplit(':', 1)[1]}\n")
         )
         env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
         env.pop("NOTIFY_SOCKET", None)

@@ -75,6 +75,7 @@ def test_the_daemon_notifies_ready_status_watchdog_and_stopping(tmp_path):
         f'[control]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
         f'[nmea]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
         f'[recording]\ndirectory = "{tmp_path / "rec"}"\n'
+        f"[web]\nport = {free_port()}\n"
     )
     env = dict(os.environ, PYTHONPATH=str(ROOT), NOTIFY_SOCKET=path, WATCHDOG_USEC="1000000",
                RUNTIME_DIRECTORY=str(tmp_path), STATE_DIRECTORY=str(tmp_path))  # fmt: skip

@@ -107,6 +107,7 @@ def recording(tmp_path_factory):
         f'[stream]\nendpoints = ["tcp://127.0.0.1:{free_port()}"]\nipc = false\n'
         f'[control]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
         f'[nmea]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
+        "[web]\nenabled = false\n"
     )
     subprocess.run([sys.executable, "-m", "daq.cli", "run", "--config", str(cfg),
                     "--no-status-line"], cwd=ROOT, check=True, timeout=300,
