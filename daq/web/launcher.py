@@ -125,6 +125,9 @@ class WebLauncher:
         if self.generated:
             log.info("web page on %s (token generated for this run: set [web] token to keep "
                      "one)", self.url)  # fmt: skip
+        elif self.token:
+            log.info("web page on %s?token=... (the token of [web] token)",
+                     page_url(self.web.address, self.port))  # fmt: skip
         else:
             log.info("web page on %s", self.url)
 
