@@ -12,6 +12,7 @@ Sections (every one optional, every unknown key rejected)::
     [recording]    RecordingConfig
     [web]          daq.web.config.WebConfig     (the live page and its JSON API)
     [daemon]       DaemonSection                (ring buffer, batching, status)
+    [security]     SecurityConfig               (CURVE beyond loopback, ipc group)
 
 :func:`load_config` raises :class:`ConfigError` whose message names every bad field
 with its reason, e.g. ``stream.pos_rate_hz: Input should be less than or equal to 500``.
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import os
 import re
+import tempfile
 import tomllib
 from pathlib import Path
 from typing import Literal
@@ -35,7 +37,8 @@ from ins.config import NavConfig, Strategy
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # inf and nan are valid TOML floats and nowhere a valid setting
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class ConfigError(ValueError):
@@ -91,18 +94,16 @@ class StreamConfig(_Model):
 
 
 class ControlConfig(_Model):
-    """The REP socket for marks, status, new survey and re-level (localhost only)."""
+    """The REP socket for marks, status, new survey and re-level (localhost, or beyond it
+    with CURVE and a list of clients: ``[security]``)."""
 
-    endpoint: str = Field("tcp://127.0.0.1:5558", description="REP bind address")
+    endpoint: str = Field("tcp://127.0.0.1:5558", description="REP bind address "
+                          "(tcp://127.0.0.1:PORT or ipc://PATH; beyond loopback: [security])")
 
     @field_validator("endpoint")
     @classmethod
-    def _local(cls, v: str) -> str:
-        if v.startswith("tcp://"):
-            host = v[6:].rsplit(":", 1)[0]
-            if host not in ("127.0.0.1", "localhost", "[::1]", "::1"):
-                raise ValueError(f"control must listen on localhost, not {host!r}")
-        elif not v.startswith("ipc://"):
+    def _transport(cls, v: str) -> str:
+        if not v.startswith(("tcp://", "ipc://")):
             raise ValueError(f"{v!r}: use tcp://127.0.0.1:PORT or ipc://PATH")
         return v
 
@@ -126,11 +127,18 @@ class RecordingConfig(_Model):
         return Path(base) / "insd" / "recordings"
 
 
+MAX_RING_FRAMES = 1_000_000  # about 42 MB at 6 channels (counter, host time, counts, din)
+
+
 class DaemonSection(_Model):
     """The acquisition and processing loop."""
 
-    ring_seconds: float = Field(30.0, gt=0, description="ring buffer capacity, s of samples")
-    read_frames: int = Field(1024, ge=1, description="frames asked of the source per read")
+    ring_seconds: float = Field(
+        30.0, gt=0, le=3600,
+        description="ring buffer capacity, s of samples (at most 1,000,000 frames at the "
+        "board's rate)")  # fmt: skip
+    read_frames: int = Field(1024, ge=1, le=65536,
+                             description="frames asked of the source per read")  # fmt: skip
     read_period_ms: float = Field(
         40.0, ge=0, le=50, description="shortest interval between source reads, ms (0: at once)"
     )
@@ -141,15 +149,54 @@ class DaemonSection(_Model):
         description="the navigator runs at least this often, ms; at once "
         "when a frame due for publishing arrives",
     )
-    status_interval: float = Field(1.0, gt=0, description="status messages, s")
+    status_interval: float = Field(1.0, ge=0.05, le=60,
+                                   description="status messages, s (0.05 .. 60)")  # fmt: skip
     laps: int | None = Field(
         None, ge=1, description="fake board: stop after this many laps (None: run until stopped)"
     )
     lap_surveys: bool = Field(True, description="fake board: each lap is a new survey")
     reopen_backoff: tuple[float, float] = Field(
-        (0.5, 8.0), description="first and longest wait before reopening a device, s"
+        (0.5, 8.0), description="first and longest wait before reopening a device, s "
+        "(0.01 <= first <= longest <= 600)"
     )
     status_line: Literal["auto", "on", "off"] = "auto"
+
+    @field_validator("reopen_backoff")
+    @classmethod
+    def _backoff(cls, v: tuple[float, float]) -> tuple[float, float]:
+        first, longest = v
+        if not 0.01 <= first <= longest <= 600:
+            # a wait of 0 or less is a busy loop at 100 % CPU while the device is away
+            raise ValueError(f"[{first:g}, {longest:g}]: need 0.01 <= first <= longest <= "
+                             "600 (s)")  # fmt: skip
+        return v
+
+
+class SecurityConfig(_Model):
+    """Who may connect (daq.security): CURVE on every socket bound beyond loopback, the
+    ipc sockets mode 0660 for a group. Loopback tcp and ipc endpoints stay plain."""
+
+    curve_secret: str | None = Field(
+        None, description="the daemon's CURVE keypair, a .key_secret file of insd keys (mode "
+        "0600); a relative path is in $CREDENTIALS_DIRECTORY (systemd LoadCredential=), else "
+        "next to the config; needed for any endpoint beyond loopback")  # fmt: skip
+    curve_clients: str | None = Field(
+        None, description="directory of the public keys (*.key) of the clients let in; none: "
+        "any client that knows the daemon's public key (the stream only: a control socket "
+        "beyond loopback needs it)")  # fmt: skip
+    insecure: bool = Field(
+        False, description="serve beyond loopback without CURVE: anyone who reaches the port "
+        "reads the stream and, on control, marks and starts surveys")  # fmt: skip
+    ipc_group: str | None = Field(
+        None, description="group of the ipc sockets, mode 0660 (none: the daemon's group)")
+
+    def secret_path(self) -> Path | None:
+        """Where the daemon's keypair is (None: no CURVE)."""
+        if not self.curve_secret:
+            return None
+        p = Path(self.curve_secret).expanduser()
+        cred = os.environ.get("CREDENTIALS_DIRECTORY", "")
+        return Path(cred) / p if cred and not p.is_absolute() else p
 
 
 class DaemonConfig(_Model):
@@ -167,12 +214,89 @@ class DaemonConfig(_Model):
     recording: RecordingConfig = RecordingConfig()
     web: WebConfig = WebConfig()
     daemon: DaemonSection = DaemonSection()
+    security: SecurityConfig = SecurityConfig()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> DaemonConfig:
+        """What no single field can check: the fields against each other."""
+        src, rate = self.source, float(self.source.rate_hz)
+        frames = self.daemon.ring_seconds * rate
+        if frames > MAX_RING_FRAMES:
+            raise ValueError(f"daemon.ring_seconds: {self.daemon.ring_seconds:g} s at "
+                             f"{rate:g} Hz is {frames:.3g} frames; at most "
+                             f"{MAX_RING_FRAMES:,} (about 42 MB)")  # fmt: skip
+        if self.stream.pos_rate_hz > rate:
+            raise ValueError(f"stream.pos_rate_hz: {self.stream.pos_rate_hz:g} Hz is more "
+                             f"than the board's {rate:g} Hz (source.rate_hz)")  # fmt: skip
+        if self.navigation.max_gap < 1.5 / rate:
+            # every sample step would be a gap: positions invalid from the first go on
+            raise ValueError(f"navigation.max_gap: {self.navigation.max_gap:g} s is less "
+                             f"than 1.5 sample periods at {rate:g} Hz; set it to at least "
+                             f"{1.5 / rate:.3g} s")  # fmt: skip
+        self._secure()
+        if src.kind != "fake":  # (by value: a recording's snapshot lists every field)
+            for name, unset in (("laps", None), ("lap_surveys", True)):
+                if getattr(self.daemon, name) != unset:
+                    raise ValueError(f"daemon.{name}: only for the fake board (source.kind "
+                                     f"= 'fake'), not {src.kind!r}")  # fmt: skip
+        return self
+
+    def _secure(self) -> None:
+        """Nothing served beyond loopback unless with CURVE, or insecure on purpose."""
+        from daq.security import is_local
+
+        sec = self.security
+        wide = [("stream.endpoints", e) for e in self.stream.endpoints if not is_local(e)]
+        if not is_local(self.control.endpoint):
+            wide.append(("control.endpoint", self.control.endpoint))
+        if sec.insecure:
+            return
+        for field, e in wide:
+            if not sec.curve_secret:
+                where = "localhost" if field == "control.endpoint" else "loopback"
+                raise ValueError(f"{field}: {e} is not on {where}: anyone who reaches it "
+                                 f"could {'mark' if field.startswith('control') else 'read'}"
+                                 "; give security.curve_secret (a keypair of insd keys) or "
+                                 "set security.insecure = true")  # fmt: skip
+            if field == "control.endpoint" and not sec.curve_clients:
+                raise ValueError(f"control.endpoint: {e} is beyond loopback: list the clients "
+                                 "it takes marks from in security.curve_clients (a directory "
+                                 "of their public keys, insd keys --client)")  # fmt: skip
+
+    def web_blocked(self) -> str | None:
+        """Why the page's server cannot reach the daemon, or None. It reads the stream
+        and sends marks as a local client, without keys: with CURVE beyond loopback it
+        needs a plain stream endpoint (ipc or loopback) and the control socket on
+        localhost."""
+        from daq.security import is_local
+
+        if self.security.insecure:
+            return None
+        if not is_local(self.control.endpoint):
+            why = f"control.endpoint {self.control.endpoint} speaks CURVE"
+        elif not (self.stream.ipc or any(is_local(e) for e in self.stream.endpoints)):
+            why = "every stream endpoint speaks CURVE"
+        else:
+            return None
+        return (f"the page's server reads the stream and sends marks as a local client, "
+                f"and {why}: keep stream.ipc = true (or a tcp://127.0.0.1 endpoint) and "
+                "control.endpoint on localhost, or set web.enabled = false")  # fmt: skip
+
+    @model_validator(mode="after")
+    def _web_reaches_the_daemon(self):
+        """Asked for explicitly, a page that cannot reach the daemon is an error; on by
+        default it is left off (the daemon says why at start)."""
+        if self.web.enabled and "enabled" in self.web.model_fields_set:
+            why = self.web_blocked()
+            if why:
+                raise ValueError(f"web.enabled: {why}")
+        return self
 
     @model_validator(mode="after")
     def _nmea_needs_the_map(self):
         """NMEA carries latitude and longitude: asked for explicitly without an origin
         on the Earth it is an error; on by default it is left off (``nmea_active``)."""
-        if "enabled" in self.nmea.model_fields_set and self.nmea.enabled:
+        if self.nmea.enabled:
             origin = self.navigation.origin
             if not (origin.geodetic or origin.point):
                 raise ValueError("nmea.enabled: NMEA needs the start point on the Earth: set "
@@ -182,7 +306,7 @@ class DaemonConfig(_Model):
     @property
     def nmea_active(self) -> bool:
         """Whether the daemon serves NMEA: enabled and the origin has a longitude."""
-        return self.nmea.enabled and self.navigation.origin.geodetic
+        return self.nmea.enabled is not False and self.navigation.origin.geodetic
 
     @model_validator(mode="before")
     @classmethod
@@ -198,20 +322,32 @@ class DaemonConfig(_Model):
         return {**data, "navigation": {**nav, "origin": FAKE_ORIGIN}}
 
     def calibration_config(self) -> CalibrationConfig:
-        """The calibration the config names, loaded (the fake board's, if it is fake)."""
-        from hal.calibration import Calibration
+        """The calibration the config names, loaded (the fake board's, if it is fake) and
+        checked against the frames: every channel it reads must be in them
+        (``source.nch``). ConfigError naming the field and the file."""
+        from hal.calibration import DEFAULT_PATH
 
         cal = self.calibration
+        field = "calibration"
         if cal is None and getattr(self.source, "kind", "") == "fake":
             cal = getattr(self.source, "calibration", None)
+            field = "source.calibration"
         if isinstance(cal, CalibrationConfig):
-            return cal
-        try:
-            return Calibration.load(cal).config
-        except FileNotFoundError as e:
-            raise ConfigError(f"calibration: file not found: {cal}") from e
-        except ValidationError as e:
-            raise ConfigError(format_errors(e, prefix=f"calibration ({cal})")) from e
+            out = cal
+        else:
+            path = DEFAULT_PATH if cal is None else cal
+            data = read_toml(path, field)
+            try:
+                out = CalibrationConfig.model_validate(data)
+            except ValidationError as e:
+                raise ConfigError(format_errors(e, prefix=f"{field} ({path})")) from e
+        used = sorted(out.accel.channels + out.gyro.channels)
+        nch = self.source.nch
+        if used[-1] >= nch or used[0] < 0:
+            raise ConfigError(f"source.nch: {nch} channels a frame, but the calibration reads "
+                              f"channels {used} (accel.channels {out.accel.channels}, "
+                              f"gyro.channels {out.gyro.channels})")  # fmt: skip
+        return out
 
     def known_points_table(self) -> dict:
         """The control points ``navigation.known_points`` names, by name
@@ -281,22 +417,33 @@ def localize_points(table: dict, origin, field: str = "known points") -> dict:
     return out
 
 
-def load_known_points(path, field: str = "known points") -> dict:
-    """The control points of a TOML file (``ins.knownpoints``), by name; ConfigError
-    naming ``field`` and the file when it cannot be read."""
-    from ins.knownpoints import parse_known_points
-
+def read_toml(path, field: str) -> dict:
+    """A TOML file's table; ConfigError naming ``field`` and the file when it is
+    missing, a directory, unreadable, not UTF-8 or not TOML."""
     try:
         with open(path, "rb") as f:
-            return parse_known_points(tomllib.load(f))
+            return tomllib.load(f)
     except FileNotFoundError as e:
         raise ConfigError(f"{field}: file not found: {path}") from e
     except IsADirectoryError as e:
         raise ConfigError(f"{field}: {path} is a directory, not a TOML file") from e
     except OSError as e:
         raise ConfigError(f"{field}: {path}: {e.strerror or e}") from e
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{field}: {path}: not UTF-8 (byte {e.start}): not a TOML "
+                          "file") from e  # fmt: skip
+    except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{field}: {path}: not valid TOML: {e}") from e
+
+
+def load_known_points(path, field: str = "known points") -> dict:
+    """The control points of a TOML file (``ins.knownpoints``), by name; ConfigError
+    naming ``field`` and the file when it cannot be read."""
+    from ins.knownpoints import parse_known_points
+
+    data = read_toml(path, field)
+    try:
+        return parse_known_points(data)
     except ValueError as e:
         raise ConfigError(f"{field}: {path}: {e}") from e
 
@@ -313,10 +460,78 @@ def upgrade(data: dict) -> dict:
     return {**data, "navigation": nav}
 
 
+def recording_problem(root: Path) -> str | None:
+    """Why recordings cannot be written under ``root`` (None if they can), found by
+    trying: the directories missing on its path are made, a file is made in it, and
+    all of it removed again (permissions alone do not tell: root, read-only mounts)."""
+    p, missing = Path(root), []
+    while not os.path.lexists(p) and p.parent != p:
+        missing.append(p)
+        p = p.parent
+    if not p.is_dir():
+        return f"{p} is not a directory"
+    where = root
+    try:
+        for where in reversed(missing):
+            os.mkdir(where)
+        where = root
+        fd, name = tempfile.mkstemp(prefix=".insd-check-", dir=root)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as e:
+        what = "create" if where in missing else "write in"
+        return f"cannot {what} {where}: {e.strerror or e}"
+    finally:
+        for d in missing:  # deepest first; only what this check made
+            try:
+                os.rmdir(d)
+            except OSError:
+                pass
+    return None
+
+
+def check_security(cfg: DaemonConfig) -> None:
+    """The key files and the group ``[security]`` names, as the daemon will read them."""
+    from daq import security
+
+    sec = cfg.security
+    checks = (("curve_secret", lambda: sec.curve_secret and security.load_keypair(
+                   sec.secret_path())),
+              ("curve_clients", lambda: sec.curve_clients and security.client_keys(
+                   sec.curve_clients)),
+              ("ipc_group", lambda: security.group_id(sec.ipc_group)))  # fmt: skip
+    for field, check in checks:
+        try:
+            check()
+        except security.KeyFileError as e:
+            raise ConfigError(f"security.{field}: {e}") from None
+
+
+def check_files(cfg: DaemonConfig) -> None:
+    """What the config names outside itself, as the daemon will use it: the calibration
+    (and its channels against the frames), the known points, the recording directory.
+    ConfigError naming the field; ``insd run`` calls it with --check and at start."""
+    cfg.calibration_config()
+    cfg.known_points_table()
+    check_security(cfg)
+    if cfg.recording.enabled:
+        root = cfg.recording.root()
+        why = recording_problem(root)
+        if why:
+            field = "recording.directory" if cfg.recording.directory else "recording"
+            raise ConfigError(f"{field}: recordings cannot go to {root}: {why}")
+
+
 def format_errors(e: ValidationError, prefix: str = "") -> str:
-    """One line per error: ``section.field: reason``."""
+    """One line per error: ``section.field: reason`` (a check across fields names its
+    fields itself)."""
+    errors = e.errors()
+    # an inline table that fails is also "not a string" (calibration = path | table)
+    tabled = {err["loc"][0] for err in errors if "CalibrationConfig" in err["loc"]}
     lines = []
-    for err in e.errors():
+    for err in errors:
+        if err["loc"][-1:] == ("str",) and err["loc"][0] in tabled:
+            continue
         loc = ".".join(str(p) for p in err["loc"] if not _is_tag(p))
         if prefix:
             loc = f"{prefix}.{loc}" if loc else prefix
@@ -328,15 +543,19 @@ def format_errors(e: ValidationError, prefix: str = "") -> str:
             loc, msg = named.group(1), msg[named.end():]
         elif named and loc.endswith(named.group(1)):  # said twice
             msg = msg[named.end():]
-        lines.append(f"{loc or '(top level)'}: {msg}")
+        elif named and "." not in loc:  # a section's check names its field
+            loc, msg = f"{loc}.{named.group(1)}", msg[named.end():]
+        lines.append(f"{loc}: {msg}" if loc else msg)
     return "\n".join(lines)
 
 
 def _is_tag(p) -> bool:
-    # discriminated unions add the tag ("fake", "serial", ...) to the location
+    # discriminated unions add the tag ("fake", "serial", ...) to the location, plain
+    # unions the member's type
     from hal.config import BUILTIN_KINDS
 
-    return isinstance(p, str) and (p in BUILTIN_KINDS or p == "plugin" or "[" in p)
+    return isinstance(p, str) and (p in BUILTIN_KINDS or p in ("plugin", "CalibrationConfig")
+                                   or "[" in p)  # fmt: skip
 
 
 def parse_config(data: dict) -> DaemonConfig:
@@ -356,6 +575,12 @@ def load_config(path: str | Path | None) -> DaemonConfig:
             data = tomllib.load(f)
     except FileNotFoundError as e:
         raise ConfigError(f"{path}: no such file") from e
+    except IsADirectoryError as e:
+        raise ConfigError(f"{path}: a directory, not a TOML file") from e
+    except OSError as e:
+        raise ConfigError(f"{path}: {e.strerror or e}") from e
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not UTF-8 (byte {e.start}); TOML files are UTF-8") from e
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from e
     cfg = parse_config(data)
@@ -363,6 +588,13 @@ def load_config(path: str | Path | None) -> DaemonConfig:
         rel = Path(path).parent / cfg.calibration
         if rel.exists() and not Path(cfg.calibration).exists():
             cfg = cfg.model_copy(update={"calibration": str(rel)})
+    sec = cfg.security
+    for key in ("curve_secret", "curve_clients"):
+        v = getattr(sec, key)
+        if v and not os.path.isabs(v) and (Path(path).parent / v).exists() and not Path(v).exists():
+            sec = sec.model_copy(update={key: str(Path(path).parent / v)})
+    if sec is not cfg.security:
+        cfg = cfg.model_copy(update={"security": sec})
     kp = cfg.navigation.known_points
     if kp and not os.path.isabs(kp):
         rel = Path(path).parent / kp

@@ -401,4 +401,4 @@ def test_an_nmea_port_in_use_stops_the_daemon_before_anything_starts(daemon_fact
         assert d.proc.wait(20) == 1
     out = d.output()
     assert f"nmea.endpoint: tcp://127.0.0.1:{port}: port {port} is in use" in out, out
-    assert not d.rec.exists() or not any(d.rec.iterdir())  # no survey was started
+    assert not list(d.rec.glob("*/stream.rec"))  # no survey was started

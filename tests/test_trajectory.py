@@ -112,7 +112,7 @@ def recording(tmp_path_factory):
     subprocess.run([sys.executable, "-m", "daq.cli", "run", "--config", str(cfg),
                     "--no-status-line"], cwd=ROOT, check=True, timeout=300,
                    capture_output=True)  # fmt: skip
-    (survey,) = (tmp / "rec").iterdir()
+    (survey,) = (d.parent for d in (tmp / "rec").glob("*/stream.rec"))
     return survey
 
 

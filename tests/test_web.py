@@ -339,7 +339,7 @@ def recorded(tmp_path_factory):
     subprocess.run([sys.executable, "-m", "daq.cli", "run", "--config", str(cfg),
                     "--no-status-line"], cwd=ROOT, check=True, timeout=300,
                    capture_output=True)  # fmt: skip
-    (survey,) = (tmp / "rec").iterdir()
+    (survey,) = [p for p in (tmp / "rec").iterdir() if p.is_dir()]  # not the lock file
     return survey
 
 

@@ -29,6 +29,11 @@ def page_pid(daemon_pid: int) -> int | None:
     return None
 
 
+def survey_dirs(root: Path) -> list[Path]:
+    """The recordings under ``root`` (not the daemon's lock file)."""
+    return [p for p in root.iterdir() if p.is_dir()] if root.exists() else []
+
+
 def wait_for(fn, timeout=30.0, step=0.1):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -51,7 +56,7 @@ def test_a_web_port_in_use_stops_the_daemon_before_anything_starts(daemon_factor
         assert d.proc.wait(20) == 1
     out = d.output()
     assert f"web.port: 127.0.0.1:{port} is in use" in out, out
-    assert not d.rec.exists() or not any(d.rec.iterdir())
+    assert not survey_dirs(d.rec)  # nothing recorded
 
 
 def test_the_page_is_served_restarted_when_it_dies_and_gone_with_the_daemon(daemon_factory):
@@ -89,7 +94,7 @@ def test_beyond_loopback_the_token_is_logged_required_and_kept_out_of_recordings
     assert httpx.get(f"{url}/api/status").status_code == 401
     r = httpx.get(f"{url}/api/status", headers={"Authorization": f"Bearer {token}"})
     assert r.status_code == 200 and r.json()["ok"]
-    (rec,) = d.rec.iterdir()
+    (rec,) = survey_dirs(d.rec)
     snap = json.loads((rec / "config.json").read_text())["daemon"]
     assert snap["web"]["address"] == "0.0.0.0" and "token" not in snap["web"]
     assert token not in (rec / "config.json").read_text()
@@ -113,8 +118,8 @@ def test_the_api_marks_lists_and_exports_as_the_control_socket_does(daemon_facto
     ctl = d.ctl.status()
     assert st["ok"] and st["survey"] == ctl["survey"] and st["device"] == ctl["device"]
     assert Path(st["recording"]).parent == d.rec
-    # a bad kind, no kind: the control socket's replies, word for word
-    for bad in ({"kind": "sideways"}, {}):
+    # a bad kind, no kind, a word for a time: the control socket's replies, word for word
+    for bad in ({"kind": "sideways"}, {}, {"kind": "stop", "t": "soon"}):
         r = post(f"{d.web}/api/mark", bad)
         assert r.status_code == 400, (bad, r.text)
         assert r.json() == d.ctl.request("mark", **bad), bad
@@ -136,7 +141,7 @@ def test_the_api_marks_lists_and_exports_as_the_control_socket_does(daemon_facto
     r = post(f"{d.web}/api/known-point", {"name": "NOWHERE"})
     assert r.status_code == 400 and r.json() == d.ctl.request("known-point", name="NOWHERE")
     # the surveys: the one being recorded, by its directory's name, with its downloads
-    (rec,) = d.rec.iterdir()
+    (rec,) = survey_dirs(d.rec)
     sv = httpx.get(f"{d.web}/api/surveys").json()
     assert sv["ok"] and sv["recording"] == st["survey"] and Path(st["recording"]) == rec
     (s,) = sv["surveys"]

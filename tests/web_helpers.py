@@ -26,10 +26,11 @@ class StubPipeline:
         self.state = {"phase": "align", "t": 12.5, "pos": [0.0, 0.0, 0.0], "sigma_h": 0.1}
 
     def software_mark(self, kind, t, source):
+        """(accepted, why not), as daq.pipeline.Pipeline.software_mark."""
         ok = (kind == "go") == (self.phase != "moving")
         if ok:
             self.phase = "moving" if kind == "go" else "stopped"
-        return ok
+        return ok, "" if ok else f"a {kind} while {self.phase}"
 
     def relevel(self):
         return (self.phase != "moving", "re-levelled" if self.phase != "moving" else
