@@ -93,7 +93,7 @@ function setupView() {
   $("legend-kp").hidden = !(s.known_points && s.known_points.length);
   $("latlon-row").hidden = !s.origin;
   const kps = (s.known_points || []).length;
-  $("btn-kp").innerHTML = kps ? "Known<br>point" : "Known point<br><small>none set</small>";
+  $("btn-kp").innerHTML = `Known point<br><small>${kps ? `${kps} listed` : "none set"}</small>`;
   $("foot").textContent = `insd ${s.version || ""} \u00b7 strategy ${s.strategy || "?"} \u00b7 ` +
     `source ${s.source || "?"} \u00b7 ` + (s.true_north ? `declination ${fmt(s.declination, 1)}\u00b0 E \u00b7 ` : "") +
     `updates ${s.update_hz || "?"} a second`;
@@ -216,7 +216,8 @@ press($("btn-kp"), async () => {
     b.type = "button";
     b.innerHTML = "<b></b><span></span>";
     b.querySelector("b").textContent = p.name;
-    b.querySelector("span").textContent = `N ${fmt(p.north, 3)}  W ${fmt(p.west, 3)}  Up ${fmt(p.up, 3)} m  \u00b1${fmt(p.sigma, 3)} m`;
+    // on the plan's axes, as the numbers above (true north with an origin)
+    b.querySelector("span").textContent = `north ${fmt(p.n, 2)}  east ${fmt(p.e, 2)}  up ${fmt(p.u, 2)} m  (1\u03c3 ${fmt(p.sigma, 3)} m)`;
     b.onclick = async () => {
       $("kp-dialog").close();
       const r = await api("/api/known-point", { name: p.name });
@@ -404,21 +405,24 @@ function drawPlan() {
     }
     g.beginPath(); g.arc(x, y, 7, 0, 2 * Math.PI);
     g.fillStyle = COLORS.here; g.fill(); g.lineWidth = 2; g.strokeStyle = "#fff"; g.stroke();
+    if (p.sigma_h !== null && p.sigma_h !== undefined) {
+      // the circle is to scale, often smaller than the dot: its radius said beside it
+      const label = `1\u03c3 ${fmt(p.sigma_h, p.sigma_h < 0.1 ? 3 : 2)} m`;
+      g.font = "700 13px system-ui, sans-serif"; g.textBaseline = "middle";
+      const tw = g.measureText(label).width;
+      const left = x + 12 + tw > L + pw;
+      const tx = left ? x - 12 - tw : x + 12;
+      g.fillStyle = "rgba(255,255,255,0.85)"; g.fillRect(tx - 3, y - 9, tw + 6, 18);
+      g.fillStyle = COLORS.here; g.textAlign = "left"; g.fillText(label, tx, y);
+    }
   }
   g.restore();
-  // the north arrow and the scale bar
+  // the north arrow (the grid's labels give the scale: a bar would hide the track)
   const ax = L + pw - 22, ay = T + 12;
   g.fillStyle = COLORS.text;
   g.beginPath(); g.moveTo(ax, ay); g.lineTo(ax - 7, ay + 18); g.lineTo(ax, ay + 13); g.lineTo(ax + 7, ay + 18); g.closePath(); g.fill();
   g.font = "700 14px system-ui, sans-serif"; g.textAlign = "center"; g.textBaseline = "top";
   g.fillText("N", ax, ay + 20);
-  const bar = niceStep(pw / scale / 3, 1);
-  const bx = L + pw - 12 - bar * scale, by = T + ph - 10;
-  g.fillStyle = "rgba(255,255,255,0.85)"; g.fillRect(bx - 4, by - 20, bar * scale + 8, 28);
-  g.strokeStyle = COLORS.text; g.lineWidth = 3;
-  g.beginPath(); g.moveTo(bx, by - 4); g.lineTo(bx, by); g.lineTo(bx + bar * scale, by); g.lineTo(bx + bar * scale, by - 4); g.stroke();
-  g.fillStyle = COLORS.text; g.font = "600 13px system-ui, sans-serif"; g.textBaseline = "bottom";
-  g.fillText(`${bar} m`, bx + (bar * scale) / 2, by - 4);
   el.dataset.points = String(pts.length);
   el.dataset.segments = String(drawn);
 }
