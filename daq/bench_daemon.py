@@ -18,6 +18,13 @@ fake board's one survey, about 270 s; the figures say how long they cover):
 - ``drops``: frames lost by the daemon (ring overflows + counter gaps) plus
   ``pos`` messages the reading subscriber missed (``seq`` gaps), with the other
   subscriber stalled all along. Targets: CPU <= 5 %, RSS <= 80 MB, p99 <= 5 ms, 0 drops.
+
+``web`` says what of the live page runs beside it: ``off`` (``[web] enabled = false``),
+``on`` (its server, ``python -m daq.web.server`` at nice 10, subscribed to the stream, no
+page open) or ``page`` (the server and one page's live updates read all along, an SSE
+client as a browser's EventSource is). With the server on, ``web_cpu_percent`` and
+``web_peak_rss_mb`` are its process's, and with a page ``page_updates_hz`` the
+positions a second it got.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -62,9 +70,14 @@ def run(
     pos_rate_hz: float = 50.0,
     warmup: float = 3.0,
     read_period_ms: float | None = None, strategy: str | None = None,
+    web: str = "on",
 ) -> dict:
-    """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures."""
+    """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures.
+    ``web``: ``off``, ``on`` or ``page`` (module doc)."""
+    if web not in WEB_MODES:
+        raise ValueError(f"web {web!r}: one of {', '.join(WEB_MODES)}")
     stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
+    web_port = _port()
     with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
         link = f"{tmp}/ttyFAKE"
         env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -82,6 +95,7 @@ def run(
             '[navigation.origin]\nlatitude = 35.7\nlongitude = 139.7\nheight = 40.0\n'
             + ("" if read_period_ms is None else f"[daemon]\nread_period_ms = {read_period_ms}\n")
             + ("" if strategy is None else f'[navigation]\nstrategy = "{strategy}"\n')
+            + ("[web]\nenabled = false\n" if web == "off" else f"[web]\nport = {web_port}\n")
         )
         t_wait = time.monotonic() + 60
         while not os.path.exists(link) and time.monotonic() < t_wait:
@@ -98,9 +112,12 @@ def run(
         stalled.setsockopt(zmq.RCVHWM, 10)
         stalled.setsockopt(zmq.SUBSCRIBE, b"")
         stalled.connect(stream)
+        page = _Page(f"http://127.0.0.1:{web_port}/api/live") if web == "page" else None
         try:
-            return _measure(proc, sub, seconds, warmup)
+            return _measure(proc, sub, seconds, warmup, web, page)
         finally:
+            if page is not None:
+                page.stop()
             for p in (proc, board):
                 p.send_signal(signal.SIGTERM)
                 try:
@@ -113,16 +130,76 @@ def run(
             ctx.term()
 
 
-def _measure(proc, sub, seconds: float, warmup: float) -> dict:
+WEB_MODES = ("off", "on", "page")
+
+
+def _web_pid(daemon_pid: int) -> int | None:
+    """The daemon's child serving the page, if any."""
+    try:
+        kids = Path(f"/proc/{daemon_pid}/task/{daemon_pid}/children").read_text().split()
+    except OSError:
+        return None
+    for k in kids:
+        try:
+            if b"daq.web.server" in Path(f"/proc/{k}/cmdline").read_bytes():
+                return int(k)
+        except OSError:
+            pass
+    return None
+
+
+class _Page:
+    """One open page's live updates: an SSE client reading /api/live in a thread,
+    counting the ``pos`` events (what a browser's EventSource costs the server)."""
+
+    def __init__(self, url: str):
+        self.url = url
+        self.pos = 0
+        self.connected = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        import httpx
+
+        while not self._stop.is_set():
+            try:
+                with httpx.stream("GET", self.url, timeout=5.0) as r:
+                    r.raise_for_status()
+                    self.connected.set()
+                    for line in r.iter_lines():
+                        if line == "event: pos":
+                            self.pos += 1
+                        if self._stop.is_set():
+                            return
+            except Exception:  # noqa: BLE001 - not up yet, or gone: try again
+                time.sleep(0.2)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(6.0)
+
+
+def _measure(proc, sub, seconds: float, warmup: float, web: str = "off",
+             page: _Page | None = None) -> dict:  # fmt: skip
     deadline = time.monotonic() + 120
     while not sub.poll(100):  # imports, fake board start
         if proc.poll() is not None or time.monotonic() > deadline:
             raise RuntimeError("the daemon did not start streaming")
+    wpid = None
+    while web != "off" and wpid is None and time.monotonic() < deadline:
+        wpid = _web_pid(proc.pid)
+        time.sleep(0.1)
+    if page is not None and not page.connected.wait(max(1.0, deadline - time.monotonic())):
+        raise RuntimeError("the page's live updates did not start")
     t_warm = time.monotonic() + warmup
     while time.monotonic() < t_warm:
         if sub.poll(50):
             sub.recv_multipart()
     cpu0, t0 = _cpu_seconds(proc.pid), time.monotonic()
+    wcpu0 = _cpu_seconds(wpid) if wpid else 0.0
+    pos0 = page.pos if page is not None else 0
     lat, seqs, status, board = [], [], None, []
     end = t0 + seconds
     last_pos = t0
@@ -148,6 +225,9 @@ def _measure(proc, sub, seconds: float, warmup: float) -> dict:
     cpu = _cpu_seconds(proc.pid) - cpu0
     wall = time.monotonic() - t0
     rss = _peak_rss_mb(proc.pid)
+    wcpu = _cpu_seconds(wpid) - wcpu0 if wpid else None
+    wrss = _peak_rss_mb(wpid) if wpid else None
+    pos_page = (page.pos - pos0) if page is not None else None
     lat_ms = np.asarray(lat) * 1e3
     seq = np.asarray(seqs)
     b = np.asarray(board)
@@ -171,6 +251,10 @@ def _measure(proc, sub, seconds: float, warmup: float) -> dict:
         "pos_missed_by_subscriber": missed,
         "pub_drops": s.get("pub_drops"),
         "stalled_subscriber": True,
+        "web": web,
+        "web_cpu_percent": round(100 * wcpu / wall, 2) if wcpu is not None else None,
+        "web_peak_rss_mb": round(wrss, 1) if wrss is not None else None,
+        "page_updates_hz": round(pos_page / wall, 1) if pos_page is not None else None,
         "targets": TARGETS,
     }
 
@@ -183,8 +267,12 @@ def main(argv=None) -> int:
     ap.add_argument("--pos-rate", type=float, default=50.0)
     ap.add_argument("--read-period-ms", type=float, default=None, help="[daemon] read_period_ms")
     ap.add_argument("--strategy", default=None, help="[navigation] strategy")
+    ap.add_argument("--web", choices=WEB_MODES, default="on",
+                    help="the live page beside it: off, its server (on), or the server "
+                         "and one page reading its live updates (page)")  # fmt: skip
     a = ap.parse_args(argv)
-    res = run(a.seconds, a.pos_rate, read_period_ms=a.read_period_ms, strategy=a.strategy)
+    res = run(a.seconds, a.pos_rate, read_period_ms=a.read_period_ms, strategy=a.strategy,
+              web=a.web)  # fmt: skip
     print(json.dumps(res, indent=2))
     return 0
 

@@ -25,6 +25,9 @@ def register(sub) -> None:
     )
     p.add_argument("--laps", type=int, default=8, help="laps of the paper route to navigate")
     p.add_argument("--seconds", type=float, default=60.0, help="daemon benchmark duration")
+    p.add_argument("--web", choices=("off", "on", "page"), default="on",
+                   help="daemon: the live page beside it, off, its server as shipped (on, "
+                        "the default), or the server and one page open (page)")  # fmt: skip
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=main)
 
@@ -45,7 +48,7 @@ def main(args: argparse.Namespace) -> int:
     if "daemon" in args.what:
         from daq import bench_daemon
 
-        report["daemon"] = bench_daemon.run(seconds=args.seconds)
+        report["daemon"] = bench_daemon.run(seconds=args.seconds, web=args.web)
     if args.json:
         json.dump(report, sys.stdout, indent=1)
         print()
