@@ -1,0 +1,21 @@
+"""``insd bench daemon --web``: the page's process is found, measured and fed."""
+
+from __future__ import annotations
+
+import pytest
+
+from daq import bench_daemon
+
+
+@pytest.mark.timeout(300)
+def test_the_bench_measures_the_page_process_and_an_open_page():
+    r = bench_daemon.run(seconds=4.0, warmup=1.0, web="page")
+    assert r["web"] == "page" and r["pos_messages"] > 100
+    assert r["web_peak_rss_mb"] > 20.0  # a Python process with Starlette and uvicorn
+    assert r["web_cpu_percent"] is not None and r["web_cpu_percent"] > 0.0
+    assert r["page_updates_hz"] >= 5.0  # the issue's floor; web.update_hz is 10
+
+
+def test_an_unknown_web_mode_is_refused():
+    with pytest.raises(ValueError, match="one of off, on, page"):
+        bench_daemon.run(seconds=1.0, web="browser")
