@@ -201,7 +201,7 @@ async function mark(kind) {
   const r = await api("/api/mark", { kind });
   const name = kind === "stop" ? "Stop" : "Go";
   if (!r.ok) toast(`${name}: ${r.error}`, false);
-  else if (!r.accepted) toast(`${name} rejected: see Events`, false);
+  else if (!r.accepted) toast(`${name} rejected: ${r.reason || "see Events"}`, false);
   else toast(`${name} at ${fmt(r.t, 1)} s`, true);
 }
 press($("btn-stop"), () => mark("stop"));
