@@ -151,6 +151,8 @@ def test_the_page_draws_the_growing_track_and_its_stop_button_stops(daemon_facto
         # at a stop the Known point button lists the configured points
         until(phone, "return document.getElementById('phase').textContent"
                      ".startsWith('STOPPED')", 30)
+        until(phone, "return /^STOPPED [1-9]/.test(document.getElementById('phase')"
+                     ".textContent)", 5)  # the stay's seconds count
         until(phone, "return !document.getElementById('btn-kp').disabled", 5)
         phone.find_element("id", "btn-kp").click()
         names = until(phone, "return document.getElementById('kp-dialog').open && "
@@ -176,6 +178,14 @@ def test_the_page_draws_the_growing_track_and_its_stop_button_stops(daemon_facto
         assert ev["accepted"]
         until(laptop, "return [...document.querySelectorAll('#events li[data-kind=stop]')]"
                       ".some(li => li.textContent.includes('page or command'))", 10)
+        # a second Stop while stopped: rejected, shown at once as a problem
+        time.sleep(0.7)  # the button's guard against a double tap
+        phone.find_element("id", "btn-stop").click()
+        banner = until(phone, "const b = document.getElementById('problem-banner'); "
+                              "return !b.hidden && b.textContent", 10)  # fmt: skip
+        assert "stop rejected" in banner, banner
+        assert phone.execute_script("return document.querySelector('#events li.problem')"
+                                    ".dataset.kind") == "stop"  # fmt: skip
         shoot(phone, tmp_path, "field-page-phone-stopped")
         # the page fits a phone: nothing wider than the screen, big buttons
         width = phone.execute_script("return document.documentElement.scrollWidth")
