@@ -10,6 +10,7 @@ Sections (every one optional, every unknown key rejected)::
     [control]      ControlConfig                (ZeroMQ REP, localhost)
     [nmea]         daq.nmea.NmeaConfig          (NMEA 0183 over TCP / a pty, for gpsd)
     [recording]    RecordingConfig
+    [web]          daq.web.config.WebConfig     (the live page and its JSON API)
     [daemon]       DaemonSection                (ring buffer, batching, status)
     [security]     SecurityConfig               (CURVE beyond loopback, ipc group)
 
@@ -30,6 +31,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from daq.geodesy import Origin
 from daq.nmea import NmeaConfig
+from daq.web.config import WebConfig
 from hal.config import ButtonConfig, CalibrationConfig, FakeSourceConfig, SourceConfig
 from ins.config import NavConfig, Strategy
 
@@ -210,6 +212,7 @@ class DaemonConfig(_Model):
     control: ControlConfig = ControlConfig()
     nmea: NmeaConfig = NmeaConfig()
     recording: RecordingConfig = RecordingConfig()
+    web: WebConfig = WebConfig()
     daemon: DaemonSection = DaemonSection()
     security: SecurityConfig = SecurityConfig()
 
@@ -259,6 +262,35 @@ class DaemonConfig(_Model):
                 raise ValueError(f"control.endpoint: {e} is beyond loopback: list the clients "
                                  "it takes marks from in security.curve_clients (a directory "
                                  "of their public keys, insd keys --client)")  # fmt: skip
+
+    def web_blocked(self) -> str | None:
+        """Why the page's server cannot reach the daemon, or None. It reads the stream
+        and sends marks as a local client, without keys: with CURVE beyond loopback it
+        needs a plain stream endpoint (ipc or loopback) and the control socket on
+        localhost."""
+        from daq.security import is_local
+
+        if self.security.insecure:
+            return None
+        if not is_local(self.control.endpoint):
+            why = f"control.endpoint {self.control.endpoint} speaks CURVE"
+        elif not (self.stream.ipc or any(is_local(e) for e in self.stream.endpoints)):
+            why = "every stream endpoint speaks CURVE"
+        else:
+            return None
+        return (f"the page's server reads the stream and sends marks as a local client, "
+                f"and {why}: keep stream.ipc = true (or a tcp://127.0.0.1 endpoint) and "
+                "control.endpoint on localhost, or set web.enabled = false")  # fmt: skip
+
+    @model_validator(mode="after")
+    def _web_reaches_the_daemon(self):
+        """Asked for explicitly, a page that cannot reach the daemon is an error; on by
+        default it is left off (the daemon says why at start)."""
+        if self.web.enabled and "enabled" in self.web.model_fields_set:
+            why = self.web_blocked()
+            if why:
+                raise ValueError(f"web.enabled: {why}")
+        return self
 
     @model_validator(mode="after")
     def _nmea_needs_the_map(self):

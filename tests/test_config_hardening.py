@@ -95,6 +95,8 @@ def config(tmp: Path, text: str, recording: bool = True) -> Path:
         extra += f'[recording]\ndirectory = "{tmp / "rec"}"\n'
     if "[stream]" in text:
         text, extra = text.replace("[stream]\n", "[stream]\nipc = false\n"), ""
+    if "[web]" not in text:  # the live page on a port of its own too
+        extra += f"[web]\nport = {free_port()}\n"
     return w(tmp / "insd.toml", text + extra)
 
 

@@ -138,6 +138,7 @@ def test_a_second_daemon_on_the_same_recording_directory_exits_2_naming_the_firs
         f'[stream]\nendpoints = ["tcp://127.0.0.1:{free_port()}"]\nipc = false\n'
         f'[control]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
         f'[recording]\ndirectory = "{first.rec}"\n'
+        f"[web]\nport = {free_port()}\n"
     )
     r = subprocess.run([sys.executable, "-m", "daq.cli", "run", "-c", str(cfg),
                         "--no-status-line"], cwd=ROOT, capture_output=True, text=True,

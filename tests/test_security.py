@@ -133,7 +133,8 @@ class Running:
         cfg = tmp_path / "d.toml"
         cfg.write_text(text.format(plain=self.plain, wide=self.wide_port, ctl=self.ctl_port)
                        + f'\n[recording]\ndirectory = "{tmp_path / "rec"}"\n'
-                       '[source]\nkind = "fake"\n[button]\nsource = "none"\n')  # fmt: skip
+                       '[source]\nkind = "fake"\n[button]\nsource = "none"\n'
+                       + ("" if "[web]" in text else f"[web]\nport = {free_port()}\n"))  # fmt: skip
         self.log = open(tmp_path / "daemon.log", "w+")  # noqa: SIM115
         self.proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "run", "-c", str(cfg),
                                       "--no-status-line"], cwd=ROOT, env=env or ENV,
@@ -199,6 +200,8 @@ def test_only_a_client_with_the_keys_gets_the_stream_and_control(tmp_path, keys)
         wide = f"tcp://127.0.0.1:{d.wide_port}"
         ctl = f"tcp://127.0.0.1:{d.ctl_port}"
         assert srv.decode() in d.output()  # the public key is logged for the clients
+        # the page's server is a local client without keys: not with control beyond
+        assert "no web page: the page's server reads the stream" in d.output()
         # with the daemon's public key and a listed keypair: the stream and control
         got = d.sub(wide, srv, tablet)
         assert got and json.loads(got[-1][1])["schema"].startswith("insd.")
@@ -262,5 +265,39 @@ def test_ipc_sockets_are_0660_for_the_configured_group(tmp_path):
             assert st.st_gid == other.gr_gid, name
         assert d.sub(f"ipc://{run}/stream.sock")
         assert Control(f"ipc://{run}/control.sock", timeout=5, context=d.ctx).status()["ok"]
+    finally:
+        d.stop()
+
+
+def test_the_page_asked_for_with_control_beyond_loopback_is_refused(tmp_path, keys):
+    text = CURVED % (keys / "server.key_secret", keys / "clients")
+    text = text.format(plain="tcp://127.0.0.1:5557", wide=5559, ctl=5558)
+    r = check(tmp_path, text + "[web]\nenabled = true\n")
+    assert r.returncode == 2, r.stderr
+    line = next(ln for ln in r.stderr.splitlines() if ln.strip().startswith("web.enabled:"))
+    assert "control.endpoint tcp://0.0.0.0:5558 speaks CURVE" in line, r.stderr
+    assert check(tmp_path, text + "[web]\nenabled = false\n").returncode == 0
+
+
+@pytest.mark.timeout(300)
+def test_with_curve_beyond_loopback_the_page_reads_the_plain_endpoint(tmp_path, keys):
+    import httpx
+
+    web = free_port()
+    d = Running(tmp_path, CURVED.replace('"tcp://0.0.0.0:{ctl}"', '"tcp://127.0.0.1:{ctl}"')
+                % (keys / "server.key_secret", keys / "clients") + f"[web]\nport = {web}\n")
+    try:
+        d.wait_streaming()
+        end = time.monotonic() + 30
+        while time.monotonic() < end:
+            try:
+                if httpx.get(f"http://127.0.0.1:{web}/api/track").json()["pos"]:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.3)
+        else:
+            raise AssertionError(d.output())
+        assert httpx.get(f"http://127.0.0.1:{web}/api/status").json()["ok"]
     finally:
         d.stop()

@@ -28,6 +28,9 @@ def register(sub) -> None:
                    help="laps of the paper route to navigate (default: 8)")
     p.add_argument("--seconds", type=float, default=60.0,
                    help="daemon benchmark duration, s (default: 60)")
+    p.add_argument("--web", choices=("off", "on", "page"), default="on",
+                   help="daemon: the live page beside it, off, its server as shipped (on, "
+                        "the default), or the server and one page open (page)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=main)
 
@@ -48,7 +51,7 @@ def main(args: argparse.Namespace) -> int:
     if "daemon" in args.what:
         from daq import bench_daemon
 
-        report["daemon"] = bench_daemon.run(seconds=args.seconds)
+        report["daemon"] = bench_daemon.run(seconds=args.seconds, web=args.web)
     if args.json:
         json.dump(report, sys.stdout, indent=1)
         print()
@@ -102,6 +105,12 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
         add("pos latency p50", d["latency_ms_p50"], "ms", "", "{:.2f}")
         add("pos latency p99", d["latency_ms_p99"], "ms", _target(t, "latency_ms_p99"), "{:.2f}")
         add("drops", d["drops"], "frames + pos", "with a stalled subscriber", "{:d}")
+        if d.get("web_cpu_percent") is not None:
+            add("live page's server CPU", d["web_cpu_percent"], "% of a core",
+                f"web {d['web']}", "{:.1f}")  # fmt: skip
+            add("live page's server peak memory", d["web_peak_rss_mb"], "MB", "", "{:.0f}")
+        if d.get("page_updates_hz") is not None:
+            add("page updates", d["page_updates_hz"], "per s", "target >= 5", "{:.1f}")
     return out
 
 
