@@ -27,6 +27,10 @@ from pathlib import Path
 
 from daq.export import FORMATS, SUFFIX
 
+#: the downloads the page offers (the API takes every one of FORMATS: parquet and arrow
+#: too, for a desk rather than a phone)
+PAGE_FORMATS = ("geojson", "gpx", "kml", "csv")
+
 SURVEY_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,127}")
 #: samples a second kept in a download (insd export's default: a point every 14 cm at
 #: walking pace)
@@ -89,7 +93,7 @@ def list_surveys(root: str | Path | None, live: str | None = None) -> list[dict]
             "frames": frames, "duration_s": round(frames / rate, 1) if frames else None,
             "segments": m.get("segments"), "marks": m.get("marks"), "bytes": size,
             "complete": bool(m.get("complete")), "recording": d.name == live,
-            "exports": {f: f"/api/surveys/{d.name}/export?format={f}" for f in FORMATS},
+            "exports": {f: f"/api/surveys/{d.name}/export?format={f}" for f in PAGE_FORMATS},
         })  # fmt: skip
     return out
 
