@@ -1014,22 +1014,9 @@ def _base_tables(base) -> dict:
 
 
 def _preset_table(m) -> dict:
-    """A simulator preset in the IMU description's terms: its constant bias stands
-    for the turn-on bias, its largest scale-factor and misalignment values for the
-    bounds (as ``SensorModel.drawn`` reads them)."""
-    t = {
-        "noise_density": m.noise_density.tolist(),
-        "bias_instability": m.bias_gm_sigma.tolist(),
-        "bias_tau": m.bias_gm_tau,
-        "rate_random_walk": m.bias_rw.tolist(),
-        "turn_on_bias": np.abs(m.bias).tolist(),
-        "scale_factor": float(np.max(np.abs(m.scale_factor))),
-        "misalignment": float(np.max(np.abs(m.misalignment))),
-    }
-    for key in ("range", "resolution", "bandwidth"):
-        if getattr(m, key) is not None:
-            t[key] = float(getattr(m, key))
-    return t
+    """A simulator preset in the IMU description's terms (``SensorModel.spec``: the
+    class the preset instrument stands for), as a TOML table."""
+    return m.spec().model_dump(exclude_none=True)
 
 
 def _describe(fit: NoiseFit) -> str:

@@ -7,10 +7,10 @@ import numpy as np
 
 from daq.tables import SAMPLE_COLUMNS, write_table
 from hal.sim import Scenario, simulate_scenario
+from hal.sim.sensors import imu_spec
 from ins import metrics
 from ins.attitude import euler_from_quat
 from ins.config import NavConfig
-from ins.imunoise import ImuNoise
 from ins.marks import Mark
 from ins.survey import run_survey
 
@@ -22,10 +22,13 @@ def simulate_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_er
 
     Every mark is shifted by ``mark_error`` s (+ late, - early) and kept inside the
     data; ``auto_marks`` ignores the button and finds the stops in the data. The
-    filter is told the simulated sensors' noise.
+    navigator is told the simulated sensors' description (``hal.sim.sensors.imu_spec``):
+    their class, not the drawn instrument's values.
     """
-    sim = simulate_scenario(scenario or Scenario(), earth=nav.earth(), **overrides)
-    nav = nav.replace(noise=ImuNoise.from_models(sim.accel, sim.gyro))
+    scenario = scenario or Scenario()
+    sim = simulate_scenario(scenario, earth=nav.earth(), **overrides)
+    nav = nav.replace(imu=imu_spec(overrides.get("accel", scenario.accel),
+                                   overrides.get("gyro", scenario.gyro)))  # fmt: skip
     if auto_marks:
         marks = "auto"
     else:

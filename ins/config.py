@@ -15,7 +15,7 @@ from enum import StrEnum
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .earth import DEFAULT_LATITUDE, Earth
-from .imunoise import ImuNoise
+from .imu import PAPER_IMU, ImuSpec
 
 
 class Strategy(StrEnum):
@@ -125,9 +125,10 @@ class NavConfig(BaseModel):
         "positions until the next stop, s")  # fmt: skip
     max_rest_buffer: float = Field(
         60.0, gt=0, description="s of standstill kept for the alignment and late marks")
-    noise: ImuNoise = Field(
-        default_factory=ImuNoise, description="the sensors' noise (smoother): the filter's "
-        "process and measurement noise and the detector's scale follow from it")  # fmt: skip
+    imu: ImuSpec = Field(
+        PAPER_IMU, description="the IMU description (docs/imu.md; default: the paper's "
+        "JA-5V and FOG): the filter's noise and priors, the detector's scale and the "
+        "sensors' range follow from it")  # fmt: skip
     epoch_samples: int = Field(
         10, ge=1, le=1000, description="samples per filter epoch (smoother)")
     zupt_sigma: float = Field(
@@ -163,6 +164,9 @@ class NavConfig(BaseModel):
             if moved:
                 raise ValueError(f"{', '.join(moved)}: moved to [navigation.origin] (the start "
                                  "point: latitude, longitude, height, declination, grid)")
+            if "noise" in data:
+                raise ValueError("noise: replaced by imu, the IMU description of docs/imu.md "
+                                 "([navigation.imu], or --imu FILE.toml)")
         return data
 
     @model_validator(mode="after")

@@ -446,7 +446,7 @@ class EpochContext:
     bias-corrected body rate (rad/s), ``dt`` its length (s), ``at_rest`` every sample
     at rest by the marks and the detector, ``rolling`` the marks say moving and the
     detector found no sample at rest, ``params`` ``Earth.params()``, ``noise``
-    ``ImuNoise.vector()``."""
+    ``ImuSpec.vector()``."""
 
     state: cython.double[:]
     c: cython.double[:, :]

@@ -13,7 +13,7 @@ smooth cruise: the detector relies on the road's vibration, as the trailer does.
   ended (stop), within ``max_shift`` s; flag a mark the data contradicts;
 - ``auto_marks``: marks from the data alone (``--marks auto``).
 
-The threshold is in units of the sensor model's noise (``ImuNoise.sample_sigma``);
+The threshold is in units of the sensors' noise (``ins.imu.ImuSpec.sample_sigma``);
 onsets are located by backtracking to where the statistic last was below a lower
 threshold (hysteresis), since motion from rest starts gently.
 """
@@ -25,11 +25,20 @@ import numpy as np
 from .eskf import stationary_series
 
 
-def stationary_stat(samples: np.ndarray, noise, win: int = 25) -> np.ndarray:
+def sample_period(t: np.ndarray) -> float:
+    """The samples' period (s): the median step of the first thousand finite times."""
+    t = t[: min(len(t), 1000)]
+    d = np.diff(t[np.isfinite(t)])
+    d = d[d > 0]
+    return float(np.median(d)) if d.size else 0.002
+
+
+def stationary_stat(samples: np.ndarray, imu, win: int = 25) -> np.ndarray:
     """Detector statistic per sample (n,), trailing window of ``win`` samples
-    (inf until the window is full; NaN samples make their windows inf)."""
+    (inf until the window is full; NaN samples make their windows inf); ``imu`` the
+    IMU description (``ins.imu.ImuSpec``)."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
-    sa, sg = noise.sample_sigma()
+    sa, sg = imu.sample_sigma(1.0 / sample_period(samples[:, 0]))
     out = np.empty(samples.shape[0])
     stationary_series(samples, int(win), sa, sg, out)
     out[~np.isfinite(out)] = np.inf
@@ -58,7 +67,7 @@ def _rest_start(stat, k, low, win):
     return max(j - win + 1, 0)
 
 
-def refine_marks(samples, marks, noise, win=25, threshold=30.0, max_shift=1.0,
+def refine_marks(samples, marks, imu, win=25, threshold=30.0, max_shift=1.0,
                  min_rest=0.5, low_ratio=0.4):  # fmt: skip
     """Marks moved to the data, and notes on the marks the data contradicts.
 
@@ -69,7 +78,7 @@ def refine_marks(samples, marks, noise, win=25, threshold=30.0, max_shift=1.0,
     kind near it is kept as it is and noted.
     """
     t = samples[:, 0]
-    stat = stationary_stat(samples, noise, win)
+    stat = stationary_stat(samples, imu, win)
     still = stat < threshold
     low = low_ratio * threshold
     dt = float(np.median(np.diff(t[: min(len(t), 1000)]))) if len(t) > 1 else 0.002
@@ -109,13 +118,13 @@ def refine_marks(samples, marks, noise, win=25, threshold=30.0, max_shift=1.0,
     return out, notes
 
 
-def auto_marks(samples, noise, win=25, threshold=30.0, min_stay=1.0, min_move=0.5,
+def auto_marks(samples, imu, win=25, threshold=30.0, min_stay=1.0, min_move=0.5,
                low_ratio=0.4):  # fmt: skip
     """Stop/go marks from the data alone: rests of at least ``min_stay`` s
     separated by motion of at least ``min_move`` s. The first rest is the
     alignment; the survey's first go ends it."""
     t = samples[:, 0]
-    stat = stationary_stat(samples, noise, win)
+    stat = stationary_stat(samples, imu, win)
     still = stat < threshold
     low = low_ratio * threshold
     dt = float(np.median(np.diff(t[: min(len(t), 1000)]))) if len(t) > 1 else 0.002

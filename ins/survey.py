@@ -63,13 +63,13 @@ def run_survey(
             raise ValueError(f"marks: {marks!r}: expected a list of (kind, t) or 'auto'")
         from .stationarity import auto_marks
 
-        marks = auto_marks(samples, config.noise, config.detector_window,
+        marks = auto_marks(samples, config.imu, config.detector_window,
                            config.detector_threshold)  # fmt: skip
     marks = check_marks(marks, float(finite_t.min()), float(finite_t.max()))
     if nav.strategy.refines_marks and config.refine_marks and marks:
         from .stationarity import refine_marks
 
-        marks, notes = refine_marks(samples, marks, config.noise, config.detector_window,
+        marks, notes = refine_marks(samples, marks, config.imu, config.detector_window,
                                     config.detector_threshold)  # fmt: skip
         problems += notes
     for kind, t in marks:

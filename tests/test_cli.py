@@ -150,7 +150,7 @@ def test_the_navigation_flags_come_from_the_one_config_definition(capsys):
     helptext = " ".join(capsys.readouterr().out.split())
     fields = {**NavConfig.model_fields, **Origin.model_fields}  # the origin's flattened
     for name, field in fields.items():
-        if name in ("noise", "origin"):
+        if name in ("imu", "origin"):
             continue
         flag = "--" + name.replace("_", "-")
         assert flag in helptext, flag

@@ -22,7 +22,7 @@ from hal.sim import simulate
 from hal.sim.route import Route
 from ins.config import NavConfig
 from ins.navigator import make_navigator
-from ins.imunoise import ImuNoise
+from hal.sim.sensors import imu_spec
 route = Route.from_dict({"name": "short", "waypoint": [{"x": 0, "y": 0, "z": 0},
                           {"x": 8, "y": 4, "z": 0.3}]})
 strategy = sys.argv[1]
@@ -31,7 +31,7 @@ s = sim.samples.copy()
 s[700, 2] = np.nan             # a corrupt sample while aligning
 s[2500:2503, 5] = np.inf       # and a few while moving
 s[4000, 0] = s[3990, 0]        # a time stamp going backwards
-cfg = NavConfig(strategy=strategy, noise=ImuNoise.from_models(sim.accel, sim.gyro))
+cfg = NavConfig(strategy=strategy, imu=imu_spec(sim.accel, sim.gyro))
 nav = make_navigator(cfg, sim.earth)
 for kind, t in sim.marks:
     nav.mark(kind, t)

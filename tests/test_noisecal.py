@@ -252,7 +252,8 @@ def test_toml_takes_the_unmeasurable_from_a_base_preset_or_file(fit, tmp_path):
     doc = tomllib.loads(fit.to_toml("box", base="mems"))["imu"]
     assert doc["accel"]["range"] == pytest.approx(16 * G0)
     assert doc["gyro"]["range"] == pytest.approx(2000 * DEG)
-    assert doc["gyro"]["turn_on_bias"] == pytest.approx(np.abs(mems_gyro().bias), rel=1e-5)
+    # the preset as a class (SensorModel.spec): its instrument's largest bias for 1-sigma
+    assert doc["gyro"]["turn_on_bias"] == pytest.approx(np.abs(mems_gyro().bias).max(), rel=1e-5)
     assert doc["gyro"]["bandwidth"] == 75.0
     # the measured figures stay the measured ones
     assert doc["gyro"]["noise_density"][0] == pytest.approx(

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from hal.sim import simulate
-from hal.sim.sensors import accel_model, gyro_model
+from hal.sim.sensors import accel_model, gyro_model, imu_spec, preset_spec
 from ins import metrics
 from ins.config import NavConfig, Strategy
-from ins.imunoise import ImuNoise
+from ins.imu import PAPER_IMU
 from ins.navigator import make_navigator
 from ins.strategies import FilterSmoother
 from ins.survey import run_survey
@@ -17,7 +17,7 @@ PAPER = NavConfig(strategy="stop-and-go")  # the paper's method
 
 
 def smoother_cfg(sim, **kw):
-    return NavConfig(strategy="smoother", noise=ImuNoise.from_models(sim.accel, sim.gyro), **kw)
+    return NavConfig(strategy="smoother", imu=imu_spec(sim.accel, sim.gyro), **kw)
 
 
 def end_error(sim, r):
@@ -25,9 +25,10 @@ def end_error(sim, r):
     return metrics.eps_h(r.corrected[k], sim.truth.r[k]), k
 
 
-def test_the_default_noise_is_the_study_sensors_so_a_replay_filters_as_the_simulation():
+def test_the_default_imu_is_the_study_sensors_so_a_replay_filters_as_the_simulation():
     # a CSV or recording carries no sensor model: the replay's filter takes the defaults
-    assert ImuNoise() == ImuNoise.from_models(accel_model("ja5v"), gyro_model("fog"))
+    assert NavConfig().imu == PAPER_IMU == preset_spec("ja5v", "fog")
+    assert PAPER_IMU == imu_spec(accel_model("ja5v"), gyro_model("fog"), name="ja5v+fog")
 
 
 def test_strategy_and_factory():
@@ -49,7 +50,7 @@ def test_zaru_estimates_a_constant_gyro_bias_within_its_sigma():
     sigma = np.sqrt(np.diag(nav.strategy.P)[12:15])
     assert np.all(np.abs(err) < 3 * sigma), (err, sigma)
     # and the stays taught it more than the alignment alone (1/sqrt(10 s) of noise)
-    assert np.all(sigma < np.array(ImuNoise().gyro_density) / np.sqrt(10.0))
+    assert np.all(sigma < np.array(PAPER_IMU.gyro.noise_density) / np.sqrt(10.0))
 
 
 @pytest.mark.parametrize("interval", [30.0, 50.0])
@@ -155,7 +156,7 @@ def test_the_along_track_scale_and_crab_of_the_accelerometers_are_estimated(term
     k = None
     err = {}
     for strategy in ("stop-and-go", "smoother"):
-        cfg = NavConfig(strategy=strategy, noise=ImuNoise.from_models(sim.accel, sim.gyro))
+        cfg = NavConfig(strategy=strategy, imu=imu_spec(sim.accel, sim.gyro))
         r = run_survey(sim.samples, sim.marks, cfg, sim.earth)
         k = r.end_index(sim.marks)
         err[strategy] = r.corrected[k] - sim.truth.r[k]

@@ -12,7 +12,7 @@ from hal.sim.sensors import perfect
 from ins import eskf
 from ins.attitude import dcm_from_euler
 from ins.config import NavConfig
-from ins.imunoise import DEG, ImuNoise
+from ins.imu import DEG, PAPER_IMU
 from ins.survey import run_survey
 
 
@@ -64,11 +64,13 @@ def straight_run(seed):
     sim = simulate(route=route, interval=None, seed=seed, accel="perfect", gyro=gyro)
     # the filter knows the gyro noise; accelerometer terms stay the defaults (the
     # stationarity detector needs a nonzero noise level)
-    noise = ImuNoise(gyro_density=(dens, 1e-6, 1e-6), gyro_bias=(1e-5,) * 3,
-                     gyro_instability=(1e-7,) * 3)  # fmt: skip
+    gyro = PAPER_IMU.gyro.model_copy(update={"noise_density": (dens, 1e-6, 1e-6),
+                                             "turn_on_bias": (1e-5,) * 3,
+                                             "bias_instability": (1e-7,) * 3})
+    imu = PAPER_IMU.model_copy(update={"gyro": gyro})
     lateral = {}
     for nhc in (False, True):
-        cfg = NavConfig(strategy="smoother", noise=noise, nhc=nhc)
+        cfg = NavConfig(strategy="smoother", imu=imu, nhc=nhc)
         r = run_survey(sim.samples, sim.marks, cfg, sim.earth)
         k = r.end_index(sim.marks)
         lateral[nhc] = (

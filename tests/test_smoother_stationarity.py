@@ -3,9 +3,10 @@
 import numpy as np
 
 from hal.sim import simulate
+from hal.sim.sensors import imu_spec
 from ins import metrics
 from ins.config import NavConfig
-from ins.imunoise import ImuNoise
+from ins.imu import ImuSpec, SensorSpec
 from ins.stationarity import auto_marks, refine_marks, stationary_stat
 from ins.survey import run_survey
 
@@ -14,7 +15,7 @@ RATE = 500.0
 
 def test_statistic_is_small_at_rest_and_large_moving():
     sim = simulate(interval=20.0, seed=1)
-    noise = ImuNoise.from_models(sim.accel, sim.gyro)
+    noise = imu_spec(sim.accel, sim.gyro)
     stat = stationary_stat(sim.samples, noise)
     moving = sim.truth.moving
     cruise = sim.truth.speed > 0.5
@@ -24,7 +25,7 @@ def test_statistic_is_small_at_rest_and_large_moving():
 
 def test_auto_marks_find_the_true_stops():
     sim = simulate(interval=20.0, seed=2)
-    noise = ImuNoise.from_models(sim.accel, sim.gyro)
+    noise = imu_spec(sim.accel, sim.gyro)
     found = auto_marks(sim.samples, noise)
     assert [k for k, _ in found] == [k for k, _ in sim.marks]
     dt = np.array([f[1] - m[1] for f, m in zip(found, sim.marks, strict=True)])
@@ -34,7 +35,7 @@ def test_auto_marks_find_the_true_stops():
 
 def test_refinement_undoes_a_persons_jitter_and_flags_a_false_mark():
     sim = simulate(interval=20.0, seed=3)
-    noise = ImuNoise.from_models(sim.accel, sim.gyro)
+    noise = imu_spec(sim.accel, sim.gyro)
     rng = np.random.default_rng(0)
     jittered = [(k, t + rng.uniform(-0.3, 0.3)) for k, t in sim.marks]
     refined, notes = refine_marks(sim.samples, jittered, noise)
@@ -50,7 +51,7 @@ def test_refinement_undoes_a_persons_jitter_and_flags_a_false_mark():
 
 def test_survey_with_auto_marks_matches_button_marks():
     sim = simulate(interval=20.0, seed=4)
-    cfg = NavConfig(strategy="smoother", noise=ImuNoise.from_models(sim.accel, sim.gyro))
+    cfg = NavConfig(strategy="smoother", imu=imu_spec(sim.accel, sim.gyro))
     r = run_survey(sim.samples, "auto", cfg, sim.earth)
     k = len(sim.samples) - 1
     r_button = run_survey(sim.samples, sim.marks, cfg, sim.earth)
@@ -66,9 +67,9 @@ def test_the_window_statistic_is_its_formula_and_a_bad_sample_spoils_only_its_wi
     x[200, 4] = np.nan
     samples = np.column_stack([np.arange(300) / RATE, x])
     win, sa, sg = 25, 1e-3, 1e-3
-    noise = ImuNoise(accel_density=(sa / np.sqrt(np.pi * 50.0),) * 3, accel_bandwidth=50.0,
-                     gyro_density=(sg / np.sqrt(np.pi * 20.0),) * 3, gyro_bandwidth=20.0)
-    assert np.allclose(noise.sample_sigma(), (sa, sg))
+    noise = ImuSpec(accel=SensorSpec(noise_density=sa / np.sqrt(np.pi * 50.0), bandwidth=50.0),
+                    gyro=SensorSpec(noise_density=sg / np.sqrt(np.pi * 20.0), bandwidth=20.0))
+    assert np.allclose(noise.sample_sigma(RATE), (sa, sg))
     st = stationary_stat(samples, noise, win)
     # the formula, in numpy: per channel the squared deviations from the window mean,
     # over the noise variance, summed and divided by win - 1

@@ -11,15 +11,12 @@ from __future__ import annotations
 
 import argparse
 import enum
-import tomllib
 import types
 import typing
-from pathlib import Path
 
 from pydantic import BaseModel, ValidationError
 
 from ins.config import NavConfig
-from ins.imunoise import ImuNoise
 
 
 def _base(annotation):
@@ -130,23 +127,19 @@ def model_from_args(model: type[BaseModel], args: argparse.Namespace, **extra):
 def add_nav_arguments(p: argparse.ArgumentParser) -> None:
     """The navigation flags of ``insd simulate``, ``replay`` and ``run``."""
     add_model_arguments(p, NavConfig, title="navigation", flatten=("origin",))
-    p.add_argument("--imu", metavar="FILE.toml", type=_imu_file, dest="noise",
-                   default=argparse.SUPPRESS, help="the sensors' noise for the filter "
-                   "(the fields of ins.imunoise.ImuNoise; default: the study's sensors)")
+    p.add_argument("--imu", metavar="FILE.toml|PRESET", type=_imu, dest="imu",
+                   default=argparse.SUPPRESS, help="the IMU description (docs/imu.md): an "
+                   "IMU TOML file, a preset (mems, tactical, perfect) or accel+gyro presets "
+                   "(ja5v+fog, the default)")  # fmt: skip
 
 
-def _imu_file(path: str) -> ImuNoise:
+def _imu(text: str):
+    from hal.sim.sensors import resolve_imu
+
     try:
-        with open(path, "rb") as f:
-            table = tomllib.load(f)
-        return ImuNoise.model_validate(table.get("imu", table))
-    except OSError as e:
-        raise argparse.ArgumentTypeError(f"{path}: {e.strerror or e}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise argparse.ArgumentTypeError(f"{Path(path).name}: not valid TOML: {e}") from None
-    except ValidationError as e:
-        msg = "; ".join(f"{'.'.join(map(str, x['loc']))}: {x['msg']}" for x in e.errors())
-        raise argparse.ArgumentTypeError(f"{Path(path).name}: {msg}") from None
+        return resolve_imu(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def nav_config(args: argparse.Namespace) -> NavConfig:

@@ -21,7 +21,6 @@ import numpy as np
 
 from ins import metrics
 from ins.config import NavConfig
-from ins.imunoise import ImuNoise
 from ins.survey import run_survey
 
 INTERVALS = (10.0, 20.0, 30.0, 50.0)
@@ -41,6 +40,7 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
             refine: bool = True, speed: float = 1.4, gyro: str = "fog",
             nhc: bool | None = None, residuals: str = "fixed") -> dict:  # fmt: skip
     from hal.sim import simulate
+    from hal.sim.sensors import imu_spec
 
     sim = simulate(interval=interval, seed=seed, speed=speed, gyro=gyro, residuals=residuals)
     marks = list(sim.marks)
@@ -50,7 +50,7 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
         marks = [(k, float(min(max(t + rng.uniform(-jitter, jitter), 0.0), t_end)))
                  for k, t in marks]  # fmt: skip
     kw = {} if nhc is None else {"nhc": nhc}
-    cfg = NavConfig(strategy=strategy, noise=ImuNoise.from_models(sim.accel, sim.gyro),
+    cfg = NavConfig(strategy=strategy, imu=imu_spec("ja5v", gyro),
                     refine_marks=refine, **kw)  # fmt: skip
     t0 = time.perf_counter()
     r = run_survey(sim.samples, marks, cfg, sim.earth)

@@ -120,7 +120,8 @@ def simulate(
     ``speed`` cruise speed m/s; ``interval`` m between stops (None: nonstop);
     ``stay`` s at each stop; ``align`` s standstill before the first go;
     ``final_stay`` s at the end; ``a_peak`` peak acceleration of the ramps m/s²;
-    ``gyro``/``accel`` a preset name (``GYRO_PRESETS``/``ACCEL_PRESETS``) or a
+    ``gyro``/``accel`` a preset name (``GYRO_PRESETS``/``ACCEL_PRESETS``), an IMU
+    TOML file (docs/imu.md; an instrument drawn from its description) or a
     SensorModel; ``vibration`` True (default road), False, or a Vibration;
     ``earth`` defaults to ``Earth()`` (latitude 35.7°, the study's Chiba);
     ``rate`` Hz sample rate; ``seed`` keys every random draw; ``residuals``
@@ -145,7 +146,10 @@ def simulate(
         vib_f, vib_w = vibration.generate(truth.speed, rate, seed, VIBRATION_STREAM)
     else:
         vib_f = vib_w = None
-    am, gm = accel_model(accel), gyro_model(gyro)
+    # an IMU file is a class of instruments: the one simulated is drawn from it, the
+    # same one for every seed unless the residuals are drawn per seed
+    who = seed if residuals == "drawn" else 0
+    am, gm = accel_model(accel, who), gyro_model(gyro, who)
     if residuals == "drawn":
         am, gm = am.drawn(seed, ACCEL_STREAM), gm.drawn(seed, GYRO_STREAM)
     f, sat_a = am.apply(truth.f_b, rate, seed, ACCEL_STREAM, vib_f)

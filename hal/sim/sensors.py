@@ -22,6 +22,14 @@ Every random term draws from its own generator, keyed by (seed, sensor, term),
 so switching one term off leaves the others' realisations unchanged: the
 error-budget study can add terms one at a time.
 
+A preset is one instrument of its class: its constant bias, scale factors and
+misalignments are fixed numbers within the class's bounds. The class itself is an
+IMU description (``ins.imu.SensorSpec``, docs/imu.md): ``SensorModel.spec()`` reads
+it off a preset (``preset_spec`` for an accelerometer and gyro pair), and
+``SensorModel.from_spec`` draws an instrument from a description, such as an IMU
+TOML written by ``insd calibrate noise`` (``sensor_model`` takes a preset name or
+such a file).
+
 About "resolution": the paper's 0.06 °/s (FOG) and 0.1 °/s (vibration gyro) are
 resolutions of analogue-output sensors read by a 24-bit ADC. Read as a
 quantisation step, 0.06 °/s would hide the Earth rate (0.004 °/s) and the FOG's
@@ -35,9 +43,14 @@ where the noise dithers it.
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
+
+from ins.imu import ImuSpec, SensorSpec
 
 from .signal import ar1, lowpass
 
@@ -46,7 +59,7 @@ DEG = math.pi / 180.0
 ADC_BITS = 24
 
 # Term keys for the per-term random streams (stable: changing them changes runs).
-_STREAM = {"noise": 1, "bias_gm": 2, "bias_rw": 3, "residuals": 4}
+_STREAM = {"noise": 1, "bias_gm": 2, "bias_rw": 3, "residuals": 4, "turn_on": 5}
 TERMS = (
     "bias", "bias_rw", "bias_gm", "noise", "scale_factor", "misalignment",
     "bandwidth", "resolution", "range",
@@ -67,7 +80,8 @@ class SensorModel:
     (rate random walk), from 0. ``bias_gm_sigma`` (3,) q and ``bias_gm_tau`` s:
     first-order Gauss-Markov bias instability, starting at 0 (the constant bias is
     the value at turn-on) and wandering with that steady-state sigma.
-    ``noise_density`` (3,) q/√Hz: white noise (ARW/VRW coefficient).
+    ``noise_density`` (3,) q/√Hz: white noise (ARW/VRW coefficient). ``bias_gm_tau``
+    may be per axis (3,).
     ``scale_factor`` (3,) fractional error. ``misalignment`` (3,3) rad, small,
     off-diagonal: row i is axis i's sensitivity to the other axes. ``bandwidth`` Hz
     or None: first-order -3 dB frequency. ``resolution`` q or None: quantisation
@@ -78,7 +92,7 @@ class SensorModel:
     bias: np.ndarray = field(default_factory=lambda: _vec3(0.0))
     bias_rw: np.ndarray = field(default_factory=lambda: _vec3(0.0))
     bias_gm_sigma: np.ndarray = field(default_factory=lambda: _vec3(0.0))
-    bias_gm_tau: float = 100.0
+    bias_gm_tau: float | np.ndarray = 100.0
     noise_density: np.ndarray = field(default_factory=lambda: _vec3(0.0))
     scale_factor: np.ndarray = field(default_factory=lambda: _vec3(0.0))
     misalignment: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
@@ -96,8 +110,50 @@ class SensorModel:
             v = getattr(self, name)
             if v is not None and not v > 0:
                 raise ValueError(f"sensor {self.name}: {name} must be > 0 or None, got {v}")
-        if not self.bias_gm_tau > 0:
+        tau = np.asarray(self.bias_gm_tau, dtype=float)
+        if tau.ndim:
+            tau = _vec3(tau)
+            object.__setattr__(self, "bias_gm_tau", float(tau[0]) if np.all(tau == tau[0])
+                               else tau)  # fmt: skip
+        if not np.all(tau > 0):
             raise ValueError(f"sensor {self.name}: bias_gm_tau must be > 0")
+
+    # ------------------------------------------------------------ the description
+    def spec(self) -> SensorSpec:
+        """This triad's class as an IMU description (docs/imu.md): the constant bias's
+        largest axis stands for the turn-on bias 1-sigma, the largest scale-factor and
+        misalignment residuals for their bounds (as ``drawn`` reads them)."""
+        opt = {k: getattr(self, k) for k in ("range", "resolution", "bandwidth")}
+        return SensorSpec(
+            noise_density=tuple(self.noise_density),
+            bias_instability=tuple(self.bias_gm_sigma),
+            bias_tau=np.broadcast_to(np.asarray(self.bias_gm_tau, float), (3,)).tolist(),
+            rate_random_walk=tuple(self.bias_rw),
+            turn_on_bias=float(np.max(np.abs(self.bias))),
+            scale_factor=float(np.max(np.abs(self.scale_factor))),
+            misalignment=float(np.max(np.abs(self.misalignment))),
+            **{k: v for k, v in opt.items() if v is not None},
+        )
+
+    @classmethod
+    def from_spec(cls, spec: SensorSpec, seed=0, stream: int = 0,
+                  name: str = "custom") -> SensorModel:  # fmt: skip
+        """One instrument of the class ``spec`` describes, keyed by ``seed`` and
+        ``stream``: its constant bias drawn normal with the turn-on 1-sigma, its
+        scale-factor and misalignment residuals uniform within their bounds; the
+        noise, wander, range, resolution and bandwidth as described."""
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream,
+                                                           _STREAM["turn_on"])))  # fmt: skip
+        bias = rng.standard_normal(3) * np.asarray(spec.turn_on_bias)
+        base = cls(
+            name=name, bias=bias, bias_rw=spec.rate_random_walk,
+            bias_gm_sigma=spec.bias_instability, bias_gm_tau=spec.tau(),
+            noise_density=spec.noise_density, scale_factor=max(spec.scale_factor),
+            misalignment=np.full((3, 3), max(spec.misalignment)), bandwidth=spec.bandwidth,
+            resolution=None if spec.resolution is None else min(spec.resolution),
+            range=None if spec.range is None else min(spec.range),
+        )  # fmt: skip
+        return replace(base.drawn(seed, stream), name=name)
 
     def without(self, *terms: str) -> SensorModel:
         """A copy with the named error terms (see ``TERMS``) switched off."""
@@ -178,12 +234,17 @@ class SensorModel:
                 w[0] *= sig
                 y += ar1(w, a)
         if np.any(self.bias_gm_sigma):
-            phi = math.exp(-dt / self.bias_gm_tau)
+            taus = np.broadcast_to(np.asarray(self.bias_gm_tau, float), (3,))
+            phis = np.exp(-dt / taus)
             w = rng("bias_gm").standard_normal((n, 3)) * (
-                self.bias_gm_sigma * math.sqrt(1.0 - phi * phi)
+                self.bias_gm_sigma * np.sqrt(1.0 - phis * phis)
             )
             w[0] = 0.0  # starts at the turn-on bias
-            y += ar1(w, phi)
+            if np.ndim(self.bias_gm_tau) == 0:
+                y += ar1(w, math.exp(-dt / self.bias_gm_tau))
+            else:  # a correlation time per axis
+                for k in range(3):
+                    y[:, k] += ar1(w[:, k : k + 1], float(phis[k]))[:, 0]
         if np.any(self.bias_rw):
             w = rng("bias_rw").standard_normal((n, 3)) * (self.bias_rw * math.sqrt(dt))
             w[0] = 0.0
@@ -479,22 +540,103 @@ GYRO_PRESETS = {
 }  # fmt: skip
 
 
-def accel_model(model="ja5v") -> SensorModel:
-    """An accelerometer model from a preset name or a SensorModel (as is)."""
-    return _pick(model, ACCEL_PRESETS, "accelerometer")
+PRESETS = {"accel": ACCEL_PRESETS, "gyro": GYRO_PRESETS}
+_WHAT = {"accel": "accelerometer", "gyro": "gyro"}
 
 
-def gyro_model(model="fog") -> SensorModel:
-    """A gyro model from a preset name or a SensorModel (as is)."""
-    return _pick(model, GYRO_PRESETS, "gyro")
+def accel_model(model="ja5v", seed=0) -> SensorModel:
+    """An accelerometer model from a preset name, an IMU TOML file (an instrument
+    drawn from its ``[imu.accel]`` by ``seed``) or a SensorModel (as is)."""
+    return sensor_model(model, "accel", seed)
 
 
-def _pick(model, presets, what) -> SensorModel:
+def gyro_model(model="fog", seed=0) -> SensorModel:
+    """A gyro model from a preset name, an IMU TOML file (``[imu.gyro]``, drawn by
+    ``seed``) or a SensorModel (as is)."""
+    return sensor_model(model, "gyro", seed)
+
+
+def is_spec_file(name) -> bool:
+    """Whether a sensor name is an IMU TOML file rather than a preset."""
+    return isinstance(name, (str, Path)) and str(name).endswith(".toml")
+
+
+def sensor_model(model, kind: str, seed=0) -> SensorModel:
+    """The ``kind`` ("accel" or "gyro") triad from a preset name, an IMU TOML file or
+    a SensorModel; ValueError naming what is wrong."""
     if isinstance(model, SensorModel):
         return model
     if model is None:
         return perfect()
+    if is_spec_file(model):
+        spec = load_spec(model)
+        stream = 0 if kind == "accel" else 1  # hal.sim's ACCEL_STREAM, GYRO_STREAM
+        return SensorModel.from_spec(getattr(spec, kind), seed, stream,
+                                     name=f"{Path(model).stem}")  # fmt: skip
+    presets = PRESETS[kind]
     try:
         return presets[str(model)]()
     except KeyError:
-        raise ValueError(f"unknown {what} preset {model!r} (have: {sorted(presets)})") from None
+        raise ValueError(f"unknown {_WHAT[kind]} preset {model!r} (have: "
+                         f"{sorted(presets)})") from None  # fmt: skip
+
+
+def preset_spec(accel: str = "ja5v", gyro: str = "fog") -> ImuSpec:
+    """The IMU description of a pair of presets (``ACCEL_PRESETS``, ``GYRO_PRESETS``),
+    named ``accel+gyro``."""
+    return ImuSpec(name=f"{accel}+{gyro}", accel=sensor_model(accel, "accel").spec(),
+                   gyro=sensor_model(gyro, "gyro").spec())  # fmt: skip
+
+
+def imu_spec(accel, gyro, name: str | None = None) -> ImuSpec:
+    """The description of two triads, each a SensorModel, a preset name or an IMU
+    file (what the navigator is told when it navigates a simulated survey)."""
+    def one(m, kind):
+        if is_spec_file(m):
+            return getattr(load_spec(m), kind)
+        return sensor_model(m, kind).spec()
+
+    a, g = one(accel, "accel"), one(gyro, "gyro")
+    if name is None:
+        name = "+".join(str(getattr(m, "name", m)) for m in (accel, gyro))
+    return ImuSpec(name=name, accel=a, gyro=g)
+
+
+def resolve_imu(text: str) -> ImuSpec:
+    """An IMU description from a name: an IMU TOML file, a preset both triads have
+    ("mems", "tactical", "perfect") or a pair "accel+gyro" ("ja5v+fog");
+    ValueError naming what is wrong."""
+    if is_spec_file(text):
+        return load_spec(text)
+    a, plus, g = str(text).partition("+")
+    if not plus:
+        a = g = a
+    if a in ACCEL_PRESETS and g in GYRO_PRESETS:
+        return preset_spec(a, g)
+    both = sorted(set(ACCEL_PRESETS) & set(GYRO_PRESETS))
+    raise ValueError(f"{text!r} is not an IMU .toml file, a preset of both triads "
+                     f"({', '.join(both)}) or accel+gyro presets (accel: "
+                     f"{', '.join(sorted(ACCEL_PRESETS))}; gyro: "
+                     f"{', '.join(sorted(GYRO_PRESETS))})")  # fmt: skip
+
+
+def load_spec(path) -> ImuSpec:
+    """An IMU TOML file (docs/imu.md: an ``[imu]`` table with ``[imu.accel]`` and
+    ``[imu.gyro]``); ValueError naming the file and the field."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            doc = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ValueError(f"{p}: no such IMU file") from None
+    except IsADirectoryError:
+        raise ValueError(f"{p}: a directory, not an IMU TOML file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{p}: not valid TOML: {e}") from None
+    table = doc.get("imu", doc)
+    try:
+        return ImuSpec.model_validate(table)
+    except ValidationError as e:
+        raise ValueError(f"{p}: " + "; ".join(
+            f"imu.{'.'.join(map(str, x['loc']))}: {x['msg'].removeprefix('Value error, ')}"
+            for x in e.errors())) from None  # fmt: skip

@@ -90,14 +90,11 @@ class FilterSmoother(Strategy):
     def __init__(self, nav) -> None:
         super().__init__(nav)
         cfg = nav.config
-        self.noise = cfg.noise
+        self.imu = cfg.imu
         self._known = eskf.KnownPoint()
         self.measurements = self.make_measurements()
-        sa, sg = self.noise.sample_sigma()
-        self._nv = self.noise.vector()
-        self._cfgv = np.zeros(eskf.CFG_SIZE)
-        self._cfgv[[eskf.C_M, eskf.C_GAMMA, eskf.C_WIN, eskf.C_SA, eskf.C_SG]] = (
-            cfg.epoch_samples, cfg.detector_threshold, cfg.detector_window, sa, sg)  # fmt: skip
+        self._nv = self.imu.vector()
+        self._cfgv = np.zeros(eskf.CFG_SIZE)  # set at the first go, when the rate is known
         self.P = np.zeros((NX, NX))  # the filter's error covariance after the last epoch
         self._acc = eskf.new_acc()
         self._det = np.zeros((eskf.DET_MAX, 6))
@@ -230,14 +227,17 @@ class FilterSmoother(Strategy):
 
     def _start_filter(self, rest: np.ndarray, t_go: float) -> None:
         nav = self.nav
-        cfg, nz = nav.config, self.noise
+        cfg, imu = nav.config, self.imu
         span = float(rest[-1, 0] - rest[0, 0]) if rest.shape[0] > 1 else 0.0
         rate = (rest.shape[0] - 1) / span if span > 0 else nav.sample_rate()
+        sa, sg = imu.sample_sigma(rate)
+        self._cfgv[[eskf.C_M, eskf.C_GAMMA, eskf.C_WIN, eskf.C_SA, eskf.C_SG]] = (
+            cfg.epoch_samples, cfg.detector_threshold, cfg.detector_window, sa, sg)  # fmt: skip
         self._settle_epochs = max(1, int(math.ceil(cfg.settle * rate / cfg.epoch_samples)))
         nav.state[V] = 0.0
         nav.state[PRIMED] = 0.0
         nav.state[T] = rest[-1, 0] if rest.shape[0] else -math.inf
-        self.P = initial_covariance(nav.state[Q], nz, nav.earth.gamma0, max(span, 0.1),
+        self.P = initial_covariance(nav.state[Q], imu, nav.earth.gamma0, max(span, 0.1),
                                     cfg.heading_sigma, cfg.zupt_sigma, cfg.gravity)  # fmt: skip
         self._acc = eskf.new_acc()
         self._kx[:] = 0.0
@@ -321,7 +321,7 @@ class FilterSmoother(Strategy):
             self._hist.drop_front(s_keep)
 
 
-def initial_covariance(q, noise, g, t_align, heading_sigma_deg, zupt_sigma, gravity):
+def initial_covariance(q, imu, g, t_align, heading_sigma_deg, zupt_sigma, gravity):
     """Error covariance (NX x NX) at the end of the alignment.
 
     Leveling makes the bias-corrected specific force exactly vertical, so a
@@ -329,12 +329,13 @@ def initial_covariance(q, noise, g, t_align, heading_sigma_deg, zupt_sigma, grav
     phi_x = -(C b)_y / g, phi_y = (C b)_x / g, and the error -f x phi - C b = 0.
     The turn-on bias sets b's spread; with measured gravity the vertical bias is
     absorbed into |g| and only its wander remains. Gyro biases: the mean over the
-    standstill (white noise averaged over ``t_align``) plus their wander.
+    standstill (white noise averaged over ``t_align``) plus their wander
+    (``ins.imu.ImuSpec``: ``imu`` the IMU description).
     """
     c = dcm_from_quat(q)
-    sb = np.array(noise.accel_bias, float)
+    sb = imu.turn_on_sigma()[0].copy()
     if gravity == Gravity.MEASURED:
-        sb[2] = noise.accel_instability[2]
+        sb[2] = imu.wander_sigma()[0][2]
     # accelerometer bias expressed in the fixed frame, then the tilt it causes
     # b_f = C b; phi = T b with T = S C, S picks the rows
     s = np.zeros((3, 3))
@@ -349,13 +350,14 @@ def initial_covariance(q, noise, g, t_align, heading_sigma_deg, zupt_sigma, grav
     P[PHI, DBA] = t @ pb
     P[DBA, PHI] = (t @ pb).T
     P[DBA, DBA] = pb
-    gd = np.square(noise.gyro_density) / t_align + np.square(noise.gyro_instability)
+    gd = imu.gyro_bias_var(t_align)
     # the tilt also carries the gyro-bias-driven drift of the standstill: small
     P[PHI0, PHI0] += 1e-10
     P[PHI0 + 1, PHI0 + 1] += 1e-10
     P[PHI0 + 2, PHI0 + 2] += math.radians(heading_sigma_deg) ** 2
     P[DBG, DBG] = np.diag(gd)
     # the body-x sensitivity of the accelerometers (S_x, M_yx, M_zx)
-    dk = np.array([noise.accel_scale, noise.accel_misalignment, noise.accel_misalignment])
+    sf, mis = imu.residual_sigma()
+    dk = np.array([sf, mis, mis])
     P[DK, DK] = np.diag(dk**2)
     return P
