@@ -17,6 +17,7 @@ with its reason, e.g. ``stream.pos_rate_hz: Input should be less than or equal t
 
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 from pathlib import Path
@@ -46,9 +47,20 @@ FAKE_ORIGIN = {"latitude": 35.7, "longitude": 139.7, "height": 40.0}
 class NavigationConfig(NavConfig):
     """The navigator's configuration (``ins.config.NavConfig``: its fields, defaults and
     checks), plus the table of control points the daemon reads; the start point's grid
-    checked against PROJ (``daq.geodesy.Origin``)."""
+    checked against PROJ (``daq.geodesy.Origin``); the IMU description a table
+    (``[navigation.imu]``, docs/imu.md) or the name of one (an IMU TOML file, a preset
+    such as "mems", or "accel+gyro" presets), read when the config is."""
 
     origin: Origin = Field(default_factory=Origin, description="the start point on the Earth")
+
+    @field_validator("imu", mode="before")
+    @classmethod
+    def _imu_by_name(cls, v):
+        if isinstance(v, str):
+            from hal.sim.sensors import resolve_imu
+
+            return resolve_imu(v)
+        return v
     known_points: str | None = Field(
         None, description="TOML file of control points (ins.knownpoints), strategy smoother"
     )
@@ -219,14 +231,68 @@ def load_known_points(path, field: str = "known points") -> dict:
 
 def upgrade(data: dict) -> dict:
     """A daemon config as an older insd wrote it (a recording's snapshot), in today's
-    form: the start point's keys of ``[navigation]`` moved to ``[navigation.origin]``
-    (insd 0.1 had latitude, height, declination there, and no placeholder origin)."""
+    form, navigating its data to the same bits:
+
+    - the start point's keys of ``[navigation]`` moved to ``[navigation.origin]`` (insd
+      0.1 had latitude, height, declination there, and no placeholder origin);
+    - ``navigation.noise`` (the filter's noise, ``ImuNoise``) became ``navigation.imu``,
+      the IMU description: its figures carried over, and no range (the old navigator
+      screened no range, so none of the recording's samples is now rejected for one).
+    """
     nav = data.get("navigation")
-    if not isinstance(nav, dict) or "origin" in nav:
+    if not isinstance(nav, dict):
         return data
     nav = dict(nav)
-    nav["origin"] = {k: nav.pop(k) for k in ("latitude", "height", "declination") if k in nav}
+    if "origin" not in nav:
+        nav["origin"] = {k: nav.pop(k) for k in ("latitude", "height", "declination")
+                         if k in nav}  # fmt: skip
+    if "noise" in nav:
+        nav["imu"] = _imu_from_noise(nav.pop("noise"))
     return {**data, "navigation": nav}
+
+
+# ImuNoise's defaults (insd up to the IMU description): a snapshot written with
+# exclude_unset may leave any of them out
+_NOISE_DEFAULTS = {
+    "accel_density": 1e-4 * 9.80665 / math.sqrt(math.pi * 50.0), "accel_bandwidth": 50.0,
+    "accel_instability": 20e-6 * 9.80665, "accel_tau": 300.0, "accel_bias": 0.02,
+    "gyro_density": 0.06 * math.pi / 180.0 / math.sqrt(math.pi * 20.0),
+    "gyro_bandwidth": 20.0, "gyro_instability": 3.0 / 3600.0 * math.pi / 180.0,
+    "gyro_tau": 100.0, "gyro_bias": 0.053 * math.pi / 180.0,
+    "accel_scale": 8e-4 / math.sqrt(3.0), "accel_misalignment": 5e-4 / math.sqrt(3.0),
+}  # fmt: skip
+
+
+def _imu_from_noise(noise) -> dict:
+    """``[navigation.imu]`` from an old ``[navigation.noise]`` (ImuNoise's fields)."""
+    if not isinstance(noise, dict):
+        return noise
+    n = {**_NOISE_DEFAULTS, **noise}
+
+    def triad(k):
+        return {"noise_density": n[f"{k}_density"], "bandwidth": n[f"{k}_bandwidth"],
+                "bias_instability": n[f"{k}_instability"], "bias_tau": n[f"{k}_tau"],
+                "turn_on_bias": n[f"{k}_bias"]}  # fmt: skip
+
+    accel = triad("accel")
+    # ImuNoise held the residuals' 1-sigma; the description holds their bounds, from
+    # which the filter takes bound / sqrt(3): the bound that gives back the same bits
+    accel["scale_factor"] = _bound_of_sigma(float(n["accel_scale"]))
+    accel["misalignment"] = _bound_of_sigma(float(n["accel_misalignment"]))
+    return {"name": "upgraded from navigation.noise", "accel": accel, "gyro": triad("gyro")}
+
+
+def _bound_of_sigma(sigma: float) -> float:
+    """The float b with b / sqrt(3) == sigma exactly (the neighbour of sigma sqrt(3)
+    that rounds back; sigma sqrt(3) itself when none does)."""
+    r3 = math.sqrt(3.0)
+    b = sigma * r3
+    for cand in (b, *(math.nextafter(b, d) for d in (math.inf, -math.inf)),
+                 math.nextafter(math.nextafter(b, math.inf), math.inf),
+                 math.nextafter(math.nextafter(b, -math.inf), -math.inf)):  # fmt: skip
+        if cand / r3 == sigma:
+            return cand
+    return b
 
 
 def format_errors(e: ValidationError, prefix: str = "") -> str:
@@ -269,6 +335,12 @@ def load_config(path: str | Path | None) -> DaemonConfig:
         raise ConfigError(f"{path}: no such file") from e
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from e
+    nav = data.get("navigation")
+    imu = nav.get("imu") if isinstance(nav, dict) else None
+    if isinstance(imu, str) and imu.endswith(".toml") and not os.path.isabs(imu):
+        rel = Path(path).parent / imu  # an IMU file beside the config
+        if rel.exists() and not Path(imu).exists():
+            data = {**data, "navigation": {**data["navigation"], "imu": str(rel)}}
     cfg = parse_config(data)
     if isinstance(cfg.calibration, str) and not os.path.isabs(cfg.calibration):
         rel = Path(path).parent / cfg.calibration

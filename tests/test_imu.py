@@ -1,0 +1,218 @@
+"""The IMU description (ins.imu, docs/imu.md): the schema, what the filter and the
+detector derive from it, the simulator drawing from it, and where it is configured
+(--imu, --gyro/--accel FILE, [navigation.imu], old snapshots upgraded)."""
+
+import gzip
+import hashlib
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from daq.cli import main
+from daq.config import ConfigError, load_config, parse_config, upgrade
+from hal.sim.sensors import (
+    ACCEL_PRESETS,
+    GYRO_PRESETS,
+    SensorModel,
+    load_spec,
+    preset_spec,
+    resolve_imu,
+)
+from ins.config import NavConfig
+from ins.imu import PAPER_IMU, ImuSpec, SensorSpec
+
+DATA = Path(__file__).parent / "data"
+
+MEMS_TOML = """\
+[imu]
+name = "box-17"
+rate_hz = 200.0
+[imu.accel]
+noise_density = 1.8e-3
+bias_instability = [3e-4, 3e-4, 4e-4]
+bias_tau = 100.0
+rate_random_walk = 1e-5
+turn_on_bias = 0.3
+scale_factor = 5e-3
+misalignment = 1e-3
+range = 156.9
+resolution = 4.8e-3
+bandwidth = 50.0
+[imu.gyro]
+noise_density = 1.2e-4
+bias_instability = 2.4e-5
+bias_tau = [90.0, 100.0, 110.0]
+rate_random_walk = 4e-7
+turn_on_bias = 1e-2
+range = 34.9
+bandwidth = 75.0
+"""
+
+
+@pytest.fixture
+def box(tmp_path):
+    p = tmp_path / "box.toml"
+    p.write_text(MEMS_TOML)
+    return p
+
+
+def test_the_default_is_the_paper_instrument_the_presets_describe():
+    assert NavConfig().imu == PAPER_IMU == preset_spec("ja5v", "fog")
+    # every preset is available as a description, with the figures of its model
+    for name, make in {**ACCEL_PRESETS, **GYRO_PRESETS}.items():
+        m = make()
+        s = m.spec()
+        assert s.noise_density == tuple(m.noise_density)
+        assert s.turn_on_bias == (float(np.abs(m.bias).max()),) * 3, name
+        assert s.range == (None if m.range is None else (m.range,) * 3)
+
+
+def test_a_number_or_three_per_axis_and_the_errors_name_the_field(box):
+    spec = load_spec(box)
+    assert spec.accel.noise_density == (1.8e-3,) * 3
+    assert spec.accel.bias_instability == (3e-4, 3e-4, 4e-4)
+    assert spec.gyro.bias_tau == (90.0, 100.0, 110.0)
+    bad = {"accel": {"noise_density": [1e-3, 2e-3]}, "gyro": {"noise_density": 1e-4}}
+    with pytest.raises(ValidationError, match="accel.noise_density") as e:
+        ImuSpec.model_validate(bad)
+    assert "a number or a list of 3" in str(e.value)
+    with pytest.raises(ValidationError, match="bias_tau: required with a bias_instability"):
+        SensorSpec(noise_density=1e-3, bias_instability=1e-4)
+    with pytest.raises(ValidationError, match="must be >= 0"):
+        SensorSpec(noise_density=-1e-3)
+    with pytest.raises(ValidationError, match="extra_forbidden|Extra inputs"):
+        SensorSpec(noise_density=1e-3, noise=1.0)
+
+
+def test_the_filter_and_detector_figures_are_derived_once():
+    g = SensorSpec(noise_density=1e-4, bias_instability=2e-5, bias_tau=50.0,
+                   rate_random_walk=3e-6, bandwidth=40.0)  # fmt: skip
+    a = SensorSpec(noise_density=2e-3)  # no output filter: the rate's whole band
+    imu = ImuSpec(accel=a, gyro=g)
+    v = imu.vector()
+    assert v[3] == pytest.approx(1e-8)  # gyro density^2
+    assert v[9] == pytest.approx(2 * (2e-5) ** 2 / 50.0 + (3e-6) ** 2)  # GM + RRW
+    sa, sg = imu.sample_sigma(200.0)
+    assert sg == pytest.approx(1e-4 * math.sqrt(math.pi * 40.0))
+    assert sa == pytest.approx(2e-3 * math.sqrt(200.0))  # N / sqrt(dt)
+    # the screen's bounds: the range with its margin, or absurd values only
+    lim = load_spec_text(MEMS_TOML).limits()
+    assert lim[0] == pytest.approx(156.9 * 1.05) and lim[3] == pytest.approx(34.9 * 1.05)
+    assert imu.limits()[0] == 1e4
+
+
+def load_spec_text(text):
+    import tomllib
+
+    return ImuSpec.model_validate(tomllib.loads(text)["imu"])
+
+
+def test_the_simulator_draws_an_instrument_from_a_description(box):
+    spec = load_spec(box)
+    models = [SensorModel.from_spec(spec.accel, seed=s, stream=0) for s in range(200)]
+    biases = np.array([m.bias for m in models])
+    assert biases.std() == pytest.approx(0.3, rel=0.1)  # turn-on 1-sigma
+    assert np.all(np.abs([m.scale_factor for m in models]) <= 5e-3)
+    assert np.all(np.abs([m.misalignment for m in models]) <= 1e-3)
+    assert np.array_equal(models[3].bias, SensorModel.from_spec(spec.accel, 3, 0).bias)
+    gyro = SensorModel.from_spec(spec.gyro, seed=1, stream=1)
+    # the noise it makes is the described one: white noise through its filter, the
+    # wander with its per-axis correlation times
+    rate, n = 200.0, 200_000
+    y, _ = gyro.without("bias", "scale_factor", "misalignment", "bias_gm", "bias_rw").apply(
+        np.zeros((n, 3)), rate, seed=2)
+    assert y.std() == pytest.approx(1.2e-4 * math.sqrt(math.pi * 75.0), rel=0.05)
+    assert gyro.spec().bias_tau == (90.0, 100.0, 110.0)
+    wander, _ = gyro.only("bias_gm").apply(np.zeros((n, 3)), rate, seed=2)
+    assert wander.std() == pytest.approx(2.4e-5, rel=0.5)
+
+
+def test_simulate_takes_a_sensor_file_and_the_navigator_is_told_its_class(box, capsys):
+    assert main(["simulate", "--route", "paper", "--interval", "30", "--gyro", str(box),
+                 "--accel", str(box), "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert out["segments"] == 6 and math.isfinite(out["eps_h"])
+    bad = box.with_name("bad.toml")
+    bad.write_text("[imu.gyro]\nnoise_density = 'loud'\n")
+    with pytest.raises(SystemExit):
+        main(["simulate", "--gyro", str(bad)])
+    err = capsys.readouterr().err
+    assert "argument --gyro" in err and "imu.gyro.noise_density" in err, err
+
+
+def test_imu_flag_on_replay_and_run_and_in_the_daemon_config(box, tmp_path, capsys):
+    csv = tmp_path / "run.csv"
+    assert main(["simulate", "--interval", "30", "--json", "--out", str(csv)]) == 0
+    capsys.readouterr()
+    assert main(["replay", str(csv), "--json"]) == 0
+    paper = json.loads(capsys.readouterr().out)
+    assert main(["replay", str(csv), "--json", "--imu", "mems"]) == 0
+    mems = json.loads(capsys.readouterr().out)
+    assert mems["eps_h"] != paper["eps_h"]  # told another instrument, it filters otherwise
+    with pytest.raises(SystemExit):
+        main(["replay", str(csv), "--imu", "banana"])
+    assert "argument --imu: 'banana' is not an IMU .toml file" in capsys.readouterr().err
+    assert main(["run", "--imu", str(box), "--print-config", "--check"]) == 0
+    nav = json.loads(capsys.readouterr().out)["navigation"]
+    assert nav["imu"]["name"] == "box-17" and nav["imu"]["gyro"]["bias_tau"] == [90, 100, 110]
+    # [navigation.imu]: a table, or a name (a file beside the config, or presets)
+    cfg = tmp_path / "insd.toml"
+    shutil.copy(box, tmp_path / "imus.toml")
+    cfg.write_text('[navigation]\nimu = "imus.toml"\n')
+    assert load_config(cfg).navigation.imu.name == "box-17"
+    assert parse_config({"navigation": {"imu": "tactical"}}).navigation.imu == resolve_imu(
+        "tactical+tactical")
+    with pytest.raises(ConfigError, match="navigation.imu.gyro.noise_density"):
+        parse_config({"navigation": {"imu": {"accel": {"noise_density": 1e-3},
+                                             "gyro": {"noise_density": "x"}}}})
+    with pytest.raises(ConfigError, match="noise: replaced by imu"):
+        parse_config({"navigation": {"strategy": "smoother", "noise": 1}})
+
+
+def test_an_old_noise_snapshot_upgrades_to_the_same_filter():
+    old = json.loads((DATA / "recording-0.1" / "config.json").read_text())["daemon"]
+    noise = old["navigation"]["noise"]
+    imu = parse_config(upgrade(old)).navigation.imu
+    # ImuNoise's vector and priors, to the bit (its own formulas, written out)
+    dens_a, dens_g = np.array(noise["accel_density"]), np.array(noise["gyro_density"])
+    vec = np.concatenate([dens_a**2, dens_g**2,
+                          2.0 * np.square(noise["accel_instability"]) / noise["accel_tau"],
+                          2.0 * np.square(noise["gyro_instability"]) / noise["gyro_tau"],
+                          [1.0 / noise["accel_tau"], 1.0 / noise["gyro_tau"]]])  # fmt: skip
+    assert np.array_equal(imu.vector(), vec)
+    assert imu.residual_sigma() == (noise["accel_scale"], noise["accel_misalignment"])
+    assert imu.accel.range is None  # the old navigator screened no range
+
+
+def test_a_recording_of_insd_0_1_replays_byte_for_byte(tmp_path):
+    """A survey recorded by the daemon before the IMU description (its snapshot has
+    navigation.noise, epoch_samples, detector_window): replayed today, the messages
+    equal, bit for bit, the ones that version published."""
+    from daq.playback import replay_messages
+
+    src = DATA / "recording-0.1"
+    rec = tmp_path / "survey"
+    rec.mkdir()
+    for name in ("config.json", "meta.json"):
+        shutil.copy(src / name, rec / name)
+    with gzip.open(src / "stream.rec.gz", "rb") as f:
+        (rec / "stream.rec").write_bytes(f.read())
+    expected = json.loads((src / "expected.json").read_text())
+    msgs = list(replay_messages(rec, ("pos", "seg", "event")))
+    counts: dict = {}
+    for t, _ in msgs:
+        counts[t] = counts.get(t, 0) + 1
+    assert counts == expected["counts"]
+    segs = [json.loads(m) for t, m in msgs if t == "seg"]
+    for got, want in zip(segs, expected["seg"], strict=True):
+        assert {k: got[k] for k in want} == want
+    assert [json.loads(m) for t, m in msgs if t == "pos"][-1] == expected["last_pos"]
+    h = hashlib.sha256()
+    for t, m in msgs:
+        h.update(t.encode() + b"\0" + m + b"\n")
+    assert h.hexdigest() == expected["sha256"]
