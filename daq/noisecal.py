@@ -297,9 +297,11 @@ def analyse(
 
 
 def load_samples(path) -> np.ndarray:
-    """The (n, 7) samples t, ax, ay, az, gx, gy, gz of a CSV with that header (the
-    replay CSV of README; other columns are ignored, a UTF-8 BOM is accepted, empty
-    cells and ``nan`` read as NaN, which ``analyse`` refuses by line).
+    """The (n, 7) samples t, ax, ay, az, gx, gy, gz of a recording directory of
+    ``insd run`` (its frames through its calibration snapshot, t = counter / rate) or
+    of a CSV with that header (the replay CSV of README; other columns are ignored,
+    a UTF-8 BOM is accepted, empty cells and ``nan`` read as NaN, which ``analyse``
+    refuses by line).
 
     Read by Apache Arrow's multi-threaded CSV reader when pyarrow is installed, else
     numpy's; a file either cannot parse is read again line by line so that the
@@ -307,6 +309,8 @@ def load_samples(path) -> np.ndarray:
     i + 2 of a file without blank lines.
     """
     path = Path(path)
+    if path.is_dir():
+        return load_recording(path)
     if not path.is_file():
         raise TableError(f"{path}: no such file")
     idx = _header(path)
@@ -317,6 +321,29 @@ def load_samples(path) -> np.ndarray:
     if len(data) == 0:
         raise TableError(f"{path}: no data rows")
     return data
+
+
+def load_recording(path) -> np.ndarray:
+    """The (n, 7) samples of a recording directory (``daq.recorder``): every frame,
+    t = counter / the recorded rate (s), counts through the recording's calibration
+    snapshot to m/s^2 and rad/s."""
+    from daq.recorder import Recording
+    from hal.calibration import Calibration
+    from hal.config import CalibrationConfig
+
+    path = Path(path)
+    try:
+        rec = Recording(path)
+    except FileNotFoundError as e:
+        raise TableError(str(e)) from None
+    rate = float(rec.meta.get("rate_hz") or rec.config["daemon"]["source"].get("rate_hz", 500.0))
+    cal = Calibration(CalibrationConfig.model_validate(rec.config["calibration"]))
+    blocks = [(b.counter, b.counts) for b in rec.frames()]
+    if not blocks:
+        raise TableError(f"{path}: the recording has no frames")
+    counter = np.concatenate([c for c, _ in blocks]).astype(float)
+    counts = np.concatenate([k for _, k in blocks])
+    return np.column_stack([counter / rate, cal.apply(counts)])
 
 
 # --- the Allan deviation and the fit ------------------------------------------------

@@ -216,3 +216,77 @@ def test_a_recording_of_insd_0_1_replays_byte_for_byte(tmp_path):
     for t, m in msgs:
         h.update(t.encode() + b"\0" + m + b"\n")
     assert h.hexdigest() == expected["sha256"]
+
+
+def standstill(rate=100.0, minutes=10.0, seed=1):
+    """A box standing still, mems presets: (n, 7) samples."""
+    from hal.sim.sensors import G0, mems_accel, mems_gyro
+
+    n = int(minutes * 60 * rate)
+    f = np.zeros((n, 3))
+    f[:, 2] = G0
+    acc, _ = mems_accel().apply(f, rate, seed=seed, stream=0)
+    gyr, _ = mems_gyro().apply(np.zeros((n, 3)), rate, seed=seed, stream=1)
+    return np.column_stack([np.arange(n) / rate, acc, gyr])
+
+
+def test_calibrate_noise_writes_the_imu_toml_and_the_plot_from_a_csv(tmp_path, capsys):
+    from daq.tables import SAMPLE_COLUMNS, write_table
+
+    s = standstill()
+    csv = tmp_path / "still.csv"
+    write_table(csv, {c: s[:, i] for i, c in enumerate(SAMPLE_COLUMNS)})
+    toml, png = tmp_path / "box.toml", tmp_path / "allan.png"
+    assert main(["calibrate", "noise", str(csv), "-o", str(toml), "--plot", str(png),
+                 "--base", "mems"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "ARW" in out and f"wrote {toml}" in out
+    spec = load_spec(toml)  # what it writes is an IMU description the navigator takes
+    assert spec.name == "still"
+    # the white noise measured: the preset's 0.007 deg/s/sqrt(Hz), raised by the band
+    # above Nyquist folding back (the point-sampled 75 Hz filter at 100 Hz: the factor
+    # of hal.sim.sensors' note, 1.56 here)
+    fc, dt = 75.0, 1 / 100.0
+    a = math.exp(-2 * math.pi * fc * dt)
+    fold = math.sqrt(math.pi * fc * dt * (1 + a) / (1 - a))
+    assert spec.gyro.noise_density[0] == pytest.approx(0.007 * math.pi / 180 * fold, rel=0.05)
+    assert spec.gyro.range == preset_spec("mems", "mems").gyro.range  # from the base
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert main(["replay", str(csv), "--imu", str(toml), "--align-seconds", "5",
+                 "--json"]) == 0  # fmt: skip
+
+
+def test_calibrate_noise_reads_a_recording_directory(tmp_path, capsys):
+    from daq.recorder import Recorder
+    from hal.calibration import Calibration
+    from hal.frames import FrameBlock
+
+    rate = 100.0
+    s = standstill(rate, minutes=4.0, seed=2)
+    cal = Calibration()
+    counts = cal.to_counts(s[:, 1:])
+    rec = Recorder(tmp_path / "still", {"survey": "still", "rate_hz": rate},
+                   {"daemon": {"source": {"rate_hz": rate}},
+                    "calibration": cal.config.model_dump(mode="json")},
+                   unique=False)  # fmt: skip
+    n = len(s)
+    for a in range(0, n, 1000):
+        b = min(a + 1000, n)
+        rec.frames_block(FrameBlock(np.arange(a, b, dtype=np.int64), np.arange(a, b) / rate,
+                                    counts[a:b], np.zeros(b - a, np.uint16)))  # fmt: skip
+    rec.close()
+    got = noisecal_load(tmp_path / "still")
+    assert got.shape == s.shape and np.allclose(got[:, 0], s[:, 0])
+    assert np.allclose(got[:, 1:], s[:, 1:], atol=2 * float(cal.resolution().max()))
+    assert main(["calibrate", "noise", str(tmp_path / "still")]) == 0
+    assert "0.07 h at 100 Hz (24000 samples)" in capsys.readouterr().out
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["calibrate", "noise", str(empty)]) == 2
+    assert "no stream.rec" in capsys.readouterr().err
+
+
+def noisecal_load(path):
+    from daq import noisecal
+
+    return noisecal.load_samples(path)

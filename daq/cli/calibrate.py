@@ -43,8 +43,29 @@ FACE_WORDS = {
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("calibrate", help="fit accelerometer / gyro calibration")
+    p = subparsers.add_parser("calibrate", help="fit accelerometer / gyro calibration, "
+                              "measure the noise")  # fmt: skip
     sub = p.add_subparsers(dest="sensor", metavar="SENSOR", required=True)
+    n = sub.add_parser("noise", help="the IMU's noise terms from a standstill (Allan "
+                       "deviation): writes the IMU TOML of docs/imu.md",
+                       description="Measure the noise of a box standing still (1 to 12 "
+                       "hours, after its warm-up): the overlapping Allan deviation of each "
+                       "channel, the white noise, bias instability and rate random walk "
+                       "fitted with their confidence, the IMU TOML and the Allan plot."
+                       )  # fmt: skip
+    n.add_argument("source", help="a CSV (t, ax, ay, az, gx, gy, gz) or a recording "
+                   "directory of insd run")  # fmt: skip
+    n.add_argument("-o", "--output", metavar="FILE.toml", help="write the IMU description")
+    n.add_argument("--name", help="the IMU's name in the TOML (default: the source's)")
+    n.add_argument("--base", help="the figures a standstill cannot give (turn-on bias, "
+                   "residual bounds, range, resolution, bandwidth) from this preset or IMU "
+                   "TOML (default: left out)")  # fmt: skip
+    n.add_argument("--plot", metavar="FILE.png", help="draw the Allan deviation")
+    n.add_argument("--rate", type=float, help="sample rate, Hz (default: from the time "
+                   "column, which must agree with it to 1 %%)")  # fmt: skip
+    n.add_argument("--tau-min", type=float, default=1.0, help="shortest tau fitted, s "
+                   "(default: %(default)s)")  # fmt: skip
+    n.set_defaults(func=noise)
     for name, hlp in (("accel", "six-position accelerometer fit"), ("gyro", "gyro bias / scale")):
         q = sub.add_parser(name, help=hlp)
         src = q.add_mutually_exclusive_group(required=True)
@@ -172,4 +193,33 @@ def run(args) -> int:
         header = f"written by insd calibrate {args.sensor} on {time.strftime('%Y-%m-%d %H:%M')}\n"
         Calibration(fitted).save(args.output, header + str(report))
         print(f"wrote {args.output}")
+    return 0
+
+
+def noise(args) -> int:
+    """``insd calibrate noise SOURCE``: analyse, print, write the TOML and the plot."""
+    from pathlib import Path
+
+    from daq import noisecal
+    from daq.tables import TableError
+
+    try:
+        samples = noisecal.load_samples(args.source)
+        fit = noisecal.analyse(samples, args.rate, tau_min=args.tau_min)
+        name = args.name or Path(args.source).stem
+        text = fit.to_toml(name, base=args.base)
+    except (TableError, noisecal.NoiseCalError, OSError) as e:
+        print(f"insd calibrate noise: {e}", file=sys.stderr)
+        return 2
+    print(fit.summary())
+    if args.output:
+        Path(args.output).write_text(text)
+        print(f"wrote {args.output}")
+    if args.plot:
+        try:
+            noisecal.plot(fit, args.plot)
+        except noisecal.NoiseCalError as e:
+            print(f"insd calibrate noise: {e}", file=sys.stderr)
+            return 2
+        print(f"wrote {args.plot}")
     return 0
