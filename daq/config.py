@@ -209,6 +209,19 @@ class DaemonConfig(_Model):
         return load_known_points(path, "navigation.known_points") if path else {}
 
 
+def with_navigation(data: dict, nav: dict) -> dict:
+    """A config mapping (``model_dump(mode="json")``) with the navigation fields
+    ``nav`` (``daq.cli.options.given_fields`` of the flags) put over its
+    ``[navigation]``, field by field (a nested table such as ``origin`` merged)."""
+    out = {**data, "navigation": dict(data.get("navigation", {}))}
+    for k, v in nav.items():
+        if isinstance(v, dict):
+            out["navigation"][k] = {**out["navigation"].get(k, {}), **v}
+        else:
+            out["navigation"][k] = v.model_dump(mode="json") if hasattr(v, "model_dump") else v
+    return out
+
+
 def load_known_points(path, field: str = "known points") -> dict:
     """The control points of a TOML file (``ins.knownpoints``), by name; ConfigError
     naming ``field`` and the file when it cannot be read."""

@@ -18,7 +18,7 @@ import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
-from daq.config import DaemonConfig, upgrade
+from daq.config import DaemonConfig, upgrade, with_navigation
 from daq.pipeline import Pipeline
 from daq.recorder import EVENT, FRAMES, MARK, Recording
 from hal.button import DinButton
@@ -32,12 +32,18 @@ class ReplayMismatch(RuntimeError):
 
 
 def replay_messages(
-    path: str | Path, topics=("pos", "seg", "event")
+    path: str | Path, topics=("pos", "seg", "event"), navigation: dict | None = None
 ) -> Iterator[tuple[str, bytes]]:
-    """``(topic, JSON bytes)`` of every message the survey's pipeline produces."""
+    """``(topic, JSON bytes)`` of every message the survey's pipeline produces; with
+    ``navigation`` (fields of ``[navigation]``, e.g. ``{"nhc": False}``) over the
+    recording's own, navigated again otherwise (no longer the live messages)."""
     rec = Recording(path)
     snap = rec.config
-    cfg = DaemonConfig.model_validate(upgrade(snap["daemon"]))
+    daemon = upgrade(snap["daemon"])
+    if navigation:
+        daemon = with_navigation(DaemonConfig.model_validate(daemon).model_dump(mode="json"),
+                                 navigation)  # fmt: skip
+    cfg = DaemonConfig.model_validate(daemon)
     cal = Calibration(CalibrationConfig.model_validate(snap["calibration"]))
     meta = rec.meta
     seq = {"pos": 0, "seg": 0, "event": 0, "status": 0} | dict(meta.get("seq_start", {}))
@@ -95,12 +101,13 @@ POS_COLUMNS = ("t", "counter", "northing", "westing", "elevation", "vx", "vy", "
                "roll", "pitch", "heading", "segment", "phase", "valid")  # fmt: skip
 
 
-def summarize(path: str | Path) -> dict:
-    """Replay one survey; its figures (what ``insd replay DIR --json`` prints)."""
+def summarize(path: str | Path, navigation: dict | None = None) -> dict:
+    """Replay one survey (``navigation``: see ``replay_messages``); its figures (what
+    ``insd replay DIR --json`` prints)."""
 
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
-        msgs = list(replay_messages(path, ("pos", "seg", "event")))
+        msgs = list(replay_messages(path, ("pos", "seg", "event"), navigation))
     pos = [json.loads(m) for t, m in msgs if t == "pos"]
     segs = [json.loads(m) for t, m in msgs if t == "seg"]
     ev = [json.loads(m) for t, m in msgs if t == "event"]
@@ -127,11 +134,20 @@ def main(args) -> int:
     dirs = find_recordings(path)
     if not dirs:
         print(f"insd replay: {path}: no recording (no stream.rec)", file=sys.stderr)
-        return 1
+        return 2
+    nav = {}
+    if not isinstance(args, (str, Path)):
+        from daq.cli.options import given_fields
+        from ins.config import NavConfig
+
+        nav = given_fields(NavConfig, args)
+    if nav:
+        print(f"insd replay: navigating with {', '.join(sorted(nav))} over the recording's "
+              "config: the messages are not the live ones", file=sys.stderr)  # fmt: skip
     results = []
     for d in dirs:
         try:
-            results.append(summarize(d))
+            results.append(summarize(d, nav))
         except (OSError, ValueError, ReplayMismatch) as e:
             print(f"insd replay: {d}: {e}", file=sys.stderr)
             return 2

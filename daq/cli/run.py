@@ -62,18 +62,13 @@ def run(args) -> int:
 
 def _overrides(cfg, args):
     from daq.cli.options import given_fields
-    from daq.config import ConfigError, parse_config
+    from daq.config import ConfigError, parse_config, with_navigation
     from ins.config import NavConfig
 
     nav = given_fields(NavConfig, args)
     if not (args.recordings or args.laps or args.fast or nav):
         return cfg
-    data = cfg.model_dump(mode="json", exclude_unset=False)
-    for k, v in nav.items():
-        if isinstance(v, dict):
-            data["navigation"].setdefault(k, {}).update(v)
-        else:
-            data["navigation"][k] = v.model_dump(mode="json") if hasattr(v, "model_dump") else v
+    data = with_navigation(cfg.model_dump(mode="json", exclude_unset=False), nav)
     if args.recordings:
         data["recording"]["directory"] = args.recordings
     if args.laps or args.fast:
