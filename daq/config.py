@@ -186,6 +186,19 @@ class DaemonConfig(_Model):
             return data
         return {**data, "navigation": {**nav, "origin": FAKE_ORIGIN}}
 
+    @model_validator(mode="after")
+    def _fits_the_rate(self) -> DaemonConfig:
+        """The navigation's times in samples at the board's rate (a window too long
+        for the detector is refused here, not at the first go)."""
+        rate = getattr(self.source, "rate_hz", None)
+        if rate:
+            for name in ("epoch", "detector_window"):
+                try:
+                    self.navigation.samples(name, float(rate))
+                except ValueError as e:
+                    raise ValueError(f"navigation.{e}") from None
+        return self
+
     def calibration_config(self) -> CalibrationConfig:
         """The calibration the config names, loaded (the fake board's, if it is fake)."""
         from hal.calibration import Calibration
@@ -250,7 +263,9 @@ def upgrade(data: dict) -> dict:
       0.1 had latitude, height, declination there, and no placeholder origin);
     - ``navigation.noise`` (the filter's noise, ``ImuNoise``) became ``navigation.imu``,
       the IMU description: its figures carried over, and no range (the old navigator
-      screened no range, so none of the recording's samples is now rejected for one).
+      screened no range, so none of the recording's samples is now rejected for one);
+    - ``epoch_samples`` and ``detector_window`` (samples) became ``epoch`` and
+      ``detector_window`` in seconds: the old counts over the source's rate.
     """
     nav = data.get("navigation")
     if not isinstance(nav, dict):
@@ -261,6 +276,13 @@ def upgrade(data: dict) -> dict:
                          if k in nav}  # fmt: skip
     if "noise" in nav:
         nav["imu"] = _imu_from_noise(nav.pop("noise"))
+    if "epoch_samples" in nav:
+        # counts of samples became times: the same counts at the recording's rate
+        src = data.get("source")
+        rate = float(src.get("rate_hz", 500.0)) if isinstance(src, dict) else 500.0
+        nav["epoch"] = nav.pop("epoch_samples") / rate
+        if isinstance(nav.get("detector_window"), int):
+            nav["detector_window"] = nav["detector_window"] / rate
     return {**data, "navigation": nav}
 
 

@@ -56,7 +56,7 @@ class Pipeline:
         recorder=None,
     ):
         self.nav_config = nav_config
-        self.nav = make_navigator(nav_config)
+        self.nav = make_navigator(nav_config, rate_hz=rate_hz)
         self.cal = calibration
         self.survey = survey
         self.emit = emit

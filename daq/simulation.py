@@ -34,7 +34,7 @@ def simulate_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_er
     else:
         t_end = sim.samples[-1, 0]
         marks = [(k, min(max(t + mark_error, 0.0), t_end)) for k, t in sim.marks]
-    result = run_survey(sim.samples, marks, nav, sim.earth)
+    result = run_survey(sim.samples, marks, nav, sim.earth, rate_hz=sim.rate)
     # the marks the survey was given (what a CSV carries as pressed; the smoother's
     # refined ones are in result.marks), or with auto marks the detected ones
     return sim, (result.marks if auto_marks else marks), result

@@ -98,6 +98,9 @@ class Origin(BaseModel):
         return self.longitude is not None
 
 
+DETECTOR_MAX = 1024  # the detector's largest window, samples (ins.eskf.DET_MAX)
+
+
 class NavConfig(BaseModel):
     """What the navigator needs to know (frozen; unknown keys are errors)."""
 
@@ -129,15 +132,17 @@ class NavConfig(BaseModel):
         PAPER_IMU, description="the IMU description (docs/imu.md; default: the paper's "
         "JA-5V and FOG): the filter's noise and priors, the detector's scale and the "
         "sensors' range follow from it")  # fmt: skip
-    epoch_samples: int = Field(
-        10, ge=1, le=1000, description="samples per filter epoch (smoother)")
+    epoch: float = Field(
+        0.02, gt=0, le=1.0, description="filter epoch, s (smoother): the covariance is "
+        "propagated and the updates taken once per epoch, of at least one sample")  # fmt: skip
     zupt_sigma: float = Field(
         0.005, gt=0, description="1-sigma of a zero-velocity update, m/s (smoother)")
     settle: float = Field(
         1.0, ge=0, description="s of updates at rest into a stay before its segment is "
         "smoothed and published (smoother)")  # fmt: skip
-    detector_window: int = Field(
-        25, ge=2, le=256, description="stationarity detector window, samples")
+    detector_window: float = Field(
+        0.05, gt=0, le=0.5, description="stationarity detector window, s (at least 2 "
+        "samples, at most 1024)")  # fmt: skip
     detector_threshold: float = Field(
         30.0, gt=0, description="stationarity detector threshold, in units of the sensors' "
         "noise variance (about 6 at rest)")  # fmt: skip
@@ -175,6 +180,18 @@ class NavConfig(BaseModel):
             if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"{name}: must be a finite number, not {value}")
         return self
+
+    def samples(self, name: str, rate_hz: float) -> int:
+        """The number of samples of the time field ``name`` (``epoch``,
+        ``detector_window``) at ``rate_hz``: the nearest count, at least the field's
+        minimum (1 sample an epoch, 2 a detector window); ValueError naming the field
+        when it does not fit the rate."""
+        least, most = {"epoch": (1, None), "detector_window": (2, DETECTOR_MAX)}[name]
+        n = max(least, int(round(getattr(self, name) * rate_hz)))
+        if most is not None and n > most:
+            raise ValueError(f"{name}: {getattr(self, name):g} s is {n} samples at "
+                             f"{rate_hz:g} Hz, more than {most}")  # fmt: skip
+        return n
 
     def earth(self) -> Earth:
         o = self.origin

@@ -24,14 +24,14 @@ heading error. With dk the stops on different grades and the turns observe it.
 
 The mechanization runs per sample (``ins.strapdown.integrate``), the stationarity
 detector too (``window_stat``: a sample at rest by the marks and the detector is
-integrated with its attitude held); the covariance is propagated once per *epoch*
-of ``m`` accepted samples (10 at 500 Hz: 50 Hz) with Phi = I + F dt + (F dt)^2 / 2
-and Q = G Qc G^T dt (``transition``). At an epoch's close the filter asks each of
-its measurements (``Zupt``, ``Zaru``, ``KnownPoint``, ``Nhc``: small pieces behind
-one interface, ``Measurement.rows``) for the rows it has for this epoch, takes them
-as scalar updates, feeds the estimate back (closed loop) and zeroes it. Each epoch's
-transition inputs (``TRC`` floats), updated covariance (upper triangle, ``NP``) and
-applied correction are recorded for the Rauch-Tung-Striebel smoother
+integrated with its attitude held); the covariance is propagated once per *epoch* of
+``m`` accepted samples (``NavConfig.epoch``, 0.02 s: 10 at 500 Hz) with Phi = I + F dt +
+(F dt)^2 / 2 and Q = G Qc G^T dt (``transition``). At an epoch's close the filter asks
+each of its measurements (``Zupt``, ``Zaru``, ``KnownPoint``, ``Nhc``: small pieces
+behind one interface, ``Measurement.rows``) for the rows it has for this epoch, takes
+them as scalar updates, feeds the estimate back (closed loop) and zeroes it. Each
+epoch's transition inputs (``TRC`` floats), updated covariance (upper triangle, ``NP``)
+and applied correction are recorded for the Rauch-Tung-Striebel smoother
 (``ins.smoother``), which rebuilds Phi, Q and the predicted covariance from them with
 the same ``transition``: 1.6 kB an epoch.
 
@@ -116,7 +116,7 @@ _C_SA = cython.declare(cython.Py_ssize_t, C_SA)
 C_SG = 4  # per-sample gyro noise, rad/s
 _C_SG = cython.declare(cython.Py_ssize_t, C_SG)
 CFG_SIZE = 5
-DET_MAX = 256  # largest detector window, samples
+DET_MAX = 1024  # largest detector window, samples (ins.config.DETECTOR_MAX)
 _DET_MAX = cython.declare(cython.Py_ssize_t, DET_MAX)
 MAX_ROWS = 32  # measurement rows an epoch may take
 _MAX_ROWS = cython.declare(cython.Py_ssize_t, MAX_ROWS)

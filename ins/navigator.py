@@ -45,8 +45,11 @@ G_NOMINAL = 9.80665  # m/s^2: an alignment whose |f| is not within half of it fa
 class Navigator:
     """Streaming strap-down navigator (see the module docstring)."""
 
-    def __init__(self, config: NavConfig | None = None, earth: Earth | None = None) -> None:
+    def __init__(self, config: NavConfig | None = None, earth: Earth | None = None,
+                 rate_hz: float | None = None) -> None:  # fmt: skip
         self.config = cfg = config or NavConfig()
+        # the samples' nominal rate (Hz) when the source knows it; None: from the data
+        self.rate_hz = rate_hz
         self.earth = earth or cfg.earth()
         self.params = self.earth.params()
         self.state = strapdown.new_state()
@@ -351,6 +354,8 @@ class Navigator:
         return self.state[Q].copy()
 
 
-def make_navigator(config: NavConfig | None = None, earth: Earth | None = None) -> Navigator:
-    """The navigator for ``config`` (its strategy from ``config.strategy``)."""
-    return Navigator(config, earth)
+def make_navigator(config: NavConfig | None = None, earth: Earth | None = None,
+                   rate_hz: float | None = None) -> Navigator:  # fmt: skip
+    """The navigator for ``config`` (its strategy from ``config.strategy``); ``rate_hz``
+    the samples' nominal rate where the source knows it (else measured from them)."""
+    return Navigator(config, earth, rate_hz)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .config import NavConfig
 from .eskf import stationary_series
 
 
@@ -33,14 +34,15 @@ def sample_period(t: np.ndarray) -> float:
     return float(np.median(d)) if d.size else 0.002
 
 
-def stationary_stat(samples: np.ndarray, imu, win: int = 25) -> np.ndarray:
-    """Detector statistic per sample (n,), trailing window of ``win`` samples
-    (inf until the window is full; NaN samples make their windows inf); ``imu`` the
-    IMU description (``ins.imu.ImuSpec``)."""
+def stationary_stat(samples: np.ndarray, config: NavConfig) -> np.ndarray:
+    """Detector statistic per sample (n,), over a trailing window of
+    ``config.detector_window`` s at the samples' rate (inf until the window is full;
+    NaN samples make their windows inf), in units of the noise of ``config.imu``."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
-    sa, sg = imu.sample_sigma(1.0 / sample_period(samples[:, 0]))
+    rate = 1.0 / sample_period(samples[:, 0])
+    sa, sg = config.imu.sample_sigma(rate)
     out = np.empty(samples.shape[0])
-    stationary_series(samples, int(win), sa, sg, out)
+    stationary_series(samples, config.samples("detector_window", rate), sa, sg, out)
     out[~np.isfinite(out)] = np.inf
     return out
 
@@ -67,8 +69,8 @@ def _rest_start(stat, k, low, win):
     return max(j - win + 1, 0)
 
 
-def refine_marks(samples, marks, imu, win=25, threshold=30.0, max_shift=1.0,
-                 min_rest=0.5, low_ratio=0.4):  # fmt: skip
+def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
+                 low_ratio=0.4):  # fmt: skip
     """Marks moved to the data, and notes on the marks the data contradicts.
 
     A go moves to the sample where motion began (the detector's first persistent
@@ -78,10 +80,12 @@ def refine_marks(samples, marks, imu, win=25, threshold=30.0, max_shift=1.0,
     kind near it is kept as it is and noted.
     """
     t = samples[:, 0]
-    stat = stationary_stat(samples, imu, win)
+    stat = stationary_stat(samples, config)
+    threshold = config.detector_threshold
     still = stat < threshold
     low = low_ratio * threshold
-    dt = float(np.median(np.diff(t[: min(len(t), 1000)]))) if len(t) > 1 else 0.002
+    dt = sample_period(t)
+    win = config.samples("detector_window", 1.0 / dt)
     n_rest = max(1, int(round(min_rest / dt)))
     out, notes = [], []
     for kind, tm in marks:
@@ -118,16 +122,17 @@ def refine_marks(samples, marks, imu, win=25, threshold=30.0, max_shift=1.0,
     return out, notes
 
 
-def auto_marks(samples, imu, win=25, threshold=30.0, min_stay=1.0, min_move=0.5,
-               low_ratio=0.4):  # fmt: skip
+def auto_marks(samples, config: NavConfig, min_stay=1.0, min_move=0.5, low_ratio=0.4):
     """Stop/go marks from the data alone: rests of at least ``min_stay`` s
     separated by motion of at least ``min_move`` s. The first rest is the
     alignment; the survey's first go ends it."""
     t = samples[:, 0]
-    stat = stationary_stat(samples, imu, win)
+    stat = stationary_stat(samples, config)
+    threshold = config.detector_threshold
     still = stat < threshold
     low = low_ratio * threshold
-    dt = float(np.median(np.diff(t[: min(len(t), 1000)]))) if len(t) > 1 else 0.002
+    dt = sample_period(t)
+    win = config.samples("detector_window", 1.0 / dt)
     moving = ~still
     # drop short motion blips, then short rests
     for a, b in _runs(moving):

@@ -43,12 +43,14 @@ def run_survey(
     earth=None,
     batch: int | None = None,
     known_points=(),
+    rate_hz: float | None = None,
 ) -> SurveyResult:
     """Process a whole recording (n, 7) with its marks [(kind, t)], or ``"auto"``
     to find the stops in the data. With strategy "smoother", button marks are
     refined to the data (``config.refine_marks``) and ``known_points``
     [(t, r (3,) m, sigma m)] become position updates from time t (the platform
-    must be at rest there)."""
+    must be at rest there). ``rate_hz``: the samples' nominal rate, if known (else
+    measured from them)."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
     if samples.ndim != 2 or samples.shape[1] != 7 or samples.shape[0] == 0:
         raise ValueError(f"samples: expected a non-empty (n, 7) array, got {samples.shape}")
@@ -56,21 +58,19 @@ def run_survey(
     if finite_t.size == 0:
         raise ValueError("samples: no sample has a finite time")
     config = config or NavConfig()
-    nav = make_navigator(config, earth)
+    nav = make_navigator(config, earth, rate_hz)
     problems: list[str] = []
     if isinstance(marks, str):
         if marks != "auto":
             raise ValueError(f"marks: {marks!r}: expected a list of (kind, t) or 'auto'")
         from .stationarity import auto_marks
 
-        marks = auto_marks(samples, config.imu, config.detector_window,
-                           config.detector_threshold)  # fmt: skip
+        marks = auto_marks(samples, config)
     marks = check_marks(marks, float(finite_t.min()), float(finite_t.max()))
     if nav.strategy.refines_marks and config.refine_marks and marks:
         from .stationarity import refine_marks
 
-        marks, notes = refine_marks(samples, marks, config.imu, config.detector_window,
-                                    config.detector_threshold)  # fmt: skip
+        marks, notes = refine_marks(samples, marks, config)
         problems += notes
     for kind, t in marks:
         nav.mark(kind, t)

@@ -16,7 +16,7 @@ RATE = 500.0
 def test_statistic_is_small_at_rest_and_large_moving():
     sim = simulate(interval=20.0, seed=1)
     noise = imu_spec(sim.accel, sim.gyro)
-    stat = stationary_stat(sim.samples, noise)
+    stat = stationary_stat(sim.samples, NavConfig(imu=noise))
     moving = sim.truth.moving
     cruise = sim.truth.speed > 0.5
     assert np.median(stat[~moving][100:]) < 10
@@ -26,7 +26,7 @@ def test_statistic_is_small_at_rest_and_large_moving():
 def test_auto_marks_find_the_true_stops():
     sim = simulate(interval=20.0, seed=2)
     noise = imu_spec(sim.accel, sim.gyro)
-    found = auto_marks(sim.samples, noise)
+    found = auto_marks(sim.samples, NavConfig(imu=noise))
     assert [k for k, _ in found] == [k for k, _ in sim.marks]
     dt = np.array([f[1] - m[1] for f, m in zip(found, sim.marks, strict=True)])
     # within 0.4 s (200 samples) of the truth, motion starts and ends gently
@@ -38,14 +38,15 @@ def test_refinement_undoes_a_persons_jitter_and_flags_a_false_mark():
     noise = imu_spec(sim.accel, sim.gyro)
     rng = np.random.default_rng(0)
     jittered = [(k, t + rng.uniform(-0.3, 0.3)) for k, t in sim.marks]
-    refined, notes = refine_marks(sim.samples, jittered, noise)
+    refined, notes = refine_marks(sim.samples, jittered, NavConfig(imu=noise))
     assert notes == []
     err_before = np.abs([a[1] - b[1] for a, b in zip(jittered, sim.marks, strict=True)])
     err_after = np.abs([a[1] - b[1] for a, b in zip(refined, sim.marks, strict=True)])
     assert np.mean(err_after) < np.mean(err_before)
     # a stop pressed in the middle of a cruise: nothing at rest near it
     mid = 0.5 * (sim.marks[1][1] + sim.marks[2][1]) - 12.0
-    _, notes = refine_marks(sim.samples, [("go", sim.marks[0][1]), ("stop", mid)], noise)
+    _, notes = refine_marks(sim.samples, [("go", sim.marks[0][1]), ("stop", mid)],
+                            NavConfig(imu=noise))
     assert len(notes) == 1 and "stop mark" in notes[0]
 
 
@@ -70,7 +71,7 @@ def test_the_window_statistic_is_its_formula_and_a_bad_sample_spoils_only_its_wi
     noise = ImuSpec(accel=SensorSpec(noise_density=sa / np.sqrt(np.pi * 50.0), bandwidth=50.0),
                     gyro=SensorSpec(noise_density=sg / np.sqrt(np.pi * 20.0), bandwidth=20.0))
     assert np.allclose(noise.sample_sigma(RATE), (sa, sg))
-    st = stationary_stat(samples, noise, win)
+    st = stationary_stat(samples, NavConfig(imu=noise, detector_window=win / RATE))
     # the formula, in numpy: per channel the squared deviations from the window mean,
     # over the noise variance, summed and divided by win - 1
     ref = np.full(300, np.inf)

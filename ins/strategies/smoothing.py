@@ -5,7 +5,7 @@ Rauch-Tung-Striebel smoother over each segment at each stop.
   the first go; the filter starts there with a covariance that knows leveling absorbs
   the horizontal accelerometer biases into the tilt (``initial_covariance``).
 - The mechanization never pauses: in a stay the filter's updates hold it. An epoch
-  (``epoch_samples`` samples) takes the measurements at rest (ZUPT, ZARU, a known
+  (``epoch`` seconds of samples) takes the measurements at rest (ZUPT, ZARU, a known
   point: ``ins.eskf``) when the marks say stopped *and* the stationarity detector
   agrees on every sample of it, so a stop pressed early or a go pressed late costs no
   wrong update; while rolling, the non-holonomic constraint (``nhc``).
@@ -229,11 +229,13 @@ class FilterSmoother(Strategy):
         nav = self.nav
         cfg, imu = nav.config, self.imu
         span = float(rest[-1, 0] - rest[0, 0]) if rest.shape[0] > 1 else 0.0
-        rate = (rest.shape[0] - 1) / span if span > 0 else nav.sample_rate()
+        measured = (rest.shape[0] - 1) / span if span > 0 else nav.sample_rate()
+        rate = nav.rate_hz or measured  # the source's, else the alignment's
         sa, sg = imu.sample_sigma(rate)
+        m = cfg.samples("epoch", rate)
         self._cfgv[[eskf.C_M, eskf.C_GAMMA, eskf.C_WIN, eskf.C_SA, eskf.C_SG]] = (
-            cfg.epoch_samples, cfg.detector_threshold, cfg.detector_window, sa, sg)  # fmt: skip
-        self._settle_epochs = max(1, int(math.ceil(cfg.settle * rate / cfg.epoch_samples)))
+            m, cfg.detector_threshold, cfg.samples("detector_window", rate), sa, sg)  # fmt: skip
+        self._settle_epochs = max(1, int(math.ceil(cfg.settle * measured / m)))
         nav.state[V] = 0.0
         nav.state[PRIMED] = 0.0
         nav.state[T] = rest[-1, 0] if rest.shape[0] else -math.inf
