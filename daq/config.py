@@ -265,7 +265,9 @@ def upgrade(data: dict) -> dict:
       the IMU description: its figures carried over, and no range (the old navigator
       screened no range, so none of the recording's samples is now rejected for one);
     - ``epoch_samples`` and ``detector_window`` (samples) became ``epoch`` and
-      ``detector_window`` in seconds: the old counts over the source's rate.
+      ``detector_window`` in seconds: the old counts over the source's rate; and such
+      a snapshot navigates as then: ``detector_turns``, ``align_min`` and
+      ``bias_window_min`` off.
     """
     nav = data.get("navigation")
     if not isinstance(nav, dict):
@@ -283,6 +285,9 @@ def upgrade(data: dict) -> dict:
         nav["epoch"] = nav.pop("epoch_samples") / rate
         if isinstance(nav.get("detector_window"), int):
             nav["detector_window"] = nav["detector_window"] / rate
+        # and the navigator of then: no turns seen at rest, no minimum alignment or
+        # bias window
+        nav.update(detector_turns=False, align_min=0.0, bias_window_min=0.0)
     return {**data, "navigation": nav}
 
 

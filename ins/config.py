@@ -114,6 +114,12 @@ class NavConfig(BaseModel):
         "before each go) and remove them in the next segment")  # fmt: skip
     bias_window: float = Field(
         1.0, gt=0, description="s of each stay, just before the go, averaged for the biases")
+    bias_window_min: float = Field(
+        0.5, ge=0, description="shortest still time a stay's biases are estimated from, s; "
+        "a shorter stay keeps the previous biases (stop-and-go; 0: any)")  # fmt: skip
+    align_min: float = Field(
+        1.0, ge=0, description="shortest alignment standstill, s: a shorter one (or one "
+        "that moves) fails the alignment, its positions invalid (0: any)")  # fmt: skip
     gravity: Gravity = Field(
         Gravity.MEASURED, description="|g| from the alignment standstill (absorbs the vertical "
         "accelerometer's bias and scale error), or the normal-gravity formula")  # fmt: skip
@@ -143,6 +149,10 @@ class NavConfig(BaseModel):
     detector_window: float = Field(
         0.05, gt=0, le=0.5, description="stationarity detector window, s (at least 2 "
         "samples, at most 1024)")  # fmt: skip
+    detector_turns: bool = Field(
+        True, description="the detector sees turns (the mean rate against the bias "
+        "estimate): a platform turned at a stop is not still, and the paper's method "
+        "follows the turn (off: the window's variance only, as insd 0.1)")  # fmt: skip
     detector_threshold: float = Field(
         30.0, gt=0, description="stationarity detector threshold, in units of the sensors' "
         "noise variance (about 6 at rest)")  # fmt: skip
@@ -179,6 +189,13 @@ class NavConfig(BaseModel):
         for name, value in self:
             if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"{name}: must be a finite number, not {value}")
+        return self
+
+    @model_validator(mode="after")
+    def _windows(self) -> NavConfig:
+        if self.bias_window_min > self.bias_window:
+            raise ValueError(f"bias_window_min: {self.bias_window_min:g} s is longer than "
+                             f"bias_window ({self.bias_window:g} s)")  # fmt: skip
         return self
 
     def samples(self, name: str, rate_hz: float) -> int:

@@ -115,7 +115,11 @@ C_SA = 3  # per-sample accelerometer noise, m/s^2
 _C_SA = cython.declare(cython.Py_ssize_t, C_SA)
 C_SG = 4  # per-sample gyro noise, rad/s
 _C_SG = cython.declare(cython.Py_ssize_t, C_SG)
-CFG_SIZE = 5
+C_TWIN = 5  # detector window, s
+_C_TWIN = cython.declare(cython.Py_ssize_t, C_TWIN)
+C_TURNS = 6  # 1.0: the detector tests the mean rate too (window_turn)
+_C_TURNS = cython.declare(cython.Py_ssize_t, C_TURNS)
+CFG_SIZE = 7
 DET_MAX = 1024  # largest detector window, samples (ins.config.DETECTOR_MAX)
 _DET_MAX = cython.declare(cython.Py_ssize_t, DET_MAX)
 MAX_ROWS = 32  # measurement rows an epoch may take
@@ -425,6 +429,31 @@ def window_stat(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.
     return total / (n - 1)
 
 
+@cython.ccall
+def window_turn(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.Py_ssize_t,
+                ref: cython.double[:], var_m: cython.double[:]) -> cython.double:  # fmt: skip
+    """Rotation statistic of the last ``win`` raw samples in the ring ``buf``: per gyro
+    axis the squared difference of the window's mean rate from ``ref`` (what the gyro
+    reads at rest: its bias plus the Earth rate, rad/s) over ``var_m``, that
+    difference's variance at rest ((rad/s)^2: the white noise averaged over the
+    window, N^2 / T, plus the bias estimate's variance), summed: about 3 at rest, large
+    while the platform turns however smoothly (which the window's variance,
+    ``window_stat``, does not see)."""
+    n = min(nfill, win)
+    if n < 1:
+        return 0.0
+    total: cython.double = 0.0
+    m: cython.double
+    d: cython.double
+    for ch in range(3):
+        m = 0.0
+        for k in range(n):
+            m += buf[(nfill - 1 - k) % _DET_MAX, 3 + ch]
+        d = m / n - ref[ch]
+        total += d * d / var_m[ch]
+    return total
+
+
 def stationary_series(samples: cython.double[:, :], win: cython.Py_ssize_t, sa: cython.double,
                       sg: cython.double, out: cython.double[:]) -> cython.int:  # fmt: skip
     """``window_stat`` of the trailing window at every sample of ``samples`` (n, 7),
@@ -655,6 +684,8 @@ class Workspace:
         self.r = np.empty(MAX_ROWS)
         self.unit = np.full(MAX_ROWS, -1, dtype=np.int64)
         self.sample = np.empty((1, 7))
+        self.ref = np.empty(3)  # the detector's rate at rest and the variance of its mean
+        self.var_m = np.empty(3)
         self.ctx = EpochContext(state, self.c, self.wb, np.zeros(13), np.zeros(14))
 
 
@@ -765,6 +796,8 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
     upd: cython.double
     win: cython.Py_ssize_t = cython.cast(cython.Py_ssize_t, cfg[_C_WIN])
     gamma, sa, sg = cfg[_C_GAMMA], cfg[_C_SA], cfg[_C_SG]
+    ref: cython.double[:] = ws.ref
+    var_m: cython.double[:] = ws.var_m
     ne: cython.Py_ssize_t = 0
     nflag: cython.int = 0
     c: cython.double[:, :] = ws.c
@@ -786,6 +819,15 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
                 det[slot, ch] = samples[i, _SF0 + ch]
             det_n[0] += 1
             s_ok = det_n[0] >= win and window_stat(det, det_n[0], win, sa, sg) < gamma
+            if s_ok and cfg[_C_TURNS] != 0.0:
+                # still, unless it turns: the mean rate against the bias estimate and
+                # the Earth rate (a cart turned by hand at a stop)
+                _dcm(state[_Q0 : _Q0 + 4], c)
+                for k in range(3):
+                    ref[k] = bias[_BG0 + k] + (c[0, k] * params[0] + c[1, k] * params[1]
+                                               + c[2, k] * params[2])  # fmt: skip
+                    var_m[k] = noise[3 + k] / cfg[_C_TWIN] + P[_DBG0 + k, _DBG0 + k]
+                s_ok = window_turn(det, det_n[0], win, ref, var_m) < gamma
         hold: cython.bint = s_ok and phase_ok and state[_PRIMED] != 0.0
         # the specific force with the estimated body-x sensitivity taken out
         for ch in range(7):

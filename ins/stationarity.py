@@ -47,6 +47,33 @@ def stationary_stat(samples: np.ndarray, config: NavConfig) -> np.ndarray:
     return out
 
 
+def still_samples(samples: np.ndarray, config: NavConfig, rate_hz: float,
+                  rest_rate=None, bias_var=None) -> np.ndarray:  # fmt: skip
+    """Per sample (n,) of ``samples`` (n, 7), whether the trailing detector window
+    ending there is still: the window's variance statistic under the threshold and,
+    with ``config.detector_turns`` and ``rest_rate`` (3,: what the gyros read at rest,
+    their bias plus the Earth rate in body axes, rad/s), its mean rate within the
+    threshold of it, ``bias_var`` (3,) being the variance of that bias, (rad/s)^2
+    (the kernel's ``window_turn``). The first window - 1 samples have no full window:
+    False."""
+    samples = np.ascontiguousarray(samples, dtype=np.float64)
+    n = samples.shape[0]
+    win = config.samples("detector_window", rate_hz)
+    sa, sg = config.imu.sample_sigma(rate_hz)
+    stat = np.empty(n)
+    stationary_series(samples, win, sa, sg, stat)
+    still = stat < config.detector_threshold
+    if rest_rate is not None and config.detector_turns and n >= win:
+        c = np.concatenate([np.zeros((1, 3)), np.cumsum(samples[:, 4:7], axis=0)])
+        mean = np.full((n, 3), np.inf)
+        mean[win - 1 :] = (c[win:] - c[:-win]) / win
+        dens2 = np.square(config.imu.densities()[1])
+        var_m = dens2 / (win / rate_hz) + np.asarray(bias_var, float)
+        turn = (np.square(mean - np.asarray(rest_rate, float)) / var_m).sum(axis=1)
+        still &= turn < config.detector_threshold
+    return still
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, end) index runs where mask is True."""
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))

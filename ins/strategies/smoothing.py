@@ -232,9 +232,10 @@ class FilterSmoother(Strategy):
         measured = (rest.shape[0] - 1) / span if span > 0 else nav.sample_rate()
         rate = nav.rate_hz or measured  # the source's, else the alignment's
         sa, sg = imu.sample_sigma(rate)
-        m = cfg.samples("epoch", rate)
-        self._cfgv[[eskf.C_M, eskf.C_GAMMA, eskf.C_WIN, eskf.C_SA, eskf.C_SG]] = (
-            m, cfg.detector_threshold, cfg.samples("detector_window", rate), sa, sg)  # fmt: skip
+        m, win = cfg.samples("epoch", rate), cfg.samples("detector_window", rate)
+        self._cfgv[[eskf.C_M, eskf.C_GAMMA, eskf.C_WIN, eskf.C_SA, eskf.C_SG, eskf.C_TWIN,
+                    eskf.C_TURNS]] = (m, cfg.detector_threshold, win, sa, sg, win / rate,
+                                      float(cfg.detector_turns))  # fmt: skip
         self._settle_epochs = max(1, int(math.ceil(cfg.settle * measured / m)))
         nav.state[V] = 0.0
         nav.state[PRIMED] = 0.0
