@@ -225,7 +225,9 @@ def test_relevel_at_a_stop_takes_the_new_tilt_and_keeps_the_heading():
     assert nav.relevel()
     roll, pitch, yaw = euler_from_quat(nav.quaternion)
     assert pitch == pytest.approx(math.radians(2.0), abs=1e-6)
-    assert yaw == pytest.approx(0.0, abs=1e-9)
+    # (the detector sees the step as motion for a window, 0.05 s, where the attitude
+    # follows the gyros: the Earth rate in the other tilt, 1e-7 rad of heading)
+    assert yaw == pytest.approx(0.0, abs=1e-6)
 
 
 def test_the_stop_sample_shows_the_corrected_end_of_its_segment():

@@ -2,21 +2,31 @@
 
 Over each segment [t_n, T_n] the trailer starts and ends at rest, so the velocity
 integrated up to T_n is pure drift: ``ins.zupt.correct_segment`` removes it linearly
-in time (the paper's a(t) - v_n / (T_n - t_n)). During a stay the velocity and the
-attitude are held; with ``bias_correction`` the biases are re-estimated from the
-last ``bias_window`` seconds of the stay before each go and subtracted in the next
-segment.
+in time (the paper's a(t) - v_n / (T_n - t_n)). During a stay the position and the
+velocity are held (the paper's ZUPT, by design), and so is the attitude wherever
+the stationarity detector says the platform is still; where it says not (a cart
+turned by hand at a stop: ``NavConfig.detector_turns``) the attitude follows the
+gyros, so the next segment starts with the heading the platform has. With
+``bias_correction`` the biases are re-estimated from the still samples of the last
+``bias_window`` seconds of the stay before each go and subtracted in the next
+segment; a stay with less than ``bias_window_min`` seconds of them keeps the
+previous biases, and says so.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from .. import strapdown
 from ..alignment import rest_biases
+from ..attitude import dcm_from_quat
 from ..buffers import RowBuffer
 from ..marks import EPS_T, MarkError, Phase
 from ..results import Segment
-from ..state import O_OK, O_Q, O_R, O_RAW, O_T, O_V, OUT_COLS, Q, R, V
+from ..state import BA, BG, F_PREV, O_OK, O_Q, O_R, O_RAW, O_T, O_V, OUT_COLS, W_PREV, Q, R, T, V
+from ..stationarity import still_samples
 from ..zupt import correct_segment
 from .base import Strategy
 
@@ -29,21 +39,59 @@ class PaperZupt(Strategy):
         super().__init__(nav)
         # states of the current segment, with their raw samples (OUT_COLS)
         self._seg_out = RowBuffer(OUT_COLS)
+        self._rate = 0.0  # Hz, set at the first go
+        self._tail = np.empty((0, 7))  # the last accepted samples: the detector's history
+        self._turn = None  # the stay's attitude integrator, a state vector (a turn at rest)
+        self._t_stop = math.nan
 
     def begin(self, rest: np.ndarray, t_go: float) -> None:
         super().begin(rest, t_go)
         self._seg_out.clear()
+        if not self._rate:
+            nav = self.nav
+            span = float(rest[-1, 0] - rest[0, 0]) if rest.shape[0] > 1 else 0.0
+            self._rate = nav.rate_hz or ((rest.shape[0] - 1) / span if span > 0 else 0.0) \
+                or nav.sample_rate() or 500.0
+            self._align_s = span
+
+    def _bias_var(self) -> np.ndarray:
+        """The variance of the gyro bias estimate (rad/s)^2: the standstill's average,
+        or the turn-on bias without bias correction."""
+        cfg = self.nav.config
+        return cfg.imu.gyro_bias_var(max(self._align_s, 0.1), cfg.bias_correction)
+
+    def _rest_rate(self) -> np.ndarray:
+        """What the gyros read at rest (rad/s, body): the bias plus the Earth rate."""
+        nav = self.nav
+        return nav.bias[BG] + dcm_from_quat(nav.state[Q]).T @ nav.earth.omega
 
     def go(self, rest: np.ndarray, t_go: float) -> None:
         nav, cfg = self.nav, self.nav.config
         if cfg.bias_correction and rest.shape[0]:
-            window = rest[rest[:, 0] >= t_go - cfg.bias_window - EPS_T]
-            if window.shape[0]:
+            a = int(np.searchsorted(rest[:, 0], t_go - cfg.bias_window - EPS_T))
+            window = rest[a:]
+            if cfg.detector_turns and window.shape[0]:
+                # only the still samples: the detector over the window, with the stay's
+                # samples before it as the first windows' history
+                win = cfg.samples("detector_window", self._rate)
+                h = max(a - win + 1, 0)
+                still = still_samples(rest[h:], cfg, self._rate, self._rest_rate(),
+                                      self._bias_var())[a - h :]  # fmt: skip
+                window = window[still]
+            seconds = window.shape[0] / self._rate
+            if seconds < cfg.bias_window_min or not window.shape[0]:
+                nav.problems.append(
+                    f"stop at t={self._t_stop:.3f} s: {seconds:.2f} s still before the go at "
+                    f"t={t_go:.3f} s, under bias_window_min ({cfg.bias_window_min:g} s): the "
+                    "previous biases kept")  # fmt: skip
+            else:
                 nav.bias = rest_biases(window, nav.state[Q], nav.earth, nav.state[R])
         self.begin(rest, t_go)
 
     def stop(self, t_stop: float) -> None:
         nav = self.nav
+        self._t_stop = t_stop
+        self._turn = None
         seg = self._seg_out.view()
         if seg.shape[0]:
             pos, vel, v_n = correct_segment(seg[:, O_T], seg[:, O_R], seg[:, O_V])
@@ -60,8 +108,63 @@ class PaperZupt(Strategy):
         if nav.phase == Phase.MOVING:
             nav._integrate_rows(samples, i, j)
             self._seg_out.append(nav._out[i:j])
-        else:
+            if nav.config.detector_turns:
+                self._keep_tail(samples[i:j], nav._ok[i:j])
+        elif not nav.config.detector_turns:
             nav._rest_rows(samples, i, j)
+        else:
+            self._stay_rows(samples, i, j)
+
+    def _keep_tail(self, rows: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """Append accepted ``rows`` to the detector's history; returns the history
+        before them (at most a window less one sample)."""
+        before = self._tail
+        win = self.nav.config.samples("detector_window", self._rate)
+        self._tail = np.concatenate([before, rows[ok]])[-(win - 1) :] if win > 1 else before[:0]
+        return before
+
+    def _stay_rows(self, samples: np.ndarray, i: int, j: int) -> None:
+        """Samples ``i:j`` of a stay: position and velocity held; the attitude held where
+        the detector says still, integrated from the gyros where it says not (a turn,
+        or the stop's own last motion)."""
+        nav = self.nav
+        ok = nav._ok[i:j]
+        rows = samples[i:j][ok]
+        nav._rest_rows(samples, i, j)
+        q = self._stay_attitude(rows)
+        if q is not None:
+            nav._out[i:j][ok, O_Q] = q
+
+    def _stay_attitude(self, rows: np.ndarray) -> np.ndarray | None:
+        """The attitude through the accepted stay ``rows``: held where the detector says
+        still, from the gyros where not; ``nav.state[Q]`` left at the last one. Returns
+        the quaternion per row, None when all are held."""
+        nav = self.nav
+        before = self._keep_tail(rows, np.ones(rows.shape[0], bool))
+        if not rows.shape[0]:
+            return None
+        rest_rate = self._rest_rate()
+        still = still_samples(np.concatenate([before, rows]), nav.config, self._rate,
+                              rest_rate, self._bias_var())[before.shape[0] :]  # fmt: skip
+        if self._turn is None:
+            # the stay's attitude integrator, primed by the stop sample (the state after
+            # the segment's last integrated sample)
+            self._turn = nav.state.copy()
+        st = self._turn
+        if still.all():
+            # the lean path: held; the integrator only keeps time (a held sample's
+            # bias-corrected rate is the Earth rate)
+            st[T] = rows[-1, 0]
+            st[W_PREV] = rest_rate - nav.bias[BG]
+            return None
+        st[Q] = nav.state[Q]  # a re-levelling may have moved it
+        held = rows.copy()
+        held[still, 4:7] = rest_rate
+        out = np.empty((held.shape[0], OUT_COLS))
+        strapdown.integrate(st, nav.params, nav.bias, held, out,
+                            np.zeros(held.shape[0], np.uint8), math.inf)  # fmt: skip
+        nav.state[Q] = st[Q]
+        return out[:, O_Q]
 
     def rerun(self, samples: np.ndarray) -> None:
         n = samples.shape[0]
@@ -84,10 +187,25 @@ class PaperZupt(Strategy):
         nav.state[Q] = row[O_Q]
         nav.state[V] = row[O_V]
         nav.state[R] = row[O_R]
+        ok_rows = seg[: k + 1][seg[: k + 1, O_OK] > 0.5]
+        if ok_rows.shape[0]:
+            # the integrator's previous sample: the last accepted one up to the stop
+            raw = ok_rows[-1, O_RAW]
+            nav.state[T] = raw[0]
+            nav.state[F_PREV] = raw[1:4] - nav.bias[BA]
+            nav.state[W_PREV] = raw[4:7] - nav.bias[BG]
         self._seg_out.truncate(k + 1)
+        if nav.config.detector_turns:
+            # the detector's history as it was at the stop sample
+            win = nav.config.samples("detector_window", self._rate)
+            kept = ok_rows[:, O_RAW]
+            self._tail = kept[-(win - 1) :].copy() if win > 1 else kept[:0].copy()
         nav._to_stopped(float(row[O_T]))
         if after.shape[0]:
             nav.rest.append(after)
+            if nav.config.detector_turns:
+                # the samples after the stop were a stay: its attitude, as if marked
+                self._stay_attitude(after)
 
     def go_behind(self, t: float) -> None:
         self.nav._late_go(t)
