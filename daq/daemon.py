@@ -11,6 +11,12 @@ Threads:
   systemd watchdog while both threads make progress.
 - *gpio* (only with ``[button] source = "gpio"``): edge events -> marks.
 
+NMEA (``[nmea]``, on by default when the origin has a longitude) is served from the
+main loop too: the pipeline hands each block of states to a :class:`daq.nmea.NmeaFeed`,
+which picks 1..10 fixes a second on the samples' UTC and writes them to its
+non-blocking TCP clients (and pty). Every listening socket is bound before the device
+is opened: a port in use stops the daemon at once with the field named.
+
 SIGTERM / SIGINT stop the loop; the recording is closed and fsynced, the sockets
 closed, within well under 2 s.
 """
@@ -25,18 +31,19 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
 import zmq
 
-from daq import control
+from daq import __version__, control, security
 from daq.acquisition import Acquisition
 from daq.config import DaemonConfig
 from daq.payloads import EventMsg, StatusMsg
 from daq.pipeline import Pipeline
 from daq.publisher import Publisher, ipc_endpoint
-from daq.recorder import Recorder, survey_id
+from daq.recorder import Recorder, RecordingLock, RecordingLocked, survey_id
 from daq.ring import FrameRing
 from daq.sdnotify import Notifier
 from hal.button import DinButton
@@ -45,7 +52,7 @@ from hal.clocksync import ClockSync
 from hal.source import make_source
 
 log = logging.getLogger("insd")
-VERSION = "0.1.0"
+VERSION = __version__
 
 
 def open_fake(cfg):
@@ -87,6 +94,9 @@ class Daemon:
         self._last_host = 0.0
         self._gpio_marks: queue.SimpleQueue = queue.SimpleQueue()
         self._new_survey_requested = False
+        self.nmea = None  # daq.nmea.NmeaFeed while serving NMEA
+        self._resets: deque = deque()  # board restarts whose first frame is yet to come
+        self._device_error = ""  # the last reason logged for the device not delivering
 
     # ------------------------------------------------------------------ surveys
     def _start_survey(self, first_counter: int | None) -> None:
@@ -94,10 +104,6 @@ class Daemon:
         if self.lap_samples and self.cfg.daemon.lap_surveys:
             lap = self.lap + 1
         sid = survey_id(lap=lap)
-        while sid in self.surveys:
-            sid = survey_id(lap=lap) + f"-{len(self.surveys)}"
-        self.survey = sid
-        self.surveys.append(sid)
         utc_offset = time.time() - time.monotonic()
         seq = self.pub.seq
         rec = None
@@ -114,13 +120,20 @@ class Daemon:
                 "calibration": self.calibration.config.model_dump(mode="json"),
             }
             root = self.cfg.recording.root()
+            # the recorder makes the directory unique (a restart in the same second, a
+            # clock set back): its name is the survey's id, in every message too
             rec = Recorder(root / sid, meta, snapshot, self.cfg.recording.fsync_interval)
+            sid = rec.survey
+        while sid in self.surveys:  # not recorded: unique within this run
+            sid = survey_id(lap=lap) + f"-{len(self.surveys)}"
+        self.survey = sid
+        self.surveys.append(sid)
         self.recorder = rec
         button = DinButton(self.cfg.button) if self.cfg.button.source == "din" else None
         self.pipeline = Pipeline(
             self.cfg.navigation.nav_config(), self.calibration, sid, self.pub.send, seq,
             rate_hz=self.rate, pos_rate_hz=self.cfg.stream.pos_rate_hz, button=button,
-            utc_offset=utc_offset, recorder=rec,
+            utc_offset=utc_offset, recorder=rec, observers=[self.nmea] if self.nmea else [],
         )  # fmt: skip
         self._event("survey-start", detail=str(rec.dir) if rec else "not recorded")
         log.info("survey %s started%s", sid, f", recording to {rec.dir}" if rec else "")
@@ -173,9 +186,35 @@ class Daemon:
             self._last_counter = int(blk.counter[-1])
             self._last_host = float(blk.host_time[-1])
             self.clock.update(self._last_counter, self._last_host)
-            self._feed(blk)
+            self._feed_restarts(blk)
         self._frames_seen += n
         return n
+
+    def _feed_restarts(self, blk) -> None:
+        """Feed ``blk``, each board restart applied just before its first new frame (or
+        the first after it, had the ring dropped that one)."""
+        q = self.acq.resets
+        while not q.empty():
+            self._resets.append(q.get())
+        while self._resets and len(blk) and int(blk.counter[-1]) >= self._resets[0].counter:
+            r = self._resets.popleft()
+            k = int(np.searchsorted(blk.counter, r.counter))
+            if k:
+                self._feed(blk[:k])
+            self._board_restart(r)
+            blk = blk[k:]
+        if len(blk):
+            self._feed(blk)
+
+    def _board_restart(self, r) -> None:
+        """A confirmed board restart (hal.health.CounterReset): an event, and the downtime a
+        gap: positions invalid until the next stop (the trailer may have moved meanwhile)."""
+        detail = (f"board restarted: its counter went from {r.last} back to {r.raw}; "
+                  f"{r.gap} samples ({r.gap / self.rate:.2f} s) down, kept as a gap")  # fmt: skip
+        log.warning("%s", detail)
+        self._event("board-restart", r.counter / self.rate, detail=detail)
+        if self.pipeline is not None:
+            self.pipeline.device_gap(detail + "; invalid until the next stop")
 
     def _feed(self, blk) -> None:
         n = self.lap_samples
@@ -232,7 +271,17 @@ class Daemon:
             "valid": st["valid"], "position": st["pos"],
             "marks": p.marks if p else 0, "marks_rejected": p.marks_rejected if p else 0,
             "recording": str(self.recorder.dir) if self.recorder else None,
+            "unconfirmed_frames": h.get("unconfirmed_frames", 0),
+            "din_mismatch": h.get("din_mismatch", 0),
+            "counter_resets": h.get("counter_resets", 0),
+            "reset_gap_frames": h.get("reset_gap_frames", 0),
+            "device_error": self.device_error(),
         }  # fmt: skip
+
+    def device_error(self) -> str:
+        """Why the device is not delivering ("" while it is): the source's latest failed
+        open or reopen, or the read that lost it."""
+        return getattr(self.source, "last_error", "") or self.acq.open_error
 
     def _device_state(self, now: float) -> str:
         acq = self.acq
@@ -253,9 +302,11 @@ class Daemon:
         seq = self.pub.next_seq("status")
         self.pub.send("status", StatusMsg(seq=seq, **d))
         x, y, z = d["position"]
+        err = d["device_error"]
         text = (f"{d['phase']:>7} seg {d['segment']:>3}  N {x:9.3f}  W {y:9.3f}  Z {z:7.3f}"
                 f"{'' if d['valid'] else ' INVALID'}  {d['sample_rate']:5.0f} Hz  "
-                f"{d['device']}  drops {d['ring_overflows'] + d['lost_frames']}")  # fmt: skip
+                f"{d['device']}{': ' + err if err else ''}  "
+                f"drops {d['ring_overflows'] + d['lost_frames']}")  # fmt: skip
         self.notifier.status(text)
         if self.status_line:
             sys.stderr.write("\r\x1b[K" + text)
@@ -273,6 +324,28 @@ class Daemon:
         self._new_survey_requested = True
 
     def run(self) -> int:
+        """Run until SIGTERM / SIGINT (or the fake board's laps are done): 0; 2 if another
+        daemon holds the recording directory or it cannot be used; 1 if a socket cannot
+        be bound."""
+        lock = None
+        if self.cfg.recording.enabled:
+            root = self.cfg.recording.root()
+            lock = RecordingLock(root)
+            try:
+                lock.acquire()
+            except RecordingLocked as e:
+                log.error("%s", e)
+                return 2
+            except OSError as e:
+                log.error("recording.directory: cannot use %s: %s", root, e.strerror or e)
+                return 2
+        try:
+            return self._run()
+        finally:
+            if lock is not None:
+                lock.release()
+
+    def _run(self) -> int:
         cfg = self.cfg
         from ins import kernels
 
@@ -281,6 +354,18 @@ class Daemon:
             log.warning("the navigation loops run uncompiled (%s): correct but slow, the "
                         "smoother cannot keep up with 500 Hz; reinstall with a C compiler "
                         "at hand", ", ".join(slow))  # fmt: skip
+        if cfg.nmea.enabled is None and not cfg.nmea_active:
+            log.warning("no NMEA: the start point has no longitude (set [navigation.origin] "
+                        "latitude and longitude, or [nmea] enabled = false)")  # fmt: skip
+        if cfg.nmea_active:
+            from daq.nmea import NmeaError, NmeaFeed, NmeaServer
+
+            try:
+                server = NmeaServer.from_config(cfg.nmea).bind()
+            except NmeaError as e:
+                log.error("%s", e)
+                return 1
+            self.nmea = NmeaFeed(cfg.nmea, cfg.navigation.origin, server)
         self.ctx = zmq.Context()
         if cfg.source.kind == "fake":
             self.source, self.lap_samples = open_fake(cfg.source)
@@ -295,13 +380,25 @@ class Daemon:
         if ipc:
             endpoints.append(ipc)
         try:
-            self.pub = Publisher(endpoints, cfg.stream.sndhwm, self.ctx)
+            keys, self._auth = self._security()
+            self.pub = Publisher(endpoints, cfg.stream.sndhwm, self.ctx, curve=keys)
             rep = self.ctx.socket(zmq.REP)
             rep.setsockopt(zmq.LINGER, 0)
+            rep.setsockopt(zmq.MAXMSGSIZE, control.MAX_MESSAGE)  # a flood is never read
+            if keys is not None and not security.is_local(cfg.control.endpoint):
+                security.serve_curve(rep, keys)
             rep.bind(cfg.control.endpoint)
-        except zmq.ZMQError as e:
+            gid = security.group_id(cfg.security.ipc_group)
+            for e in (ipc, cfg.control.endpoint):
+                if e:
+                    security.restrict_ipc(e, gid)
+        except (zmq.ZMQError, OSError, security.KeyFileError) as e:
             log.error("cannot bind the stream or control socket: %s", e)
+            if self._auth is not None:
+                self._auth.stop()
             self.ctx.destroy(0)
+            if self.nmea is not None:
+                self.nmea.server.close()
             return 1
         pull = self.ctx.socket(zmq.PULL)
         pull.bind("inproc://ring")
@@ -318,6 +415,10 @@ class Daemon:
         poller.register(pull, zmq.POLLIN)
         log.info("insd %s: stream on %s, control on %s", VERSION, ", ".join(self.pub.endpoints),
                  cfg.control.endpoint)  # fmt: skip
+        if self.nmea is not None:
+            srv = self.nmea.server
+            log.info("NMEA %s on tcp://%s:%d%s", "+".join(cfg.nmea.sentences), *srv.address,
+                     f" and {srv.pty_path}" if srv.pty_path else "")  # fmt: skip
         self.notifier.ready("starting")
         wd = self.notifier.watchdog_interval
         last_wd = last_status = time.monotonic()
@@ -339,19 +440,27 @@ class Daemon:
                             pull.recv(zmq.NOBLOCK)
                         except zmq.Again:
                             break
-                self._drain()
+                if not self._drain() and self.nmea is not None:
+                    self.nmea.server.poll()  # clients connect while the device is quiet
                 self._apply_gpio()
                 if rep in events:
                     try:
-                        raw = rep.recv(zmq.NOBLOCK)
+                        frames = rep.recv_multipart(zmq.NOBLOCK)  # all of it, so REP can reply
                     except zmq.Again:
-                        raw = None
-                    if raw is not None:
+                        frames = None
+                    if frames is not None:
                         try:
-                            rep.send_json(control.handle(self, raw))
+                            rep.send(control.encode(control.handle(self, frames)))
                         except zmq.ZMQError:
-                            pass
+                            pass  # the client went away
                 now = time.monotonic()
+                err = self.device_error()
+                if err != self._device_error:  # once per change, not once a loop
+                    if err:
+                        log.warning("device: %s", err)
+                    elif self._device_error:
+                        log.info("device: delivering again")
+                    self._device_error = err
                 state = self._device_state(now)
                 if state != self.device:
                     if state == "lost" or self.device == "lost":
@@ -386,10 +495,38 @@ class Daemon:
             self.pub.close()
             rep.close(0)
             pull.close(0)
+            if self._auth is not None:
+                self._auth.stop()
             self.ctx.destroy(0)
+            if self.nmea is not None:
+                self.nmea.server.close()
             self.notifier.close()
             log.info("stopped in %.2f s", time.monotonic() - t0)
         return 0
+
+    # ------------------------------------------------------------------ security
+    def _security(self):
+        """The CURVE keypair for the sockets beyond loopback (None: none there, or
+        insecure) and the authenticator that lets in only the listed clients."""
+        sec, cfg = self.cfg.security, self.cfg
+        self._auth = None
+        wide = [e for e in [*cfg.stream.endpoints, cfg.control.endpoint]
+                if not security.is_local(e)]  # fmt: skip
+        if not wide:
+            return None, None
+        if sec.insecure:
+            log.warning("serving %s WITHOUT CURVE (security.insecure = true): anyone who "
+                        "reaches it can read the stream%s", ", ".join(wide),
+                        " and send marks" if cfg.control.endpoint in wide else "")  # fmt: skip
+            return None, None
+        keys = security.load_keypair(sec.secret_path())
+        auth = None
+        if sec.curve_clients:
+            auth = security.start_authenticator(self.ctx, sec.curve_clients)
+        log.info("CURVE on %s (%s); the daemon's public key: %s", ", ".join(wide),
+                 f"clients of {sec.curve_clients}" if auth else "any client with the key",
+                 keys[0].decode())  # fmt: skip
+        return keys, auth
 
     # ------------------------------------------------------------------ gpio
     def _start_gpio(self) -> None:

@@ -280,7 +280,9 @@ class NmeaConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    enabled: bool = Field(True, description="serve NMEA 0183")
+    enabled: bool | None = Field(
+        None, description="serve NMEA 0183: true, false, or unset: on once the start point "
+        "has a longitude")  # fmt: skip
     endpoint: str = Field(DEFAULT_ENDPOINT, description="TCP listen address, tcp://HOST:PORT")
     rate_hz: float = Field(5.0, ge=1.0, le=10.0, description="fixes per second, 1..10")
     talker: Literal["GN", "IN"] = Field("GN", description="talker id of every sentence")
@@ -562,6 +564,16 @@ class NmeaFeed:
             )
         self.cfg, self.origin, self.server = cfg, origin, server
         self.gate = RateGate(cfg.rate_hz)
+
+    # the pipeline's observer calls (daq.pipeline): states go out, the rest is not NMEA's
+    def states(self, st, valid, utc) -> None:
+        self.feed(utc, st.pos, st.vel, st.sigma_h, st.sigma_v, valid)
+
+    def segment(self, seg) -> None:
+        pass
+
+    def known_point(self, name, t, r) -> None:
+        pass
 
     def feed(self, utc, xyz, vel, sigma_h, sigma_v, valid) -> int:
         from daq.geodesy import local_to_enu, local_to_geodetic

@@ -6,6 +6,19 @@ the same samples are published live and in replay) and ``seg`` messages.
 ``Pipeline.software_mark`` records a mark with its stream position before handing
 it to the navigator. Nothing here reads a clock: given the same records it gives
 the same messages, bit for bit (the navigator is batch-invariant).
+
+Each sample's UTC is its board counter mapped to the host clock by the survey's own
+clock fit (``hal.clocksync``, fed with each block's last counter and receipt time,
+so replay fits the same line), plus the host's UTC offset at the survey's start; it
+never decreases.
+With an origin on the Earth every ``pos`` carries WGS84 latitude, longitude and
+ellipsoidal height (and the grid's easting and northing when one is configured),
+through ``daq.geodesy``.
+
+Observers (``observers``: objects with ``states(st, valid, utc)``, ``segment(seg)``
+and ``known_point(name, t, r)``) see every block of states with its validity and
+UTC, every segment and every accepted known point: the NMEA output and the export's
+trajectory builder are two.
 """
 
 from __future__ import annotations
@@ -16,14 +29,19 @@ from collections.abc import Callable
 import numpy as np
 
 from daq.payloads import EventMsg, PosMsg, SegMsg
+from daq.phasecheck import PhaseCheck
 from hal.button import DinButton
 from hal.calibration import Calibration
+from hal.clocksync import ClockSync
 from hal.frames import DEFAULT_RATE_HZ, FrameBlock
 from ins.config import NavConfig
-from ins.marks import PHASE_NAMES, MarkError, Phase
+from ins.marks import PHASE_NAMES, Mark, MarkError, Phase
 from ins.navigator import make_navigator
 
 RAD2DEG = 180.0 / math.pi
+# s: how far after the last sample a software or GPIO mark may be (it means "now": the
+# board's time now runs ahead of the last sample by the read period and the latency)
+MARK_AHEAD_S = 1.0
 
 
 def euler_deg(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
@@ -54,6 +72,7 @@ class Pipeline:
         button: DinButton | None = None,
         utc_offset: float = 0.0,
         recorder=None,
+        observers=(),
     ):
         self.nav_config = nav_config
         self.nav = make_navigator(nav_config, rate_hz=rate_hz)
@@ -66,6 +85,12 @@ class Pipeline:
         self.button = button
         self.utc_offset = utc_offset
         self.recorder = recorder
+        self.observers = list(observers)
+        self.clock = ClockSync(rate_hz)
+        self._last_utc = -math.inf
+        origin = nav_config.origin
+        self.origin = origin if origin.geodetic else None
+        self.grid = origin.grid if self.origin is not None else None
         self.position = 0  # frames fed so far
         self.last_counter: int | None = None
         self.gaps = 0
@@ -77,6 +102,12 @@ class Pipeline:
         self._samples = np.empty((1024, 7))
         self._gap_t: float | None = None  # a device loss: invalid until the next stop
         self._problems = 0  # navigator problems published so far
+        # the board's toggle or two buttons can lose a press in a gap: after one the
+        # phase is checked against the data (daq.phasecheck), and until that agrees no
+        # stop makes positions valid again
+        lossy = button is not None and button.config.mode in ("toggle", "two-button")
+        self.phase_check = PhaseCheck(nav_config, rate_hz) if lossy else None
+        self._clear_after = -math.inf  # a stop clears a gap only at or after this (s)
 
     def _next(self, topic: str) -> int:
         s = self.seq[topic]
@@ -84,23 +115,27 @@ class Pipeline:
         return s
 
     # ------------------------------------------------------------------ marks
-    def software_mark(self, kind: str, t: float, source: str = "software") -> bool:
-        """A mark from outside the frames (control socket, GPIO): recorded, then applied."""
+    def software_mark(self, kind: str, t: float, source: str = "software") -> tuple[bool, str]:
+        """A mark from outside the frames (control socket, GPIO) at board time ``t`` (s):
+        recorded, then applied. Returns (accepted, why not)."""
         if self.recorder is not None:
             self.recorder.mark(kind, t, source, self.position)
         return self._mark(kind, t, source)
 
-    def _mark(self, kind: str, t: float, source: str) -> bool:
+    def _mark(self, kind: str, t: float, source: str, detail: str = "") -> tuple[bool, str]:
+        # a mark from outside the frames means "now": at most MARK_AHEAD_S after the last
+        # sample, so a wild time can never wait forever in front of every later mark
+        ahead = None if source == "din" else MARK_AHEAD_S
         try:
-            self.nav.mark(kind, t)
+            self.nav.mark(kind, t, ahead=ahead)
         except MarkError as e:
             self.marks_rejected += 1
             self._event(kind, t, source, accepted=False, detail=str(e))
-            return False
+            return False, str(e)
         self.marks += 1
-        self._event(kind, t, source)
+        self._event(kind, t, source, detail=detail)
         self._report_problems()
-        return True
+        return True, ""
 
     def _report_problems(self) -> None:
         """What the navigator noted and carried on from (marks dropped, a known point
@@ -147,6 +182,8 @@ class Pipeline:
             else:
                 px, py, pz = self.state["pos"]
                 off = math.hypot(x - px, y - py)
+                for o in self.observers:
+                    o.known_point(name, t, (x, y, z))
                 ok, detail = True, (f"{name}: N {x:.3f} W {y:.3f} Z {z:.3f} m +- {sigma:g} m, "
                                     f"{off:.3f} m horizontally and {z - pz:+.3f} m vertically "
                                     f"from the estimate (its 1-sigma {self.state['sigma_h']:.3f} "
@@ -162,10 +199,18 @@ class Pipeline:
         if self.recorder is not None:
             self.recorder.event(kind="device-gap", detail=detail)
         t = self.state["t"]
-        if self._gap_t is None:
-            self._gap_t = -math.inf if t is None else t
+        self._invalidate(-math.inf if t is None else t)
         self.gaps += 1
         self._event("gap", t, "daemon", detail=detail or "device lost: invalid until the next stop")
+
+    def _invalidate(self, t: float) -> None:
+        """Positions after ``t`` (s) invalid until the next stop after the phase check
+        (if any) has found the phase right."""
+        if self._gap_t is None:
+            self._gap_t = t
+        if self.phase_check is not None:
+            self.phase_check.arm(t)
+            self._clear_after = math.inf
 
     # ------------------------------------------------------------------ frames
     def feed(self, blk: FrameBlock) -> None:
@@ -184,24 +229,60 @@ class Pipeline:
             for m in self.button.process(blk):
                 self._mark(m.kind, m.counter / self.rate, m.source)
         st = self.nav.process(s)
+        if self.phase_check is not None and self.phase_check.armed:
+            self._verify_phase(s, st)
         self._report_problems()
         segs = self.nav.pop_segments()
         valid = st.valid
         if self._gap_t is not None:
             valid = self._overlay(st, segs)
-        self._publish(blk, st, valid)
+        self.clock.update(int(blk.counter[-1]), float(blk.host_time[-1]))
+        utc = self.clock.counter_to_host(blk.counter) + self.utc_offset
+        # never backwards: a refit that steps the line back (by a fraction of a ms live;
+        # by seconds when frames come faster than real time) holds the time instead
+        np.maximum(utc, self._last_utc, out=utc)
+        np.maximum.accumulate(utc, out=utc)
+        self._last_utc = float(utc[-1])
+        self._publish(blk, st, valid, utc)
+        for o in self.observers:
+            o.states(st, valid, utc)
         for seg in segs:
             self._segment(seg)
         self.position += n
 
+    def _verify_phase(self, s: np.ndarray, st) -> None:
+        """Armed after a gap: a verdict of the data on the phase (daq.phasecheck) derives
+        the lost mark, or resolves the check; either re-synchronises the toggle."""
+        if self.nav.pending_marks():
+            return  # a mark is on its way: the phase is about to change anyway
+        v = self.phase_check.feed(s, st.phase)
+        if v is None:
+            return
+        if v.kind == "agree":
+            self._clear_after = v.t
+            self._event("phase-check", v.t, "detector", detail=(
+                f"the data agrees with the survey again (rolling since t={v.since:.3f} s "
+                "while moving): positions valid from the next stop"))  # fmt: skip
+        else:
+            was = "stopped" if v.kind == "go" else "moving"
+            seen = "rolling" if v.kind == "go" else "at rest"
+            self._mark(v.kind, v.t_mark, "detector", detail=(
+                f"derived after a gap: the data shows the trailer {seen} since t={v.since:.3f} "
+                f"s while the survey had it {was} (a press lost in the gap?); the button's "
+                f"next press is a {'stop' if v.kind == 'go' else 'go'}"))  # fmt: skip
+        if self.button is not None:  # the toggle's state is the survey's again
+            self.button.logic.stopped = self.nav.expected_mark == Mark.GO
+
     def _overlay(self, st, segs) -> np.ndarray:
-        """Validity with a device gap: False until the first stop after it."""
+        """Validity with a gap: False until the first stop after it that comes once the
+        phase check (if any) has found the phase right."""
         gap_t = self._gap_t
         clear = math.inf
         for seg in segs:
             if seg.t_stop >= gap_t:
                 seg.valid = False
-                clear = min(clear, seg.t_stop)
+                if seg.t_stop >= self._clear_after:
+                    clear = min(clear, seg.t_stop)
         valid = st.valid & ((st.t < gap_t) | (st.t > clear))
         if clear < math.inf:
             self._gap_t = None
@@ -219,16 +300,37 @@ class Pipeline:
                 after = c0
             else:
                 after = int(c[int(np.argmax(np.diff(c) > 1)) + 1])
+            hole = (lost + 1) / self.rate
+            long = hole > self.nav_config.max_gap
             self._event("gap", after / self.rate, "daemon",
-                        detail=f"{lost} samples missing before this one")  # fmt: skip
+                        detail=f"{lost} samples missing before this one" + (
+                            "; invalid until the next stop" if long else ""))  # fmt: skip
+            if long:  # the trailer may have moved, a press may be lost: as a device loss
+                self._invalidate((after - lost - 1) / self.rate)
 
-    def _publish(self, blk: FrameBlock, st, valid: np.ndarray) -> None:
+    def _geodetic(self, pos: np.ndarray) -> tuple[list, list, list, list, list]:
+        """(lat, lon, h, grid easting, grid northing) lists of positions (n,3) m; None
+        where there is no origin on the Earth, or no grid."""
+        n = len(pos)
+        if self.origin is None or n == 0:
+            return ([None] * n,) * 5
+        from daq.geodesy import geodetic_to_grid, local_to_geodetic
+
+        lat, lon, h = local_to_geodetic(pos, self.origin)
+        if self.grid is None:
+            ge = gn = [None] * n
+        else:
+            ge, gn = (a.tolist() for a in geodetic_to_grid(lat, lon, self.grid))
+        return lat.tolist(), lon.tolist(), h.tolist(), ge, gn
+
+    def _publish(self, blk: FrameBlock, st, valid: np.ndarray, utc: np.ndarray) -> None:
         idx = np.flatnonzero(blk.counter % self.step == 0)
         last = len(blk) - 1
         self.state = {"t": float(st.t[last]), "pos": st.pos[last].tolist(),
                       "phase": PHASE_NAMES[int(st.phase[last])], "segment": int(st.segment[last]),
                       "valid": bool(valid[last]), "sigma_h": float(st.sigma_h[last])}  # fmt: skip
-        for i in idx.tolist():
+        lat, lon, h, ge, gn = self._geodetic(st.pos[idx])
+        for j, i in enumerate(idx.tolist()):
             x, y, z = st.pos[i].tolist()
             vx, vy, vz = st.vel[i].tolist()
             roll, pitch, yaw = euler_deg(*st.quat[i].tolist())
@@ -237,8 +339,9 @@ class Pipeline:
             sh, sv = float(st.sigma_h[i]), float(st.sigma_v[i])
             msg = PosMsg(
                 seq=self._next("pos"), survey=self.survey, t=float(st.t[i]),
-                counter=int(blk.counter[i]), host_time=ht, utc=ht + self.utc_offset,
+                counter=int(blk.counter[i]), host_time=ht, utc=float(utc[i]),
                 x=x, y=y, z=z, northing=x, westing=y, easting=-y, elevation=z,
+                lat=lat[j], lon=lon[j], h=h[j], grid_easting=ge[j], grid_northing=gn[j],
                 vx=vx, vy=vy, vz=vz, roll=roll, pitch=pitch, heading=(-yaw) % 360.0,
                 segment=int(st.segment[i]), phase=PHASE_NAMES[ph], moving=ph == Phase.MOVING,
                 valid=bool(valid[i]), flags=int(st.flags[i]),
@@ -248,6 +351,8 @@ class Pipeline:
 
     def _segment(self, seg) -> None:
         self.segments += 1
+        for o in self.observers:
+            o.segment(seg)
         k = self.step
         msg = SegMsg(
             seq=self._next("seg"), survey=self.survey, index=int(seg.index),

@@ -14,13 +14,17 @@ their source (``ins.kernels``): they give the same bits either way.
 from __future__ import annotations
 
 import json
+import math
 import warnings
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
-from daq.config import DaemonConfig, upgrade, with_navigation
+from pydantic import ValidationError
+
+from daq.config import DaemonConfig, format_errors, upgrade, with_navigation
 from daq.pipeline import Pipeline
-from daq.recorder import EVENT, FRAMES, MARK, Recording
+from daq.recorder import EVENT, FRAMES, MARK, Recording, RecordingError
 from hal.button import DinButton
 from hal.calibration import Calibration
 from hal.config import CalibrationConfig
@@ -31,22 +35,91 @@ class ReplayMismatch(RuntimeError):
     known-point record without its fields (a corrupt recording)."""
 
 
+def _number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+@dataclass(frozen=True)
+class ReplaySetup:
+    """What a survey's recording says about how it was made: its records, the daemon's
+    configuration (upgraded to today's form), the calibration and the pipeline's
+    settings (``survey``, ``rate_hz``, ``utc_offset``, ``seq``), all checked."""
+
+    recording: Recording
+    config: DaemonConfig
+    calibration: Calibration
+    meta: dict  # meta.json as recorded
+    run: dict  # survey, rate_hz, utc_offset, seq: checked, with their defaults
+
+
+def navigation_flags(args) -> dict:
+    """The navigation fields given as flags (``daq.cli.options.given_fields``); {} for
+    a path or a Namespace without them."""
+    if isinstance(args, (str, Path)):
+        return {}
+    from daq.cli.options import given_fields
+    from ins.config import NavConfig
+
+    return given_fields(NavConfig, args)
+
+
+def replay_setup(path: str | Path | Recording, strict: bool = False,
+                 navigation: dict | None = None) -> ReplaySetup:  # fmt: skip
+    """The setup of a recording (a survey directory, or one opened as a
+    :class:`Recording`); RecordingError naming the file and the key when its
+    ``config.json`` or ``meta.json`` lacks one or has a wrong one. ``navigation``:
+    fields of ``[navigation]`` over the recording's (``replay_messages``); a ValueError
+    when they do not make a valid config."""
+    rec = path if isinstance(path, Recording) else Recording(path, strict=strict)
+    conf, meta = rec.dir / "config.json", rec.dir / "meta.json"
+    for key in ("daemon", "calibration"):
+        if not isinstance(rec.config.get(key), dict):
+            raise RecordingError(f"{conf}: no {key!r} table (not a recording's config)")
+    try:
+        cfg = DaemonConfig.model_validate(upgrade(rec.config["daemon"]))
+        cal = Calibration(CalibrationConfig.model_validate(rec.config["calibration"]))
+    except ValidationError as e:
+        first = format_errors(e).splitlines()[0]
+        raise RecordingError(f"{conf}: {first}") from None
+    if navigation:
+        try:
+            cfg = DaemonConfig.model_validate(
+                with_navigation(cfg.model_dump(mode="json"), navigation))
+        except ValidationError as e:
+            raise ValueError(format_errors(e).splitlines()[0]) from None
+    survey = rec.meta.get("survey")
+    if not isinstance(survey, str) or not survey:
+        raise RecordingError(f"{meta}: no 'survey' (the survey's id)")
+    rate = rec.meta.get("rate_hz", cfg.source.rate_hz)
+    utc_offset = rec.meta.get("utc_offset", 0.0)
+    seq_start = rec.meta.get("seq_start", {})
+    if not (_number(rate) and rate > 0):
+        raise RecordingError(f"{meta}: rate_hz {rate!r} is not a rate in Hz")
+    if not _number(utc_offset):
+        raise RecordingError(f"{meta}: utc_offset {utc_offset!r} is not a number of s")
+    if not (isinstance(seq_start, dict) and all(
+            isinstance(v, int) and not isinstance(v, bool) and v >= 0
+            for v in seq_start.values())):  # fmt: skip
+        raise RecordingError(f"{meta}: seq_start {seq_start!r} is not a table of counts")
+    seq = {"pos": 0, "seg": 0, "event": 0, "status": 0} | {
+        k: v for k, v in seq_start.items() if k in ("pos", "seg", "event", "status")}
+    run = {"survey": survey, "rate_hz": float(rate), "utc_offset": float(utc_offset),
+           "seq": seq}  # fmt: skip
+    return ReplaySetup(rec, cfg, cal, rec.meta, run)
+
+
 def replay_messages(
-    path: str | Path, topics=("pos", "seg", "event"), navigation: dict | None = None
-) -> Iterator[tuple[str, bytes]]:
-    """``(topic, JSON bytes)`` of every message the survey's pipeline produces; with
+    path: str | Path | Recording, topics=("pos", "seg", "event"), observers=(),
+    setup: ReplaySetup | None = None, strict: bool = False, navigation: dict | None = None,
+) -> Iterator[tuple[str, bytes]]:  # fmt: skip
+    """``(topic, JSON bytes)`` of every message the survey's pipeline produces (``path``
+    a survey directory, or one opened as a :class:`Recording`); ``observers`` see its
+    states and segments as the daemon's did (``daq.pipeline``); ``strict``: damaged
+    records raise RecordingError instead of being skipped with a warning; with
     ``navigation`` (fields of ``[navigation]``, e.g. ``{"nhc": False}``) over the
     recording's own, navigated again otherwise (no longer the live messages)."""
-    rec = Recording(path)
-    snap = rec.config
-    daemon = upgrade(snap["daemon"])
-    if navigation:
-        daemon = with_navigation(DaemonConfig.model_validate(daemon).model_dump(mode="json"),
-                                 navigation)  # fmt: skip
-    cfg = DaemonConfig.model_validate(daemon)
-    cal = Calibration(CalibrationConfig.model_validate(snap["calibration"]))
-    meta = rec.meta
-    seq = {"pos": 0, "seg": 0, "event": 0, "status": 0} | dict(meta.get("seq_start", {}))
+    setup = setup or replay_setup(path, strict, navigation)
+    rec, cfg, cal, run = setup.recording, setup.config, setup.calibration, setup.run
     out: list[tuple[str, bytes]] = []
 
     def emit(topic, msg):
@@ -55,10 +128,9 @@ def replay_messages(
 
     button = DinButton(cfg.button) if cfg.button.source == "din" else None
     p = Pipeline(
-        cfg.navigation.nav_config(), cal, meta["survey"], emit, seq,
-        rate_hz=float(meta.get("rate_hz", cfg.source.rate_hz)),
-        pos_rate_hz=cfg.stream.pos_rate_hz, button=button,
-        utc_offset=float(meta.get("utc_offset", 0.0)),
+        cfg.navigation.nav_config(), cal, run["survey"], emit, run["seq"],
+        rate_hz=run["rate_hz"], pos_rate_hz=cfg.stream.pos_rate_hz, button=button,
+        utc_offset=run["utc_offset"], observers=observers,
     )  # fmt: skip
     for r in rec.records:
         if r.type == FRAMES:
@@ -97,17 +169,19 @@ def find_recordings(path: str | Path) -> list[Path]:
     return sorted(d.parent for d in p.glob("*/stream.rec"))
 
 
-POS_COLUMNS = ("t", "counter", "northing", "westing", "elevation", "vx", "vy", "vz",
-               "roll", "pitch", "heading", "segment", "phase", "valid")  # fmt: skip
-
-
-def summarize(path: str | Path, navigation: dict | None = None) -> dict:
+def summarize(path: str | Path, observers=(), strict: bool = False,
+              setup: ReplaySetup | None = None,
+              navigation: dict | None = None) -> dict:  # fmt: skip
     """Replay one survey (``navigation``: see ``replay_messages``); its figures (what
-    ``insd replay DIR --json`` prints)."""
+    ``insd replay DIR --json`` prints), with what damage cost: ``skipped_records``,
+    ``skipped_bytes``, ``lost_frames`` (in skipped records) and ``truncated`` (why the
+    tail is not a whole record; None if it is)."""
 
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
-        msgs = list(replay_messages(path, ("pos", "seg", "event"), navigation))
+        setup = setup or replay_setup(path, strict, navigation)
+        rec = setup.recording
+        msgs = list(replay_messages(rec, ("pos", "seg", "event"), observers, setup))
     pos = [json.loads(m) for t, m in msgs if t == "pos"]
     segs = [json.loads(m) for t, m in msgs if t == "seg"]
     ev = [json.loads(m) for t, m in msgs if t == "event"]
@@ -122,12 +196,16 @@ def summarize(path: str | Path, navigation: dict | None = None) -> dict:
         "end": None if last is None else {k: last[k] for k in
                                           ("t", "northing", "westing", "elevation", "valid")},
         "closure_m": None if not segs else segs[-1]["end"],
-        "_pos": pos,
+        "skipped_records": rec.skipped_records, "skipped_bytes": rec.skipped_bytes,
+        "lost_frames": rec.lost_frames, "truncated": rec.truncated,
+        "_pos": pos, "_setup": setup,
     }  # fmt: skip
 
 
 def main(args) -> int:
-    """``insd replay DIR [--json] [--out FILE.csv]`` (``args`` a Namespace or a path)."""
+    """``insd replay DIR [--json] [--out FILE.csv] [--strict]`` (``args`` a Namespace or a
+    path): 0; 2 for a recording that cannot be replayed, or, with ``--strict``, one with
+    damaged records (without it they are skipped, counted and warned of)."""
     import sys
 
     path = getattr(args, "path", args)
@@ -135,31 +213,37 @@ def main(args) -> int:
     if not dirs:
         print(f"insd replay: {path}: no recording (no stream.rec)", file=sys.stderr)
         return 2
-    nav = {}
-    if not isinstance(args, (str, Path)):
-        from daq.cli.options import given_fields
-        from ins.config import NavConfig
-
-        nav = given_fields(NavConfig, args)
+    out = getattr(args, "out", None)
+    if out and len(dirs) > 1:
+        names = ", ".join(d.name for d in dirs[:3]) + (", ..." if len(dirs) > 3 else "")
+        print(f"insd replay: {path} holds {len(dirs)} surveys; --out writes one: name its "
+              f"directory ({names})", file=sys.stderr)  # fmt: skip
+        return 2
+    nav = navigation_flags(args)
     if nav:
         print(f"insd replay: navigating with {', '.join(sorted(nav))} over the recording's "
               "config: the messages are not the live ones", file=sys.stderr)  # fmt: skip
+    from daq.trajectory import TrackBuilder, recording_track
+
     results = []
+    strict = bool(getattr(args, "strict", False))
     for d in dirs:
+        builder = TrackBuilder() if out else None
         try:
-            results.append(summarize(d, nav))
+            results.append(summarize(d, [builder] if builder else (), strict,
+                                     navigation=nav))  # fmt: skip
+            if out:
+                from daq.export import write
+
+                write(recording_track(builder, results[-1]["_setup"], d), "csv", out)
+        except RecordingError as e:  # names the file itself
+            print(f"insd replay: {e}", file=sys.stderr)
+            return 2
         except (OSError, ValueError, ReplayMismatch) as e:
             print(f"insd replay: {d}: {e}", file=sys.stderr)
             return 2
-    out = getattr(args, "out", None)
-    if out:
-        with open(out, "w") as f:
-            f.write("survey," + ",".join(POS_COLUMNS) + "\n")
-            for r in results:
-                for m in r["_pos"]:
-                    f.write(m["survey"] + "," + ",".join(str(m[c]) for c in POS_COLUMNS) + "\n")
     for r in results:
-        r.pop("_pos")
+        r.pop("_pos"), r.pop("_setup")
         for w in r["warnings"]:
             print(f"insd replay: warning: {w}", file=sys.stderr)
     if getattr(args, "json", False):

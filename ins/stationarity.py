@@ -34,12 +34,14 @@ def sample_period(t: np.ndarray) -> float:
     return float(np.median(d)) if d.size else 0.002
 
 
-def stationary_stat(samples: np.ndarray, config: NavConfig) -> np.ndarray:
+def stationary_stat(samples: np.ndarray, config: NavConfig,
+                    rate_hz: float | None = None) -> np.ndarray:  # fmt: skip
     """Detector statistic per sample (n,), over a trailing window of
-    ``config.detector_window`` s at the samples' rate (inf until the window is full;
-    NaN samples make their windows inf), in units of the noise of ``config.imu``."""
+    ``config.detector_window`` s at ``rate_hz`` (default: the samples' own rate; inf
+    until the window is full; NaN samples make their windows inf), in units of the
+    noise of ``config.imu``."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
-    rate = 1.0 / sample_period(samples[:, 0])
+    rate = rate_hz or 1.0 / sample_period(samples[:, 0])
     sa, sg = config.imu.sample_sigma(rate)
     out = np.empty(samples.shape[0])
     stationary_series(samples, config.samples("detector_window", rate), sa, sg, out)

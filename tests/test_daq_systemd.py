@@ -32,12 +32,15 @@ def test_the_unit_verifies_silently():
 
 
 @needs_systemd
-def test_the_unit_scores_2_5_or_lower_in_the_security_audit():
+def test_the_unit_scores_1_6_or_lower_in_the_security_audit():
+    """The figure docs/daemon.md states; a change to the unit that raises it fails here."""
     r = subprocess.run(["systemd-analyze", "security", "--offline=yes", str(UNIT)],
                        capture_output=True, text=True, timeout=60)  # fmt: skip
     m = re.search(r"Overall exposure level for insd\.service: (\d+\.\d+)", r.stdout)
     assert m, r.stdout + r.stderr
-    assert float(m.group(1)) <= 2.5
+    assert float(m.group(1)) <= 1.6
+    doc = (ROOT / "docs" / "daemon.md").read_text()
+    assert f"exposure level {m.group(1)}" in doc, "docs/daemon.md must state the figure"
 
 
 def test_the_unit_asks_for_what_the_issue_asks():
@@ -73,6 +76,7 @@ def test_the_daemon_notifies_ready_status_watchdog_and_stopping(tmp_path):
     cfg.write_text(
         f'[stream]\nendpoints = ["tcp://127.0.0.1:{free_port()}"]\nipc = true\n'
         f'[control]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
+        f'[nmea]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
         f'[recording]\ndirectory = "{tmp_path / "rec"}"\n'
     )
     env = dict(os.environ, PYTHONPATH=str(ROOT), NOTIFY_SOCKET=path, WATCHDOG_USEC="1000000",
@@ -121,3 +125,27 @@ def test_a_bad_config_exits_non_zero_naming_the_field_and_starts_nothing(tmp_pat
     assert "stream.endpont: unknown key" in r.stderr
     assert "source.port: Field required" in r.stderr
     assert "INFO" not in r.stderr  # nothing started
+
+
+def test_the_unit_s_documentation_is_where_the_install_puts_it():
+    """Every Documentation= file is one the documented install copies there."""
+    import re
+    import shlex
+
+    unit = (ROOT / "systemd" / "insd.service").read_text()
+    docs = re.search(r"^Documentation=(.*)$", unit, re.M).group(1).split()
+    steps = (ROOT / "docs" / "daemon.md").read_text()
+    block = steps[steps.index("## Installing on the trailer's computer"):]
+    block = block[block.index("```") + 3 : block.index("```", block.index("```") + 3)]
+    installed = set()
+    for command in block.replace("&&", "\n").splitlines():
+        words = shlex.split(command.split("#")[0])
+        if words[:2] == ["sudo", "install"] and "-d" not in words:
+            *sources, dest = [w for w in words[2:] if not w.startswith("-") and w != "644"]
+            for pattern in sources:
+                for f in ROOT.glob(pattern):
+                    installed.add(f"{dest.rstrip('/')}/{f.name}")
+    assert docs
+    for d in docs:
+        path = d.removeprefix("file://")
+        assert path in installed, f"{d}: the install steps never put it there"

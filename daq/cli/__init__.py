@@ -10,14 +10,17 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("run", "subscribe", "control", "status", "simulate", "replay", "calibrate",
-            "experiment", "bench")  # fmt: skip
+COMMANDS = ("run", "subscribe", "control", "status", "simulate", "replay", "export", "report",
+            "calibrate", "experiment", "bench", "keys")  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="insd", description="Real-time strap-down inertial survey (stop-and-go ZUPT)."
     )
+    from daq import __version__
+
+    parser.add_argument("--version", action="version", version=f"insd {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"daq.cli.{name}").register(sub)

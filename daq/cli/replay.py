@@ -12,9 +12,9 @@ import json
 import os
 import sys
 
-from daq.cli.options import add_nav_arguments, nav_config
+from daq.cli.options import OptionError, add_nav_arguments, nav_config
 from daq.config import ConfigError, load_known_points
-from daq.postprocess import navigate, summary, write_positions
+from daq.postprocess import navigate, summary
 from daq.tables import TableError, read_samples
 from ins.marks import MarkError
 
@@ -28,6 +28,30 @@ def _known_points_file(path: str) -> dict:
         raise argparse.ArgumentTypeError(str(e).removeprefix("--known-points: ")) from None
 
 
+def placed(args: argparse.Namespace):
+    """The navigation the flags ask for and the control points, placed: ``--point NAME``
+    takes the start point from a geodetic known point of ``--known-points``, and the
+    geodetic points get their fixed-frame coordinates from the origin. OptionError (exit
+    2) naming the flag when that cannot be done."""
+    from daq.config import localize_points, place_origin
+    from daq.geodesy import Origin
+
+    nav = nav_config(args)
+    points = args.known_points
+    try:
+        if nav.origin.point is not None:
+            if points is None:
+                raise ConfigError(f"--point: {nav.origin.point!r} names a known point: give "
+                                  "--known-points FILE.toml")  # fmt: skip
+            nav = nav.replace(origin=place_origin(Origin.model_validate(
+                nav.origin.model_dump(include=nav.origin.model_fields_set)), points, "--point"))
+        if points:
+            points = localize_points(points, nav.origin, "--known-points")
+    except ConfigError as e:
+        raise OptionError(str(e)) from None
+    return nav, points
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "replay",
@@ -35,8 +59,12 @@ def register(sub) -> None:
         description="Process external data (CSV) or replay a recording made by `insd run`.",
     )
     p.add_argument("path", help="samples CSV file, or a recording directory")
-    p.add_argument("--out", metavar="FILE.csv", help="write positions per sample")
+    p.add_argument("--out", metavar="FILE.csv", help="write the trajectory, every sample, "
+                   "in the columns of `insd export --format csv` (docs/outputs.md)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--strict", action="store_true",
+                   help="a recording: exit 2 on a damaged record rather than skip it with "
+                   "a warning (a cut-off tail is no damage)")  # fmt: skip
     p.add_argument("--marks", choices=("file", "auto"), default="file",
                    help="stops from the CSV's mark column, or found in the data")
     p.add_argument("--known-points", metavar="FILE.toml", type=_known_points_file,
@@ -51,15 +79,28 @@ def main(args: argparse.Namespace) -> int:
         from daq import playback  # the recording format belongs to the daemon
 
         return playback.main(args)
+    if args.strict:
+        print("insd replay: --strict is for a recording directory, not a CSV", file=sys.stderr)
+        return 2
     auto = args.marks == "auto"
+    nav, points = placed(args)
     try:
         table = read_samples(args.path)
-        result = navigate(table, nav_config(args), auto, args.known_points)
+        result = navigate(table, nav, auto, points)
     except (OSError, TableError, MarkError, ValueError) as exc:
         print(f"insd replay: {exc}", file=sys.stderr)
         return 2
     if args.out:
-        write_positions(args.out, result)
+        from daq.export import write
+        from daq.trajectory import track_from_result
+
+        try:
+            track = track_from_result(table, result, nav, points,
+                                      name=os.path.basename(args.path))  # fmt: skip
+            write(track, "csv", args.out)
+        except (OSError, ValueError) as exc:
+            print(f"insd replay: {exc}", file=sys.stderr)
+            return 2
     out = summary(table, result, auto)
     if args.json:
         json.dump(out, sys.stdout)
