@@ -268,7 +268,7 @@ class Navigator:
     def _to_moving(self, t_go: float) -> None:
         rest = self.rest.view()
         if self.phase == Phase.ALIGN:
-            self._align(rest)
+            self._align(rest, t_go)
             self.strategy.begin(rest, t_go)
         else:
             self.strategy.go(rest, t_go)
@@ -281,11 +281,21 @@ class Navigator:
         self.strategy.stop(t_stop)
         self.phase = Phase.STOPPED
 
-    def _align(self, rest: np.ndarray) -> None:
+    def _align(self, rest: np.ndarray, t_go: float = math.nan) -> None:
         cfg = self.config
-        if rest.shape[0] == 0:
-            self.aligned = False
-            return
+        self.align_failed = False
+        n = rest.shape[0]
+        span = float(rest[-1, 0] - rest[0, 0]) if n > 1 else 0.0
+        seconds = span * n / (n - 1) if n > 1 else 0.0  # n samples of a period each
+        if n < 2 or seconds < cfg.align_min:
+            # too few samples to level and to know the biases by: navigated, but flagged
+            self.problems.append(
+                f"alignment: {seconds:.2f} s of standstill ({n} samples) before the go at "
+                f"t={t_go:.3f} s, under align_min ({cfg.align_min:g} s): positions invalid")
+            self.align_failed, self.valid = True, False
+            if n == 0:
+                self.aligned = False
+                return
         f_mean = rest[:, 1:4].mean(axis=0)
         fn = float(np.linalg.norm(f_mean))
         if not 0.5 * G_NOMINAL < fn < 1.5 * G_NOMINAL:
@@ -296,7 +306,6 @@ class Navigator:
             )
             self.aligned, self.align_failed, self.valid = False, True, False
             return
-        self.align_failed = False
         q = level(f_mean, math.radians(cfg.heading))
         if cfg.gravity == Gravity.MEASURED:
             self.earth = self.earth.with_g0(gravity_from_rest(f_mean))

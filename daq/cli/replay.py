@@ -90,6 +90,11 @@ def main(args: argparse.Namespace) -> int:
     except (OSError, TableError, MarkError, ValueError) as exc:
         print(f"insd replay: {exc}", file=sys.stderr)
         return 2
+    short = [p for p in result.problems if p.startswith("alignment: ") and "align_min" in p]
+    if short:
+        # positions from too short a standstill: an error, not a survey to trust
+        print(f"insd replay: {short[0]}", file=sys.stderr)
+        return 2
     if args.out:
         from daq.export import write
         from daq.trajectory import track_from_result
