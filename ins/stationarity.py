@@ -142,13 +142,20 @@ def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
                          f"{max_shift:g} s; kept as marked")  # fmt: skip
             new = tm
         out.append((kind, float(new)))
-    # refinement must not reorder the marks
-    for i in range(1, len(out)):
-        if out[i][1] <= out[i - 1][1]:
+    # refinement must not reorder the marks: a refined mark that would reach its
+    # neighbour (the previous one as refined, the next as pressed) stays as pressed
+    for i in range(len(out)):
+        lo = out[i - 1][1] if i > 0 else -np.inf
+        hi = float(marks[i + 1][1]) if i + 1 < len(out) else np.inf
+        if not lo < out[i][1] < hi and out[i][1] != float(marks[i][1]):
             notes.append(f"{out[i][0]} mark at t={marks[i][1]:.3f} s: refinement would "
                          "reorder the marks; kept as marked")  # fmt: skip
             out[i] = (out[i][0], float(marks[i][1]))
     return out, notes
+
+
+class NoStopError(ValueError):
+    """``auto_marks`` found no stop in data that moves."""
 
 
 def auto_marks(samples, config: NavConfig, min_stay=1.0, min_move=0.5, low_ratio=0.4):
@@ -176,4 +183,15 @@ def auto_marks(samples, config: NavConfig, min_stay=1.0, min_move=0.5, low_ratio
             marks.append(("go", float(t[_onset(stat, b, low)])))
     if marks and marks[-1][0] == "go":
         marks.pop()
+    if not any(k == "stop" for k, _ in marks) and moving.any():
+        # a survey of zero segments would look like a survey: say what the detector saw
+        runs = [(b - a) * dt for a, b in _runs(~moving)]
+        finite = stat[np.isfinite(stat)]
+        med = float(np.median(finite)) if finite.size else float("nan")
+        raise NoStopError(
+            f"no stop found; the detector saw {float(still.mean()) * 100:.0f} % of "
+            f"{(len(t) - 1) * dt:.1f} s still, its longest rest {max(runs, default=0.0):.2f} s "
+            f"(a stop needs {min_stay:g} s after {min_move:g} s of motion); its statistic's "
+            f"median {med:.3g} against the threshold {threshold:g} (window "
+            f"{win} samples): mark the stops, or set navigation.detector_threshold")
     return marks

@@ -10,6 +10,8 @@ from ins.config import NavConfig
 from ins.earth import Earth
 from ins.marks import Phase
 from ins.navigator import Navigator
+from ins.stationarity import NoStopError, refine_marks
+from ins.survey import run_survey
 from tests import motion
 from tests.test_stays import leg
 
@@ -69,3 +71,59 @@ def test_replay_of_a_too_short_alignment_is_exit_2_naming_the_time(tmp_path, cap
     assert err == ("insd replay: alignment: 0.40 s of standstill (201 samples) before the go "
                    f"at t={marks[0][1]:.3f} s, under align_min (1 s): positions invalid\n")
     assert main(["replay", str(tmp_path / "s.csv"), "--align-min", "0.3"]) == 0
+
+
+def vibrating(samples, a, b):
+    """Samples ``a:b`` shaken as a wheel shakes a cart: 0.5 m/s^2 at 13 Hz, vertical
+    (the detector sees motion by it; perfect sensors at constant acceleration look
+    still)."""
+    out = samples.copy()
+    out[a:b, 3] += 0.5 * np.sin(2 * np.pi * 13.0 * out[a:b, 0])
+    return out
+
+
+def moving_without_stop(earth):
+    """Align 5 s, then 30 s of driving that never stops."""
+    a, _ = motion.straight(30.0, 0.3, earth)
+    samples = motion.chain(motion.rest(5.0, earth), a)
+    return vibrating(samples, 2501, samples.shape[0])
+
+
+def test_auto_marks_finding_no_stop_on_moving_data_is_an_error():
+    earth = Earth()
+    samples = moving_without_stop(earth)
+    with pytest.raises(NoStopError) as e:
+        run_survey(samples, "auto", NavConfig(), earth)
+    msg = str(e.value)
+    assert msg.startswith("no stop found; the detector saw 14 % of 35.0 s still, its "
+                          "longest rest 5.00 s (a stop needs 1 s after 0.5 s of motion); ")
+    assert msg.endswith("against the threshold 30 (window 25 samples): mark the stops, or "
+                        "set navigation.detector_threshold")  # fmt: skip
+
+
+def test_replay_marks_auto_without_a_stop_is_exit_2(tmp_path, capsys):
+    write_samples(tmp_path / "m.csv", moving_without_stop(Earth()))
+    assert main(["replay", str(tmp_path / "m.csv"), "--marks", "auto"]) == 2
+    assert capsys.readouterr().err.startswith("insd replay: no stop found; the detector saw ")
+
+
+def test_refinement_never_reorders_marks():
+    # a stop pressed 0.5 s before the cart stops and a go 0.3 s after that press: the
+    # stop refined to the rest would pass the go, so it stays as pressed, and the go
+    # (whose motion the data shows before the stop) too
+    earth = Earth()
+    blocks = [motion.rest(5.0, earth), leg(earth, 0.0, 0.0),
+              motion.rest(3.0, earth, at=(100.0, 0, 0))]  # fmt: skip
+    samples = motion.chain(*blocks)
+    n = np.cumsum([b.shape[0] for b in blocks])
+    samples = vibrating(samples, n[0], n[1])
+    t = samples[:, 0]
+    t_rest = t[n[1]]
+    pressed = [("go", t[n[0]]), ("stop", t_rest - 0.5), ("go", t_rest - 0.2)]
+    out, notes = refine_marks(samples, pressed, NavConfig())
+    assert out[1:] == [("stop", pytest.approx(t_rest - 0.5)), ("go", pytest.approx(t_rest - 0.2))]
+    assert f"stop mark at t={t_rest - 0.5:.3f} s: refinement would reorder the marks; kept " \
+        "as marked" in notes  # fmt: skip
+    # alone, the same stop is refined onto the rest
+    alone, _ = refine_marks(samples, pressed[:2], NavConfig())
+    assert alone[1][1] == pytest.approx(t_rest, abs=0.06)
