@@ -78,6 +78,7 @@ class Navigator:
         self._out = np.empty((n, OUT_COLS))
         self._flags = np.zeros(n, np.uint8)
         self._ok = np.zeros(n, np.bool_)
+        self._limits = self.config.imu.limits()  # the screen's bounds, |f| and |w|
         self._ok8 = self._ok.view(np.uint8)  # the same bytes, as the compiled screen takes them
         self._tclean = np.empty(n)
         self._segno = np.empty(n, np.int32)
@@ -148,6 +149,11 @@ class Navigator:
         if n > self._out.shape[0]:
             self._alloc(max(n, 2 * self._out.shape[0]))
         ok, tclean = self._ok[:n], self._tclean[:n]
+        over = (np.abs(samples[:, 1:7]) > self._limits).any(axis=1)
+        if over.any():
+            # beyond the IMU's range (or absurd, 1e308): no reading, rejected like a NaN
+            samples = samples.copy()
+            samples[over, 1:7] = np.nan
         t_before = self.t_last
         self.t_last, nbad = strapdown.screen(samples, self.t_last, tclean, self._ok8[:n])
         self._clean = nbad == 0

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from daq.cli import main
+from hal.sim.sensors import preset_spec
 from ins.config import NavConfig
 from ins.earth import Earth
 from ins.marks import Phase
@@ -127,3 +128,25 @@ def test_refinement_never_reorders_marks():
     # alone, the same stop is refined onto the rest
     alone, _ = refine_marks(samples, pressed[:2], NavConfig())
     assert alone[1][1] == pytest.approx(t_rest, abs=0.06)
+
+
+@pytest.mark.parametrize("value", [1e308, -1e308, 5000.0])
+def test_a_sample_beyond_the_range_is_rejected_like_a_nan(value):
+    earth = Earth()
+    samples, marks = short_alignment(earth, align=2.0)
+    cfg = NavConfig(strategy="stop-and-go", imu=preset_spec("mems", "mems"))
+    bad = samples.copy()
+    k = int(np.searchsorted(samples[:, 0], marks[0][1])) + 1000  # moving
+    bad[k, 4] = value  # rad/s: beyond the mems gyro's 2000 deg/s
+    bad[k + 1, 1] = value if abs(value) > 1e4 else 1000.0  # m/s^2: beyond 16 g
+    nan = samples.copy()
+    nan[k, 4] = nan[k + 1, 1] = np.nan
+    got, want = Navigator(cfg, earth), Navigator(cfg, earth)
+    for nav in (got, want):
+        for m in marks:
+            nav.mark(*m)
+    got.process(bad)
+    want.process(nan)
+    assert got.counts["rejected"] == want.counts["rejected"] == 2
+    assert np.array_equal(got.position, want.position)
+    assert np.isfinite(got.position).all()
