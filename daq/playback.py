@@ -247,7 +247,9 @@ def main(args) -> int:
         for w in r["warnings"]:
             print(f"insd replay: warning: {w}", file=sys.stderr)
     if getattr(args, "json", False):
-        print(json.dumps(results[0] if len(results) == 1 else results, indent=2))
+        from daq.strictjson import dumps
+
+        print(dumps(results[0] if len(results) == 1 else results, indent=2))
     else:
         for r in results:
             e = r["end"] or {}

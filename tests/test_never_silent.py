@@ -1,11 +1,14 @@
 """Never a silently wrong position: a short alignment, no stop found, marks kept in
 order, strict JSON, absurd samples."""
 
+import json
+import math
 
 import numpy as np
 import pytest
 
 from daq.cli import main
+from daq.strictjson import dumps, strict
 from hal.sim.sensors import preset_spec
 from ins.config import NavConfig
 from ins.earth import Earth
@@ -128,6 +131,20 @@ def test_refinement_never_reorders_marks():
     # alone, the same stop is refined onto the rest
     alone, _ = refine_marks(samples, pressed[:2], NavConfig())
     assert alone[1][1] == pytest.approx(t_rest, abs=0.06)
+
+
+def test_json_is_strict_with_the_reasons_in_problems():
+    out = strict({"end": [1.0, math.nan], "eps": math.inf, "problems": ["x"]})
+    assert out == {"end": [1.0, None], "eps": None,
+                   "problems": ["x", "end[1]: NaN, not a number: null",
+                                "eps: inf, not finite: null"]}  # fmt: skip
+    text = dumps({"a": np.float64("nan")})
+
+    def refuse(c):
+        raise AssertionError(f"{c} in strict JSON")
+
+    assert json.loads(text, parse_constant=refuse) == {
+        "a": None, "problems": ["a: NaN, not a number: null"]}
 
 
 @pytest.mark.parametrize("value", [1e308, -1e308, 5000.0])

@@ -8,7 +8,6 @@ is a recording of ``insd run`` and is replayed exactly (daq.playback).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
@@ -108,8 +107,9 @@ def main(args: argparse.Namespace) -> int:
             return 2
     out = summary(table, result, auto)
     if args.json:
-        json.dump(out, sys.stdout)
-        sys.stdout.write("\n")
+        from daq.strictjson import dumps
+
+        sys.stdout.write(dumps(out) + "\n")
     else:
         e = out["end_estimate"]
         line = (f"{out['samples']} samples, {out['segments']} segments, end at "

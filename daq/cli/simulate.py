@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from daq.cli.options import add_model_arguments, add_nav_arguments, model_from_args, nav_config
@@ -46,8 +45,9 @@ def main(args: argparse.Namespace) -> int:
     if args.out:
         write_csv(args.out, sim, marks, result)
     if args.json:
-        json.dump(out, sys.stdout)
-        sys.stdout.write("\n")
+        from daq.strictjson import dumps
+
+        sys.stdout.write(dumps(out) + "\n")
     else:
         print(
             f"{scenario.route}: {out['distance_m']:.1f} m in {out['duration_s']:.1f} s, "
