@@ -73,7 +73,58 @@ def register(sub) -> None:
     r.add_argument("--out", metavar="DIR", help="write rows.json, summary.md and eps_h.png")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=smoother_main)
+    i = exp.add_parser(
+        "instruments",
+        help="each IMU preset with each strategy on the hand-cart survey (issue 11)",
+        description="Each IMU preset (ja5v+fog, ja5v+vibration, tactical, mems, "
+        "perfect) surveyed by each strategy on the paper route at 1 m/s with 2 s stays: "
+        "writes instruments.csv, instruments.md, rows.json and instruments.png into --out.",
+    )
+    i.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    i.add_argument("--seeds", type=_positive_int, default=2, help="seeds per configuration")
+    i.add_argument("--intervals", type=_floats, default=(10.0, 3.0), metavar="M,M,...",
+                   help="stop intervals, m (default 10,3)")  # fmt: skip
+    i.add_argument("--instruments", default=None, metavar="NAME,...",
+                   help="only these presets (fog, vibration, tactical, mems, perfect)")
+    i.add_argument("--speed", type=float, default=1.0, help="cruise speed, m/s")
+    i.add_argument("--stay", type=float, default=2.0, help="seconds at each stop")
+    i.set_defaults(func=instruments_main)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def instruments_main(args: argparse.Namespace) -> int:
+    from daq.study import instruments as study
+
+    survey = {"route": "paper", "speed": args.speed, "stay": args.stay}
+
+    def progress(i, n):
+        sys.stderr.write(f"\r{i}/{n} surveys")
+        sys.stderr.flush()
+
+    only = args.instruments.split(",") if args.instruments else None
+    rows = study.run(args.seeds, args.intervals, survey, progress, only)
+    if not rows:
+        names = ", ".join(g for _, _, g in study.INSTRUMENTS)
+        print(f"insd experiment instruments: --instruments {args.instruments}: none of "
+              f"{names}", file=sys.stderr)  # fmt: skip
+        return 2
+    sys.stderr.write("\n")
+    tab = study.table(rows)
+    os.makedirs(args.out, exist_ok=True)
+    iv = ",".join(f"{x:g}" for x in args.intervals)
+    command = (f"insd experiment instruments --out DIR --seeds {args.seeds} --intervals {iv} "
+               f"--speed {args.speed:g} --stay {args.stay:g}")  # fmt: skip
+    if args.instruments:
+        command += f" --instruments {args.instruments}"
+    with open(os.path.join(args.out, "rows.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    study.write_csv(tab, os.path.join(args.out, "instruments.csv"))
+    md = study.markdown(tab, command)
+    with open(os.path.join(args.out, "instruments.md"), "w") as f:
+        f.write(md)
+    study.figure(tab, os.path.join(args.out, "instruments.png"), survey)
+    print(md)
+    return 0
 
 
 def main(args: argparse.Namespace) -> int:

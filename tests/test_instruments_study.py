@@ -1,0 +1,31 @@
+"""insd experiment instruments: the table, the figure, and what it measures."""
+
+import csv
+
+from daq.cli import main
+
+
+def test_instruments_writes_the_table_and_the_figure(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert main(["experiment", "instruments", "--out", str(out), "--seeds", "1",
+                 "--intervals", "10", "--instruments", "perfect,fog"]) == 0  # fmt: skip
+    md = capsys.readouterr().out
+    assert md.startswith("### Stops every 10 m: median eps_h over 1 seeds (m)")
+    rows = list(csv.DictReader(open(out / "instruments.csv")))
+    assert {r["instrument"] for r in rows} == {"perfect", "ja5v+fog (paper)"}
+    assert len(rows) == 2 * 5  # each method
+    eps = {(r["instrument"], r["method"]): float(r["eps_h_median_m"]) for r in rows}
+    # perfect sensors: the paper's ZUPT removes nothing; the paper's instrument: its
+    # bias correction is what makes the paper's method work
+    assert eps["perfect", "paper, bias corr."] < 1e-2
+    assert eps["ja5v+fog (paper)", "paper, no bias corr."] > \
+        5 * eps["ja5v+fog (paper)", "paper, bias corr."]  # fmt: skip
+    assert (out / "instruments.png").stat().st_size > 20000
+    assert "| perfect |" in (out / "instruments.md").read_text()
+
+
+def test_instruments_refuses_an_unknown_preset(tmp_path, capsys):
+    assert main(["experiment", "instruments", "--out", str(tmp_path), "--instruments",
+                 "nope"]) == 2  # fmt: skip
+    assert "--instruments nope: none of fog, vibration, tactical, mems, perfect" in \
+        capsys.readouterr().err  # fmt: skip
