@@ -105,7 +105,8 @@ def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
     A go moves to the sample where motion began (the detector's first persistent
     detection within ``max_shift`` s of the mark, backtracked to where the statistic
     was last below ``low_ratio * threshold``); a stop to the first sample of a rest
-    of at least ``min_rest`` s within ``max_shift`` s. A mark with nothing of the
+    of at least ``min_rest`` s within ``max_shift`` s. Only earlier for a go and later
+    for a stop: a press the data shows inside the motion. A mark with nothing of the
     kind near it is kept as it is and noted.
     """
     t = samples[:, 0]
@@ -136,6 +137,12 @@ def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
             ok = ok[ok < b - a]
             if ok.size:
                 new = t[max(_rest_start(stat, a + int(ok[0]), low, win), a)]
+        if new is not None and (new > tm if kind == "go" else new < tm):
+            # only toward more of the motion in its segment: a go earlier, a stop later.
+            # A segment with some rest at its ends is what the ZUPT assumes anyway; one
+            # cut while the platform moves is not (a detector that misses a slow cart's
+            # gentle start and end put the marks 0.7 s inside the motion on a hand cart)
+            new = tm
         if new is None:
             notes.append(f"{kind} mark at t={tm:.3f} s: the data shows no "
                          f"{'start of motion' if kind == 'go' else 'rest'} within "

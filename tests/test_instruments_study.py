@@ -29,3 +29,29 @@ def test_instruments_refuses_an_unknown_preset(tmp_path, capsys):
                  "nope"]) == 2  # fmt: skip
     assert "--instruments nope: none of fog, vibration, tactical, mems, perfect" in \
         capsys.readouterr().err  # fmt: skip
+
+
+def test_mems_hand_cart_the_smoother_beats_the_paper_twice_over():
+    # issue 11's target: stops every 10 m, 2 s stays, 1 m/s, the mems preset. The
+    # detector misses the cart's gentle start and end: refinement may only move a go
+    # earlier and a stop later, never into the motion
+    from hal.sim import simulate
+    from hal.sim.sensors import preset_spec
+    from ins import metrics
+    from ins.config import NavConfig
+    from ins.stationarity import refine_marks
+    from ins.survey import run_survey
+
+    sim = simulate(route="paper", speed=1.0, interval=10.0, stay=2.0, gyro="mems",
+                   accel="mems", seed=3)  # fmt: skip
+    spec = preset_spec("mems", "mems")
+    refined, _ = refine_marks(sim.samples, list(sim.marks), NavConfig(imu=spec))
+    for (kind, pressed), (_, t) in zip(sim.marks, refined, strict=True):
+        assert t <= pressed if kind == "go" else t >= pressed
+    eps = {}
+    for name, fields in (("paper", {"strategy": "stop-and-go", "bias_correction": True}),
+                         ("smoother", {"strategy": "smoother"})):  # fmt: skip
+        r = run_survey(sim.samples, list(sim.marks), NavConfig(imu=spec, **fields), sim.earth)
+        k = r.end_index(sim.marks)
+        eps[name] = metrics.eps_h(r.corrected[k], sim.truth.r[k])
+    assert eps["smoother"] * 2 < eps["paper"], eps
