@@ -193,6 +193,7 @@ def summarize(path: str | Path, observers=(), strict: bool = False,
         "segments": len(segs),
         "marks": sum(1 for e in ev if e["kind"] in ("stop", "go") and e["accepted"]),
         "marks_rejected": sum(1 for e in ev if e["kind"] in ("stop", "go") and not e["accepted"]),
+        "problems": [e.get("detail", "") for e in ev if e["kind"] == "problem"],
         "end": None if last is None else {k: last[k] for k in
                                           ("t", "northing", "westing", "elevation", "valid")},
         "closure_m": None if not segs else segs[-1]["end"],
@@ -241,6 +242,12 @@ def main(args) -> int:
             return 2
         except (OSError, ValueError, ReplayMismatch) as e:
             print(f"insd replay: {d}: {e}", file=sys.stderr)
+            return 2
+    for r in results:
+        short = [p for p in r["problems"] if p.startswith("alignment: ") and "align_min" in p]
+        if short:
+            # positions from too short a standstill: an error, not a survey to trust
+            print(f"insd replay: {r['recording']}: {short[0]}", file=sys.stderr)
             return 2
     for r in results:
         r.pop("_pos"), r.pop("_setup")

@@ -293,7 +293,7 @@ class Navigator:
         n = rest.shape[0]
         span = float(rest[-1, 0] - rest[0, 0]) if n > 1 else 0.0
         seconds = span * n / (n - 1) if n > 1 else 0.0  # n samples of a period each
-        if n < 2 or seconds < cfg.align_min:
+        if n == 0 or (cfg.align_min > 0 and (n < 2 or seconds < cfg.align_min)):
             # too few samples to level and to know the biases by: navigated, but flagged
             self.problems.append(
                 f"alignment: {seconds:.2f} s of standstill ({n} samples) before the go at "

@@ -99,3 +99,21 @@ def test_without_a_longitude_the_geodetic_fields_are_null():
     m = json.loads(got[-1].to_json())
     assert m["lat"] is None and m["lon"] is None and m["h"] is None
     assert m["grid_easting"] is None and m["northing"] == m["x"]
+
+
+def test_a_too_short_alignment_is_a_problem_event_and_invalid_positions():
+    # the fake board's simulated survey aligns 10 s: the daemon told to want 20
+    board = FakeBoard.from_sim(scenario=Scenario(interval=10.0, seed=2))
+    blk = board.block()
+    got = []
+    seq = {"pos": 0, "seg": 0, "event": 0, "status": 0}
+    p = Pipeline(NavConfig(strategy="stop-and-go", align_min=20.0), board.cal, "test",
+                 lambda topic, msg: got.append((topic, msg)), seq,
+                 button=DinButton(ButtonConfig(source="din")))  # fmt: skip
+    p.feed(blk[: board.mark_index[1] + 10])
+    problems = [m for t, m in got if t == "event" and m.kind == "problem"]
+    assert len(problems) == 1
+    assert problems[0].detail.startswith("alignment: 10.")
+    assert problems[0].detail.endswith("under align_min (20 s): positions invalid")
+    moving = [m for t, m in got if t == "pos" and m.phase == "moving"]
+    assert moving and not any(m.valid for m in moving)

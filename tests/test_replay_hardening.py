@@ -17,7 +17,9 @@ from tests.test_hardening_recorder import spans
 
 @pytest.fixture
 def recording(tmp_path):
-    cfg = DaemonConfig()
+    # (60 frames whose button goes at the second: no alignment to speak of, which
+    # replay refuses unless the snapshot asks for none)
+    cfg = DaemonConfig.model_validate({"navigation": {"align_min": 0.0}})
     snap = {"daemon": cfg.model_dump(mode="json"),
             "calibration": cfg.calibration_config().model_dump(mode="json")}  # fmt: skip
     d = tmp_path / "s1"

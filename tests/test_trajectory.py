@@ -200,6 +200,13 @@ def test_export_of_a_recording_with_navigation_flags_navigates_it_as_replay(
     assert again != (tmp_path / "live.csv").read_bytes()
 
 
+def test_replay_of_a_recording_with_too_short_an_alignment_is_exit_2(recording, capsys):
+    assert main(["replay", str(recording), "--align-min", "1000"]) == 2
+    err = capsys.readouterr().err.splitlines()[-1]
+    assert err.startswith(f"insd replay: {recording}: alignment: ")
+    assert err.endswith("s, under align_min (1000 s): positions invalid")
+
+
 def test_export_of_a_csv_without_an_origin_says_how_to_place_it(tmp_path, capsys):
     assert main(["simulate", "--seed", "3", "--out", str(tmp_path / "s.csv")]) == 0
     capsys.readouterr()
