@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from daq.tables import SAMPLE_COLUMNS, read_samples
+from daq.tables import SAMPLE_COLUMNS, TableError, read_samples
 
 CHANNELS = SAMPLE_COLUMNS[1:]  # ax ay az gx gy gz
 SENSORS = {"accel": CHANNELS[:3], "gyro": CHANNELS[3:]}
@@ -295,11 +295,38 @@ def analyse(
 
 
 def load_samples(path) -> np.ndarray:
-    """The (n, 7) samples t, ax, ay, az, gx, gy, gz of a sample table (the replay
-    format of README, ``daq.tables``: CSV, Parquet or Arrow; other columns are ignored,
-    empty cells and ``nan`` read as NaN, which ``analyse`` refuses by line).
-    ``TableError`` names the file, line and column."""
+    """The (n, 7) samples t, ax, ay, az, gx, gy, gz of a recording directory of
+    ``insd run`` (its frames through its calibration snapshot, t = counter / rate) or
+    of a sample table (the replay format of README, ``daq.tables``: CSV, Parquet or
+    Arrow; other columns are ignored, empty cells and ``nan`` read as NaN, which
+    ``analyse`` refuses by line). ``TableError`` names the file, line and column."""
+    path = Path(path)
+    if path.is_dir():
+        return load_recording(path)
     return read_samples(path).samples
+
+
+def load_recording(path) -> np.ndarray:
+    """The (n, 7) samples of a recording directory (``daq.recorder``): every frame,
+    t = counter / the recorded rate (s), counts through the recording's calibration
+    snapshot to m/s^2 and rad/s."""
+    from daq.recorder import Recording
+    from hal.calibration import Calibration
+    from hal.config import CalibrationConfig
+
+    path = Path(path)
+    try:
+        rec = Recording(path)
+    except FileNotFoundError as e:
+        raise TableError(str(e)) from None
+    rate = float(rec.meta.get("rate_hz") or rec.config["daemon"]["source"].get("rate_hz", 500.0))
+    cal = Calibration(CalibrationConfig.model_validate(rec.config["calibration"]))
+    blocks = [(b.counter, b.counts) for b in rec.frames()]
+    if not blocks:
+        raise TableError(f"{path}: the recording has no frames")
+    counter = np.concatenate([c for c, _ in blocks]).astype(float)
+    counts = np.concatenate([k for _, k in blocks])
+    return np.column_stack([counter / rate, cal.apply(counts)])
 
 
 # --- the Allan deviation and the fit ------------------------------------------------
@@ -917,22 +944,9 @@ def _base_tables(base) -> dict:
 
 
 def _preset_table(m) -> dict:
-    """A simulator preset in the IMU description's terms: its constant bias stands
-    for the turn-on bias, its largest scale-factor and misalignment values for the
-    bounds (as ``SensorModel.drawn`` reads them)."""
-    t = {
-        "noise_density": m.noise_density.tolist(),
-        "bias_instability": m.bias_gm_sigma.tolist(),
-        "bias_tau": m.bias_gm_tau,
-        "rate_random_walk": m.bias_rw.tolist(),
-        "turn_on_bias": np.abs(m.bias).tolist(),
-        "scale_factor": float(np.max(np.abs(m.scale_factor))),
-        "misalignment": float(np.max(np.abs(m.misalignment))),
-    }
-    for key in ("range", "resolution", "bandwidth"):
-        if getattr(m, key) is not None:
-            t[key] = float(getattr(m, key))
-    return t
+    """A simulator preset in the IMU description's terms (``SensorModel.spec``: the
+    class the preset instrument stands for), as a TOML table."""
+    return m.spec().model_dump(exclude_none=True)
 
 
 def _describe(fit: NoiseFit) -> str:

@@ -36,7 +36,7 @@ import numpy as np
 
 from ins.config import NavConfig
 from ins.marks import Phase
-from ins.stationarity import stationary_stat
+from ins.stationarity import sample_period, stationary_stat
 
 ROLL_S = 1.0  # s of rolling that settle the phase
 REST_S = 2.0  # s at rest while moving that make a stop
@@ -57,9 +57,10 @@ class Verdict:
 class PhaseCheck:
     """The detector against the navigator's phase, fed batch by batch while armed."""
 
-    def __init__(self, config: NavConfig):
-        self.noise = config.noise
-        self.win = int(config.detector_window)
+    def __init__(self, config: NavConfig, rate_hz: float | None = None):
+        self.config = config
+        self.rate_hz = rate_hz  # the source's; else the samples' own, at the first feed
+        self.win = config.samples("detector_window", rate_hz) if rate_hz else 0
         self.threshold = float(config.detector_threshold)
         self.armed = False
         self.arms = 0
@@ -84,7 +85,10 @@ class PhaseCheck:
             return None
         k = self._tail.shape[0]
         both = np.concatenate((self._tail, samples)) if k else samples
-        stat = stationary_stat(both, self.noise, self.win)[k:]
+        if not self.rate_hz:
+            self.rate_hz = 1.0 / sample_period(both[:, 0])
+            self.win = self.config.samples("detector_window", self.rate_hz)
+        stat = stationary_stat(both, self.config, self.rate_hz)[k:]
         known = np.isfinite(stat)  # the window is full (and holds no bad sample)
         still = stat < self.threshold
         self._tail = both[-(self.win - 1):].copy() if self.win > 1 else both[:0]

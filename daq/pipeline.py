@@ -75,7 +75,7 @@ class Pipeline:
         observers=(),
     ):
         self.nav_config = nav_config
-        self.nav = make_navigator(nav_config)
+        self.nav = make_navigator(nav_config, rate_hz=rate_hz)
         self.cal = calibration
         self.survey = survey
         self.emit = emit
@@ -106,7 +106,7 @@ class Pipeline:
         # phase is checked against the data (daq.phasecheck), and until that agrees no
         # stop makes positions valid again
         lossy = button is not None and button.config.mode in ("toggle", "two-button")
-        self.phase_check = PhaseCheck(nav_config) if lossy else None
+        self.phase_check = PhaseCheck(nav_config, rate_hz) if lossy else None
         self._clear_after = -math.inf  # a stop clears a gap only at or after this (s)
 
     def _next(self, topic: str) -> int:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from daq.config import DaemonConfig, format_errors, upgrade
+from daq.config import DaemonConfig, format_errors, upgrade, with_navigation
 from daq.pipeline import Pipeline
 from daq.recorder import EVENT, FRAMES, MARK, Recording, RecordingError
 from hal.button import DinButton
@@ -52,10 +52,24 @@ class ReplaySetup:
     run: dict  # survey, rate_hz, utc_offset, seq: checked, with their defaults
 
 
-def replay_setup(path: str | Path | Recording, strict: bool = False) -> ReplaySetup:
+def navigation_flags(args) -> dict:
+    """The navigation fields given as flags (``daq.cli.options.given_fields``); {} for
+    a path or a Namespace without them."""
+    if isinstance(args, (str, Path)):
+        return {}
+    from daq.cli.options import given_fields
+    from ins.config import NavConfig
+
+    return given_fields(NavConfig, args)
+
+
+def replay_setup(path: str | Path | Recording, strict: bool = False,
+                 navigation: dict | None = None) -> ReplaySetup:  # fmt: skip
     """The setup of a recording (a survey directory, or one opened as a
     :class:`Recording`); RecordingError naming the file and the key when its
-    ``config.json`` or ``meta.json`` lacks one or has a wrong one."""
+    ``config.json`` or ``meta.json`` lacks one or has a wrong one. ``navigation``:
+    fields of ``[navigation]`` over the recording's (``replay_messages``); a ValueError
+    when they do not make a valid config."""
     rec = path if isinstance(path, Recording) else Recording(path, strict=strict)
     conf, meta = rec.dir / "config.json", rec.dir / "meta.json"
     for key in ("daemon", "calibration"):
@@ -67,6 +81,12 @@ def replay_setup(path: str | Path | Recording, strict: bool = False) -> ReplaySe
     except ValidationError as e:
         first = format_errors(e).splitlines()[0]
         raise RecordingError(f"{conf}: {first}") from None
+    if navigation:
+        try:
+            cfg = DaemonConfig.model_validate(
+                with_navigation(cfg.model_dump(mode="json"), navigation))
+        except ValidationError as e:
+            raise ValueError(format_errors(e).splitlines()[0]) from None
     survey = rec.meta.get("survey")
     if not isinstance(survey, str) or not survey:
         raise RecordingError(f"{meta}: no 'survey' (the survey's id)")
@@ -90,13 +110,15 @@ def replay_setup(path: str | Path | Recording, strict: bool = False) -> ReplaySe
 
 def replay_messages(
     path: str | Path | Recording, topics=("pos", "seg", "event"), observers=(),
-    setup: ReplaySetup | None = None, strict: bool = False,
+    setup: ReplaySetup | None = None, strict: bool = False, navigation: dict | None = None,
 ) -> Iterator[tuple[str, bytes]]:  # fmt: skip
     """``(topic, JSON bytes)`` of every message the survey's pipeline produces (``path``
     a survey directory, or one opened as a :class:`Recording`); ``observers`` see its
     states and segments as the daemon's did (``daq.pipeline``); ``strict``: damaged
-    records raise RecordingError instead of being skipped with a warning."""
-    setup = setup or replay_setup(path, strict)
+    records raise RecordingError instead of being skipped with a warning; with
+    ``navigation`` (fields of ``[navigation]``, e.g. ``{"nhc": False}``) over the
+    recording's own, navigated again otherwise (no longer the live messages)."""
+    setup = setup or replay_setup(path, strict, navigation)
     rec, cfg, cal, run = setup.recording, setup.config, setup.calibration, setup.run
     out: list[tuple[str, bytes]] = []
 
@@ -148,14 +170,16 @@ def find_recordings(path: str | Path) -> list[Path]:
 
 
 def summarize(path: str | Path, observers=(), strict: bool = False,
-              setup: ReplaySetup | None = None) -> dict:  # fmt: skip
-    """Replay one survey; its figures (what ``insd replay DIR --json`` prints), with what
-    damage cost: ``skipped_records``, ``skipped_bytes``, ``lost_frames`` (in skipped
-    records) and ``truncated`` (why the tail is not a whole record; None if it is)."""
+              setup: ReplaySetup | None = None,
+              navigation: dict | None = None) -> dict:  # fmt: skip
+    """Replay one survey (``navigation``: see ``replay_messages``); its figures (what
+    ``insd replay DIR --json`` prints), with what damage cost: ``skipped_records``,
+    ``skipped_bytes``, ``lost_frames`` (in skipped records) and ``truncated`` (why the
+    tail is not a whole record; None if it is)."""
 
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
-        setup = setup or replay_setup(path, strict)
+        setup = setup or replay_setup(path, strict, navigation)
         rec = setup.recording
         msgs = list(replay_messages(rec, ("pos", "seg", "event"), observers, setup))
     pos = [json.loads(m) for t, m in msgs if t == "pos"]
@@ -169,6 +193,7 @@ def summarize(path: str | Path, observers=(), strict: bool = False,
         "segments": len(segs),
         "marks": sum(1 for e in ev if e["kind"] in ("stop", "go") and e["accepted"]),
         "marks_rejected": sum(1 for e in ev if e["kind"] in ("stop", "go") and not e["accepted"]),
+        "problems": [e.get("detail", "") for e in ev if e["kind"] == "problem"],
         "end": None if last is None else {k: last[k] for k in
                                           ("t", "northing", "westing", "elevation", "valid")},
         "closure_m": None if not segs else segs[-1]["end"],
@@ -195,6 +220,10 @@ def main(args) -> int:
         print(f"insd replay: {path} holds {len(dirs)} surveys; --out writes one: name its "
               f"directory ({names})", file=sys.stderr)  # fmt: skip
         return 2
+    nav = navigation_flags(args)
+    if nav:
+        print(f"insd replay: navigating with {', '.join(sorted(nav))} over the recording's "
+              "config: the messages are not the live ones", file=sys.stderr)  # fmt: skip
     from daq.trajectory import TrackBuilder, recording_track
 
     results = []
@@ -202,7 +231,8 @@ def main(args) -> int:
     for d in dirs:
         builder = TrackBuilder() if out else None
         try:
-            results.append(summarize(d, [builder] if builder else (), strict))
+            results.append(summarize(d, [builder] if builder else (), strict,
+                                     navigation=nav))  # fmt: skip
             if out:
                 from daq.export import write
                 from daq.tables import table_format
@@ -215,11 +245,19 @@ def main(args) -> int:
             print(f"insd replay: {d}: {e}", file=sys.stderr)
             return 2
     for r in results:
+        short = [p for p in r["problems"] if p.startswith("alignment: ") and "align_min" in p]
+        if short:
+            # positions from too short a standstill: an error, not a survey to trust
+            print(f"insd replay: {r['recording']}: {short[0]}", file=sys.stderr)
+            return 2
+    for r in results:
         r.pop("_pos"), r.pop("_setup")
         for w in r["warnings"]:
             print(f"insd replay: warning: {w}", file=sys.stderr)
     if getattr(args, "json", False):
-        print(json.dumps(results[0] if len(results) == 1 else results, indent=2))
+        from daq.strictjson import dumps
+
+        print(dumps(results[0] if len(results) == 1 else results, indent=2))
     else:
         for r in results:
             e = r["end"] or {}

@@ -187,12 +187,15 @@ def recording_meta(setup, path) -> dict:
     }  # fmt: skip
 
 
-def track_from_recording(path, rate_hz: float | None = None) -> Track:
+def track_from_recording(path, rate_hz: float | None = None,
+                         navigation: dict | None = None) -> Track:  # fmt: skip
     """The trajectory of one recorded survey (a directory of ``insd run``): the daemon's
-    pipeline replayed exactly, observed by a :class:`TrackBuilder`."""
+    pipeline replayed exactly, observed by a :class:`TrackBuilder`; with ``navigation``
+    (fields of ``[navigation]``) over the recording's, navigated again as ``insd replay``
+    does with the navigation flags."""
     from daq.playback import replay_messages, replay_setup
 
-    setup = replay_setup(path)
+    setup = replay_setup(path, navigation=navigation)
     builder = TrackBuilder(rate_hz)
     for _ in replay_messages(path, topics=(), observers=[builder], setup=setup):
         pass

@@ -15,7 +15,7 @@ from enum import StrEnum
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .earth import DEFAULT_LATITUDE, Earth
-from .imunoise import ImuNoise
+from .imu import PAPER_IMU, ImuSpec
 
 
 class Strategy(StrEnum):
@@ -98,6 +98,9 @@ class Origin(BaseModel):
         return self.longitude is not None
 
 
+DETECTOR_MAX = 1024  # the detector's largest window, samples (ins.eskf.DET_MAX)
+
+
 class NavConfig(BaseModel):
     """What the navigator needs to know (frozen; unknown keys are errors)."""
 
@@ -111,6 +114,12 @@ class NavConfig(BaseModel):
         "before each go) and remove them in the next segment")  # fmt: skip
     bias_window: float = Field(
         1.0, gt=0, description="s of each stay, just before the go, averaged for the biases")
+    bias_window_min: float = Field(
+        0.5, ge=0, description="shortest still time a stay's biases are estimated from, s; "
+        "a shorter stay keeps the previous biases (stop-and-go; 0: any)")  # fmt: skip
+    align_min: float = Field(
+        1.0, ge=0, description="shortest alignment standstill, s: a shorter one (or one "
+        "that moves) fails the alignment, its positions invalid (0: any)")  # fmt: skip
     gravity: Gravity = Field(
         Gravity.MEASURED, description="|g| from the alignment standstill (absorbs the vertical "
         "accelerometer's bias and scale error), or the normal-gravity formula")  # fmt: skip
@@ -125,18 +134,25 @@ class NavConfig(BaseModel):
         "positions until the next stop, s")  # fmt: skip
     max_rest_buffer: float = Field(
         60.0, gt=0, description="s of standstill kept for the alignment and late marks")
-    noise: ImuNoise = Field(
-        default_factory=ImuNoise, description="the sensors' noise (smoother): the filter's "
-        "process and measurement noise and the detector's scale follow from it")  # fmt: skip
-    epoch_samples: int = Field(
-        10, ge=1, le=1000, description="samples per filter epoch (smoother)")
+    imu: ImuSpec = Field(
+        PAPER_IMU, description="the IMU description (docs/imu.md; default: the paper's "
+        "JA-5V and FOG): the filter's noise and priors, the detector's scale and the "
+        "sensors' range follow from it")  # fmt: skip
+    epoch: float = Field(
+        0.02, gt=0, le=1.0, description="filter epoch, s (smoother): the covariance is "
+        "propagated and the updates taken once per epoch, of at least one sample")  # fmt: skip
     zupt_sigma: float = Field(
         0.005, gt=0, description="1-sigma of a zero-velocity update, m/s (smoother)")
     settle: float = Field(
         1.0, ge=0, description="s of updates at rest into a stay before its segment is "
         "smoothed and published (smoother)")  # fmt: skip
-    detector_window: int = Field(
-        25, ge=2, le=256, description="stationarity detector window, samples")
+    detector_window: float = Field(
+        0.05, gt=0, le=0.5, description="stationarity detector window, s (at least 2 "
+        "samples, at most 1024)")  # fmt: skip
+    detector_turns: bool = Field(
+        True, description="the detector sees turns (the mean rate against the bias "
+        "estimate): a platform turned at a stop is not still, and the paper's method "
+        "follows the turn (off: the window's variance only, as insd 0.1)")  # fmt: skip
     detector_threshold: float = Field(
         30.0, gt=0, description="stationarity detector threshold, in units of the sensors' "
         "noise variance (about 6 at rest)")  # fmt: skip
@@ -163,6 +179,9 @@ class NavConfig(BaseModel):
             if moved:
                 raise ValueError(f"{', '.join(moved)}: moved to [navigation.origin] (the start "
                                  "point: latitude, longitude, height, declination, grid)")
+            if "noise" in data:
+                raise ValueError("noise: replaced by imu, the IMU description of docs/imu.md "
+                                 "([navigation.imu], or --imu FILE.toml)")
         return data
 
     @model_validator(mode="after")
@@ -171,6 +190,25 @@ class NavConfig(BaseModel):
             if isinstance(value, float) and not math.isfinite(value):
                 raise ValueError(f"{name}: must be a finite number, not {value}")
         return self
+
+    @model_validator(mode="after")
+    def _windows(self) -> NavConfig:
+        if self.bias_window_min > self.bias_window:
+            raise ValueError(f"bias_window_min: {self.bias_window_min:g} s is longer than "
+                             f"bias_window ({self.bias_window:g} s)")  # fmt: skip
+        return self
+
+    def samples(self, name: str, rate_hz: float) -> int:
+        """The number of samples of the time field ``name`` (``epoch``,
+        ``detector_window``) at ``rate_hz``: the nearest count, at least the field's
+        minimum (1 sample an epoch, 2 a detector window); ValueError naming the field
+        when it does not fit the rate."""
+        least, most = {"epoch": (1, None), "detector_window": (2, DETECTOR_MAX)}[name]
+        n = max(least, int(round(getattr(self, name) * rate_hz)))
+        if most is not None and n > most:
+            raise ValueError(f"{name}: {getattr(self, name):g} s is {n} samples at "
+                             f"{rate_hz:g} Hz, more than {most}")  # fmt: skip
+        return n
 
     def earth(self) -> Earth:
         o = self.origin

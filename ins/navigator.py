@@ -45,8 +45,11 @@ G_NOMINAL = 9.80665  # m/s^2: an alignment whose |f| is not within half of it fa
 class Navigator:
     """Streaming strap-down navigator (see the module docstring)."""
 
-    def __init__(self, config: NavConfig | None = None, earth: Earth | None = None) -> None:
+    def __init__(self, config: NavConfig | None = None, earth: Earth | None = None,
+                 rate_hz: float | None = None) -> None:  # fmt: skip
         self.config = cfg = config or NavConfig()
+        # the samples' nominal rate (Hz) when the source knows it; None: from the data
+        self.rate_hz = rate_hz
         self.earth = earth or cfg.earth()
         self.params = self.earth.params()
         self.state = strapdown.new_state()
@@ -75,6 +78,7 @@ class Navigator:
         self._out = np.empty((n, OUT_COLS))
         self._flags = np.zeros(n, np.uint8)
         self._ok = np.zeros(n, np.bool_)
+        self._limits = self.config.imu.limits()  # the screen's bounds, |f| and |w|
         self._ok8 = self._ok.view(np.uint8)  # the same bytes, as the compiled screen takes them
         self._tclean = np.empty(n)
         self._segno = np.empty(n, np.int32)
@@ -145,6 +149,11 @@ class Navigator:
         if n > self._out.shape[0]:
             self._alloc(max(n, 2 * self._out.shape[0]))
         ok, tclean = self._ok[:n], self._tclean[:n]
+        over = (np.abs(samples[:, 1:7]) > self._limits).any(axis=1)
+        if over.any():
+            # beyond the IMU's range (or absurd, 1e308): no reading, rejected like a NaN
+            samples = samples.copy()
+            samples[over, 1:7] = np.nan
         t_before = self.t_last
         self.t_last, nbad = strapdown.screen(samples, self.t_last, tclean, self._ok8[:n])
         self._clean = nbad == 0
@@ -265,7 +274,7 @@ class Navigator:
     def _to_moving(self, t_go: float) -> None:
         rest = self.rest.view()
         if self.phase == Phase.ALIGN:
-            self._align(rest)
+            self._align(rest, t_go)
             self.strategy.begin(rest, t_go)
         else:
             self.strategy.go(rest, t_go)
@@ -278,11 +287,21 @@ class Navigator:
         self.strategy.stop(t_stop)
         self.phase = Phase.STOPPED
 
-    def _align(self, rest: np.ndarray) -> None:
+    def _align(self, rest: np.ndarray, t_go: float = math.nan) -> None:
         cfg = self.config
-        if rest.shape[0] == 0:
-            self.aligned = False
-            return
+        self.align_failed = False
+        n = rest.shape[0]
+        span = float(rest[-1, 0] - rest[0, 0]) if n > 1 else 0.0
+        seconds = span * n / (n - 1) if n > 1 else 0.0  # n samples of a period each
+        if n == 0 or (cfg.align_min > 0 and (n < 2 or seconds < cfg.align_min)):
+            # too few samples to level and to know the biases by: navigated, but flagged
+            self.problems.append(
+                f"alignment: {seconds:.2f} s of standstill ({n} samples) before the go at "
+                f"t={t_go:.3f} s, under align_min ({cfg.align_min:g} s): positions invalid")
+            self.align_failed, self.valid = True, False
+            if n == 0:
+                self.aligned = False
+                return
         f_mean = rest[:, 1:4].mean(axis=0)
         fn = float(np.linalg.norm(f_mean))
         if not 0.5 * G_NOMINAL < fn < 1.5 * G_NOMINAL:
@@ -293,7 +312,6 @@ class Navigator:
             )
             self.aligned, self.align_failed, self.valid = False, True, False
             return
-        self.align_failed = False
         q = level(f_mean, math.radians(cfg.heading))
         if cfg.gravity == Gravity.MEASURED:
             self.earth = self.earth.with_g0(gravity_from_rest(f_mean))
@@ -372,6 +390,8 @@ class Navigator:
         return self.state[Q].copy()
 
 
-def make_navigator(config: NavConfig | None = None, earth: Earth | None = None) -> Navigator:
-    """The navigator for ``config`` (its strategy from ``config.strategy``)."""
-    return Navigator(config, earth)
+def make_navigator(config: NavConfig | None = None, earth: Earth | None = None,
+                   rate_hz: float | None = None) -> Navigator:  # fmt: skip
+    """The navigator for ``config`` (its strategy from ``config.strategy``); ``rate_hz``
+    the samples' nominal rate where the source knows it (else measured from them)."""
+    return Navigator(config, earth, rate_hz)

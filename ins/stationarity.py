@@ -13,7 +13,7 @@ smooth cruise: the detector relies on the road's vibration, as the trailer does.
   ended (stop), within ``max_shift`` s; flag a mark the data contradicts;
 - ``auto_marks``: marks from the data alone (``--marks auto``).
 
-The threshold is in units of the sensor model's noise (``ImuNoise.sample_sigma``);
+The threshold is in units of the sensors' noise (``ins.imu.ImuSpec.sample_sigma``);
 onsets are located by backtracking to where the statistic last was below a lower
 threshold (hysteresis), since motion from rest starts gently.
 """
@@ -22,18 +22,58 @@ from __future__ import annotations
 
 import numpy as np
 
+from .config import NavConfig
 from .eskf import stationary_series
 
 
-def stationary_stat(samples: np.ndarray, noise, win: int = 25) -> np.ndarray:
-    """Detector statistic per sample (n,), trailing window of ``win`` samples
-    (inf until the window is full; NaN samples make their windows inf)."""
+def sample_period(t: np.ndarray) -> float:
+    """The samples' period (s): the median step of the first thousand finite times."""
+    t = t[: min(len(t), 1000)]
+    d = np.diff(t[np.isfinite(t)])
+    d = d[d > 0]
+    return float(np.median(d)) if d.size else 0.002
+
+
+def stationary_stat(samples: np.ndarray, config: NavConfig,
+                    rate_hz: float | None = None) -> np.ndarray:  # fmt: skip
+    """Detector statistic per sample (n,), over a trailing window of
+    ``config.detector_window`` s at ``rate_hz`` (default: the samples' own rate; inf
+    until the window is full; NaN samples make their windows inf), in units of the
+    noise of ``config.imu``."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
-    sa, sg = noise.sample_sigma()
+    rate = rate_hz or 1.0 / sample_period(samples[:, 0])
+    sa, sg = config.imu.sample_sigma(rate)
     out = np.empty(samples.shape[0])
-    stationary_series(samples, int(win), sa, sg, out)
+    stationary_series(samples, config.samples("detector_window", rate), sa, sg, out)
     out[~np.isfinite(out)] = np.inf
     return out
+
+
+def still_samples(samples: np.ndarray, config: NavConfig, rate_hz: float,
+                  rest_rate=None, bias_var=None) -> np.ndarray:  # fmt: skip
+    """Per sample (n,) of ``samples`` (n, 7), whether the trailing detector window
+    ending there is still: the window's variance statistic under the threshold and,
+    with ``config.detector_turns`` and ``rest_rate`` (3,: what the gyros read at rest,
+    their bias plus the Earth rate in body axes, rad/s), its mean rate within the
+    threshold of it, ``bias_var`` (3,) being the variance of that bias, (rad/s)^2
+    (the kernel's ``window_turn``). The first window - 1 samples have no full window:
+    False."""
+    samples = np.ascontiguousarray(samples, dtype=np.float64)
+    n = samples.shape[0]
+    win = config.samples("detector_window", rate_hz)
+    sa, sg = config.imu.sample_sigma(rate_hz)
+    stat = np.empty(n)
+    stationary_series(samples, win, sa, sg, stat)
+    still = stat < config.detector_threshold
+    if rest_rate is not None and config.detector_turns and n >= win:
+        c = np.concatenate([np.zeros((1, 3)), np.cumsum(samples[:, 4:7], axis=0)])
+        mean = np.full((n, 3), np.inf)
+        mean[win - 1 :] = (c[win:] - c[:-win]) / win
+        dens2 = np.square(config.imu.densities()[1])
+        var_m = dens2 / (win / rate_hz) + np.asarray(bias_var, float)
+        turn = (np.square(mean - np.asarray(rest_rate, float)) / var_m).sum(axis=1)
+        still &= turn < config.detector_threshold
+    return still
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -58,21 +98,24 @@ def _rest_start(stat, k, low, win):
     return max(j - win + 1, 0)
 
 
-def refine_marks(samples, marks, noise, win=25, threshold=30.0, max_shift=1.0,
-                 min_rest=0.5, low_ratio=0.4):  # fmt: skip
+def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
+                 low_ratio=0.4):  # fmt: skip
     """Marks moved to the data, and notes on the marks the data contradicts.
 
     A go moves to the sample where motion began (the detector's first persistent
     detection within ``max_shift`` s of the mark, backtracked to where the statistic
     was last below ``low_ratio * threshold``); a stop to the first sample of a rest
-    of at least ``min_rest`` s within ``max_shift`` s. A mark with nothing of the
+    of at least ``min_rest`` s within ``max_shift`` s. Only earlier for a go and later
+    for a stop: a press the data shows inside the motion. A mark with nothing of the
     kind near it is kept as it is and noted.
     """
     t = samples[:, 0]
-    stat = stationary_stat(samples, noise, win)
+    stat = stationary_stat(samples, config)
+    threshold = config.detector_threshold
     still = stat < threshold
     low = low_ratio * threshold
-    dt = float(np.median(np.diff(t[: min(len(t), 1000)]))) if len(t) > 1 else 0.002
+    dt = sample_period(t)
+    win = config.samples("detector_window", 1.0 / dt)
     n_rest = max(1, int(round(min_rest / dt)))
     out, notes = [], []
     for kind, tm in marks:
@@ -94,31 +137,45 @@ def refine_marks(samples, marks, noise, win=25, threshold=30.0, max_shift=1.0,
             ok = ok[ok < b - a]
             if ok.size:
                 new = t[max(_rest_start(stat, a + int(ok[0]), low, win), a)]
+        if new is not None and (new > tm if kind == "go" else new < tm):
+            # only toward more of the motion in its segment: a go earlier, a stop later.
+            # A segment with some rest at its ends is what the ZUPT assumes anyway; one
+            # cut while the platform moves is not (a detector that misses a slow cart's
+            # gentle start and end put the marks 0.7 s inside the motion on a hand cart)
+            new = tm
         if new is None:
             notes.append(f"{kind} mark at t={tm:.3f} s: the data shows no "
                          f"{'start of motion' if kind == 'go' else 'rest'} within "
                          f"{max_shift:g} s; kept as marked")  # fmt: skip
             new = tm
         out.append((kind, float(new)))
-    # refinement must not reorder the marks
-    for i in range(1, len(out)):
-        if out[i][1] <= out[i - 1][1]:
+    # refinement must not reorder the marks: a refined mark that would reach its
+    # neighbour (the previous one as refined, the next as pressed) stays as pressed
+    for i in range(len(out)):
+        lo = out[i - 1][1] if i > 0 else -np.inf
+        hi = float(marks[i + 1][1]) if i + 1 < len(out) else np.inf
+        if not lo < out[i][1] < hi and out[i][1] != float(marks[i][1]):
             notes.append(f"{out[i][0]} mark at t={marks[i][1]:.3f} s: refinement would "
                          "reorder the marks; kept as marked")  # fmt: skip
             out[i] = (out[i][0], float(marks[i][1]))
     return out, notes
 
 
-def auto_marks(samples, noise, win=25, threshold=30.0, min_stay=1.0, min_move=0.5,
-               low_ratio=0.4):  # fmt: skip
+class NoStopError(ValueError):
+    """``auto_marks`` found no stop in data that moves."""
+
+
+def auto_marks(samples, config: NavConfig, min_stay=1.0, min_move=0.5, low_ratio=0.4):
     """Stop/go marks from the data alone: rests of at least ``min_stay`` s
     separated by motion of at least ``min_move`` s. The first rest is the
     alignment; the survey's first go ends it."""
     t = samples[:, 0]
-    stat = stationary_stat(samples, noise, win)
+    stat = stationary_stat(samples, config)
+    threshold = config.detector_threshold
     still = stat < threshold
     low = low_ratio * threshold
-    dt = float(np.median(np.diff(t[: min(len(t), 1000)]))) if len(t) > 1 else 0.002
+    dt = sample_period(t)
+    win = config.samples("detector_window", 1.0 / dt)
     moving = ~still
     # drop short motion blips, then short rests
     for a, b in _runs(moving):
@@ -133,4 +190,15 @@ def auto_marks(samples, noise, win=25, threshold=30.0, min_stay=1.0, min_move=0.
             marks.append(("go", float(t[_onset(stat, b, low)])))
     if marks and marks[-1][0] == "go":
         marks.pop()
+    if not any(k == "stop" for k, _ in marks) and moving.any():
+        # a survey of zero segments would look like a survey: say what the detector saw
+        runs = [(b - a) * dt for a, b in _runs(~moving)]
+        finite = stat[np.isfinite(stat)]
+        med = float(np.median(finite)) if finite.size else float("nan")
+        raise NoStopError(
+            f"no stop found; the detector saw {float(still.mean()) * 100:.0f} % of "
+            f"{(len(t) - 1) * dt:.1f} s still, its longest rest {max(runs, default=0.0):.2f} s "
+            f"(a stop needs {min_stay:g} s after {min_move:g} s of motion); its statistic's "
+            f"median {med:.3g} against the threshold {threshold:g} (window "
+            f"{win} samples): mark the stops, or set navigation.detector_threshold")
     return marks

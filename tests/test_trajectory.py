@@ -171,7 +171,6 @@ def test_report_from_a_recording(recording, tmp_path, capsys):
 @pytest.mark.parametrize(
     "argv, says",
     [
-        (["--strategy", "nonstop"], "--strategy: a recording replays with the settings"),
         (["--grid", "EPSG:32655"], "covers latitude"),  # UTM 55N does not hold Tokyo
         (["--format", "shp"], "invalid choice"),
         (["--rate", "-1"], "a rate in Hz >= 0"),
@@ -184,6 +183,29 @@ def test_export_refuses_what_cannot_be_right(recording, tmp_path, capsys, argv, 
         code = e.code
     assert code == 2
     assert says in capsys.readouterr().err
+
+
+def test_export_of_a_recording_with_navigation_flags_navigates_it_as_replay(
+        recording, tmp_path, capsys):  # fmt: skip
+    flags = ["--strategy", "stop-and-go", "--no-nhc"]
+    assert main(["replay", str(recording), "--out", str(tmp_path / "r.csv"), *flags]) == 0
+    assert main(["export", str(recording), "--out", str(tmp_path / "e.csv"), "--rate", "0",
+                 *flags]) == 0  # fmt: skip
+    err = capsys.readouterr().err
+    assert ("insd export: navigating with nhc, strategy over the recording's config: the "
+            "positions are not the live ones") in err  # fmt: skip
+    assert main(["export", str(recording), "--out", str(tmp_path / "live.csv"), "--rate",
+                 "0"]) == 0  # fmt: skip
+    again = (tmp_path / "e.csv").read_bytes()
+    assert again == (tmp_path / "r.csv").read_bytes()
+    assert again != (tmp_path / "live.csv").read_bytes()
+
+
+def test_replay_of_a_recording_with_too_short_an_alignment_is_exit_2(recording, capsys):
+    assert main(["replay", str(recording), "--align-min", "1000"]) == 2
+    err = capsys.readouterr().err.splitlines()[-1]
+    assert err.startswith(f"insd replay: {recording}: alignment: ")
+    assert err.endswith("s, under align_min (1000 s): positions invalid")
 
 
 def test_export_of_a_csv_without_an_origin_says_how_to_place_it(tmp_path, capsys):

@@ -102,12 +102,14 @@ def _recording_track(args, src: str, rate):
     given = given_fields(NavConfig, args)
     place = given.pop("origin", {})
     if given:
-        flags = ", ".join("--" + k.replace("_", "-") for k in given)
-        raise OptionError(f"{flags}: a recording replays with the settings it was recorded "
-                          "with; navigation flags apply to a CSV of samples")  # fmt: skip
+        # as insd replay: navigated again with them over the recording's config
+        print(f"insd export: navigating with {', '.join(sorted(given))} over the recording's "
+              "config: the positions are not the live ones", file=sys.stderr)  # fmt: skip
     try:
-        track = track_from_recording(dirs[0], rate)
+        track = track_from_recording(dirs[0], rate, given)
     except ReplayMismatch as e:
+        raise OptionError(f"{dirs[0]}: {e}") from None
+    except ValueError as e:  # the flags make no valid config with the recording's
         raise OptionError(f"{dirs[0]}: {e}") from None
     if place:
         from daq.geodesy import Origin

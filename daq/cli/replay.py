@@ -8,7 +8,6 @@ is a recording of ``insd run`` and is replayed exactly (daq.playback).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
@@ -92,6 +91,11 @@ def main(args: argparse.Namespace) -> int:
     except (OSError, TableError, MarkError, ValueError) as exc:
         print(f"insd replay: {exc}", file=sys.stderr)
         return 2
+    short = [p for p in result.problems if p.startswith("alignment: ") and "align_min" in p]
+    if short:
+        # positions from too short a standstill: an error, not a survey to trust
+        print(f"insd replay: {short[0]}", file=sys.stderr)
+        return 2
     if args.out:
         from daq.export import write
         from daq.trajectory import track_from_result
@@ -106,8 +110,9 @@ def main(args: argparse.Namespace) -> int:
     out = summary(table, result, auto)
     out["problems"] = table.notes + out["problems"]
     if args.json:
-        json.dump(out, sys.stdout)
-        sys.stdout.write("\n")
+        from daq.strictjson import dumps
+
+        sys.stdout.write(dumps(out) + "\n")
     else:
         e = out["end_estimate"]
         line = (f"{out['samples']} samples, {out['segments']} segments, end at "
