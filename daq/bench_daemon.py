@@ -70,10 +70,11 @@ def run(
     pos_rate_hz: float = 50.0,
     warmup: float = 3.0,
     read_period_ms: float | None = None, strategy: str | None = None,
-    web: str = "on",
+    web: str = "on", busy: int = 0,
 ) -> dict:
     """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures.
-    ``web``: ``off``, ``on`` or ``page`` (module doc)."""
+    ``web``: ``off``, ``on`` or ``page`` (module doc); ``busy``: processes spinning a
+    core each all the while, at the daemon's priority (a loaded board)."""
     if web not in WEB_MODES:
         raise ValueError(f"web {web!r}: one of {', '.join(WEB_MODES)}")
     stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
@@ -113,9 +114,14 @@ def run(
         stalled.setsockopt(zmq.SUBSCRIBE, b"")
         stalled.connect(stream)
         page = _Page(f"http://127.0.0.1:{web_port}/api/live") if web == "page" else None
+        spin = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                for _ in range(busy)]  # fmt: skip
         try:
-            return _measure(proc, sub, seconds, warmup, web, page)
+            return _measure(proc, sub, seconds, warmup, web, page) | {"busy": busy}
         finally:
+            for p in spin:
+                p.kill()
+                p.wait()
             if page is not None:
                 page.stop()
             for p in (proc, board):

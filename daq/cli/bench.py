@@ -31,6 +31,8 @@ def register(sub) -> None:
     p.add_argument("--web", choices=("off", "on", "page"), default="on",
                    help="daemon: the live page beside it, off, its server as shipped (on, "
                         "the default), or the server and one page open (page)")  # fmt: skip
+    p.add_argument("--busy", type=int, default=0, metavar="N",
+                   help="daemon: N processes spinning a core each meanwhile (default: 0)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=main)
 
@@ -51,7 +53,8 @@ def main(args: argparse.Namespace) -> int:
     if "daemon" in args.what:
         from daq import bench_daemon
 
-        report["daemon"] = bench_daemon.run(seconds=args.seconds, web=args.web)
+        report["daemon"] = bench_daemon.run(seconds=args.seconds, web=args.web,
+                                            busy=args.busy)  # fmt: skip
     if args.json:
         json.dump(report, sys.stdout, indent=1)
         print()
@@ -100,7 +103,9 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
     if "daemon" in report:
         d = report["daemon"]
         t = d.get("targets", {})
-        add("daemon CPU", d["cpu_percent"], "% of a core", _target(t, "cpu_percent"), "{:.1f}")
+        load = f"; {d['busy']} busy processes beside it" if d.get("busy") else ""
+        add("daemon CPU", d["cpu_percent"], "% of a core", _target(t, "cpu_percent") + load,
+            "{:.1f}")  # fmt: skip
         add("daemon peak memory", d["peak_rss_mb"], "MB", _target(t, "peak_rss_mb"), "{:.0f}")
         add("pos latency p50", d["latency_ms_p50"], "ms", "", "{:.2f}")
         add("pos latency p99", d["latency_ms_p99"], "ms", _target(t, "latency_ms_p99"), "{:.2f}")
