@@ -276,6 +276,14 @@ class DaemonConfig(_Model):
         """Whether the daemon serves NMEA: enabled and the origin has a longitude."""
         return self.nmea.enabled and self.navigation.origin.geodetic
 
+    def snapshot(self) -> dict:
+        """The config as a recording keeps it (JSON types, every field): what the daemon
+        did, so that it validates again at replay. NMEA left off for want of an origin on
+        the Earth is recorded off (``enabled = true`` in it would read as asked for)."""
+        d = self.model_dump(mode="json")
+        d["nmea"]["enabled"] = bool(self.nmea_active)
+        return d
+
     @model_validator(mode="before")
     @classmethod
     def _fake_origin(cls, data):

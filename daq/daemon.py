@@ -116,7 +116,7 @@ class Daemon:
                 "complete": False,
             }  # fmt: skip
             snapshot = {
-                "daemon": self.cfg.model_dump(mode="json"),
+                "daemon": self.cfg.snapshot(),
                 "calibration": self.calibration.config.model_dump(mode="json"),
             }
             root = self.cfg.recording.root()

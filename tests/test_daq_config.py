@@ -61,6 +61,25 @@ def test_nmea_is_on_by_default_where_the_origin_is_on_the_map():
     assert parse_config({"source": {"kind": "serial", "port": "/dev/x"}, **placed}).nmea_active
 
 
+@pytest.mark.parametrize("data", [
+    {}, {"source": {"kind": "serial", "port": "/dev/x"}},
+    {"source": {"kind": "serial", "port": "/dev/x"}, "nmea": {"enabled": False},
+     "navigation": {"origin": {"latitude": 35.0, "longitude": 139.0}}},
+    {"source": {"kind": "serial", "port": "/dev/x"},
+     "navigation": {"origin": {"latitude": 35.0, "longitude": 139.0}}},
+])  # fmt: skip
+def test_a_recordings_snapshot_validates_again_as_the_same_config(data):
+    """What a recording keeps of the config is read back at replay: a serial board
+    without an origin on the Earth (NMEA left off by default) must not read as NMEA asked
+    for without one."""
+    import json
+
+    cfg = parse_config(data)
+    again = DaemonConfig.model_validate(json.loads(json.dumps(cfg.snapshot())))
+    assert again.nmea_active == cfg.nmea_active
+    assert again.snapshot() == cfg.snapshot()
+
+
 def test_shipped_configs_validate():
     from pathlib import Path
 
