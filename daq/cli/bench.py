@@ -21,8 +21,9 @@ def register(sub) -> None:
         "what",
         nargs="*",
         default=["nav", "decoders"],
-        help="any of: nav, decoders, daemon (default: nav decoders)",
+        help="any of: nav, decoders, daemon (default: nav decoders); or soak alone",
     )
+    p.add_argument("--hours", type=float, default=1.0, help="soak: how long (0.01 = 36 s)")
     p.add_argument("--laps", type=int, default=8, help="laps of the paper route to navigate")
     p.add_argument("--seconds", type=float, default=60.0, help="daemon benchmark duration")
     p.add_argument("--json", action="store_true")
@@ -30,6 +31,10 @@ def register(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if "soak" in args.what:  # hours of the daemon: RSS and CPU drift (daq.soak)
+        from daq import soak
+
+        return soak.main(args.hours, args.json)
     report: dict = {}
     if "nav" in args.what:
         report["nav"] = bench_nav(args.laps)
