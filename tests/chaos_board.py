@@ -9,7 +9,8 @@ by the writer at its next chunk; :attr:`log` records each with the sample index 
 
 Faults (``kind``, ``arg``):
 
-- ``garbage``: ``arg`` random bytes between two frames;
+- ``garbage``: ``arg`` random bytes between two frames (with the first frames sent once
+  the board is back, if it is down);
 - ``bitflip``: one bit of one frame flipped (the CRC drops it: one frame lost);
 - ``drop``: the next ``arg`` frames never sent (a counter gap);
 - ``jump``: the raw counter jumps forward by ``arg`` (a gap of that many samples);
@@ -52,9 +53,12 @@ class ChaosBoard:
         self.daemon_offset = 0  # the daemon's widened counter = counter[i] + this
         self.log: list[dict] = []  # every fault applied: kind, arg, i (board sample)
         self._faults: queue.SimpleQueue = queue.SimpleQueue()
-        self._down_until = 0.0
-        self._down_kind = ""
+        self._reboot_until = 0.0  # the board is down (restarting) until then
+        self._unplug_until = 0.0  # the link is away until then
+        self._rebooted = False
         self._drop = 0
+        self._up_since: float | None = None  # monotonic time the link last came up
+        self._pre = b""  # bytes due before the next frames sent (garbage while down waits)
         self.stop = threading.Event()
         self.started = threading.Event()
         self.thread = threading.Thread(target=self._run, name="chaos-board", daemon=True)
@@ -70,11 +74,18 @@ class ChaosBoard:
         self.pty.close()
 
     def inject(self, kind: str, arg=None) -> None:
+        if kind in ("restart", "vanish"):
+            self._up_since = None  # down from now on for the injector (up_for), not later
         self._faults.put((kind, arg))
 
     @property
     def done(self) -> bool:
         return self.i >= self.n
+
+    @property
+    def up_for(self) -> float:
+        """How long the board has been up and its link plugged in, s (0 while down)."""
+        return 0.0 if self._up_since is None else time.monotonic() - self._up_since
 
     def t_daemon(self, i: int, offset: int | None = None) -> float:
         return (int(self.board.counter[min(i, self.n - 1)]) +
@@ -96,18 +107,19 @@ class ChaosBoard:
         elif kind == "jump":
             self.raw_offset += int(arg)
             self.daemon_offset += int(arg)
-        elif kind in ("restart", "vanish"):
-            self._down_until = now + float(arg)
-            self._down_kind = kind
-            if kind == "vanish":
+        elif kind == "restart":
+            self._reboot_until = max(self._reboot_until, now + float(arg))
+        elif kind == "vanish":
+            if not self._unplug_until:
                 self.pty.vanish()
+            self._unplug_until = max(self._unplug_until, now + float(arg))
         elif kind != "bitflip":
             raise ValueError(f"unknown fault {kind!r}")
         return b""
 
     def _run(self) -> None:
         b = self.board
-        t0 = time.monotonic()
+        t0 = self._up_since = time.monotonic()
         self.started.set()
         flip = False
         while not self.stop.is_set() and self.i < self.n:
@@ -116,20 +128,23 @@ class ChaosBoard:
             if due <= self.i:
                 self.stop.wait(self.chunk_s)
                 continue
-            pre = b""
             while not self._faults.empty():
                 kind, arg = self._faults.get()
-                pre += self._apply(kind, arg, now)
+                self._pre += self._apply(kind, arg, now)
                 flip |= kind == "bitflip"
             a, self.i = self.i, due
-            if self._down_kind:
-                if now < self._down_until:
-                    continue  # down or unplugged: these samples are lost
-                if self._down_kind == "vanish":
-                    self.pty.reappear()
-                else:  # the board boots again and counts from 0
-                    self.raw_offset = -int(b.counter[a])
-                self._down_kind = ""
+            if self._reboot_until and now >= self._reboot_until:
+                self._reboot_until, self._rebooted = 0.0, True
+            if self._unplug_until and now >= self._unplug_until:
+                self._unplug_until = 0.0
+                self.pty.reappear()
+            if self._reboot_until or self._unplug_until:
+                self._up_since = None
+                continue  # down or unplugged: these samples are lost
+            if self._up_since is None:
+                self._up_since = now
+            if self._rebooted:  # the board boots again and counts from 0
+                self.raw_offset, self._rebooted = -int(b.counter[a]), False
             if self._drop:
                 k = min(self._drop, due - a)
                 self._drop -= k
@@ -141,4 +156,5 @@ class ChaosBoard:
             if flip:
                 flip = False
                 data[int(self.rng.integers(len(data)))] ^= 1 << int(self.rng.integers(8))
+            pre, self._pre = self._pre, b""
             self.pty.write(pre + bytes(data), timeout=0.05)
