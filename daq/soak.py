@@ -223,6 +223,9 @@ def run(hours: float, interval: float | None = None, warmup: float = 10.0,
         "surveys": len(seen.surveys),
         "frames_lost": int(st.get("ring_overflows", 0)) + int(st.get("lost_frames", 0)),
         "exit_code": rc,
+        # every reading: s since the first, RSS MB, CPU s, fds, threads
+        "readings": [[round(x.t - samples[0].t, 2), round(x.rss_mb, 2), round(x.cpu_s, 2),
+                      x.fds, x.threads] for x in samples],  # fmt: skip
     }
 
 
@@ -261,5 +264,5 @@ def main(hours: float, as_json: bool = False, interval: float | None = None) -> 
         return 1
     if not as_json and sys.stderr.isatty():
         print(file=sys.stderr)
-    print(json.dumps(r, indent=1) if as_json else table(r))
+    print(json.dumps(r) if as_json else table(r))
     return 0 if r["exit_code"] == 0 else 1

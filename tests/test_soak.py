@@ -68,6 +68,7 @@ def test_a_short_soak_of_the_daemon_reports_json():
     assert r["pos_messages"] > 9 * 40 and r["pos_missed"] == 0 and r["frames_lost"] == 0
     assert 20 < r["rss_mb"]["start"] < 2000 and 0 < r["cpu_percent"]["end"] < 100
     assert r["fds"]["change"] == 0 and r["threads"]["change"] == 0
+    assert len(r["readings"]) == r["samples"] and r["readings"][0][0] == 0
 
 
 def test_a_soak_of_no_time_is_refused():
