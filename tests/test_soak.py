@@ -75,3 +75,19 @@ def test_a_soak_of_no_time_is_refused():
     out = subprocess.run([sys.executable, "-m", "daq.cli", "bench", "soak", "--hours", "0"],
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert out.returncode == 1 and "hours must be more than 0" in out.stderr
+
+
+def test_the_table_shows_start_end_and_drift_per_hour():
+    from daq.soak import table
+
+    s = [ProcSample(60.0 * i, 0.6 * i, 100.0 + 0.1 * i, 26, 7) for i in range(61)]
+    d = summarize(s, window=5)
+    r = {"seconds": 3600.0, "samples": 61, "interval_s": 60.0, "window_samples": 5,
+         **{k: v.as_dict() for k, v in d.items()}, "pos_messages": 180000, "pos_missed": 0,
+         "surveys": 12, "frames_lost": 0, "exit_code": 0}  # fmt: skip
+    lines = table(r).splitlines()
+    rss = next(ln for ln in lines if ln.strip().startswith("RSS MB")).split()
+    assert rss[2:] == ["100.2", "105.8", "+5.60", "+6.00", "+6.00"]
+    cpu = next(ln for ln in lines if ln.strip().startswith("CPU %")).split()
+    assert cpu[2:4] == ["1.00", "1.00"] and cpu[-1] == "+0.00"
+    assert "180,000" in lines[-1] and "12 surveys" in lines[-1]
