@@ -320,6 +320,14 @@ class DaemonConfig(_Model):
         """Whether the daemon serves NMEA: enabled and the origin has a longitude."""
         return self.nmea.enabled is not False and self.navigation.origin.geodetic
 
+    def snapshot(self) -> dict:
+        """The config as a recording keeps it (JSON types, every field): what the daemon
+        did, so that it validates again at replay. NMEA left off for want of an origin on
+        the Earth is recorded off (``enabled = true`` in it would read as asked for)."""
+        d = self.model_dump(mode="json", exclude={"web": {"token"}})  # the page's token
+        d["nmea"]["enabled"] = bool(self.nmea_active)
+        return d
+
     @model_validator(mode="before")
     @classmethod
     def _fake_origin(cls, data):
@@ -486,6 +494,14 @@ def load_known_points(path, field: str = "known points") -> dict:
         raise ConfigError(f"{field}: {path}: {e}") from e
 
 
+def _on_the_earth(data: dict) -> bool:
+    """Whether a daemon config's data places the start point on the Earth."""
+    nav = data.get("navigation")
+    origin = nav.get("origin") if isinstance(nav, dict) else None
+    return isinstance(origin, dict) and (origin.get("longitude") is not None
+                                          or origin.get("point") is not None)
+
+
 def upgrade(data: dict) -> dict:
     """A daemon config as an older insd wrote it (a recording's snapshot), in today's
     form, navigating its data to the same bits:
@@ -495,11 +511,17 @@ def upgrade(data: dict) -> dict:
     - ``navigation.noise`` (the filter's noise, ``ImuNoise``) became ``navigation.imu``,
       the IMU description: its figures carried over, and no range (the old navigator
       screened no range, so none of the recording's samples is now rejected for one);
+    - ``nmea.enabled = true`` without an origin on the Earth (insd 0.2.0 recorded NMEA's
+      default so before ``DaemonConfig.snapshot``): it was off;
     - ``epoch_samples`` and ``detector_window`` (samples) became ``epoch`` and
       ``detector_window`` in seconds: the old counts over the source's rate; and such
       a snapshot navigates as then: ``detector_turns``, ``align_min`` and
       ``bias_window_min`` off.
     """
+    nmea = data.get("nmea")
+    if isinstance(nmea, dict) and nmea.get("enabled") is True and not _on_the_earth(data):
+        # insd 0.2.0 recorded the default as if asked for; without an origin it was off
+        data = {**data, "nmea": {**nmea, "enabled": False}}
     nav = data.get("navigation")
     if not isinstance(nav, dict):
         return data

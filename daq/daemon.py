@@ -116,8 +116,8 @@ class Daemon:
                 "first_counter": first_counter, "source": self.cfg.source.kind,
                 "complete": False,
             }  # fmt: skip
-            snapshot = {  # the page's token stays out of recordings
-                "daemon": self.cfg.model_dump(mode="json", exclude={"web": {"token"}}),
+            snapshot = {
+                "daemon": self.cfg.snapshot(),
                 "calibration": self.calibration.config.model_dump(mode="json"),
             }
             root = self.cfg.recording.root()

@@ -61,6 +61,25 @@ def test_nmea_is_on_by_default_where_the_origin_is_on_the_map():
     assert parse_config({"source": {"kind": "serial", "port": "/dev/x"}, **placed}).nmea_active
 
 
+@pytest.mark.parametrize("data", [
+    {}, {"source": {"kind": "serial", "port": "/dev/x"}},
+    {"source": {"kind": "serial", "port": "/dev/x"}, "nmea": {"enabled": False},
+     "navigation": {"origin": {"latitude": 35.0, "longitude": 139.0}}},
+    {"source": {"kind": "serial", "port": "/dev/x"},
+     "navigation": {"origin": {"latitude": 35.0, "longitude": 139.0}}},
+])  # fmt: skip
+def test_a_recordings_snapshot_validates_again_as_the_same_config(data):
+    """What a recording keeps of the config is read back at replay: a serial board
+    without an origin on the Earth (NMEA left off by default) must not read as NMEA asked
+    for without one."""
+    import json
+
+    cfg = parse_config(data)
+    again = DaemonConfig.model_validate(json.loads(json.dumps(cfg.snapshot())))
+    assert again.nmea_active == cfg.nmea_active
+    assert again.snapshot() == cfg.snapshot()
+
+
 def test_shipped_configs_validate():
     from pathlib import Path
 
@@ -94,3 +113,17 @@ def test_known_points_load_relative_to_the_config_and_errors_name_the_field(tmp_
     (tmp_path / "points.toml").unlink()
     with pytest.raises(ConfigError, match="navigation.known_points: file not found"):
         load_config(cfg).known_points_table()
+
+
+def test_a_snapshot_that_recorded_nmea_on_without_an_origin_replays():
+    """insd 0.2.0 recorded NMEA's default as asked for: a serial board without a
+    longitude wrote nmea.enabled = true; read back it must be what the daemon did."""
+    from daq.config import upgrade
+
+    cfg = parse_config({"source": {"kind": "serial", "port": "/dev/x"}})
+    old = cfg.model_dump(mode="json")
+    old["nmea"]["enabled"] = True  # as that snapshot says
+    with pytest.raises(ValueError, match="nmea.enabled"):
+        DaemonConfig.model_validate(old)
+    again = DaemonConfig.model_validate(upgrade(old))
+    assert not again.nmea_active and again.nmea.enabled is False

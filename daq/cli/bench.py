@@ -10,7 +10,7 @@ import tempfile
 
 from daq.benchmarks import RATE, bench_files, bench_nav, bench_smoother, smoother_batches
 
-WHAT = ("nav", "decoders", "files", "daemon")
+WHAT = ("nav", "decoders", "files", "daemon", "soak")
 
 
 def register(sub) -> None:
@@ -23,7 +23,10 @@ def register(sub) -> None:
         "cost. A table; --json for machines.",
     )
     p.add_argument("what", nargs="*", default=["nav", "decoders"], choices=WHAT,
-                   metavar="WHAT", help=f"any of: {', '.join(WHAT)} (default: nav decoders)")
+                   metavar="WHAT", help=f"any of: {', '.join(WHAT[:-1])} (default: nav "
+                   "decoders); or soak alone (--hours)")  # fmt: skip
+    p.add_argument("--hours", type=float, default=1.0,
+                   help="soak: how long, h (0.01 = 36 s; default: 1)")
     p.add_argument("--laps", type=int, default=8,
                    help="laps of the paper route to navigate (default: 8)")
     p.add_argument("--seconds", type=float, default=60.0,
@@ -38,6 +41,10 @@ def register(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if "soak" in args.what:  # hours of the daemon: RSS and CPU drift (daq.soak)
+        from daq import soak
+
+        return soak.main(args.hours, args.json)
     report: dict = {}
     if "nav" in args.what:
         report["nav"] = bench_nav(args.laps)
