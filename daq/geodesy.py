@@ -137,10 +137,8 @@ def plan_axes(xyz, declination: float) -> tuple[np.ndarray, np.ndarray]:
 def local_to_geodetic(xyz, origin: Origin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Σ(XYZ) positions (m) -> WGS84 (latitude deg, longitude deg, ellipsoidal height m),
     each (n,). Exact through ECEF, no small-distance approximation: pymap3d's
-    ``enu2ecef`` from the origin's tangent plane, then its ``ecef2geodetic``. (PROJ's
-    geocentric conversion is three times faster, 60 against 175 us a call, but loading
-    PROJ costs the daemon 13 MB for 0.3 % of a core at its publish rate; it is loaded
-    only for a grid.) NaN positions give NaN."""
+    ``enu2ecef`` from the origin's tangent plane, then :func:`ecef_to_geodetic`. NaN
+    positions give NaN."""
     import pymap3d
 
     enu = local_to_enu(xyz, origin.declination)
@@ -148,10 +146,43 @@ def local_to_geodetic(xyz, origin: Origin) -> tuple[np.ndarray, np.ndarray, np.n
         enu[:, 0], enu[:, 1], enu[:, 2], origin.latitude, origin.longitude, origin.height,
         deg=True,
     )  # fmt: skip
-    lat, lon, h = pymap3d.ecef2geodetic(x, y, z, deg=True)
-    lon = (np.asarray(lon, float) + 180.0) % 360.0 - 180.0  # across the antimeridian
-    return np.atleast_1d(np.asarray(lat, float)), np.atleast_1d(lon), \
-        np.atleast_1d(np.asarray(h, float))  # fmt: skip
+    return ecef_to_geodetic(x, y, z)
+
+
+def ecef_to_geodetic(x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """WGS84 ECEF (m) -> (latitude deg, longitude deg in [-180, 180), ellipsoidal height
+    m), each (n,): Heikkinen's closed form (1982), exact (no iteration) for points
+    above a few km below the surface.
+
+    Ours rather than a library's for the daemon's publish rate: pymap3d's
+    ``ecef2geodetic`` takes 157 us a call on a few points and this 48 (the two agree to
+    1e-13 deg and 5 nm, tests/test_geodesy.py); PROJ's is as fast but loading PROJ
+    costs the daemon 13 MB, so PROJ is loaded only for a grid."""
+    from ins.earth import WGS84_A as a
+    from ins.earth import WGS84_E2 as e2
+
+    x, y, z = (np.atleast_1d(np.asarray(v, float)) for v in (x, y, z))
+    b2 = a * a * (1.0 - e2)
+    ep2 = e2 / (1.0 - e2)
+    p = np.hypot(x, y)
+    f = 54.0 * b2 * z * z
+    g = p * p + (1.0 - e2) * z * z - e2 * (a * a - b2)
+    c = e2 * e2 * f * p * p / g**3
+    s = np.cbrt(1.0 + c + np.sqrt(c * c + 2.0 * c))
+    k = s + 1.0 + 1.0 / s
+    pp = f / (3.0 * k * k * g * g)
+    q = np.sqrt(1.0 + 2.0 * e2 * e2 * pp)
+    # at a pole the root's argument is 0 less rounding: clipped, the form stays exact
+    r0 = -pp * e2 * p / (1.0 + q) + np.sqrt(np.maximum(
+        0.5 * a * a * (1.0 + 1.0 / q) - pp * (1.0 - e2) * z * z / (q * (1.0 + q))
+        - 0.5 * pp * p * p, 0.0))  # fmt: skip
+    t = p - e2 * r0
+    u, v = np.sqrt(t * t + z * z), np.sqrt(t * t + (1.0 - e2) * z * z)
+    z0 = b2 * z / (a * v)
+    h = u * (1.0 - b2 / (a * v))
+    lat = np.degrees(np.arctan2(z + ep2 * z0, p))
+    lon = (np.degrees(np.arctan2(y, x)) + 180.0) % 360.0 - 180.0  # across the antimeridian
+    return lat, lon, h
 
 
 def geodetic_to_local(lat, lon, h, origin: Origin) -> np.ndarray:

@@ -197,3 +197,25 @@ def test_origin_is_frozen_and_normalises_the_code():
     assert o.grid == "EPSG:6677"
     with pytest.raises(ValidationError):
         o.latitude = 0.0
+
+
+def test_ecef_to_geodetic_is_exact_against_pymap3d_s_inverse():
+    """The closed form against pymap3d's geodetic2ecef of known points, poles, the
+    antimeridian and heights from a mine to an aircraft."""
+    import pymap3d
+
+    from daq.geodesy import ecef_to_geodetic
+
+    rng = np.random.default_rng(7)
+    lat = np.r_[rng.uniform(-89.99, 89.99, 20000), 90.0, -90.0, 0.0, 35.7]
+    lon = np.r_[rng.uniform(-179.999, 179.999, 20000), 0.0, 0.0, -179.9999999, 139.7]
+    h = np.r_[rng.uniform(-2000.0, 12000.0, 20000), 10.0, -10.0, 0.0, 40.0]
+    x, y, z = pymap3d.geodetic2ecef(lat, lon, h)
+    la, lo, hh = ecef_to_geodetic(x, y, z)
+    assert np.abs(la - lat).max() < 1e-12 and np.abs(hh - h).max() < 1e-7
+    away = np.abs(lat) < 89.9  # a pole has every longitude
+    assert np.abs((lo - lon + 180) % 360 - 180)[away].max() < 1e-12
+    la2, lo2, h2 = pymap3d.ecef2geodetic(x, y, z)
+    assert np.abs(la - la2).max() < 1e-12 and np.abs(hh - h2).max() < 1e-7
+    nan = ecef_to_geodetic([np.nan], [0.0], [0.0])
+    assert all(np.isnan(v[0]) for v in nan)
