@@ -139,7 +139,7 @@ def run(
 WEB_MODES = ("off", "on", "page")
 
 
-def _web_pid(daemon_pid: int) -> int | None:
+def web_server_pid(daemon_pid: int) -> int | None:
     """The daemon's child serving the page, if any."""
     try:
         kids = Path(f"/proc/{daemon_pid}/task/{daemon_pid}/children").read_text().split()
@@ -195,7 +195,7 @@ def _measure(proc, sub, seconds: float, warmup: float, web: str = "off",
             raise RuntimeError("the daemon did not start streaming")
     wpid = None
     while web != "off" and wpid is None and time.monotonic() < deadline:
-        wpid = _web_pid(proc.pid)
+        wpid = web_server_pid(proc.pid)
         time.sleep(0.1)
     if page is not None and not page.connected.wait(max(1.0, deadline - time.monotonic())):
         raise RuntimeError("the page's live updates did not start")

@@ -1,3 +1,22 @@
-"""Fixtures shared by the test modules that run daemon processes."""
+"""Fixtures shared across test modules: the daemon in a subprocess, the table readers."""
+
+import pytest
 
 from tests.test_daq_e2e import daemon_factory  # noqa: F401 - `insd run` in a subprocess
+
+
+@pytest.fixture(params=["arrow", "exact"])
+def table_reader(request, monkeypatch):
+    """Which path daq.tables reads a CSV by: Arrow's, or (Arrow refusing every file) the
+    exact line-by-line one; the same tests run through both."""
+    from daq import tables
+
+    if request.param == "exact":
+        monkeypatch.setattr(tables, "_read_arrow", refuse_arrow)
+    return request.param
+
+
+def refuse_arrow(*_):
+    from daq import tables
+
+    raise tables._Unreadable

@@ -6,7 +6,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from daq import noisecal, tables
+from daq import noisecal
 from daq.noisecal import NoiseCalError, analyse, load_samples, plot
 from daq.tables import TableError
 from hal.sim.sensors import DEG, G0, SensorModel, mems_gyro
@@ -302,14 +302,9 @@ def _write(path, rows, header="t,ax,ay,az,gx,gy,gz", bom=False):
     return path
 
 
-@pytest.fixture(params=["arrow", "exact"])
-def reader(request, monkeypatch):
+@pytest.fixture
+def reader(table_reader):
     """load_samples through Arrow's reader, and through the exact line-by-line one."""
-    if request.param == "exact":
-        def refuse(*_):
-            raise tables._Unreadable
-
-        monkeypatch.setattr(tables, "_read_arrow", refuse)
     return load_samples
 
 

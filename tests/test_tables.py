@@ -10,18 +10,14 @@ import pytest
 from daq import tables
 from daq.cli import main
 from daq.tables import TableError, read_samples, write_table
+from tests.conftest import refuse_arrow
 
 HEADER = "t,ax,ay,az,gx,gy,gz"
 
 
-@pytest.fixture(params=["arrow", "exact"])
-def read(request, monkeypatch):
+@pytest.fixture
+def read(table_reader):
     """read_samples through Arrow, and with Arrow refusing every file (the exact reader)."""
-    if request.param == "exact":
-        def refuse(*_):
-            raise tables._Unreadable
-
-        monkeypatch.setattr(tables, "_read_arrow", refuse)
     return read_samples
 
 
@@ -57,8 +53,7 @@ def test_both_readers_agree_on_nan_empty_cells_bom_and_points(tmp_path, monkeypa
     path = tmp_path / "s.csv"
     path.write_text(text, encoding="utf-8")
     fast = read_samples(path)
-    monkeypatch.setattr(tables, "_read_arrow", lambda *_: (_ for _ in ()).throw(
-        tables._Unreadable()))  # fmt: skip
+    monkeypatch.setattr(tables, "_read_arrow", refuse_arrow)
     exact = read_samples(path)
     assert fast.samples.tobytes() == exact.samples.tobytes()
     assert fast.marks == exact.marks == [("go", 0.002), ("stop", 0.004)]

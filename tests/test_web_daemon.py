@@ -12,21 +12,13 @@ from pathlib import Path
 
 import httpx
 
+from daq.bench_daemon import web_server_pid
 from tests.test_daq_e2e import free_port
 
 FAKE = '[source]\nkind = "fake"\npace = "realtime"\n'
 
 
-def page_pid(daemon_pid: int) -> int | None:
-    """The daemon's child that serves the page, if any."""
-    kids = Path(f"/proc/{daemon_pid}/task/{daemon_pid}/children").read_text().split()
-    for k in kids:
-        try:
-            if b"daq.web.server" in Path(f"/proc/{k}/cmdline").read_bytes():
-                return int(k)
-        except OSError:
-            pass
-    return None
+page_pid = web_server_pid  # the daemon's child that serves the page, if any
 
 
 def survey_dirs(root: Path) -> list[Path]:
