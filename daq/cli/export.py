@@ -16,8 +16,8 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from daq.cli.options import OptionError, _messages, add_nav_arguments, given_fields
-from daq.cli.replay import _known_points_file, placed
+from daq.cli.options import OptionError, _messages, given_fields
+from daq.cli.replay import add_table_arguments, placed
 from ins.config import NavConfig
 
 #: the export's default sample rate, Hz: a point every 14 cm at walking pace, and a
@@ -37,15 +37,11 @@ def _rate(text: str) -> float:
 
 def add_source_arguments(p: argparse.ArgumentParser) -> None:
     """SOURCE and what navigating a file of samples needs (``export``, ``report``)."""
-    p.add_argument("source", help="a recording directory of `insd run`, or a CSV of samples")
+    p.add_argument("source", help="a recording directory of `insd run`, or a table of samples "
+                   "(CSV, .parquet, .arrow)")  # fmt: skip
     p.add_argument("--rate", type=_rate, default=DEFAULT_RATE_HZ, metavar="HZ",
                    help=f"samples a second kept (default: {DEFAULT_RATE_HZ:g}; 0: every one)")
-    p.add_argument("--marks", choices=("file", "auto"), default="file",
-                   help="a CSV's stops from its mark column, or found in the data")
-    p.add_argument("--known-points", metavar="FILE.toml", type=_known_points_file,
-                   help="control points; a CSV's 'point' column names the one a stop "
-                   "stands on")  # fmt: skip
-    add_nav_arguments(p)
+    add_table_arguments(p)
 
 
 def register(sub) -> None:

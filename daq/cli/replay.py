@@ -66,13 +66,19 @@ def register(sub) -> None:
     p.add_argument("--strict", action="store_true",
                    help="a recording: exit 2 on a damaged record rather than skip it with "
                    "a warning (a cut-off tail is no damage)")  # fmt: skip
+    add_table_arguments(p)
+    p.set_defaults(func=main)
+
+
+def add_table_arguments(p: argparse.ArgumentParser) -> None:
+    """What navigating a table of samples takes (``replay``, ``export``, ``report``):
+    where its stops come from, the control points, the navigation flags."""
     p.add_argument("--marks", choices=("file", "auto"), default="file",
-                   help="stops from the CSV's mark column, or found in the data")
+                   help="stops from the table's mark column, or found in the data")
     p.add_argument("--known-points", metavar="FILE.toml", type=_known_points_file,
-                   help="control points; the CSV's 'point' column names the one a stop "
+                   help="control points; the table's 'point' column names the one a stop "
                    "stands on")  # fmt: skip
     add_nav_arguments(p)
-    p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
