@@ -98,6 +98,19 @@ def _rest_start(stat, k, low, win):
     return max(j - win + 1, 0)
 
 
+#: s a refinement looks beyond ``max_shift`` on either side: room for the backtracking
+#: to the onset of motion and forward to the rest's start (a press is within a second
+#: of the motion it marks; ten seconds more is a window no real onset outruns)
+REFINE_MARGIN = 10.0
+
+
+def refine_span(config: NavConfig, dt: float, max_shift=1.0, min_rest=0.5) -> tuple[float, float]:
+    """(before, after) s of samples around a mark that its refinement reads (the
+    detector's history included), at sample period ``dt`` s."""
+    hist = config.samples("detector_window", 1.0 / dt) * dt
+    return max_shift + REFINE_MARGIN + hist, max_shift + min_rest + REFINE_MARGIN
+
+
 def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
                  low_ratio=0.4):  # fmt: skip
     """Marks moved to the data, and notes on the marks the data contradicts.
@@ -107,58 +120,76 @@ def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
     was last below ``low_ratio * threshold``); a stop to the first sample of a rest
     of at least ``min_rest`` s within ``max_shift`` s. Only earlier for a go and later
     for a stop: a press the data shows inside the motion. A mark with nothing of the
-    kind near it is kept as it is and noted.
+    kind near it is kept as it is and noted; one whose refinement would reach its
+    neighbour (the previous one as refined, the next as pressed) too.
+
+    Each mark reads only the samples of ``refine_span`` around it (``refine_mark``),
+    so that a survey streamed in chunks refines its marks as the whole does.
     """
     t = samples[:, 0]
-    stat = stationary_stat(samples, config)
+    dt = sample_period(t)
+    before, after = refine_span(config, dt, max_shift, min_rest)
+    out, notes = [], []
+    for i, (kind, tm) in enumerate(marks):
+        a, b = np.searchsorted(t, [tm - before, tm + after])
+        lo = out[i - 1][1] if i > 0 else -np.inf
+        hi = float(marks[i + 1][1]) if i + 1 < len(marks) else np.inf
+        new, note = refine_mark(samples[a:b], kind, tm, config, dt, lo, hi, max_shift,
+                                min_rest, low_ratio)  # fmt: skip
+        out.append((kind, new))
+        notes += note
+    return out, notes
+
+
+def refine_mark(samples, kind, tm, config: NavConfig, dt: float, lo=-np.inf, hi=np.inf,
+                max_shift=1.0, min_rest=0.5, low_ratio=0.4) -> tuple[float, list[str]]:  # fmt: skip
+    """One mark of ``refine_marks``: its refined time and the notes on it, from the
+    ``samples`` of its ``refine_span`` at period ``dt`` s, between its neighbours ``lo``
+    (the previous mark as refined) and ``hi`` (the next as pressed)."""
+    samples = np.ascontiguousarray(samples, dtype=np.float64)
+    t = samples[:, 0]
+    stat = stationary_stat(samples, config, 1.0 / dt)
     threshold = config.detector_threshold
     still = stat < threshold
     low = low_ratio * threshold
-    dt = sample_period(t)
     win = config.samples("detector_window", 1.0 / dt)
     n_rest = max(1, int(round(min_rest / dt)))
-    out, notes = [], []
-    for kind, tm in marks:
-        a = int(np.searchsorted(t, tm - max_shift))
-        b = int(np.searchsorted(t, tm + max_shift))
-        new = None
-        if kind == "go":
-            mv = np.nonzero(~still[a:b])[0]
-            for c in mv:
-                k = a + c
-                if np.mean(~still[k : k + n_rest]) > 0.9:
-                    new = t[_onset(stat, k, low)]
-                    break
-            if new is not None and new < tm - max_shift:
-                new = tm - max_shift
-        else:
-            cs = np.concatenate([[0], np.cumsum(still[a : b + n_rest])])
-            ok = np.nonzero(cs[n_rest:] - cs[:-n_rest] == n_rest)[0]
-            ok = ok[ok < b - a]
-            if ok.size:
-                new = t[max(_rest_start(stat, a + int(ok[0]), low, win), a)]
-        if new is not None and (new > tm if kind == "go" else new < tm):
-            # only toward more of the motion in its segment: a go earlier, a stop later.
-            # A segment with some rest at its ends is what the ZUPT assumes anyway; one
-            # cut while the platform moves is not (a detector that misses a slow cart's
-            # gentle start and end put the marks 0.7 s inside the motion on a hand cart)
-            new = tm
-        if new is None:
-            notes.append(f"{kind} mark at t={tm:.3f} s: the data shows no "
-                         f"{'start of motion' if kind == 'go' else 'rest'} within "
-                         f"{max_shift:g} s; kept as marked")  # fmt: skip
-            new = tm
-        out.append((kind, float(new)))
-    # refinement must not reorder the marks: a refined mark that would reach its
-    # neighbour (the previous one as refined, the next as pressed) stays as pressed
-    for i in range(len(out)):
-        lo = out[i - 1][1] if i > 0 else -np.inf
-        hi = float(marks[i + 1][1]) if i + 1 < len(out) else np.inf
-        if not lo < out[i][1] < hi and out[i][1] != float(marks[i][1]):
-            notes.append(f"{out[i][0]} mark at t={marks[i][1]:.3f} s: refinement would "
-                         "reorder the marks; kept as marked")  # fmt: skip
-            out[i] = (out[i][0], float(marks[i][1]))
-    return out, notes
+    a = int(np.searchsorted(t, tm - max_shift))
+    b = int(np.searchsorted(t, tm + max_shift))
+    new, notes = None, []
+    if kind == "go":
+        mv = np.nonzero(~still[a:b])[0]
+        for c in mv:
+            k = a + c
+            if np.mean(~still[k : k + n_rest]) > 0.9:
+                new = t[_onset(stat, k, low)]
+                break
+        if new is not None and new < tm - max_shift:
+            new = tm - max_shift
+    else:
+        cs = np.concatenate([[0], np.cumsum(still[a : b + n_rest])])
+        ok = np.nonzero(cs[n_rest:] - cs[:-n_rest] == n_rest)[0]
+        ok = ok[ok < b - a]
+        if ok.size:
+            new = t[max(_rest_start(stat, a + int(ok[0]), low, win), a)]
+    if new is not None and (new > tm if kind == "go" else new < tm):
+        # only toward more of the motion in its segment: a go earlier, a stop later.
+        # A segment with some rest at its ends is what the ZUPT assumes anyway; one
+        # cut while the platform moves is not (a detector that misses a slow cart's
+        # gentle start and end put the marks 0.7 s inside the motion on a hand cart)
+        new = tm
+    if new is None:
+        notes.append(f"{kind} mark at t={tm:.3f} s: the data shows no "
+                     f"{'start of motion' if kind == 'go' else 'rest'} within "
+                     f"{max_shift:g} s; kept as marked")  # fmt: skip
+        new = tm
+    new = float(new)
+    # refinement must not reorder the marks
+    if not lo < new < hi and new != float(tm):
+        notes.append(f"{kind} mark at t={tm:.3f} s: refinement would reorder the marks; "
+                     "kept as marked")  # fmt: skip
+        new = float(tm)
+    return new, notes
 
 
 class NoStopError(ValueError):
