@@ -444,30 +444,54 @@ def _kml(track: Track, path: Path) -> None:
     kml.save(str(path))
 
 
+TABULAR = ("csv", "parquet", "arrow")
+
+
+class TrackWriter:
+    """A trajectory written piece by piece in a tabular format (``csv``, ``parquet``,
+    ``arrow``): ``write`` successive :class:`Track` pieces (their rows, in order), then
+    ``close``. What is held is one piece. The CSV rounds to :data:`_CSV_FORMAT` and
+    leaves what is not finite empty; Parquet and Arrow IPC keep float64 as computed
+    (the heading not rounded either), NaN where the CSV is empty."""
+
+    def __init__(self, format: str, path) -> None:
+        from daq.tables import TableWriter
+
+        if format not in TABULAR:
+            raise ExportError(f"format: {format!r} is not written piece by piece "
+                              f"({', '.join(TABULAR)} are)")  # fmt: skip
+        self.format = format
+        csv_ = format == "csv"
+        self._table = TableWriter(path, format, _CSV_FORMAT if csv_ else None, blank_nan=csv_)
+
+    def __enter__(self) -> TrackWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def rows(self) -> int:
+        return self._table.rows
+
+    def write(self, track: Track) -> None:
+        cols = columns(track)
+        if self.format != "csv":
+            cols["heading"] = track.att[:, 2] % 360.0
+        self._table.write({name: cols[name] for name, _, _ in CSV_COLUMNS})
+
+    def close(self) -> None:
+        self._table.close()
+
+
 def _csv(track: Track, path: Path) -> None:
-    cols = columns(track)
-    names = [c[0] for c in CSV_COLUMNS]
-    text = []
-    for name in names:
-        a = cols[name]
-        s = np.char.mod(_CSV_FORMAT[name], a)
-        if a.dtype.kind == "f":
-            s = np.where(np.isfinite(a), s, "")
-        text.append(s)
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(names)
-        w.writerows(zip(*text, strict=True))
+    with TrackWriter("csv", path) as w:
+        w.write(track)
 
 
 def _columnar(track: Track, path: Path, format: str) -> None:
-    """The CSV's columns as Parquet or Arrow IPC (``format``): float64 as computed,
-    not rounded to the CSV's decimals; NaN where the CSV is empty."""
-    from daq.tables import write_table
-
-    cols = columns(track)
-    cols["heading"] = track.att[:, 2] % 360.0
-    write_table(path, {name: cols[name] for name, _, _ in CSV_COLUMNS}, format)
+    with TrackWriter(format, path) as w:
+        w.write(track)
 
 
 def read_csv(path, origin: Origin | None = None) -> Track:

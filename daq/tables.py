@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,35 +40,117 @@ class SampleTable:
     truth: np.ndarray | None  # (n, 3) from x_true, y_true, z_true
     points: list[tuple[str, float]]  # (name, t) from the optional 'point' column
     notes: list[str] = field(default_factory=list)  # what the data does that costs samples
+    mark_rows: list[int] = field(default_factory=list)  # the row of each mark
+    point_rows: list[int] = field(default_factory=list)  # the row of each point
+
+    def split(self, k: int) -> tuple[SampleTable, SampleTable]:
+        """Rows ``:k`` and ``k:``, each with its marks, truth and points."""
+        def cut(items, rows):
+            a = [(x, r) for x, r in zip(items, rows, strict=True) if r < k]
+            b = [(x, r - k) for x, r in zip(items, rows, strict=True) if r >= k]
+            return [x for x, _ in a], [r for _, r in a], [x for x, _ in b], [r for _, r in b]
+
+        ma, mra, mb, mrb = cut(self.marks, self.mark_rows)
+        pa, pra, pb, prb = cut(self.points, self.point_rows)
+        tr = self.truth
+        return (SampleTable(self.samples[:k], ma, None if tr is None else tr[:k], pa, [], mra, pra),
+                SampleTable(self.samples[k:], mb, None if tr is None else tr[k:], pb, [], mrb,
+                            prb))  # fmt: skip
 
 
 def read_samples(path) -> SampleTable:
-    """Read a sample table: samples, marks, truth and known-point names.
+    """Read a sample table whole: samples, marks, truth and known-point names (the
+    chunks of :class:`SampleReader`, joined).
 
     Empty cells and ``nan`` are kept as NaN (the navigator flags and skips those
     samples); text that is not a number is an error naming its line and column. A
     clock that steps back is noted (``notes``: how often, the first line), since the
     navigator drops every sample behind it.
     """
-    path = Path(path)
-    if path.is_dir():
-        raise TableError(f"{path}: a directory, not a table of samples")
-    if not path.is_file():
-        raise TableError(f"{path}: no such file")
-    format = table_format(path)
-    if format != "csv":
-        table, first_line = _read_columnar(path, format), None
-    else:
-        header = _header(path)
-        try:
-            table = _read_arrow(path, header)
-        except _Unreadable:
-            table = _read_exact(path)
-        first_line = 2  # sample i is line i + 2 (lines blank or not)
-    if not len(table.samples):
-        raise TableError(f"{path}: no data rows")
-    table.notes += _clock_notes(table.samples[:, 0], first_line)
+    reader = SampleReader(path)
+    parts = list(reader)
+    table = _join(parts)
+    table.notes += reader.notes
     return table
+
+
+class SampleReader:
+    """A sample table read in chunks of about ``rows`` samples: iterate it for
+    :class:`SampleTable` chunks, in order, each with the marks, truth and known-point
+    names of its rows; ``notes`` (the clock's) are complete once it is exhausted, and
+    ``rows`` counts the samples. What is held is a chunk, not the file.
+
+    The file is checked as it is opened (a directory, a missing file, a binary or
+    headerless CSV, missing columns: TableError naming it); a fault further in is a
+    TableError naming its line and column when the iteration reaches it. A file with
+    no data rows is a TableError at the end.
+    """
+
+    def __init__(self, path, rows: int = 1 << 16) -> None:
+        self.path = path = Path(path)
+        if path.is_dir():
+            raise TableError(f"{path}: a directory, not a table of samples")
+        if not path.is_file():
+            raise TableError(f"{path}: no such file")
+        self.format = table_format(path)
+        self.chunk_rows = rows
+        self.header = _header(path) if self.format == "csv" else None
+        self.rows = 0
+        self.notes: list[str] = []
+
+    def __iter__(self) -> Iterator[SampleTable]:
+        clock = _ClockWatch(None if self.format != "csv" else 2)
+        self.rows = 0
+        pending, held = [], 0
+        for part in self._parts():
+            pending.append(part)
+            held += len(part.samples)
+            # chunks of exactly ``rows``, whatever the file's blocks: the navigator's
+            # batches (and so its states in the alignment) do not depend on the format
+            while held >= self.chunk_rows:
+                chunk, rest = _join(pending).split(self.chunk_rows)
+                yield self._out([chunk], clock)
+                pending, held = [rest], len(rest.samples)
+        if held:
+            yield self._out(pending, clock)
+        if not self.rows:
+            raise TableError(f"{self.path}: no data rows")
+        self.notes = clock.notes()
+
+    def _out(self, parts, clock) -> SampleTable:
+        table = _join(parts)
+        clock.see(table.samples[:, 0], self.rows)
+        self.rows += len(table.samples)
+        return table
+
+    def _parts(self) -> Iterator[SampleTable]:
+        if self.format != "csv":
+            yield from _columnar_parts(self.path, self.format)
+            return
+        done = 0
+        try:
+            for part in _arrow_parts(self.path, self.header):
+                done += len(part.samples)
+                yield part
+        except _Unreadable:
+            # line by line from the first row Arrow did not hand out
+            yield from _exact_parts(self.path, done, self.chunk_rows)
+
+
+def _join(parts: list[SampleTable]) -> SampleTable:
+    if not parts:
+        return SampleTable(np.empty((0, 7)), [], None, [])
+    if len(parts) == 1:
+        return parts[0]
+    truth = np.concatenate([p.truth for p in parts]) if parts[0].truth is not None else None
+    offsets = np.cumsum([0] + [len(p.samples) for p in parts[:-1]])
+    return SampleTable(np.concatenate([p.samples for p in parts]),
+                       [m for p in parts for m in p.marks], truth,
+                       [q for p in parts for q in p.points], [],
+                       [r + int(o) for p, o in zip(parts, offsets, strict=True)
+                        for r in p.mark_rows],
+                       [r + int(o) for p, o in zip(parts, offsets, strict=True)
+                        for r in p.point_rows])  # fmt: skip
 
 
 # --- the fast reader ----------------------------------------------------------------
@@ -100,7 +183,9 @@ def _check_columns(path, header) -> None:
         raise TableError(f"{path}: line 1: missing column(s) {', '.join(missing)}")
 
 
-def _read_arrow(path: Path, header: list[str]) -> SampleTable:
+def _arrow_parts(path: Path, header: list[str]) -> Iterator[SampleTable]:
+    """The CSV's blocks through Arrow; _Unreadable where it gives up (the blocks before
+    are good)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
@@ -108,7 +193,7 @@ def _read_arrow(path: Path, header: list[str]) -> SampleTable:
         raise _Unreadable  # duplicate names: the first one counts, as line by line
     numbers = [*SAMPLE_COLUMNS, *(TRUTH_COLUMNS if set(TRUTH_COLUMNS) <= set(header) else ())]
     texts = [c for c in ("mark", "point") if c in header]
-    # blocks of 1 MB, streamed: what is held is the samples, not the file's text
+    # blocks of 1 MB, streamed: what is held is a block, not the file's text
     read = pacsv.ReadOptions(column_names=header, skip_rows=1, encoding="utf8",
                              block_size=_BLOCK)  # fmt: skip
     parse = pacsv.ParseOptions(ignore_empty_lines=False)  # so that row i is line i + 2
@@ -117,49 +202,53 @@ def _read_arrow(path: Path, header: list[str]) -> SampleTable:
         column_types={c: pa.float64() for c in numbers} | {c: pa.string() for c in texts},
         null_values=[""], strings_can_be_null=False, quoted_strings_can_be_null=False,
     )  # fmt: skip
-    parts, row = [], 0
+    row = 0
     try:
         for batch in pacsv.open_csv(path, read, parse, conv):
-            parts.append(_from_arrow(path, batch, numbers, texts, row))
+            part = _from_arrow(path, batch, numbers, texts, row)
             row += batch.num_rows
+            yield part
     except (pa.ArrowInvalid, pa.ArrowKeyError, UnicodeDecodeError):
         raise _Unreadable from None
-    if not parts:
-        return SampleTable(np.empty((0, 7)), [], None, [])
-    truth = np.concatenate([p.truth for p in parts]) if parts[0].truth is not None else None
-    samples = np.concatenate([p.samples for p in parts]) if len(parts) > 1 else parts[0].samples
-    return SampleTable(samples, [m for p in parts for m in p.marks], truth,
-                       [q for p in parts for q in p.points])  # fmt: skip
 
 
-def _read_columnar(path: Path, format: str) -> SampleTable:
+def _columnar_parts(path: Path, format: str) -> Iterator[SampleTable]:
     import pyarrow as pa
 
     try:
         if format == "parquet":
             import pyarrow.parquet as pq
 
-            table = pq.read_table(path)
+            f = pq.ParquetFile(path)
+            schema = f.schema_arrow
+            batches = f.iter_batches(batch_size=_CHUNK)
         else:
-            import pyarrow.feather as feather
+            import pyarrow.ipc as ipc
 
-            table = feather.read_table(path)
+            f = ipc.open_file(pa.memory_map(str(path)))
+            schema = f.schema
+            batches = (f.get_batch(i) for i in range(f.num_record_batches))
+        header = schema.names
+        _check_columns(path, header)
+        numbers = [*SAMPLE_COLUMNS, *(TRUTH_COLUMNS if set(TRUTH_COLUMNS) <= set(header) else ())]
+        for c in numbers:
+            kind = schema.field(c).type
+            if not (pa.types.is_floating(kind) or pa.types.is_integer(kind)):
+                raise TableError(f"{path}: column {c!r}: {kind} is not a number type")
+        texts = [c for c in ("mark", "point") if c in header]
+        row = 0
+        for batch in batches:
+            yield _from_arrow(path, batch, numbers, texts, None, row)
+            row += batch.num_rows
     except (pa.ArrowInvalid, OSError) as e:
         raise TableError(f"{path}: not a readable {format} file ({e})") from None
-    header = table.column_names
-    _check_columns(path, header)
-    numbers = [*SAMPLE_COLUMNS, *(TRUTH_COLUMNS if set(TRUTH_COLUMNS) <= set(header) else ())]
-    for c in numbers:
-        kind = table.schema.field(c).type
-        if not (pa.types.is_floating(kind) or pa.types.is_integer(kind)):
-            raise TableError(f"{path}: column {c!r}: {kind} is not a number type")
-    texts = [c for c in ("mark", "point") if c in header]
-    return _from_arrow(path, table, numbers, texts, None)
 
 
-def _from_arrow(path, table, numbers, texts, first_row: int | None) -> SampleTable:
+def _from_arrow(path, table, numbers, texts, first_row: int | None,
+                row0: int = 0) -> SampleTable:  # fmt: skip
     """The columns of an Arrow table or batch; ``first_row``: the CSV row of its first
-    row (line numbers are row + 2), None for a columnar file (rows are rows)."""
+    row (line numbers are row + 2), None for a columnar file (rows are rows, the
+    first ``row0``)."""
     exact = first_row is not None
     def floats(c):
         a = table.column(c).cast("float64").to_numpy(zero_copy_only=False)
@@ -173,7 +262,7 @@ def _from_arrow(path, table, numbers, texts, first_row: int | None) -> SampleTab
         # reader keeps as NaN; rare, so it decides
         raise _Unreadable
     truth = np.column_stack([floats(c) for c in TRUTH_COLUMNS]) if len(numbers) > 7 else None
-    marks, points = [], []
+    marks, points, mark_rows, point_rows = [], [], [], []
     if "mark" in texts:
         kinds = table.column("mark").fill_null("").to_numpy(zero_copy_only=False)
         for i in np.flatnonzero(kinds != ""):
@@ -181,21 +270,25 @@ def _from_arrow(path, table, numbers, texts, first_row: int | None) -> SampleTab
             if not kind:
                 continue
             if kind not in MARK_KINDS:
-                where = f"line {first_row + i + 2}: " if exact else f"row {i}: "
+                where = f"line {first_row + i + 2}: " if exact else f"row {row0 + i}: "
                 raise TableError(f"{path}: {where}column 'mark': {kind!r} is not 'stop' or 'go'")
             marks.append((kind, float(samples[i, 0])))
+            mark_rows.append(int(i))
     if "point" in texts:
         names = table.column("point").fill_null("").to_numpy(zero_copy_only=False)
         for i in np.flatnonzero(names != ""):
             if str(names[i]).strip():
                 points.append((str(names[i]).strip(), float(samples[i, 0])))
-    return SampleTable(samples, marks, truth, points)
+                point_rows.append(int(i))
+    return SampleTable(samples, marks, truth, points, [], mark_rows, point_rows)
 
 
 # --- the exact reader: line by line, naming what is wrong ---------------------------
 
 
-def _read_exact(path: Path) -> SampleTable:
+def _exact_parts(path: Path, skip: int = 0, rows_per_part: int = _CHUNK) -> Iterator[SampleTable]:
+    """The CSV line by line, from data record ``skip`` on, in parts of
+    ``rows_per_part`` samples."""
     with open(path, newline="", encoding="utf-8-sig") as fh:
         reader = csv.reader(fh)
         try:
@@ -213,10 +306,20 @@ def _read_exact(path: Path) -> SampleTable:
             if all(c in header for c in TRUTH_COLUMNS)
             else None
         )
+
+        def part(rows, truth, marks, points):
+            samples = np.array(rows, dtype=np.float64).reshape(-1, 7)
+            return SampleTable(samples, [m for m, _ in marks],
+                               np.array(truth).reshape(-1, 3) if truth_i else None,
+                               [q for q, _ in points], [], [r for _, r in marks],
+                               [r for _, r in points])  # fmt: skip
+
         rows, truth, marks, points = [], [], [], []
         line = 1
         try:
             for line, rec in enumerate(reader, start=2):
+                if line - 2 < skip:
+                    continue
                 if not rec or all(not c.strip() for c in rec):
                     continue
                 if len(rec) < len(header):
@@ -232,13 +335,16 @@ def _read_exact(path: Path) -> SampleTable:
                         if kind not in MARK_KINDS:
                             raise TableError(f"{path}: line {line}: column 'mark': {kind!r} "
                                              "is not 'stop' or 'go'")  # fmt: skip
-                        marks.append((kind, rows[-1][0]))
+                        marks.append(((kind, rows[-1][0]), len(rows) - 1))
                 if point_i is not None and rec[point_i].strip():
-                    points.append((rec[point_i].strip(), rows[-1][0]))
+                    points.append(((rec[point_i].strip(), rows[-1][0]), len(rows) - 1))
+                if len(rows) >= rows_per_part:
+                    yield part(rows, truth, marks, points)
+                    rows, truth, marks, points = [], [], [], []
         except UnicodeDecodeError:
             raise TableError(f"{path}: line {line + 1}: not UTF-8 text") from None
-    samples = np.array(rows, dtype=np.float64).reshape(-1, 7)
-    return SampleTable(samples, marks, np.array(truth).reshape(-1, 3) if truth_i else None, points)
+    if rows:
+        yield part(rows, truth, marks, points)
 
 
 def _number(text: str, path, line: int, col: str) -> float:
@@ -251,20 +357,42 @@ def _number(text: str, path, line: int, col: str) -> float:
         raise TableError(f"{path}: line {line}: column {col!r}: {text!r} is not a number") from None
 
 
-def _clock_notes(t: np.ndarray, first_line: int | None) -> list[str]:
-    """What a clock that steps back costs: the navigator drops each sample not later
-    than the one before it."""
-    ok = np.isfinite(t)
-    tf = t[ok]
-    back = np.flatnonzero(np.diff(tf) <= 0) + 1
-    if not back.size:
-        return []
-    i = int(np.flatnonzero(ok)[back[0]])
-    where = f"line {i + first_line}" if first_line is not None else f"row {i}"
-    behind = int(np.count_nonzero(tf[1:] <= np.maximum.accumulate(tf)[:-1]))
-    return [f"the time column steps back or repeats {back.size} time(s), first at {where} "
-            f"(t {tf[back[0]]:.6g} s after {tf[back[0] - 1]:.6g} s): the {behind} sample(s) "
-            "not later than one before them are dropped"]  # fmt: skip
+class _ClockWatch:
+    """What a clock that steps back costs, chunk by chunk: the navigator drops each
+    sample not later than the one before it. ``first_line``: the line of sample 0
+    (None: rows are named by their index)."""
+
+    def __init__(self, first_line: int | None) -> None:
+        self.first_line = first_line
+        self.last = math.nan  # the latest finite time
+        self.high = -math.inf  # the highest finite time
+        self.back = 0
+        self.behind = 0
+        self.first: tuple[int, float, float] | None = None  # (row, t, t before)
+
+    def see(self, t: np.ndarray, row0: int) -> None:
+        ok = np.flatnonzero(np.isfinite(t))
+        if not ok.size:
+            return
+        tf = t[ok]
+        prev = np.concatenate([[self.last], tf[:-1]])
+        back = np.flatnonzero(prev >= tf)  # NaN before the first: no step
+        if back.size and self.first is None:
+            k = int(back[0])
+            self.first = (row0 + int(ok[k]), float(tf[k]), float(prev[k]))
+        self.back += back.size
+        high = np.maximum.accumulate(np.concatenate([[self.high], tf]))[:-1]
+        self.behind += int(np.count_nonzero(tf <= high))
+        self.last, self.high = float(tf[-1]), max(self.high, float(tf.max()))
+
+    def notes(self) -> list[str]:
+        if self.first is None:
+            return []
+        i, t, before = self.first
+        where = f"line {i + self.first_line}" if self.first_line is not None else f"row {i}"
+        return [f"the time column steps back or repeats {self.back} time(s), first at {where} "
+                f"(t {t:.6g} s after {before:.6g} s): the {self.behind} sample(s) "
+                "not later than one before them are dropped"]  # fmt: skip
 
 
 # --- writing ------------------------------------------------------------------------
@@ -280,41 +408,88 @@ def table_format(path) -> str:
 def write_table(path, columns: dict[str, np.ndarray], format: str | None = None) -> None:
     """Write equal-length columns (numbers, or strings for 'mark') as ``format``: CSV,
     Parquet or Arrow IPC (default: by the suffix of ``path``)."""
-    path = Path(path)
-    format = format or table_format(path)
-    if format != "csv":
-        return _write_columnar(path, format, columns)
-    names = list(columns)
-    n = len(next(iter(columns.values())))
-    cols = [np.asarray(columns[name]) for name in names]
-    with open(path, "w") as fh:
-        fh.write(",".join(names) + "\n")
+    with TableWriter(path, format) as w:
+        w.write(columns)
+
+
+class TableWriter:
+    """A table written chunk by chunk (``write`` equal-length columns, the same names
+    each time; ``close``, or use it as a context manager): CSV, Parquet or Arrow IPC by
+    ``format`` or the suffix of ``path``. What is held is a chunk's text or batch. The
+    CSV's floats have 17 significant digits, so that a float64 reads back to the same
+    bits (a replay of the CSV is the survey itself, the detector's decisions included);
+    ``formats`` {name: printf format} overrides that per column, and ``blank_nan`` leaves
+    a float cell that is not finite empty."""
+
+    def __init__(self, path, format: str | None = None, formats: dict | None = None,
+                 blank_nan: bool = False) -> None:  # fmt: skip
+        self.path = Path(path)
+        self.format = format or table_format(self.path)
+        self.formats = formats or {}
+        self.blank_nan = blank_nan
+        self._fh = None
+        self._writer = None  # Parquet or Arrow IPC
+        self.rows = 0
+
+    def __enter__(self) -> TableWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def write(self, columns: dict[str, np.ndarray]) -> None:
+        if self.format != "csv":
+            return self._write_batch(columns)
+        names = list(columns)
+        if self._fh is None:
+            self._fh = open(self.path, "w")
+            self._fh.write(",".join(names) + "\n")
+        cols = [np.asarray(columns[name]) for name in names]
+        n = len(cols[0]) if cols else 0
         for a in range(0, n, _CHUNK):  # a block's text at a time: bounded memory
             b = min(a + _CHUNK, n)
             text = []
-            for c in cols:
-                if c.dtype.kind in "fc":
-                    # 17 digits: a float64 reads back to the same bits, so a replay of
-                    # the CSV is the survey itself (the detector's decisions included)
-                    text.append(np.char.mod("%.17g", c[a:b]))
+            for name, c in zip(names, cols, strict=True):
+                c = c[a:b]
+                fmt = self.formats.get(name)
+                if fmt is not None:
+                    cell = np.char.mod(fmt, c)
+                elif c.dtype.kind in "fc":
+                    cell = np.char.mod("%.17g", c)
                 else:
-                    text.append(c[a:b].astype(str))
-            fh.write("".join(",".join(row) + "\n" for row in zip(*text, strict=True)))
+                    cell = c.astype(str)
+                if self.blank_nan and c.dtype.kind == "f":
+                    cell = np.where(np.isfinite(c), cell, "")
+                text.append(cell)
+            self._fh.write("".join(",".join(row) + "\n" for row in zip(*text, strict=True)))
+        self.rows += n
 
+    def _write_batch(self, columns: dict[str, np.ndarray]) -> None:
+        import pyarrow as pa
 
-def _write_columnar(path: Path, format: str, columns: dict[str, np.ndarray]) -> None:
-    import pyarrow as pa
+        arrays = {}
+        for name, c in columns.items():
+            c = np.asarray(c)
+            arrays[name] = pa.array(c.astype(str) if c.dtype.kind == "O" else c)
+        table = pa.table(arrays)
+        if self._writer is None:
+            if self.format == "parquet":
+                import pyarrow.parquet as pq
 
-    arrays = {}
-    for name, c in columns.items():
-        c = np.asarray(c)
-        arrays[name] = pa.array(c.astype(str) if c.dtype.kind == "O" else c)
-    table = pa.table(arrays)
-    if format == "parquet":
-        import pyarrow.parquet as pq
+                self._writer = pq.ParquetWriter(self.path, table.schema)
+            else:
+                import pyarrow.ipc as ipc
 
-        pq.write_table(table, path)
-    else:
-        import pyarrow.feather as feather
+                self._writer = ipc.new_file(str(self.path), table.schema)
+        self._writer.write_table(table)
+        self.rows += table.num_rows
 
-        feather.write_feather(table, path, compression="uncompressed")
+    def close(self) -> None:
+        """Finish the file (one with no rows written has none: an empty CSV, no
+        Parquet or Arrow file)."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None

@@ -11,8 +11,9 @@ phase per sample, the stops and the known points with their estimates.
 
 - :func:`track_from_recording`: a survey directory of ``insd run``, replayed through the
   daemon's pipeline exactly as ``insd replay`` does (``daq.playback``).
-- :func:`track_from_samples`: a CSV (or other table) of samples, navigated as ``insd
-  replay FILE`` does (``daq.postprocess``), fed to the same builder.
+- :func:`track_from_file`: a CSV (or other table) of samples, navigated as ``insd
+  replay FILE`` does (``daq.postprocess.navigate_file``, streamed), its final samples
+  fed to the same builder; :class:`TrackFileSink` writes every sample of it instead.
 
 ``rate_hz`` keeps the first sample of each 1/rate_hz of board time (and the last one);
 None or 0 keeps every sample. Memory is what is kept: about 170 bytes a kept sample.
@@ -106,16 +107,17 @@ class TrackBuilder:
         if self._held is None or seg.index >= self._held[0]:
             self._held = (int(seg.index), end)
 
+    def add_stop(self, index: int, t_stop: float, end) -> None:
+        """A stop of rows given already corrected (``ins.stitch``): listed, nothing
+        moved."""
+        self.stops[int(index)] = (float(t_stop), np.array(end, float))
+
     def known_point(self, name: str, t: float, r) -> None:
         self.known_points.append((str(name), float(t), np.asarray(r, float).reshape(3)))
 
     # -- internals ----------------------------------------------------------------------
     def _rows(self, st, valid, utc, idx) -> dict:
-        from daq.pipeline import RAD2DEG
-
-        eul = st.euler()[idx] if hasattr(st, "euler") else np.zeros((idx.size, 3))
-        att = np.column_stack([eul[:, 0] * RAD2DEG, eul[:, 1] * RAD2DEG,
-                               (-eul[:, 2] * RAD2DEG) % 360.0])  # fmt: skip
+        att = attitude_deg(st.quat[idx]) if hasattr(st, "quat") else np.zeros((idx.size, 3))
         pos = np.array(st.pos[idx], float)
         if self._held is not None:  # the stay after the latest stop: held at its end
             pos[np.asarray(st.segment[idx]) == self._held[0]] = self._held[1]
@@ -155,6 +157,27 @@ class TrackBuilder:
             phase=a["phase"][:n].copy(), stops=stops, known_points=known, origin=origin,
             meta=dict(meta or {}),
         )  # fmt: skip
+
+
+def attitude_deg(quat: np.ndarray) -> np.ndarray:
+    """(n, 3) roll, pitch and heading in degrees, heading clockwise from magnetic north in
+    [0, 360), of body-to-fixed quaternions (n, 4)."""
+    from daq.pipeline import RAD2DEG
+    from ins.attitude import euler_from_quat
+
+    eul = euler_from_quat(quat)
+    return np.column_stack([eul[:, 0] * RAD2DEG, eul[:, 1] * RAD2DEG,
+                            (-eul[:, 2] * RAD2DEG) % 360.0])  # fmt: skip
+
+
+def track_piece(done, origin: Origin | None = None) -> Track:
+    """The rows of a stitched piece of a survey (``ins.stitch.Stitched``) as a Track:
+    corrected positions and 1-sigma, UTC unknown (a file of samples has board time
+    only)."""
+    st = done.states
+    return Track(t=st.t, xyz=done.pos, utc=np.full(len(st), np.nan), sigma_h=done.sigma_h,
+                 sigma_v=done.sigma_v, segment=st.segment, valid=st.valid, vel=st.vel,
+                 att=attitude_deg(st.quat), phase=st.phase, origin=origin)  # fmt: skip
 
 
 def geo_origin(origin) -> Origin | None:
@@ -209,31 +232,55 @@ def recording_track(builder: TrackBuilder, setup, path) -> Track:
                          recording_meta(setup, path))  # fmt: skip
 
 
-def track_from_samples(table, nav, auto_marks: bool = False, known_points=None,
-                       rate_hz: float | None = None, name: str = "") -> Track:  # fmt: skip
-    """The trajectory of a table of samples (``daq.tables.SampleTable``) navigated with
-    ``nav`` (``ins.config.NavConfig``) as ``insd replay FILE`` does."""
-    from daq.postprocess import navigate
+class TrackFileSink:
+    """A sink of ``daq.postprocess.navigate_file`` that writes every final sample to a
+    ``daq.export.TrackWriter`` as it comes (nothing of the survey kept)."""
 
-    result = navigate(table, nav, auto_marks, known_points)
-    return track_from_result(table, result, nav, known_points, rate_hz, name)
+    def __init__(self, writer, origin: Origin | None = None) -> None:
+        self.writer, self.origin = writer, origin
+
+    def rows(self, done, truth) -> None:
+        self.writer.write(track_piece(done, self.origin))
 
 
-def track_from_result(table, result, nav, known_points=None, rate_hz: float | None = None,
-                      name: str = "") -> Track:  # fmt: skip
-    """The trajectory of a navigated table (``ins.survey.SurveyResult``). UTC is unknown
-    (NaN): a file of samples carries board time only."""
-    st = result.states
-    builder = TrackBuilder(rate_hz)
-    builder.states(st, st.valid, np.full(len(st), np.nan))
-    for seg in result.segments:
-        builder.segment(seg)
-    for pname, tk in table.points or ():
-        builder.known_point(pname, tk, known_points[pname].r)
-    info = {"file": name, "samples": len(st), **_nav_meta(nav)}
-    track = builder.track(geo_origin(nav.origin), info)
-    if result.problems:
-        track.meta["problems"] = list(result.problems)
+class TrackBuilderSink:
+    """A sink of ``daq.postprocess.navigate_file`` that keeps the final samples at a
+    builder's rate, the stops and the known points: a :class:`Track` of the survey."""
+
+    def __init__(self, builder: TrackBuilder, known_points: dict | None = None) -> None:
+        self.builder, self.known_points = builder, known_points
+
+    def rows(self, done, truth) -> None:
+        from ins.results import StateBlock
+
+        st = done.states
+        corrected = StateBlock(st.t, done.pos, st.vel, st.quat, st.segment, st.phase, st.valid,
+                               st.flags, done.sigma_h, done.sigma_v)  # fmt: skip
+        self.builder.states(corrected, st.valid, np.full(len(st), np.nan))
+
+    def segment(self, seg) -> None:
+        self.builder.add_stop(seg.index, seg.t_stop, seg.pos[-1])
+
+    def points(self, points) -> None:
+        for name, tk in points:
+            self.builder.known_point(name, tk, self.known_points[name].r)
+
+
+def track_from_file(path, nav, auto_marks: bool = False, known_points=None,
+                    rate_hz: float | None = None, name: str = "") -> Track:  # fmt: skip
+    """The trajectory of a table of samples (``daq.tables``) navigated with ``nav``
+    (``ins.config.NavConfig``) as ``insd replay FILE`` does, streamed: what is kept is
+    the track at ``rate_hz`` (about 170 bytes a kept sample). UTC is unknown (NaN): a
+    file of samples carries board time only."""
+    from daq.postprocess import navigate_file
+
+    sink = TrackBuilderSink(TrackBuilder(rate_hz), known_points)
+    out, reader = navigate_file(path, nav, auto_marks, known_points, [sink])
+    info = {"file": name, "samples": out["samples"], **_nav_meta(nav)}
+    track = sink.builder.track(geo_origin(nav.origin), info)
+    problems = reader.notes + out["problems"]
+    if problems:
+        track.meta["problems"] = list(problems)
     return track
 
 

@@ -11,7 +11,8 @@ smooth cruise: the detector relies on the road's vibration, as the trailer does.
 - ``stationary_stat``: the statistic per sample (trailing window, as live);
 - ``refine_marks``: move each button mark to where motion really began (go) or
   ended (stop), within ``max_shift`` s; flag a mark the data contradicts;
-- ``auto_marks``: marks from the data alone (``--marks auto``).
+- ``auto_marks``: marks from the data alone (``--marks auto``), of a whole array or
+  (``auto_marks_stream``) of a survey in chunks.
 
 The threshold is in units of the sensors' noise (``ins.imu.ImuSpec.sample_sigma``);
 onsets are located by backtracking to where the statistic last was below a lower
@@ -82,18 +83,19 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0], strict=True))
 
 
-def _onset(stat, k, low):
-    """Backtrack from a detection at k to the last sample below ``low``."""
+def _onset(high, k):
+    """Backtrack from a detection at k to the last sample whose statistic was below the
+    lower threshold (``high``: at or above it)."""
     j = k
-    while j > 0 and stat[j - 1] >= low:
+    while j > 0 and high[j - 1]:
         j -= 1
     return max(j - 1, 0)
 
 
-def _rest_start(stat, k, low, win):
+def _rest_start(high, k, win):
     """First sample of rest for a quiet run found at k (the window's lag removed)."""
     j = k
-    while j + 1 < len(stat) and stat[j] >= low:
+    while j + 1 < len(high) and high[j]:
         j += 1
     return max(j - win + 1, 0)
 
@@ -162,7 +164,7 @@ def refine_mark(samples, kind, tm, config: NavConfig, dt: float, lo=-np.inf, hi=
         for c in mv:
             k = a + c
             if np.mean(~still[k : k + n_rest]) > 0.9:
-                new = t[_onset(stat, k, low)]
+                new = t[_onset(stat >= low, k)]
                 break
         if new is not None and new < tm - max_shift:
             new = tm - max_shift
@@ -171,7 +173,7 @@ def refine_mark(samples, kind, tm, config: NavConfig, dt: float, lo=-np.inf, hi=
         ok = np.nonzero(cs[n_rest:] - cs[:-n_rest] == n_rest)[0]
         ok = ok[ok < b - a]
         if ok.size:
-            new = t[max(_rest_start(stat, a + int(ok[0]), low, win), a)]
+            new = t[max(_rest_start(stat >= low, a + int(ok[0]), win), a)]
     if new is not None and (new > tm if kind == "go" else new < tm):
         # only toward more of the motion in its segment: a go earlier, a stop later.
         # A segment with some rest at its ends is what the ZUPT assumes anyway; one
@@ -199,14 +201,43 @@ class NoStopError(ValueError):
 def auto_marks(samples, config: NavConfig, min_stay=1.0, min_move=0.5, low_ratio=0.4):
     """Stop/go marks from the data alone: rests of at least ``min_stay`` s
     separated by motion of at least ``min_move`` s. The first rest is the
-    alignment; the survey's first go ends it."""
-    t = samples[:, 0]
-    stat = stationary_stat(samples, config)
+    alignment; the survey's first go ends it. (``auto_marks_stream`` of one chunk.)"""
+    return auto_marks_stream([samples], config, min_stay, min_move, low_ratio)
+
+
+#: every how many samples the statistic is kept for the median a NoStopError quotes
+_MEDIAN_EVERY = 16
+
+
+def auto_marks_stream(chunks, config: NavConfig, min_stay=1.0, min_move=0.5, low_ratio=0.4):
+    """``auto_marks`` of a survey given as successive sample chunks (n_i, 7): the
+    detector runs chunk by chunk (each with the previous one's last window as its
+    history, so the statistic is the whole survey's); what is kept is the times and two
+    bits a sample (10 bytes), not the samples."""
     threshold = config.detector_threshold
-    still = stat < threshold
     low = low_ratio * threshold
-    dt = sample_period(t)
-    win = config.samples("detector_window", 1.0 / dt)
+    ts, stills, highs, med = [], [], [], []
+    hist, dt, win, seen = None, None, 0, 0
+    for c in chunks:
+        c = np.ascontiguousarray(c, dtype=np.float64)
+        if not c.shape[0]:
+            continue
+        if dt is None:
+            dt = sample_period(c[:, 0])
+            win = config.samples("detector_window", 1.0 / dt)
+            hist = c[:0]
+        x = np.concatenate([hist, c]) if hist.shape[0] else c
+        stat = stationary_stat(x, config, 1.0 / dt)[hist.shape[0] :]
+        ts.append(c[:, 0].copy())
+        stills.append(stat < threshold)
+        highs.append(stat >= low)
+        med.append(stat[(-seen) % _MEDIAN_EVERY :: _MEDIAN_EVERY].astype(np.float32))
+        seen += c.shape[0]
+        hist = x[-(win - 1) :] if win > 1 else x[:0]
+    if dt is None:
+        return []
+    t, still, high = np.concatenate(ts), np.concatenate(stills), np.concatenate(highs)
+    del ts, stills, highs
     moving = ~still
     # drop short motion blips, then short rests
     for a, b in _runs(moving):
@@ -216,20 +247,21 @@ def auto_marks(samples, config: NavConfig, min_stay=1.0, min_move=0.5, low_ratio
     marks = []
     for i, (a, b) in enumerate(rests):
         if i > 0:
-            marks.append(("stop", float(t[_rest_start(stat, a, low, win)])))
+            marks.append(("stop", float(t[_rest_start(high, a, win)])))
         if b < len(t):
-            marks.append(("go", float(t[_onset(stat, b, low)])))
+            marks.append(("go", float(t[_onset(high, b)])))
     if marks and marks[-1][0] == "go":
         marks.pop()
     if not any(k == "stop" for k, _ in marks) and moving.any():
         # a survey of zero segments would look like a survey: say what the detector saw
         runs = [(b - a) * dt for a, b in _runs(~moving)]
+        stat = np.concatenate(med)
         finite = stat[np.isfinite(stat)]
-        med = float(np.median(finite)) if finite.size else float("nan")
+        m = float(np.median(finite)) if finite.size else float("nan")
         raise NoStopError(
             f"no stop found; the detector saw {float(still.mean()) * 100:.0f} % of "
             f"{(len(t) - 1) * dt:.1f} s still, its longest rest {max(runs, default=0.0):.2f} s "
             f"(a stop needs {min_stay:g} s after {min_move:g} s of motion); its statistic's "
-            f"median {med:.3g} against the threshold {threshold:g} (window "
+            f"median {m:.3g} against the threshold {threshold:g} (window "
             f"{win} samples): mark the stops, or set navigation.detector_threshold")
     return marks

@@ -1,20 +1,28 @@
-"""A whole survey at once: the post-processing face of the navigator.
+"""A survey after the fact: the post-processing face of the navigator.
 
-``run_survey`` checks the marks against the data (clear errors, not surprises
-half-way), feeds the navigator in batches, and returns the real-time states, the
+``SurveyStream`` takes a survey in chunks (a file read block by block) and hands out
+each batch's states and the corrected segments as they come, refining the button
+marks on the way; ``ins.stitch.Stitcher`` turns them into the surveyed trajectory.
+``run_survey`` is the stream over a whole array: it checks the marks against the data
+first (clear errors, not surprises half-way) and returns the real-time states, the
 corrected segments and the trajectory stitched from them.
 """
 
 from __future__ import annotations
 
+import math
+from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .buffers import RowBuffer
 from .config import NavConfig
-from .marks import EPS_T, Mark, check_marks
+from .marks import EPS_T, Mark, MarkError, check_marks
 from .navigator import Navigator, make_navigator
 from .results import Segment, StateBlock
+from .stitch import stitch
 
 BATCH = 1 << 16  # samples per navigator call of a whole survey
 
@@ -38,6 +46,159 @@ class SurveyResult:
         return min(k, len(self.states) - 1)
 
 
+@dataclass
+class Step:
+    """One navigator call of a streamed survey: the states of samples ``start ..``
+    (views into the navigator's buffers, valid until the next step: copy what you
+    keep; None at the close) and the segments corrected meanwhile."""
+
+    start: int
+    states: StateBlock | None
+    segments: list[Segment]
+
+
+class SurveyStream:
+    """A survey fed in chunks, in order: ``feed(samples, marks, known_points)`` then
+    ``close()``, each yielding :class:`Step`. What it holds is bounded by the chunks and
+    the refinement's look-ahead, not by the survey.
+
+    ``marks`` [(kind, t)] given up front and, to ``feed``, the marks of each chunk
+    (pressed; their times among the chunk's); ``known_points`` [(t, r (3,) m, sigma
+    m)], applied before the first sample at or after t. With a strategy that refines
+    marks (``config.refine_marks``), each mark is refined (``ins.stationarity
+    .refine_mark``) once the samples of its ``refine_span`` are in, and the samples
+    wait for it: the navigator sees every mark before the samples it moves, as it
+    would a whole survey's. ``rate_hz``: the samples' nominal rate, if known.
+    """
+
+    def __init__(self, config: NavConfig | None = None, earth=None,
+                 rate_hz: float | None = None, marks=(), known_points=()) -> None:  # fmt: skip
+        self.config = config = config or NavConfig()
+        self.navigator = nav = make_navigator(config, earth, rate_hz)
+        self.refines = bool(nav.strategy.refines_marks and config.refine_marks)
+        self.marks: list = []  # the marks given to the navigator (refined)
+        self.notes: list[str] = []  # the refinement's
+        self._pressed: deque = deque()  # marks waiting for their refinement
+        self._known: deque = deque()
+        self._buf = RowBuffer(7, 1 << 12)  # samples kept for the look-ahead (refining)
+        self._buf_start = 0  # survey index of the buffer's first row
+        self._next = 0  # survey index of the next sample the navigator gets
+        self._t_max = -math.inf  # the latest finite time fed
+        self._dt: float | None = None  # the samples' period, from the first ones
+        self._span = (0.0, 0.0)
+        self._closed = False
+        self._take_marks(marks)
+        self._known.extend(sorted(known_points or (), key=lambda k: k[0]))
+
+    def feed(self, samples: np.ndarray, marks=(), known_points=()) -> Iterator[Step]:
+        """The next chunk (m, 7) with the marks and known points that fall in it."""
+        samples = np.ascontiguousarray(samples, dtype=np.float64)
+        if samples.ndim != 2 or samples.shape[1] != 7:
+            raise ValueError(f"samples: expected shape (n, 7), got {samples.shape}")
+        self._known.extend(known_points)
+        if not samples.shape[0]:
+            self._take_marks(marks)
+            return
+        finite = samples[np.isfinite(samples[:, 0]), 0]
+        if self._dt is None and finite.size:
+            from .stationarity import refine_span, sample_period
+
+            self._dt = sample_period(samples[:, 0])
+            self._span = refine_span(self.config, self._dt)
+        if finite.size:
+            self._t_max = max(self._t_max, float(finite.max()))
+        self._take_marks(marks)
+        if not self.refines:
+            yield from self._navigate(samples, self._next)
+            return
+        self._buf.append(samples)
+        yield from self._advance()
+
+    def close(self) -> Iterator[Step]:
+        """The survey is over: what waited is navigated, the strategy publishes the rest.
+        MarkError for a mark after the last sample."""
+        self._closed = True
+        if self.refines:
+            yield from self._advance()
+        nav = self.navigator
+        while self._known:
+            _, r, sigma = self._known.popleft()
+            nav.known_point(r, sigma)
+        pending = nav.pending_marks()
+        if pending:
+            kind, t = pending[0]
+            raise MarkError(f"{kind} mark at t={t:.3f} s is after the last sample "
+                            f"({nav.t_last:.3f} s)")  # fmt: skip
+        nav.finish()
+        yield Step(self._next, None, nav.pop_segments())
+
+    @property
+    def problems(self) -> list[str]:
+        return self.notes + self.navigator.problems
+
+    # ------------------------------------------------------------------ internals
+    def _take_marks(self, marks) -> None:
+        if self.refines:
+            self._pressed.extend(marks)
+            return
+        for kind, t in marks:
+            self.navigator.mark(kind, t)
+            self.marks.append((kind, t))
+
+    def _advance(self) -> Iterator[Step]:
+        """Refine the marks whose look-ahead is in, and navigate what no mark to come can
+        move."""
+        from .stationarity import refine_mark
+
+        before, after = self._span
+        buf = self._buf.view()
+        t = buf[:, 0]
+        while self._pressed and (self._closed or self._pressed[0][1] + after <= self._t_max):
+            kind, tm = self._pressed.popleft()
+            a, b = np.searchsorted(t, [tm - before, tm + after])
+            lo = self.marks[-1][1] if self.marks else -np.inf
+            hi = float(self._pressed[0][1]) if self._pressed else np.inf
+            new, notes = refine_mark(buf[a:b], kind, tm, self.config, self._dt or 0.002, lo, hi)
+            self.notes += notes
+            self.navigator.mark(kind, new)
+            self.marks.append((kind, new))
+        # a mark still to come moves at most max_shift earlier than itself: every sample
+        # before the look-ahead can go
+        if self._closed:
+            upto = len(buf)
+        else:
+            limit = self._t_max - before
+            if self._pressed:
+                limit = min(limit, self._pressed[0][1] - before)
+            upto = int(np.searchsorted(t, limit))
+        i = self._next - self._buf_start
+        if upto > i:
+            yield from self._navigate(buf[i:upto], self._next)
+        # keep what a mark to come may read
+        keep = int(np.searchsorted(t, min(self._t_max, self._pressed[0][1] if self._pressed
+                                          else math.inf) - before))  # fmt: skip
+        keep = min(keep, self._next - self._buf_start)
+        if keep > 0:
+            self._buf.drop_front(keep)
+            self._buf_start += keep
+
+    def _navigate(self, samples: np.ndarray, start: int) -> Iterator[Step]:
+        """Samples ``start ..`` through the navigator, cut at each known point."""
+        nav, i, n = self.navigator, 0, samples.shape[0]
+        while i < n:
+            j = n
+            if self._known:
+                j = i + int(np.searchsorted(samples[i:, 0], self._known[0][0]))
+            if j > i:
+                block = nav.process(samples[i:j])
+                self._next = start + j
+                yield Step(start + i, block, nav.pop_segments())
+            if j < n:
+                _, r, sigma = self._known.popleft()
+                nav.known_point(r, sigma)
+            i = j
+
+
 def run_survey(
     samples: np.ndarray,
     marks=(),
@@ -52,7 +213,7 @@ def run_survey(
     refined to the data (``config.refine_marks``) and ``known_points``
     [(t, r (3,) m, sigma m)] become position updates from time t (the platform
     must be at rest there). ``rate_hz``: the samples' nominal rate, if known (else
-    measured from them)."""
+    measured from them). It is :class:`SurveyStream` fed ``batch`` samples at a time."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
     if samples.ndim != 2 or samples.shape[1] != 7 or samples.shape[0] == 0:
         raise ValueError(f"samples: expected a non-empty (n, 7) array, got {samples.shape}")
@@ -60,8 +221,6 @@ def run_survey(
     if finite_t.size == 0:
         raise ValueError("samples: no sample has a finite time")
     config = config or NavConfig()
-    nav = make_navigator(config, earth, rate_hz)
-    problems: list[str] = []
     if isinstance(marks, str):
         if marks != "auto":
             raise ValueError(f"marks: {marks!r}: expected a list of (kind, t) or 'auto'")
@@ -69,49 +228,22 @@ def run_survey(
 
         marks = auto_marks(samples, config)
     marks = check_marks(marks, float(finite_t.min()), float(finite_t.max()))
-    if nav.strategy.refines_marks and config.refine_marks and marks:
-        from .stationarity import refine_marks
-
-        marks, notes = refine_marks(samples, marks, config)
-        problems += notes
-    for kind, t in marks:
-        nav.mark(kind, t)
-    known = sorted(known_points or (), key=lambda k: k[0])
-    cuts = [int(np.searchsorted(samples[:, 0], k[0])) for k in known]
-    # the navigator is batch-invariant: batches bound its work buffers, and each
-    # batch's states go straight into the survey's (no list of copies to join)
+    stream = SurveyStream(config, earth, rate_hz, marks, known_points)
     step = batch or BATCH
-    i, n = 0, samples.shape[0]
-    states = None
-    while i < n:
-        j = min(i + step, n)
-        if cuts and cuts[0] < j:
-            j = max(cuts[0], i)
-        if j > i:
-            block = nav.process(samples[i:j])
-            if states is None:
-                states = StateBlock.empty(n, block)
-            states.put(i, block)
-        while cuts and cuts[0] <= j:
-            cuts.pop(0)
-            _, r, sigma = known.pop(0)
-            nav.known_point(r, sigma)
-        i = j
-    nav.finish()
-    segments = nav.pop_segments()
-    problems += nav.problems
-    return SurveyResult(states, segments, stitch(states, segments), nav, problems, marks)
+    n = samples.shape[0]
+    states, segments = None, []
 
+    def collect(steps):
+        nonlocal states
+        for s in steps:
+            if s.states is not None:
+                if states is None:
+                    states = StateBlock.empty(n, s.states)
+                states.put(s.start, s.states)
+            segments.extend(s.segments)
 
-def stitch(states: StateBlock, segments: list[Segment]) -> np.ndarray:
-    """Positions with each segment replaced by its corrected version and each stay
-    held at the corrected stop position."""
-    pos = states.pos.copy()
-    for seg in segments:
-        a = int(np.searchsorted(states.t, seg.t[0] - EPS_T))
-        b = min(a + len(seg.t), len(pos))
-        pos[a:b] = seg.pos[: b - a]
-        later = np.nonzero((states.segment > seg.index) & (np.arange(len(pos)) >= b))[0]
-        end = later[0] if later.size else len(pos)
-        pos[b:end] = seg.pos[-1]
-    return pos
+    for a in range(0, n, step):
+        collect(stream.feed(samples[a : a + step]))
+    collect(stream.close())
+    return SurveyResult(states, segments, stitch(states, segments), stream.navigator,
+                        stream.problems, stream.marks)  # fmt: skip

@@ -12,7 +12,7 @@ def table_reader(request, monkeypatch):
     from daq import tables
 
     if request.param == "exact":
-        monkeypatch.setattr(tables, "_read_arrow", refuse_arrow)
+        monkeypatch.setattr(tables, "_arrow_parts", refuse_arrow)
     return request.param
 
 

@@ -53,7 +53,7 @@ def test_both_readers_agree_on_nan_empty_cells_bom_and_points(tmp_path, monkeypa
     path = tmp_path / "s.csv"
     path.write_text(text, encoding="utf-8")
     fast = read_samples(path)
-    monkeypatch.setattr(tables, "_read_arrow", refuse_arrow)
+    monkeypatch.setattr(tables, "_arrow_parts", refuse_arrow)
     exact = read_samples(path)
     assert fast.samples.tobytes() == exact.samples.tobytes()
     assert fast.marks == exact.marks == [("go", 0.002), ("stop", 0.004)]
@@ -154,3 +154,49 @@ def test_blocks_of_the_streamed_reader_keep_line_numbers(tmp_path, monkeypatch):
     path.write_text("\n".join(lines) + "\n")
     with pytest.raises(TableError, match="line 181: column 'mark': 'halt'"):
         read_samples(path)
+
+
+def test_chunks_of_the_reader_join_to_the_whole_with_the_clock_across_them(tmp_path,
+                                                                          monkeypatch):  # fmt: skip
+    monkeypatch.setattr(tables, "_BLOCK", 512)
+    cols = _random_columns(400)
+    cols["t"] = np.r_[0:130, 115:385] / 500.0  # the clock steps back across a chunk's edge
+    path = tmp_path / "s.csv"
+    write_table(path, cols)
+    whole = read_samples(path)
+    reader = tables.SampleReader(path, rows=50)
+    parts = list(reader)
+    assert len(parts) > 3 and reader.rows == 400
+    assert np.concatenate([p.samples for p in parts]).tobytes() == whole.samples.tobytes()
+    assert [m for p in parts for m in p.marks] == whole.marks
+    assert reader.notes == whole.notes
+    (note,) = reader.notes
+    assert "1 time(s), first at line 132" in note and "the 15 sample(s)" in note
+
+
+def test_a_fault_arrow_meets_late_in_the_file_is_read_on_line_by_line(tmp_path, monkeypatch):
+    # Arrow refuses "1_5" (Python's float reads it): the blocks before it stand, the rest
+    # is read line by line from where Arrow stopped, to the same samples
+    monkeypatch.setattr(tables, "_BLOCK", 300)
+    cols = _random_columns(300)
+    path = tmp_path / "s.csv"
+    write_table(path, cols)
+    lines = path.read_text().splitlines()
+    f = lines[250].split(",")
+    f[1] = "1_5"
+    lines[250] = ",".join(f)
+    path.write_text("\n".join(lines) + "\n")
+    skips, exact = [], tables._exact_parts
+    monkeypatch.setattr(tables, "_exact_parts",
+                        lambda p, skip, n: skips.append(skip) or exact(p, skip, n))
+    reader = tables.SampleReader(path, rows=40)
+    samples = np.concatenate([p.samples for p in reader])
+    assert 0 < skips[0] <= 249  # Arrow's blocks before the fault were kept
+    want = np.column_stack([cols[c] for c in tables.SAMPLE_COLUMNS])
+    want[249, 1] = 15.0
+    assert samples.tobytes() == want.tobytes()
+    f[1] = "x"
+    lines[250] = ",".join(f)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(TableError, match="line 251: column 'ax': 'x' is not a number"):
+        list(tables.SampleReader(path, rows=40))

@@ -62,8 +62,8 @@ def register(sub) -> None:
 
 def load_track(args: argparse.Namespace, command: str):
     """The Track of ``args.source``; OptionError (exit 2) for what cannot be read."""
-    from daq.tables import TableError, read_samples
-    from daq.trajectory import track_from_samples
+    from daq.tables import TableError
+    from daq.trajectory import track_from_file
     from ins.marks import MarkError
 
     rate = args.rate or None
@@ -73,10 +73,9 @@ def load_track(args: argparse.Namespace, command: str):
             return _recording_track(args, src, rate)
         if not os.path.exists(src):
             raise OptionError(f"{src}: no such file or directory")
-        table = read_samples(src)
         nav, points = placed(args)
-        return track_from_samples(table, nav, args.marks == "auto", points, rate,
-                                  name=Path(src).name)  # fmt: skip
+        return track_from_file(src, nav, args.marks == "auto", points, rate,
+                               name=Path(src).name)  # fmt: skip
     except (TableError, MarkError, ValueError) as e:
         if isinstance(e, OptionError):
             raise

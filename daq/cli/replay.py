@@ -13,8 +13,8 @@ import sys
 
 from daq.cli.options import OptionError, add_nav_arguments, nav_config
 from daq.config import ConfigError, load_known_points
-from daq.postprocess import navigate, summary
-from daq.tables import TableError, read_samples, table_format
+from daq.postprocess import navigate_file
+from daq.tables import TableError, table_format
 from ins.marks import MarkError
 
 
@@ -91,30 +91,42 @@ def main(args: argparse.Namespace) -> int:
         return 2
     auto = args.marks == "auto"
     nav, points = placed(args)
+    out_path = partial = None
+    sinks = []
+    if args.out:
+        from daq.export import TrackWriter
+        from daq.trajectory import TrackFileSink, geo_origin
+
+        # written as the survey is navigated, to a side file renamed at the end: a
+        # replay that fails leaves no half a trajectory under the name asked for
+        out_path = args.out
+        partial = f"{out_path}.partial"
+        writer = TrackWriter(table_format(out_path), partial)
+        sinks.append(TrackFileSink(writer, geo_origin(nav.origin)))
     try:
-        table = read_samples(args.path)
-        result = navigate(table, nav, auto, points)
+        try:
+            out, reader = navigate_file(args.path, nav, auto, points, sinks)
+        finally:
+            for s in sinks:
+                s.writer.close()
     except (OSError, TableError, MarkError, ValueError) as exc:
+        _discard(partial)
         print(f"insd replay: {exc}", file=sys.stderr)
         return 2
-    short = [p for p in result.problems if p.startswith("alignment: ") and "align_min" in p]
+    short = [p for p in out["problems"] if p.startswith("alignment: ") and "align_min" in p]
     if short:
         # positions from too short a standstill: an error, not a survey to trust
+        _discard(partial)
         print(f"insd replay: {short[0]}", file=sys.stderr)
         return 2
-    if args.out:
-        from daq.export import write
-        from daq.trajectory import track_from_result
-
+    if partial:
         try:
-            track = track_from_result(table, result, nav, points,
-                                      name=os.path.basename(args.path))  # fmt: skip
-            write(track, table_format(args.out), args.out)
-        except (OSError, ValueError) as exc:
-            print(f"insd replay: {exc}", file=sys.stderr)
+            os.replace(partial, out_path)
+        except OSError as exc:
+            _discard(partial)
+            print(f"insd replay: {out_path}: {exc.strerror or exc}", file=sys.stderr)
             return 2
-    out = summary(table, result, auto)
-    out["problems"] = table.notes + out["problems"]
+    out["problems"] = reader.notes + out["problems"]
     if args.json:
         from daq.strictjson import dumps
 
@@ -129,3 +141,11 @@ def main(args: argparse.Namespace) -> int:
     for p in out["problems"]:
         print(f"warning: {p}", file=sys.stderr)
     return 0
+
+
+def _discard(path) -> None:
+    if path:
+        try:
+            os.unlink(path)
+        except FileNotFoundError:
+            pass
