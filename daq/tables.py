@@ -250,9 +250,9 @@ def _from_arrow(path, table, numbers, texts, first_row: int | None,
     row (line numbers are row + 2), None for a columnar file (rows are rows, the
     first ``row0``)."""
     exact = first_row is not None
+
     def floats(c):
-        a = table.column(c).cast("float64").to_numpy(zero_copy_only=False)
-        return a.astype(np.float64, copy=False)
+        return _float64(table.column(c))
 
     samples = np.empty((table.num_rows, 7))
     for i, c in enumerate(SAMPLE_COLUMNS):
@@ -264,9 +264,8 @@ def _from_arrow(path, table, numbers, texts, first_row: int | None,
     truth = np.column_stack([floats(c) for c in TRUTH_COLUMNS]) if len(numbers) > 7 else None
     marks, points, mark_rows, point_rows = [], [], [], []
     if "mark" in texts:
-        kinds = table.column("mark").fill_null("").to_numpy(zero_copy_only=False)
-        for i in np.flatnonzero(kinds != ""):
-            kind = str(kinds[i]).strip().lower()
+        for i, text in _texts(table.column("mark")):
+            kind = text.strip().lower()
             if not kind:
                 continue
             if kind not in MARK_KINDS:
@@ -275,12 +274,56 @@ def _from_arrow(path, table, numbers, texts, first_row: int | None,
             marks.append((kind, float(samples[i, 0])))
             mark_rows.append(int(i))
     if "point" in texts:
-        names = table.column("point").fill_null("").to_numpy(zero_copy_only=False)
-        for i in np.flatnonzero(names != ""):
-            if str(names[i]).strip():
-                points.append((str(names[i]).strip(), float(samples[i, 0])))
-                point_rows.append(int(i))
+        for i, name in _texts(table.column("point")):
+            if name.strip():
+                points.append((name.strip(), float(samples[i, 0])))
+                point_rows.append(i)
     return SampleTable(samples, marks, truth, points, [], mark_rows, point_rows)
+
+
+def _texts(col) -> list[tuple[int, str]]:
+    """(row, text) of the cells of a text column that are neither null nor empty: found
+    from the offsets (a column of marks is almost all empty), only those made Python
+    strings."""
+    import pyarrow as pa
+
+    out, row0 = [], 0
+    for a in col.chunks if isinstance(col, pa.ChunkedArray) else [col]:
+        if not (pa.types.is_string(a.type) or pa.types.is_large_string(a.type)):
+            a = a.cast(pa.string())
+        width = np.int64 if pa.types.is_large_string(a.type) else np.int32
+        offsets = np.frombuffer(a.buffers()[1], width, count=len(a) + 1, offset=a.offset *
+                                np.dtype(width).itemsize)  # fmt: skip
+        for i in np.flatnonzero(np.diff(offsets) > 0):
+            text = a[int(i)].as_py()
+            if text:
+                out.append((row0 + int(i), text))
+        row0 += len(a)
+    return out
+
+
+def _float64(col) -> np.ndarray:
+    """An Arrow column as float64, nulls as NaN. A float64 array is read from its buffers:
+    pyarrow's own conversion imports pandas where it is installed (+54 MB and 0.4 s
+    for a replay) to ask whether it was given pandas objects."""
+    import pyarrow as pa
+
+    chunks = col.chunks if isinstance(col, pa.ChunkedArray) else [col]
+    parts = []
+    for a in chunks:
+        if a.type != pa.float64():
+            parts.append(np.asarray(a.cast(pa.float64()).to_numpy(zero_copy_only=False),
+                                    np.float64))  # fmt: skip
+            continue
+        valid, data = a.buffers()
+        v = np.frombuffer(data, np.float64, count=len(a), offset=a.offset * 8)
+        if a.null_count:
+            bits = np.unpackbits(np.frombuffer(valid, np.uint8), bitorder="little")
+            v = np.where(bits[a.offset : a.offset + len(a)].astype(bool), v, np.nan)
+        parts.append(v)
+    if not parts:
+        return np.empty(0)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 # --- the exact reader: line by line, naming what is wrong ---------------------------
