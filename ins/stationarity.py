@@ -100,17 +100,19 @@ def _rest_start(high, k, win):
     return max(j - win + 1, 0)
 
 
-#: s a refinement looks beyond ``max_shift`` on either side: room for the backtracking
-#: to the onset of motion and forward to the rest's start (a press is within a second
-#: of the motion it marks; ten seconds more is a window no real onset outruns)
-REFINE_MARGIN = 10.0
+#: s a refinement reads past its mark's ``max_shift + min_rest``: room for the scan
+#: forward from a rest found to where its statistic falls under the lower threshold
+#: (a real rest is there within a window or two)
+REFINE_AFTER = 5.0
 
 
 def refine_span(config: NavConfig, dt: float, max_shift=1.0, min_rest=0.5) -> tuple[float, float]:
-    """(before, after) s of samples around a mark that its refinement reads (the
-    detector's history included), at sample period ``dt`` s."""
-    hist = config.samples("detector_window", 1.0 / dt) * dt
-    return max_shift + REFINE_MARGIN + hist, max_shift + min_rest + REFINE_MARGIN
+    """(before, after) s of samples around a mark that its refinement reads, at sample
+    period ``dt`` s. Before: ``max_shift`` and the detector's history (a go backtracked
+    further is clamped to ``max_shift`` whatever the samples before); after: ``max_shift
+    + min_rest`` and ``REFINE_AFTER``."""
+    hist = (config.samples("detector_window", 1.0 / dt) + 2) * dt
+    return max_shift + hist, max_shift + min_rest + REFINE_AFTER
 
 
 def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
