@@ -111,38 +111,44 @@ class SummarySink:
 def navigate_file(path, cfg: NavConfig, auto_marks: bool = False,
                   known_points: dict | None = None, sinks=(),
                   rows: int = 1 << 16) -> tuple[dict, SampleReader]:  # fmt: skip
-    """Navigate the table at ``path`` as it is read, handing each final piece to the
-    ``sinks`` (``rows(done: ins.stitch.Stitched, truth (n, 3) or None)``, and
-    ``segment(seg)`` where they have it); returns the summary (:class:`SummarySink`'s)
-    and the reader (its ``notes``). TableError, MarkError or ValueError for what cannot
-    be right, as :func:`navigate`."""
+    """Navigate the table at ``path`` as it is read (:func:`navigate_chunks` of a
+    ``daq.tables.SampleReader``); returns the summary and the reader (its ``notes``).
+    TableError, MarkError or ValueError for what cannot be right."""
+    reader = SampleReader(path, rows)
+    marks = auto_file_marks(path, cfg, rows) if auto_marks else None
+    out, _ = navigate_chunks(reader, cfg, marks, known_points, sinks)
+    return out, reader
+
+
+def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | None = None,
+                    sinks=(), summary: SummarySink | None = None, earth=None,
+                    rate_hz: float | None = None) -> tuple[dict, SurveyStream]:  # fmt: skip
+    """Navigate a survey given as successive ``daq.tables.SampleTable`` chunks, handing
+    each final piece to the ``sinks`` (``rows(done: ins.stitch.Stitched, truth (n, 3) or
+    None)``, and ``segment(seg)``, ``points(points)``, ``close()`` where they have them):
+    a chunk's truth and ``extra`` columns come with its samples in ``done.extra``.
+
+    ``marks``: None, each chunk's own (pressed) marks; or a list [(kind, t)] given up
+    front (the chunks' ignored). The end point is at the last stop of the marks the
+    ``summary`` is told (default: the ones navigated, as pressed). Returns the summary's
+    figures and the stream."""
     from ins.strategies import strategy_class
 
-    reader = SampleReader(path, rows)
-    marks = auto_file_marks(path, cfg, rows) if auto_marks else ()
-    stream = SurveyStream(cfg, marks=marks)
+    stream = SurveyStream(cfg, earth, rate_hz, marks=marks or ())
     kind = strategy_class(cfg.strategy)
     horizon = cfg.max_history + HORIZON_MARGIN if kind.takes_known_points else None
     stitcher = Stitcher(horizon, corrects=kind.name != "nonstop")
-    summary_ = SummarySink()
-    sinks = [summary_, *sinks]
-    truth_q: RowBuffer | None = None
-    truth_start = 0
+    if summary is None:
+        summary = SummarySink()
+        summary.marks(marks or ())
+    sinks = [summary, *sinks]
+    carried = _Carried()
     seen: set[int] = set()
 
     def handle(steps):
-        nonlocal truth_start
         for step in steps:
             if step.states is not None:
-                extra = None
-                if truth_q is not None:
-                    m = len(step.states)
-                    i = step.start - truth_start
-                    extra = {"truth": truth_q.view()[i : i + m]}
-                stitcher.add(step.states, extra)
-                if truth_q is not None:
-                    truth_q.drop_front(i + m)
-                    truth_start = step.start + m
+                stitcher.add(step.states, carried.take(step.start, len(step.states)))
             for seg in step.segments:
                 seen.add(int(seg.index))
                 stitcher.segment(seg)
@@ -152,35 +158,67 @@ def navigate_file(path, cfg: NavConfig, auto_marks: bool = False,
             give(stitcher.take())
 
     def give(done):
-        if done is None:
-            return
-        truth = done.extra.get("truth")
-        for s in sinks:
-            s.rows(done, truth)
+        if done is not None:
+            for s in sinks:
+                s.rows(done, done.extra.get("truth"))
 
-    summary_.marks(marks)
-    for chunk in reader:
+    for chunk in chunks:
         if chunk.points and known_points is None:
             raise ValueError("the CSV names known points: give --known-points FILE.toml")
         known = known_point_updates(chunk.points, known_points) if chunk.points else []
         if known and not kind.takes_known_points:
             raise ValueError(f"known points need --strategy smoother (not {cfg.strategy.value})")
-        if chunk.truth is not None:
-            if truth_q is None:
-                truth_q = RowBuffer(3, 1 << 16)
-            truth_q.append(chunk.truth)
-        file_marks = () if auto_marks else chunk.marks
-        summary_.marks(file_marks)
+        carried.put(({"truth": chunk.truth} if chunk.truth is not None else {}) | chunk.extra)
+        own = chunk.marks if marks is None else ()
+        if marks is None:
+            summary.marks(own)
         for s in sinks[1:]:
             if hasattr(s, "points"):
                 s.points(chunk.points)
-        handle(stream.feed(chunk.samples, file_marks, known))
+        handle(stream.feed(chunk.samples, own, known))
     handle(stream.close())
     give(stitcher.take(final=True))
     for s in sinks[1:]:
         if hasattr(s, "close"):
             s.close()
-    return summary_.result(stream, len(seen)), reader
+    return summary.result(stream, len(seen)), stream
+
+
+class _Carried:
+    """Per-sample columns fed with the samples, handed out with their states (which
+    come later, a step at a time, in order)."""
+
+    def __init__(self) -> None:
+        self._bufs: dict[str, RowBuffer] = {}
+        self._shape: dict[str, tuple] = {}
+        self._start = 0  # survey index of the buffers' first row
+        self._done = 0  # rows handed out, dropped at the next call (their views live)
+
+    def _drop(self) -> None:
+        if self._done:
+            for b in self._bufs.values():
+                b.drop_front(self._done)
+            self._start += self._done
+            self._done = 0
+
+    def put(self, cols: dict) -> None:
+        self._drop()
+        for k, v in cols.items():
+            v = np.asarray(v, float)
+            if k not in self._bufs:
+                self._shape[k] = v.shape[1:]
+                self._bufs[k] = RowBuffer(int(np.prod(v.shape[1:], dtype=int)), 1 << 16)
+            self._bufs[k].append(v.reshape(len(v), -1))
+
+    def take(self, start: int, m: int) -> dict | None:
+        """Rows ``start .. start + m`` (views, valid until the next call)."""
+        self._drop()
+        if not self._bufs:
+            return None
+        i = start - self._start
+        self._done = i + m
+        return {k: b.view()[i : i + m].reshape((m, *self._shape[k]))
+                for k, b in self._bufs.items()}  # fmt: skip
 
 
 def auto_file_marks(path, cfg: NavConfig, rows: int = 1 << 16) -> list:

@@ -42,6 +42,7 @@ class SampleTable:
     notes: list[str] = field(default_factory=list)  # what the data does that costs samples
     mark_rows: list[int] = field(default_factory=list)  # the row of each mark
     point_rows: list[int] = field(default_factory=list)  # the row of each point
+    extra: dict = field(default_factory=dict)  # more per-sample columns, carried along
 
     def split(self, k: int) -> tuple[SampleTable, SampleTable]:
         """Rows ``:k`` and ``k:``, each with its marks, truth and points."""
