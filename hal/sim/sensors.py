@@ -52,7 +52,7 @@ from pydantic import ValidationError
 
 from ins.imu import ImuSpec, SensorSpec
 
-from .signal import ar1, lowpass
+from .signal import AR1, LowPass
 
 G0 = 9.80665  # m/s^2 per G, the unit of the accelerometer's datasheet
 DEG = math.pi / 180.0
@@ -204,57 +204,125 @@ class SensorModel:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Sensor output (n,3) from the ideal signal ``x`` (n,3) sampled at ``rate``
         Hz, and the number of saturated samples per axis (3,). ``stream`` keys this
-        sensor's random draws apart from other sensors of the same ``seed``."""
-        x = np.asarray(x, dtype=float)
-        n, dt = len(x), 1.0 / rate
+        sensor's random draws apart from other sensors of the same ``seed``. The
+        whole signal at once: ``stream()`` takes it piece by piece."""
+        return self.stream(rate, seed, stream)(x, vibration)
+
+    def stream(self, rate: float, seed: int | None = 0, stream: int = 0) -> SensorStream:
+        """This triad's output over successive pieces of its input (``SensorStream``):
+        the pieces' outputs concatenated are ``apply`` over the whole, bit for bit."""
+        return SensorStream(self, rate, seed, stream)
+
+
+class SensorStream:
+    """One triad's output (``SensorModel``'s error model) over successive pieces of
+    its ideal input, n samples at a time: every random stream and every filter (the
+    output low-pass, the noise's AR(1), the Gauss-Markov and random-walk biases)
+    carries its state from one piece to the next, so the pieces' outputs
+    concatenated are the whole signal's output bit for bit, for any piece lengths.
+    ``saturated`` (3,) counts the clipped samples of all pieces so far."""
+
+    def __init__(self, model: SensorModel, rate: float, seed: int | None = 0,
+                 stream: int = 0) -> None:  # fmt: skip
+        self.model = m = model
+        self.dt = dt = 1.0 / rate
 
         def rng(term: str) -> np.random.Generator:
             return np.random.default_rng(
                 np.random.SeedSequence(seed, spawn_key=(stream, _STREAM[term]))
             )
 
-        u = x if vibration is None else x + vibration
-        m = np.eye(3) + np.diag(self.scale_factor) + self.misalignment
-        if np.any(m != np.eye(3)):
-            u = u @ m.T
-        if self.bandwidth is not None:
-            wdt = 2.0 * math.pi * self.bandwidth * dt
+        mix = np.eye(3) + np.diag(m.scale_factor) + m.misalignment
+        self._mix = mix.T if np.any(mix != np.eye(3)) else None
+        self._lowpass = None
+        if m.bandwidth is not None:
+            wdt = 2.0 * math.pi * m.bandwidth * dt
             a = math.exp(-wdt)
-            u = lowpass(u, a, (1.0 - a) / wdt)
-        y = u + self.bias if np.any(self.bias) else u.copy()
-        if np.any(self.noise_density):
-            w = rng("noise").standard_normal((n, 3))
-            if self.bandwidth is None:
-                y += w * (self.noise_density / math.sqrt(dt))
+            self._lowpass = LowPass(a, (1.0 - a) / wdt)
+        self._bias = m.bias if np.any(m.bias) else None
+        self._noise = None
+        if np.any(m.noise_density):
+            self._noise = rng("noise")
+            if m.bandwidth is None:
+                self._noise_k = m.noise_density / math.sqrt(dt)
             else:
                 # continuous white noise through the sensor's filter, sampled
                 # exactly: AR(1) with stationary variance N^2 pi f_c, started in it
-                sig = self.noise_density * math.sqrt(math.pi * self.bandwidth)
-                w[1:] *= sig * math.sqrt(1.0 - a * a)
-                w[0] *= sig
-                y += ar1(w, a)
-        if np.any(self.bias_gm_sigma):
-            taus = np.broadcast_to(np.asarray(self.bias_gm_tau, float), (3,))
+                sig = m.noise_density * math.sqrt(math.pi * m.bandwidth)
+                self._noise_k0, self._noise_k = sig, sig * math.sqrt(1.0 - a * a)
+                self._noise_ar = AR1(a)
+        self._gm = None
+        if np.any(m.bias_gm_sigma):
+            self._gm = rng("bias_gm")
+            taus = np.broadcast_to(np.asarray(m.bias_gm_tau, float), (3,))
             phis = np.exp(-dt / taus)
-            w = rng("bias_gm").standard_normal((n, 3)) * (
-                self.bias_gm_sigma * np.sqrt(1.0 - phis * phis)
-            )
-            w[0] = 0.0  # starts at the turn-on bias
-            if np.ndim(self.bias_gm_tau) == 0:
-                y += ar1(w, math.exp(-dt / self.bias_gm_tau))
+            self._gm_k = m.bias_gm_sigma * np.sqrt(1.0 - phis * phis)
+            if np.ndim(m.bias_gm_tau) == 0:
+                self._gm_ar = [AR1(math.exp(-dt / m.bias_gm_tau))]
             else:  # a correlation time per axis
-                for k in range(3):
-                    y[:, k] += ar1(w[:, k : k + 1], float(phis[k]))[:, 0]
-        if np.any(self.bias_rw):
-            w = rng("bias_rw").standard_normal((n, 3)) * (self.bias_rw * math.sqrt(dt))
-            w[0] = 0.0
-            y += np.cumsum(w, axis=0)
+                self._gm_ar = [AR1(float(phis[k]), 1) for k in range(3)]
+        self._rw = None
+        if np.any(m.bias_rw):
+            self._rw = rng("bias_rw")
+            self._rw_k = m.bias_rw * math.sqrt(dt)
+            self._rw_last = np.zeros(3)  # the walk at the last sample
+        self.first = True  # the next sample is the survey's first
+        self.saturated = np.zeros(3, dtype=np.int64)
+
+    def __call__(self, x: np.ndarray, vibration: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """Output (n,3) for the next n samples of the ideal signal ``x`` (n,3), plus
+        the platform's ``vibration`` (n,3) or None, and this piece's saturated
+        samples per axis (3,)."""
+        x = np.asarray(x, dtype=float)
+        n, m = len(x), self.model
+        first = self.first and n > 0
+        u = x if vibration is None else x + vibration
+        if self._mix is not None:
+            # numpy takes one row as a vector-matrix product (another BLAS routine,
+            # other roundings): a lone sample goes through as two rows
+            u = u @ self._mix if n != 1 else (np.vstack([u, u]) @ self._mix)[:1]
+        if self._lowpass is not None:
+            u = self._lowpass(u)
+        y = u + self._bias if self._bias is not None else u.copy()
+        if self._noise is not None:
+            w = self._noise.standard_normal((n, 3))
+            if m.bandwidth is None:
+                y += w * self._noise_k
+            else:
+                if first:
+                    w[1:] *= self._noise_k
+                    w[0] *= self._noise_k0
+                else:
+                    w *= self._noise_k
+                y += self._noise_ar(w)
+        if self._gm is not None:
+            w = self._gm.standard_normal((n, 3)) * self._gm_k
+            if first:
+                w[0] = 0.0  # starts at the turn-on bias
+            if len(self._gm_ar) == 1:
+                y += self._gm_ar[0](w)
+            else:
+                for k, ar in enumerate(self._gm_ar):
+                    y[:, k] += ar(w[:, k : k + 1])[:, 0]
+        if self._rw is not None:
+            w = self._rw.standard_normal((n, 3)) * self._rw_k
+            if first:
+                w[0] = 0.0
+            elif n:
+                w[0] += self._rw_last  # the sum runs on: cumsum adds in the same order
+            walk = np.cumsum(w, axis=0)
+            if n:
+                self._rw_last = walk[-1].copy()
+            y += walk
         saturated = np.zeros(3, dtype=np.int64)
-        if self.range is not None:
-            saturated = np.count_nonzero(np.abs(y) > self.range, axis=0)
-            np.clip(y, -self.range, self.range, out=y)
-        if self.resolution is not None:
-            y = np.round(y / self.resolution) * self.resolution
+        if m.range is not None:
+            saturated = np.count_nonzero(np.abs(y) > m.range, axis=0)
+            np.clip(y, -m.range, m.range, out=y)
+        if m.resolution is not None:
+            y = np.round(y / m.resolution) * m.resolution
+        self.first = self.first and n == 0
+        self.saturated = self.saturated + saturated
         return y, saturated
 
 
