@@ -333,16 +333,23 @@ class Vibration:
     x y z), flat between ``band`` Hz, at ``ref_speed`` m/s; the rms scales as
     (speed/ref_speed)**``exponent`` and is exactly zero at rest.
 
+    The band is white noise through a band-pass FIR filter (``VibrationStream``),
+    so the road is made sample after sample, a survey of any length in bounded
+    memory: ``VIBRATION_FIR_S`` s of taps (an ideal band-pass windowed by a Hann
+    window), flat within 0.01 dB inside the band, its edges falling off over
+    0.25 Hz (-48 dB at 2.8 Hz, -64 dB at 40.5 Hz for the defaults at 500 Hz), its
+    taps scaled to unit power so the band has unit variance before ``rms``.
+
     Defaults (the paper gives no spectrum): a small-wheeled trailer at walking
     pace on asphalt, 3-40 Hz (tyre, axle and frame modes), 0.03 G vertical and
     0.01 G horizontal, 1 °/s in roll and pitch, 0.3 °/s in yaw; plausible orders of
     magnitude for a light trailer, to be replaced by a measured spectrum.
 
     It is added to the sensors' inputs, not to the truth: a zero-mean jitter
-    (no content below ``band[0]``) that the trajectory does not follow, and the
-    specific force is not made kinematically consistent with the angular jitter
-    (its gravity projection, about g x 0.02° = 3e-3 m/s² rms at 10 Hz, is left
-    out; it is as zero-mean as the jitter itself).
+    (nothing below ``band[0]`` but the filter's edge) that the trajectory does not
+    follow, and the specific force is not made kinematically consistent with the
+    angular jitter (its gravity projection, about g x 0.02° = 3e-3 m/s² rms at
+    10 Hz, is left out; it is as zero-mean as the jitter itself).
     """
 
     accel_rms: tuple[float, float, float] = (0.1, 0.1, 0.3)
@@ -355,22 +362,70 @@ class Vibration:
         self, speed: np.ndarray, rate: float, seed: int | None = 0, stream: int = 2
     ) -> tuple[np.ndarray, np.ndarray]:
         """(specific force (n,3) m/s², angular rate (n,3) rad/s) for the along-route
-        ``speed`` (n,) m/s sampled at ``rate`` Hz."""
+        ``speed`` (n,) m/s sampled at ``rate`` Hz; the whole survey at once,
+        ``stream()`` makes it piece by piece."""
+        return self.stream(rate, seed, stream)(speed)
+
+    def stream(self, rate: float, seed: int | None = 0, stream: int = 2) -> VibrationStream:
+        """This road's vibration over successive pieces of a survey
+        (``VibrationStream``), keyed by ``seed`` and ``stream``."""
+        return VibrationStream(self, rate, seed, stream)
+
+
+VIBRATION_FIR_S = 8.0  # s, length of the road's band-pass filter (0.125 Hz resolution)
+
+
+class VibrationStream:
+    """A ``Vibration`` made piece by piece: white noise (one draw per sample, six
+    channels, from the generator keyed by (seed, stream)) through the band-pass FIR,
+    in blocks of a fixed length by overlap-save FFT convolution; each call takes
+    the next samples' speeds and returns their vibration. The blocks do not depend
+    on the pieces asked for, so any split of a survey gives the same bits. The
+    filter's history before the first sample is drawn too: the road is stationary
+    from the start."""
+
+    def __init__(self, vib: Vibration, rate: float, seed: int | None = 0,
+                 stream: int = 2) -> None:  # fmt: skip
+        self.vib = vib
+        taps = 1 << max(4, math.ceil(math.log2(VIBRATION_FIR_S * rate)))
+        f = np.fft.rfftfreq(taps, 1.0 / rate)
+        ideal = ((f >= vib.band[0]) & (f <= vib.band[1])).astype(float)
+        h = np.roll(np.fft.irfft(ideal, taps), taps // 2) * np.hanning(taps + 1)[:-1]
+        power = float(h @ h)
+        if power > 0:  # zero: the band lies beyond the Nyquist frequency, no vibration
+            h /= math.sqrt(power)
+        self._taps, self._size = taps, 8 * taps  # FFT length of a block
+        self._H = np.fft.rfft(h, self._size)[:, None]
+        self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream, 0)))
+        self._history = self._rng.standard_normal((taps - 1, 6))
+        self._block, self._pos = np.empty((0, 6)), 0
+        self._rms = np.concatenate([vib.accel_rms, vib.gyro_rms])
+
+    def _next_block(self) -> np.ndarray:
+        """The next size - taps + 1 samples of the band (unit variance, six channels)."""
+        x = np.concatenate([self._history, self._rng.standard_normal((self._size - self._taps
+                                                                      + 1, 6))])  # fmt: skip
+        self._history = x[len(x) - self._taps + 1 :].copy()
+        y = np.fft.irfft(np.fft.rfft(x, axis=0) * self._H, self._size, axis=0)
+        return y[self._taps - 1 :]
+
+    def __call__(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(specific force (n,3) m/s², angular rate (n,3) rad/s) of the next n samples,
+        their along-route ``speed`` (n,) m/s."""
+        vib = self.vib
         speed = np.asarray(speed, dtype=float)
         n = len(speed)
-        env = (np.abs(speed) / self.ref_speed) ** self.exponent
+        env = (np.abs(speed) / vib.ref_speed) ** vib.exponent
         env[speed == 0.0] = 0.0
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream, 0)))
-        m = 1 << max(1, (n - 1).bit_length())  # a power of two: fast FFT at any n
-        white = rng.standard_normal((m, 6))
-        spec = np.fft.rfft(white, axis=0)
-        f = np.fft.rfftfreq(m, 1.0 / rate)
-        spec[(f < self.band[0]) | (f > self.band[1])] = 0.0
-        band = np.fft.irfft(spec, n=m, axis=0)[:n]
-        std = band.std(axis=0)
-        band /= np.where(std > 0, std, 1.0)
-        rms = np.concatenate([self.accel_rms, self.gyro_rms])
-        out = band * rms * env[:, None]
+        band = np.empty((n, 6))
+        i = 0
+        while i < n:
+            if self._pos == len(self._block):
+                self._block, self._pos = self._next_block(), 0
+            k = min(n - i, len(self._block) - self._pos)
+            band[i : i + k] = self._block[self._pos : self._pos + k]
+            i, self._pos = i + k, self._pos + k
+        out = band * self._rms * env[:, None]
         return out[:, :3], out[:, 3:]
 
 
