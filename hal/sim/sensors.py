@@ -52,7 +52,7 @@ from pydantic import ValidationError
 
 from ins.imu import ImuSpec, SensorSpec
 
-from .signal import ar1, lowpass
+from .signal import AR1, LowPass
 
 G0 = 9.80665  # m/s^2 per G, the unit of the accelerometer's datasheet
 DEG = math.pi / 180.0
@@ -204,57 +204,125 @@ class SensorModel:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Sensor output (n,3) from the ideal signal ``x`` (n,3) sampled at ``rate``
         Hz, and the number of saturated samples per axis (3,). ``stream`` keys this
-        sensor's random draws apart from other sensors of the same ``seed``."""
-        x = np.asarray(x, dtype=float)
-        n, dt = len(x), 1.0 / rate
+        sensor's random draws apart from other sensors of the same ``seed``. The
+        whole signal at once: ``stream()`` takes it piece by piece."""
+        return self.stream(rate, seed, stream)(x, vibration)
+
+    def stream(self, rate: float, seed: int | None = 0, stream: int = 0) -> SensorStream:
+        """This triad's output over successive pieces of its input (``SensorStream``):
+        the pieces' outputs concatenated are ``apply`` over the whole, bit for bit."""
+        return SensorStream(self, rate, seed, stream)
+
+
+class SensorStream:
+    """One triad's output (``SensorModel``'s error model) over successive pieces of
+    its ideal input, n samples at a time: every random stream and every filter (the
+    output low-pass, the noise's AR(1), the Gauss-Markov and random-walk biases)
+    carries its state from one piece to the next, so the pieces' outputs
+    concatenated are the whole signal's output bit for bit, for any piece lengths.
+    ``saturated`` (3,) counts the clipped samples of all pieces so far."""
+
+    def __init__(self, model: SensorModel, rate: float, seed: int | None = 0,
+                 stream: int = 0) -> None:  # fmt: skip
+        self.model = m = model
+        self.dt = dt = 1.0 / rate
 
         def rng(term: str) -> np.random.Generator:
             return np.random.default_rng(
                 np.random.SeedSequence(seed, spawn_key=(stream, _STREAM[term]))
             )
 
-        u = x if vibration is None else x + vibration
-        m = np.eye(3) + np.diag(self.scale_factor) + self.misalignment
-        if np.any(m != np.eye(3)):
-            u = u @ m.T
-        if self.bandwidth is not None:
-            wdt = 2.0 * math.pi * self.bandwidth * dt
+        mix = np.eye(3) + np.diag(m.scale_factor) + m.misalignment
+        self._mix = mix.T if np.any(mix != np.eye(3)) else None
+        self._lowpass = None
+        if m.bandwidth is not None:
+            wdt = 2.0 * math.pi * m.bandwidth * dt
             a = math.exp(-wdt)
-            u = lowpass(u, a, (1.0 - a) / wdt)
-        y = u + self.bias if np.any(self.bias) else u.copy()
-        if np.any(self.noise_density):
-            w = rng("noise").standard_normal((n, 3))
-            if self.bandwidth is None:
-                y += w * (self.noise_density / math.sqrt(dt))
+            self._lowpass = LowPass(a, (1.0 - a) / wdt)
+        self._bias = m.bias if np.any(m.bias) else None
+        self._noise = None
+        if np.any(m.noise_density):
+            self._noise = rng("noise")
+            if m.bandwidth is None:
+                self._noise_k = m.noise_density / math.sqrt(dt)
             else:
                 # continuous white noise through the sensor's filter, sampled
                 # exactly: AR(1) with stationary variance N^2 pi f_c, started in it
-                sig = self.noise_density * math.sqrt(math.pi * self.bandwidth)
-                w[1:] *= sig * math.sqrt(1.0 - a * a)
-                w[0] *= sig
-                y += ar1(w, a)
-        if np.any(self.bias_gm_sigma):
-            taus = np.broadcast_to(np.asarray(self.bias_gm_tau, float), (3,))
+                sig = m.noise_density * math.sqrt(math.pi * m.bandwidth)
+                self._noise_k0, self._noise_k = sig, sig * math.sqrt(1.0 - a * a)
+                self._noise_ar = AR1(a)
+        self._gm = None
+        if np.any(m.bias_gm_sigma):
+            self._gm = rng("bias_gm")
+            taus = np.broadcast_to(np.asarray(m.bias_gm_tau, float), (3,))
             phis = np.exp(-dt / taus)
-            w = rng("bias_gm").standard_normal((n, 3)) * (
-                self.bias_gm_sigma * np.sqrt(1.0 - phis * phis)
-            )
-            w[0] = 0.0  # starts at the turn-on bias
-            if np.ndim(self.bias_gm_tau) == 0:
-                y += ar1(w, math.exp(-dt / self.bias_gm_tau))
+            self._gm_k = m.bias_gm_sigma * np.sqrt(1.0 - phis * phis)
+            if np.ndim(m.bias_gm_tau) == 0:
+                self._gm_ar = [AR1(math.exp(-dt / m.bias_gm_tau))]
             else:  # a correlation time per axis
-                for k in range(3):
-                    y[:, k] += ar1(w[:, k : k + 1], float(phis[k]))[:, 0]
-        if np.any(self.bias_rw):
-            w = rng("bias_rw").standard_normal((n, 3)) * (self.bias_rw * math.sqrt(dt))
-            w[0] = 0.0
-            y += np.cumsum(w, axis=0)
+                self._gm_ar = [AR1(float(phis[k]), 1) for k in range(3)]
+        self._rw = None
+        if np.any(m.bias_rw):
+            self._rw = rng("bias_rw")
+            self._rw_k = m.bias_rw * math.sqrt(dt)
+            self._rw_last = np.zeros(3)  # the walk at the last sample
+        self.first = True  # the next sample is the survey's first
+        self.saturated = np.zeros(3, dtype=np.int64)
+
+    def __call__(self, x: np.ndarray, vibration: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """Output (n,3) for the next n samples of the ideal signal ``x`` (n,3), plus
+        the platform's ``vibration`` (n,3) or None, and this piece's saturated
+        samples per axis (3,)."""
+        x = np.asarray(x, dtype=float)
+        n, m = len(x), self.model
+        first = self.first and n > 0
+        u = x if vibration is None else x + vibration
+        if self._mix is not None:
+            # numpy takes one row as a vector-matrix product (another BLAS routine,
+            # other roundings): a lone sample goes through as two rows
+            u = u @ self._mix if n != 1 else (np.vstack([u, u]) @ self._mix)[:1]
+        if self._lowpass is not None:
+            u = self._lowpass(u)
+        y = u + self._bias if self._bias is not None else u.copy()
+        if self._noise is not None:
+            w = self._noise.standard_normal((n, 3))
+            if m.bandwidth is None:
+                y += w * self._noise_k
+            else:
+                if first:
+                    w[1:] *= self._noise_k
+                    w[0] *= self._noise_k0
+                else:
+                    w *= self._noise_k
+                y += self._noise_ar(w)
+        if self._gm is not None:
+            w = self._gm.standard_normal((n, 3)) * self._gm_k
+            if first:
+                w[0] = 0.0  # starts at the turn-on bias
+            if len(self._gm_ar) == 1:
+                y += self._gm_ar[0](w)
+            else:
+                for k, ar in enumerate(self._gm_ar):
+                    y[:, k] += ar(w[:, k : k + 1])[:, 0]
+        if self._rw is not None:
+            w = self._rw.standard_normal((n, 3)) * self._rw_k
+            if first:
+                w[0] = 0.0
+            elif n:
+                w[0] += self._rw_last  # the sum runs on: cumsum adds in the same order
+            walk = np.cumsum(w, axis=0)
+            if n:
+                self._rw_last = walk[-1].copy()
+            y += walk
         saturated = np.zeros(3, dtype=np.int64)
-        if self.range is not None:
-            saturated = np.count_nonzero(np.abs(y) > self.range, axis=0)
-            np.clip(y, -self.range, self.range, out=y)
-        if self.resolution is not None:
-            y = np.round(y / self.resolution) * self.resolution
+        if m.range is not None:
+            saturated = np.count_nonzero(np.abs(y) > m.range, axis=0)
+            np.clip(y, -m.range, m.range, out=y)
+        if m.resolution is not None:
+            y = np.round(y / m.resolution) * m.resolution
+        self.first = self.first and n == 0
+        self.saturated = self.saturated + saturated
         return y, saturated
 
 
@@ -265,16 +333,23 @@ class Vibration:
     x y z), flat between ``band`` Hz, at ``ref_speed`` m/s; the rms scales as
     (speed/ref_speed)**``exponent`` and is exactly zero at rest.
 
+    The band is white noise through a band-pass FIR filter (``VibrationStream``),
+    so the road is made sample after sample, a survey of any length in bounded
+    memory: ``VIBRATION_FIR_S`` s of taps (an ideal band-pass windowed by a Hann
+    window), flat within 0.01 dB inside the band, its edges falling off over
+    0.25 Hz (-48 dB at 2.8 Hz, -64 dB at 40.5 Hz for the defaults at 500 Hz), its
+    taps scaled to unit power so the band has unit variance before ``rms``.
+
     Defaults (the paper gives no spectrum): a small-wheeled trailer at walking
     pace on asphalt, 3-40 Hz (tyre, axle and frame modes), 0.03 G vertical and
     0.01 G horizontal, 1 °/s in roll and pitch, 0.3 °/s in yaw; plausible orders of
     magnitude for a light trailer, to be replaced by a measured spectrum.
 
     It is added to the sensors' inputs, not to the truth: a zero-mean jitter
-    (no content below ``band[0]``) that the trajectory does not follow, and the
-    specific force is not made kinematically consistent with the angular jitter
-    (its gravity projection, about g x 0.02° = 3e-3 m/s² rms at 10 Hz, is left
-    out; it is as zero-mean as the jitter itself).
+    (nothing below ``band[0]`` but the filter's edge) that the trajectory does not
+    follow, and the specific force is not made kinematically consistent with the
+    angular jitter (its gravity projection, about g x 0.02° = 3e-3 m/s² rms at
+    10 Hz, is left out; it is as zero-mean as the jitter itself).
     """
 
     accel_rms: tuple[float, float, float] = (0.1, 0.1, 0.3)
@@ -287,22 +362,70 @@ class Vibration:
         self, speed: np.ndarray, rate: float, seed: int | None = 0, stream: int = 2
     ) -> tuple[np.ndarray, np.ndarray]:
         """(specific force (n,3) m/s², angular rate (n,3) rad/s) for the along-route
-        ``speed`` (n,) m/s sampled at ``rate`` Hz."""
+        ``speed`` (n,) m/s sampled at ``rate`` Hz; the whole survey at once,
+        ``stream()`` makes it piece by piece."""
+        return self.stream(rate, seed, stream)(speed)
+
+    def stream(self, rate: float, seed: int | None = 0, stream: int = 2) -> VibrationStream:
+        """This road's vibration over successive pieces of a survey
+        (``VibrationStream``), keyed by ``seed`` and ``stream``."""
+        return VibrationStream(self, rate, seed, stream)
+
+
+VIBRATION_FIR_S = 8.0  # s, length of the road's band-pass filter (0.125 Hz resolution)
+
+
+class VibrationStream:
+    """A ``Vibration`` made piece by piece: white noise (one draw per sample, six
+    channels, from the generator keyed by (seed, stream)) through the band-pass FIR,
+    in blocks of a fixed length by overlap-save FFT convolution; each call takes
+    the next samples' speeds and returns their vibration. The blocks do not depend
+    on the pieces asked for, so any split of a survey gives the same bits. The
+    filter's history before the first sample is drawn too: the road is stationary
+    from the start."""
+
+    def __init__(self, vib: Vibration, rate: float, seed: int | None = 0,
+                 stream: int = 2) -> None:  # fmt: skip
+        self.vib = vib
+        taps = 1 << max(4, math.ceil(math.log2(VIBRATION_FIR_S * rate)))
+        f = np.fft.rfftfreq(taps, 1.0 / rate)
+        ideal = ((f >= vib.band[0]) & (f <= vib.band[1])).astype(float)
+        h = np.roll(np.fft.irfft(ideal, taps), taps // 2) * np.hanning(taps + 1)[:-1]
+        power = float(h @ h)
+        if power > 0:  # zero: the band lies beyond the Nyquist frequency, no vibration
+            h /= math.sqrt(power)
+        self._taps, self._size = taps, 8 * taps  # FFT length of a block
+        self._H = np.fft.rfft(h, self._size)[:, None]
+        self._rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream, 0)))
+        self._history = self._rng.standard_normal((taps - 1, 6))
+        self._block, self._pos = np.empty((0, 6)), 0
+        self._rms = np.concatenate([vib.accel_rms, vib.gyro_rms])
+
+    def _next_block(self) -> np.ndarray:
+        """The next size - taps + 1 samples of the band (unit variance, six channels)."""
+        x = np.concatenate([self._history, self._rng.standard_normal((self._size - self._taps
+                                                                      + 1, 6))])  # fmt: skip
+        self._history = x[len(x) - self._taps + 1 :].copy()
+        y = np.fft.irfft(np.fft.rfft(x, axis=0) * self._H, self._size, axis=0)
+        return y[self._taps - 1 :]
+
+    def __call__(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(specific force (n,3) m/s², angular rate (n,3) rad/s) of the next n samples,
+        their along-route ``speed`` (n,) m/s."""
+        vib = self.vib
         speed = np.asarray(speed, dtype=float)
         n = len(speed)
-        env = (np.abs(speed) / self.ref_speed) ** self.exponent
+        env = (np.abs(speed) / vib.ref_speed) ** vib.exponent
         env[speed == 0.0] = 0.0
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream, 0)))
-        m = 1 << max(1, (n - 1).bit_length())  # a power of two: fast FFT at any n
-        white = rng.standard_normal((m, 6))
-        spec = np.fft.rfft(white, axis=0)
-        f = np.fft.rfftfreq(m, 1.0 / rate)
-        spec[(f < self.band[0]) | (f > self.band[1])] = 0.0
-        band = np.fft.irfft(spec, n=m, axis=0)[:n]
-        std = band.std(axis=0)
-        band /= np.where(std > 0, std, 1.0)
-        rms = np.concatenate([self.accel_rms, self.gyro_rms])
-        out = band * rms * env[:, None]
+        band = np.empty((n, 6))
+        i = 0
+        while i < n:
+            if self._pos == len(self._block):
+                self._block, self._pos = self._next_block(), 0
+            k = min(n - i, len(self._block) - self._pos)
+            band[i : i + k] = self._block[self._pos : self._pos + k]
+            i, self._pos = i + k, self._pos + k
+        out = band * self._rms * env[:, None]
         return out[:, :3], out[:, 3:]
 
 
