@@ -82,8 +82,10 @@ class SummarySink:
             if ok.any():
                 self._max_h.append(metrics.max_h(done.pos[ok], truth[ok]))
 
-    def result(self, stream: SurveyStream, segments: int) -> dict:
-        nav = stream.navigator
+    def result(self, nav, problems: list[str], segments: int) -> dict:
+        """The figures, once every sample is in: ``nav`` the navigator (its counts),
+        ``problems`` the survey's, ``segments`` how many were corrected. ``end`` is then
+        (t, corrected position, truth) at the end point."""
         stops = [i for i, (kind, _) in enumerate(self._marks) if kind == "stop"]
         gos = [i for i, (kind, _) in enumerate(self._marks) if kind == "go"]
         # a mark after the last sample is at the last sample
@@ -92,6 +94,7 @@ class SummarySink:
             duration = self._at.get(stops[-1], self._last)[0] - self._at.get(gos[0], self._last)[0]
         else:
             duration = self._last_t - self._first_t
+        self.end = end
         out = {
             "samples": self.samples,
             "segments": segments,
@@ -99,7 +102,7 @@ class SummarySink:
             "end_estimate": [float(v) for v in end[1]],
             "rejected": nav.counts["rejected"],
             "gaps": nav.counts["gaps"],
-            "problems": stream.problems,
+            "problems": problems,
         }
         if self._truth:
             out["eps_h"] = metrics.eps_h(end[1], end[2])
@@ -181,7 +184,7 @@ def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | Non
     for s in sinks[1:]:
         if hasattr(s, "close"):
             s.close()
-    return summary.result(stream, len(seen)), stream
+    return summary.result(stream.navigator, stream.problems, len(seen)), stream
 
 
 class _Carried:

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from daq.postprocess import SummarySink
 from daq.tables import SAMPLE_COLUMNS, write_table
 from hal.sim import Scenario, simulate_scenario
 from hal.sim.sensors import imu_spec
 from ins import metrics
 from ins.attitude import euler_from_quat
 from ins.config import NavConfig
-from ins.survey import run_survey
+from ins.survey import BATCH, run_survey
 
 
 def simulate_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
@@ -39,27 +40,143 @@ def simulate_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_er
     return sim, (result.marks if auto_marks else marks), result
 
 
+class SimSummarySink(SummarySink):
+    """The figures of ``insd simulate`` from the final samples as they come (a sink of
+    ``daq.postprocess.navigate_chunks``): the end point at the true last stop, the
+    errors against the truth, along the route the real-time ones too."""
+
+    def __init__(self, true_marks, route_length: float) -> None:
+        super().__init__()
+        self.marks(true_marks)
+        self.route_length = float(route_length)
+        self._max_rt: list[float] = []
+        self._walked = 0.0  # the truth's horizontal length so far, m
+        self._prev = None  # the truth's latest position
+
+    def rows(self, done, truth) -> None:
+        super().rows(done, truth)
+        if not len(done):
+            return
+        self._max_rt.append(metrics.max_h(done.states.pos, truth))
+        # metrics.horizontal_distance, carried over the pieces (a running sum, the same
+        # additions in the same order)
+        p = truth if self._prev is None else np.concatenate([self._prev, truth])
+        step = np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1]))
+        self._walked = float(np.cumsum(np.concatenate([[self._walked], step]))[-1])
+        self._prev = truth[-1:].copy()
+
+    def result(self, nav, problems, segments) -> dict:
+        base = super().result(nav, problems, segments)
+        return {
+            "eps_h": base["eps_h"], "eps_v": base["eps_v"], "max_h": base["max_h"],
+            "max_h_realtime": float(np.max(self._max_rt)) if self._max_rt else 0.0,
+            "distance_m": self.route_length, "horizontal_m": self._walked,
+            "duration_s": base["duration_s"], "samples": base["samples"],
+            "segments": base["segments"], "end_estimate": base["end_estimate"],
+            "end_true": [float(v) for v in self.end[2]], "rejected": base["rejected"],
+            "gaps": base["gaps"], "problems": base["problems"],
+        }  # fmt: skip
+
+
 def summary(sim, marks, result) -> dict:
-    k = result.end_index(sim.marks)
-    # the surveyed trajectory: after each segment's ZUPT or smoothing
-    est, true = result.corrected, sim.truth.r
-    nav = result.navigator
-    return {
-        "eps_h": metrics.eps_h(est[k], true[k]),
-        "eps_v": metrics.eps_v(est[k], true[k]),
-        "max_h": metrics.max_h(est, true),
-        "max_h_realtime": metrics.max_h(result.states.pos, true),
-        "distance_m": float(sim.route.length),
-        "horizontal_m": float(metrics.horizontal_distance(true)[-1]),
-        "duration_s": metrics.survey_duration(sim.marks, sim.samples[:, 0]),
-        "samples": int(len(sim.samples)),
-        "segments": len({s.index for s in result.segments}),
-        "end_estimate": [float(v) for v in est[k]],
-        "end_true": [float(v) for v in true[k]],
-        "rejected": nav.counts["rejected"],
-        "gaps": nav.counts["gaps"],
-        "problems": result.problems,
-    }
+    """The figures of a whole simulated survey (``simulate_survey``'s): the sink's, fed
+    it at once."""
+    from ins.stitch import Stitched
+
+    st = result.states
+    sink = SimSummarySink(sim.marks, sim.route.length)
+    sink.rows(Stitched(0, st, result.corrected, st.sigma_h, st.sigma_v, {}), sim.truth.r)
+    return sink.result(result.navigator, result.problems,
+                       len({s.index for s in result.segments}))  # fmt: skip
+
+
+def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
+                  auto_marks: bool = False, out=None):  # fmt: skip
+    """``simulate_survey`` and ``summary`` in bounded memory, for a survey of any length:
+    the simulator makes it chunk by chunk (``hal.sim.simulate_scenario_chunks``), the
+    navigator takes each chunk as it comes (``daq.postprocess.navigate_chunks``), and
+    ``out`` (a path) gets :func:`write_csv`'s columns as the samples become final.
+    Returns (the simulation's chunks, the marks navigated, the figures)."""
+    from daq.postprocess import navigate_chunks
+    from daq.tables import SampleTable, rechunk
+    from hal.sim import simulate_scenario_chunks
+    from ins.marks import check_marks
+
+    scenario = scenario or Scenario()
+    sim = simulate_scenario_chunks(scenario, earth=nav.earth())
+    nav = nav.replace(imu=imu_spec(scenario.accel, scenario.gyro))
+    if auto_marks:
+        from ins.stationarity import auto_marks_stream
+
+        marks = auto_marks_stream((c.samples for c in sim), nav)
+    else:
+        marks = [(k, min(max(t + mark_error, 0.0), sim.duration)) for k, t in sim.marks]
+    marks = check_marks(marks, 0.0, sim.duration)
+
+    def chunks():
+        # the navigator in run_survey's batches, so that a survey streamed is the survey
+        # processed whole (simulate_survey) to the bit
+        yield from rechunk((SampleTable(c.samples, [], c.truth.r, [],
+                                        extra={"raw": c.samples, "q": c.truth.q})
+                            for c in sim), BATCH)  # fmt: skip
+
+    sinks = []
+    if out is not None:
+        sinks.append(_CsvSink(out, marks))
+    summary_ = SimSummarySink(sim.marks, sim.route.length)
+    figures, _ = navigate_chunks(chunks(), nav, marks, sinks=sinks, summary=summary_,
+                                 earth=sim.earth, rate_hz=sim.rate)  # fmt: skip
+    marks = [(str(k), t) for k, t in marks]
+    return sim, marks, figures
+
+
+class _CsvSink:
+    """:func:`write_csv`'s columns, written as the samples become final."""
+
+    def __init__(self, path, marks) -> None:
+        from daq.tables import TableWriter
+
+        self._w = TableWriter(path)
+        self._marks = marks
+        self._next = 0  # the first mark not yet placed
+
+    def rows(self, done, truth) -> None:
+        st, raw, q = done.states, done.extra["raw"], done.extra["q"]
+        mark_col = np.full(len(st), "", dtype=object)
+        # each mark on the first sample at or after it (the marks are within the data)
+        while self._next < len(self._marks):
+            kind, t = self._marks[self._next]
+            k = int(np.searchsorted(raw[:, 0], t - 1e-9))
+            if k >= len(st):
+                break
+            mark_col[k] = str(kind)
+            self._next += 1
+        self._w.write(_columns(raw, mark_col, truth, q, st, done.pos))
+
+    def close(self) -> None:
+        self._w.close()
+
+
+def _columns(samples, mark_col, true_r, true_q, st, corrected) -> dict:
+    """The columns of a simulated survey's file: samples and marks (what replay takes),
+    truth, the real-time and corrected estimates, attitudes, segment and phase."""
+    cols = {name: samples[:, i] for i, name in enumerate(SAMPLE_COLUMNS)}
+    cols["mark"] = mark_col
+    for i, c in enumerate("xyz"):
+        cols[f"{c}_true"] = true_r[:, i]
+    for i, c in enumerate("xyz"):
+        cols[c] = st.pos[:, i]
+    for i, c in enumerate("xyz"):
+        cols[f"{c}_corrected"] = corrected[:, i]
+    eul = st.euler()
+    true_eul = euler_from_quat(true_q)
+    for i, c in enumerate(("roll", "pitch", "yaw")):
+        cols[c] = eul[:, i]
+        cols[f"{c}_true"] = true_eul[:, i]
+    cols["segment"] = st.segment
+    cols["moving"] = st.moving.astype(int)
+    cols["valid"] = st.valid.astype(int)
+    return cols
 
 
 def write_csv(path, sim, marks, result) -> None:
@@ -68,20 +185,5 @@ def write_csv(path, sim, marks, result) -> None:
     mark_col = np.full(n, "", dtype=object)
     for kind, t in marks:
         mark_col[min(int(np.searchsorted(sim.samples[:, 0], t - 1e-9)), n - 1)] = kind
-    cols = {name: sim.samples[:, i] for i, name in enumerate(SAMPLE_COLUMNS)}
-    cols["mark"] = mark_col
-    for i, c in enumerate("xyz"):
-        cols[f"{c}_true"] = sim.truth.r[:, i]
-    for i, c in enumerate("xyz"):
-        cols[c] = st.pos[:, i]
-    for i, c in enumerate("xyz"):
-        cols[f"{c}_corrected"] = result.corrected[:, i]
-    eul = st.euler()
-    true_eul = euler_from_quat(sim.truth.q)
-    for i, c in enumerate(("roll", "pitch", "yaw")):
-        cols[c] = eul[:, i]
-        cols[f"{c}_true"] = true_eul[:, i]
-    cols["segment"] = st.segment
-    cols["moving"] = st.moving.astype(int)
-    cols["valid"] = st.valid.astype(int)
-    write_table(path, cols)
+    write_table(path, _columns(sim.samples, mark_col, sim.truth.r, sim.truth.q, st,
+                               result.corrected))  # fmt: skip

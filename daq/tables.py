@@ -53,10 +53,11 @@ class SampleTable:
 
         ma, mra, mb, mrb = cut(self.marks, self.mark_rows)
         pa, pra, pb, prb = cut(self.points, self.point_rows)
-        tr = self.truth
-        return (SampleTable(self.samples[:k], ma, None if tr is None else tr[:k], pa, [], mra, pra),
+        tr, ex = self.truth, self.extra
+        return (SampleTable(self.samples[:k], ma, None if tr is None else tr[:k], pa, [], mra, pra,
+                            {n: v[:k] for n, v in ex.items()}),
                 SampleTable(self.samples[k:], mb, None if tr is None else tr[k:], pb, [], mrb,
-                            prb))  # fmt: skip
+                            prb, {n: v[k:] for n, v in ex.items()}))  # fmt: skip
 
 
 def read_samples(path) -> SampleTable:
@@ -102,18 +103,10 @@ class SampleReader:
     def __iter__(self) -> Iterator[SampleTable]:
         clock = _ClockWatch(None if self.format != "csv" else 2)
         self.rows = 0
-        pending, held = [], 0
-        for part in self._parts():
-            pending.append(part)
-            held += len(part.samples)
-            # chunks of exactly ``rows``, whatever the file's blocks: the navigator's
-            # batches (and so its states in the alignment) do not depend on the format
-            while held >= self.chunk_rows:
-                chunk, rest = _join(pending).split(self.chunk_rows)
-                yield self._out([chunk], clock)
-                pending, held = [rest], len(rest.samples)
-        if held:
-            yield self._out(pending, clock)
+        # chunks of exactly ``rows``, whatever the file's blocks: the navigator's batches
+        # (and so its states in the alignment) do not depend on the format
+        for chunk in rechunk(self._parts(), self.chunk_rows):
+            yield self._out([chunk], clock)
         if not self.rows:
             raise TableError(f"{self.path}: no data rows")
         self.notes = clock.notes()
@@ -138,6 +131,21 @@ class SampleReader:
             yield from _exact_parts(self.path, done, self.chunk_rows)
 
 
+def rechunk(tables, rows: int) -> Iterator[SampleTable]:
+    """Successive sample tables cut and joined into chunks of exactly ``rows`` samples
+    (the last one shorter), marks, truth, points and extra columns with their rows."""
+    pending, held = [], 0
+    for part in tables:
+        pending.append(part)
+        held += len(part.samples)
+        while held >= rows:
+            chunk, rest = _join(pending).split(rows)
+            yield chunk
+            pending, held = [rest], len(rest.samples)
+    if held:
+        yield _join(pending)
+
+
 def _join(parts: list[SampleTable]) -> SampleTable:
     if not parts:
         return SampleTable(np.empty((0, 7)), [], None, [])
@@ -151,7 +159,9 @@ def _join(parts: list[SampleTable]) -> SampleTable:
                        [r + int(o) for p, o in zip(parts, offsets, strict=True)
                         for r in p.mark_rows],
                        [r + int(o) for p, o in zip(parts, offsets, strict=True)
-                        for r in p.point_rows])  # fmt: skip
+                        for r in p.point_rows],
+                       {k: np.concatenate([p.extra[k] for p in parts])
+                        for k in parts[0].extra})  # fmt: skip
 
 
 # --- the fast reader ----------------------------------------------------------------

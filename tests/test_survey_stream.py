@@ -134,3 +134,24 @@ def test_a_file_navigated_as_read_gives_the_same_figures_for_any_chunk(sim, tmp_
     out = outs[0][0]
     assert out["samples"] == len(sim.t) and out["segments"] == len(sim.marks) // 2 == 17
     assert 0 < out["eps_h"] < 1.0 and out["max_h"] >= out["eps_h"]
+
+
+@pytest.mark.parametrize("strategy, mark_error, auto", [("smoother", 0.0, False),
+                                                        ("stop-and-go", 0.3, False),
+                                                        ("smoother", 0.0, True)])
+def test_a_simulation_streamed_is_the_simulation_whole(tmp_path, strategy, mark_error, auto):
+    # insd simulate makes, navigates and writes a survey chunk by chunk; the studies
+    # take it whole: the same figures and the same file, to the bit
+    import json
+
+    from daq.simulation import simulate_survey, stream_survey, summary, write_csv
+    from hal.sim import Scenario
+
+    nav, sc = NavConfig(strategy=strategy), Scenario(seed=4, interval=20.0)
+    sim, marks, result = simulate_survey(nav, sc, mark_error=mark_error, auto_marks=auto)
+    write_csv(tmp_path / "whole.csv", sim, marks, result)
+    _, _, figures = stream_survey(nav, sc, mark_error=mark_error, auto_marks=auto,
+                                  out=tmp_path / "streamed.csv")  # fmt: skip
+    assert json.dumps(figures) == json.dumps(summary(sim, marks, result))
+    assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+    assert figures["samples"] == len(sim.t) > 1 << 16  # more than one chunk

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from daq.cli.options import add_model_arguments, add_nav_arguments, model_from_args, nav_config
-from daq.simulation import simulate_survey, summary, write_csv
+from daq.simulation import stream_survey
 from hal.sim import Scenario
 from ins.config import Strategy
 
@@ -37,14 +37,13 @@ def main(args: argparse.Namespace) -> int:
     if cfg.strategy == Strategy.NONSTOP and "interval" not in vars(args):
         extra["interval"] = None
     scenario = model_from_args(Scenario, args, **extra)
-    sim, marks, result = simulate_survey(cfg, scenario, mark_error=args.mark_error,
-                                         auto_marks=args.marks == "auto")  # fmt: skip
-    out = summary(sim, marks, result)
+    # made, navigated and written chunk by chunk: an eight-hour day in the memory of a
+    # few minutes of it
+    _, _, out = stream_survey(cfg, scenario, mark_error=args.mark_error,
+                              auto_marks=args.marks == "auto", out=args.out)  # fmt: skip
     out.update({"route": scenario.route, "speed": scenario.speed, "strategy": cfg.strategy.value,
                 "bias_correction": cfg.bias_correction, "gyro": scenario.gyro,
                 "seed": scenario.seed})  # fmt: skip
-    if args.out:
-        write_csv(args.out, sim, marks, result)
     if args.json:
         from daq.strictjson import dumps
 
