@@ -25,7 +25,8 @@ MARK_KINDS = ("stop", "go")
 PARQUET = (".parquet", ".pq")
 ARROW = (".arrow", ".feather", ".ipc")
 SUFFIXES = (".csv", *PARQUET, *ARROW)
-_CHUNK = 1 << 16  # rows per block written: the text of a block, not of the survey
+_CHUNK = 1 << 16  # rows per batch of a columnar file, and per part line by line
+_TEXT_ROWS = 1 << 13  # rows formatted at a time: numpy's text is 4 bytes a character
 _BLOCK = 1 << 20  # bytes per block read
 
 
@@ -470,10 +471,10 @@ class TableWriter:
     """A table written chunk by chunk (``write`` equal-length columns, the same names
     each time; ``close``, or use it as a context manager): CSV, Parquet or Arrow IPC by
     ``format`` or the suffix of ``path``. What is held is a chunk's text or batch. The
-    CSV's floats have 17 significant digits, so that a float64 reads back to the same
-    bits (a replay of the CSV is the survey itself, the detector's decisions included);
-    ``formats`` {name: printf format} overrides that per column, and ``blank_nan`` leaves
-    a float cell that is not finite empty."""
+    CSV is Arrow's: floats in their shortest text that reads back to the same bits (a
+    replay of the CSV is the survey itself, the detector's decisions included), nan and
+    inf as such. ``formats`` {name: printf format} and ``blank_nan`` (a float cell that
+    is not finite left empty) make it numpy's text instead (the export's decimals)."""
 
     def __init__(self, path, format: str | None = None, formats: dict | None = None,
                  blank_nan: bool = False) -> None:  # fmt: skip
@@ -496,27 +497,43 @@ class TableWriter:
             return self._write_batch(columns)
         names = list(columns)
         if self._fh is None:
-            self._fh = open(self.path, "w")
-            self._fh.write(",".join(names) + "\n")
+            self._fh = open(self.path, "wb")
+            self._fh.write((",".join(names) + "\n").encode())
         cols = [np.asarray(columns[name]) for name in names]
         n = len(cols[0]) if cols else 0
-        for a in range(0, n, _CHUNK):  # a block's text at a time: bounded memory
-            b = min(a + _CHUNK, n)
+        if not self.formats and not self.blank_nan:
+            self._write_arrow_text(names, cols)
+            self.rows += n
+            return
+        for a in range(0, n, _TEXT_ROWS):  # a block's text at a time: bounded memory
+            b = min(a + _TEXT_ROWS, n)
             text = []
             for name, c in zip(names, cols, strict=True):
                 c = c[a:b]
                 fmt = self.formats.get(name)
                 if fmt is not None:
                     cell = np.char.mod(fmt, c)
-                elif c.dtype.kind in "fc":
-                    cell = np.char.mod("%.17g", c)
                 else:
                     cell = c.astype(str)
                 if self.blank_nan and c.dtype.kind == "f":
                     cell = np.where(np.isfinite(c), cell, "")
                 text.append(cell)
-            self._fh.write("".join(",".join(row) + "\n" for row in zip(*text, strict=True)))
+            self._fh.write("".join(",".join(row) + "\n"
+                                   for row in zip(*text, strict=True)).encode())  # fmt: skip
         self.rows += n
+
+    def _write_arrow_text(self, names, cols) -> None:
+        """Arrow's CSV writer: floats in their shortest form that reads back to the same
+        bits (eight times numpy's "%.17g" text), nan and inf as such; no quotes (the
+        text columns are marks and names)."""
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+
+        arrays = [pa.array(c.astype(str)) if c.dtype.kind in "OUS" else pa.array(c)
+                  for c in cols]  # fmt: skip
+        table = pa.Table.from_arrays(arrays, names=names)
+        pacsv.write_csv(table, self._fh,
+                        pacsv.WriteOptions(include_header=False, quoting_style="none"))  # fmt: skip
 
     def _write_batch(self, columns: dict[str, np.ndarray]) -> None:
         import pyarrow as pa
