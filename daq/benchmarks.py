@@ -162,3 +162,47 @@ def bench_files(laps: int, workdir) -> dict:
     return {"samples": n, "csv_mb": csv_path.stat().st_size / 1e6,
             "read_seconds_per_million": read, "replay": replay,
             "targets": FILE_TARGETS}  # fmt: skip
+
+
+def _peak_run(argv: list[str]) -> tuple[float, float]:
+    """``insd ARGV`` in a process of its own: (wall s, peak RSS MB)."""
+    import subprocess
+    import sys
+
+    # a process of its own reports its own peak (a child's ru_maxrss is every child's)
+    code = ("import resource, sys; from daq.cli import main; rc = main(sys.argv[1:]); "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
+            "sys.exit(rc)")  # fmt: skip
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-c", code, *argv], check=True, capture_output=True,
+                       text=True)  # fmt: skip
+    return time.perf_counter() - t0, int(p.stderr.split()[-1]) / 1024  # kB on Linux
+
+
+def bench_day(route: str, workdir) -> dict:
+    """A long survey end to end, each command in a process of its own: ``insd simulate
+    --route ROUTE --out day.parquet`` (made, navigated and written in chunks), then
+    ``insd replay`` of it per strategy and ``insd export`` to GeoJSON (at its 10 Hz):
+    wall time and peak memory of each, against the bound that does not grow with the
+    survey (``FILE_TARGETS``)."""
+    import json
+    from pathlib import Path
+
+    path = Path(workdir) / "day.parquet"
+    out = {"route": route, "targets": FILE_TARGETS, "runs": {}}
+    wall, peak = _peak_run(["simulate", "--route", route, "--strategy", "stop-and-go",
+                            "--out", str(path), "--json"])  # fmt: skip
+    out["runs"]["simulate --out (stop-and-go)"] = {"seconds": wall, "peak_rss_mb": peak}
+    from daq.tables import SampleReader
+
+    out["samples"] = sum(len(c.samples) for c in SampleReader(path))
+    out["hours"] = out["samples"] / RATE / 3600
+    out["file_mb"] = path.stat().st_size / 1e6
+    for strategy in ("stop-and-go", "smoother"):
+        wall, peak = _peak_run(["replay", str(path), "--strategy", strategy, "--json"])
+        out["runs"][f"replay ({strategy})"] = {"seconds": wall, "peak_rss_mb": peak}
+    wall, peak = _peak_run(["export", str(path), "--latitude", "35.7", "--longitude", "140.1",
+                            "--height", "20", "--out", str(Path(workdir) / "day.geojson")])
+    out["runs"]["export GeoJSON (smoother)"] = {"seconds": wall, "peak_rss_mb": peak}
+    json.dumps(out)  # plain figures only
+    return out

@@ -231,15 +231,16 @@ def _columnar_parts(path: Path, format: str) -> Iterator[SampleTable]:
         if format == "parquet":
             import pyarrow.parquet as pq
 
-            f = pq.ParquetFile(path)
+            # pre-buffering keeps every range read (the file's size in memory, not a
+            # batch's): off, and read through a buffer of 1 MB
+            f = pq.ParquetFile(path, pre_buffer=False, buffer_size=_BLOCK)
             schema = f.schema_arrow
-            batches = f.iter_batches(batch_size=_CHUNK)
         else:
             import pyarrow.ipc as ipc
 
-            f = ipc.open_file(pa.memory_map(str(path)))
+            # read, not mapped: a mapped file's pages count in the process's memory
+            f = ipc.open_file(pa.OSFile(str(path)))
             schema = f.schema
-            batches = (f.get_batch(i) for i in range(f.num_record_batches))
         header = schema.names
         _check_columns(path, header)
         numbers = [*SAMPLE_COLUMNS, *(TRUTH_COLUMNS if set(TRUTH_COLUMNS) <= set(header) else ())]
@@ -248,6 +249,10 @@ def _columnar_parts(path: Path, format: str) -> Iterator[SampleTable]:
             if not (pa.types.is_floating(kind) or pa.types.is_integer(kind)):
                 raise TableError(f"{path}: column {c!r}: {kind} is not a number type")
         texts = [c for c in ("mark", "point") if c in header]
+        if format == "parquet":  # only the columns read
+            batches = f.iter_batches(batch_size=_CHUNK, columns=numbers + texts)
+        else:
+            batches = (f.get_batch(i) for i in range(f.num_record_batches))
         row = 0
         for batch in batches:
             yield _from_arrow(path, batch, numbers, texts, None, row)

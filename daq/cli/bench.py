@@ -10,7 +10,7 @@ import tempfile
 
 from daq.benchmarks import RATE, bench_files, bench_nav, bench_smoother, smoother_batches
 
-WHAT = ("nav", "decoders", "files", "daemon", "soak")
+WHAT = ("nav", "decoders", "files", "day", "daemon", "soak")
 
 
 def register(sub) -> None:
@@ -19,8 +19,9 @@ def register(sub) -> None:
         help="measure throughput and memory (navigator, decoders, files, daemon)",
         description="Print samples per second of the navigator (batches of 1, 50 and "
         "100,000), decoder frames per second, the readers' and replay's time per million "
-        "samples with replay's peak memory ('files'), and with 'daemon' the live daemon's "
-        "cost. A table; --json for machines.",
+        "samples with replay's peak memory ('files'), a long survey simulated, replayed and "
+        "exported with each one's peak memory ('day', --route; minutes), and with 'daemon' "
+        "the live daemon's cost. A table; --json for machines.",
     )
     p.add_argument("what", nargs="*", default=["nav", "decoders"], choices=WHAT,
                    metavar="WHAT", help=f"any of: {', '.join(WHAT[:-1])} (default: nav "
@@ -29,6 +30,8 @@ def register(sub) -> None:
                    help="soak: how long, h (0.01 = 36 s; default: 1)")
     p.add_argument("--laps", type=int, default=8,
                    help="laps of the paper route to navigate (default: 8)")
+    p.add_argument("--route", default="day8", metavar="NAME|FILE.toml",
+                   help="day: the survey's route (default: day8, an eight-hour day)")
     p.add_argument("--seconds", type=float, default=60.0,
                    help="daemon benchmark duration, s (default: 60)")
     p.add_argument("--web", choices=("off", "on", "page"), default="on",
@@ -57,6 +60,11 @@ def main(args: argparse.Namespace) -> int:
     if "files" in args.what:
         with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
             report["files"] = bench_files(args.laps, tmp)
+    if "day" in args.what:
+        from daq.benchmarks import bench_day
+
+        with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
+            report["day"] = bench_day(args.route, tmp)
     if "daemon" in args.what:
         from daq import bench_daemon
 
@@ -107,6 +115,14 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
             add(f"replay CSV, {strategy}: peak memory", x["peak_rss_mb"], "MB",
                 f"{f['samples']:,} samples (target {f['targets']['replay_peak_rss_mb']} MB on "
                 "any survey)", "{:.0f}")  # fmt: skip
+    if "day" in report:
+        d = report["day"]
+        bound = d["targets"]["replay_peak_rss_mb"]
+        for name, x in d["runs"].items():
+            add(f"{d['hours']:.1f} h survey: {name}", x["seconds"], "s", "", "{:.0f}")
+            note = f"target {bound} MB" if not name.startswith("simulate") else ""
+            add(f"{d['hours']:.1f} h survey: {name}, peak memory", x["peak_rss_mb"], "MB",
+                note, "{:.0f}")  # fmt: skip
     if "daemon" in report:
         d = report["daemon"]
         t = d.get("targets", {})
