@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import NavConfig
-from .eskf import stationary_series
+from .eskf import Detector, stationary_series
 
 
 def sample_period(t: np.ndarray) -> float:
@@ -57,23 +57,30 @@ def still_samples(samples: np.ndarray, config: NavConfig, rate_hz: float,
     their bias plus the Earth rate in body axes, rad/s), its mean rate within the
     threshold of it, ``bias_var`` (3,) being the variance of that bias, (rad/s)^2
     (the kernel's ``window_turn``). The first window - 1 samples have no full window:
-    False."""
+    False. The whole-array face of ``detector``'s streaming detector."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
-    n = samples.shape[0]
+    turns = rest_rate is not None and config.detector_turns
+    if turns and bias_var is None:
+        raise ValueError("still_samples: the turn test needs bias_var with rest_rate")
+    det = detector(config, rate_hz, bias_var if turns else None)
+    out = np.zeros(samples.shape[0], np.uint8)
+    ref = np.asarray(rest_rate if turns else np.zeros(3), dtype=np.float64)
+    det.test(samples, ref, out)
+    return out.view(np.bool_)
+
+
+def detector(config: NavConfig, rate_hz: float, bias_var=None) -> Detector:
+    """The streaming stationarity detector (``ins.eskf.Detector``) of ``config`` at
+    ``rate_hz``; with ``bias_var`` (3,: the variance of the gyro bias estimate,
+    (rad/s)^2) it tests the window's mean rate too, against a reference given per
+    batch, its variance at rest the white noise averaged over the window plus that."""
     win = config.samples("detector_window", rate_hz)
     sa, sg = config.imu.sample_sigma(rate_hz)
-    stat = np.empty(n)
-    stationary_series(samples, win, sa, sg, stat)
-    still = stat < config.detector_threshold
-    if rest_rate is not None and config.detector_turns and n >= win:
-        c = np.concatenate([np.zeros((1, 3)), np.cumsum(samples[:, 4:7], axis=0)])
-        mean = np.full((n, 3), np.inf)
-        mean[win - 1 :] = (c[win:] - c[:-win]) / win
+    var_m = None
+    if bias_var is not None:
         dens2 = np.square(config.imu.densities()[1])
         var_m = dens2 / (win / rate_hz) + np.asarray(bias_var, float)
-        turn = (np.square(mean - np.asarray(rest_rate, float)) / var_m).sum(axis=1)
-        still &= turn < config.detector_threshold
-    return still
+    return Detector(win, sa, sg, config.detector_threshold, var_m)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
