@@ -26,7 +26,7 @@ from ..buffers import RowBuffer
 from ..marks import EPS_T, MarkError, Phase
 from ..results import Segment
 from ..state import BA, BG, F_PREV, O_OK, O_Q, O_R, O_RAW, O_T, O_V, OUT_COLS, W_PREV, Q, R, T, V
-from ..stationarity import still_samples
+from ..stationarity import detector, still_samples
 from ..zupt import correct_segment
 from .base import Strategy
 
@@ -40,7 +40,11 @@ class PaperZupt(Strategy):
         # states of the current segment, with their raw samples (OUT_COLS)
         self._seg_out = RowBuffer(OUT_COLS)
         self._rate = 0.0  # Hz, set at the first go
-        self._tail = np.empty((0, 7))  # the last accepted samples: the detector's history
+        # the stationarity detector over the accepted samples since the first go (its
+        # history: the last window of them), set at the first go when the rate is known
+        self._det = None
+        self._still = np.zeros(1024, np.uint8)  # a stay batch's detector answers
+        self._rest_key = None  # what the cached gyro reading at rest was computed from
         self._turn = None  # the stay's attitude integrator, a state vector (a turn at rest)
         self._t_stop = math.nan
 
@@ -53,6 +57,8 @@ class PaperZupt(Strategy):
             self._rate = nav.rate_hz or ((rest.shape[0] - 1) / span if span > 0 else 0.0) \
                 or nav.sample_rate() or 500.0
             self._align_s = span
+            if nav.config.detector_turns:
+                self._det = detector(nav.config, self._rate, self._bias_var())
 
     def _bias_var(self) -> np.ndarray:
         """The variance of the gyro bias estimate (rad/s)^2: the standstill's average,
@@ -64,6 +70,18 @@ class PaperZupt(Strategy):
         """What the gyros read at rest (rad/s, body): the bias plus the Earth rate."""
         nav = self.nav
         return nav.bias[BG] + dcm_from_quat(nav.state[Q]).T @ nav.earth.omega
+
+    def _rest_rates(self) -> tuple[np.ndarray, np.ndarray]:
+        """``_rest_rate`` and the same less the gyro bias (the Earth rate in body axes,
+        what a held sample's bias-corrected rate is), computed again only when the
+        attitude, the bias or the Earth changed: a still stay costs no more."""
+        nav = self.nav
+        key = (nav.state[Q].tobytes(), nav.bias[BG].tobytes(), nav.earth)
+        cached = self._rest_key
+        if cached is None or cached[0] != key[0] or cached[1] != key[1] or cached[2] is not key[2]:
+            rate = self._rest_rate()
+            self._rest_key, self._rates = key, (rate, rate - nav.bias[BG])
+        return self._rates
 
     def go(self, rest: np.ndarray, t_go: float) -> None:
         nav, cfg = self.nav, self.nav.config
@@ -108,20 +126,12 @@ class PaperZupt(Strategy):
         if nav.phase == Phase.MOVING:
             nav._integrate_rows(samples, i, j)
             self._seg_out.append(nav._out[i:j])
-            if nav.config.detector_turns:
-                self._keep_tail(samples[i:j], nav._ok[i:j])
+            if self._det is not None:
+                self._det.history(samples[i:j], nav._ok8[i:j])
         elif not nav.config.detector_turns:
             nav._rest_rows(samples, i, j)
         else:
             self._stay_rows(samples, i, j)
-
-    def _keep_tail(self, rows: np.ndarray, ok: np.ndarray) -> np.ndarray:
-        """Append accepted ``rows`` to the detector's history; returns the history
-        before them (at most a window less one sample)."""
-        before = self._tail
-        win = self.nav.config.samples("detector_window", self._rate)
-        self._tail = np.concatenate([before, rows[ok]])[-(win - 1) :] if win > 1 else before[:0]
-        return before
 
     def _stay_rows(self, samples: np.ndarray, i: int, j: int) -> None:
         """Samples ``i:j`` of a stay: position and velocity held; the attitude held where
@@ -129,37 +139,43 @@ class PaperZupt(Strategy):
         or the stop's own last motion)."""
         nav = self.nav
         ok = nav._ok[i:j]
-        rows = samples[i:j][ok]
+        clean = nav._clean  # no sample of the batch rejected: all rows taken, no copy
+        rows = samples[i:j] if clean else samples[i:j][ok]
         nav._rest_rows(samples, i, j)
         q = self._stay_attitude(rows)
         if q is not None:
-            nav._out[i:j][ok, O_Q] = q
+            if clean:
+                nav._out[i:j, O_Q] = q
+            else:
+                nav._out[i:j][ok, O_Q] = q
 
     def _stay_attitude(self, rows: np.ndarray) -> np.ndarray | None:
         """The attitude through the accepted stay ``rows``: held where the detector says
         still, from the gyros where not; ``nav.state[Q]`` left at the last one. Returns
         the quaternion per row, None when all are held."""
         nav = self.nav
-        before = self._keep_tail(rows, np.ones(rows.shape[0], bool))
-        if not rows.shape[0]:
+        n = rows.shape[0]
+        if not n:
             return None
-        rest_rate = self._rest_rate()
-        still = still_samples(np.concatenate([before, rows]), nav.config, self._rate,
-                              rest_rate, self._bias_var())[before.shape[0] :]  # fmt: skip
+        rest_rate, earth_rate = self._rest_rates()
+        if n > self._still.shape[0]:
+            self._still = np.zeros(max(n, 2 * self._still.shape[0]), np.uint8)
+        still = self._still[:n]
+        n_still = self._det.test(rows, rest_rate, still)
         if self._turn is None:
             # the stay's attitude integrator, primed by the stop sample (the state after
             # the segment's last integrated sample)
             self._turn = nav.state.copy()
         st = self._turn
-        if still.all():
+        if n_still == n:
             # the lean path: held; the integrator only keeps time (a held sample's
             # bias-corrected rate is the Earth rate)
             st[T] = rows[-1, 0]
-            st[W_PREV] = rest_rate - nav.bias[BG]
+            st[W_PREV] = earth_rate
             return None
         st[Q] = nav.state[Q]  # a re-levelling may have moved it
         held = rows.copy()
-        held[still, 4:7] = rest_rate
+        held[still.view(np.bool_), 4:7] = rest_rate
         out = np.empty((held.shape[0], OUT_COLS))
         strapdown.integrate(st, nav.params, nav.bias, held, out,
                             np.zeros(held.shape[0], np.uint8), math.inf)  # fmt: skip
@@ -195,11 +211,12 @@ class PaperZupt(Strategy):
             nav.state[F_PREV] = raw[1:4] - nav.bias[BA]
             nav.state[W_PREV] = raw[4:7] - nav.bias[BG]
         self._seg_out.truncate(k + 1)
-        if nav.config.detector_turns:
-            # the detector's history as it was at the stop sample
+        if self._det is not None:
+            # the detector's history as it was at the stop sample: its last window
             win = nav.config.samples("detector_window", self._rate)
-            kept = ok_rows[:, O_RAW]
-            self._tail = kept[-(win - 1) :].copy() if win > 1 else kept[:0].copy()
+            kept = ok_rows[-(win - 1) :, O_RAW]
+            self._det.reset()
+            self._det.history(kept, np.ones(kept.shape[0], np.uint8))
         nav._to_stopped(float(row[O_T]))
         if after.shape[0]:
             nav.rest.append(after)
