@@ -23,8 +23,9 @@ and, left out, a grade changes it under the filter, which then reads it as a
 heading error. With dk the stops on different grades and the turns observe it.
 
 The mechanization runs per sample (``ins.strapdown.integrate``), the stationarity
-detector too (``window_stat``: a sample at rest by the marks and the detector is
-integrated with its attitude held); the covariance is propagated once per *epoch* of
+detector too (``Detector``: ``window_stat``'s and ``window_turn``'s answers, at a cost
+per sample that does not grow with the window; a sample at rest by the marks and the
+detector is integrated with its attitude held); the covariance is propagated once per *epoch* of
 ``m`` accepted samples (``NavConfig.epoch``, 0.02 s: 10 at 500 Hz) with Phi = I + F dt +
 (F dt)^2 / 2 and Q = G Qc G^T dt (``transition``). At an epoch's close the filter asks
 each of its measurements (``Zupt``, ``Zaru``, ``KnownPoint``, ``Nhc``: small pieces
@@ -107,14 +108,10 @@ ACC_SIZE = 14
 # filter settings (float64[CFG_SIZE])
 C_M = 0  # samples per epoch
 _C_M = cython.declare(cython.Py_ssize_t, C_M)
-C_GAMMA = 1  # detector threshold
-_C_GAMMA = cython.declare(cython.Py_ssize_t, C_GAMMA)
+C_GAMMA = 1  # detector threshold (these four: the filter's Detector is made of them)
 C_WIN = 2  # detector window, samples
-_C_WIN = cython.declare(cython.Py_ssize_t, C_WIN)
 C_SA = 3  # per-sample accelerometer noise, m/s^2
-_C_SA = cython.declare(cython.Py_ssize_t, C_SA)
 C_SG = 4  # per-sample gyro noise, rad/s
-_C_SG = cython.declare(cython.Py_ssize_t, C_SG)
 C_TWIN = 5  # detector window, s
 _C_TWIN = cython.declare(cython.Py_ssize_t, C_TWIN)
 C_TURNS = 6  # 1.0: the detector tests the mean rate too (window_turn)
@@ -1023,8 +1020,8 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
 
 def run(state: cython.double[::1], params: cython.double[::1], bias: cython.double[::1],
         kx: cython.double[:], P: cython.double[:, ::1], acc: cython.double[:],
-        noise: cython.double[:], cfg: cython.double[:], det: cython.double[:, :],
-        det_n: cython.long[:], samples: cython.double[:, :], phase_ok: cython.bint,
+        noise: cython.double[:], cfg: cython.double[:], detector: Detector,
+        samples: cython.double[:, :], phase_ok: cython.bint,
         out: cython.double[:, ::1], flags: cython.uchar[::1], sig: cython.double[:, :],
         stat: cython.uchar[:], epoch_id: cython.double[:], max_gap: cython.double,
         rec_tr: cython.double[:, :], rec_pf: cython.double[:, :],
@@ -1033,18 +1030,17 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
     """Integrate ``samples`` (n, 7) and run the filter over them.
 
     ``phase_ok``: the marks say the platform is at rest (the measurements at rest may
-    apply where the detector agrees). Writes per sample the mechanization row ``out``,
-    ``flags``, ``sig`` (sigma_h, sigma_v from the current covariance), ``stat`` (1 if
-    the detector says stationary) and ``epoch_id`` (the epoch that closes the sample's
-    interval). Records each closed epoch in the ``rec_*`` arrays.
+    apply where ``detector`` agrees: it is fed every accepted sample). Writes per
+    sample the mechanization row ``out``, ``flags``, ``sig`` (sigma_h, sigma_v from the
+    current covariance), ``stat`` (1 if the detector says stationary) and ``epoch_id``
+    (the epoch that closes the sample's interval). Records each closed epoch in the
+    ``rec_*`` arrays.
     Returns (samples consumed, epochs recorded, samples flagged): it stops early
     right after the epoch at which the stay's count of epochs at rest reaches
     ``acc[_A_SETTLE]``.
     """
     m = cfg[_C_M]
     upd: cython.double
-    win: cython.Py_ssize_t = cython.cast(cython.Py_ssize_t, cfg[_C_WIN])
-    gamma, sa, sg = cfg[_C_GAMMA], cfg[_C_SA], cfg[_C_SG]
     ref: cython.double[:] = ws.ref
     var_m: cython.double[:] = ws.var_m
     ne: cython.Py_ssize_t = 0
@@ -1063,11 +1059,9 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
                 good = False
         s_ok: cython.bint = False
         if good and samples[i, 0] > state[_T]:
-            slot = det_n[0] % _DET_MAX
             for ch in range(6):
-                det[slot, ch] = samples[i, _SF0 + ch]
-            det_n[0] += 1
-            s_ok = det_n[0] >= win and window_stat(det, det_n[0], win, sa, sg) < gamma
+                detector.row[ch] = samples[i, _SF0 + ch]
+            s_ok = detector.push() and detector.still_stat()
             if s_ok and cfg[_C_TURNS] != 0.0:
                 # still, unless it turns: the mean rate against the bias estimate and
                 # the Earth rate (a cart turned by hand at a stop)
@@ -1076,7 +1070,7 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
                     ref[k] = bias[_BG0 + k] + (c[0, k] * params[0] + c[1, k] * params[1]
                                                + c[2, k] * params[2])  # fmt: skip
                     var_m[k] = noise[3 + k] / cfg[_C_TWIN] + P[_DBG0 + k, _DBG0 + k]
-                s_ok = window_turn(det, det_n[0], win, ref, var_m) < gamma
+                s_ok = detector.still_turn(ref, var_m)
         hold: cython.bint = s_ok and phase_ok and state[_PRIMED] != 0.0
         # the specific force with the estimated body-x sensitivity taken out
         for ch in range(7):

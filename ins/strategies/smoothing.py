@@ -97,8 +97,7 @@ class FilterSmoother(Strategy):
         self._cfgv = np.zeros(eskf.CFG_SIZE)  # set at the first go, when the rate is known
         self.P = np.zeros((NX, NX))  # the filter's error covariance after the last epoch
         self._acc = eskf.new_acc()
-        self._det = np.zeros((eskf.DET_MAX, 6))
-        self._det_n = np.zeros(1, np.int64)
+        self._det = None  # the filter's stationarity detector, set at the first go
         self._kx = np.zeros(3)
         self._ws = eskf.Workspace(nav.state)
         self._hist = RowBuffer(HIST_COLS)
@@ -154,7 +153,7 @@ class FilterSmoother(Strategy):
             e0 = ep.n
             used, ne, nflag = eskf.run(
                 nav.state, nav.params, nav.bias, self._kx, self.P, self._acc, self._nv,
-                self._cfgv, self._det, self._det_n, samples[k:], phase_ok,
+                self._cfgv, self._det, samples[k:], phase_ok,
                 out[k:], flags[k:], sig[k:], stat[k:], eid[k:], nav.config.max_gap,
                 ep.tr[e0:], ep.pf[e0:], ep.dx[e0:], ep.t[e0:], ep.upd[e0:],
                 self.measurements, self._ws,
@@ -236,6 +235,11 @@ class FilterSmoother(Strategy):
         self._cfgv[[eskf.C_M, eskf.C_GAMMA, eskf.C_WIN, eskf.C_SA, eskf.C_SG, eskf.C_TWIN,
                     eskf.C_TURNS]] = (m, cfg.detector_threshold, win, sa, sg, win / rate,
                                       float(cfg.detector_turns))  # fmt: skip
+        # the detector of the settings above (the filter gives the turn test's reference
+        # and variance per sample, from its estimates)
+        cv = self._cfgv
+        self._det = eskf.Detector(int(cv[eskf.C_WIN]), cv[eskf.C_SA], cv[eskf.C_SG],
+                                  cv[eskf.C_GAMMA])  # fmt: skip
         self._settle_epochs = max(1, int(math.ceil(cfg.settle * measured / m)))
         nav.state[V] = 0.0
         nav.state[PRIMED] = 0.0
