@@ -149,9 +149,9 @@ class Navigator:
         if n > self._out.shape[0]:
             self._alloc(max(n, 2 * self._out.shape[0]))
         ok, tclean = self._ok[:n], self._tclean[:n]
-        over = (np.abs(samples[:, 1:7]) > self._limits).any(axis=1)
-        if over.any():
+        if strapdown.beyond(samples, self._limits):
             # beyond the IMU's range (or absurd, 1e308): no reading, rejected like a NaN
+            over = (np.abs(samples[:, 1:7]) > self._limits).any(axis=1)
             samples = samples.copy()
             samples[over, 1:7] = np.nan
         t_before = self.t_last

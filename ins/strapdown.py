@@ -30,11 +30,11 @@ except ImportError:  # not built and no Cython: the same code runs uncompiled
     from . import cyshim as cython
 
 if cython.compiled:
-    from cython.cimports.libc.math import cos, isfinite, sin, sqrt
+    from cython.cimports.libc.math import cos, fabs, isfinite, sin, sqrt
 else:
-    from math import cos, isfinite, sin, sqrt
+    from math import cos, fabs, isfinite, sin, sqrt
 
-__all__ = ["OUT_COLS", "STATE_SIZE", "integrate", "new_state", "screen"]
+__all__ = ["OUT_COLS", "STATE_SIZE", "beyond", "integrate", "new_state", "screen"]
 
 # the slots of ins.state as C integers (compiled, a Python global costs a lookup)
 Q0 = cython.declare(cython.Py_ssize_t, _s.Q0)
@@ -269,6 +269,20 @@ def integrate(state: cython.double[::1], params: cython.double[::1], bias: cytho
         state[W0], state[W0 + 1], state[W0 + 2] = wx, wy, wz
         _write(out, i, t, state, samples, 1.0)
     return nflag
+
+
+def beyond(samples: cython.double[:, :], limits: cython.double[:]) -> cython.Py_ssize_t:
+    """How many samples (n, 7) have a reading beyond ``limits`` (6,: |f| per
+    accelerometer axis, m/s^2, |w| per gyro axis, rad/s); NaN is not beyond."""
+    k: cython.Py_ssize_t = 0
+    if limits.shape[0] < 6 or samples.shape[1] < 7:
+        raise ValueError("beyond: samples (n, 7) and limits (6,) expected")
+    for i in range(samples.shape[0]):
+        for j in range(6):
+            if fabs(samples[i, 1 + j]) > limits[j]:
+                k += 1
+                break
+    return k
 
 
 def screen(samples: cython.double[:, :], t_last: cython.double, t_clean: cython.double[:],
