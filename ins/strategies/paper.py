@@ -26,7 +26,7 @@ from ..buffers import RowBuffer
 from ..marks import EPS_T, MarkError, Phase
 from ..results import Segment
 from ..state import BA, BG, F_PREV, O_OK, O_Q, O_R, O_RAW, O_T, O_V, OUT_COLS, W_PREV, Q, R, T, V
-from ..stationarity import detector, still_samples
+from ..stationarity import detector
 from ..zupt import correct_segment
 from .base import Strategy
 
@@ -41,8 +41,9 @@ class PaperZupt(Strategy):
         self._seg_out = RowBuffer(OUT_COLS)
         self._rate = 0.0  # Hz, set at the first go
         # the stationarity detector over the accepted samples since the first go (its
-        # history: the last window of them), set at the first go when the rate is known
-        self._det = None
+        # history: the last window of them), and one for a stay's bias window at its go;
+        # set at the first go when the rate is known
+        self._det = self._det_go = None
         self._still = np.zeros(1024, np.uint8)  # a stay batch's detector answers
         self._rest_key = None  # what the cached gyro reading at rest was computed from
         self._turn = None  # the stay's attitude integrator, a state vector (a turn at rest)
@@ -59,6 +60,7 @@ class PaperZupt(Strategy):
             self._align_s = span
             if nav.config.detector_turns:
                 self._det = detector(nav.config, self._rate, self._bias_var())
+                self._det_go = detector(nav.config, self._rate, self._bias_var())
 
     def _bias_var(self) -> np.ndarray:
         """The variance of the gyro bias estimate (rad/s)^2: the standstill's average,
@@ -90,12 +92,14 @@ class PaperZupt(Strategy):
             window = rest[a:]
             if cfg.detector_turns and window.shape[0]:
                 # only the still samples: the detector over the window, with the stay's
-                # samples before it as the first windows' history
+                # samples before it as the first windows' history (still_samples', with
+                # a detector kept for it)
                 win = cfg.samples("detector_window", self._rate)
                 h = max(a - win + 1, 0)
-                still = still_samples(rest[h:], cfg, self._rate, self._rest_rate(),
-                                      self._bias_var())[a - h :]  # fmt: skip
-                window = window[still]
+                still = np.zeros(rest.shape[0] - h, np.uint8)
+                self._det_go.reset()
+                self._det_go.test(rest[h:], self._rest_rates()[0], still)
+                window = window[still[a - h :].view(np.bool_)]
             seconds = window.shape[0] / self._rate
             if seconds < cfg.bias_window_min or not window.shape[0]:
                 nav.problems.append(
