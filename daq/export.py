@@ -363,7 +363,9 @@ def _geojson(track: Track, path: Path) -> None:
             properties=_known_point_properties(track, r),
         ))  # fmt: skip
     fc = geojson.FeatureCollection(features)
-    path.write_text(geojson.dumps(fc, default=str, allow_nan=False) + "\n")
+    with open(path, "w") as fh:  # written as encoded: not the document's text at once
+        geojson.dump(fc, fh, default=str, allow_nan=False)
+        fh.write("\n")
 
 
 def _gpx(track: Track, path: Path) -> None:

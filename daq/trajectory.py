@@ -139,22 +139,24 @@ class TrackBuilder:
     # -- the result ---------------------------------------------------------------------
     def track(self, origin: Origin | None = None, meta: dict | None = None) -> Track:
         """The trajectory so far (the last sample included), with its stops and known
-        points (the estimate at each: the corrected position at its time)."""
+        points (the estimate at each: the corrected position at its time). Its arrays
+        are the builder's own (a day's track is not copied): what the builder is given
+        after may change them."""
         if self._tail is not None:
             self._append(self._tail)
             self._tail = None
         n, a = self._n, self._a
-        t, pos = a["t"][:n].copy(), a["pos"][:n].copy()
+        t, pos = a["t"][:n], a["pos"][:n]
         stops = [(i, ts, end) for i, (ts, end) in sorted(self.stops.items())]
         known = []
         for name, tk, r in self.known_points:
             k = min(int(np.searchsorted(t, tk - 1e-9)), n - 1)
             known.append((name, tk, r, pos[k] if n else np.full(3, np.nan)))
         return Track(
-            t=t, xyz=pos, utc=a["utc"][:n].copy(), sigma_h=a["sigma_h"][:n].copy(),
-            sigma_v=a["sigma_v"][:n].copy(), segment=a["segment"][:n].copy(),
-            valid=a["valid"][:n].copy(), vel=a["vel"][:n].copy(), att=a["att"][:n].copy(),
-            phase=a["phase"][:n].copy(), stops=stops, known_points=known, origin=origin,
+            t=t, xyz=pos, utc=a["utc"][:n], sigma_h=a["sigma_h"][:n],
+            sigma_v=a["sigma_v"][:n], segment=a["segment"][:n],
+            valid=a["valid"][:n], vel=a["vel"][:n], att=a["att"][:n],
+            phase=a["phase"][:n], stops=stops, known_points=known, origin=origin,
             meta=dict(meta or {}),
         )  # fmt: skip
 
