@@ -9,7 +9,8 @@ world:
 - :func:`local_to_enu`: Σ(XYZ) -> true-north ENU (east, north, up; m), by the magnetic
   declination (east positive: magnetic north lies this far east of true north).
 - :func:`local_to_geodetic`: Σ(XYZ) -> WGS84 latitude, longitude (deg) and ellipsoidal
-  height (m), through pymap3d's tangent plane and its geocentric conversion.
+  height (m), through the origin's tangent plane (pymap3d's formulas) and ECEF;
+  :func:`geodetic_frame` the same for one origin, point by point as the daemon publishes.
 - :func:`local_to_grid`: Σ(XYZ) -> easting, northing of a projected grid named by an EPSG
   code (a UTM zone, a Japanese plane rectangular zone, ...), through a pyproj Transformer
   built once per grid and cached.
@@ -136,17 +137,64 @@ def plan_axes(xyz, declination: float) -> tuple[np.ndarray, np.ndarray]:
 
 def local_to_geodetic(xyz, origin: Origin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Σ(XYZ) positions (m) -> WGS84 (latitude deg, longitude deg, ellipsoidal height m),
-    each (n,). Exact through ECEF, no small-distance approximation: pymap3d's
-    ``enu2ecef`` from the origin's tangent plane, then :func:`ecef_to_geodetic`. NaN
-    positions give NaN."""
-    import pymap3d
+    each (n,). Exact through ECEF, no small-distance approximation: the origin's tangent
+    plane to ECEF as pymap3d's ``enu2ecef`` does it, then :func:`ecef_to_geodetic`.
+    NaN positions give NaN. :func:`geodetic_frame` gives the same, point by point."""
+    return geodetic_frame(origin).arrays(xyz)
 
-    enu = local_to_enu(xyz, origin.declination)
-    x, y, z = pymap3d.enu2ecef(
-        enu[:, 0], enu[:, 1], enu[:, 2], origin.latitude, origin.longitude, origin.height,
-        deg=True,
-    )  # fmt: skip
-    return ecef_to_geodetic(x, y, z)
+
+def geodetic_frame(origin: Origin) -> GeodeticFrame:
+    """The origin's :class:`GeodeticFrame`, built once per origin."""
+    return _frame(origin.latitude, origin.longitude, origin.height, origin.declination)
+
+
+@functools.lru_cache(maxsize=16)
+def _frame(lat: float, lon: float, h: float, declination: float) -> GeodeticFrame:
+    return GeodeticFrame(lat, lon, h, declination)
+
+
+class GeodeticFrame:
+    """Σ(XYZ) of one origin -> WGS84, with the origin's terms computed once: the
+    declination's rotation, the tangent plane's axes and the origin in ECEF.
+
+    :meth:`arrays` takes (n,3) positions; :meth:`point` one position in scalar math
+    (about 10 us instead of the arrays' 60 us overhead for a few points: the daemon's
+    published samples). Both evaluate the same expressions with numpy's functions, so
+    they give the same bits, and the bits of pymap3d's ``enu2ecef`` followed by
+    :func:`ecef_to_geodetic` (tests/test_geodesy.py)."""
+
+    def __init__(self, latitude: float, longitude: float, height: float,
+                 declination: float = 0.0):  # fmt: skip
+        import pymap3d
+
+        d = math.radians(declination)  # as local_to_enu
+        self._sd, self._cd = math.sin(d), math.cos(d)
+        lat0, lon0 = np.radians(latitude), np.radians(longitude)  # as pymap3d's enu2uvw
+        self._clat, self._slat = float(np.cos(lat0)), float(np.sin(lat0))
+        self._clon, self._slon = float(np.cos(lon0)), float(np.sin(lon0))
+        self._ecef0 = tuple(float(v) for v in pymap3d.geodetic2ecef(
+            latitude, longitude, height, deg=True))  # fmt: skip
+
+    def _ecef(self, x, y, z):
+        # Σ(XYZ) -> ENU (local_to_enu), then pymap3d's enu2uvw and its shift, term by term
+        s, c = self._sd, self._cd
+        e, n = x * s - y * c, x * c + y * s
+        t = self._clat * z - self._slat * n
+        w = self._slat * z + self._clat * n
+        u = self._clon * t - self._slon * e
+        v = self._slon * t + self._clon * e
+        x0, y0, z0 = self._ecef0
+        return x0 + u, y0 + v, z0 + w
+
+    def arrays(self, xyz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(n,3) or (3,) positions (m) -> (lat deg, lon deg, h m), each (n,)."""
+        p = _as_points(xyz)
+        return _heikkinen(*self._ecef(p[:, 0], p[:, 1], p[:, 2]))
+
+    def point(self, x: float, y: float, z: float) -> tuple[float, float, float]:
+        """One position (m) -> (lat deg, lon deg, h m) as floats."""
+        lat, lon, h = _heikkinen(*self._ecef(np.float64(x), np.float64(y), np.float64(z)))
+        return float(lat), float(lon), float(h)
 
 
 def ecef_to_geodetic(x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -158,16 +206,25 @@ def ecef_to_geodetic(x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ``ecef2geodetic`` takes 157 us a call on a few points and this 48 (the two agree to
     1e-13 deg and 5 nm, tests/test_geodesy.py); PROJ's is as fast but loading PROJ
     costs the daemon 13 MB, so PROJ is loaded only for a grid."""
+    x, y, z = (np.atleast_1d(np.asarray(v, float)) for v in (x, y, z))
+    return _heikkinen(x, y, z)
+
+
+def _heikkinen(x, y, z):
+    """Heikkinen's form on arrays or on numpy float64 scalars alike. Beyond + - * / (the
+    same IEEE operations either way) only numpy's ufuncs, which run the same loop for a
+    scalar as for an array's element (numpy's ``**`` of a scalar would take libm's pow
+    where an array's may take a SIMD one), so a point gives the bits it has in an
+    array."""
     from ins.earth import WGS84_A as a
     from ins.earth import WGS84_E2 as e2
 
-    x, y, z = (np.atleast_1d(np.asarray(v, float)) for v in (x, y, z))
     b2 = a * a * (1.0 - e2)
     ep2 = e2 / (1.0 - e2)
     p = np.hypot(x, y)
     f = 54.0 * b2 * z * z
     g = p * p + (1.0 - e2) * z * z - e2 * (a * a - b2)
-    c = e2 * e2 * f * p * p / g**3
+    c = e2 * e2 * f * p * p / np.power(g, 3.0)  # a ufunc, not a scalar's ** (see above)
     s = np.cbrt(1.0 + c + np.sqrt(c * c + 2.0 * c))
     k = s + 1.0 + 1.0 / s
     pp = f / (3.0 * k * k * g * g)
