@@ -26,6 +26,7 @@ import sys
 from pathlib import Path
 from typing import Literal
 
+import pydantic_core
 from pydantic import BaseModel, ConfigDict, Field
 
 TOPICS = ("pos", "seg", "event", "status")
@@ -45,7 +46,7 @@ class _Msg(BaseModel):
 class PosMsg(_Msg):
     """One navigation state (topic ``pos``), at ``stream.pos_rate_hz``."""
 
-    schema_: Literal["insd.pos/2"] = Field("insd.pos/2", alias="schema")
+    schema_: Literal["insd.pos/2"] = Field("insd.pos/2", alias="schema")  # POS_SCHEMA
     survey: str = Field(description="survey id (its recording directory's name)")
     t: float = Field(description="board time, s (sample counter / rate)")
     counter: int = Field(description="board sample counter (widened)")
@@ -152,6 +153,32 @@ class StatusMsg(_Msg):
         0, description="samples of downtime across those restarts, kept as gaps")
     device_error: str = Field(
         "", description="why the device is not delivering (which port, and why); '' if it is")
+
+
+POS_SCHEMA = "insd.pos/2"
+
+
+class Fields:
+    """A message built on the daemon's hot path (``pos``: 50 to 500 a second) as a
+    plain dict of its model's fields, by alias, in the model's order and of its types:
+    no model is built or validated (PosMsg's construction and dump take about 24 us, this
+    dict's dump 3 us). ``to_json`` runs pydantic's own serializer with the models'
+    NaN-as-null, so the bytes are the model's (tests/test_daq_payloads.py holds them
+    to it); ``msg.x`` reads a field as on the model."""
+
+    __slots__ = ("data",)
+
+    def __init__(self, data: dict):
+        self.data = data
+
+    def __getattr__(self, name: str):
+        try:
+            return self.data[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def to_json(self) -> bytes:
+        return pydantic_core.to_json(self.data, inf_nan_mode="null")
 
 
 MODELS: dict[str, type[_Msg]] = {

@@ -28,7 +28,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from daq.payloads import EventMsg, PosMsg, SegMsg
+from daq.payloads import POS_SCHEMA, EventMsg, Fields, SegMsg
 from daq.phasecheck import PhaseCheck
 from hal.button import DinButton
 from hal.calibration import Calibration
@@ -91,6 +91,11 @@ class Pipeline:
         origin = nav_config.origin
         self.origin = origin if origin.geodetic else None
         self.grid = origin.grid if self.origin is not None else None
+        self._geo = None  # daq.geodesy.GeodeticFrame of the origin on the Earth
+        if self.origin is not None:
+            from daq.geodesy import geodetic_frame
+
+            self._geo = geodetic_frame(self.origin)
         self.position = 0  # frames fed so far
         self.last_counter: int | None = None
         self.gaps = 0
@@ -308,20 +313,23 @@ class Pipeline:
             if long:  # the trailer may have moved, a press may be lost: as a device loss
                 self._invalidate((after - lost - 1) / self.rate)
 
-    def _geodetic(self, pos: np.ndarray) -> tuple[list, list, list, list, list]:
-        """(lat, lon, h, grid easting, grid northing) lists of positions (n,3) m; None
-        where there is no origin on the Earth, or no grid."""
+    def _geodetic(self, pos: list) -> tuple[list, list, list, list, list]:
+        """(lat, lon, h, grid easting, grid northing) lists of positions [[x, y, z]] m
+        (the published ones); None where there is no origin on the Earth, or no grid."""
         n = len(pos)
-        if self.origin is None or n == 0:
+        if self._geo is None or n == 0:
             return ([None] * n,) * 5
-        from daq.geodesy import geodetic_to_grid, local_to_geodetic
-
-        lat, lon, h = local_to_geodetic(pos, self.origin)
+        if n <= 3:  # 20 us a point against the arrays' 65 us for a few (the same bits)
+            lat, lon, h = zip(*[self._geo.point(x, y, z) for x, y, z in pos], strict=True)
+        else:
+            lat, lon, h = (a.tolist() for a in self._geo.arrays(pos))
         if self.grid is None:
             ge = gn = [None] * n
         else:
+            from daq.geodesy import geodetic_to_grid
+
             ge, gn = (a.tolist() for a in geodetic_to_grid(lat, lon, self.grid))
-        return lat.tolist(), lon.tolist(), h.tolist(), ge, gn
+        return list(lat), list(lon), list(h), ge, gn
 
     def _publish(self, blk: FrameBlock, st, valid: np.ndarray, utc: np.ndarray) -> None:
         idx = np.flatnonzero(blk.counter % self.step == 0)
@@ -329,25 +337,37 @@ class Pipeline:
         self.state = {"t": float(st.t[last]), "pos": st.pos[last].tolist(),
                       "phase": PHASE_NAMES[int(st.phase[last])], "segment": int(st.segment[last]),
                       "valid": bool(valid[last]), "sigma_h": float(st.sigma_h[last])}  # fmt: skip
-        lat, lon, h, ge, gn = self._geodetic(st.pos[idx])
-        for j, i in enumerate(idx.tolist()):
-            x, y, z = st.pos[i].tolist()
-            vx, vy, vz = st.vel[i].tolist()
-            roll, pitch, yaw = euler_deg(*st.quat[i].tolist())
-            ph = int(st.phase[i])
-            ht = float(blk.host_time[i])
-            sh, sv = float(st.sigma_h[i]), float(st.sigma_v[i])
-            msg = PosMsg(
-                seq=self._next("pos"), survey=self.survey, t=float(st.t[i]),
-                counter=int(blk.counter[i]), host_time=ht, utc=float(utc[i]),
-                x=x, y=y, z=z, northing=x, westing=y, easting=-y, elevation=z,
-                lat=lat[j], lon=lon[j], h=h[j], grid_easting=ge[j], grid_northing=gn[j],
-                vx=vx, vy=vy, vz=vz, roll=roll, pitch=pitch, heading=(-yaw) % 360.0,
-                segment=int(st.segment[i]), phase=PHASE_NAMES[ph], moving=ph == Phase.MOVING,
-                valid=bool(valid[i]), flags=int(st.flags[i]),
-                sigma_h=sh if sh == sh else None, sigma_v=sv if sv == sv else None,
-            )  # fmt: skip
-            self.emit("pos", msg)
+        if idx.size == 0:
+            return
+        # the published samples' fields at once (a few numpy calls a block, not a few per
+        # message), then one message each: a dict in PosMsg's field order (Fields), no
+        # model built; all of them sent back to back, so ZeroMQ's I/O thread wakes once
+        pos = st.pos[idx].tolist()
+        lat, lon, h, ge, gn = self._geodetic(pos)
+        cols = zip(
+            pos, st.vel[idx].tolist(), st.quat[idx].tolist(), st.t[idx].tolist(),
+            blk.counter[idx].tolist(), blk.host_time[idx].tolist(), utc[idx].tolist(),
+            st.phase[idx].tolist(), st.segment[idx].tolist(), valid[idx].tolist(),
+            st.flags[idx].tolist(), st.sigma_h[idx].tolist(), st.sigma_v[idx].tolist(),
+            lat, lon, h, ge, gn, strict=True,
+        )  # fmt: skip
+        msgs = []
+        for ((x, y, z), (vx, vy, vz), q, t, counter, ht, u, ph, segment, ok, flags, sh, sv,
+             la, lo, hh, e, n) in cols:  # fmt: skip
+            roll, pitch, yaw = euler_deg(*q)
+            msgs.append(Fields({
+                "schema": POS_SCHEMA, "seq": self._next("pos"), "survey": self.survey,
+                "t": t, "counter": counter, "host_time": ht, "utc": u,
+                "x": x, "y": y, "z": z, "northing": x, "westing": y, "easting": -y,
+                "elevation": z, "lat": la, "lon": lo, "h": hh, "grid_easting": e,
+                "grid_northing": n, "vx": vx, "vy": vy, "vz": vz, "roll": roll,
+                "pitch": pitch, "heading": (-yaw) % 360.0, "segment": segment,
+                "phase": PHASE_NAMES[ph], "moving": ph == Phase.MOVING, "valid": ok,
+                "flags": flags, "sigma_h": sh if sh == sh else None,
+                "sigma_v": sv if sv == sv else None,
+            }))  # fmt: skip
+        for m in msgs:
+            self.emit("pos", m)
 
     def _segment(self, seg) -> None:
         self.segments += 1

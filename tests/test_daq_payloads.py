@@ -62,3 +62,39 @@ def test_a_subscriber_that_stopped_reading_never_blocks_the_publisher():
     pub.close()
     sub.close(0)
     ctx.term()
+
+
+def test_a_pos_built_as_fields_is_the_models_bytes():
+    """The daemon builds ``pos`` as a dict (daq.payloads.Fields), not as PosMsg: the same
+    keys in the same order, and the bytes PosMsg gives, for numbers of every size, NaN,
+    -0.0 and the nullable fields both ways; and PosMsg validates each."""
+    import math
+
+    import numpy as np
+
+    from daq.payloads import POS_SCHEMA, Fields, PosMsg
+
+    rng = np.random.default_rng(4)
+
+    def num():
+        return float(rng.standard_normal() * 10.0 ** rng.integers(-12, 17))
+
+    for i in range(3000):
+        f = {"schema": POS_SCHEMA, "seq": i, "survey": "20240701T120000-lap1", "t": num(),
+             "counter": int(rng.integers(0, 2**40)), "host_time": num(), "utc": num(),
+             "x": num(), "y": num(), "z": num(), "northing": num(), "westing": num(),
+             "easting": -0.0, "elevation": num(), "lat": num() if i % 2 else None,
+             "lon": num() if i % 2 else None, "h": num() if i % 2 else None,
+             "grid_easting": num() if i % 3 else None, "grid_northing": None,
+             "vx": num(), "vy": 0.0, "vz": math.nan if i % 7 == 0 else num(), "roll": num(),
+             "pitch": num(), "heading": num(), "segment": i % 5,
+             "phase": ("align", "moving", "stopped")[i % 3], "moving": i % 3 == 1,
+             "valid": i % 4 != 0, "flags": i % 8, "sigma_h": num() if i % 2 else None,
+             "sigma_v": None}  # fmt: skip
+        fields = Fields(f)
+        model = PosMsg(**f)
+        assert list(f) == [PosMsg.model_fields[k].alias or k for k in PosMsg.model_fields]
+        assert fields.to_json() == model.to_json(), f
+        assert fields.x == f["x"] and fields.schema == POS_SCHEMA
+    with pytest.raises(AttributeError):
+        fields.colour  # noqa: B018 - the attribute's absence is the point

@@ -87,6 +87,10 @@ def test_each_pos_carries_its_own_utc_and_its_place_on_the_earth():
     assert np.allclose([m.grid_easting for m in got], e, atol=1e-6)
     assert np.allclose([m.grid_northing for m in got], n, atol=1e-6)
     assert json.loads(got[-1].to_json())["schema"] == "insd.pos/2"
+    # built as dicts (daq.payloads.Fields): each one is a valid PosMsg, with its bytes
+    from daq.payloads import PosMsg
+
+    assert all(PosMsg(**m.data).to_json() == m.to_json() for m in got)
 
 
 def test_without_a_longitude_the_geodetic_fields_are_null():
