@@ -230,6 +230,10 @@ def speed_course(v_enu) -> tuple[np.ndarray, np.ndarray]:
     return speed, course
 
 
+_NO_PICKS = np.empty(0, dtype=np.intp)
+_NO_PICKS.flags.writeable = False
+
+
 class RateGate:
     """Which samples to emit at ``rate_hz``: the first sample at or after each tick
     ``k / rate_hz`` of the time axis given (s; UTC keeps the sentences' times round),
@@ -244,6 +248,10 @@ class RateGate:
     def pick(self, t) -> np.ndarray:
         """Indices into ``t`` (s, (n,), non-decreasing) of the samples to emit."""
         t = np.asarray(t, float)
+        # the loop's usual batch has no new tick (5 Hz against 25 batches a second): its
+        # last sample tells (floor(k) <= last  <=>  k < last + 1, the same k as below)
+        if t.size == 0 or float(t[-1]) * self.rate_hz + 1e-6 < self._last_tick + 1.0:
+            return _NO_PICKS
         # a microsecond's slack so that a sample exactly on a tick is not lost to rounding
         tick = np.floor(t * self.rate_hz + 1e-6)
         out = []
@@ -415,6 +423,11 @@ class NmeaServer:
         return self.host, self.port
 
     @property
+    def backlog(self) -> bool:
+        """Whether some client has queued bytes its socket did not take yet."""
+        return any(c.buf for c in self._clients)
+
+    @property
     def pty_path(self) -> str | None:
         """The path serial apps open (the symlink), or None."""
         return self._pty.path if self._pty is not None else None
@@ -576,12 +589,13 @@ class NmeaFeed:
         pass
 
     def feed(self, utc, xyz, vel, sigma_h, sigma_v, valid) -> int:
-        from daq.geodesy import local_to_enu, local_to_geodetic
-
         picks = self.gate.pick(utc)
         if picks.size == 0:
-            self.server.poll()
+            if self.server.backlog:  # else nothing to write: clients come at the next fix
+                self.server.poll()
             return 0
+        from daq.geodesy import local_to_enu, local_to_geodetic
+
         utc = np.asarray(utc, float)[picks]
         lat, lon, h = local_to_geodetic(np.asarray(xyz, float)[picks], self.origin)
         enu = local_to_enu(np.asarray(vel, float)[picks], self.origin.declination)
