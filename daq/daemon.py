@@ -454,12 +454,9 @@ class Daemon:
                 except zmq.ZMQError:  # EINTR from a signal
                     continue
                 loops += 1
-                if pull in events:
-                    while True:
-                        try:
-                            pull.recv(zmq.NOBLOCK)
-                        except zmq.Again:
-                            break
+                if pull in events:  # the pings (one or two): read without raising Again
+                    while pull.get(zmq.EVENTS) & zmq.POLLIN:
+                        pull.recv(zmq.NOBLOCK)
                 if not self._drain() and self.nmea is not None:
                     self.nmea.server.poll()  # clients connect while the device is quiet
                 self._apply_gpio()
