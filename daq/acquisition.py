@@ -80,10 +80,14 @@ class Acquisition(threading.Thread):
                         wait = min(2 * wait, self.backoff[1])
                         continue
                 if self.read_period and not full:
-                    # let a few frames gather in the kernel: fewer, larger reads
+                    # let a few frames gather in the kernel: fewer, larger reads. A plain
+                    # sleep (stop is seen after it, within a read period): Event.wait
+                    # costs 30 us more CPU a wake-up, 25 a second
                     pause = last_read + self.read_period - time.monotonic()
-                    if pause > 0 and self.stop.wait(pause):
-                        break
+                    if pause > 0:
+                        time.sleep(pause)
+                        if self.stop.is_set():
+                            break
                     last_read = time.monotonic()
                 blk = self.source.read(self.read_frames, timeout=0.05)
                 for r in self.source.take_resets():

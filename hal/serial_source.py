@@ -12,6 +12,7 @@ not open (no such device, busy, permission denied, ...) is in the ``SourceError`
 
 from __future__ import annotations
 
+import os
 import select
 import time
 
@@ -22,6 +23,8 @@ from hal.frames import FrameBlock
 from hal.protocol_ascii import AsciiDecoder
 from hal.protocol_binary import BinaryDecoder
 from hal.source import Source, SourceError, describe_open_error
+
+READ_MAX = 65536  # bytes per read: the tty's buffer (4 KiB) and more
 
 
 class SerialSource(Source):
@@ -72,12 +75,20 @@ class SerialSource(Source):
                 return FrameBlock.empty(0, self.nch)
         port = self._port
         try:
-            ready, _, _ = select.select([port.fileno()], [], [], max(timeout, 0.0))
+            fd = port.fileno()
+            ready, _, _ = select.select([fd], [], [], max(timeout, 0.0))
             if not ready:
                 return FrameBlock.empty(0, self.nch)
-            # readable with nothing waiting is a hang-up: read(1) raises for it
-            data = port.read(max(1, port.in_waiting))
+            # what waits, in one read of the non-blocking fd: pyserial's read would ask
+            # the size (an ioctl) and select again first, 60 us a read of the 25 a second
+            data = os.read(fd, READ_MAX)
             now = time.monotonic()
+            if not data:  # readable with nothing to read: a hang-up (pyserial's words)
+                raise serial.SerialException(
+                    "device reports readiness to read but returned no data (device "
+                    "disconnected or multiple access on port?)")  # fmt: skip
+        except BlockingIOError:  # readiness gone by the read: nothing yet
+            return FrameBlock.empty(0, self.nch)
         except (serial.SerialException, OSError, TypeError, ValueError) as e:
             # TypeError: pyserial on a closed fd; all mean "the device went away".
             self._health.read_errors += 1
