@@ -176,8 +176,11 @@ class CounterTrack:
             dt = self._dt(host_time, self._last_host)
             long_silence = self.rate_hz and dt is not None and dt * self.rate_hz > self.half
             if not long_silence:
-                # step - 1 modulo 2**bits: 0 .. JUMP_WINDOW-1 for a good step
-                u = np.diff(raw, prepend=self._last_raw)
+                # step - 1 modulo 2**bits: 0 .. JUMP_WINDOW-1 for a good step (np.diff
+                # with prepend= concatenates first: 15 us a read)
+                u = np.empty(n, dtype=np.int64)
+                u[0] = raw[0] - self._last_raw
+                np.subtract(raw[1:], raw[:-1], out=u[1:])
                 u -= 1
                 u &= self.mod - 1
                 if (u < JUMP_WINDOW).all():  # the common path: no jump, no duplicate

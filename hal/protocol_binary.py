@@ -143,18 +143,19 @@ class BinaryDecoder:
         if k == 0:
             return FrameBlock.empty(0, nch)
         arr = np.frombuffer(buf, dtype=np.uint8)
-        o = np.asarray(offs, dtype=np.intp)
-        if o[-1] - o[0] == (k - 1) * self.L:  # contiguous run: a reshape, no gather
-            rows = arr[o[0] : o[0] + k * self.L].reshape(k, self.L)
+        if offs[-1] - offs[0] == (k - 1) * self.L:  # contiguous run: a reshape, no gather
+            rows = arr[offs[0] : offs[0] + k * self.L].reshape(k, self.L)
         else:
-            rows = arr[o[:, None] + np.arange(self.L)]
+            rows = arr[np.asarray(offs, dtype=np.intp)[:, None] + np.arange(self.L)]
         raw = np.ascontiguousarray(rows[:, 2:6]).view("<u4").ravel().astype(np.int64)
         din = np.ascontiguousarray(rows[:, 6:8]).view("<u2").ravel().copy()
-        c = rows[:, 8 : 8 + 3 * nch].reshape(k, nch, 3).astype(np.int32)
-        counts = c[..., 0] | (c[..., 1] << 8) | (c[..., 2] << 16)
-        counts = (counts ^ 0x800000) - 0x800000
+        # i24 little-endian: its bytes above a zero byte are an i32 of 256 times it, so an
+        # arithmetic shift by 8 extends the sign (four numpy calls instead of eleven)
+        c = np.zeros((k, nch, 4), dtype=np.uint8)
+        c[..., 1:] = rows[:, 8 : 8 + 3 * nch].reshape(k, nch, 3)
+        counts = (c.view("<i4")[..., 0] >> 8).astype(np.int32, copy=False)
         del arr, rows
-        blk = self.track.accept(raw, host_time, counts.astype(np.int32), din)
+        blk = self.track.accept(raw, host_time, counts, din)
         self.health.frames += len(blk)
         return blk
 
