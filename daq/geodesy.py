@@ -158,10 +158,10 @@ class GeodeticFrame:
     declination's rotation, the tangent plane's axes and the origin in ECEF.
 
     :meth:`arrays` takes (n,3) positions; :meth:`point` one position in scalar math
-    (about 10 us instead of the arrays' 60 us overhead for a few points: the daemon's
-    published samples). Both evaluate the same expressions with numpy's functions, so
-    they give the same bits, and the bits of pymap3d's ``enu2ecef`` followed by
-    :func:`ecef_to_geodetic` (tests/test_geodesy.py)."""
+    (20 us instead of the arrays' 65 us of numpy calls for a few points: the daemon's
+    published samples, an NMEA fix). Both evaluate the same expressions with numpy's
+    functions, so they give the same bits, and the bits of pymap3d's ``enu2ecef``
+    followed by :func:`ecef_to_geodetic` (tests/test_geodesy.py)."""
 
     def __init__(self, latitude: float, longitude: float, height: float,
                  declination: float = 0.0):  # fmt: skip
@@ -187,8 +187,13 @@ class GeodeticFrame:
         return x0 + u, y0 + v, z0 + w
 
     def arrays(self, xyz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(n,3) or (3,) positions (m) -> (lat deg, lon deg, h m), each (n,)."""
+        """(n,3) or (3,) positions (m) -> (lat deg, lon deg, h m), each (n,). Up to
+        three positions go point by point: 20 us each against 65 us for the arrays'
+        numpy calls (the same bits either way)."""
         p = _as_points(xyz)
+        if 0 < len(p) <= 3:
+            rows = [self.point(*r) for r in p.tolist()]
+            return tuple(np.array(c) for c in zip(*rows, strict=True))
         return _heikkinen(*self._ecef(p[:, 0], p[:, 1], p[:, 2]))
 
     def point(self, x: float, y: float, z: float) -> tuple[float, float, float]:

@@ -319,17 +319,14 @@ class Pipeline:
         n = len(pos)
         if self._geo is None or n == 0:
             return ([None] * n,) * 5
-        if n <= 3:  # 20 us a point against the arrays' 65 us for a few (the same bits)
-            lat, lon, h = zip(*[self._geo.point(x, y, z) for x, y, z in pos], strict=True)
-        else:
-            lat, lon, h = (a.tolist() for a in self._geo.arrays(pos))
+        lat, lon, h = (a.tolist() for a in self._geo.arrays(pos))  # a few: point by point
         if self.grid is None:
             ge = gn = [None] * n
         else:
             from daq.geodesy import geodetic_to_grid
 
             ge, gn = (a.tolist() for a in geodetic_to_grid(lat, lon, self.grid))
-        return list(lat), list(lon), list(h), ge, gn
+        return lat, lon, h, ge, gn
 
     def _publish(self, blk: FrameBlock, st, valid: np.ndarray, utc: np.ndarray) -> None:
         idx = np.flatnonzero(blk.counter % self.step == 0)
