@@ -10,16 +10,17 @@ import tempfile
 
 from daq.benchmarks import RATE, bench_files, bench_nav, bench_smoother, smoother_batches
 
-WHAT = ("nav", "decoders", "files", "daemon", "soak")
+WHAT = ("nav", "decoders", "files", "publish", "daemon", "soak")
 
 
 def register(sub) -> None:
     p = sub.add_parser(
         "bench",
-        help="measure throughput and memory (navigator, decoders, files, daemon)",
+        help="measure throughput and memory (navigator, decoders, files, publish, daemon)",
         description="Print samples per second of the navigator (batches of 1, 50 and "
         "100,000), decoder frames per second, the readers' and replay's time per million "
-        "samples with replay's peak memory ('files'), and with 'daemon' the live daemon's "
+        "samples with replay's peak memory ('files'), the navigator loop's CPU per "
+        "wake-up and per message ('publish'), and with 'daemon' the live daemon's "
         "cost. A table; --json for machines.",
     )
     p.add_argument("what", nargs="*", default=["nav", "decoders"], choices=WHAT,
@@ -57,6 +58,10 @@ def main(args: argparse.Namespace) -> int:
     if "files" in args.what:
         with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
             report["files"] = bench_files(args.laps, tmp)
+    if "publish" in args.what:
+        from daq import bench_publish
+
+        report["publish"] = bench_publish.run()
     if "daemon" in args.what:
         from daq import bench_daemon
 
@@ -107,6 +112,16 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
             add(f"replay CSV, {strategy}: peak memory", x["peak_rss_mb"], "MB",
                 f"{f['samples']:,} samples (target {f['targets']['replay_peak_rss_mb']} MB on "
                 "any survey)", "{:.0f}")  # fmt: skip
+    if "publish" in report:
+        x = report["publish"]
+        add("loop wake-up: pipeline feed", x["block_us"], "us", f"{x['block_frames']} frames; "
+            f"{x['cpu_percent_at_25_hz']:.2f} % of a core at 25 a second (warm)", "{:.0f}")
+        for key, what in (("navigator_us", "navigator"), ("publish_us", "pos messages"),
+                          ("nmea_us", "NMEA feed")):  # fmt: skip
+            add(f"loop wake-up: {what}", x[key], "us", "", "{:.0f}")
+        add("pos message", x["pos_message_us"], "us", f"of which ZeroMQ send {x['send_us']:.0f}",
+            "{:.1f}")  # fmt: skip
+        add("NMEA fix", x["nmea_fix_us"], "us", "five sentences", "{:.0f}")
     if "daemon" in report:
         d = report["daemon"]
         t = d.get("targets", {})
