@@ -241,3 +241,16 @@ def test_fake_button_is_for_the_fake_board_only(tmp_path, capsys):
     cfg.write_text('[source]\nkind = "serial"\nport = "/dev/ttyUSB0"\n')
     assert main(["run", "--check", "-c", str(cfg), "--fake-button", "off"]) == 2
     assert "--fake-button: only for the fake board" in capsys.readouterr().err
+
+
+def test_bench_publish_feeds_the_daemons_pipeline_in_its_blocks():
+    """insd bench publish: every pos message of the 50 Hz and every 5 Hz fix of the
+    seconds measured are counted, and each part of the wake-up has a cost."""
+    from daq import bench_publish
+
+    r = bench_publish.run(seconds=4.0, warmup=2.0)
+    assert r["blocks"] == 100 and r["pos_messages"] == 200  # 4 s: 2000 frames, 1 in 10
+    assert 19 <= r["nmea_fixes"] <= 21
+    assert all(r[k] > 0 for k in ("block_us", "navigator_us", "publish_us", "nmea_us",
+                                  "pos_message_us", "send_us", "nmea_fix_us"))  # fmt: skip
+    assert r["block_us"] > r["navigator_us"] + r["publish_us"]
