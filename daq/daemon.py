@@ -184,10 +184,12 @@ class Daemon:
                     float(blk.counter[0]) / self.rate,
                     detail=f"{self.ring.overflows} frames lost in total (ring full)",
                 )
-            self._last_counter = int(blk.counter[-1])
-            self._last_host = float(blk.host_time[-1])
-            self.clock.update(self._last_counter, self._last_host)
+            last_counter, last_host = int(blk.counter[-1]), float(blk.host_time[-1])
             self._feed_restarts(blk)
+            # after the feed: the clock's fit (twice a second, 0.3 ms) is for marks and
+            # GPIO edges, which come later in the loop, not for the positions waiting
+            self._last_counter, self._last_host = last_counter, last_host
+            self.clock.update(last_counter, last_host)
         self._frames_seen += n
         return n
 
