@@ -19,6 +19,10 @@ fake board's one survey, about 270 s; the figures say how long they cover):
   ``pos`` messages the reading subscriber missed (``seq`` gaps), with the other
   subscriber stalled all along. Targets: CPU <= 5 %, RSS <= 80 MB, p99 <= 5 ms, 0 drops.
 
+``nice`` is the daemon's nice as read from its /proc (``--nice N`` runs it so, as the
+unit's ``Nice=`` would; the busy processes, the fake board and the subscribers stay at
+0).
+
 ``web`` says what of the live page runs beside it: ``off`` (``[web] enabled = false``),
 ``on`` (its server, ``python -m daq.web.server`` at nice 10, subscribed to the stream, no
 page open) or ``page`` (the server and one page's live updates read all along, an SSE
@@ -58,6 +62,10 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _nice(pid: int) -> int:
+    return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[16])
+
+
 def _peak_rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmHWM:"):
@@ -70,13 +78,17 @@ def run(
     pos_rate_hz: float = 50.0,
     warmup: float = 3.0,
     read_period_ms: float | None = None, strategy: str | None = None,
-    web: str = "on", busy: int = 0,
+    web: str = "on", busy: int = 0, nice: int = 0,
 ) -> dict:
     """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures.
     ``web``: ``off``, ``on`` or ``page`` (module doc); ``busy``: processes spinning a
-    core each all the while, at the daemon's priority (a loaded board)."""
+    core each all the while, at nice 0 (a loaded board); ``nice``: the daemon's own
+    (the unit's ``Nice=``; below 0 needs root)."""
     if web not in WEB_MODES:
         raise ValueError(f"web {web!r}: one of {', '.join(WEB_MODES)}")
+    if nice < 0 and os.geteuid() != 0:
+        raise ValueError(f"nice {nice}: below 0 needs root (the unit's Nice= sets it for "
+                         "the service)")  # fmt: skip
     stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
     web_port = _port()
     with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
@@ -104,6 +116,7 @@ def run(
         proc = subprocess.Popen(
             [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
             cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            preexec_fn=(lambda: os.nice(nice)) if nice else None,  # before any thread
         )  # fmt: skip
         ctx = zmq.Context()
         sub = ctx.socket(zmq.SUB)
@@ -231,6 +244,7 @@ def _measure(proc, sub, seconds: float, warmup: float, web: str = "off",
     cpu = _cpu_seconds(proc.pid) - cpu0
     wall = time.monotonic() - t0
     rss = _peak_rss_mb(proc.pid)
+    nice = _nice(proc.pid)
     wcpu = _cpu_seconds(wpid) - wcpu0 if wpid else None
     wrss = _peak_rss_mb(wpid) if wpid else None
     pos_page = (page.pos - pos0) if page is not None else None
@@ -243,6 +257,7 @@ def _measure(proc, sub, seconds: float, warmup: float, web: str = "off",
     lost = int(s.get("ring_overflows", 0)) + int(s.get("lost_frames", 0))
     return {
         "seconds": round(wall, 1),
+        "nice": nice,
         "cpu_percent": round(100 * cpu / wall, 2),
         "peak_rss_mb": round(rss, 1),
         "latency_ms_p50": round(float(np.percentile(lat_ms, 50)), 3) if lat else None,

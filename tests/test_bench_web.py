@@ -1,4 +1,5 @@
-"""``insd bench daemon --web``: the page's process is found, measured and fed."""
+"""``insd bench daemon --web``: the page's process is found, measured and fed; the
+daemon runs at the nice asked for."""
 
 from __future__ import annotations
 
@@ -9,11 +10,12 @@ from daq import bench_daemon
 
 @pytest.mark.timeout(300)
 def test_the_bench_measures_the_page_process_and_an_open_page():
-    r = bench_daemon.run(seconds=4.0, warmup=1.0, web="page")
+    r = bench_daemon.run(seconds=4.0, warmup=1.0, web="page", nice=3)
     assert r["web"] == "page" and r["pos_messages"] > 100
     assert r["web_peak_rss_mb"] > 20.0  # a Python process with Starlette and uvicorn
     assert r["web_cpu_percent"] is not None and r["web_cpu_percent"] > 0.0
     assert r["page_updates_hz"] >= 5.0  # the issue's floor; web.update_hz is 10
+    assert r["nice"] == 3  # the daemon's, read from /proc (--nice: the unit's Nice=)
 
 
 def test_an_unknown_web_mode_is_refused():

@@ -37,6 +37,9 @@ def register(sub) -> None:
                         "the default), or the server and one page open (page)")  # fmt: skip
     p.add_argument("--busy", type=int, default=0, metavar="N",
                    help="daemon: N processes spinning a core each meanwhile (default: 0)")
+    p.add_argument("--nice", type=int, default=0, metavar="N",
+                   help="daemon: run it at this nice, as the unit's Nice= does (below 0 "
+                        "needs root; default: 0)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=main)
 
@@ -66,7 +69,7 @@ def main(args: argparse.Namespace) -> int:
         from daq import bench_daemon
 
         report["daemon"] = bench_daemon.run(seconds=args.seconds, web=args.web,
-                                            busy=args.busy)  # fmt: skip
+                                            busy=args.busy, nice=args.nice)  # fmt: skip
     if args.json:
         json.dump(report, sys.stdout, indent=1)
         print()
@@ -126,6 +129,7 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
         d = report["daemon"]
         t = d.get("targets", {})
         load = f"; {d['busy']} busy processes beside it" if d.get("busy") else ""
+        load += f"; the daemon at nice {d['nice']}" if d.get("nice") else ""
         add("daemon CPU", d["cpu_percent"], "% of a core", _target(t, "cpu_percent") + load,
             "{:.1f}")  # fmt: skip
         add("daemon peak memory", d["peak_rss_mb"], "MB", _target(t, "peak_rss_mb"), "{:.0f}")
