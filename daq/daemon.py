@@ -184,10 +184,12 @@ class Daemon:
                     float(blk.counter[0]) / self.rate,
                     detail=f"{self.ring.overflows} frames lost in total (ring full)",
                 )
-            self._last_counter = int(blk.counter[-1])
-            self._last_host = float(blk.host_time[-1])
-            self.clock.update(self._last_counter, self._last_host)
+            last_counter, last_host = int(blk.counter[-1]), float(blk.host_time[-1])
             self._feed_restarts(blk)
+            # after the feed: the clock's fit (twice a second, 0.3 ms) is for marks and
+            # GPIO edges, which come later in the loop, not for the positions waiting
+            self._last_counter, self._last_host = last_counter, last_host
+            self.clock.update(last_counter, last_host)
         self._frames_seen += n
         return n
 
@@ -454,12 +456,9 @@ class Daemon:
                 except zmq.ZMQError:  # EINTR from a signal
                     continue
                 loops += 1
-                if pull in events:
-                    while True:
-                        try:
-                            pull.recv(zmq.NOBLOCK)
-                        except zmq.Again:
-                            break
+                if pull in events:  # the pings (one or two): read without raising Again
+                    while pull.get(zmq.EVENTS) & zmq.POLLIN:
+                        pull.recv(zmq.NOBLOCK)
                 if not self._drain() and self.nmea is not None:
                     self.nmea.server.poll()  # clients connect while the device is quiet
                 self._apply_gpio()

@@ -10,18 +10,19 @@ import tempfile
 
 from daq.benchmarks import RATE, bench_files, bench_nav, bench_smoother, smoother_batches
 
-WHAT = ("nav", "decoders", "files", "day", "daemon", "soak")
+WHAT = ("nav", "decoders", "files", "day", "publish", "daemon", "soak")
 
 
 def register(sub) -> None:
     p = sub.add_parser(
         "bench",
-        help="measure throughput and memory (navigator, decoders, files, daemon)",
+        help="measure throughput and memory (navigator, decoders, files, publish, daemon)",
         description="Print samples per second of the navigator (batches of 1, 50 and "
         "100,000), decoder frames per second, the readers' and replay's time per million "
         "samples with replay's peak memory ('files'), a long survey simulated, replayed and "
-        "exported with each one's peak memory ('day', --route; minutes), and with 'daemon' "
-        "the live daemon's cost. A table; --json for machines.",
+        "exported with each one's peak memory ('day', --route; minutes), the navigator "
+        "loop's CPU per wake-up and per message ('publish'), and with 'daemon' the live "
+        "daemon's cost. A table; --json for machines.",
     )
     p.add_argument("what", nargs="*", default=["nav", "decoders"], choices=WHAT,
                    metavar="WHAT", help=f"any of: {', '.join(WHAT[:-1])} (default: nav "
@@ -39,6 +40,9 @@ def register(sub) -> None:
                         "the default), or the server and one page open (page)")  # fmt: skip
     p.add_argument("--busy", type=int, default=0, metavar="N",
                    help="daemon: N processes spinning a core each meanwhile (default: 0)")
+    p.add_argument("--nice", type=int, default=0, metavar="N",
+                   help="daemon: run it at this nice, as the unit's Nice= does (below 0 "
+                        "needs root; default: 0)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=main)
 
@@ -65,11 +69,15 @@ def main(args: argparse.Namespace) -> int:
 
         with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
             report["day"] = bench_day(args.route, tmp)
+    if "publish" in args.what:
+        from daq import bench_publish
+
+        report["publish"] = bench_publish.run()
     if "daemon" in args.what:
         from daq import bench_daemon
 
         report["daemon"] = bench_daemon.run(seconds=args.seconds, web=args.web,
-                                            busy=args.busy)  # fmt: skip
+                                            busy=args.busy, nice=args.nice)  # fmt: skip
     if args.json:
         json.dump(report, sys.stdout, indent=1)
         print()
@@ -123,10 +131,21 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
             note = f"target {bound} MB" if not name.startswith("simulate") else ""
             add(f"{d['hours']:.1f} h survey: {name}, peak memory", x["peak_rss_mb"], "MB",
                 note, "{:.0f}")  # fmt: skip
+    if "publish" in report:
+        x = report["publish"]
+        add("loop wake-up: pipeline feed", x["block_us"], "us", f"{x['block_frames']} frames; "
+            f"{x['cpu_percent_at_25_hz']:.2f} % of a core at 25 a second (warm)", "{:.0f}")
+        for key, what in (("navigator_us", "navigator"), ("publish_us", "pos messages"),
+                          ("nmea_us", "NMEA feed")):  # fmt: skip
+            add(f"loop wake-up: {what}", x[key], "us", "", "{:.0f}")
+        add("pos message", x["pos_message_us"], "us", f"of which ZeroMQ send {x['send_us']:.0f}",
+            "{:.1f}")  # fmt: skip
+        add("NMEA fix", x["nmea_fix_us"], "us", "five sentences", "{:.0f}")
     if "daemon" in report:
         d = report["daemon"]
         t = d.get("targets", {})
         load = f"; {d['busy']} busy processes beside it" if d.get("busy") else ""
+        load += f"; the daemon at nice {d['nice']}" if d.get("nice") else ""
         add("daemon CPU", d["cpu_percent"], "% of a core", _target(t, "cpu_percent") + load,
             "{:.1f}")  # fmt: skip
         add("daemon peak memory", d["peak_rss_mb"], "MB", _target(t, "peak_rss_mb"), "{:.0f}")
