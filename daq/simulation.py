@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from daq.postprocess import SummarySink
-from daq.tables import SAMPLE_COLUMNS, write_table
+from daq.tables import SAMPLE_COLUMNS
 from hal.sim import Scenario, simulate_scenario
 from hal.sim.sensors import imu_spec
 from ins import metrics
@@ -180,10 +180,11 @@ def _columns(samples, mark_col, true_r, true_q, st, corrected) -> dict:
 
 
 def write_csv(path, sim, marks, result) -> None:
+    """:func:`stream_survey`'s file of a whole survey: the same sink, fed once."""
+    from ins.stitch import Stitched
+
     st = result.states
-    n = len(st)
-    mark_col = np.full(n, "", dtype=object)
-    for kind, t in marks:
-        mark_col[min(int(np.searchsorted(sim.samples[:, 0], t - 1e-9)), n - 1)] = kind
-    write_table(path, _columns(sim.samples, mark_col, sim.truth.r, sim.truth.q, st,
-                               result.corrected))  # fmt: skip
+    sink = _CsvSink(path, marks)
+    sink.rows(Stitched(0, st, result.corrected, st.sigma_h, st.sigma_v,
+                       {"raw": sim.samples, "q": sim.truth.q}), sim.truth.r)  # fmt: skip
+    sink.close()
