@@ -13,11 +13,19 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+# pyarrow's allocator (mimalloc) keeps the pages a batch has freed until a later
+# allocation purges them: about 50 MB more at the peak of a day's Parquet replay. Told
+# before pyarrow loads (every import of it is below) to give them back at once, for about
+# 3 % more CPU; a value the user set stands.
+os.environ.setdefault("MIMALLOC_PURGE_DELAY", "0")
+os.environ.setdefault("MIMALLOC_ARENA_EAGER_COMMIT", "0")
 
 SAMPLE_COLUMNS = ("t", "ax", "ay", "az", "gx", "gy", "gz")
 TRUTH_COLUMNS = ("x_true", "y_true", "z_true")
