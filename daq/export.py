@@ -14,6 +14,10 @@ at the start point), with the stops and the known points. :func:`write` writes i
 - ``csv``: :data:`CSV_COLUMNS`, one row per sample, the one column set of every insd
   trajectory file; without an origin the geodetic and grid cells are empty.
 
+Each geodetic document is the library's, made with a placeholder where the line's points
+go; the points are spliced in, in the library's own text, a bulk at a time
+(:func:`_write_spliced`): a day's line is never held whole as the library's objects.
+
 Residuals of a known point are estimated minus known, in Σ(XYZ) (north, west, up, m).
 The geodetic formats need the origin: :class:`ExportError` otherwise.
 """
@@ -23,6 +27,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -328,12 +333,41 @@ def _known_point_properties(track: Track, r: dict) -> dict:
 # -- writers ---------------------------------------------------------------------------
 
 
+#: points made text at a time by the geodetic writers: what is held of the track's bulk
+_BULK = 1 << 14
+
+
+def _usable_geodetic(track: Track, mask: np.ndarray | None = None):
+    """(lat deg, lon deg, h m, index) of the usable samples (and ``mask``), a bulk of
+    :data:`_BULK` at a time (the conversion is point by point: the same bits whole)."""
+    idx = np.flatnonzero(track.usable() if mask is None else track.usable() & mask)
+    for lo in range(0, idx.size, _BULK):
+        i = idx[lo : lo + _BULK]
+        lat, lon, h = local_to_geodetic(track.xyz[i], track.origin)
+        yield lat, lon, h, i
+
+
+def _write_spliced(path: Path, text: str, pattern: str, bulk, count: int = 0) -> None:
+    """Write the library's document ``text`` with each match of ``pattern`` (a
+    placeholder, at most ``count`` of them when given) replaced by what ``bulk(match)``
+    yields. The document is the library's; the points are made and written a bulk at a
+    time, in the library's own text, rather than held whole (288,000 points of a day at
+    10 Hz cost the libraries about 100 MB as objects)."""
+    pos = 0
+    with open(path, "w", encoding="utf-8") as fh:
+        for k, m in enumerate(re.finditer(pattern, text)):
+            if count and k == count:
+                break
+            fh.write(text[pos : m.start()])
+            for piece in bulk(m):
+                fh.write(piece)
+            pos = m.end()
+        fh.write(text[pos:])
+
+
 def _geojson(track: Track, path: Path) -> None:
     import geojson
 
-    ok = track.usable()
-    lat, lon, h = local_to_geodetic(track.xyz[ok], track.origin)
-    coords = np.column_stack([lon, lat, h]).tolist()  # RFC 7946: lon, lat, height
     props = {
         "kind": "trajectory",
         "height": "ellipsoidal, WGS84, m",
@@ -341,8 +375,10 @@ def _geojson(track: Track, path: Path) -> None:
         **_summary(track),
         "meta": _jsonable(track.meta),
     }
+    # the line's coordinates are spliced in (below): the first "coordinates" of the
+    # text, its geometry coming before any property
     features = [
-        geojson.Feature(geometry=geojson.LineString(coords, precision=GEOJSON_PRECISION),
+        geojson.Feature(geometry=geojson.LineString([], precision=GEOJSON_PRECISION),
                         properties=props)
     ]  # fmt: skip
     for k, (seg, t, p) in enumerate(track.stops):
@@ -362,16 +398,26 @@ def _geojson(track: Track, path: Path) -> None:
             geometry=geojson.Point((lo, la, hh), precision=GEOJSON_PRECISION),
             properties=_known_point_properties(track, r),
         ))  # fmt: skip
-    fc = geojson.FeatureCollection(features)
-    with open(path, "w") as fh:  # written as encoded: not the document's text at once
-        geojson.dump(fc, fh, default=str, allow_nan=False)
-        fh.write("\n")
+    text = geojson.dumps(geojson.FeatureCollection(features), default=str, allow_nan=False)
+
+    def coordinates(m):
+        yield m.group(1) + "["
+        sep = ""
+        for lat, lon, h, _ in _usable_geodetic(track):
+            # RFC 7946: lon, lat, height; rounded as the library rounds (Python's round)
+            c = [[round(x, GEOJSON_PRECISION) for x in p]
+                 for p in np.column_stack([lon, lat, h]).tolist()]  # fmt: skip
+            yield sep + json.dumps(c, allow_nan=False)[1:-1]
+            sep = ", "
+        yield "]"
+
+    _write_spliced(path, text + "\n", r'("coordinates": )\[\]', coordinates, count=1)
 
 
 def _gpx(track: Track, path: Path) -> None:
     import gpxpy.gpx as g
+    from gpxpy.gpxfield import gpx_fields_to_xml
 
-    cols = columns(track)
     ok = track.usable()
     doc = g.GPX()
     doc.creator = "insd"
@@ -383,13 +429,10 @@ def _gpx(track: Track, path: Path) -> None:
     doc.time = _dt(float(track.utc[0])) if len(track) else None
     trk = g.GPXTrack(name=doc.name)
     doc.tracks.append(trk)
-    for seg in np.unique(track.segment[ok]):
+    segments = np.unique(track.segment[ok])
+    for k in range(segments.size):  # a placeholder point each, its points spliced in
         gs = g.GPXTrackSegment()
-        for i in np.flatnonzero(ok & (track.segment == seg)):
-            gs.points.append(g.GPXTrackPoint(
-                latitude=float(cols["lat"][i]), longitude=float(cols["lon"][i]),
-                elevation=float(cols["h"][i]), time=_dt(float(track.utc[i])),
-            ))  # fmt: skip
+        gs.points.append(g.GPXTrackPoint(latitude=0.0, longitude=0.0, name=f"{_MARK}{k}"))
         trk.segments.append(gs)
     for k, (seg, t, p) in enumerate(track.stops):
         la, lo, hh = _point_geodetic(track, p)
@@ -404,7 +447,23 @@ def _gpx(track: Track, path: Path) -> None:
             latitude=la, longitude=lo, elevation=hh, time=_dt(float(track.utc_at(r["t"])[0])),
             name=r["name"], type="known point", description=_residual_text(r),
         ))  # fmt: skip
-    path.write_text(doc.to_xml(version="1.1"))
+
+    def points(m):
+        indent, seg = m.group(1), segments[int(m.group(2))]
+        for lat, lon, h, i in _usable_geodetic(track, track.segment == seg):
+            utc = track.utc[i].tolist()
+            yield "".join(
+                gpx_fields_to_xml(g.GPXTrackPoint(latitude=a, longitude=b, elevation=c,
+                                                  time=_dt(u)), "trkpt", "1.1", indent=indent)
+                for a, b, c, u in zip(lat.tolist(), lon.tolist(), h.tolist(), utc, strict=True)
+            )  # fmt: skip
+
+    pattern = rf"\n( *)<trkpt [^>]*>\s*<name>{_MARK}(\d+)</name>\s*</trkpt>"
+    _write_spliced(path, doc.to_xml(version="1.1"), pattern, points)
+
+
+#: the name of a placeholder the geodetic writers splice a track's points in for
+_MARK = "insd-points-of-"
 
 
 def _residual_text(r: dict) -> str:
@@ -418,12 +477,12 @@ def _residual_text(r: dict) -> str:
 def _kml(track: Track, path: Path) -> None:
     import simplekml
 
-    cols = columns(track)
-    ok = track.usable()
     kml = simplekml.Kml(name=str(track.meta.get("survey", "insd survey")))
     line = kml.newlinestring(name="trajectory")
-    line.coords = list(zip(cols["lon"][ok].tolist(), cols["lat"][ok].tolist(),
-                           cols["h"][ok].tolist(), strict=True))  # fmt: skip
+    # one placeholder point (off the Earth: no real one is written so), the line's
+    # points spliced in; a line without points is the library's own
+    any_point = bool(track.usable().any())
+    line.coords = [(999.0, 999.0, 999.0)] if any_point else []
     line.altitudemode = simplekml.AltitudeMode.clamptoground
     line.description = (
         "insd inertial survey; heights are WGS84 ellipsoidal (m); "
@@ -443,7 +502,16 @@ def _kml(track: Track, path: Path) -> None:
         pt = known.newpoint(name=r["name"], coords=[(lo, la, hh)])
         pt.description = _residual_text(r)
         pt.altitudemode = simplekml.AltitudeMode.clamptoground
-    kml.save(str(path))
+
+    def coordinates(m):
+        sep = ""
+        for lat, lon, h, _ in _usable_geodetic(track):
+            # the library's text of a coordinate: "{lon},{lat},{h}", space-separated
+            yield sep + " ".join(f"{a},{b},{c}" for a, b, c in
+                                 zip(lon.tolist(), lat.tolist(), h.tolist(), strict=True))
+            sep = " "
+
+    _write_spliced(path, kml.kml(), r"999\.0,999\.0,999\.0", coordinates, count=1)
 
 
 TABULAR = ("csv", "parquet", "arrow")

@@ -180,3 +180,29 @@ def test_thin_keeps_the_rate_and_each_segments_ends(track):
     for s in np.unique(track.segment):
         assert track.t[track.segment == s][-1] in thin.t
     assert len(thin.stops) == len(track.stops) and len(thin.known_points) == 2
+
+
+@pytest.mark.parametrize("fmt", ["geojson", "gpx", "kml"])
+def test_geodetic_writers_give_the_librarys_document_of_the_whole_track(
+        fmt, track, tmp_path, monkeypatch):  # fmt: skip
+    """The line's points are written a bulk at a time (here 7, so every join is
+    crossed); the file is the one the library makes of the whole track at once."""
+    import simplekml
+
+    monkeypatch.setattr("daq.export._BULK", 7)
+    text = write(track, fmt, tmp_path / f"s.{fmt}").read_text()
+    ok, lat, lon, h = expected_geodetic(track)
+    if fmt == "geojson":
+        doc = json.loads(text)
+        coords = np.column_stack([lon, lat, h]).tolist()
+        doc["features"][0]["geometry"] = geojson.LineString(coords, precision=9)
+        assert text == geojson.dumps(doc, allow_nan=False) + "\n"
+    elif fmt == "gpx":
+        gpx = gpxpy.parse(text)  # every point rendered again by gpxpy, whole
+        assert [len(s.points) for s in gpx.tracks[0].segments] == [
+            int((ok & (track.segment == k)).sum()) for k in range(3)]  # fmt: skip
+        assert text == gpx.to_xml(version="1.1")
+    else:
+        line = simplekml.Kml().newlinestring(coords=list(zip(lon, lat, h, strict=True)))
+        assert text.count(f"<coordinates>{line.coords}</coordinates>") == 1
+        assert "999.0" not in text  # no placeholder left
