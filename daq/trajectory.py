@@ -57,13 +57,24 @@ class TrackBuilder:
         self.known_points: list[tuple[str, float, np.ndarray]] = []
 
     def _grow(self, cap: int) -> None:
+        """Room for ``cap`` rows. The arrays are enlarged in place where nothing else holds
+        them (realloc: a large block's pages are moved, not copied, so a day's track is
+        not held twice at the moment it grows); a copy otherwise."""
         new = {}
         for name, (cols, dtype) in _FIELDS.items():
             shape = (cap,) if cols == 1 else (cap, cols)
-            a = np.empty(shape, dtype)
-            if name in self._a:
-                a[: self._n] = self._a[name][: self._n]
-            new[name] = a
+            a = self._a.pop(name, None)
+            if a is not None:
+                try:
+                    a.resize(shape)  # refuses (ValueError) when a view of it is held
+                    new[name] = a
+                    continue
+                except ValueError:
+                    pass
+            b = np.empty(shape, dtype)
+            if a is not None:
+                b[: self._n] = a[: self._n]
+            new[name] = b
         self._a, self._cap = new, cap
 
     # -- the pipeline's observer calls ----------------------------------------------
@@ -131,7 +142,8 @@ class TrackBuilder:
     def _append(self, rows: dict) -> None:
         m = len(rows["t"])
         if self._n + m > self._cap:
-            self._grow(max(2 * self._cap, self._n + m))
+            # by a quarter: what is allocated and not yet kept stays small for a day
+            self._grow(max(self._cap + self._cap // 4, self._n + m))
         for name, v in rows.items():
             self._a[name][self._n : self._n + m] = v
         self._n += m
