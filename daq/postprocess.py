@@ -139,7 +139,11 @@ def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | Non
 
     stream = SurveyStream(cfg, earth, rate_hz, marks=marks or ())
     kind = strategy_class(cfg.strategy)
-    horizon = cfg.max_history + HORIZON_MARGIN if kind.takes_known_points else None
+    # a known point's closure moves samples already corrected; with none to be had (no
+    # coordinates given: a point in the file is refused below) a sample is final as soon
+    # as the next segment is corrected
+    closes = kind.takes_known_points and known_points is not None
+    horizon = cfg.max_history + HORIZON_MARGIN if closes else None
     stitcher = Stitcher(horizon, corrects=kind.name != "nonstop")
     if summary is None:
         summary = SummarySink()

@@ -74,11 +74,18 @@ class Stitcher:
             self._cols = {k: np.empty((max(m, 4096), *np.shape(v)[1:]), np.asarray(v).dtype)
                           for k, v in rows.items()}  # fmt: skip
         elif self._n + m > len(self._cols["t"]):
-            cap = max(2 * len(self._cols["t"]), self._n + m)
-            for k, a in self._cols.items():
-                grown = np.empty((cap, *a.shape[1:]), a.dtype)
-                grown[: self._n] = a[: self._n]
-                self._cols[k] = grown
+            # by a quarter, in place (realloc moves a large block's pages, no copy): what
+            # is held stays close to what the horizon and a batch need
+            cap = max(len(self._cols["t"]) * 5 // 4, self._n + m)
+            for k in list(self._cols):
+                a = self._cols.pop(k)
+                try:
+                    a.resize((cap, *a.shape[1:]))
+                except ValueError:  # a view of it is held elsewhere: copied
+                    grown = np.empty((cap, *a.shape[1:]), a.dtype)
+                    grown[: self._n] = a[: self._n]
+                    a = grown
+                self._cols[k] = a
         lo = self._n
         for k, v in rows.items():
             self._cols[k][lo : lo + m] = v
