@@ -258,7 +258,10 @@ def _columnar_parts(path: Path, format: str) -> Iterator[SampleTable]:
                 raise TableError(f"{path}: column {c!r}: {kind} is not a number type")
         texts = [c for c in ("mark", "point") if c in header]
         if format == "parquet":  # only the columns read
-            batches = f.iter_batches(batch_size=_CHUNK, columns=numbers + texts)
+            # one thread: Arrow's pool threads each keep a heap of their own (10 MB more
+            # at the peak of a day's replay, which decoding on them saves 1 to 2 s of)
+            batches = f.iter_batches(batch_size=_CHUNK, columns=numbers + texts,
+                                     use_threads=False)
         else:
             batches = (f.get_batch(i) for i in range(f.num_record_batches))
         row = 0
