@@ -172,6 +172,21 @@ class DaemonSection(_Model):
         "(0.01 <= first <= longest <= 600)"
     )
     status_line: Literal["auto", "on", "off"] = "auto"
+    scheduling: Literal["inherit", "fifo", "rr"] = Field(
+        "inherit", description="the daemon's CPU scheduling: inherit (as started: under "
+        "systemd the unit's CPUSchedulingPolicy=), or real time, fifo or rr, at `priority`, "
+        "set by the daemon for all its threads (needs CAP_SYS_NICE or LimitRTPRIO=, and "
+        "RestrictRealtime=no; the page's server stays a normal process)")  # fmt: skip
+    priority: int | None = Field(
+        None, ge=1, le=99, description="the real-time priority with scheduling fifo or rr, "
+        "1 .. 99 (None: daq.realtime.DEFAULT_PRIORITY, 10)")  # fmt: skip
+
+    @model_validator(mode="after")
+    def _priority_needs_policy(self) -> DaemonSection:
+        if self.priority is not None and self.scheduling == "inherit":
+            raise ValueError(f"priority: {self.priority} is a real-time priority: "
+                             "set daemon.scheduling = 'fifo' or 'rr' too")  # fmt: skip
+        return self
 
     @field_validator("reopen_backoff")
     @classmethod

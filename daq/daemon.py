@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import zmq
 
-from daq import __version__, control, security
+from daq import __version__, control, realtime, security
 from daq.acquisition import Acquisition
 from daq.config import DaemonConfig
 from daq.payloads import EventMsg, StatusMsg
@@ -350,6 +350,7 @@ class Daemon:
 
     def _run(self) -> int:
         cfg = self.cfg
+        self._scheduling()  # before any thread starts: they inherit it
         from ins import kernels
 
         slow = [m for m, ok in kernels.compiled().items() if not ok]
@@ -528,6 +529,28 @@ class Daemon:
             self.notifier.close()
             log.info("stopped in %.2f s", time.monotonic() - t0)
         return 0
+
+    def _scheduling(self) -> None:
+        """``[daemon] scheduling``: real time for every thread, or as started (the unit's
+        CPUSchedulingPolicy=). Not permitted: a warning, and the survey goes on at the
+        normal policy (its positions are the same; only their latency under load
+        suffers)."""
+        d = self.cfg.daemon
+        if d.scheduling != "inherit":
+            prio = d.priority or realtime.DEFAULT_PRIORITY
+            try:
+                realtime.apply(d.scheduling, prio)
+            except PermissionError as e:
+                log.warning("daemon.scheduling: cannot run %s at priority %d (%s): needs "
+                            "CAP_SYS_NICE or an RLIMIT_RTPRIO of %d (LimitRTPRIO=), and "
+                            "not RestrictRealtime=yes; under systemd set CPUSchedulingPolicy= "
+                            "and CPUSchedulingPriority= in the unit instead. Running at %s: "
+                            "the latency suffers when the machine is busy", d.scheduling,
+                            prio, e.strerror or e, prio, realtime.describe())  # fmt: skip
+                return
+        where = "as started" if d.scheduling == "inherit" else "daemon.scheduling"
+        if realtime.is_realtime():
+            log.info("real-time scheduling: %s (%s)", realtime.describe(), where)
 
     # ------------------------------------------------------------------ security
     def _security(self):

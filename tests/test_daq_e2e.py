@@ -32,7 +32,9 @@ def free_port() -> int:
 class Daemon:
     """``insd run --config`` in a subprocess with a subscriber attached."""
 
-    def __init__(self, tmp_path: Path, toml: str, env: dict | None = None):
+    def __init__(self, tmp_path: Path, toml: str, env: dict | None = None,
+                 wrap: list[str] | None = None):  # fmt: skip
+        """``wrap``: a command that runs the daemon's (``setpriv ...``, ``chrt ...``)."""
         self.stream = f"tcp://127.0.0.1:{free_port()}"
         self.control = f"tcp://127.0.0.1:{free_port()}"
         self.nmea = f"tcp://127.0.0.1:{free_port()}"
@@ -51,7 +53,8 @@ class Daemon:
         env.pop("NOTIFY_SOCKET", None)
         self.log = open(tmp_path / "daemon.log", "w+")  # noqa: SIM115
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
+            [*(wrap or []), sys.executable, "-m", "daq.cli", "run", "--config", str(cfg),
+             "--no-status-line"],
             cwd=ROOT, env=env, stdout=self.log, stderr=subprocess.STDOUT,
         )  # fmt: skip
         self.ctx = zmq.Context()
@@ -110,8 +113,8 @@ class Daemon:
 def daemon_factory(tmp_path):
     made = []
 
-    def make(toml, env=None):
-        d = Daemon(tmp_path, toml, env)
+    def make(toml, env=None, wrap=None):
+        d = Daemon(tmp_path, toml, env, wrap)
         made.append(d)
         return d
 

@@ -2,13 +2,14 @@
 
 ``WebLauncher.bind()`` opens the TCP socket (before the device is opened: a port in use
 stops the daemon at once, naming the field); ``start(stream, control)`` runs
-``python -m daq.web.server`` with that socket, at a lower scheduling priority, in a
-session of its own (a Ctrl-C on the daemon's terminal is the daemon's to handle);
-``poll()`` (once a second from the daemon's loop: one ``waitpid``) restarts it with
-backoff when it died; ``close()`` stops it within a second. What the process needs
-(:class:`daq.web.config.WebSetup`) goes in a file only the daemon's user can read (it
-holds the token); the process's stdin is a pipe the daemon never writes: when the
-daemon goes, even killed, the pipe closes and the page's process exits.
+``python -m daq.web.server`` with that socket, at a lower scheduling priority (and never
+real time, whatever the daemon's policy: ``daq.realtime``), in a session of its own (a
+Ctrl-C on the daemon's terminal is the daemon's to handle); ``poll()`` (once a second from
+the daemon's loop: one ``waitpid``) restarts it with backoff when it died; ``close()``
+stops it within a second. What the process needs (:class:`daq.web.config.WebSetup`) goes
+in a file only the daemon's user can read (it holds the token); the process's stdin is a
+pipe the daemon never writes: when the daemon goes, even killed, the pipe closes and the
+page's process exits.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import sys
 import tempfile
 import time
 
+from daq import realtime
 from daq.web.config import WebConfig, WebSetup
 
 log = logging.getLogger("insd")
@@ -142,6 +144,8 @@ class WebLauncher:
                 [sys.executable, "-m", "daq.web.server", "--setup", self._setup_path,
                  "--fd", str(fd), "--nice", str(NICE)],
                 stdin=subprocess.PIPE, pass_fds=(fd,), start_new_session=True, close_fds=True,
+                # a real-time daemon's child would inherit its policy: the page is not
+                preexec_fn=realtime.child_preexec(),
             )  # fmt: skip
         except OSError as e:  # the survey goes on without its page
             log.error("cannot start the web page's server: %s; trying again in %.0f s",
