@@ -21,7 +21,15 @@ fake board's one survey, about 270 s; the figures say how long they cover):
 
 ``nice`` is the daemon's nice as read from its /proc (``--nice N`` runs it so, as the
 unit's ``Nice=`` would; the busy processes, the fake board and the subscribers stay at
-0).
+0). ``--rt N`` starts the daemon at SCHED_FIFO priority N, as the unit's
+``CPUSchedulingPolicy=fifo``, ``CPUSchedulingPriority=N`` does (set before exec: every
+thread inherits it; the page's server drops it, ``daq.realtime``), and runs the reading
+subscriber (its thread and its ZeroMQ I/O thread) at the same policy, as a downstream
+program that needs the latency would be: the latency is a path through both processes,
+and beside busy processes a normal subscriber's own wait for a core is in it. The
+figures say what ran how: ``scheduling`` (the daemon's threads, read from the kernel),
+``web_scheduling``, ``subscriber_scheduling``. The fake board, the stalled subscriber,
+the page's client and the busy processes stay normal.
 
 ``web`` says what of the live page runs beside it: ``off`` (``[web] enabled = false``),
 ``on`` (its server, ``python -m daq.web.server`` at nice 10, subscribed to the stream, no
@@ -46,6 +54,8 @@ from pathlib import Path
 
 import numpy as np
 import zmq
+
+from daq import realtime
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGETS = {"cpu_percent": 5.0, "peak_rss_mb": 80.0, "latency_ms_p99": 5.0, "drops": 0}
@@ -78,17 +88,27 @@ def run(
     pos_rate_hz: float = 50.0,
     warmup: float = 3.0,
     read_period_ms: float | None = None, strategy: str | None = None,
-    web: str = "on", busy: int = 0, nice: int = 0,
+    web: str = "on", busy: int = 0, nice: int = 0, rt: int = 0,
 ) -> dict:
     """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures.
     ``web``: ``off``, ``on`` or ``page`` (module doc); ``busy``: processes spinning a
     core each all the while, at nice 0 (a loaded board); ``nice``: the daemon's own
-    (the unit's ``Nice=``; below 0 needs root)."""
+    (the unit's ``Nice=``; below 0 needs root); ``rt``: 1..99, the daemon and the
+    reading subscriber at SCHED_FIFO of that priority (module doc; 0: normal)."""
     if web not in WEB_MODES:
         raise ValueError(f"web {web!r}: one of {', '.join(WEB_MODES)}")
     if nice < 0 and os.geteuid() != 0:
         raise ValueError(f"nice {nice}: below 0 needs root (the unit's Nice= sets it for "
                          "the service)")  # fmt: skip
+    if not 0 <= rt <= 99:
+        raise ValueError(f"rt {rt}: a SCHED_FIFO priority 1 .. 99 (0: normal scheduling)")
+    if rt:
+        try:  # permitted here? (the subscriber's thread; put back below)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))
+        except PermissionError as e:
+            raise ValueError(f"rt {rt}: not permitted ({e.strerror}): needs root, "
+                             "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least that") from e
+        realtime.normal()
     stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
     web_port = _port()
     with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
@@ -116,8 +136,14 @@ def run(
         proc = subprocess.Popen(
             [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
             cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            preexec_fn=(lambda: os.nice(nice)) if nice else None,  # before any thread
+            preexec_fn=_preexec(nice, rt),  # before any thread, as the unit does
         )  # fmt: skip
+        page = _Page(f"http://127.0.0.1:{web_port}/api/live") if web == "page" else None
+        spin = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                for _ in range(busy)]  # fmt: skip
+        if rt:  # this thread, and the ZeroMQ I/O thread the first socket starts
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))
+        sub_sched = realtime.describe()
         ctx = zmq.Context()
         sub = ctx.socket(zmq.SUB)
         sub.setsockopt(zmq.SUBSCRIBE, b"")
@@ -126,12 +152,12 @@ def run(
         stalled.setsockopt(zmq.RCVHWM, 10)
         stalled.setsockopt(zmq.SUBSCRIBE, b"")
         stalled.connect(stream)
-        page = _Page(f"http://127.0.0.1:{web_port}/api/live") if web == "page" else None
-        spin = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
-                for _ in range(busy)]  # fmt: skip
         try:
-            return _measure(proc, sub, seconds, warmup, web, page) | {"busy": busy}
+            return _measure(proc, sub, seconds, warmup, web, page) | {
+                "busy": busy, "rt": rt, "subscriber_scheduling": sub_sched}
         finally:
+            if rt:
+                realtime.normal()
             for p in spin:
                 p.kill()
                 p.wait()
@@ -150,6 +176,31 @@ def run(
 
 
 WEB_MODES = ("off", "on", "page")
+
+
+def _preexec(nice: int, rt: int):
+    """What the unit's Nice= and CPUSchedulingPolicy=fifo / CPUSchedulingPriority= do
+    before exec (None: neither)."""
+    if not (nice or rt):
+        return None
+
+    def setup():
+        if nice:
+            os.nice(nice)
+        if rt:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))
+
+    return setup
+
+
+def scheduling(pid: int) -> str:
+    """The policy of every thread of ``pid`` (``"fifo 10"``), or, where they differ,
+    each distinct one with its thread count."""
+    kinds = list(realtime.policy_of_threads(pid).values())
+    distinct = sorted(set(kinds))
+    if len(distinct) == 1:
+        return distinct[0]
+    return ", ".join(f"{k} ({kinds.count(k)} threads)" for k in distinct)
 
 
 def web_server_pid(daemon_pid: int) -> int | None:
@@ -245,6 +296,8 @@ def _measure(proc, sub, seconds: float, warmup: float, web: str = "off",
     wall = time.monotonic() - t0
     rss = _peak_rss_mb(proc.pid)
     nice = _nice(proc.pid)
+    sched = scheduling(proc.pid)
+    wsched = scheduling(wpid) if wpid else None
     wcpu = _cpu_seconds(wpid) - wcpu0 if wpid else None
     wrss = _peak_rss_mb(wpid) if wpid else None
     pos_page = (page.pos - pos0) if page is not None else None
@@ -258,6 +311,7 @@ def _measure(proc, sub, seconds: float, warmup: float, web: str = "off",
     return {
         "seconds": round(wall, 1),
         "nice": nice,
+        "scheduling": sched,
         "cpu_percent": round(100 * cpu / wall, 2),
         "peak_rss_mb": round(rss, 1),
         "latency_ms_p50": round(float(np.percentile(lat_ms, 50)), 3) if lat else None,
@@ -273,6 +327,7 @@ def _measure(proc, sub, seconds: float, warmup: float, web: str = "off",
         "pub_drops": s.get("pub_drops"),
         "stalled_subscriber": True,
         "web": web,
+        "web_scheduling": wsched,
         "web_cpu_percent": round(100 * wcpu / wall, 2) if wcpu is not None else None,
         "web_peak_rss_mb": round(wrss, 1) if wrss is not None else None,
         "page_updates_hz": round(pos_page / wall, 1) if pos_page is not None else None,
@@ -291,9 +346,13 @@ def main(argv=None) -> int:
     ap.add_argument("--web", choices=WEB_MODES, default="on",
                     help="the live page beside it: off, its server (on), or the server "
                          "and one page reading its live updates (page)")  # fmt: skip
+    ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
+    ap.add_argument("--nice", type=int, default=0, help="the daemon's nice (the unit's Nice=)")
+    ap.add_argument("--rt", type=int, default=0, help="SCHED_FIFO priority of the daemon and "
+                    "the reading subscriber (the unit's CPUSchedulingPriority=; 0: normal)")
     a = ap.parse_args(argv)
     res = run(a.seconds, a.pos_rate, read_period_ms=a.read_period_ms, strategy=a.strategy,
-              web=a.web)  # fmt: skip
+              web=a.web, busy=a.busy, nice=a.nice, rt=a.rt)  # fmt: skip
     print(json.dumps(res, indent=2))
     return 0
 

@@ -1,5 +1,5 @@
 """``insd bench daemon --web``: the page's process is found, measured and fed; the
-daemon runs at the nice asked for."""
+daemon runs at the nice and the real-time priority asked for."""
 
 from __future__ import annotations
 
@@ -21,3 +21,23 @@ def test_the_bench_measures_the_page_process_and_an_open_page():
 def test_an_unknown_web_mode_is_refused():
     with pytest.raises(ValueError, match="one of off, on, page"):
         bench_daemon.run(seconds=1.0, web="browser")
+
+
+@pytest.mark.timeout(300)
+def test_with_rt_the_daemon_and_the_reading_subscriber_run_sched_fifo():
+    from daq import realtime
+    from tests.test_daemon_realtime import rt_permitted
+
+    if why := rt_permitted():
+        pytest.skip(why)
+    r = bench_daemon.run(seconds=2.0, warmup=0.5, web="on", rt=9)
+    assert r["rt"] == 9 and r["pos_messages"] > 50
+    assert r["scheduling"] == "fifo 9"  # every thread of the daemon, read from the kernel
+    assert r["subscriber_scheduling"] == "fifo 9"
+    assert r["web_scheduling"] == "other"
+    assert realtime.describe() == "other"  # the bench's own thread put back
+
+
+def test_an_rt_priority_beyond_99_is_refused():
+    with pytest.raises(ValueError, match="rt 100: a SCHED_FIFO priority 1 .. 99"):
+        bench_daemon.run(seconds=1.0, rt=100)

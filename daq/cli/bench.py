@@ -43,6 +43,10 @@ def register(sub) -> None:
     p.add_argument("--nice", type=int, default=0, metavar="N",
                    help="daemon: run it at this nice, as the unit's Nice= does (below 0 "
                         "needs root; default: 0)")  # fmt: skip
+    p.add_argument("--rt", type=int, default=0, metavar="N",
+                   help="daemon: run it at SCHED_FIFO priority N, as the unit's "
+                        "CPUSchedulingPolicy=fifo and CPUSchedulingPriority=N do, and the "
+                        "reading subscriber too (root or CAP_SYS_NICE; default: 0, normal)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=main)
 
@@ -77,7 +81,7 @@ def main(args: argparse.Namespace) -> int:
         from daq import bench_daemon
 
         report["daemon"] = bench_daemon.run(seconds=args.seconds, web=args.web,
-                                            busy=args.busy, nice=args.nice)  # fmt: skip
+                                            busy=args.busy, nice=args.nice, rt=args.rt)  # fmt: skip
     if args.json:
         json.dump(report, sys.stdout, indent=1)
         print()
@@ -146,6 +150,9 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
         t = d.get("targets", {})
         load = f"; {d['busy']} busy processes beside it" if d.get("busy") else ""
         load += f"; the daemon at nice {d['nice']}" if d.get("nice") else ""
+        if d.get("rt"):
+            load += (f"; the daemon {d['scheduling']}, the subscriber "
+                     f"{d['subscriber_scheduling']}")
         add("daemon CPU", d["cpu_percent"], "% of a core", _target(t, "cpu_percent") + load,
             "{:.1f}")  # fmt: skip
         add("daemon peak memory", d["peak_rss_mb"], "MB", _target(t, "peak_rss_mb"), "{:.0f}")
