@@ -150,3 +150,16 @@ def test_the_unit_s_documentation_is_where_the_install_puts_it():
     for d in docs:
         path = d.removeprefix("file://")
         assert path in installed, f"{d}: the install steps never put it there"
+
+
+def test_the_unit_runs_the_daemon_real_time_and_nothing_in_it_can_raise_itself():
+    """CPUSchedulingPolicy=fifo at daq.realtime's priority (docs/daemon.md, "Real-time
+    scheduling"); RestrictRealtime=yes kept: systemd sets the policy before its seccomp
+    filter, which then refuses any further real-time request from the service."""
+    from daq.realtime import DEFAULT_PRIORITY
+
+    text = UNIT.read_text()
+    for line in ("CPUSchedulingPolicy=fifo", f"CPUSchedulingPriority={DEFAULT_PRIORITY}",
+                 "RestrictRealtime=yes"):  # fmt: skip
+        assert re.search(rf"^{re.escape(line)}$", text, re.M), line
+    assert not re.search(r"^CPUSchedulingResetOnFork=yes", text, re.M)  # threads inherit it
