@@ -23,6 +23,7 @@ closed, within well under 2 s.
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import os
@@ -442,6 +443,11 @@ class Daemon:
             srv = self.nmea.server
             log.info("NMEA %s on tcp://%s:%d%s", "+".join(cfg.nmea.sentences), *srv.address,
                      f" and {srv.pty_path}" if srv.pty_path else "")  # fmt: skip
+        # the start-up's objects (modules, config, sockets: about 47,000) out of the
+        # collector's sight: a full collection over them held the loop 25 ms mid-survey;
+        # later ones see only what came after (the garbage collected first, not frozen)
+        gc.collect()
+        gc.freeze()
         self.notifier.ready("starting")
         wd = self.notifier.watchdog_interval
         last_wd = last_status = time.monotonic()
