@@ -119,6 +119,7 @@ _C_TURNS = cython.declare(cython.Py_ssize_t, C_TURNS)
 CFG_SIZE = 7
 DET_MAX = 1024  # largest detector window, samples (ins.config.DETECTOR_MAX)
 _DET_MAX = cython.declare(cython.Py_ssize_t, DET_MAX)
+_DET_MASK = cython.declare(cython.Py_ssize_t, DET_MAX - 1)  # DET_MAX is a power of 2
 MAX_ROWS = 32  # measurement rows an epoch may take
 _MAX_ROWS = cython.declare(cython.Py_ssize_t, MAX_ROWS)
 # per epoch the smoother keeps transition's inputs (TRC floats: C_b^f row-major (9), the
@@ -409,20 +410,61 @@ def window_stat(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.
     n = min(nfill, win)
     if n < 2:
         return 0.0
-    total: cython.double = 0.0
-    m: cython.double
-    s: cython.double
+    r: cython.Py_ssize_t = (nfill - 1) & _DET_MASK
+    # newest to oldest, the six channels' sums side by side (each still in its own
+    # order: six chains of additions that overlap, not one after the other), the
+    # ring's slot stepped back with a mask
+    m0: cython.double = 0.0
+    m1: cython.double = 0.0
+    m2: cython.double = 0.0
+    m3: cython.double = 0.0
+    m4: cython.double = 0.0
+    m5: cython.double = 0.0
+    for _k in range(n):
+        m0 += buf[r, 0]
+        m1 += buf[r, 1]
+        m2 += buf[r, 2]
+        m3 += buf[r, 3]
+        m4 += buf[r, 4]
+        m5 += buf[r, 5]
+        r = (r - 1) & _DET_MASK
+    m0 /= n
+    m1 /= n
+    m2 /= n
+    m3 /= n
+    m4 /= n
+    m5 /= n
+    s0: cython.double = 0.0
+    s1: cython.double = 0.0
+    s2: cython.double = 0.0
+    s3: cython.double = 0.0
+    s4: cython.double = 0.0
+    s5: cython.double = 0.0
     d: cython.double
-    for ch in range(6):
-        m = 0.0
-        for k in range(n):
-            m += buf[(nfill - 1 - k) % _DET_MAX, ch]
-        m /= n
-        s = 0.0
-        for k in range(n):
-            d = buf[(nfill - 1 - k) % _DET_MAX, ch] - m
-            s += d * d
-        total += s / (sa * sa if ch < 3 else sg * sg)
+    r = (nfill - 1) & _DET_MASK
+    for _k in range(n):
+        d = buf[r, 0] - m0
+        s0 += d * d
+        d = buf[r, 1] - m1
+        s1 += d * d
+        d = buf[r, 2] - m2
+        s2 += d * d
+        d = buf[r, 3] - m3
+        s3 += d * d
+        d = buf[r, 4] - m4
+        s4 += d * d
+        d = buf[r, 5] - m5
+        s5 += d * d
+        r = (r - 1) & _DET_MASK
+    va: cython.double = sa * sa
+    vg: cython.double = sg * sg
+    total: cython.double = 0.0
+    total += s0 / va
+    total += s1 / va
+    total += s2 / va
+    total += s3 / vg
+    total += s4 / vg
+    total += s5 / vg
     return total / (n - 1)
 
 
@@ -442,10 +484,14 @@ def window_turn(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.
     total: cython.double = 0.0
     m: cython.double
     d: cython.double
+    r: cython.Py_ssize_t
+    newest: cython.Py_ssize_t = (nfill - 1) & _DET_MASK
     for ch in range(3):
         m = 0.0
-        for k in range(n):
-            m += buf[(nfill - 1 - k) % _DET_MAX, 3 + ch]
+        r = newest
+        for _k in range(n):
+            m += buf[r, 3 + ch]
+            r = (r - 1) & _DET_MASK
         d = m / n - ref[ch]
         total += d * d / var_m[ch]
     return total
@@ -459,7 +505,7 @@ def stationary_series(samples: cython.double[:, :], win: cython.Py_ssize_t, sa: 
     bv: cython.double[:, :] = buf
     for i in range(samples.shape[0]):
         for ch in range(6):
-            bv[i % _DET_MAX, ch] = samples[i, _SF0 + ch]
+            bv[i & _DET_MASK, ch] = samples[i, _SF0 + ch]
         out[i] = window_stat(bv, i + 1, win, sa, sg) if i + 1 >= win else INFINITY
     return 0
 
@@ -470,7 +516,6 @@ def stationary_series(samples: cython.double[:, :], win: cython.Py_ssize_t, sa: 
 _U = cython.declare(cython.double, 2.0**-53)
 _MARGIN = cython.declare(cython.double, 1024.0)
 _REFRESH = cython.declare(cython.Py_ssize_t, 4)  # windows between fresh passes
-_DET_MASK = cython.declare(cython.Py_ssize_t, DET_MAX - 1)  # DET_MAX is a power of 2
 
 
 @cython.cclass
