@@ -163,7 +163,9 @@ def mm(a: cython.double[:, ::1], b: cython.double[:, ::1],
        out: cython.double[:, ::1]) -> cython.int:
     """out = a b (n x n; ``out`` must not be ``a`` or ``b``). Each element is summed
     over k in order; the loops run i, k, j so that the innermost is over contiguous
-    rows (the compiler vectorises it without reordering any sum)."""
+    rows (the compiler vectorises it without reordering any sum). A zero a[i, k] is
+    skipped: its terms are +-0 (b is finite), and a sum begun at +0 never is -0, so
+    adding them changes no bit; Phi and F are mostly zeros."""
     n = a.shape[0]
     aik: cython.double
     for i in range(n):
@@ -171,6 +173,8 @@ def mm(a: cython.double[:, ::1], b: cython.double[:, ::1],
             out[i, j] = 0.0
         for k in range(n):
             aik = a[i, k]
+            if aik == 0.0:
+                continue
             for j in range(n):
                 out[i, j] += aik * b[k, j]
     return 0
@@ -274,15 +278,20 @@ def rebuild_transition(tr: cython.double[:], noise: cython.double[:], phi: cytho
 @cython.ccall
 def propagate(P: cython.double[:, ::1], phi: cython.double[:, ::1], qd: cython.double[:, ::1],
               work: cython.double[:, :, ::1]) -> cython.int:  # fmt: skip
-    """P <- Phi P Phi^T + Q (in place; ``work`` (>= 2, n, n) scratch)."""
+    """P <- Phi P Phi^T + Q (in place; ``work`` (>= 2, n, n) scratch; ``work[0]`` is
+    left holding Phi P of the P given, which the smoother uses).
+
+    M = (Phi P) Phi^T is summed as its transpose, Phi (Phi P)^T: element (j, i) of
+    that is element (i, j) of M, the same products (a b = b a) summed in the same
+    order, so the same bits, and both products skip Phi's zeros (``mm``)."""
     n = P.shape[0]
     tmp: cython.double[:, ::1] = work[0]
-    phit: cython.double[:, ::1] = work[1]
+    tmpt: cython.double[:, ::1] = work[1]
+    mm(phi, P, tmp)
     for i in range(n):
         for j in range(n):
-            phit[i, j] = phi[j, i]
-    mm(phi, P, tmp)
-    mm(tmp, phit, P)
+            tmpt[i, j] = tmp[j, i]
+    mm(phi, tmpt, P)  # M^T; the symmetrised sum below is the same either way round
     for i in range(n):
         for j in range(i, n):
             v = 0.5 * (P[i, j] + P[j, i]) + qd[i, j]
