@@ -37,39 +37,60 @@ else:
 
 
 @cython.cfunc
-def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.double[:, :],
-               d: cython.double[:], L: cython.double[:, :], y: cython.double[:]) -> cython.int:
+def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.double[:, ::1],
+               d: cython.double[:], L: cython.double[:, ::1], col: cython.double[:]) -> cython.int:
     """out = a^-1 b for symmetric positive definite a (n x n), b (n x n): Cholesky
-    on the diagonally scaled matrix (variances span many decades)."""
+    on the diagonally scaled matrix (variances span many decades).
+
+    Every element takes the operations of the textbook loops (row by row, one column
+    of b at a time) in their order, so the same bits; they are only scheduled so that
+    the independent ones run side by side: the factor column by column (each element
+    of L its terms k = 0, 1, ... as the columns before it are done), the substitutions
+    for all the columns of b at once (``col``: n scratch)."""
     n = a.shape[0]
+    m = b.shape[1]
     s: cython.double
+    lik: cython.double
     for i in range(n):
         d[i] = 1.0 / sqrt(max(a[i, i], 1e-300))
-    for i in range(n):
-        for j in range(n):
-            L[i, j] = 0.0
+    # L[i, j] = (a_ij d_i d_j - sum_k<j L_ik L_jk) / L_jj, L_jj = sqrt(max(., 1e-18))
     for i in range(n):
         for j in range(i + 1):
-            s = a[i, j] * d[i] * d[j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            if i == j:
-                L[i, i] = sqrt(max(s, 1e-18))
-            else:
-                L[i, j] = s / L[j, j]
-    for col in range(b.shape[1]):
-        for i in range(n):
-            s = b[i, col] * d[i]
-            for k in range(i):
-                s -= L[i, k] * y[k]
-            y[i] = s / L[i, i]
-        for i in range(n - 1, -1, -1):
-            s = y[i]
-            for k in range(i + 1, n):
-                s -= L[k, i] * out[k, col]
-            out[i, col] = s / L[i, i]
-        for i in range(n):
-            out[i, col] *= d[i]
+            L[i, j] = a[i, j] * d[i] * d[j]
+    for k in range(n):
+        L[k, k] = sqrt(max(L[k, k], 1e-18))
+        for i in range(k + 1, n):
+            L[i, k] = L[i, k] / L[k, k]
+            col[i] = L[i, k]
+        for i in range(k + 1, n):
+            lik = col[i]
+            for j in range(k + 1, i + 1):
+                L[i, j] -= lik * col[j]
+    # forward: y_i = (b_i d_i - sum_k<i L_ik y_k) / L_ii, y kept in out
+    for i in range(n):
+        s = d[i]
+        for c in range(m):
+            out[i, c] = b[i, c] * s
+        for k in range(i):
+            lik = L[i, k]
+            for c in range(m):
+                out[i, c] -= lik * out[k, c]
+        s = L[i, i]
+        for c in range(m):
+            out[i, c] = out[i, c] / s
+    # back: x_i = (y_i - sum_k>i L_ki x_k) / L_ii, then scaled by d_i
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            lik = L[k, i]
+            for c in range(m):
+                out[i, c] -= lik * out[k, c]
+        s = L[i, i]
+        for c in range(m):
+            out[i, c] = out[i, c] / s
+    for i in range(n):
+        s = d[i]
+        for c in range(m):
+            out[i, c] *= s
     return 0
 
 
@@ -94,7 +115,8 @@ def rts(tr: cython.double[:, :], pf: cython.double[:, :], dx: cython.double[:, :
     dp: cython.double[:, ::1] = work[7]
     scratch: cython.double[:, :, ::1] = work[8:11]
     pwork: cython.double[:, :, ::1] = np.empty((2, nx, nx))
-    L: cython.double[:, :] = np.empty((nx, nx))
+    phipk: cython.double[:, ::1] = pwork[0]  # Phi_{k+1} P+_k, left there by propagate
+    L: cython.double[:, ::1] = np.empty((nx, nx))
     vec = np.empty((2, nx))
     dv: cython.double[:] = vec[0]
     yv: cython.double[:] = vec[1]
@@ -112,8 +134,7 @@ def rts(tr: cython.double[:, :], pf: cython.double[:, :], dx: cython.double[:, :
                 pp[i, j] = pk[i, j]
         propagate(pp, phi, qd, pwork)
         # A^T = (P-_{k+1})^-1 Phi_{k+1} P+_k
-        mm(phi, pk, tmp)
-        _solve_spd(pp, tmp, at, dv, L, yv)
+        _solve_spd(pp, phipk, at, dv, L, yv)
         for i in range(nx):
             for j in range(nx):
                 am[i, j] = at[j, i]
