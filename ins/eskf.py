@@ -964,36 +964,58 @@ def _unit_row(H: cython.double[:, :], unit: cython.long[:], i: cython.Py_ssize_t
 
 
 # ---------------------------------------------------------------- the filter
+@cython.cclass
 class Workspace:
-    """The filter's work arrays, allocated once (no allocation per epoch)."""
+    """The filter's work arrays, allocated once (no allocation per epoch); a C
+    struct of typed views, so that an epoch's close reads them without converting
+    an array each (a dozen conversions an epoch were a tenth of the filter's time)."""
+
+    c: cython.double[:, :]
+    phi: cython.double[:, ::1]
+    qd: cython.double[:, ::1]
+    work: cython.double[:, :, ::1]
+    x: cython.double[:]
+    k: cython.double[:]
+    row: cython.double[:]
+    f: cython.double[:]
+    fb: cython.double[:]
+    wb: cython.double[:]
+    H: cython.double[:, :]
+    z: cython.double[:]
+    r: cython.double[:]
+    unit: cython.long[:]
+    sample: cython.double[:, ::1]
+    ref: cython.double[:]  # the detector's rate at rest and the variance of its mean
+    var_m: cython.double[:]
+    ctx: EpochContext
 
     def __init__(self, state, wb_size: int = 3) -> None:
-        self.c = np.empty((3, 3))
+        c, wb = np.empty((3, 3)), np.empty(wb_size)
+        self.c = c
         self.phi = np.empty((_s.NX, _s.NX))
         self.qd = np.empty((_s.NX, _s.NX))
-        self.tmp = np.empty((_s.NX, _s.NX))
         self.work = np.empty((3, _s.NX, _s.NX))
         self.x = np.zeros(_s.NX)
         self.k = np.empty(_s.NX)
         self.row = np.empty(_s.NX)
         self.f = np.empty(3)
         self.fb = np.empty(3)
-        self.wb = np.empty(wb_size)
+        self.wb = wb
         self.H = np.zeros((MAX_ROWS, _s.NX))
         self.z = np.empty(MAX_ROWS)
         self.r = np.empty(MAX_ROWS)
         self.unit = np.full(MAX_ROWS, -1, dtype=np.int64)
         self.sample = np.empty((1, 7))
-        self.ref = np.empty(3)  # the detector's rate at rest and the variance of its mean
+        self.ref = np.empty(3)
         self.var_m = np.empty(3)
-        self.ctx = EpochContext(state, self.c, self.wb, np.zeros(13), np.zeros(14))
+        self.ctx = EpochContext(state, c, wb, np.zeros(13), np.zeros(14))
 
 
 @cython.cfunc
 def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.double[:],
                 kx: cython.double[:], P: cython.double[:, ::1], acc: cython.double[:],
                 noise: cython.double[:], t: cython.double, phase_ok: cython.bint,
-                measurements: list, ws, tr: cython.double[:], pf: cython.double[:],
+                measurements: list, ws: Workspace, tr: cython.double[:], pf: cython.double[:],
                 dx: cython.double[:]) -> cython.double:  # fmt: skip
     """Close the epoch the accumulator ``acc`` holds, ending at sample time ``t``:
     propagate P, take the rows the ``measurements`` have for it, feed the correction
@@ -1080,7 +1102,7 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
         stat: cython.uchar[:], epoch_id: cython.double[:], max_gap: cython.double,
         rec_tr: cython.double[:, :], rec_pf: cython.double[:, :],
         rec_dx: cython.double[:, :], rec_t: cython.double[:], rec_upd: cython.double[:],
-        measurements: list, ws):  # fmt: skip
+        measurements: list, ws: Workspace):  # fmt: skip
     """Integrate ``samples`` (n, 7) and run the filter over them.
 
     ``phase_ok``: the marks say the platform is at rest (the measurements at rest may
@@ -1100,8 +1122,7 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
     ne: cython.Py_ssize_t = 0
     nflag: cython.int = 0
     c: cython.double[:, :] = ws.c
-    row = ws.sample
-    rowv: cython.double[:, ::1] = row
+    rowv: cython.double[:, ::1] = ws.sample
     n = samples.shape[0]
     i: cython.Py_ssize_t = 0
     while i < n:
