@@ -66,24 +66,37 @@ def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.doubl
             lik = col[i]
             for j in range(k + 1, i + 1):
                 L[i, j] -= lik * col[j]
-    # forward: y_i = (b_i d_i - sum_k<i L_ik y_k) / L_ii, y kept in out
+    # forward: y_i = (b_i d_i - sum_k<i L_ik y_k) / L_ii, y kept in out; the terms
+    # four at a time in one pass over the row (``_sub4``), in order
     for i in range(n):
         s = d[i]
         for c in range(m):
             out[i, c] = b[i, c] * s
-        for k in range(i):
+        k = 0
+        while k + 4 <= i:
+            _sub4(out, i, k, L[i, k], k + 1, L[i, k + 1], k + 2, L[i, k + 2], k + 3,
+                  L[i, k + 3])  # fmt: skip
+            k += 4
+        while k < i:
             lik = L[i, k]
             for c in range(m):
                 out[i, c] -= lik * out[k, c]
+            k += 1
         s = L[i, i]
         for c in range(m):
             out[i, c] = out[i, c] / s
     # back: x_i = (y_i - sum_k>i L_ki x_k) / L_ii, then scaled by d_i
     for i in range(n - 1, -1, -1):
-        for k in range(i + 1, n):
+        k = i + 1
+        while k + 4 <= n:
+            _sub4(out, i, k, L[k, i], k + 1, L[k + 1, i], k + 2, L[k + 2, i], k + 3,
+                  L[k + 3, i])  # fmt: skip
+            k += 4
+        while k < n:
             lik = L[k, i]
             for c in range(m):
                 out[i, c] -= lik * out[k, c]
+            k += 1
         s = L[i, i]
         for c in range(m):
             out[i, c] = out[i, c] / s
@@ -91,6 +104,20 @@ def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.doubl
         s = d[i]
         for c in range(m):
             out[i, c] *= s
+    return 0
+
+
+@cython.cfunc
+@cython.inline
+@cython.exceptval(check=False)
+def _sub4(out: cython.double[:, ::1], i: cython.Py_ssize_t, k0: cython.Py_ssize_t,
+          l0: cython.double, k1: cython.Py_ssize_t, l1: cython.double, k2: cython.Py_ssize_t,
+          l2: cython.double, k3: cython.Py_ssize_t, l3: cython.double) -> cython.int:  # fmt: skip
+    """out[i] -= l0 out[k0], then l1 out[k1], l2 out[k2], l3 out[k3] (rows other than i)."""
+    v: cython.double
+    for c in range(out.shape[1]):
+        v = ((out[i, c] - l0 * out[k0, c]) - l1 * out[k1, c]) - l2 * out[k2, c]
+        out[i, c] = v - l3 * out[k3, c]
     return 0
 
 
