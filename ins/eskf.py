@@ -119,6 +119,7 @@ _C_TURNS = cython.declare(cython.Py_ssize_t, C_TURNS)
 CFG_SIZE = 7
 DET_MAX = 1024  # largest detector window, samples (ins.config.DETECTOR_MAX)
 _DET_MAX = cython.declare(cython.Py_ssize_t, DET_MAX)
+_DET_MASK = cython.declare(cython.Py_ssize_t, DET_MAX - 1)  # DET_MAX is a power of 2
 MAX_ROWS = 32  # measurement rows an epoch may take
 _MAX_ROWS = cython.declare(cython.Py_ssize_t, MAX_ROWS)
 # per epoch the smoother keeps transition's inputs (TRC floats: C_b^f row-major (9), the
@@ -161,17 +162,72 @@ def _dcm(q: cython.double[:], c: cython.double[:, :]) -> cython.int:
 def mm(a: cython.double[:, ::1], b: cython.double[:, ::1],
        out: cython.double[:, ::1]) -> cython.int:
     """out = a b (n x n; ``out`` must not be ``a`` or ``b``). Each element is summed
-    over k in order; the loops run i, k, j so that the innermost is over contiguous
-    rows (the compiler vectorises it without reordering any sum)."""
+    over k in order; the innermost loops run over contiguous rows (the compiler
+    vectorises them without reordering any sum). A zero a[i, k] is skipped: its
+    terms are +-0 (b is finite), and a sum begun at +0 never is -0, so adding them
+    changes no bit; Phi and F are mostly zeros. The nonzero a[i, k] of a row are
+    taken four at a time, the four terms added one after the other in one pass over
+    the row (``_row4``): the same additions in the same order, a quarter of the
+    loads and stores of the row."""
     n = a.shape[0]
     aik: cython.double
+    a0: cython.double = 0.0
+    a1: cython.double = 0.0
+    a2: cython.double = 0.0
+    k0: cython.Py_ssize_t = 0
+    k1: cython.Py_ssize_t = 0
+    k2: cython.Py_ssize_t = 0
+    cnt: cython.int
     for i in range(n):
         for j in range(n):
             out[i, j] = 0.0
+        cnt = 0
         for k in range(n):
             aik = a[i, k]
-            for j in range(n):
-                out[i, j] += aik * b[k, j]
+            if aik == 0.0:
+                continue
+            if cnt == 0:
+                k0, a0 = k, aik
+            elif cnt == 1:
+                k1, a1 = k, aik
+            elif cnt == 2:
+                k2, a2 = k, aik
+            else:
+                _row4(out, i, b, k0, a0, k1, a1, k2, a2, k, aik)
+                cnt = 0
+                continue
+            cnt += 1
+        # the last one to three terms, in order
+        if cnt > 0:
+            _row1(out, i, b, k0, a0)
+        if cnt > 1:
+            _row1(out, i, b, k1, a1)
+        if cnt > 2:
+            _row1(out, i, b, k2, a2)
+    return 0
+
+
+@cython.cfunc
+@cython.inline
+@cython.exceptval(check=False)
+def _row1(out: cython.double[:, ::1], i: cython.Py_ssize_t, b: cython.double[:, ::1],
+          k0: cython.Py_ssize_t, a0: cython.double) -> cython.int:  # fmt: skip
+    """out[i] += a0 b[k0] (``mm``'s one term)."""
+    for j in range(out.shape[1]):
+        out[i, j] += a0 * b[k0, j]
+    return 0
+
+
+@cython.cfunc
+@cython.inline
+@cython.exceptval(check=False)
+def _row4(out: cython.double[:, ::1], i: cython.Py_ssize_t, b: cython.double[:, ::1],
+          k0: cython.Py_ssize_t, a0: cython.double, k1: cython.Py_ssize_t, a1: cython.double,
+          k2: cython.Py_ssize_t, a2: cython.double, k3: cython.Py_ssize_t,
+          a3: cython.double) -> cython.int:  # fmt: skip
+    """out[i] += a0 b[k0], then a1 b[k1], a2 b[k2], a3 b[k3] (``mm``'s four terms)."""
+    for j in range(out.shape[1]):
+        out[i, j] = (((out[i, j] + a0 * b[k0, j]) + a1 * b[k1, j]) + a2 * b[k2, j]) + a3 * b[k3, j]
     return 0
 
 
@@ -273,15 +329,20 @@ def rebuild_transition(tr: cython.double[:], noise: cython.double[:], phi: cytho
 @cython.ccall
 def propagate(P: cython.double[:, ::1], phi: cython.double[:, ::1], qd: cython.double[:, ::1],
               work: cython.double[:, :, ::1]) -> cython.int:  # fmt: skip
-    """P <- Phi P Phi^T + Q (in place; ``work`` (>= 2, n, n) scratch)."""
+    """P <- Phi P Phi^T + Q (in place; ``work`` (>= 2, n, n) scratch; ``work[0]`` is
+    left holding Phi P of the P given, which the smoother uses).
+
+    M = (Phi P) Phi^T is summed as its transpose, Phi (Phi P)^T: element (j, i) of
+    that is element (i, j) of M, the same products (a b = b a) summed in the same
+    order, so the same bits, and both products skip Phi's zeros (``mm``)."""
     n = P.shape[0]
     tmp: cython.double[:, ::1] = work[0]
-    phit: cython.double[:, ::1] = work[1]
+    tmpt: cython.double[:, ::1] = work[1]
+    mm(phi, P, tmp)
     for i in range(n):
         for j in range(n):
-            phit[i, j] = phi[j, i]
-    mm(phi, P, tmp)
-    mm(tmp, phit, P)
+            tmpt[i, j] = tmp[j, i]
+    mm(phi, tmpt, P)  # M^T; the symmetrised sum below is the same either way round
     for i in range(n):
         for j in range(i, n):
             v = 0.5 * (P[i, j] + P[j, i]) + qd[i, j]
@@ -409,20 +470,61 @@ def window_stat(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.
     n = min(nfill, win)
     if n < 2:
         return 0.0
-    total: cython.double = 0.0
-    m: cython.double
-    s: cython.double
+    r: cython.Py_ssize_t = (nfill - 1) & _DET_MASK
+    # newest to oldest, the six channels' sums side by side (each still in its own
+    # order: six chains of additions that overlap, not one after the other), the
+    # ring's slot stepped back with a mask
+    m0: cython.double = 0.0
+    m1: cython.double = 0.0
+    m2: cython.double = 0.0
+    m3: cython.double = 0.0
+    m4: cython.double = 0.0
+    m5: cython.double = 0.0
+    for _k in range(n):
+        m0 += buf[r, 0]
+        m1 += buf[r, 1]
+        m2 += buf[r, 2]
+        m3 += buf[r, 3]
+        m4 += buf[r, 4]
+        m5 += buf[r, 5]
+        r = (r - 1) & _DET_MASK
+    m0 /= n
+    m1 /= n
+    m2 /= n
+    m3 /= n
+    m4 /= n
+    m5 /= n
+    s0: cython.double = 0.0
+    s1: cython.double = 0.0
+    s2: cython.double = 0.0
+    s3: cython.double = 0.0
+    s4: cython.double = 0.0
+    s5: cython.double = 0.0
     d: cython.double
-    for ch in range(6):
-        m = 0.0
-        for k in range(n):
-            m += buf[(nfill - 1 - k) % _DET_MAX, ch]
-        m /= n
-        s = 0.0
-        for k in range(n):
-            d = buf[(nfill - 1 - k) % _DET_MAX, ch] - m
-            s += d * d
-        total += s / (sa * sa if ch < 3 else sg * sg)
+    r = (nfill - 1) & _DET_MASK
+    for _k in range(n):
+        d = buf[r, 0] - m0
+        s0 += d * d
+        d = buf[r, 1] - m1
+        s1 += d * d
+        d = buf[r, 2] - m2
+        s2 += d * d
+        d = buf[r, 3] - m3
+        s3 += d * d
+        d = buf[r, 4] - m4
+        s4 += d * d
+        d = buf[r, 5] - m5
+        s5 += d * d
+        r = (r - 1) & _DET_MASK
+    va: cython.double = sa * sa
+    vg: cython.double = sg * sg
+    total: cython.double = 0.0
+    total += s0 / va
+    total += s1 / va
+    total += s2 / va
+    total += s3 / vg
+    total += s4 / vg
+    total += s5 / vg
     return total / (n - 1)
 
 
@@ -442,10 +544,14 @@ def window_turn(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.
     total: cython.double = 0.0
     m: cython.double
     d: cython.double
+    r: cython.Py_ssize_t
+    newest: cython.Py_ssize_t = (nfill - 1) & _DET_MASK
     for ch in range(3):
         m = 0.0
-        for k in range(n):
-            m += buf[(nfill - 1 - k) % _DET_MAX, 3 + ch]
+        r = newest
+        for _k in range(n):
+            m += buf[r, 3 + ch]
+            r = (r - 1) & _DET_MASK
         d = m / n - ref[ch]
         total += d * d / var_m[ch]
     return total
@@ -459,7 +565,7 @@ def stationary_series(samples: cython.double[:, :], win: cython.Py_ssize_t, sa: 
     bv: cython.double[:, :] = buf
     for i in range(samples.shape[0]):
         for ch in range(6):
-            bv[i % _DET_MAX, ch] = samples[i, _SF0 + ch]
+            bv[i & _DET_MASK, ch] = samples[i, _SF0 + ch]
         out[i] = window_stat(bv, i + 1, win, sa, sg) if i + 1 >= win else INFINITY
     return 0
 
@@ -470,7 +576,6 @@ def stationary_series(samples: cython.double[:, :], win: cython.Py_ssize_t, sa: 
 _U = cython.declare(cython.double, 2.0**-53)
 _MARGIN = cython.declare(cython.double, 1024.0)
 _REFRESH = cython.declare(cython.Py_ssize_t, 4)  # windows between fresh passes
-_DET_MASK = cython.declare(cython.Py_ssize_t, DET_MAX - 1)  # DET_MAX is a power of 2
 
 
 @cython.cclass
@@ -910,36 +1015,58 @@ def _unit_row(H: cython.double[:, :], unit: cython.long[:], i: cython.Py_ssize_t
 
 
 # ---------------------------------------------------------------- the filter
+@cython.cclass
 class Workspace:
-    """The filter's work arrays, allocated once (no allocation per epoch)."""
+    """The filter's work arrays, allocated once (no allocation per epoch); a C
+    struct of typed views, so that an epoch's close reads them without converting
+    an array each (a dozen conversions an epoch were a tenth of the filter's time)."""
+
+    c: cython.double[:, :]
+    phi: cython.double[:, ::1]
+    qd: cython.double[:, ::1]
+    work: cython.double[:, :, ::1]
+    x: cython.double[:]
+    k: cython.double[:]
+    row: cython.double[:]
+    f: cython.double[:]
+    fb: cython.double[:]
+    wb: cython.double[:]
+    H: cython.double[:, :]
+    z: cython.double[:]
+    r: cython.double[:]
+    unit: cython.long[:]
+    sample: cython.double[:, ::1]
+    ref: cython.double[:]  # the detector's rate at rest and the variance of its mean
+    var_m: cython.double[:]
+    ctx: EpochContext
 
     def __init__(self, state, wb_size: int = 3) -> None:
-        self.c = np.empty((3, 3))
+        c, wb = np.empty((3, 3)), np.empty(wb_size)
+        self.c = c
         self.phi = np.empty((_s.NX, _s.NX))
         self.qd = np.empty((_s.NX, _s.NX))
-        self.tmp = np.empty((_s.NX, _s.NX))
         self.work = np.empty((3, _s.NX, _s.NX))
         self.x = np.zeros(_s.NX)
         self.k = np.empty(_s.NX)
         self.row = np.empty(_s.NX)
         self.f = np.empty(3)
         self.fb = np.empty(3)
-        self.wb = np.empty(wb_size)
+        self.wb = wb
         self.H = np.zeros((MAX_ROWS, _s.NX))
         self.z = np.empty(MAX_ROWS)
         self.r = np.empty(MAX_ROWS)
         self.unit = np.full(MAX_ROWS, -1, dtype=np.int64)
         self.sample = np.empty((1, 7))
-        self.ref = np.empty(3)  # the detector's rate at rest and the variance of its mean
+        self.ref = np.empty(3)
         self.var_m = np.empty(3)
-        self.ctx = EpochContext(state, self.c, self.wb, np.zeros(13), np.zeros(14))
+        self.ctx = EpochContext(state, c, wb, np.zeros(13), np.zeros(14))
 
 
 @cython.cfunc
 def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.double[:],
                 kx: cython.double[:], P: cython.double[:, ::1], acc: cython.double[:],
                 noise: cython.double[:], t: cython.double, phase_ok: cython.bint,
-                measurements: list, ws, tr: cython.double[:], pf: cython.double[:],
+                measurements: list, ws: Workspace, tr: cython.double[:], pf: cython.double[:],
                 dx: cython.double[:]) -> cython.double:  # fmt: skip
     """Close the epoch the accumulator ``acc`` holds, ending at sample time ``t``:
     propagate P, take the rows the ``measurements`` have for it, feed the correction
@@ -1026,7 +1153,7 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
         stat: cython.uchar[:], epoch_id: cython.double[:], max_gap: cython.double,
         rec_tr: cython.double[:, :], rec_pf: cython.double[:, :],
         rec_dx: cython.double[:, :], rec_t: cython.double[:], rec_upd: cython.double[:],
-        measurements: list, ws):  # fmt: skip
+        measurements: list, ws: Workspace):  # fmt: skip
     """Integrate ``samples`` (n, 7) and run the filter over them.
 
     ``phase_ok``: the marks say the platform is at rest (the measurements at rest may
@@ -1046,8 +1173,7 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
     ne: cython.Py_ssize_t = 0
     nflag: cython.int = 0
     c: cython.double[:, :] = ws.c
-    row = ws.sample
-    rowv: cython.double[:, ::1] = row
+    rowv: cython.double[:, ::1] = ws.sample
     n = samples.shape[0]
     i: cython.Py_ssize_t = 0
     while i < n:
