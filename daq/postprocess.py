@@ -112,12 +112,14 @@ class SummarySink:
 
 
 def navigate_file(path, cfg: NavConfig, auto_marks: bool = False,
-                  known_points: dict | None = None, sinks=(),
-                  rows: int = 1 << 16) -> tuple[dict, SampleReader]:  # fmt: skip
+                  known_points: dict | None = None, sinks=(), rows: int = 1 << 16,
+                  truth: bool = True) -> tuple[dict, SampleReader]:  # fmt: skip
     """Navigate the table at ``path`` as it is read (:func:`navigate_chunks` of a
     ``daq.tables.SampleReader``); returns the summary and the reader (its ``notes``).
-    TableError, MarkError or ValueError for what cannot be right."""
-    reader = SampleReader(path, rows)
+    ``truth``: False when no sink wants a simulated file's truth (not read then, and
+    the summary has no errors). TableError, MarkError or ValueError for what cannot be
+    right."""
+    reader = SampleReader(path, rows, truth)
     marks = auto_file_marks(path, cfg, rows) if auto_marks else None
     out, _ = navigate_chunks(reader, cfg, marks, known_points, sinks)
     return out, reader
@@ -233,4 +235,4 @@ def auto_file_marks(path, cfg: NavConfig, rows: int = 1 << 16) -> list:
     .auto_marks``), read in chunks of its own first pass."""
     from ins.stationarity import auto_marks_stream
 
-    return auto_marks_stream((c.samples for c in SampleReader(path, rows)), cfg)
+    return auto_marks_stream((c.samples for c in SampleReader(path, rows, truth=False)), cfg)

@@ -20,11 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-# pyarrow's allocator (mimalloc) keeps the pages a batch has freed until a later
-# allocation purges them: about 50 MB more at the peak of a day's Parquet replay. Told
-# before pyarrow loads (every import of it is below) to give them back at once, for about
-# 3 % more CPU; a value the user set stands.
-os.environ.setdefault("MIMALLOC_PURGE_DELAY", "0")
+# pyarrow's allocator (mimalloc) commits its arenas' memory eagerly: told before pyarrow
+# loads (every import of it is below) to commit what it uses, 7 to 9 MB less at a
+# replay's peak, no slower; a value the user set stands. (Purging freed pages at once,
+# MIMALLOC_PURGE_DELAY=0, saves 1 to 3 MB more but reads a CSV half as slowly again.)
 os.environ.setdefault("MIMALLOC_ARENA_EAGER_COMMIT", "0")
 
 SAMPLE_COLUMNS = ("t", "ax", "ay", "az", "gx", "gy", "gz")
@@ -89,7 +88,8 @@ class SampleReader:
     """A sample table read in chunks of about ``rows`` samples: iterate it for
     :class:`SampleTable` chunks, in order, each with the marks, truth and known-point
     names of its rows; ``notes`` (the clock's) are complete once it is exhausted, and
-    ``rows`` counts the samples. What is held is a chunk, not the file.
+    ``rows`` counts the samples. What is held is a chunk, not the file. ``truth``:
+    False leaves a simulated file's truth columns unread (the chunks' ``truth`` None).
 
     The file is checked as it is opened (a directory, a missing file, a binary or
     headerless CSV, missing columns: TableError naming it); a fault further in is a
@@ -97,8 +97,9 @@ class SampleReader:
     no data rows is a TableError at the end.
     """
 
-    def __init__(self, path, rows: int = 1 << 16) -> None:
+    def __init__(self, path, rows: int = 1 << 16, truth: bool = True) -> None:
         self.path = path = Path(path)
+        self.truth = truth
         if path.is_dir():
             raise TableError(f"{path}: a directory, not a table of samples")
         if not path.is_file():
@@ -128,16 +129,16 @@ class SampleReader:
 
     def _parts(self) -> Iterator[SampleTable]:
         if self.format != "csv":
-            yield from _columnar_parts(self.path, self.format)
+            yield from _columnar_parts(self.path, self.format, self.truth)
             return
         done = 0
         try:
-            for part in _arrow_parts(self.path, self.header):
+            for part in _arrow_parts(self.path, self.header, self.truth):
                 done += len(part.samples)
                 yield part
         except _Unreadable:
             # line by line from the first row Arrow did not hand out
-            yield from _exact_parts(self.path, done, self.chunk_rows)
+            yield from _exact_parts(self.path, done, self.chunk_rows, self.truth)
 
 
 def rechunk(tables, rows: int) -> Iterator[SampleTable]:
@@ -203,7 +204,13 @@ def _check_columns(path, header) -> None:
         raise TableError(f"{path}: line 1: missing column(s) {', '.join(missing)}")
 
 
-def _arrow_parts(path: Path, header: list[str]) -> Iterator[SampleTable]:
+def _numbers(header, truth: bool) -> list[str]:
+    """The number columns read: the samples', and the truth's when wanted and there."""
+    has = truth and set(TRUTH_COLUMNS) <= set(header)
+    return [*SAMPLE_COLUMNS, *(TRUTH_COLUMNS if has else ())]
+
+
+def _arrow_parts(path: Path, header: list[str], truth: bool = True) -> Iterator[SampleTable]:
     """The CSV's blocks through Arrow; _Unreadable where it gives up (the blocks before
     are good)."""
     import pyarrow as pa
@@ -211,7 +218,7 @@ def _arrow_parts(path: Path, header: list[str]) -> Iterator[SampleTable]:
 
     if len(set(header)) != len(header):
         raise _Unreadable  # duplicate names: the first one counts, as line by line
-    numbers = [*SAMPLE_COLUMNS, *(TRUTH_COLUMNS if set(TRUTH_COLUMNS) <= set(header) else ())]
+    numbers = _numbers(header, truth)
     texts = [c for c in ("mark", "point") if c in header]
     # blocks of 1 MB, streamed: what is held is a block, not the file's text
     read = pacsv.ReadOptions(column_names=header, skip_rows=1, encoding="utf8",
@@ -232,7 +239,7 @@ def _arrow_parts(path: Path, header: list[str]) -> Iterator[SampleTable]:
         raise _Unreadable from None
 
 
-def _columnar_parts(path: Path, format: str) -> Iterator[SampleTable]:
+def _columnar_parts(path: Path, format: str, truth: bool = True) -> Iterator[SampleTable]:
     import pyarrow as pa
 
     try:
@@ -251,7 +258,7 @@ def _columnar_parts(path: Path, format: str) -> Iterator[SampleTable]:
             schema = f.schema
         header = schema.names
         _check_columns(path, header)
-        numbers = [*SAMPLE_COLUMNS, *(TRUTH_COLUMNS if set(TRUTH_COLUMNS) <= set(header) else ())]
+        numbers = _numbers(header, truth)
         for c in numbers:
             kind = schema.field(c).type
             if not (pa.types.is_floating(kind) or pa.types.is_integer(kind)):
@@ -357,7 +364,8 @@ def _float64(col) -> np.ndarray:
 # --- the exact reader: line by line, naming what is wrong ---------------------------
 
 
-def _exact_parts(path: Path, skip: int = 0, rows_per_part: int = _CHUNK) -> Iterator[SampleTable]:
+def _exact_parts(path: Path, skip: int = 0, rows_per_part: int = _CHUNK,
+                 truth: bool = True) -> Iterator[SampleTable]:  # fmt: skip
     """The CSV line by line, from data record ``skip`` on, in parts of
     ``rows_per_part`` samples."""
     with open(path, newline="", encoding="utf-8-sig") as fh:
@@ -372,11 +380,8 @@ def _exact_parts(path: Path, skip: int = 0, rows_per_part: int = _CHUNK) -> Iter
         idx = [header.index(c) for c in SAMPLE_COLUMNS]
         mark_i = header.index("mark") if "mark" in header else None
         point_i = header.index("point") if "point" in header else None
-        truth_i = (
-            [header.index(c) for c in TRUTH_COLUMNS]
-            if all(c in header for c in TRUTH_COLUMNS)
-            else None
-        )
+        truth_i = [header.index(c) for c in TRUTH_COLUMNS] if len(_numbers(header, truth)) > 7 \
+            else None  # fmt: skip
 
         def part(rows, truth, marks, points):
             samples = np.array(rows, dtype=np.float64).reshape(-1, 7)

@@ -289,7 +289,8 @@ def track_from_file(path, nav, auto_marks: bool = False, known_points=None,
     from daq.postprocess import navigate_file
 
     sink = TrackBuilderSink(TrackBuilder(rate_hz), known_points)
-    out, reader = navigate_file(path, nav, auto_marks, known_points, [sink])
+    # a track has no truth: a simulated file's is left unread
+    out, reader = navigate_file(path, nav, auto_marks, known_points, [sink], truth=False)
     info = {"file": name, "samples": out["samples"], **_nav_meta(nav)}
     track = sink.builder.track(geo_origin(nav.origin), info)
     problems = reader.notes + out["problems"]

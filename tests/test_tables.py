@@ -46,6 +46,19 @@ def test_a_written_table_reads_back_to_the_same_bits(read, tmp_path, suffix):
     assert t.notes == []
 
 
+@pytest.mark.parametrize("suffix", [".csv", ".parquet", ".arrow"])
+def test_truth_not_wanted_is_left_unread(table_reader, tmp_path, suffix):
+    cols = _random_columns()
+    path = tmp_path / f"s{suffix}"
+    write_table(path, cols)
+    parts = list(tables.SampleReader(path, rows=128, truth=False))
+    assert len(parts) == 3 and all(p.truth is None for p in parts)
+    whole = read_samples(path)
+    assert whole.truth is not None
+    assert np.concatenate([p.samples for p in parts]).tobytes() == whole.samples.tobytes()
+    assert [m for p in parts for m in p.marks] == whole.marks
+
+
 def test_both_readers_agree_on_nan_empty_cells_bom_and_points(tmp_path, monkeypatch):
     text = ("\ufeff t , ax,ay,az,gx,gy,gz,mark,point\n"
             "0,1,2,3,4,5,6,,\n0.002,nan,2,3,4,5,6, GO ,\n0.004,,2,3,4,inf,6,stop,P1\n"
@@ -188,7 +201,7 @@ def test_a_fault_arrow_meets_late_in_the_file_is_read_on_line_by_line(tmp_path, 
     path.write_text("\n".join(lines) + "\n")
     skips, exact = [], tables._exact_parts
     monkeypatch.setattr(tables, "_exact_parts",
-                        lambda p, skip, n: skips.append(skip) or exact(p, skip, n))
+                        lambda p, skip, *a: skips.append(skip) or exact(p, skip, *a))
     reader = tables.SampleReader(path, rows=40)
     samples = np.concatenate([p.samples for p in reader])
     assert 0 < skips[0] <= 249  # Arrow's blocks before the fault were kept
