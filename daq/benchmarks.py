@@ -103,27 +103,33 @@ def smoother_batches(laps: int, batch: int = 20) -> dict:
 FILE_TARGETS = {"x_pandas": {"stop-and-go": 2.0, "smoother": 5.0}, "replay_peak_rss_mb": 300}
 
 
-def bench_files(laps: int, workdir) -> dict:
+def bench_files(laps: int, workdir, csv: str | None = None) -> dict:
     """The readers and the replay of a survey's CSV: seconds per million samples for
     each reader (insd's CSV and Parquet, pandas' when it is installed) and, for each
     strategy, ``insd replay``'s wall time and peak memory in a process of its own (as a
-    user runs it), against the time pandas takes only to read the same CSV."""
-    import subprocess
-    import sys
+    user runs it), against the time pandas takes only to read the same CSV.
+
+    The CSV is ``laps`` of the paper route with the columns of a field recording (t,
+    the six channels, mark), or the file ``csv`` (a user's own; Parquet then not timed).
+    """
     from pathlib import Path
 
     from daq.tables import SAMPLE_COLUMNS, read_samples, write_table
 
-    samples, marks, _ = laps_data(laps)
-    n = len(samples)
-    mark = np.full(n, "", dtype=object)
-    for kind, t in marks:
-        mark[min(int(np.searchsorted(samples[:, 0], t - 1e-9)), n - 1)] = kind
-    cols = {c: samples[:, i] for i, c in enumerate(SAMPLE_COLUMNS)} | {"mark": mark}
     work = Path(workdir)
-    csv_path, pq_path = work / "survey.csv", work / "survey.parquet"
-    write_table(csv_path, cols)
-    write_table(pq_path, cols)
+    if csv is None:
+        samples, marks, _ = laps_data(laps)
+        n = len(samples)
+        mark = np.full(n, "", dtype=object)
+        for kind, t in marks:
+            mark[min(int(np.searchsorted(samples[:, 0], t - 1e-9)), n - 1)] = kind
+        cols = {c: samples[:, i] for i, c in enumerate(SAMPLE_COLUMNS)} | {"mark": mark}
+        csv_path, pq_path = work / "survey.csv", work / "survey.parquet"
+        write_table(csv_path, cols)
+        write_table(pq_path, cols)
+    else:
+        csv_path, pq_path = Path(csv), None
+        n = len(read_samples(csv_path).samples)
     per_m = 1e6 / n
 
     def best(fn, k=2):
@@ -134,8 +140,9 @@ def bench_files(laps: int, workdir) -> dict:
             times.append(time.perf_counter() - t0)
         return min(times)
 
-    read = {"insd csv": best(lambda: read_samples(csv_path)) * per_m,
-            "insd parquet": best(lambda: read_samples(pq_path)) * per_m}  # fmt: skip
+    read = {"insd csv": best(lambda: read_samples(csv_path)) * per_m}
+    if pq_path is not None:
+        read["insd parquet"] = best(lambda: read_samples(pq_path)) * per_m
     try:
         import pandas as pd
     except ImportError:
@@ -144,22 +151,14 @@ def bench_files(laps: int, workdir) -> dict:
         pandas_s = best(lambda: pd.read_csv(csv_path))
         read["pandas csv"] = pandas_s * per_m
     replay = {}
-    # a process of its own reports its own peak (a child's ru_maxrss is every child's)
-    code = ("import resource, sys; from daq.cli import main; rc = main(sys.argv[1:]); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
-            "sys.exit(rc)")  # fmt: skip
     for strategy in ("stop-and-go", "smoother"):
-        t0 = time.perf_counter()
-        p = subprocess.run([sys.executable, "-c", code, "replay", str(csv_path), "--json",
-                            "--strategy", strategy], check=True, capture_output=True,
-                           text=True)  # fmt: skip
-        wall = time.perf_counter() - t0
+        wall, peak = _peak_run(["replay", str(csv_path), "--json", "--strategy", strategy])
         replay[strategy] = {
-            "seconds": wall, "seconds_per_million": wall * per_m,
-            "peak_rss_mb": int(p.stderr.split()[-1]) / 1024,  # kB on Linux
+            "seconds": wall, "seconds_per_million": wall * per_m, "peak_rss_mb": peak,
             "x_pandas": wall / pandas_s if pandas_s else None,
         }  # fmt: skip
-    return {"samples": n, "csv_mb": csv_path.stat().st_size / 1e6,
+    return {"samples": n, "csv": csv_path.name if csv else None,
+            "csv_mb": csv_path.stat().st_size / 1e6,
             "read_seconds_per_million": read, "replay": replay,
             "targets": FILE_TARGETS}  # fmt: skip
 
@@ -169,10 +168,11 @@ def _peak_run(argv: list[str]) -> tuple[float, float]:
     import subprocess
     import sys
 
-    # a process of its own reports its own peak (a child's ru_maxrss is every child's)
-    code = ("import resource, sys; from daq.cli import main; rc = main(sys.argv[1:]); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
-            "sys.exit(rc)")  # fmt: skip
+    # the process reports its own peak, VmHWM: ru_maxrss is not it (a child's is every
+    # child's, and a process's own keeps the peak of the parent it was forked from)
+    code = ("import sys; from daq.cli import main; rc = main(sys.argv[1:]); "
+            "print([l.split()[1] for l in open('/proc/self/status') "
+            "if l.startswith('VmHWM')][0], file=sys.stderr); sys.exit(rc)")  # fmt: skip
     t0 = time.perf_counter()
     p = subprocess.run([sys.executable, "-c", code, *argv], check=True, capture_output=True,
                        text=True)  # fmt: skip

@@ -31,6 +31,9 @@ def register(sub) -> None:
                    help="soak: how long, h (0.01 = 36 s; default: 1)")
     p.add_argument("--laps", type=int, default=8,
                    help="laps of the paper route to navigate (default: 8)")
+    p.add_argument("--csv", default=None, metavar="FILE.csv",
+                   help="files: time this CSV of samples (a survey of yours) instead of "
+                        "--laps of the paper route")  # fmt: skip
     p.add_argument("--route", default="day8", metavar="NAME|FILE.toml",
                    help="day: the survey's route (default: day8, an eight-hour day)")
     p.add_argument("--seconds", type=float, default=60.0,
@@ -67,7 +70,7 @@ def main(args: argparse.Namespace) -> int:
         report["decoders"] = hal_bench.run_bench()
     if "files" in args.what:
         with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
-            report["files"] = bench_files(args.laps, tmp)
+            report["files"] = bench_files(args.laps, tmp, args.csv)
     if "day" in args.what:
         from daq.benchmarks import bench_day
 
@@ -125,8 +128,8 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
             add(f"replay CSV, {strategy}", x["seconds_per_million"], "s per 1M samples", ratio,
                 "{:.2f}")  # fmt: skip
             add(f"replay CSV, {strategy}: peak memory", x["peak_rss_mb"], "MB",
-                f"{f['samples']:,} samples (target {f['targets']['replay_peak_rss_mb']} MB on "
-                "any survey)", "{:.0f}")  # fmt: skip
+                f"{f['samples']:,} samples of {f['csv'] or 'the paper route'} (target "
+                f"{f['targets']['replay_peak_rss_mb']} MB on any survey)", "{:.0f}")  # fmt: skip
     if "day" in report:
         d = report["day"]
         bound = d["targets"]["replay_peak_rss_mb"]
