@@ -14,6 +14,8 @@ from __future__ import annotations
 import csv
 import math
 import os
+import queue
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -115,7 +117,7 @@ class SampleReader:
         self.rows = 0
         # chunks of exactly ``rows``, whatever the file's blocks: the navigator's batches
         # (and so its states in the alignment) do not depend on the format
-        for chunk in rechunk(self._parts(), self.chunk_rows):
+        for chunk in read_ahead(rechunk(self._parts(), self.chunk_rows)):
             yield self._out([chunk], clock)
         if not self.rows:
             raise TableError(f"{self.path}: no data rows")
@@ -139,6 +141,48 @@ class SampleReader:
         except _Unreadable:
             # line by line from the first row Arrow did not hand out
             yield from _exact_parts(self.path, done, self.chunk_rows, self.truth)
+
+
+def read_ahead(parts: Iterator, depth: int = 1) -> Iterator:
+    """The items of ``parts`` made on a thread of their own, at most ``depth`` ahead of
+    the consumer: Arrow parses the next block (its work is done without the GIL) while
+    the navigator works on this one. An error of ``parts`` is raised where its item
+    would have come; a consumer that stops early stops the thread."""
+    q: queue.Queue = queue.Queue(depth)
+    stop = threading.Event()
+    end = object()
+
+    def put(item) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def run() -> None:
+        try:
+            for p in parts:
+                if not put((p, None)):
+                    return
+            put((end, None))
+        except BaseException as e:  # noqa: BLE001 - handed to the consumer, raised there
+            put((end, e))
+
+    worker = threading.Thread(target=run, name="insd-read-ahead", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item, err = q.get()
+            if item is end:
+                if err is not None:
+                    raise err
+                return
+            yield item
+    finally:
+        stop.set()
+        worker.join()
 
 
 def rechunk(tables, rows: int) -> Iterator[SampleTable]:

@@ -213,3 +213,30 @@ def test_a_fault_arrow_meets_late_in_the_file_is_read_on_line_by_line(tmp_path, 
     path.write_text("\n".join(lines) + "\n")
     with pytest.raises(TableError, match="line 251: column 'ax': 'x' is not a number"):
         list(tables.SampleReader(path, rows=40))
+
+
+def test_read_ahead_hands_out_in_order_raises_in_place_and_stops_with_its_consumer():
+    import threading
+
+    def parts():
+        yield from range(5)
+        raise tables.TableError("line 7: column 'ax': 'x' is not a number")
+
+    got = []
+    with pytest.raises(tables.TableError, match="line 7"):
+        for p in tables.read_ahead(parts()):
+            got.append(p)
+    assert got == [0, 1, 2, 3, 4]  # every item before the fault, then the fault
+
+    made = []
+
+    def endless():
+        while True:
+            made.append(len(made))
+            yield made[-1]
+
+    it = tables.read_ahead(endless(), depth=1)
+    assert [next(it) for _ in range(3)] == [0, 1, 2]
+    it.close()  # the consumer stops: so does the thread, a few items ahead at most
+    assert not any(t.name == "insd-read-ahead" for t in threading.enumerate())
+    assert len(made) <= 3 + 2
