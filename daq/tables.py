@@ -117,7 +117,12 @@ class SampleReader:
         self.rows = 0
         # chunks of exactly ``rows``, whatever the file's blocks: the navigator's batches
         # (and so its states in the alignment) do not depend on the format
-        for chunk in read_ahead(rechunk(self._parts(), self.chunk_rows)):
+        chunks = rechunk(self._parts(), self.chunk_rows)
+        if self.format == "csv":
+            # a CSV's parse is the longest part of a replay: on a thread, ahead (a columnar
+            # file decodes 6x faster, and ahead it held 10 to 20 MB more at a day's peak)
+            chunks = read_ahead(chunks)
+        for chunk in chunks:
             yield self._out([chunk], clock)
         if not self.rows:
             raise TableError(f"{self.path}: no data rows")
