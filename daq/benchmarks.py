@@ -152,7 +152,10 @@ def bench_files(laps: int, workdir, csv: str | None = None) -> dict:
         read["pandas csv"] = pandas_s * per_m
     replay = {}
     for strategy in ("stop-and-go", "smoother"):
-        wall, peak = _peak_run(["replay", str(csv_path), "--json", "--strategy", strategy])
+        # the best of two, as pandas' figure is
+        runs = [_peak_run(["replay", str(csv_path), "--json", "--strategy", strategy])
+                for _ in range(2)]  # fmt: skip
+        wall, peak = min(r[0] for r in runs), max(r[1] for r in runs)
         replay[strategy] = {
             "seconds": wall, "seconds_per_million": wall * per_m, "peak_rss_mb": peak,
             "x_pandas": wall / pandas_s if pandas_s else None,
