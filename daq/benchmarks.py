@@ -185,9 +185,9 @@ def _peak_run(argv: list[str]) -> tuple[float, float]:
 def bench_day(route: str, workdir) -> dict:
     """A long survey end to end, each command in a process of its own: ``insd simulate
     --route ROUTE --out day.parquet`` (made, navigated and written in chunks), then
-    ``insd replay`` of it per strategy and ``insd export`` to GeoJSON (at its 10 Hz):
-    wall time and peak memory of each, against the bound that does not grow with the
-    survey (``FILE_TARGETS``)."""
+    ``insd replay`` of it per strategy and ``insd export`` to GeoJSON, GPX and KML (at
+    its 10 Hz): wall time and peak memory of each, against the bound that does not grow
+    with the survey (``FILE_TARGETS``)."""
     import json
     from pathlib import Path
 
@@ -204,8 +204,10 @@ def bench_day(route: str, workdir) -> dict:
     for strategy in ("stop-and-go", "smoother"):
         wall, peak = _peak_run(["replay", str(path), "--strategy", strategy, "--json"])
         out["runs"][f"replay ({strategy})"] = {"seconds": wall, "peak_rss_mb": peak}
-    wall, peak = _peak_run(["export", str(path), "--latitude", "35.7", "--longitude", "140.1",
-                            "--height", "20", "--out", str(Path(workdir) / "day.geojson")])
-    out["runs"]["export GeoJSON (smoother)"] = {"seconds": wall, "peak_rss_mb": peak}
+    for fmt, name in (("geojson", "GeoJSON"), ("gpx", "GPX"), ("kml", "KML")):
+        wall, peak = _peak_run(["export", str(path), "--latitude", "35.7", "--longitude",
+                                "140.1", "--height", "20", "--out",
+                                str(Path(workdir) / f"day.{fmt}")])  # fmt: skip
+        out["runs"][f"export {name} (smoother)"] = {"seconds": wall, "peak_rss_mb": peak}
     json.dumps(out)  # plain figures only
     return out
