@@ -28,6 +28,7 @@ import numpy as np
 
 from daq.export import Track
 from daq.geodesy import Origin
+from ins.buffers import enlarged
 from ins.marks import Phase
 
 _FIELDS = {  # name: (columns, dtype)
@@ -57,24 +58,14 @@ class TrackBuilder:
         self.known_points: list[tuple[str, float, np.ndarray]] = []
 
     def _grow(self, cap: int) -> None:
-        """Room for ``cap`` rows. The arrays are enlarged in place where nothing else holds
-        them (realloc: a large block's pages are moved, not copied, so a day's track is
-        not held twice at the moment it grows); a copy otherwise."""
+        """Room for ``cap`` rows (``ins.buffers.enlarged``: in place where it can)."""
         new = {}
         for name, (cols, dtype) in _FIELDS.items():
-            shape = (cap,) if cols == 1 else (cap, cols)
             a = self._a.pop(name, None)
-            if a is not None:
-                try:
-                    a.resize(shape)  # refuses (ValueError) when a view of it is held
-                    new[name] = a
-                    continue
-                except ValueError:
-                    pass
-            b = np.empty(shape, dtype)
-            if a is not None:
-                b[: self._n] = a[: self._n]
-            new[name] = b
+            if a is None:
+                new[name] = np.empty((cap,) if cols == 1 else (cap, cols), dtype)
+            else:
+                new[name] = enlarged(a, cap, self._n)
         self._a, self._cap = new, cap
 
     # -- the pipeline's observer calls ----------------------------------------------

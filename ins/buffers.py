@@ -6,6 +6,20 @@ from __future__ import annotations
 import numpy as np
 
 
+def enlarged(a: np.ndarray, rows: int, n: int) -> np.ndarray:
+    """``a`` with room for ``rows`` rows, its first ``n`` kept. In place where nothing
+    else holds it (``ndarray.resize``, a realloc: a large block's pages are moved, not
+    copied, so a long buffer is not held twice as it grows); a copy where a view of it
+    is held."""
+    try:
+        a.resize((rows, *a.shape[1:]))  # refused (ValueError) while a view of it lives
+        return a
+    except ValueError:
+        grown = np.empty((rows, *a.shape[1:]), a.dtype)
+        grown[:n] = a[:n]
+        return grown
+
+
 class RowBuffer:
     """Rows of ``width`` float64 values; ``view()`` is the filled part (no copy)."""
 

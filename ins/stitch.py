@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .buffers import enlarged
 from .marks import EPS_T
 from .results import Segment, StateBlock
 
@@ -78,14 +79,7 @@ class Stitcher:
             # is held stays close to what the horizon and a batch need
             cap = max(len(self._cols["t"]) * 5 // 4, self._n + m)
             for k in list(self._cols):
-                a = self._cols.pop(k)
-                try:
-                    a.resize((cap, *a.shape[1:]))
-                except ValueError:  # a view of it is held elsewhere: copied
-                    grown = np.empty((cap, *a.shape[1:]), a.dtype)
-                    grown[: self._n] = a[: self._n]
-                    a = grown
-                self._cols[k] = a
+                self._cols[k] = enlarged(self._cols.pop(k), cap, self._n)
         lo = self._n
         for k, v in rows.items():
             self._cols[k][lo : lo + m] = v
