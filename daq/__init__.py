@@ -1,8 +1,20 @@
 """The daemon and the command line: wires hal's samples into ins' navigator."""
 
-from importlib.metadata import PackageNotFoundError, version
+from functools import cache
 
-try:  # the one source of the version is pyproject.toml, through the installed metadata
-    __version__ = version("insd")
-except PackageNotFoundError:  # run from a source tree that was never installed
-    __version__ = "unknown"
+
+@cache
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:  # the one source of the version is pyproject.toml, through the installed metadata
+        return version("insd")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown"
+
+
+def __getattr__(name: str):
+    # ``__version__`` on first use: importlib.metadata costs every command 35 ms at start
+    if name == "__version__":
+        return _version()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -31,8 +31,13 @@ def sample_period(t: np.ndarray) -> float:
     """The samples' period (s): the median step of the first thousand finite times."""
     t = t[: min(len(t), 1000)]
     d = np.diff(t[np.isfinite(t)])
-    d = d[d > 0]
-    return float(np.median(d)) if d.size else 0.002
+    d = np.sort(d[d > 0])
+    if not d.size:
+        return 0.002
+    # the median as np.median gives it (the middle, or the mean of the two middle
+    # ones), without its NaN check, which imports numpy.ma (11 ms of every replay)
+    k = d.size // 2
+    return float(d[k]) if d.size % 2 else float((d[k - 1] + d[k]) / 2.0)
 
 
 def stationary_stat(samples: np.ndarray, config: NavConfig,

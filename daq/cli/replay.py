@@ -12,7 +12,6 @@ import os
 import sys
 
 from daq.cli.options import OptionError, add_nav_arguments, nav_config
-from daq.config import ConfigError, load_known_points
 from daq.postprocess import navigate_file
 from daq.tables import TableError, table_format
 from ins.marks import MarkError
@@ -21,6 +20,8 @@ from ins.marks import MarkError
 def _known_points_file(path: str) -> dict:
     """--known-points: read and checked at the parser (a file that cannot be read is an
     error, not ignored)."""
+    from daq.config import ConfigError, load_known_points
+
     try:
         return load_known_points(path, "--known-points")
     except ConfigError as e:
@@ -32,11 +33,14 @@ def placed(args: argparse.Namespace):
     takes the start point from a geodetic known point of ``--known-points``, and the
     geodetic points get their fixed-frame coordinates from the origin. OptionError (exit
     2) naming the flag when that cannot be done."""
-    from daq.config import localize_points, place_origin
-    from daq.geodesy import Origin
-
     nav = nav_config(args)
     points = args.known_points
+    if nav.origin.point is None and not points:
+        return nav, points
+    # the daemon's configuration (31 ms of imports) only where there are points
+    from daq.config import ConfigError, localize_points, place_origin
+    from daq.geodesy import Origin
+
     try:
         if nav.origin.point is not None:
             if points is None:
