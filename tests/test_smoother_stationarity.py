@@ -1,6 +1,7 @@
 """The stationarity detector: stops found in the data, marks refined and flagged."""
 
 import numpy as np
+import pytest
 
 from hal.sim import simulate
 from hal.sim.sensors import imu_spec
@@ -85,3 +86,15 @@ def test_the_window_statistic_is_its_formula_and_a_bad_sample_spoils_only_its_wi
     assert ok.sum() == 300 - (win - 1) - win and np.isfinite(st[ok]).all()
     np.testing.assert_allclose(st[ok], ref[ok], rtol=1e-9)
     assert st[ok].min() < 10 < st[140]  # at rest about 6, in the bump far above
+
+
+@pytest.mark.parametrize("n", [4, 5, 11, 1000, 1001, 1500])
+def test_sample_period_is_numpy_median_of_the_first_steps(n):
+    from ins.stationarity import sample_period
+
+    rng = np.random.default_rng(n)
+    t = np.cumsum(rng.uniform(0.001, 0.003, n))
+    t[n // 3] = np.nan  # a sample without a time does not count
+    d = np.diff(t[:1000][np.isfinite(t[:1000])])
+    assert sample_period(t) == float(np.median(d[d > 0]))  # bit for bit, odd and even
+    assert sample_period(np.zeros(5)) == 0.002  # no step: the default
