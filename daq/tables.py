@@ -1,7 +1,8 @@
 """Tables of samples, marks and states: the replay format of README, in CSV, Parquet or
 Arrow IPC (by the file's suffix).
 
-A CSV is read by Apache Arrow's multi-threaded reader, in blocks; a file it refuses (a
+A CSV is read by Apache Arrow's reader, in ranges of whole lines parsed side by side on
+two threads (``_in_order``), each range in blocks; a file it refuses (a
 cell that is not a number, a short line, a quoted newline) is read again line by line,
 which either names the line and column of the fault or reads what Arrow would not
 (Python's float syntax is wider). The two agree on every file both read: Arrow's rows
@@ -37,6 +38,8 @@ SUFFIXES = (".csv", *PARQUET, *ARROW)
 _CHUNK = 1 << 16  # rows per batch of a columnar file, and per part line by line
 _TEXT_ROWS = 1 << 13  # rows formatted at a time: numpy's text is 4 bytes a character
 _BLOCK = 1 << 20  # bytes per block read
+_RANGE = 1 << 22  # bytes of a CSV parsed as one job (whole lines)
+_PARSERS = 2  # threads parsing a CSV's ranges side by side (Arrow parses without the GIL)
 
 
 class TableError(ValueError):
@@ -269,23 +272,64 @@ def _arrow_parts(path: Path, header: list[str], truth: bool = True) -> Iterator[
         raise _Unreadable  # duplicate names: the first one counts, as line by line
     numbers = _numbers(header, truth)
     texts = [c for c in ("mark", "point") if c in header]
-    # blocks of 1 MB, streamed: what is held is a block, not the file's text
-    read = pacsv.ReadOptions(column_names=header, skip_rows=1, encoding="utf8",
-                             block_size=_BLOCK)  # fmt: skip
+    # blocks of 1 MB, streamed: what is held is a range's text, not the file's
+    read = pacsv.ReadOptions(column_names=header, encoding="utf8", block_size=_BLOCK,
+                             use_threads=False)  # fmt: skip
     parse = pacsv.ParseOptions(ignore_empty_lines=False)  # so that row i is line i + 2
     conv = pacsv.ConvertOptions(
         include_columns=numbers + texts,
         column_types={c: pa.float64() for c in numbers} | {c: pa.string() for c in texts},
         null_values=[""], strings_can_be_null=False, quoted_strings_can_be_null=False,
     )  # fmt: skip
+
+    def batches(span: tuple[int, int]) -> list:
+        # a range of whole lines, parsed on its own: with no newlines in values (Arrow's
+        # default, as the streaming reader), a line's row does not depend on the others
+        with open(path, "rb", buffering=0) as fh:
+            text = os.pread(fh.fileno(), span[1] - span[0], span[0])
+        return list(pacsv.open_csv(pa.py_buffer(text), read, parse, conv))
+
     row = 0
     try:
-        for batch in pacsv.open_csv(path, read, parse, conv):
+        for batch in _in_order(batches, _line_ranges(path, _RANGE), _PARSERS):
             part = _from_arrow(path, batch, numbers, texts, row)
             row += batch.num_rows
             yield part
     except (pa.ArrowInvalid, pa.ArrowKeyError, UnicodeDecodeError):
         raise _Unreadable from None
+
+
+def _line_ranges(path: Path, size: int) -> list[tuple[int, int]]:
+    """Byte ranges [a, b) of about ``size`` covering the lines after the header, each
+    ending at the end of a line (or of the file)."""
+    out = []
+    with open(path, "rb") as fh:
+        fh.readline()
+        a, end = fh.tell(), os.fstat(fh.fileno()).st_size
+        while a < end:
+            fh.seek(min(a + size, end))
+            fh.readline()
+            b = min(fh.tell(), end)
+            out.append((a, b))
+            a = b
+    return out
+
+
+def _in_order(fn, jobs: list, workers: int) -> Iterator:
+    """The items of ``fn(job)`` for each job (each a list), in the jobs' order, made by
+    ``workers`` threads taking the jobs in turn, each at most one job ahead (what is held
+    is ``workers`` jobs' results). A job's error is raised where its items would come."""
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield from fn(job)
+        return
+    lanes = [read_ahead(map(fn, jobs[w::workers])) for w in range(workers)]
+    try:
+        for j in range(len(jobs)):
+            yield from next(lanes[j % workers])
+    finally:
+        for lane in lanes:
+            lane.close()  # stops its thread (read_ahead's finally)
 
 
 def _columnar_parts(path: Path, format: str, truth: bool = True) -> Iterator[SampleTable]:

@@ -155,6 +155,7 @@ def test_replay_of_an_empty_directory_is_exit_2(tmp_path, capsys):
 
 def test_blocks_of_the_streamed_reader_keep_line_numbers(tmp_path, monkeypatch):
     monkeypatch.setattr(tables, "_BLOCK", 256)  # a block of a few lines
+    monkeypatch.setattr(tables, "_RANGE", 700)  # ranges of a few blocks, in two lanes
     cols = _random_columns(200)
     path = tmp_path / "s.csv"
     write_table(path, cols)
@@ -191,6 +192,7 @@ def test_a_fault_arrow_meets_late_in_the_file_is_read_on_line_by_line(tmp_path, 
     # Arrow refuses "1_5" (Python's float reads it): the blocks before it stand, the rest
     # is read line by line from where Arrow stopped, to the same samples
     monkeypatch.setattr(tables, "_BLOCK", 300)
+    monkeypatch.setattr(tables, "_RANGE", 2000)
     cols = _random_columns(300)
     path = tmp_path / "s.csv"
     write_table(path, cols)
@@ -213,6 +215,41 @@ def test_a_fault_arrow_meets_late_in_the_file_is_read_on_line_by_line(tmp_path, 
     path.write_text("\n".join(lines) + "\n")
     with pytest.raises(TableError, match="line 251: column 'ax': 'x' is not a number"):
         list(tables.SampleReader(path, rows=40))
+
+
+def test_line_ranges_cover_the_lines_after_the_header_each_ending_a_line(tmp_path):
+    path = tmp_path / "s.csv"
+    body = b"t,ax\r\n" + b"".join(b"%d,%d\r\n" % (i, i * i) for i in range(500)) + b"7,8"
+    path.write_bytes(body)  # CRLF, and no newline at the end
+    ranges = tables._line_ranges(path, 100)
+    assert ranges[0][0] == len(b"t,ax\r\n") and ranges[-1][1] == len(body)
+    assert all(a1 == b0 for (_, b0), (a1, _) in zip(ranges, ranges[1:], strict=False))
+    assert all(body[b - 1 : b] == b"\n" for _, b in ranges[:-1]) and len(ranges) > 20
+    assert tables._line_ranges(tmp_path / "s.csv", 1 << 30) == [(6, len(body))]
+    path.write_bytes(b"t,ax\n")
+    assert tables._line_ranges(path, 100) == []  # a header alone: nothing to parse
+
+
+def test_jobs_in_lanes_come_out_in_order_fault_in_place_and_stop_with_the_consumer():
+    import threading
+    import time
+
+    def job(i):  # uneven: the second lane is often done first
+        time.sleep(0.004 if i % 2 == 0 else 0.0)
+        if i == 7:
+            raise tables.TableError("range 7")
+        return [i, -i]
+
+    got = []
+    with pytest.raises(tables.TableError, match="range 7"):
+        for x in tables._in_order(job, list(range(12)), 2):
+            got.append(x)
+    assert got == [x for i in range(7) for x in (i, -i)]  # all before the fault, in order
+    it = tables._in_order(job, list(range(1000)), 2)
+    assert [next(it) for _ in range(4)] == [0, 0, 1, -1]
+    it.close()
+    assert not any(t.name == "insd-read-ahead" for t in threading.enumerate())
+    assert list(tables._in_order(job, [3, 4], 1)) == [3, -3, 4, -4]
 
 
 def test_read_ahead_hands_out_in_order_raises_in_place_and_stops_with_its_consumer():
