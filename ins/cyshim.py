@@ -32,6 +32,20 @@ def _decorator(*args, **kwargs):
     return lambda fn: fn
 
 
+class _NoGil:
+    """``cython.nogil``: a decorator and a ``with`` block, both no-ops in Python."""
+
+    def __call__(self, *args, **kwargs):
+        return _decorator(*args, **kwargs)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+nogil = _NoGil()
 boundscheck = wraparound = cdivision = initializedcheck = nonecheck = _decorator
 cfunc = ccall = inline = locals = exceptval = final = _decorator
 

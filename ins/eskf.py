@@ -128,6 +128,14 @@ _MAX_ROWS = cython.declare(cython.Py_ssize_t, MAX_ROWS)
 # covariance's upper triangle (NP floats)
 TR_C, TR_F, TR_FBX, TR_DT, TR_MFRAC, TR_PARAMS = 0, 9, 12, 13, 14, 15
 TRC = 28
+# the same as C constants, for the loops that run without the GIL
+_TR_C = cython.declare(cython.Py_ssize_t, TR_C)
+_TR_F = cython.declare(cython.Py_ssize_t, TR_F)
+_TR_FBX = cython.declare(cython.Py_ssize_t, TR_FBX)
+_TR_DT = cython.declare(cython.Py_ssize_t, TR_DT)
+_TR_MFRAC = cython.declare(cython.Py_ssize_t, TR_MFRAC)
+_TR_PARAMS = cython.declare(cython.Py_ssize_t, TR_PARAMS)
+_TRC = cython.declare(cython.Py_ssize_t, TRC)
 NP = _s.NX * (_s.NX + 1) // 2
 # an epoch's update kinds (recorded per epoch)
 UPD_NONE, UPD_REST, UPD_KNOWN = 0.0, 1.0, 2.0
@@ -158,6 +166,7 @@ def _dcm(q: cython.double[:], c: cython.double[:, :]) -> cython.int:
     return 0
 
 
+@cython.nogil
 @cython.ccall
 def mm(a: cython.double[:, ::1], b: cython.double[:, ::1],
        out: cython.double[:, ::1]) -> cython.int:
@@ -207,6 +216,7 @@ def mm(a: cython.double[:, ::1], b: cython.double[:, ::1],
     return 0
 
 
+@cython.nogil
 @cython.cfunc
 @cython.inline
 @cython.exceptval(check=False)
@@ -218,6 +228,7 @@ def _row1(out: cython.double[:, ::1], i: cython.Py_ssize_t, b: cython.double[:, 
     return 0
 
 
+@cython.nogil
 @cython.cfunc
 @cython.inline
 @cython.exceptval(check=False)
@@ -231,6 +242,7 @@ def _row4(out: cython.double[:, ::1], i: cython.Py_ssize_t, b: cython.double[:, 
     return 0
 
 
+@cython.nogil
 @cython.ccall
 def transition(c: cython.double[:, :], f: cython.double[:], params: cython.double[:],
                noise: cython.double[:], dt: cython.double, mfrac: cython.double,
@@ -304,14 +316,15 @@ def record_transition(c: cython.double[:, :], f: cython.double[:], params: cytho
     fbx, dt, mfrac, params (13), so that the smoother rebuilds Phi and Q exactly."""
     for i in range(3):
         for j in range(3):
-            tr[TR_C + 3 * i + j] = c[i, j]
-        tr[TR_F + i] = f[i]
-    tr[TR_FBX], tr[TR_DT], tr[TR_MFRAC] = fbx, dt, mfrac
+            tr[_TR_C + 3 * i + j] = c[i, j]
+        tr[_TR_F + i] = f[i]
+    tr[_TR_FBX], tr[_TR_DT], tr[_TR_MFRAC] = fbx, dt, mfrac
     for i in range(13):
-        tr[TR_PARAMS + i] = params[i]
+        tr[_TR_PARAMS + i] = params[i]
     return 0
 
 
+@cython.nogil
 @cython.ccall
 def rebuild_transition(tr: cython.double[:], noise: cython.double[:], phi: cython.double[:, :],
                        qd: cython.double[:, :], work: cython.double[:, :, ::1]) -> cython.int:
@@ -320,12 +333,13 @@ def rebuild_transition(tr: cython.double[:], noise: cython.double[:], phi: cytho
     cv: cython.double[:, :] = work[2, 0:3, 0:3]
     for i in range(3):
         for j in range(3):
-            cv[i, j] = tr[TR_C + 3 * i + j]
-    transition(cv, tr[TR_F : TR_F + 3], tr[TR_PARAMS:TRC], noise, tr[TR_DT], tr[TR_MFRAC],
-               tr[TR_FBX], phi, qd, work)  # fmt: skip
+            cv[i, j] = tr[_TR_C + 3 * i + j]
+    transition(cv, tr[_TR_F : _TR_F + 3], tr[_TR_PARAMS:_TRC], noise, tr[_TR_DT],
+               tr[_TR_MFRAC], tr[_TR_FBX], phi, qd, work)  # fmt: skip
     return 0
 
 
+@cython.nogil
 @cython.ccall
 def propagate(P: cython.double[:, ::1], phi: cython.double[:, ::1], qd: cython.double[:, ::1],
               work: cython.double[:, :, ::1]) -> cython.int:  # fmt: skip
@@ -363,6 +377,7 @@ def pack_sym(a: cython.double[:, :], p: cython.double[:]) -> cython.int:
     return 0
 
 
+@cython.nogil
 @cython.ccall
 def unpack_sym(p: cython.double[:], a: cython.double[:, :]) -> cython.int:
     """``a`` (_NX x _NX) from ``pack_sym``'s ``p``: bit for bit."""

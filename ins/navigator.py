@@ -359,6 +359,7 @@ class Navigator:
 
     def pop_segments(self) -> list[Segment]:
         """Corrected segments completed since the last call."""
+        self.strategy.collect()
         out, self.strategy.segments = self.strategy.segments, []
         return out
 

@@ -27,6 +27,8 @@ try:
 except ImportError:  # not built and no Cython: the same code runs uncompiled
     from . import cyshim as cython
 
+COMPILED = cython.compiled  # smoothing lets the GIL go (worth a thread) only compiled
+
 if cython.compiled:
     from cython.cimports.ins.eskf import mm, propagate, rebuild_transition, unpack_sym
     from cython.cimports.libc.math import sqrt
@@ -36,6 +38,7 @@ else:
     from .eskf import mm, propagate, rebuild_transition, unpack_sym
 
 
+@cython.nogil
 @cython.cfunc
 def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.double[:, ::1],
                d: cython.double[:], L: cython.double[:, ::1], col: cython.double[:]) -> cython.int:
@@ -107,6 +110,7 @@ def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.doubl
     return 0
 
 
+@cython.nogil
 @cython.cfunc
 @cython.inline
 @cython.exceptval(check=False)
@@ -147,39 +151,42 @@ def rts(tr: cython.double[:, :], pf: cython.double[:, :], dx: cython.double[:, :
     vec = np.empty((2, nx))
     dv: cython.double[:] = vec[0]
     yv: cython.double[:] = vec[1]
-    for j in range(nx):
-        es[nb, j] = 0.0
-    unpack_sym(pf[b], ps[nb])
     s: cython.double
     v: cython.double
-    for k in range(b - 1, a - 1, -1):
-        kk = k - a
-        unpack_sym(pf[k], pk)
-        rebuild_transition(tr[k + 1], noise, phi, qd, scratch)
-        for i in range(nx):
-            for j in range(nx):
-                pp[i, j] = pk[i, j]
-        propagate(pp, phi, qd, pwork)
-        # A^T = (P-_{k+1})^-1 Phi_{k+1} P+_k
-        _solve_spd(pp, phipk, at, dv, L, yv)
-        for i in range(nx):
-            for j in range(nx):
-                am[i, j] = at[j, i]
-        for i in range(nx):
-            s = 0.0
-            for j in range(nx):
-                s += am[i, j] * (es[kk + 1, j] + dx[k + 1, j])
-            es[kk, i] = s
-        for i in range(nx):
-            for j in range(nx):
-                dp[i, j] = ps[kk + 1, i, j] - pp[i, j]
-        mm(am, dp, tmp)
-        mm(tmp, at, dp)  # (A dP) A^T, A^T being at
-        for i in range(nx):
-            for j in range(i, nx):
-                v = pk[i, j] + 0.5 * (dp[i, j] + dp[j, i])
-                ps[kk, i, j] = v
-                ps[kk, j, i] = v
+    # no Python object below: the GIL is let go, so a thread of its own smooths while
+    # the filter goes on (ins.strategies.smoothing)
+    with cython.nogil:
+        for j in range(nx):
+            es[nb, j] = 0.0
+        unpack_sym(pf[b], ps[nb])
+        for k in range(b - 1, a - 1, -1):
+            kk = k - a
+            unpack_sym(pf[k], pk)
+            rebuild_transition(tr[k + 1], noise, phi, qd, scratch)
+            for i in range(nx):
+                for j in range(nx):
+                    pp[i, j] = pk[i, j]
+            propagate(pp, phi, qd, pwork)
+            # A^T = (P-_{k+1})^-1 Phi_{k+1} P+_k
+            _solve_spd(pp, phipk, at, dv, L, yv)
+            for i in range(nx):
+                for j in range(nx):
+                    am[i, j] = at[j, i]
+            for i in range(nx):
+                s = 0.0
+                for j in range(nx):
+                    s += am[i, j] * (es[kk + 1, j] + dx[k + 1, j])
+                es[kk, i] = s
+            for i in range(nx):
+                for j in range(nx):
+                    dp[i, j] = ps[kk + 1, i, j] - pp[i, j]
+            mm(am, dp, tmp)
+            mm(tmp, at, dp)  # (A dP) A^T, A^T being at
+            for i in range(nx):
+                for j in range(i, nx):
+                    v = pk[i, j] + 0.5 * (dp[i, j] + dp[j, i])
+                    ps[kk, i, j] = v
+                    ps[kk, j, i] = v
     return 0
 
 
@@ -191,20 +198,21 @@ def correct_samples(rows: cython.double[:, :], eid: cython.double[:], a: cython.
     intervals are the epochs ``eid`` (in a+1..b, epoch times ``et``): the nominal
     minus the smoothed error blended across the interval, and the blended position
     covariance (m, 3, 3)."""
-    for s in range(rows.shape[0]):
-        e: cython.Py_ssize_t = cython.cast(cython.Py_ssize_t, eid[s])
-        k0 = e - 1 - a
-        k1 = e - a
-        span = et[e] - et[e - 1]
-        u: cython.double = (rows[s, 0] - et[e - 1]) / span if span > 0.0 else 1.0
-        u = min(max(u, 0.0), 1.0)
-        for j in range(3):
-            lo = es[k0, j]
-            hi = es[k1, j] + dx[e, j]
-            pos[s, j] = rows[s, 1 + j] - (lo + u * (hi - lo))
-            lo = es[k0, 3 + j]
-            hi = es[k1, 3 + j] + dx[e, 3 + j]
-            vel[s, j] = rows[s, 4 + j] - (lo + u * (hi - lo))
-            for i in range(3):
-                cov[s, i, j] = (1.0 - u) * ps[k0, i, j] + u * ps[k1, i, j]
+    with cython.nogil:
+        for s in range(rows.shape[0]):
+            e: cython.Py_ssize_t = cython.cast(cython.Py_ssize_t, eid[s])
+            k0 = e - 1 - a
+            k1 = e - a
+            span = et[e] - et[e - 1]
+            u: cython.double = (rows[s, 0] - et[e - 1]) / span if span > 0.0 else 1.0
+            u = min(max(u, 0.0), 1.0)
+            for j in range(3):
+                lo = es[k0, j]
+                hi = es[k1, j] + dx[e, j]
+                pos[s, j] = rows[s, 1 + j] - (lo + u * (hi - lo))
+                lo = es[k0, 3 + j]
+                hi = es[k1, 3 + j] + dx[e, 3 + j]
+                vel[s, j] = rows[s, 4 + j] - (lo + u * (hi - lo))
+                for i in range(3):
+                    cov[s, i, j] = (1.0 - u) * ps[k0, i, j] + u * ps[k1, i, j]
     return 0

@@ -90,6 +90,42 @@ def test_batch_invariance():
     assert np.array_equal(whole.corrected, parts.corrected)
 
 
+def test_smoothing_beside_the_filter_gives_the_same_segments_and_raises_its_fault(
+        monkeypatch):  # fmt: skip
+    from ins import smoother
+    from ins.strategies import smoothing
+
+    sim = simulate(interval=10.0, seed=5)
+    t_stop = [t for kind, t in sim.marks if kind == "stop"][3]
+    k = int(np.searchsorted(sim.samples[:, 0], t_stop + 0.5))
+    known = [(t_stop + 0.5, sim.truth.r[k], 0.005)]  # a re-smoothing of several windows
+    cfg = smoother_cfg(sim)
+    started = []
+    start = smoothing._Smoothing.start
+    monkeypatch.setattr(smoothing._Smoothing, "start",
+                        lambda job: started.append(job) or start(job))  # fmt: skip
+    runs = {}
+    for name, least in (("beside", 0), ("in turn", 10**12)):
+        monkeypatch.setattr(smoothing, "BACKGROUND_MIN", least)
+        runs[name] = run_survey(sim.samples, sim.marks, cfg, sim.earth, known_points=known)
+    # compiled, the smoothing lets the GIL go and has a thread; as Python, it would not
+    assert len(started) > 10 if smoother.COMPILED else not started
+    a, b = (runs[n].segments for n in ("beside", "in turn"))
+    assert [s.index for s in a] == [s.index for s in b] and len(a) > 10
+    for x, y in zip(a, b, strict=True):
+        assert x.pos.tobytes() == y.pos.tobytes() and x.t.tobytes() == y.t.tobytes()
+        assert x.sigma_h.tobytes() == y.sigma_h.tobytes() and x.valid == y.valid
+    assert runs["beside"].corrected.tobytes() == runs["in turn"].corrected.tobytes()
+
+    def broken(*args):
+        raise FloatingPointError("smoother diverged")
+
+    monkeypatch.setattr(smoothing, "BACKGROUND_MIN", 0)
+    monkeypatch.setattr(smoothing, "rts", broken)
+    with pytest.raises(FloatingPointError, match="smoother diverged"):
+        run_survey(sim.samples, sim.marks, cfg, sim.earth)  # on the caller's thread
+
+
 def test_known_point_closes_the_traverse():
     sim = simulate(interval=20.0, seed=3)
     cfg = smoother_cfg(sim)

@@ -70,6 +70,10 @@ class Strategy:
         self.nav._to_moving(t)
 
     # ---------------------------------------------------------------- the end
+    def collect(self) -> None:
+        """Put in ``segments`` every segment made so far (a strategy that makes them on
+        a thread of its own waits for it)."""
+
     def finish(self) -> None:
         """The survey is over: publish what is not yet."""
 

@@ -19,11 +19,16 @@ Rauch-Tung-Striebel smoother over each segment at each stop.
   point (or the start, or ``max_history`` seconds) and republishes every segment
   since, spreading the closure.
 - Real-time states carry the filter's 1-sigma (``sigma_h``, ``sigma_v``).
+- In a long batch (a file's chunk), a stay's smoothing runs on a thread of its own
+  while the filter goes on (the compiled smoother lets the GIL go), on copies of its
+  epochs; its segments are handed out at the next stay or ``collect``, in order, and
+  are the same bits. The daemon's short reads smooth in turn, on the caller's thread.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -33,10 +38,11 @@ from ..buffers import RowBuffer
 from ..config import Gravity
 from ..marks import EPS_T, Phase
 from ..results import Segment
-from ..smoother import correct_samples, rts
+from ..smoother import COMPILED, correct_samples, rts
 from ..state import DBA, DBG, DK, DR, DV, NX, O_R, O_T, O_V, PHI, PHI0, PRIMED, Q, T, V
 from .base import Strategy
 
+BACKGROUND_MIN = 5000  # samples of the batch still to filter for a background smoothing
 HIST_COLS = 8  # per sample kept for smoothing: t, r (3), v (3), epoch id
 H_T, H_R, H_V, H_EID = 0, slice(1, 4), slice(4, 7), 7
 
@@ -109,6 +115,8 @@ class FilterSmoother(Strategy):
         self._t_stop = math.nan
         self._settle_epochs = 50
         self._stay_done = True
+        self._job: _Smoothing | None = None  # the smoothing whose segments are not yet out
+        self._left = 0  # samples of the batch after the ones being filtered
 
     def make_measurements(self) -> list:
         """The filter's measurements, in the order it takes them (``ins.eskf``)."""
@@ -132,6 +140,7 @@ class FilterSmoother(Strategy):
     # ------------------------------------------------------------------ samples
     def run(self, samples: np.ndarray, i: int, j: int) -> None:
         nav = self.nav
+        self._left = samples.shape[0] - j  # the batch's samples after these
         self._filter(samples[i:j], nav._out[i:j], nav._flags[i:j], nav._sig[i:j],
                      self._stat[i:j], self._eid[i:j], nav._valid[i:j])  # fmt: skip
         nav._segno[i:j] = nav.segment
@@ -174,7 +183,9 @@ class FilterSmoother(Strategy):
             acc = self._acc
             if acc[eskf.A_SETTLE] >= 0 and acc[eskf.A_NSTAY] >= acc[eskf.A_SETTLE]:
                 acc[eskf.A_SETTLE] = -1.0
-                self._smooth_stay()
+                # the batch goes on for a while (a file's chunk, not the daemon's read):
+                # smoothed beside the filter, on a core of its own
+                self._smooth_stay(background=n - k + self._left >= BACKGROUND_MIN)
 
     def _validity(self, fl, valid, nflag) -> None:
         nav = self.nav
@@ -197,7 +208,7 @@ class FilterSmoother(Strategy):
 
     def go(self, rest: np.ndarray, t_go: float) -> None:
         if not self._stay_done:
-            self._smooth_stay()
+            self._smooth_stay(background=self._left >= BACKGROUND_MIN)
         self._leave_stay(t_go)
 
     def _leave_stay(self, t_go: float) -> None:
@@ -256,10 +267,10 @@ class FilterSmoother(Strategy):
         ep.n = 1
 
     # ------------------------------------------------------------------ smoothing
-    def _smooth_stay(self) -> None:
+    def _smooth_stay(self, background: bool = False) -> None:
         nav = self.nav
         self._stay_done = True
-        self._smooth(nav.segment, nav.t_go, self._t_stop)
+        self._smooth(nav.segment, nav.t_go, self._t_stop, background)
 
     def finish(self) -> None:
         """Smooth and publish whatever is not yet (call at the end of a survey)."""
@@ -269,7 +280,11 @@ class FilterSmoother(Strategy):
             self._stay_done = True
             self._smooth(nav.segment, nav.t_go, t_stop)
 
-    def _smooth(self, index: int, t_go: float, t_stop: float) -> None:
+    def _smooth(self, index: int, t_go: float, t_stop: float, background: bool = False) -> None:
+        """Smooth back from the last closed epoch and publish the segments of the
+        windows it covers; ``background``: on a thread of its own (``_Smoothing``), the
+        filter going on meanwhile, the segments published at the next ``collect``."""
+        self.collect()  # the stay before's segments first: they are published in order
         nav = self.nav
         ep = self.epochs
         b = ep.offset + ep.n - 1  # last closed epoch
@@ -278,36 +293,23 @@ class FilterSmoother(Strategy):
             return
         resmooth = self._known_in_window and self._anchor < a
         lo = self._anchor if resmooth else a
-        m = b - lo + 1
-        es = np.empty((m, NX))
-        ps = np.empty((m, NX, NX))
         o = ep.offset
-        rts(ep.tr[: ep.n], ep.pf[: ep.n], ep.dx[: ep.n], lo - o, b - o, es, ps, self._nv)
         hist = self._hist.view()
         s0 = int(np.searchsorted(hist[:, H_EID], lo + 0.5))
         s1 = int(np.searchsorted(hist[:, H_EID], b + 0.5))
-        rows = np.ascontiguousarray(hist[s0:s1])
-        pos = np.empty((rows.shape[0], 3))
-        vel = np.empty((rows.shape[0], 3))
-        cov = np.empty((rows.shape[0], 3, 3))
-        correct_samples(rows, rows[:, H_EID] - o, lo - o, es, ep.dx[: ep.n], ps, ep.t[: ep.n],
-                        pos, vel, cov)  # fmt: skip
         windows = ([w for w in self._windows if w[0] >= lo] if resmooth else []) + [
             (a, b, index, t_go, t_stop, nav.valid)
         ]
-        for wa, wb, idx, tg, ts, ok in windows:
-            p0 = int(np.searchsorted(rows[:, H_EID], wa + 0.5))
-            p1 = int(np.searchsorted(rows[:, H_EID], wb + 0.5))
-            if p1 <= p0:
-                continue
-            sl = slice(p0, p1)
-            k_stop = min(p0 + int(np.searchsorted(rows[sl, H_T], ts - EPS_T)), p1 - 1)
-            self.segments.append(Segment(
-                idx, tg, ts, rows[sl, H_T].copy(), pos[sl].copy(), vel[sl].copy(),
-                rows[k_stop, H_V] - vel[k_stop], nav.bias.copy(), ok,
-                np.sqrt(np.maximum(cov[sl, 0, 0] + cov[sl, 1, 1], 0.0)),
-                np.sqrt(np.maximum(cov[sl, 2, 2], 0.0)), cov[sl].copy(),
-            ))  # fmt: skip
+        # the epochs lo..b and their samples, copied: the filter goes on meanwhile (and
+        # compacts its records), and the smoothing of copies gives the same bits
+        kept = (x[lo - o : b - o + 1].copy() for x in (ep.tr, ep.pf, ep.dx, ep.t))
+        job = _Smoothing(*kept, hist[s0:s1].copy(), lo, windows, nav.bias.copy(),
+                         self._nv.copy())  # fmt: skip
+        self._job = job
+        if background and COMPILED:
+            job.start()
+        else:
+            job.run()
         self._windows.append((a, b, index, t_go, t_stop, nav.valid))
         self._smooth_end = b
         if self._known_in_window:
@@ -326,6 +328,14 @@ class FilterSmoother(Strategy):
         s_keep = int(np.searchsorted(self._hist.view()[:, H_EID], ep.offset + 0.5))
         if s_keep:
             self._hist.drop_front(s_keep)
+        if not job.is_alive():
+            self.collect()
+
+    def collect(self) -> None:
+        """Publish the segments of the smoothing under way (waits for it)."""
+        job, self._job = self._job, None
+        if job is not None:
+            self.segments += job.result()
 
 
 def initial_covariance(q, imu, g, t_align, heading_sigma_deg, zupt_sigma, gravity):
@@ -368,3 +378,56 @@ def initial_covariance(q, imu, g, t_align, heading_sigma_deg, zupt_sigma, gravit
     dk = np.array([sf, mis, mis])
     P[DK, DK] = np.diag(dk**2)
     return P
+
+
+class _Smoothing(threading.Thread):
+    """One smoothing of epochs lo..b (``ins.smoother``: it lets the GIL go) and the
+    segments of its windows: run on the caller's thread (``run``) or started on its own;
+    ``result`` waits for it and gives the segments (or raises what it raised)."""
+
+    def __init__(self, tr, pf, dx, et, rows, lo, windows, bias, noise) -> None:
+        super().__init__(name="insd-smoother", daemon=True)
+        self.inputs = (tr, pf, dx, et, rows, noise)
+        self.lo, self.windows, self.bias = lo, windows, bias
+        self._out: list[Segment] | None = None
+        self._error: BaseException | None = None
+
+    def run(self) -> None:
+        try:
+            self._out = self._segments()
+        except BaseException as e:  # noqa: BLE001 - raised by result, on the caller's thread
+            self._error = e
+        self.inputs = None
+
+    def result(self) -> list[Segment]:
+        if self.ident is not None:
+            self.join()
+        if self._error is not None:
+            raise self._error
+        return self._out
+
+    def _segments(self) -> list[Segment]:
+        tr, pf, dx, et, rows, noise = self.inputs
+        m = tr.shape[0]
+        es = np.empty((m, NX))
+        ps = np.empty((m, NX, NX))
+        rts(tr, pf, dx, 0, m - 1, es, ps, noise)
+        pos = np.empty((rows.shape[0], 3))
+        vel = np.empty((rows.shape[0], 3))
+        cov = np.empty((rows.shape[0], 3, 3))
+        correct_samples(rows, rows[:, H_EID] - self.lo, 0, es, dx, ps, et, pos, vel, cov)
+        out = []
+        for wa, wb, idx, tg, ts, ok in self.windows:
+            p0 = int(np.searchsorted(rows[:, H_EID], wa + 0.5))
+            p1 = int(np.searchsorted(rows[:, H_EID], wb + 0.5))
+            if p1 <= p0:
+                continue
+            sl = slice(p0, p1)
+            k_stop = min(p0 + int(np.searchsorted(rows[sl, H_T], ts - EPS_T)), p1 - 1)
+            out.append(Segment(
+                idx, tg, ts, rows[sl, H_T].copy(), pos[sl].copy(), vel[sl].copy(),
+                rows[k_stop, H_V] - vel[k_stop], self.bias.copy(), ok,
+                np.sqrt(np.maximum(cov[sl, 0, 0] + cov[sl, 1, 1], 0.0)),
+                np.sqrt(np.maximum(cov[sl, 2, 2], 0.0)), cov[sl].copy(),
+            ))  # fmt: skip
+        return out
