@@ -2,10 +2,10 @@
 Arrow IPC (by the file's suffix).
 
 A CSV is read by Apache Arrow's reader, in ranges of whole lines parsed side by side on
-two threads (``_in_order``), each range in blocks; a file it refuses (a
-cell that is not a number, a short line, a quoted newline) is read again line by line,
-which either names the line and column of the fault or reads what Arrow would not
-(Python's float syntax is wider). The two agree on every file both read: Arrow's rows
+two threads (``_in_order``), each range in blocks; a file it refuses (a cell that is
+not a number, a short line, a quoted newline) is read again line by line, which
+either names the line and column of the fault or reads what Arrow would not (Python's
+float syntax is wider). The two agree on every file both read: Arrow's rows
 are the file's lines (empty lines are not skipped), and its float parsing is exact.
 Parquet and Arrow IPC keep float64 as it is; their sample columns must be numbers.
 """
