@@ -383,39 +383,36 @@ def initial_covariance(q, imu, g, t_align, heading_sigma_deg, zupt_sigma, gravit
 class _Smoothing(threading.Thread):
     """One smoothing of epochs lo..b (``ins.smoother``: it lets the GIL go) and the
     segments of its windows: run on the caller's thread (``run``) or started on its own;
-    ``result`` waits for it and gives the segments (or raises what it raised)."""
+    ``result`` waits for it and gives the segments (or raises what it raised). Its
+    arrays are made, and its segments cut, on the caller's thread: the thread of its
+    own allocates nothing large (a thread's allocations would go to a heap arena of its
+    own, which keeps what it frees)."""
 
     def __init__(self, tr, pf, dx, et, rows, lo, windows, bias, noise) -> None:
         super().__init__(name="insd-smoother", daemon=True)
         self.inputs = (tr, pf, dx, et, rows, noise)
         self.lo, self.windows, self.bias = lo, windows, bias
-        self._out: list[Segment] | None = None
+        m, n = tr.shape[0], rows.shape[0]
+        self.es, self.ps = np.empty((m, NX)), np.empty((m, NX, NX))
+        self.pos, self.vel, self.cov = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 3))
+        self.eid = rows[:, H_EID] - lo  # epochs relative to the copies' first, lo
         self._error: BaseException | None = None
 
     def run(self) -> None:
+        tr, pf, dx, et, rows, noise = self.inputs
         try:
-            self._out = self._segments()
+            rts(tr, pf, dx, 0, tr.shape[0] - 1, self.es, self.ps, noise)
+            correct_samples(rows, self.eid, 0, self.es, dx, self.ps, et, self.pos, self.vel,
+                            self.cov)  # fmt: skip
         except BaseException as e:  # noqa: BLE001 - raised by result, on the caller's thread
             self._error = e
-        self.inputs = None
 
     def result(self) -> list[Segment]:
         if self.ident is not None:
             self.join()
         if self._error is not None:
             raise self._error
-        return self._out
-
-    def _segments(self) -> list[Segment]:
-        tr, pf, dx, et, rows, noise = self.inputs
-        m = tr.shape[0]
-        es = np.empty((m, NX))
-        ps = np.empty((m, NX, NX))
-        rts(tr, pf, dx, 0, m - 1, es, ps, noise)
-        pos = np.empty((rows.shape[0], 3))
-        vel = np.empty((rows.shape[0], 3))
-        cov = np.empty((rows.shape[0], 3, 3))
-        correct_samples(rows, rows[:, H_EID] - self.lo, 0, es, dx, ps, et, pos, vel, cov)
+        rows, pos, vel, cov = self.inputs[4], self.pos, self.vel, self.cov
         out = []
         for wa, wb, idx, tg, ts, ok in self.windows:
             p0 = int(np.searchsorted(rows[:, H_EID], wa + 0.5))
