@@ -66,12 +66,17 @@ class DinButton:
     def __init__(self, config: ButtonConfig = DEFAULT):
         self.config = config
         self.logic = ButtonLogic(config.mode, config.initial)
-        self._last: int | None = None  # last din word seen
+        self._last: int | None = None  # last din word seen (the button bits, active high)
+        self._last_raw: int | None = None  # the last din word as read
 
     def process(self, block: FrameBlock) -> list[Mark]:
         """Marks for the samples of ``block`` on which a button input changed."""
         if len(block) == 0:
             return []
+        raw = block.din
+        if self._last_raw is not None and not (raw != self._last_raw).any():
+            return []  # the usual read: no input changed (a few us, not 60 live)
+        self._last_raw = int(raw[-1])
         cfg = self.config
         bits = [("main", cfg.din_bit)] + (
             [("go", cfg.din_bit_go)] if cfg.mode == "two-button" else []

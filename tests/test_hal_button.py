@@ -34,6 +34,16 @@ def test_level_switch_marks_on_the_exact_sample_across_blocks():
     assert [(m.kind, m.counter) for m in marks] == [("stop", 37), ("go", 80)]
 
 
+def test_an_edge_on_the_first_sample_after_quiet_blocks_is_marked_there():
+    # quiet reads take the short way (nothing changed); the edges between reads stand
+    b = DinButton(ButtonConfig(mode="level", initial="moving"))
+    levels = [0, 0, 1, 1, 1, 0, 0, 1]  # one level per read of 20 samples
+    marks = [m for k, v in enumerate(levels) for m in b.process(block([v] * 20, 20 * k))]
+    assert [(m.kind, m.counter) for m in marks] == [("stop", 40), ("go", 100), ("stop", 140)]
+    other = DinButton(ButtonConfig(mode="level", initial="moving", din_bit=0))
+    assert other.process(block([2] * 20)) + other.process(block([0] * 20, 20)) == []  # bit 1
+
+
 def test_toggle_push_button_alternates_on_press_only():
     b = DinButton(ButtonConfig(mode="toggle", initial="stopped", din_bit=2))
     din = np.zeros(60, int)
