@@ -39,7 +39,8 @@ _CHUNK = 1 << 16  # rows per batch of a columnar file, and per part line by line
 _TEXT_ROWS = 1 << 13  # rows formatted at a time: numpy's text is 4 bytes a character
 _BLOCK = 1 << 20  # bytes per block read
 _RANGE = 1 << 22  # bytes of a CSV parsed as one job (whole lines)
-_PARSERS = 2  # threads parsing a CSV's ranges side by side (Arrow parses without the GIL)
+# threads parsing a CSV's ranges side by side (Arrow parses without the GIL), one a core
+_PARSERS = min(2, len(os.sched_getaffinity(0)))
 
 
 class TableError(ValueError):

@@ -92,7 +92,6 @@ def test_batch_invariance():
 
 def test_smoothing_beside_the_filter_gives_the_same_segments_and_raises_its_fault(
         monkeypatch):  # fmt: skip
-    from ins import smoother
     from ins.strategies import smoothing
 
     sim = simulate(interval=10.0, seed=5)
@@ -108,8 +107,8 @@ def test_smoothing_beside_the_filter_gives_the_same_segments_and_raises_its_faul
     for name, least in (("beside", 0), ("in turn", 10**12)):
         monkeypatch.setattr(smoothing, "BACKGROUND_MIN", least)
         runs[name] = run_survey(sim.samples, sim.marks, cfg, sim.earth, known_points=known)
-    # compiled, the smoothing lets the GIL go and has a thread; as Python, it would not
-    assert len(started) > 10 if smoother.COMPILED else not started
+    # compiled on more cores than one, the smoothing has a thread; as Python, it would not
+    assert len(started) > 10 if smoothing.THREADS else not started
     a, b = (runs[n].segments for n in ("beside", "in turn"))
     assert [s.index for s in a] == [s.index for s in b] and len(a) > 10
     for x, y in zip(a, b, strict=True):

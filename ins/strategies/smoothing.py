@@ -19,15 +19,17 @@ Rauch-Tung-Striebel smoother over each segment at each stop.
   point (or the start, or ``max_history`` seconds) and republishes every segment
   since, spreading the closure.
 - Real-time states carry the filter's 1-sigma (``sigma_h``, ``sigma_v``).
-- In a long batch (a file's chunk), a stay's smoothing runs on a thread of its own
-  while the filter goes on (the compiled smoother lets the GIL go), on copies of its
-  epochs; its segments are handed out at the next stay or ``collect``, in order, and
-  are the same bits. The daemon's short reads smooth in turn, on the caller's thread.
+- In a long batch (a file's chunk), on more than one core, a stay's smoothing runs on a
+  thread of its own while the filter goes on (the compiled smoother lets the GIL go),
+  on copies of its epochs; its segments are handed out at the next stay or
+  ``collect``, in order, and are the same bits. The daemon's short reads smooth in
+  turn, on the caller's thread.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import threading
 
 import numpy as np
@@ -43,6 +45,8 @@ from ..state import DBA, DBG, DK, DR, DV, NX, O_R, O_T, O_V, PHI, PHI0, PRIMED, 
 from .base import Strategy
 
 BACKGROUND_MIN = 5000  # samples of the batch still to filter for a background smoothing
+# a thread only gains where the smoothing lets the GIL go (compiled) and has a core to go to
+THREADS = COMPILED and len(os.sched_getaffinity(0)) > 1
 HIST_COLS = 8  # per sample kept for smoothing: t, r (3), v (3), epoch id
 H_T, H_R, H_V, H_EID = 0, slice(1, 4), slice(4, 7), 7
 
@@ -300,16 +304,20 @@ class FilterSmoother(Strategy):
         windows = ([w for w in self._windows if w[0] >= lo] if resmooth else []) + [
             (a, b, index, t_go, t_stop, nav.valid)
         ]
-        # the epochs lo..b and their samples, copied: the filter goes on meanwhile (and
-        # compacts its records), and the smoothing of copies gives the same bits
-        kept = (x[lo - o : b - o + 1].copy() for x in (ep.tr, ep.pf, ep.dx, ep.t))
-        job = _Smoothing(*kept, hist[s0:s1].copy(), lo, windows, nav.bias.copy(),
-                         self._nv.copy())  # fmt: skip
-        self._job = job
-        if background and COMPILED:
+        # the epochs lo..b and their samples; copied for a thread, since the filter goes
+        # on meanwhile and compacts its records (the smoothing of copies: the same bits)
+        inputs = [x[lo - o : b - o + 1] for x in (ep.tr, ep.pf, ep.dx, ep.t)]
+        inputs += [hist[s0:s1], self._nv]
+        beside = background and THREADS
+        if beside:
+            inputs = [x.copy() for x in inputs]
+        job = _Smoothing(*inputs, lo, windows, nav.bias.copy())
+        if beside:
+            self._job = job
             job.start()
-        else:
+        else:  # here and now, before the records it reads are compacted below
             job.run()
+            self.segments += job.result()
         self._windows.append((a, b, index, t_go, t_stop, nav.valid))
         self._smooth_end = b
         if self._known_in_window:
@@ -328,8 +336,6 @@ class FilterSmoother(Strategy):
         s_keep = int(np.searchsorted(self._hist.view()[:, H_EID], ep.offset + 0.5))
         if s_keep:
             self._hist.drop_front(s_keep)
-        if not job.is_alive():
-            self.collect()
 
     def collect(self) -> None:
         """Publish the segments of the smoothing under way (waits for it)."""
@@ -388,7 +394,7 @@ class _Smoothing(threading.Thread):
     own allocates nothing large (a thread's allocations would go to a heap arena of its
     own, which keeps what it frees)."""
 
-    def __init__(self, tr, pf, dx, et, rows, lo, windows, bias, noise) -> None:
+    def __init__(self, tr, pf, dx, et, rows, noise, lo, windows, bias) -> None:
         super().__init__(name="insd-smoother", daemon=True)
         self.inputs = (tr, pf, dx, et, rows, noise)
         self.lo, self.windows, self.bias = lo, windows, bias
