@@ -31,9 +31,8 @@ class RowBuffer:
         m = rows.shape[0]
         if self.n + m > self._data.shape[0]:
             cap = max(3 * self._data.shape[0] // 2, self.n + m)
-            grown = np.empty((cap, self._data.shape[1]))
-            grown[: self.n] = self._data[: self.n]
-            self._data = grown
+            data, self._data = self._data, None  # no reference of ours left: in place
+            self._data = enlarged(data, cap, self.n)
         self._data[self.n : self.n + m] = rows
         self.n += m
 

@@ -25,3 +25,16 @@ def test_enlarged_copies_when_a_view_lives_and_the_view_stays_valid():
     assert grown[:3].tolist() == a[:3].tolist() and view.tolist() == a[:2].tolist()
     flags = enlarged(np.array([True, False, True]), 5, 3)
     assert flags.dtype == bool and flags[:3].tolist() == [True, False, True]
+
+
+def test_a_row_buffer_grows_in_place_and_a_view_held_keeps_its_rows():
+    from ins.buffers import RowBuffer
+
+    b = RowBuffer(3, capacity=4)
+    for i in range(20):
+        b.append(np.full((3, 3), float(i)))
+    held = b.view()
+    for i in range(20, 60):
+        b.append(np.full((3, 3), float(i)))
+    assert (b.view()[::3, 0] == np.arange(60)).all()
+    assert (held[::3, 0] == np.arange(20)).all()  # grown by a copy while a view lived

@@ -36,7 +36,7 @@ import numpy as np
 
 from .. import eskf, strapdown
 from ..attitude import dcm_from_quat
-from ..buffers import RowBuffer
+from ..buffers import RowBuffer, enlarged
 from ..config import Gravity
 from ..marks import EPS_T, Phase
 from ..results import Segment
@@ -62,13 +62,13 @@ class Epochs:
         self._grow(cap)
 
     def _grow(self, cap: int) -> None:
-        old = getattr(self, "tr", None)
-        new = {"tr": np.empty((cap, eskf.TRC)), "pf": np.empty((cap, eskf.NP)),
-               "dx": np.empty((cap, NX)), "t": np.empty(cap), "upd": np.empty(cap)}  # fmt: skip
-        for k, v in new.items():
-            if old is not None:
-                v[: self.n] = getattr(self, k)[: self.n]
-            setattr(self, k, v)
+        """Room for ``cap`` epochs (``ins.buffers.enlarged``: in place where it can)."""
+        for name, width in (("tr", eskf.TRC), ("pf", eskf.NP), ("dx", NX), ("t", 0),
+                            ("upd", 0)):  # fmt: skip
+            a = self.__dict__.pop(name, None)
+            if a is None:
+                a = np.empty((cap, width) if width else cap)
+            setattr(self, name, enlarged(a, cap, self.n))
 
     def reserve(self, extra: int) -> None:
         if self.n + extra > self.tr.shape[0]:
