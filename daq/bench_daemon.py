@@ -104,7 +104,7 @@ def run(
         raise ValueError(f"rt {rt}: a SCHED_FIFO priority 1 .. 99 (0: normal scheduling)")
     if rt:
         try:  # permitted here? (the subscriber's thread; put back below)
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))
+            realtime.this_thread("fifo", rt)
         except PermissionError as e:
             raise ValueError(f"rt {rt}: not permitted ({e.strerror}): needs root, "
                              "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least that") from e
@@ -142,7 +142,7 @@ def run(
         spin = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
                 for _ in range(busy)]  # fmt: skip
         if rt:  # this thread, and the ZeroMQ I/O thread the first socket starts
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))
+            realtime.this_thread("fifo", rt)
         sub_sched = realtime.describe()
         ctx = zmq.Context()
         sub = ctx.socket(zmq.SUB)
@@ -188,7 +188,7 @@ def _preexec(nice: int, rt: int):
         if nice:
             os.nice(nice)
         if rt:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))
+            realtime.this_thread("fifo", rt)
 
     return setup
 

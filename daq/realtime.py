@@ -61,6 +61,12 @@ def apply(policy: str, priority: int) -> None:
             pass
 
 
+def this_thread(policy: str, priority: int) -> None:
+    """The calling thread (and the threads it starts later) to ``policy`` at
+    ``priority``; PermissionError as :func:`apply`."""
+    os.sched_setscheduler(0, POLICIES[policy], os.sched_param(priority))
+
+
 def normal() -> None:
     """The calling thread back to SCHED_OTHER (its nice kept). Always permitted."""
     os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
