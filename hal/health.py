@@ -176,23 +176,33 @@ class CounterTrack:
             dt = self._dt(host_time, self._last_host)
             long_silence = self.rate_hz and dt is not None and dt * self.rate_hz > self.half
             if not long_silence:
-                # step - 1 modulo 2**bits: 0 .. JUMP_WINDOW-1 for a good step (np.diff
-                # with prepend= concatenates first: 15 us a read)
-                u = np.empty(n, dtype=np.int64)
-                u[0] = raw[0] - self._last_raw
-                np.subtract(raw[1:], raw[:-1], out=u[1:])
-                u -= 1
-                u &= self.mod - 1
-                if (u < JUMP_WINDOW).all():  # the common path: no jump, no duplicate
+                last = self.last
+                # every step 1, the usual read, in the fewest numpy calls and none of
+                # numpy's Python-level ones (np.diff, .all: 30 us each on the daemon's
+                # cold caches, against 10 for a ufunc)
+                if raw[0] == (self._last_raw + 1) & (self.mod - 1) and (
+                        np.logical_and.reduce(raw[1:] - raw[:-1] == 1)):  # fmt: skip
+                    wide = np.arange(last + 1, last + 1 + n, dtype=np.int64)
+                else:
+                    # step - 1 modulo 2**bits: 0 .. JUMP_WINDOW-1 for a good step
+                    # (np.diff with prepend= concatenates first: 15 us a read)
+                    u = np.empty(n, dtype=np.int64)
+                    u[0] = raw[0] - self._last_raw
+                    np.subtract(raw[1:], raw[:-1], out=u[1:])
+                    u -= 1
+                    u &= self.mod - 1
+                    if not (u < JUMP_WINDOW).all():  # a jump or a duplicate
+                        return self._slow(raw, host_time, counts, din)
                     wide = np.cumsum(u)
-                    wide += self.last + np.arange(1, n + 1)
+                    wide += last + np.arange(1, n + 1)
                     gaps = int(np.count_nonzero(u))
                     if gaps:
                         self.health.counter_gaps += gaps
                         self.health.lost_frames += int(u.sum())
-                    self._settle(int(wide[-1]), int(raw[-1]), host_time, host_time)
-                    return FrameBlock(wide, np.full(n, host_time, dtype=np.float64),
-                                      counts, din)  # fmt: skip
+                self._settle(int(wide[-1]), int(raw[-1]), host_time, host_time)
+                host = np.empty(n)  # np.full is Python-level (above)
+                host.fill(host_time)
+                return FrameBlock(wide, host, counts, din)
         return self._slow(raw, host_time, counts, din)
 
     def _settle(self, wide: int, raw: int, host, t) -> None:

@@ -92,6 +92,9 @@ class BinaryDecoder:
         self.track = CounterTrack(self.health, COUNTER_BITS, rate_hz)
         self._buf = bytearray()
         self._sof = bytes([SOF])
+        # a frame's counter and din where they lie in it (its other bytes skipped)
+        self._fields = np.dtype({"names": ["counter", "din"], "formats": ["<u4", "<u2"],
+                                 "offsets": [HEADER, HEADER + 4], "itemsize": self.L})
 
     def feed(self, data: bytes, host_time: float = 0.0) -> FrameBlock:
         """Decode ``data`` received at ``host_time`` (s, CLOCK_MONOTONIC)."""
@@ -139,22 +142,24 @@ class BinaryDecoder:
         return block
 
     def _unpack(self, buf: bytearray, offs: list[int], host_time: float) -> FrameBlock:
-        k, nch = len(offs), self.nch
+        k, nch, L = len(offs), self.nch, self.L
         if k == 0:
             return FrameBlock.empty(0, nch)
-        arr = np.frombuffer(buf, dtype=np.uint8)
-        if offs[-1] - offs[0] == (k - 1) * self.L:  # contiguous run: a reshape, no gather
-            rows = arr[offs[0] : offs[0] + k * self.L].reshape(k, self.L)
-        else:
-            rows = arr[np.asarray(offs, dtype=np.intp)[:, None] + np.arange(self.L)]
-        raw = np.ascontiguousarray(rows[:, 2:6]).view("<u4").ravel().astype(np.int64)
-        din = np.ascontiguousarray(rows[:, 6:8]).view("<u2").ravel().copy()
-        # i24 little-endian: its bytes above a zero byte are an i32 of 256 times it, so an
-        # arithmetic shift by 8 extends the sign (four numpy calls instead of eleven)
-        c = np.zeros((k, nch, 4), dtype=np.uint8)
-        c[..., 1:] = rows[:, 8 : 8 + 3 * nch].reshape(k, nch, 3)
-        counts = (c.view("<i4")[..., 0] >> 8).astype(np.int32, copy=False)
-        del arr, rows
+        if offs[-1] - offs[0] == (k - 1) * L:  # contiguous run: the buffer itself
+            base, at = buf, offs[0]
+        else:  # gather the frames into rows
+            arr = np.frombuffer(buf, dtype=np.uint8)
+            base, at = arr[np.asarray(offs, dtype=np.intp)[:, None] + np.arange(L)], 0
+            del arr
+        # every field read in place, a frame apart (few numpy calls: each costs ~10 us on
+        # the daemon's cold caches). An i24 count is read as the i32 of its three bytes
+        # and the byte before it, which is 256 times the count plus that byte: an
+        # arithmetic shift by 8 drops the byte and extends the sign
+        fields = np.ndarray((k,), self._fields, base, at, (L,))
+        raw = fields["counter"].astype(np.int64)
+        din = fields["din"].copy()
+        counts = np.ndarray((k, nch), "<i4", base, at + HEADER + FIXED - 1, (L, 3)) >> 8
+        del fields, base
         blk = self.track.accept(raw, host_time, counts, din)
         self.health.frames += len(blk)
         return blk

@@ -65,6 +65,28 @@ def test_frame_is_29_bytes_and_link_budget():
     assert bits_per_s > 115200 and bits_per_s < 230400 * 0.7
 
 
+@pytest.mark.parametrize("gap", [0, 3], ids=["contiguous", "garbage-between"])
+def test_binary_fields_exact_at_full_scale(gap):
+    """Every field read in place (a run of frames) or gathered (frames apart): the
+    counts' sign at both ends of 24 bits, every din bit set beside them (a count's
+    bytes are read with the byte before them, din's high byte for the first channel)."""
+    edge = [-(1 << 23), -(1 << 23) + 1, -1, 0, 1, (1 << 23) - 1]
+    counts = np.array([np.roll(edge, k) for k in range(6)] * 2)
+    n = len(counts)
+    din = np.array([0xFFFF, 0x8000, 0x00FF, 0, 0xFF00, 0x7FFF] * 2)
+    counter = np.arange(n) + (1 << 32) - 5  # across the counter's wrap too
+    L = frame_length(6)
+    wire = encode_frames(counter, din, counts)
+    if gap:
+        wire = b"".join(wire[i * L : (i + 1) * L] + b"\x00\xff\x01"[:gap] for i in range(n))
+    blk = BinaryDecoder().feed(wire, 1.5)
+    assert blk.counts.dtype == np.int32 and blk.din.dtype == np.uint16
+    np.testing.assert_array_equal(blk.counts, counts)
+    np.testing.assert_array_equal(blk.din, din)
+    np.testing.assert_array_equal(blk.counter - blk.counter[0], np.arange(n))
+    np.testing.assert_array_equal(blk.host_time, np.full(n, 1.5))
+
+
 def test_ascii_v1_checksum_is_nmea_xor():
     line = encode_lines([7], [1], [[1, -2, 3, -4, 5, -6]], version=1)
     assert line == b"$IMU,7,1,-2,3,-4,5,-6,1*%02X\r\n" % nmea_xor(b"IMU,7,1,-2,3,-4,5,-6,1")
