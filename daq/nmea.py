@@ -369,7 +369,7 @@ class NmeaServer:
         self._pty = None
         self.stats = {
             "clients": 0, "accepted": 0, "refused": 0, "dropped": 0, "closed": 0,
-            "batches": 0, "bytes": 0, "pty_flushed": 0,
+            "batches": 0, "bytes": 0, "pty_flushed": 0, "unheard": 0,
         }  # fmt: skip
 
     @classmethod
@@ -467,6 +467,12 @@ class NmeaServer:
         """Accept waiting clients and write queued bytes, without new sentences."""
         self._accept()
         self._flush()
+
+    def listeners(self) -> int:
+        """Accept waiting clients; the clients, and the pty if there is one (whether an
+        app reads it cannot be told: it is written to all along)."""
+        self._accept()
+        return len(self._clients) + (self._pty is not None)
 
     # -- internals --------------------------------------------------------------------
     def _accept(self) -> None:
@@ -566,7 +572,9 @@ class NmeaFeed:
     ``vel`` (n,3) m/s in Σ(XYZ): X magnetic north, Y west, Z up; ``sigma_h``,
     ``sigma_v`` m; ``valid``), picks ``cfg.rate_hz`` of them on UTC, turns them into
     WGS84 and true course through ``daq.geodesy`` and sends their sentences to
-    ``server``. Returns the number of fixes sent. NMEA needs the origin on the Earth.
+    ``server``. Returns the number of fixes sent: none while no client is connected
+    and there is no pty (counted in ``server.stats["unheard"]``). NMEA needs the origin
+    on the Earth.
     """
 
     def __init__(self, cfg: NmeaConfig, origin, server: NmeaServer):
@@ -593,6 +601,12 @@ class NmeaFeed:
         if picks.size == 0:
             if self.server.backlog:  # else nothing to write: clients come at the next fix
                 self.server.poll()
+            return 0
+        if not self.server.listeners():
+            # nobody to read them: the gate has moved on and nothing is formatted (a
+            # fix's sentences cost half a millisecond of the loop); a client that
+            # connects gets the next fix
+            self.server.stats["unheard"] += int(picks.size)
             return 0
         from daq.geodesy import local_to_enu, local_to_geodetic
 

@@ -359,6 +359,34 @@ def test_the_pty_serves_a_serial_reader_and_stays_fresh(tmp_path):
     assert not os.path.lexists(link)  # the link goes with the server
 
 
+def test_fixes_nobody_listens_to_are_counted_not_formatted():
+    """With no client (and no pty) the feed formats nothing, counts the fixes it let
+    pass, and a client that connects later gets the fixes from then on."""
+    from daq.geodesy import Origin
+    from daq.nmea import NmeaFeed
+
+    origin = Origin(latitude=35.7, longitude=139.7, height=40.0)
+    utc = UTC0 - 0.25 + np.arange(200) / 50.0  # 4 s at 50 Hz: ticks every 10 samples
+    xyz, vel = np.zeros((200, 3)), np.zeros((200, 3))
+    ones = np.ones(200)
+
+    def feed(f, b):
+        return f.feed(utc[b], xyz[b], vel[b], 0.2 * ones[b], 0.1 * ones[b], ones[b] > 0)
+
+    with NmeaServer("tcp://127.0.0.1:0") as srv:
+        f = NmeaFeed(NmeaConfig(rate_hz=5), origin, srv)
+        assert sum(feed(f, slice(i, i + 10)) for i in range(0, 100, 10)) == 0
+        assert srv.stats["unheard"] == 10 and srv.stats["batches"] == 0
+        client = _connect(srv)
+        assert sum(feed(f, slice(i, i + 10)) for i in range(100, 200, 10)) == 10
+        msgs = [parse(x) for x in _read_lines(client, 50)]
+        client.close()
+    t = [datetime.combine(date(2024, 7, 1), m.timestamp).timestamp()
+         for m in msgs if m.sentence_type == "GGA"]  # fmt: skip
+    assert len(t) == 10 and min(t) >= utc[100] - 1e-3  # only what came after it
+    assert srv.stats["unheard"] == 10
+
+
 def test_the_feed_turns_a_batch_of_fixed_frame_samples_into_sentences():
     from daq.geodesy import Origin, local_to_geodetic
     from daq.nmea import NmeaFeed
