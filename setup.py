@@ -3,7 +3,7 @@ modules' own Python source, optional: without a C compiler the source runs as is
 
 from setuptools import Extension, setup
 
-KERNELS = ["ins.strapdown", "ins.eskf", "ins.smoother", "hal.sim.signal"]
+KERNELS = ["ins.strapdown", "ins.eskf", "ins.smoother", "hal.sim.signal", "hal.wire"]
 
 
 def extensions():

@@ -164,12 +164,14 @@ class CounterTrack:
         return None if a is None or b is None else a - b
 
     # ------------------------------------------------------------------ frames
-    def accept(self, raw, host_time: float | None, counts: np.ndarray, din: np.ndarray
-               ) -> FrameBlock:  # fmt: skip
+    def accept(self, raw, host_time: float | None, counts: np.ndarray, din: np.ndarray,
+               steady: bool = False) -> FrameBlock:  # fmt: skip
         """The frames to hand out, of ``raw`` (k,) counters with their ``counts`` (k, nch)
         int32 and ``din`` (k,) uint16, received at ``host_time`` (s, CLOCK_MONOTONIC):
         a :class:`FrameBlock` with widened counters, in order, possibly with frames held
-        from earlier calls first and without those held now."""
+        from earlier calls first and without those held now. ``steady``: the caller
+        found each counter of ``raw`` to be the one before's plus one (modulo 2**bits),
+        which spares the check."""
         raw = np.asarray(raw, dtype=np.int64) & (self.mod - 1)
         n = raw.size
         if self.last is not None and not self._runs and n:
@@ -181,7 +183,7 @@ class CounterTrack:
                 # numpy's Python-level ones (np.diff, .all: 30 us each on the daemon's
                 # cold caches, against 10 for a ufunc)
                 if raw[0] == (self._last_raw + 1) & (self.mod - 1) and (
-                        np.logical_and.reduce(raw[1:] - raw[:-1] == 1)):  # fmt: skip
+                        steady or np.logical_and.reduce(raw[1:] - raw[:-1] == 1)):  # fmt: skip
                     wide = np.arange(last + 1, last + 1 + n, dtype=np.int64)
                 else:
                     # step - 1 modulo 2**bits: 0 .. JUMP_WINDOW-1 for a good step

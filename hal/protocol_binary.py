@@ -20,13 +20,12 @@ import binascii
 
 import numpy as np
 
+import ins  # noqa: F401 - first: its import finder keeps a stale build of hal.wire out
+from hal import wire
 from hal.frames import FrameBlock
 from hal.health import CounterTrack, Health
+from hal.wire import EOF, FIXED, HEADER, SOF
 
-SOF = 0xA5
-EOF = 0x5A
-HEADER = 2  # SOF, LEN
-FIXED = 6  # counter u32 + din u16
 COUNTER_BITS = 32
 
 
@@ -74,10 +73,10 @@ def encode_block(block: FrameBlock) -> bytes:
 class BinaryDecoder:
     """Streaming decoder: feed it whatever the port returned, get the good frames.
 
-    Resynchronises by scanning for SOF with ``bytearray.find`` and checking LEN,
-    EOF and CRC of each candidate; a candidate that fails is skipped one byte at a
-    time, so a frame hidden behind garbage or a dropped byte is still found. The
-    accepted frames are then unpacked in one vectorised numpy gather. Partial
+    Resynchronises by scanning for SOF and checking LEN, EOF and CRC of each candidate;
+    a candidate that fails is skipped one byte at a time, so a frame hidden behind
+    garbage or a dropped byte is still found. The accepted frames' fields are read as
+    they are found, all in one call of the compiled loop (``hal.wire.scan``). Partial
     frames wait for the next :meth:`feed`. Nothing raises on bad input: it is
     counted in :attr:`health` (``invalid_bytes``, ``crc_errors``, ``counter_gaps``,
     ``lost_frames``, ``duplicates``, ``counter_resets``, ``unconfirmed_frames``; see
@@ -91,76 +90,25 @@ class BinaryDecoder:
         # rate_hz (the board's sample rate, Hz): host times then place a board restart
         self.track = CounterTrack(self.health, COUNTER_BITS, rate_hz)
         self._buf = bytearray()
-        self._sof = bytes([SOF])
-        # a frame's counter and din where they lie in it (its other bytes skipped)
-        self._fields = np.dtype({"names": ["counter", "din"], "formats": ["<u4", "<u2"],
-                                 "offsets": [HEADER, HEADER + 4], "itemsize": self.L})
 
     def feed(self, data: bytes, host_time: float = 0.0) -> FrameBlock:
         """Decode ``data`` received at ``host_time`` (s, CLOCK_MONOTONIC)."""
         buf = self._buf
         buf += data
         self.health.bytes += len(data)
-        n, L = len(buf), self.L
-        lenb, eof = FIXED + 3 * self.nch, EOF
-        find, crc, sof = buf.find, binascii.crc_hqx, self._sof
-        offs: list[int] = []
-        append = offs.append
-        bad = crcerr = 0
-        i = 0
-        mv = memoryview(buf)
-        try:
-            while True:
-                j = find(sof, i)
-                if j < 0:
-                    bad += n - i
-                    i = n
-                    break
-                if j + L > n:  # partial frame: wait unless its LEN already rules it out
-                    if j + 1 < n and buf[j + 1] != lenb:
-                        bad += j + 1 - i
-                        i = j + 1
-                        continue
-                    bad += j - i
-                    i = j
-                    break
-                if buf[j + 1] == lenb and buf[j + L - 1] == eof:
-                    if crc(mv[j + 1 : j + L - 1], 0xFFFF) == 0:
-                        bad += j - i
-                        append(j)
-                        i = j + L
-                        continue
-                    crcerr += 1
-                bad += j + 1 - i
-                i = j + 1
-            block = self._unpack(buf, offs, host_time)
-        finally:
-            mv.release()
-        del buf[:i]
+        n, nch = len(buf), self.nch
+        cap = n // self.L + 1
+        raw = np.empty(cap, np.uint32)
+        din = np.empty(cap, np.uint16)
+        counts = np.empty((cap, nch), np.int32)
+        k, used, bad, crcerr, steady = wire.scan(buf, buf, n, nch, raw, din, counts)
+        del buf[:used]
         self.health.invalid_bytes += bad
         self.health.crc_errors += crcerr
-        return block
-
-    def _unpack(self, buf: bytearray, offs: list[int], host_time: float) -> FrameBlock:
-        k, nch, L = len(offs), self.nch, self.L
         if k == 0:
             return FrameBlock.empty(0, nch)
-        if offs[-1] - offs[0] == (k - 1) * L:  # contiguous run: the buffer itself
-            base, at = buf, offs[0]
-        else:  # gather the frames into rows
-            arr = np.frombuffer(buf, dtype=np.uint8)
-            base, at = arr[np.asarray(offs, dtype=np.intp)[:, None] + np.arange(L)], 0
-            del arr
-        # every field read in place, a frame apart (few numpy calls: each costs ~10 us on
-        # the daemon's cold caches). An i24 count is read as the i32 of its three bytes
-        # and the byte before it, which is 256 times the count plus that byte: an
-        # arithmetic shift by 8 drops the byte and extends the sign
-        fields = np.ndarray((k,), self._fields, base, at, (L,))
-        raw = fields["counter"].astype(np.int64)
-        din = fields["din"].copy()
-        counts = np.ndarray((k, nch), "<i4", base, at + HEADER + FIXED - 1, (L, 3)) >> 8
-        del fields, base
-        blk = self.track.accept(raw, host_time, counts, din)
+        blk = self.track.accept(raw[:k].astype(np.int64), host_time, counts[:k], din[:k],
+                                steady=bool(steady))  # fmt: skip
         self.health.frames += len(blk)
         return blk
 

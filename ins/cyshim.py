@@ -2,8 +2,8 @@
 uncompiled where Cython is not installed.
 
 The per-sample and per-epoch loops (``ins.strapdown``, ``ins.eskf``, ``ins.smoother``,
-``hal.sim.signal``) are Python annotated with Cython types. Built (``pip install``
-with a C compiler at hand), each is a C extension; otherwise the same source runs as
+``hal.sim.signal``, ``hal.wire``) are Python annotated with Cython types. Built (``pip
+install`` with a C compiler at hand), each is a C extension; otherwise the same source runs as
 Python, with these stand-ins making the annotations and decorators no-ops. Both give
 bit-identical results (see ``ins.kernels``).
 """
@@ -24,6 +24,7 @@ class _Type:
 
 
 double = Py_ssize_t = bint = uchar = int = long = _Type()  # noqa: A001 - Cython's names
+ushort = uint = ulonglong = _Type()
 
 
 def _decorator(*args, **kwargs):

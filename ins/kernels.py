@@ -26,7 +26,7 @@ import sys
 import warnings
 from pathlib import Path
 
-MODULES = ("ins.strapdown", "ins.eskf", "ins.smoother", "hal.sim.signal")
+MODULES = ("ins.strapdown", "ins.eskf", "ins.smoother", "hal.sim.signal", "hal.wire")
 _ROOT = Path(__file__).resolve().parents[1]
 
 

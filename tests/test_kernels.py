@@ -123,3 +123,41 @@ def test_the_daemon_imports_no_study_and_no_plotting():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, timeout=60, check=True).stdout.strip()  # fmt: skip
     assert out == "[]"
+
+
+def test_the_wire_scan_gives_its_sources_frames_on_a_damaged_stream():
+    """hal.wire compiled and its source run by Python: the same frames, counts and
+    leftovers on a stream with garbage, flipped bits, dropped bytes and a counter jump."""
+    import importlib.util
+
+    import numpy as np
+
+    from hal import wire
+    from hal.protocol_binary import encode_frames, frame_length
+
+    spec = importlib.util.spec_from_file_location("wire_source", ROOT / "hal" / "wire.py")
+    source = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(source)
+    assert wire.__file__ != source.__file__  # compiled here (the test above)
+    rng = np.random.default_rng(7)
+    n = 400
+    counter = np.r_[np.arange(200) + (1 << 32) - 100, np.arange(200) + 5000]
+    counts = rng.integers(-(1 << 23), 1 << 23, (n, 6))
+    counts[:6] = [-(1 << 23), (1 << 23) - 1, -1, 0, 1, 2]
+    data = bytearray(encode_frames(counter, rng.integers(0, 1 << 16, n), counts))
+    for at in rng.integers(0, len(data), 40):  # bit flips
+        data[at] ^= 1 << int(rng.integers(0, 8))
+    for at in sorted(rng.integers(0, len(data), 10), reverse=True):  # drops, garbage
+        del data[at]
+        data[at:at] = bytes(rng.integers(0, 256, int(rng.integers(0, 5)), dtype=np.uint8))
+    outs = []
+    for mod in (wire, source):
+        cap = len(data) // frame_length(6) + 1
+        raw, din = np.zeros(cap, np.uint32), np.zeros(cap, np.uint16)
+        cnt = np.zeros((cap, 6), np.int32)
+        res = mod.scan(data, data, len(data) - 7, 6, raw, din, cnt)  # a partial frame left
+        outs.append((res, raw.tobytes(), din.tobytes(), cnt.tobytes()))
+    assert outs[0] == outs[1]
+    k, used, bad, crcerr, steady = outs[0][0]
+    assert 300 < k < n and crcerr > 0 and bad > 0 and steady == 0
+    assert used < len(data) - 7
