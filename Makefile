@@ -32,4 +32,4 @@ bench: $(BIN)/.built
 	$(BIN)/insd bench
 
 clean:
-	rm -rf $(VENV) build *.egg-info ins/*.c ins/*.so hal/sim/*.c hal/sim/*.so
+	rm -rf $(VENV) build *.egg-info ins/*.c ins/*.so hal/sim/*.c hal/sim/*.so hal/wire.c hal/wire.*.so
