@@ -82,7 +82,7 @@ class Acquisition(threading.Thread):
                 if self.read_period and not full:
                     # let a few frames gather in the kernel: fewer, larger reads. A plain
                     # sleep (stop is seen after it, within a read period): Event.wait
-                    # costs 30 us more CPU a wake-up, 25 a second
+                    # costs 30 us more CPU a wake-up, 20 a second
                     pause = last_read + self.read_period - time.monotonic()
                     if pause > 0:
                         time.sleep(pause)

@@ -8,7 +8,8 @@ connects and never reads, and after a warm-up measures for ``seconds`` (at most 
 fake board's one survey, about 270 s; the figures say how long they cover):
 
 - ``cpu_percent``: the daemon's user+system CPU time / wall time, % of one core
-  (the fake board's writer thread runs inside the daemon and is included);
+  (all its threads; the fake board is a process of its own, as a real board is outside
+  the computer);
 - ``peak_rss_mb``: the daemon's VmHWM;
 - ``latency_ms_p50/p99``: sample receipt on the host (``host_time`` of a ``pos``
   message, CLOCK_MONOTONIC, stamped when the read returned) to its arrival at the

@@ -1,13 +1,13 @@
 """``insd bench publish``: the navigator loop's cost per wake-up, in process.
 
-The daemon's main thread wakes 25 times a second (a read of 40 ms, 20 frames at
-500 Hz) and feeds the survey's pipeline: calibration, navigator, ``pos`` messages
-(2 a read at 50 Hz) to the PUB socket, NMEA (5 fixes a second) to a TCP client. This
-runs that pipeline as the default daemon has it (strategy ``smoother``, an origin on
-the Earth so the geodetic fields and NMEA are on) on the fake board's frames, in the
-daemon's blocks, with a subscriber and an NMEA client on loopback (read between
-blocks, in this thread, so they take no CPU from it), and reports the main thread's
-CPU time (``time.thread_time``: what the thread itself ran, not the waits of a
+The daemon's main thread wakes once a read (``[daemon] read_period_ms``, 50 ms: 25
+frames at 500 Hz, 20 times a second) and feeds the survey's pipeline: calibration,
+navigator, ``pos`` messages (2 or 3 a read at 50 Hz) to the PUB socket, NMEA (5 fixes a
+second) to a TCP client. This runs that pipeline as the default daemon has it (strategy
+``smoother``, an origin on the Earth so the geodetic fields and NMEA are on) on the fake
+board's frames, in the daemon's blocks, with a subscriber and an NMEA client on loopback
+(read between blocks, in this thread, so they take no CPU from it), and reports the main
+thread's CPU time (``time.thread_time``: what the thread itself ran, not the waits of a
 shared machine) per block and per message, after a warm-up:
 
 - ``block_us``: one wake-up's ``Pipeline.feed`` (mean); ``navigator_us``,
@@ -15,9 +15,9 @@ shared machine) per block and per message, after a warm-up:
   (the NMEA feed, fixes and the batches without one) its parts;
 - ``pos_message_us``: ``publish_us`` per message, ``send_us`` its ZeroMQ part;
 - ``nmea_fix_us``: the NMEA feed's time per fix sent (five sentences);
-- ``cpu_percent_at_25_hz``: ``block_us`` at 25 wake-ups a second.
+- ``cpu_percent``: ``block_us`` at ``wakeups_hz``, the default read period's.
 
-Warm caches in a tight loop: the daemon's wake-ups, 40 ms apart, find them cold and
+Warm caches in a tight loop: the daemon's wake-ups, 50 ms apart, find them cold and
 take about twice as long (``insd bench daemon`` measures that whole).
 """
 
@@ -29,12 +29,10 @@ import time
 import numpy as np
 import zmq
 
-BLOCK = 20  # frames a read: 40 ms at 500 Hz
-
 
 def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0) -> dict:
     """Feed ``seconds`` of the fake board after ``warmup`` s; returns the figures."""
-    from daq.config import parse_config
+    from daq.config import DaemonSection, parse_config
     from daq.nmea import NmeaFeed, NmeaServer
     from daq.pipeline import Pipeline
     from daq.publisher import Publisher
@@ -43,6 +41,8 @@ def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0)
     from hal.sim import Scenario
 
     rate = 500.0
+    wakeups_hz = 1000.0 / DaemonSection().read_period_ms
+    block = round(rate / wakeups_hz)  # frames a read
     cfg = parse_config({"navigation": {"origin": {"latitude": 35.7, "longitude": 139.7,
                                                   "height": 40.0}}})  # fmt: skip
     board = FakeBoard.from_sim(scenario=Scenario(interval=10.0, seed=3))
@@ -50,7 +50,7 @@ def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0)
     blk = board.block()[:n]
     if len(blk) < n:
         raise ValueError(f"seconds: the fake board has {len(blk) / rate:.0f} s, not {n / rate:g}")
-    blk.host_time[:] = 1000.0 + (np.arange(len(blk)) // BLOCK + 1) * BLOCK / rate
+    blk.host_time[:] = 1000.0 + (np.arange(len(blk)) // block + 1) * block / rate
     ctx = zmq.Context()
     pub = Publisher(["tcp://127.0.0.1:0"], 1000, ctx)
     sub = ctx.socket(zmq.SUB)
@@ -94,13 +94,13 @@ def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0)
     timed(nmea, "feed", "nmea")
     total, blocks = 0.0, 0
     try:
-        for i in range(0, n, BLOCK):
+        for i in range(0, n, block):
             if i == n_warm:
                 spent.update(dict.fromkeys(spent, 0.0))
                 counts.update(pos=0, fixes=0)
                 total, blocks = 0.0, 0
             t0 = time.thread_time()
-            p.feed(blk[i : i + BLOCK])
+            p.feed(blk[i : i + block])
             total += time.thread_time() - t0
             blocks += 1
             while sub.poll(0):
@@ -118,7 +118,7 @@ def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0)
         ctx.term()
     us = 1e6
     return {
-        "blocks": blocks, "block_frames": BLOCK, "pos_messages": counts["pos"],
+        "blocks": blocks, "block_frames": block, "pos_messages": counts["pos"],
         "nmea_fixes": counts["fixes"],
         "block_us": round(total / blocks * us, 1),
         "navigator_us": round(spent["navigator"] / blocks * us, 1),
@@ -127,5 +127,5 @@ def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0)
         "pos_message_us": round(spent["publish"] / max(1, counts["pos"]) * us, 1),
         "send_us": round(spent["send"] / max(1, counts["pos"]) * us, 1),
         "nmea_fix_us": round(spent["nmea"] / max(1, counts["fixes"]) * us, 1),
-        "cpu_percent_at_25_hz": round(100 * total / blocks * 25, 2),
+        "wakeups_hz": wakeups_hz, "cpu_percent": round(100 * total / blocks * wakeups_hz, 2),
     }  # fmt: skip

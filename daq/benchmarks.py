@@ -82,9 +82,13 @@ def bench_smoother(laps: int) -> dict:
     return {"samples_per_s": len(samples) / total, "segments": len(nav.pop_segments())}
 
 
-def smoother_batches(laps: int, batch: int = 20) -> dict:
-    """Filter plus smoother in batches of ``batch`` samples (a 40 ms read at 500 Hz:
-    what the daemon feeds), process CPU time."""
+def smoother_batches(laps: int, batch: int | None = None) -> dict:
+    """Filter plus smoother in batches of ``batch`` samples (None: a read of the default
+    ``[daemon] read_period_ms`` at 500 Hz, what the daemon feeds), process CPU time."""
+    if batch is None:
+        from daq.config import DaemonSection
+
+        batch = round(RATE * DaemonSection().read_period_ms / 1000)
     samples, marks, earth = laps_data(laps)
     nav = make_navigator(NavConfig(strategy="smoother"), earth)
     for m in marks:
@@ -95,7 +99,8 @@ def smoother_batches(laps: int, batch: int = 20) -> dict:
         nav.process(samples[i : i + batch])
     total = time.process_time() - t0
     rate = (len(samples) - batch) / total
-    return {"samples_per_s": rate, "cpu_percent_at_500hz": 100.0 * RATE / rate}
+    return {"samples_per_s": rate, "cpu_percent_at_500hz": 100.0 * RATE / rate,
+            "batch": batch}
 
 
 #: issue 14's targets for the files benchmark: replay's time over pandas' read of the

@@ -152,7 +152,7 @@ class DaemonSection(_Model):
     read_frames: int = Field(1024, ge=1, le=65536,
                              description="frames asked of the source per read")  # fmt: skip
     read_period_ms: float = Field(
-        40.0, ge=0, le=50, description="shortest interval between source reads, ms (0: at once)"
+        50.0, ge=0, le=50, description="shortest interval between source reads, ms (0: at once)"
     )
     batch_ms: float = Field(
         10.0,

@@ -455,7 +455,9 @@ class Daemon:
         self._rate_measured = 0.0
         frames_at_status = 0
         hb_at_wd, loops = self.acq.heartbeat, 0
-        timeout_ms = 50  # the acquisition thread pings when frames are due
+        # the acquisition thread pings when frames are due: the timeout is for a quiet
+        # device, and longer than a read period so that it never races the next ping
+        timeout_ms = 100
         try:
             while not self._stop:
                 try:

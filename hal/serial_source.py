@@ -80,7 +80,7 @@ class SerialSource(Source):
             if not ready:
                 return FrameBlock.empty(0, self.nch)
             # what waits, in one read of the non-blocking fd: pyserial's read would ask
-            # the size (an ioctl) and select again first, 60 us a read of the 25 a second
+            # the size (an ioctl) and select again first, 60 us a read of the 20 a second
             data = os.read(fd, READ_MAX)
             now = time.monotonic()
             if not data:  # readable with nothing to read: a hang-up (pyserial's words)

@@ -249,7 +249,9 @@ def test_bench_publish_feeds_the_daemons_pipeline_in_its_blocks():
     from daq import bench_publish
 
     r = bench_publish.run(seconds=4.0, warmup=2.0)
-    assert r["blocks"] == 100 and r["pos_messages"] == 200  # 4 s: 2000 frames, 1 in 10
+    # the default read period's blocks: 4 s are 2000 frames, 1 in 10 published
+    assert r["block_frames"] == 25 and r["wakeups_hz"] == 20
+    assert r["blocks"] == 80 and r["pos_messages"] == 200
     assert 19 <= r["nmea_fixes"] <= 21
     assert all(r[k] > 0 for k in ("block_us", "navigator_us", "publish_us", "nmea_us",
                                   "pos_message_us", "send_us", "nmea_fix_us"))  # fmt: skip

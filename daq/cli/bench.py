@@ -112,7 +112,8 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
             f"{x / RATE:,.0f}x real time")  # fmt: skip
     if "smoother_daemon" in report:
         x = report["smoother_daemon"]
-        add("filter + smoother, the daemon's batches of 20", x["samples_per_s"], "samples/s",
+        add(f"filter + smoother, the daemon's batches of {x['batch']}", x["samples_per_s"],
+            "samples/s",
             f"{x['cpu_percent_at_500hz']:.1f} % of a core at {RATE:g} Hz")  # fmt: skip
     for name, x in report.get("decoders", {}).items():
         add(f"decoder {name}", x["frames_per_s"], "frames/s",
@@ -141,7 +142,7 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
     if "publish" in report:
         x = report["publish"]
         add("loop wake-up: pipeline feed", x["block_us"], "us", f"{x['block_frames']} frames; "
-            f"{x['cpu_percent_at_25_hz']:.2f} % of a core at 25 a second (warm)", "{:.0f}")
+            f"{x['cpu_percent']:.2f} % of a core at {x['wakeups_hz']:g} a second (warm)", "{:.0f}")
         for key, what in (("navigator_us", "navigator"), ("publish_us", "pos messages"),
                           ("nmea_us", "NMEA feed")):  # fmt: skip
             add(f"loop wake-up: {what}", x[key], "us", "", "{:.0f}")
