@@ -51,7 +51,9 @@ class Daemon:
         )
         env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
         env.pop("NOTIFY_SOCKET", None)
-        self.log = open(tmp_path / "daemon.log", "w+")  # noqa: SIM115
+        # appending: the daemon shares this file's offset, and output()'s seek(0) would
+        # otherwise put its next line over the log's first ones
+        self.log = open(tmp_path / "daemon.log", "a+")  # noqa: SIM115
         self.proc = subprocess.Popen(
             [*(wrap or []), sys.executable, "-m", "daq.cli", "run", "--config", str(cfg),
              "--no-status-line"],

@@ -135,7 +135,9 @@ class Running:
                        + f'\n[recording]\ndirectory = "{tmp_path / "rec"}"\n'
                        '[source]\nkind = "fake"\n[button]\nsource = "none"\n'
                        + ("" if "[web]" in text else f"[web]\nport = {free_port()}\n"))  # fmt: skip
-        self.log = open(tmp_path / "daemon.log", "w+")  # noqa: SIM115
+        # appending: the daemon shares this file's offset, and output()'s seek(0) would
+        # otherwise put its next line over the log's first ones
+        self.log = open(tmp_path / "daemon.log", "a+")  # noqa: SIM115
         self.proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "run", "-c", str(cfg),
                                       "--no-status-line"], cwd=ROOT, env=env or ENV,
                                      stdout=self.log, stderr=subprocess.STDOUT)  # fmt: skip
