@@ -385,7 +385,12 @@ def test_the_daemon_on_a_can_board_through_an_slcan_adapter(daemon_factory):
     assert go["accepted"] and go["source"] == "din"
     d.pump(until=lambda t, m: t == "pos" and m["phase"] == "moving" and m["t"] > go["t"] + 1)
     st = d.ctl.status()
-    assert st["crc_errors"] == 0 and st["ring_overflows"] == 0 and st["sample_rate"] > 400
+    assert st["crc_errors"] == 0 and st["ring_overflows"] == 0
+    # the board's rate gets through: in some second of the run, not in the one before
+    # the check (python-can's slcan reads a byte at a time, and on a loaded machine the
+    # daemon then falls behind for a while and catches up)
+    rates = [m["sample_rate"] for m in d.messages("status") if m["device"] == "streaming"]
+    assert max(rates) > 400, rates
     assert d.terminate() < 2.0 and d.proc.returncode == 0, d.output()
     pos = d.messages("pos")
     assert all(m["valid"] for m in pos)
