@@ -32,7 +32,8 @@ import zmq
 
 def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0) -> dict:
     """Feed ``seconds`` of the fake board after ``warmup`` s; returns the figures."""
-    from daq.config import DaemonSection, parse_config
+    from daq.benchmarks import daemon_batch
+    from daq.config import parse_config
     from daq.nmea import NmeaFeed, NmeaServer
     from daq.pipeline import Pipeline
     from daq.publisher import Publisher
@@ -41,8 +42,8 @@ def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0)
     from hal.sim import Scenario
 
     rate = 500.0
-    wakeups_hz = 1000.0 / DaemonSection().read_period_ms
-    block = round(rate / wakeups_hz)  # frames a read
+    block = daemon_batch(rate)  # frames a read
+    wakeups_hz = rate / block
     cfg = parse_config({"navigation": {"origin": {"latitude": 35.7, "longitude": 139.7,
                                                   "height": 40.0}}})  # fmt: skip
     board = FakeBoard.from_sim(scenario=Scenario(interval=10.0, seed=3))

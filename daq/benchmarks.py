@@ -82,13 +82,18 @@ def bench_smoother(laps: int) -> dict:
     return {"samples_per_s": len(samples) / total, "segments": len(nav.pop_segments())}
 
 
+def daemon_batch(rate: float = RATE) -> int:
+    """Frames in one of the daemon's reads at the default ``[daemon] read_period_ms``."""
+    from daq.config import DaemonSection
+
+    return round(rate * DaemonSection().read_period_ms / 1000)
+
+
 def smoother_batches(laps: int, batch: int | None = None) -> dict:
     """Filter plus smoother in batches of ``batch`` samples (None: a read of the default
     ``[daemon] read_period_ms`` at 500 Hz, what the daemon feeds), process CPU time."""
     if batch is None:
-        from daq.config import DaemonSection
-
-        batch = round(RATE * DaemonSection().read_period_ms / 1000)
+        batch = daemon_batch()
     samples, marks, earth = laps_data(laps)
     nav = make_navigator(NavConfig(strategy="smoother"), earth)
     for m in marks:

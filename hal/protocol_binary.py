@@ -24,14 +24,9 @@ import ins  # noqa: F401 - first: its import finder keeps a stale build of hal.w
 from hal import wire
 from hal.frames import FrameBlock
 from hal.health import CounterTrack, Health
-from hal.wire import EOF, FIXED, HEADER, SOF
+from hal.wire import EOF, FIXED, SOF, frame_length
 
 COUNTER_BITS = 32
-
-
-def frame_length(nch: int = 6) -> int:
-    """Bytes in one frame of ``nch`` channels."""
-    return HEADER + FIXED + 3 * nch + 3
 
 
 def crc16_ccitt(data: bytes, init: int = 0xFFFF) -> int:

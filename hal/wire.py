@@ -22,6 +22,11 @@ HEADER = 2  # SOF, LEN
 FIXED = 6  # counter u32 + din u16
 
 
+def frame_length(nch: int = 6) -> int:
+    """Bytes in one frame of ``nch`` channels."""
+    return HEADER + FIXED + 3 * nch + 3
+
+
 def scan(buf: cython.uchar[:], data, n: cython.Py_ssize_t, nch: cython.Py_ssize_t,
          raw: cython.uint[:], din: cython.ushort[:], counts: cython.int[:, :],
          ) -> tuple:  # fmt: skip
@@ -38,7 +43,7 @@ def scan(buf: cython.uchar[:], data, n: cython.Py_ssize_t, nch: cython.Py_ssize_
     A candidate that fails is skipped one byte at a time, so a frame behind garbage or a
     dropped byte is still found; a partial frame whose LEN already rules it out is
     skipped too (the decoder's rules, ``hal.protocol_binary``)."""
-    L: cython.Py_ssize_t = HEADER + FIXED + 3 * nch + 3
+    L: cython.Py_ssize_t = frame_length(nch)
     lenb: cython.int = FIXED + 3 * nch
     crc = binascii.crc_hqx
     i: cython.Py_ssize_t = 0
