@@ -13,6 +13,7 @@ at a few hundred microseconds it is far below one sample (2 ms).
 
 from __future__ import annotations
 
+import statistics
 from collections import deque
 
 import numpy as np
@@ -72,25 +73,40 @@ class ClockSync:
             self._publish()
 
     def _fit(self) -> None:
-        pts = list(self._bins)
+        pts = self._bins
         if len(pts) < 2:
             c, t = pts[-1]
             self.offset = (t - self._t0) - (c - self._c0) * self.period
             return
-        c = np.array([p[0] for p in pts]) - self._c0
-        t = np.array([p[1] for p in pts]) - self._t0
+        # a straight line by least squares on centred sums, in plain Python: for the
+        # 60 points of a window a fifth of the time numpy's lstsq and medians take
+        # (0.1 ms against 0.5 ms, twice a second in each of the daemon's two fits)
+        c0, t0 = self._c0, self._t0
+        c = [p[0] - c0 for p in pts]
+        t = [p[1] - t0 for p in pts]
         for _ in range(2):  # refit without minima that sit well above the envelope
-            A = np.vstack([np.ones_like(c), c]).T
-            (off, per), *_ = np.linalg.lstsq(A, t, rcond=None)
-            r = t - (off + per * c)
-            keep = r < np.median(r) + 3 * max(np.median(np.abs(r - np.median(r))), 1e-5)
-            if keep.all() or keep.sum() < 2:
+            n = len(c)
+            mc, mt = sum(c) / n, sum(t) / n
+            sxx = sxy = 0.0
+            for ci, ti in zip(c, t, strict=True):
+                dc = ci - mc
+                sxx += dc * dc
+                sxy += dc * (ti - mt)
+            per = sxy / sxx
+            off = mt - per * mc
+            r = [ti - (off + per * ci) for ci, ti in zip(c, t, strict=True)]
+            med = statistics.median(r)
+            lim = med + 3 * max(statistics.median([abs(x - med) for x in r]), 1e-5)
+            keep = [x < lim for x in r]
+            if all(keep) or sum(keep) < 2:
                 break
-            c, t = c[keep], t[keep]
+            c = [ci for ci, k in zip(c, keep, strict=True) if k]
+            t = [ti for ti, k in zip(t, keep, strict=True) if k]
         if abs(per / self.nominal_period - 1) < 2e-3:  # reject nonsense (> 2000 ppm)
-            self.period, self.offset = float(per), float(off)
+            self.period, self.offset = per, off
         # The fit runs through the middle of the minima; lower it onto the envelope.
-        self.offset += float(min(0.0, (t - (self.offset + self.period * c)).min()))
+        per, off = self.period, self.offset
+        self.offset += min(0.0, min(ti - (off + per * ci) for ci, ti in zip(c, t, strict=True)))
 
     def _publish(self) -> None:
         self._snap = (self._c0, self._t0, self.offset, self.period)  # one atomic store
