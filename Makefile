@@ -4,7 +4,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-KERNELS := ins/strapdown.py ins/eskf.py ins/smoother.py hal/sim/signal.py hal/wire.py ins/strapdown.pxd ins/eskf.pxd
+KERNELS := ins/strapdown.py ins/eskf.py ins/smoother.py hal/sim/signal.py hal/wire.py ins/geodetic.py ins/strapdown.pxd ins/eskf.pxd
 
 .PHONY: run test lint bench build clean
 

@@ -1,9 +1,21 @@
 """Builds the compiled loops (``ins.kernels``): C extensions made by Cython from the
 modules' own Python source, optional: without a C compiler the source runs as is."""
 
+import ast
+from pathlib import Path
+
 from setuptools import Extension, setup
 
-KERNELS = ["ins.strapdown", "ins.eskf", "ins.smoother", "hal.sim.signal", "hal.wire"]
+
+def kernels() -> list[str]:
+    """``ins.kernels.MODULES``, read from its source (the package is not importable while
+    it is being built): the one list of the compiled modules."""
+    tree = ast.parse((Path(__file__).parent / "ins" / "kernels.py").read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", "") == "MODULES"
+                                                for t in node.targets):  # fmt: skip
+            return list(ast.literal_eval(node.value))
+    raise RuntimeError("ins/kernels.py defines no MODULES")
 
 
 def extensions():
@@ -14,7 +26,7 @@ def extensions():
     # -ffp-contract=off: no fused multiply-add, so the compiled loops give the same
     # IEEE results as the source run by Python
     exts = [Extension(m, [m.replace(".", "/") + ".py"], optional=True,
-                      extra_compile_args=["-O3", "-ffp-contract=off"]) for m in KERNELS]
+                      extra_compile_args=["-O3", "-ffp-contract=off"]) for m in kernels()]
     # indices are in range by construction: no bounds, negative-index or initialisation
     # checks in the loops; division keeps Python's semantics (ZeroDivisionError)
     directives = {"boundscheck": False, "wraparound": False, "initializedcheck": False,

@@ -154,97 +154,56 @@ def _frame(lat: float, lon: float, h: float, declination: float) -> GeodeticFram
 
 
 class GeodeticFrame:
-    """Σ(XYZ) of one origin -> WGS84, with the origin's terms computed once: the
-    declination's rotation, the tangent plane's axes and the origin in ECEF.
+    """Σ(XYZ) of one origin -> WGS84, with the origin's terms computed once (the
+    declination's rotation, the tangent plane's axes, the origin in ECEF) into the
+    compiled :class:`ins.geodetic.TangentPlane`.
 
-    :meth:`arrays` takes (n,3) positions; :meth:`point` one position in scalar math
-    (20 us instead of the arrays' 65 us of numpy calls for a few points: the daemon's
-    published samples, an NMEA fix). Both evaluate the same expressions with numpy's
-    functions, so they give the same bits, and the bits of pymap3d's ``enu2ecef``
-    followed by :func:`ecef_to_geodetic` (tests/test_geodesy.py)."""
+    :meth:`arrays` takes (n,3) positions (exports); :meth:`point` one position (the
+    daemon's published samples, an NMEA fix), a microsecond each. Both run the same
+    loop, so they give the same bits, and the bits of pymap3d's ``enu2ecef`` followed by
+    :func:`ecef_to_geodetic` (tests/test_geodesy.py)."""
 
     def __init__(self, latitude: float, longitude: float, height: float,
                  declination: float = 0.0):  # fmt: skip
         import pymap3d
 
-        d = math.radians(declination)  # as local_to_enu
-        self._sd, self._cd = math.sin(d), math.cos(d)
-        lat0, lon0 = np.radians(latitude), np.radians(longitude)  # as pymap3d's enu2uvw
-        self._clat, self._slat = float(np.cos(lat0)), float(np.sin(lat0))
-        self._clon, self._slon = float(np.cos(lon0)), float(np.sin(lon0))
-        self._ecef0 = tuple(float(v) for v in pymap3d.geodetic2ecef(
-            latitude, longitude, height, deg=True))  # fmt: skip
+        from ins.geodetic import TangentPlane
 
-    def _ecef(self, x, y, z):
-        # Σ(XYZ) -> ENU (local_to_enu), then pymap3d's enu2uvw and its shift, term by term
-        s, c = self._sd, self._cd
-        e, n = x * s - y * c, x * c + y * s
-        t = self._clat * z - self._slat * n
-        w = self._slat * z + self._clat * n
-        u = self._clon * t - self._slon * e
-        v = self._slon * t + self._clon * e
-        x0, y0, z0 = self._ecef0
-        return x0 + u, y0 + v, z0 + w
+        d = math.radians(declination)  # as local_to_enu
+        lat0, lon0 = np.radians(latitude), np.radians(longitude)  # as pymap3d's enu2uvw
+        ecef0 = pymap3d.geodetic2ecef(latitude, longitude, height, deg=True)
+        self._plane = TangentPlane(
+            math.sin(d), math.cos(d), float(np.cos(lat0)), float(np.sin(lat0)),
+            float(np.cos(lon0)), float(np.sin(lon0)), *(float(v) for v in ecef0),
+        )  # fmt: skip
 
     def arrays(self, xyz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(n,3) or (3,) positions (m) -> (lat deg, lon deg, h m), each (n,). Up to
-        three positions go point by point: 20 us each against 65 us for the arrays'
-        numpy calls (the same bits either way)."""
+        """(n,3) or (3,) positions (m) -> (lat deg, lon deg, h m), each (n,)."""
         p = _as_points(xyz)
-        if 0 < len(p) <= 3:
-            rows = [self.point(*r) for r in p.tolist()]
-            return tuple(np.array(c) for c in zip(*rows, strict=True))
-        return _heikkinen(*self._ecef(p[:, 0], p[:, 1], p[:, 2]))
+        out = np.empty_like(p)
+        self._plane.arrays(p, out)
+        return out[:, 0], out[:, 1], out[:, 2]
 
     def point(self, x: float, y: float, z: float) -> tuple[float, float, float]:
         """One position (m) -> (lat deg, lon deg, h m) as floats."""
-        lat, lon, h = _heikkinen(*self._ecef(np.float64(x), np.float64(y), np.float64(z)))
-        return float(lat), float(lon), float(h)
+        return self._plane.point(x, y, z)
 
 
 def ecef_to_geodetic(x, y, z) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """WGS84 ECEF (m) -> (latitude deg, longitude deg in [-180, 180), ellipsoidal height
     m), each (n,): Heikkinen's closed form (1982), exact (no iteration) for points
-    above a few km below the surface.
+    above a few km below the surface (``ins.geodetic``).
 
     Ours rather than a library's for the daemon's publish rate: pymap3d's
-    ``ecef2geodetic`` takes 157 us a call on a few points and this 48 (the two agree to
-    1e-13 deg and 5 nm, tests/test_geodesy.py); PROJ's is as fast but loading PROJ
+    ``ecef2geodetic`` takes 157 us a call on a few points and this one 1 (the two agree
+    to 1e-13 deg and 5 nm, tests/test_geodesy.py); PROJ's is as fast but loading PROJ
     costs the daemon 13 MB, so PROJ is loaded only for a grid."""
-    x, y, z = (np.atleast_1d(np.asarray(v, float)) for v in (x, y, z))
-    return _heikkinen(x, y, z)
+    from ins.geodetic import ecef_to_geodetic as kernel
 
-
-def _heikkinen(x, y, z):
-    """Heikkinen's form on arrays or on numpy float64 scalars alike. Beyond + - * / (the
-    same IEEE operations either way) only numpy's ufuncs, which run the same loop for a
-    scalar as for an array's element (numpy's ``**`` of a scalar would take libm's pow
-    where an array's may take a SIMD one), so a point gives the bits it has in an
-    array."""
-    from ins.earth import WGS84_A as a
-    from ins.earth import WGS84_E2 as e2
-
-    b2 = a * a * (1.0 - e2)
-    ep2 = e2 / (1.0 - e2)
-    p = np.hypot(x, y)
-    f = 54.0 * b2 * z * z
-    g = p * p + (1.0 - e2) * z * z - e2 * (a * a - b2)
-    c = e2 * e2 * f * p * p / np.power(g, 3.0)  # a ufunc, not a scalar's ** (see above)
-    s = np.cbrt(1.0 + c + np.sqrt(c * c + 2.0 * c))
-    k = s + 1.0 + 1.0 / s
-    pp = f / (3.0 * k * k * g * g)
-    q = np.sqrt(1.0 + 2.0 * e2 * e2 * pp)
-    # at a pole the root's argument is 0 less rounding: clipped, the form stays exact
-    r0 = -pp * e2 * p / (1.0 + q) + np.sqrt(np.maximum(
-        0.5 * a * a * (1.0 + 1.0 / q) - pp * (1.0 - e2) * z * z / (q * (1.0 + q))
-        - 0.5 * pp * p * p, 0.0))  # fmt: skip
-    t = p - e2 * r0
-    u, v = np.sqrt(t * t + z * z), np.sqrt(t * t + (1.0 - e2) * z * z)
-    z0 = b2 * z / (a * v)
-    h = u * (1.0 - b2 / (a * v))
-    lat = np.degrees(np.arctan2(z + ep2 * z0, p))
-    lon = (np.degrees(np.arctan2(y, x)) + 180.0) % 360.0 - 180.0  # across the antimeridian
-    return lat, lon, h
+    ecef = np.column_stack([np.atleast_1d(np.asarray(v, float)) for v in (x, y, z)])
+    out = np.empty_like(ecef)
+    kernel(ecef, out)
+    return out[:, 0], out[:, 1], out[:, 2]
 
 
 def geodetic_to_local(lat, lon, h, origin: Origin) -> np.ndarray:

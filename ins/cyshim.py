@@ -2,9 +2,10 @@
 uncompiled where Cython is not installed.
 
 The per-sample and per-epoch loops (``ins.strapdown``, ``ins.eskf``, ``ins.smoother``,
-``hal.sim.signal``, ``hal.wire``) are Python annotated with Cython types. Built (``pip
-install`` with a C compiler at hand), each is a C extension; otherwise the same source runs as
-Python, with these stand-ins making the annotations and decorators no-ops. Both give
+``hal.sim.signal``, ``hal.wire``, ``ins.geodetic``) are Python annotated with Cython
+types. Built (``pip install`` with a C compiler at hand), each is a C extension;
+otherwise the same source runs as Python, with these stand-ins making the annotations
+and decorators no-ops. Both give
 bit-identical results (see ``ins.kernels``).
 """
 
@@ -24,7 +25,7 @@ class _Type:
 
 
 double = Py_ssize_t = bint = uchar = int = long = _Type()  # noqa: A001 - Cython's names
-ushort = uint = ulonglong = _Type()
+ushort = uint = ulonglong = const = _Type()
 
 
 def _decorator(*args, **kwargs):
@@ -48,7 +49,7 @@ class _NoGil:
 
 nogil = _NoGil()
 boundscheck = wraparound = cdivision = initializedcheck = nonecheck = _decorator
-cfunc = ccall = inline = locals = exceptval = final = _decorator
+cfunc = ccall = inline = locals = exceptval = final = cclass = _decorator
 
 
 def cast(_type, value):

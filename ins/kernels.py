@@ -2,7 +2,8 @@
 
 The loops that visit every sample or every filter epoch (the strap-down step, the
 filter and its detector, the smoother, the simulator's sensor filters) and every frame
-of a serial board (``hal.wire``) live in the modules of ``MODULES``: Python annotated
+of a serial board (``hal.wire``), and the geodetic coordinates of every published
+position (``ins.geodetic``) live in the modules of ``MODULES``: Python annotated
 with Cython's types. Installed with a C compiler at hand, each is built into a C
 extension from its own source; without one the same source runs as Python. There is
 one implementation of each formula, and the two give bit-identical results: the same
@@ -27,7 +28,8 @@ import sys
 import warnings
 from pathlib import Path
 
-MODULES = ("ins.strapdown", "ins.eskf", "ins.smoother", "hal.sim.signal", "hal.wire")
+MODULES = ("ins.strapdown", "ins.eskf", "ins.smoother", "hal.sim.signal", "hal.wire",
+           "ins.geodetic")
 _ROOT = Path(__file__).resolve().parents[1]
 
 

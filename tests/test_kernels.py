@@ -161,3 +161,41 @@ def test_the_wire_scan_gives_its_sources_frames_on_a_damaged_stream():
     k, used, bad, crcerr, steady = outs[0][0]
     assert 300 < k < n and crcerr > 0 and bad > 0 and steady == 0
     assert used < len(data) - 7
+
+
+def test_the_geodetic_loop_gives_its_sources_bits_and_nan_where_it_has_no_value():
+    """ins.geodetic compiled and its source run by Python: the same bits on points from
+    a mine to orbit, the poles and the antimeridian; NaN (not an exception, not a
+    number) for NaN and infinite input and near the Earth's centre."""
+    import importlib.util
+
+    import numpy as np
+
+    from ins import geodetic
+
+    spec = importlib.util.spec_from_file_location("geodetic_source",
+                                                  ROOT / "ins" / "geodetic.py")  # fmt: skip
+    source = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(source)
+    assert geodetic.__file__ != source.__file__
+    rng = np.random.default_rng(11)
+    ecef = rng.normal(0.0, 1.0, (5000, 3))
+    ecef *= (6.4e6 + rng.uniform(-3e3, 4e7, (5000, 1))) / np.linalg.norm(ecef, axis=1)[:, None]
+    ecef[:8] = [[0, 0, 6.36e6], [0, 0, -6.36e6], [-6.378e6, 0.0, 0.0], [-6.378e6, -1e-9, 0.0],
+                [np.nan, 0, 0], [np.inf, 0, 0], [0, 0, 0], [1e4, 2e4, -3e4]]  # fmt: skip
+    xyz = rng.normal(0.0, 1.0, (5000, 3)) * 10.0 ** rng.uniform(-3, 4.5, (5000, 1))
+    outs = []
+    for mod in (geodetic, source):
+        a = np.empty_like(ecef)
+        mod.ecef_to_geodetic(ecef, a)
+        plane = mod.TangentPlane(0.1, 0.99, 0.8, 0.6, -0.5, 0.86, -3.9e6, 3.3e6, 3.7e6)
+        b = np.empty_like(xyz)
+        plane.arrays(xyz, b)
+        c = np.array([plane.point(*r) for r in xyz[:50].tolist()])
+        assert np.array_equal(c, b[:50])  # a point has the bits it has in an array
+        outs.append((a.tobytes(), b.tobytes()))
+    assert outs[0] == outs[1]
+    assert np.all(np.isnan(a[4:7])) and np.all(np.isnan(a[7]))  # NaN, inf, the centre
+    assert a[0, 0] == 90.0 and a[1, 0] == -90.0 and a[2, 1] == a[3, 1] == -180.0
+    assert np.all(np.isfinite(a[np.r_[0:4, 8:5000]]))
+    assert np.all((a[:, 1] >= -180.0) & (a[:, 1] < 180.0) | np.isnan(a[:, 1]))
