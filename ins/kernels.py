@@ -12,9 +12,9 @@ libm. Compiled, a survey of an hour is navigated and smoothed in seconds and a 5
 daemon spends a fraction of a percent of a core on it; uncompiled it is correct but
 tens of times slower.
 
-If a compiled module is older than its source (an edit not rebuilt: ``make build``),
-none is used (they call each other at C level): the sources run instead, with a
-warning, so code and results always agree. ``INSD_PURE=1`` in the environment runs
+If a compiled module is older than its source in a source tree (an edit not rebuilt:
+``make build``), none is used (they call each other at C level): the sources run
+instead, with a warning, so code and results always agree. ``INSD_PURE=1`` in the environment runs
 the sources too (tests compare).
 """
 
@@ -44,6 +44,11 @@ def _paths(name: str) -> tuple[Path, Path | None]:
 
 
 _sources: bool | None = None  # decided at the first import of one of MODULES
+# a source tree (setup.py beside the packages: a checkout, an editable install), where a
+# source can be edited after its build. An installed package was built from its own
+# sources by pip, and a wheel's files take the time they are unpacked, in any order: a
+# source a millisecond newer than its extension there is not an edit.
+_SOURCE_TREE = (_ROOT / "setup.py").exists()
 
 
 def _want_source() -> bool:
@@ -52,7 +57,8 @@ def _want_source() -> bool:
         _sources = os.environ.get("INSD_PURE") == "1"
         for name in MODULES:
             src, ext = _paths(name)
-            if not _sources and ext is not None and src.stat().st_mtime > ext.stat().st_mtime:
+            if (not _sources and _SOURCE_TREE and ext is not None
+                    and src.stat().st_mtime > ext.stat().st_mtime):  # fmt: skip
                 warnings.warn(f"{ext.name} is older than {src.name}: running the sources of "
                               "the compiled loops (rebuild: make build)", stacklevel=4)  # fmt: skip
                 _sources = True

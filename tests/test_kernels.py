@@ -77,6 +77,7 @@ def test_a_compiled_module_older_than_its_source_is_not_used(tmp_path):
     # an edit not rebuilt: the sources run, with a warning, never stale C
     for pkg in ("ins", "hal"):
         shutil.copytree(ROOT / pkg, tmp_path / pkg)
+    shutil.copy(ROOT / "setup.py", tmp_path)  # a source tree
     (tmp_path / "ins" / "strapdown.py").touch()
     code = ("import warnings; warnings.simplefilter('error'); import ins.strapdown")
     env = dict(os.environ, PYTHONPATH=str(tmp_path))
@@ -87,6 +88,24 @@ def test_a_compiled_module_older_than_its_source_is_not_used(tmp_path):
     out = subprocess.run([sys.executable, "-W", "ignore", "-c", code], capture_output=True,
                          text=True, env=env, cwd=tmp_path, timeout=60).stdout.split()  # fmt: skip
     assert out[0].endswith("strapdown.py") and out[1].endswith("eskf.py")  # all, or none
+
+
+def test_an_installed_package_runs_compiled_whatever_its_files_times(tmp_path):
+    # pip unpacks a wheel's files in its own order, each with the time it was written:
+    # a source a moment newer than its extension is no edit there (the trailer's install,
+    # docs/daemon.md, ran every loop as Python before this)
+    site = tmp_path / "site-packages"
+    for pkg in ("ins", "hal"):
+        shutil.copytree(ROOT / pkg, site / pkg, ignore=shutil.ignore_patterns("*.c"))
+    for name in kernels.MODULES:
+        (site / (name.replace(".", "/") + ".py")).touch()
+    code = ("import warnings; warnings.simplefilter('error'); from ins import kernels; "
+            "print(all(kernels.compiled().values()))")
+    env = dict(os.environ, PYTHONPATH=str(site))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, cwd=tmp_path, timeout=60)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "True"
 
 
 def test_the_daemon_loads_no_compiler():
