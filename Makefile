@@ -4,7 +4,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-KERNELS := ins/strapdown.py ins/eskf.py ins/smoother.py hal/sim/signal.py hal/wire.py ins/geodetic.py ins/strapdown.pxd ins/eskf.pxd
+KERNELS := ins/strapdown.py ins/eskf.py ins/smoother.py hal/sim/signal.py hal/wire.py hal/affine.py ins/geodetic.py ins/strapdown.pxd ins/eskf.pxd
 
 .PHONY: run test lint bench build clean
 
@@ -32,4 +32,4 @@ bench: $(BIN)/.built
 	$(BIN)/insd bench
 
 clean:
-	rm -rf $(VENV) build *.egg-info ins/*.c ins/*.so hal/sim/*.c hal/sim/*.so hal/wire.c hal/wire.*.so
+	rm -rf $(VENV) build *.egg-info ins/*.c ins/*.so hal/sim/*.c hal/sim/*.so hal/*.c hal/*.so

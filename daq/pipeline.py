@@ -228,7 +228,7 @@ class Pipeline:
             self._samples = np.empty((max(n, 2 * self._samples.shape[0]), 7))
         s = self._samples[:n]
         np.divide(blk.counter, self.rate, out=s[:, 0])
-        s[:, 1:7] = self.cal.apply(blk.counts)
+        self.cal.apply_into(blk.counts, s, 1)
         self._check_gap(blk)
         if self.button is not None:
             for m in self.button.process(blk):

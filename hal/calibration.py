@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hal import affine
 from hal.config import CalibrationConfig, TriadConfig
 
 DEG = math.pi / 180.0
@@ -48,6 +49,10 @@ class Calibration:
             self._triad(config.accel, config.g),
             self._triad(config.gyro, DEG),
         ]
+        # the maps as hal.affine takes them: channels, G and h of both triads stacked
+        self._chans = np.array([ch for ch, _, _ in self._maps], dtype=np.int32)
+        self._G = np.array([G for _, G, _ in self._maps])
+        self._h = np.array([h for _, _, h in self._maps])
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> Calibration:
@@ -68,15 +73,35 @@ class Calibration:
 
     def apply(self, counts: np.ndarray) -> np.ndarray:
         """(n, nch) counts -> (n, 6) float64 ``[ax, ay, az, gx, gy, gz]`` (m/s^2, rad/s)."""
+        counts = self._counts(counts)
+        out = np.empty((counts.shape[0], 6))
+        affine.triads(counts, self._chans, self._G, self._h, out, 0)
+        return out
+
+    def apply_into(self, counts: np.ndarray, out: np.ndarray, col: int = 0) -> None:
+        """:meth:`apply` written to ``out[:, col:col + 6]`` (float64, n rows): no array
+        made, for the live loop (``daq.pipeline``: the columns after the time)."""
+        counts = self._counts(counts)
+        if out.shape[0] != counts.shape[0] or out.shape[1] < col + 6 or col < 0:
+            raise ValueError(f"out: {out.shape} has no room for {counts.shape[0]} rows "
+                             f"of 6 columns from column {col}")  # fmt: skip
+        affine.triads(counts, self._chans, self._G, self._h, out, col)
+
+    def _counts(self, counts) -> np.ndarray:
+        """ADC counts as int32 (n, nch), checked: whole numbers (floats holding them are
+        taken; a fraction is no count: volts or SI passed by mistake) and enough
+        channels."""
         counts = np.atleast_2d(counts)
+        if counts.dtype.kind == "f" and not np.array_equal(counts, np.rint(counts)):
+            raise TypeError("counts: whole ADC counts expected, these have fractions "
+                            "(volts or SI?)")  # fmt: skip
+        if counts.dtype.kind not in "iuf":
+            raise TypeError(f"counts: whole ADC counts expected, not {counts.dtype}")
         if counts.shape[1] < self.nch_min:
             raise ValueError(
                 f"calibration needs {self.nch_min} channels, frames have {counts.shape[1]}"
             )
-        out = np.empty((counts.shape[0], 6))
-        for k, (ch, G, h) in enumerate(self._maps):
-            out[:, 3 * k : 3 * k + 3] = counts[:, ch].astype(np.float64) @ G.T + h
-        return out
+        return counts if counts.dtype == np.int32 else counts.astype(np.int32)
 
     def to_counts(self, si: np.ndarray, nch: int = 6) -> np.ndarray:
         """The inverse: (n, 6) SI -> (n, nch) int32 counts (rounded, clipped to 24 bits)."""

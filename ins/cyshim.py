@@ -2,11 +2,10 @@
 uncompiled where Cython is not installed.
 
 The per-sample and per-epoch loops (``ins.strapdown``, ``ins.eskf``, ``ins.smoother``,
-``hal.sim.signal``, ``hal.wire``, ``ins.geodetic``) are Python annotated with Cython
-types. Built (``pip install`` with a C compiler at hand), each is a C extension;
-otherwise the same source runs as Python, with these stand-ins making the annotations
-and decorators no-ops. Both give
-bit-identical results (see ``ins.kernels``).
+``hal.sim.signal``, ``hal.wire``, ``hal.affine``, ``ins.geodetic``) are Python annotated
+with Cython types. Built (``pip install`` with a C compiler at hand), each is a C
+extension; otherwise the same source runs as Python, with these stand-ins making the
+annotations and decorators no-ops. Both give bit-identical results (see ``ins.kernels``).
 """
 
 from __future__ import annotations

@@ -1,16 +1,16 @@
 """The compiled loops: the modules whose per-sample and per-epoch loops are C.
 
-The loops that visit every sample or every filter epoch (the strap-down step, the
-filter and its detector, the smoother, the simulator's sensor filters) and every frame
-of a serial board (``hal.wire``), and the geodetic coordinates of every published
-position (``ins.geodetic``) live in the modules of ``MODULES``: Python annotated
-with Cython's types. Installed with a C compiler at hand, each is built into a C
-extension from its own source; without one the same source runs as Python. There is
-one implementation of each formula, and the two give bit-identical results: the same
-IEEE operations in the same order (``-ffp-contract=off``: nothing fused), the same
-libm. Compiled, a survey of an hour is navigated and smoothed in seconds and a 500 Hz
-daemon spends a fraction of a percent of a core on it; uncompiled it is correct but
-tens of times slower.
+The loops that visit every sample or every filter epoch (the strap-down step, the filter
+and its detector, the smoother, the simulator's sensor filters) and every frame of a
+serial board (``hal.wire``), the calibration of every sample (``hal.affine``) and the
+geodetic coordinates of every published position (``ins.geodetic``) live in the modules
+of ``MODULES``: Python annotated with Cython's types. Installed with a C compiler at
+hand, each is built into a C extension from its own source; without one the same source
+runs as Python. There is one implementation of each formula, and the two give
+bit-identical results: the same IEEE operations in the same order
+(``-ffp-contract=off``: nothing fused), the same libm. Compiled, a survey of an hour is
+navigated and smoothed in seconds and a 500 Hz daemon spends a fraction of a percent of
+a core on it; uncompiled it is correct but tens of times slower.
 
 If a compiled module is older than its source in a source tree (an edit not rebuilt:
 ``make build``), none is used (they call each other at C level): the sources run
@@ -29,7 +29,7 @@ import warnings
 from pathlib import Path
 
 MODULES = ("ins.strapdown", "ins.eskf", "ins.smoother", "hal.sim.signal", "hal.wire",
-           "ins.geodetic")
+           "ins.geodetic", "hal.affine")
 _ROOT = Path(__file__).resolve().parents[1]
 
 

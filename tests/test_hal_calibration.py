@@ -139,3 +139,16 @@ def test_gyro_scale_refuses_a_recording_that_never_stands_still():
     counts = turn_counts(true_board(), still_s=0.2)
     with pytest.raises(CalibrationError, match="standstill"):
         fit_gyro_scale(Calibration.load(), counts)
+
+
+def test_counts_are_integers_with_enough_channels_and_room_to_write():
+    cal = Calibration()
+    with pytest.raises(TypeError, match="whole ADC counts"):
+        cal.apply(np.full((3, 6), 0.25))  # volts or SI passed by mistake, not counts
+    assert np.array_equal(cal.apply(np.full((3, 6), 4.0)), cal.apply(np.full((3, 6), 4)))
+    with pytest.raises(ValueError, match="channels"):
+        cal.apply(np.zeros((3, 2), np.int32))
+    with pytest.raises(ValueError, match="no room"):
+        cal.apply_into(np.zeros((3, 6), np.int32), np.empty((3, 6)), 1)
+    c = np.arange(18, dtype=np.int64).reshape(3, 6) * 1000  # any integer dtype
+    assert np.array_equal(cal.apply(c), cal.apply(c.astype(np.int32)))

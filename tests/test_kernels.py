@@ -218,3 +218,37 @@ def test_the_geodetic_loop_gives_its_sources_bits_and_nan_where_it_has_no_value(
     assert a[0, 0] == 90.0 and a[1, 0] == -90.0 and a[2, 1] == a[3, 1] == -180.0
     assert np.all(np.isfinite(a[np.r_[0:4, 8:5000]]))
     assert np.all((a[:, 1] >= -180.0) & (a[:, 1] < 180.0) | np.isnan(a[:, 1]))
+
+
+def test_the_calibration_loop_gives_its_sources_bits_whatever_the_batch():
+    """hal.affine compiled and its source run by Python: the same bits, whatever the
+    rows are cut into, and the calibration's model as numpy's products give it."""
+    import importlib.util
+
+    import numpy as np
+
+    from hal import affine
+    from hal.calibration import Calibration
+
+    spec = importlib.util.spec_from_file_location("affine_source", ROOT / "hal" / "affine.py")
+    source = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(source)
+    assert affine.__file__ != source.__file__
+    cal = Calibration()
+    rng = np.random.default_rng(5)
+    counts = rng.integers(-(1 << 23), 1 << 23, (600, 8)).astype(np.int32)
+    counts[:2] = [[-(1 << 23)] * 8, [(1 << 23) - 1] * 8]
+    whole = cal.apply(counts)
+    pieces = np.empty((600, 9))
+    i = 0
+    while i < 600:  # cut at random, written from column 2 as the pipeline does from 1
+        j = min(600, i + int(rng.integers(1, 40)))
+        cal.apply_into(counts[i:j], pieces[i:j], 2)
+        i = j
+    assert whole.tobytes() == np.ascontiguousarray(pieces[:, 2:8]).tobytes()
+    src = np.empty((600, 6))
+    source.triads(counts, cal._chans, cal._G, cal._h, src, 0)
+    assert src.tobytes() == whole.tobytes()
+    for k, (ch, G, h) in enumerate(cal._maps):  # the model, by numpy's matrix product
+        want = counts[:, ch].astype(np.float64) @ G.T + h
+        np.testing.assert_allclose(whole[:, 3 * k:3 * k + 3], want, rtol=1e-14, atol=1e-12)
