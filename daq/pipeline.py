@@ -319,7 +319,8 @@ class Pipeline:
         n = len(pos)
         if self._geo is None or n == 0:
             return ([None] * n,) * 5
-        lat, lon, h = (a.tolist() for a in self._geo.arrays(pos))  # a few: point by point
+        # a few a block: point by point (a microsecond each, no arrays made)
+        lat, lon, h = (list(c) for c in zip(*[self._geo.point(*r) for r in pos], strict=True))
         if self.grid is None:
             ge = gn = [None] * n
         else:

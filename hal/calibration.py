@@ -88,20 +88,25 @@ class Calibration:
         affine.triads(counts, self._chans, self._G, self._h, out, col)
 
     def _counts(self, counts) -> np.ndarray:
-        """ADC counts as int32 (n, nch), checked: whole numbers (floats holding them are
-        taken; a fraction is no count: volts or SI passed by mistake) and enough
-        channels."""
+        """ADC counts as int32 (n, nch), checked: enough channels, and whole numbers that
+        int32 holds (any integer or float array of them is taken; a fraction, a NaN or a
+        value beyond int32 is refused: volts or SI passed by mistake, or a wrapped
+        value)."""
         counts = np.atleast_2d(counts)
-        if counts.dtype.kind == "f" and not np.array_equal(counts, np.rint(counts)):
-            raise TypeError("counts: whole ADC counts expected, these have fractions "
-                            "(volts or SI?)")  # fmt: skip
-        if counts.dtype.kind not in "iuf":
-            raise TypeError(f"counts: whole ADC counts expected, not {counts.dtype}")
         if counts.shape[1] < self.nch_min:
             raise ValueError(
                 f"calibration needs {self.nch_min} channels, frames have {counts.shape[1]}"
             )
-        return counts if counts.dtype == np.int32 else counts.astype(np.int32)
+        if counts.dtype == np.int32:  # the frames' own: nothing to check
+            return counts
+        if counts.dtype.kind not in "iuf":
+            raise TypeError(f"counts: whole ADC counts expected, not {counts.dtype}")
+        with np.errstate(invalid="ignore"):  # a NaN's cast: refused just below
+            c32 = counts.astype(np.int32)
+        if not np.array_equal(c32, counts):
+            raise ValueError("counts: whole ADC counts expected (int32); these have "
+                             "fractions, NaN or values beyond it (volts or SI?)")  # fmt: skip
+        return c32
 
     def to_counts(self, si: np.ndarray, nch: int = 6) -> np.ndarray:
         """The inverse: (n, 6) SI -> (n, nch) int32 counts (rounded, clipped to 24 bits)."""

@@ -143,8 +143,11 @@ def test_gyro_scale_refuses_a_recording_that_never_stands_still():
 
 def test_counts_are_integers_with_enough_channels_and_room_to_write():
     cal = Calibration()
-    with pytest.raises(TypeError, match="whole ADC counts"):
-        cal.apply(np.full((3, 6), 0.25))  # volts or SI passed by mistake, not counts
+    for bad in (0.25, np.nan, 2.0**40):  # volts or SI by mistake, a NaN, a wrapped value
+        with pytest.raises(ValueError, match="whole ADC counts"):
+            cal.apply(np.full((3, 6), bad))
+    with pytest.raises(ValueError, match="whole ADC counts"):
+        cal.apply(np.full((3, 6), 1 << 40, np.int64))
     assert np.array_equal(cal.apply(np.full((3, 6), 4.0)), cal.apply(np.full((3, 6), 4)))
     with pytest.raises(ValueError, match="channels"):
         cal.apply(np.zeros((3, 2), np.int32))
