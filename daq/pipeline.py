@@ -76,6 +76,8 @@ class Pipeline:
     ):
         self.nav_config = nav_config
         self.nav = make_navigator(nav_config, rate_hz=rate_hz)
+        # a stop's smoothing (20 to 40 ms live) runs after the read's positions are out
+        self.nav.strategy.lazy_smoothing = True
         self.cal = calibration
         self.survey = survey
         self.emit = emit
@@ -237,9 +239,10 @@ class Pipeline:
         if self.phase_check is not None and self.phase_check.armed:
             self._verify_phase(s, st)
         self._report_problems()
-        segs = self.nav.pop_segments()
+        segs = None
         valid = st.valid
-        if self._gap_t is not None:
+        if self._gap_t is not None:  # this read's validity needs its segments first
+            segs = self.nav.pop_segments()
             valid = self._overlay(st, segs)
         self.clock.update(int(blk.counter[-1]), float(blk.host_time[-1]))
         utc = self.clock.counter_to_host(blk.counter) + self.utc_offset
@@ -251,6 +254,8 @@ class Pipeline:
         self._publish(blk, st, valid, utc)
         for o in self.observers:
             o.states(st, valid, utc)
+        if segs is None:  # the positions are out: a stop's smoothing may run now
+            segs = self.nav.pop_segments()
         for seg in segs:
             self._segment(seg)
         self.position += n

@@ -35,6 +35,9 @@ class Strategy:
     def __init__(self, nav: Navigator) -> None:
         self.nav = nav
         self.segments: list = []  # corrected segments not yet popped
+        # a stay's smoothing run at the next pop_segments, not inside process(): a live
+        # loop publishes the read's states first (the same segments, the same bits)
+        self.lazy_smoothing = False
 
     # ---------------------------------------------------------------- phases
     def begin(self, rest: np.ndarray, t_go: float) -> None:

@@ -309,12 +309,14 @@ class FilterSmoother(Strategy):
         inputs = [x[lo - o : b - o + 1] for x in (ep.tr, ep.pf, ep.dx, ep.t)]
         inputs += [hist[s0:s1], self._nv]
         beside = background and THREADS
-        if beside:
+        later = beside or self.lazy_smoothing
+        if later:
             inputs = [x.copy() for x in inputs]
         job = _Smoothing(*inputs, lo, windows, nav.bias.copy())
-        if beside:
+        if later:  # on a thread of its own now, or at the next collect (lazy_smoothing)
             self._job = job
-            job.start()
+            if beside:
+                job.start()
         else:  # here and now, before the records it reads are compacted below
             job.run()
             self.segments += job.result()
@@ -338,9 +340,12 @@ class FilterSmoother(Strategy):
             self._hist.drop_front(s_keep)
 
     def collect(self) -> None:
-        """Publish the segments of the smoothing under way (waits for it)."""
+        """Publish the segments of the smoothing under way (waits for it), or of the one
+        waiting to be run (``lazy_smoothing``: it runs now)."""
         job, self._job = self._job, None
         if job is not None:
+            if job.ident is None:  # not started: lazy
+                job.run()
             self.segments += job.result()
 
 
