@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ins.earth import WGS84_A, WGS84_E2
 
 try:
@@ -43,11 +41,11 @@ _INF = cython.declare(cython.double, math.inf)
 @cython.cfunc
 @cython.exceptval(check=False)
 def _heikkinen(x: cython.double, y: cython.double, z: cython.double,
-               out: cython.double[:, :], i: cython.Py_ssize_t) -> cython.int:  # fmt: skip
-    """ECEF (m) -> ``out[i] = (lat deg, lon deg in [-180, 180), h m)``. NaN or infinite
-    input gives NaN out, all three; so does a point within 43 km of the Earth's centre
-    (``g <= 0``), where the form's roots have no real value (Python would raise where C
-    gives NaN)."""
+               ) -> tuple[cython.double, cython.double, cython.double]:  # fmt: skip
+    """ECEF (m) -> (lat deg, lon deg in [-180, 180), h m), a C tuple when built (no
+    object made, nothing shared between threads). NaN or infinite input gives NaN out,
+    all three; so does a point within 43 km of the Earth's centre (``g <= 0``), where the
+    form's roots have no real value (Python would raise where C gives NaN)."""
     a: cython.double = _A
     e2: cython.double = _E2
     b2: cython.double = a * a * (1.0 - e2)
@@ -56,8 +54,7 @@ def _heikkinen(x: cython.double, y: cython.double, z: cython.double,
     f: cython.double = 54.0 * b2 * z * z
     g: cython.double = p * p + (1.0 - e2) * z * z - e2 * (a * a - b2)
     if not (g > 0.0 and g < _INF):
-        out[i, 0] = out[i, 1] = out[i, 2] = _NAN
-        return 0
+        return _NAN, _NAN, _NAN
     c: cython.double = e2 * e2 * f * p * p / (g * g * g)
     s: cython.double = cbrt(1.0 + c + sqrt(c * c + 2.0 * c))
     k: cython.double = s + 1.0 + 1.0 / s
@@ -77,10 +74,7 @@ def _heikkinen(x: cython.double, y: cython.double, z: cython.double,
     lon: cython.double = atan2(y, x) * _R2D
     if lon >= 180.0:  # the antimeridian is -180
         lon -= 360.0
-    out[i, 0] = atan2(z + ep2 * z0, p) * _R2D
-    out[i, 1] = lon
-    out[i, 2] = u * (1.0 - b2 / (a * v))
-    return 0
+    return atan2(z + ep2 * z0, p) * _R2D, lon, u * (1.0 - b2 / (a * v))
 
 
 def ecef_to_geodetic(ecef: cython.const[cython.double][:, :], out: cython.double[:, :]) -> None:
@@ -89,7 +83,8 @@ def ecef_to_geodetic(ecef: cython.const[cython.double][:, :], out: cython.double
     i: cython.Py_ssize_t
     for i in range(ecef.shape[0]):
         # float(): a C double built; as Python, a float, not numpy's scalar
-        _heikkinen(float(ecef[i, 0]), float(ecef[i, 1]), float(ecef[i, 2]), out, i)
+        out[i, 0], out[i, 1], out[i, 2] = _heikkinen(
+            float(ecef[i, 0]), float(ecef[i, 1]), float(ecef[i, 2]))
 
 
 @cython.cclass
@@ -108,19 +103,17 @@ class TangentPlane:
     x0: cython.double
     y0: cython.double
     z0: cython.double
-    _one: cython.double[:, :]
 
     def __init__(self, sd: float, cd: float, clat: float, slat: float, clon: float,
                  slon: float, x0: float, y0: float, z0: float):  # fmt: skip
         self.sd, self.cd = sd, cd
         self.clat, self.slat, self.clon, self.slon = clat, slat, clon, slon
         self.x0, self.y0, self.z0 = x0, y0, z0
-        self._one = np.empty((1, 3))
 
     @cython.cfunc
     @cython.exceptval(check=False)
     def _to(self, x: cython.double, y: cython.double, z: cython.double,
-            out: cython.double[:, :], i: cython.Py_ssize_t) -> cython.int:  # fmt: skip
+            ) -> tuple[cython.double, cython.double, cython.double]:  # fmt: skip
         # Σ(XYZ) -> ENU (daq.geodesy.local_to_enu), then pymap3d's enu2uvw and its shift
         e: cython.double = x * self.sd - y * self.cd
         n: cython.double = x * self.cd + y * self.sd
@@ -128,16 +121,19 @@ class TangentPlane:
         w: cython.double = self.slat * z + self.clat * n
         u: cython.double = self.clon * t - self.slon * e
         v: cython.double = self.slon * t + self.clon * e
-        return _heikkinen(self.x0 + u, self.y0 + v, self.z0 + w, out, i)
+        return _heikkinen(self.x0 + u, self.y0 + v, self.z0 + w)
 
     def point(self, x: cython.double, y: cython.double, z: cython.double) -> tuple:
         """One position (m) -> (lat deg, lon deg, h m) as floats."""
-        o = self._one
-        self._to(x, y, z, o, 0)
-        return (float(o[0, 0]), float(o[0, 1]), float(o[0, 2]))
+        lat: cython.double
+        lon: cython.double
+        h: cython.double
+        lat, lon, h = self._to(x, y, z)
+        return (float(lat), float(lon), float(h))
 
     def arrays(self, xyz: cython.const[cython.double][:, :], out: cython.double[:, :]) -> None:
         """(n, 3) positions (m) -> ``out`` (n, 3): lat deg, lon deg, h m."""
         i: cython.Py_ssize_t
         for i in range(xyz.shape[0]):
-            self._to(float(xyz[i, 0]), float(xyz[i, 1]), float(xyz[i, 2]), out, i)
+            out[i, 0], out[i, 1], out[i, 2] = self._to(
+                float(xyz[i, 0]), float(xyz[i, 1]), float(xyz[i, 2]))
