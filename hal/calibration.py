@@ -45,14 +45,12 @@ class Calibration:
         self.config = config
         self.volts_per_count = config.adc.vref / 2 ** (config.adc.bits - 1)
         self.nch_min = 1 + max(config.accel.channels + config.gyro.channels)
-        self._maps = [
-            self._triad(config.accel, config.g),
-            self._triad(config.gyro, DEG),
-        ]
-        # the maps as hal.affine takes them: channels, G and h of both triads stacked
-        self._chans = np.array([ch for ch, _, _ in self._maps], dtype=np.int32)
-        self._G = np.array([G for _, G, _ in self._maps])
-        self._h = np.array([h for _, _, h in self._maps])
+        # the triads' maps (accelerometers, gyros) stacked, as hal.affine takes them:
+        # channels (2, 3), G (2, 3, 3) SI per count, h (2, 3) SI
+        maps = [self._triad(config.accel, config.g), self._triad(config.gyro, DEG)]
+        self._chans = np.array([ch for ch, _, _ in maps], dtype=np.int32)
+        self._G = np.array([G for _, G, _ in maps])
+        self._h = np.array([h for _, _, h in maps])
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> Calibration:
@@ -113,7 +111,7 @@ class Calibration:
         si = np.atleast_2d(np.asarray(si, dtype=np.float64))
         out = np.zeros((si.shape[0], nch), dtype=np.int32)
         lim = 2 ** (self.config.adc.bits - 1)
-        for k, (ch, G, h) in enumerate(self._maps):
+        for k, (ch, G, h) in enumerate(zip(self._chans, self._G, self._h, strict=True)):
             c = np.linalg.solve(G, (si[:, 3 * k : 3 * k + 3] - h).T).T
             out[:, ch] = np.clip(np.rint(c), -lim, lim - 1).astype(np.int32)
         return out
@@ -121,7 +119,7 @@ class Calibration:
     def resolution(self) -> np.ndarray:
         """SI change per output column when every channel moves by one count: twice the
         worst-case rounding error of :meth:`to_counts`."""
-        return np.concatenate([np.abs(G).sum(axis=1) for _, G, _ in self._maps])
+        return np.abs(self._G).sum(axis=2).ravel()
 
     def to_toml(self, header: str = "") -> str:
         """The calibration as a TOML document (what ``insd calibrate`` writes)."""
