@@ -51,6 +51,17 @@ print(json.dumps({"pos": np.concatenate(pos).tobytes().hex(), "flags": flags,
 """
 
 
+def _source(name):
+    """A module of ``kernels.MODULES`` run from its source, beside the compiled one."""
+    import importlib.util
+
+    path = ROOT / (name.replace(".", "/") + ".py")
+    spec = importlib.util.spec_from_file_location(name.replace(".", "_") + "_source", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def _survey(strategy, pure):
     env = dict(os.environ, PYTHONPATH=str(ROOT), INSD_PURE="1" if pure else "0")
     proc = subprocess.run([sys.executable, "-c", _SURVEY, strategy], capture_output=True,
@@ -147,16 +158,12 @@ def test_the_daemon_imports_no_study_and_no_plotting():
 def test_the_wire_scan_gives_its_sources_frames_on_a_damaged_stream():
     """hal.wire compiled and its source run by Python: the same frames, counts and
     leftovers on a stream with garbage, flipped bits, dropped bytes and a counter jump."""
-    import importlib.util
-
     import numpy as np
 
     from hal import wire
     from hal.protocol_binary import encode_frames, frame_length
 
-    spec = importlib.util.spec_from_file_location("wire_source", ROOT / "hal" / "wire.py")
-    source = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(source)
+    source = _source("hal.wire")
     assert wire.__file__ != source.__file__  # compiled here (the test above)
     rng = np.random.default_rng(7)
     n = 400
@@ -186,16 +193,11 @@ def test_the_geodetic_loop_gives_its_sources_bits_and_nan_where_it_has_no_value(
     """ins.geodetic compiled and its source run by Python: the same bits on points from
     a mine to orbit, the poles and the antimeridian; NaN (not an exception, not a
     number) for NaN and infinite input and near the Earth's centre."""
-    import importlib.util
-
     import numpy as np
 
     from ins import geodetic
 
-    spec = importlib.util.spec_from_file_location("geodetic_source",
-                                                  ROOT / "ins" / "geodetic.py")  # fmt: skip
-    source = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(source)
+    source = _source("ins.geodetic")
     assert geodetic.__file__ != source.__file__
     rng = np.random.default_rng(11)
     ecef = rng.normal(0.0, 1.0, (5000, 3))
@@ -223,16 +225,12 @@ def test_the_geodetic_loop_gives_its_sources_bits_and_nan_where_it_has_no_value(
 def test_the_calibration_loop_gives_its_sources_bits_whatever_the_batch():
     """hal.affine compiled and its source run by Python: the same bits, whatever the
     rows are cut into, and the calibration's model as numpy's products give it."""
-    import importlib.util
-
     import numpy as np
 
     from hal import affine
     from hal.calibration import Calibration
 
-    spec = importlib.util.spec_from_file_location("affine_source", ROOT / "hal" / "affine.py")
-    source = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(source)
+    source = _source("hal.affine")
     assert affine.__file__ != source.__file__
     cal = Calibration()
     rng = np.random.default_rng(5)
@@ -249,6 +247,7 @@ def test_the_calibration_loop_gives_its_sources_bits_whatever_the_batch():
     src = np.empty((600, 6))
     source.triads(counts, cal._chans, cal._G, cal._h, src, 0)
     assert src.tobytes() == whole.tobytes()
-    for k, (ch, G, h) in enumerate(cal._maps):  # the model, by numpy's matrix product
+    # the model, by numpy's matrix product
+    for k, (ch, G, h) in enumerate(zip(cal._chans, cal._G, cal._h, strict=True)):
         want = counts[:, ch].astype(np.float64) @ G.T + h
         np.testing.assert_allclose(whole[:, 3 * k:3 * k + 3], want, rtol=1e-14, atol=1e-12)
