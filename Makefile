@@ -4,7 +4,10 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-KERNELS := ins/strapdown.py ins/eskf.py ins/smoother.py hal/sim/signal.py hal/wire.py hal/affine.py ins/geodetic.py ins/strapdown.pxd ins/eskf.pxd
+# the compiled loops' sources: ins.kernels.MODULES (the one list; setup.py reads it too)
+# as paths, and the declarations they share
+KERNELS := $(patsubst %,%.py,$(subst .,/,$(shell sed -n '/^MODULES = (/,/)/p' ins/kernels.py \
+             | grep -o '"[a-z._]*"' | tr -d '"'))) $(wildcard ins/*.pxd)
 
 .PHONY: run test lint bench build clean
 

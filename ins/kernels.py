@@ -14,8 +14,8 @@ a core on it; uncompiled it is correct but tens of times slower.
 
 If a compiled module is older than its source in a source tree (an edit not rebuilt:
 ``make build``), none is used (they call each other at C level): the sources run
-instead, with a warning, so code and results always agree. ``INSD_PURE=1`` in the environment runs
-the sources too (tests compare).
+instead, with a warning, so code and results always agree. ``INSD_PURE=1`` in the
+environment runs the sources too (tests compare).
 """
 
 from __future__ import annotations
