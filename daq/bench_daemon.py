@@ -27,7 +27,9 @@ unit's ``Nice=`` would; the busy processes, the fake board and the subscribers s
 thread inherits it; the page's server drops it, ``daq.realtime``), and runs the reading
 subscriber (its thread and its ZeroMQ I/O thread) at the same policy, as a downstream
 program that needs the latency would be: the latency is a path through both processes,
-and beside busy processes a normal subscriber's own wait for a core is in it. The
+and beside busy processes a normal subscriber's own wait for a core is in it
+(``--subscriber-rt N`` sets the subscriber's priority apart, 0 normal: that wait
+measured). The
 figures say what ran how: ``scheduling`` (the daemon's threads, read from the kernel),
 ``web_scheduling``, ``subscriber_scheduling``. The fake board, the stalled subscriber,
 the page's client and the busy processes stay normal.
@@ -90,24 +92,29 @@ def run(
     warmup: float = 3.0,
     read_period_ms: float | None = None, strategy: str | None = None,
     web: str = "on", busy: int = 0, nice: int = 0, rt: int = 0,
+    subscriber_rt: int | None = None,
 ) -> dict:
     """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures.
     ``web``: ``off``, ``on`` or ``page`` (module doc); ``busy``: processes spinning a
     core each all the while, at nice 0 (a loaded board); ``nice``: the daemon's own
     (the unit's ``Nice=``; below 0 needs root); ``rt``: 1..99, the daemon and the
-    reading subscriber at SCHED_FIFO of that priority (module doc; 0: normal)."""
+    reading subscriber at SCHED_FIFO of that priority (module doc; 0: normal);
+    ``subscriber_rt``: the reading subscriber's own (None: ``rt``'s; 0: normal)."""
     if web not in WEB_MODES:
         raise ValueError(f"web {web!r}: one of {', '.join(WEB_MODES)}")
     if nice < 0 and os.geteuid() != 0:
         raise ValueError(f"nice {nice}: below 0 needs root (the unit's Nice= sets it for "
                          "the service)")  # fmt: skip
-    if not 0 <= rt <= 99:
-        raise ValueError(f"rt {rt}: a SCHED_FIFO priority 1 .. 99 (0: normal scheduling)")
-    if rt:
+    sub_rt = rt if subscriber_rt is None else subscriber_rt
+    for name, prio in (("rt", rt), ("subscriber rt", sub_rt)):
+        if not 0 <= prio <= 99:
+            raise ValueError(f"{name} {prio}: a SCHED_FIFO priority 1 .. 99 "
+                             "(0: normal scheduling)")  # fmt: skip
+    if top := max(rt, sub_rt):
         try:  # permitted here? (the subscriber's thread; put back below)
-            realtime.this_thread("fifo", rt)
+            realtime.this_thread("fifo", top)
         except PermissionError as e:
-            raise ValueError(f"rt {rt}: not permitted ({e.strerror}): needs root, "
+            raise ValueError(f"rt {top}: not permitted ({e.strerror}): needs root, "
                              "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least that") from e
         realtime.normal()
     stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
@@ -142,8 +149,8 @@ def run(
         page = _Page(f"http://127.0.0.1:{web_port}/api/live") if web == "page" else None
         spin = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
                 for _ in range(busy)]  # fmt: skip
-        if rt:  # this thread, and the ZeroMQ I/O thread the first socket starts
-            realtime.this_thread("fifo", rt)
+        if sub_rt:  # this thread, and the ZeroMQ I/O thread the first socket starts
+            realtime.this_thread("fifo", sub_rt)
         sub_sched = realtime.describe()
         ctx = zmq.Context()
         sub = ctx.socket(zmq.SUB)
@@ -155,9 +162,10 @@ def run(
         stalled.connect(stream)
         try:
             return _measure(proc, sub, seconds, warmup, web, page) | {
-                "busy": busy, "rt": rt, "subscriber_scheduling": sub_sched}
+                "busy": busy, "rt": rt, "subscriber_rt": sub_rt,
+                "subscriber_scheduling": sub_sched}
         finally:
-            if rt:
+            if sub_rt:
                 realtime.normal()
             for p in spin:
                 p.kill()
@@ -351,9 +359,12 @@ def main(argv=None) -> int:
     ap.add_argument("--nice", type=int, default=0, help="the daemon's nice (the unit's Nice=)")
     ap.add_argument("--rt", type=int, default=0, help="SCHED_FIFO priority of the daemon and "
                     "the reading subscriber (the unit's CPUSchedulingPriority=; 0: normal)")
+    ap.add_argument("--subscriber-rt", type=int, default=None, help="the reading "
+                    "subscriber's SCHED_FIFO priority (default: --rt's; 0: normal)")
     a = ap.parse_args(argv)
     res = run(a.seconds, a.pos_rate, read_period_ms=a.read_period_ms, strategy=a.strategy,
-              web=a.web, busy=a.busy, nice=a.nice, rt=a.rt)  # fmt: skip
+              web=a.web, busy=a.busy, nice=a.nice, rt=a.rt,
+              subscriber_rt=a.subscriber_rt)  # fmt: skip
     print(json.dumps(res, indent=2))
     return 0
 

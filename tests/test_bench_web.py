@@ -24,16 +24,19 @@ def test_an_unknown_web_mode_is_refused():
 
 
 @pytest.mark.timeout(300)
-def test_with_rt_the_daemon_and_the_reading_subscriber_run_sched_fifo():
+@pytest.mark.parametrize(("subscriber_rt", "subscriber"), [(None, "fifo 9"), (0, "other")])
+def test_with_rt_the_daemon_and_the_reading_subscriber_run_sched_fifo(subscriber_rt,
+                                                                      subscriber):
     from daq import realtime
     from tests.test_daemon_realtime import rt_permitted
 
     if why := rt_permitted():
         pytest.skip(why)
-    r = bench_daemon.run(seconds=2.0, warmup=0.5, web="on", rt=9)
+    r = bench_daemon.run(seconds=2.0, warmup=0.5, web="on", rt=9,
+                         subscriber_rt=subscriber_rt)  # fmt: skip
     assert r["rt"] == 9 and r["pos_messages"] > 50
     assert r["scheduling"] == "fifo 9"  # every thread of the daemon, read from the kernel
-    assert r["subscriber_scheduling"] == "fifo 9"
+    assert r["subscriber_scheduling"] == subscriber  # --subscriber-rt 0: the daemon's alone
     assert r["web_scheduling"] == "other"
     assert realtime.describe() == "other"  # the bench's own thread put back
 
@@ -41,3 +44,5 @@ def test_with_rt_the_daemon_and_the_reading_subscriber_run_sched_fifo():
 def test_an_rt_priority_beyond_99_is_refused():
     with pytest.raises(ValueError, match="rt 100: a SCHED_FIFO priority 1 .. 99"):
         bench_daemon.run(seconds=1.0, rt=100)
+    with pytest.raises(ValueError, match="subscriber rt -1: a SCHED_FIFO priority"):
+        bench_daemon.run(seconds=1.0, rt=9, subscriber_rt=-1)

@@ -50,6 +50,10 @@ def register(sub) -> None:
                    help="daemon: run it at SCHED_FIFO priority N, as the unit's "
                         "CPUSchedulingPolicy=fifo and CPUSchedulingPriority=N do, and the "
                         "reading subscriber too (root or CAP_SYS_NICE; default: 0, normal)")
+    p.add_argument("--subscriber-rt", type=int, default=None, metavar="N",
+                   help="daemon: the reading subscriber at SCHED_FIFO priority N apart "
+                        "from the daemon (default: --rt's; 0: normal, its own wait for a "
+                        "core measured)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=main)
 
@@ -84,7 +88,8 @@ def main(args: argparse.Namespace) -> int:
         from daq import bench_daemon
 
         report["daemon"] = bench_daemon.run(seconds=args.seconds, web=args.web,
-                                            busy=args.busy, nice=args.nice, rt=args.rt)  # fmt: skip
+                                            busy=args.busy, nice=args.nice, rt=args.rt,
+                                            subscriber_rt=args.subscriber_rt)  # fmt: skip
     if args.json:
         json.dump(report, sys.stdout, indent=1)
         print()
@@ -154,7 +159,7 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
         t = d.get("targets", {})
         load = f"; {d['busy']} busy processes beside it" if d.get("busy") else ""
         load += f"; the daemon at nice {d['nice']}" if d.get("nice") else ""
-        if d.get("rt"):
+        if d.get("rt") or d.get("subscriber_rt"):
             load += (f"; the daemon {d['scheduling']}, the subscriber "
                      f"{d['subscriber_scheduling']}")
         add("daemon CPU", d["cpu_percent"], "% of a core", _target(t, "cpu_percent") + load,
