@@ -20,6 +20,22 @@ def enlarged(a: np.ndarray, rows: int, n: int) -> np.ndarray:
         return grown
 
 
+def shift_front(a: np.ndarray, k: int, n: int) -> None:
+    """Rows ``k .. n`` of ``a`` moved to ``0 .. n - k``, in place. In pieces of ``k``
+    rows, none overlapping its source: numpy copies an overlapping assignment through a
+    temporary the size of the move (allocated, its pages faulted in, and copied twice),
+    which made a smoother's stop cost twice as much as the rows it keeps. A move of
+    more than eight pieces goes through numpy's temporary as before."""
+    if k <= 0:
+        return
+    if n - k > 8 * k:
+        a[: n - k] = a[k:n]
+        return
+    for i in range(0, n - k, k):
+        j = min(i + k, n - k)
+        a[i:j] = a[k + i : k + j]
+
+
 class RowBuffer:
     """Rows of ``width`` float64 values; ``view()`` is the filled part (no copy)."""
 
@@ -48,7 +64,7 @@ class RowBuffer:
         if self._data.shape[0] > 2 * rest + 4096:  # a peak long gone is not kept
             self._data = self._data[keep_from : self.n].copy()
         else:
-            self._data[:rest] = self._data[keep_from : self.n]
+            shift_front(self._data, keep_from, self.n)
         self.n = rest
 
     def clear(self) -> None:

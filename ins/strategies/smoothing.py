@@ -36,7 +36,7 @@ import numpy as np
 
 from .. import eskf, strapdown
 from ..attitude import dcm_from_quat
-from ..buffers import RowBuffer, enlarged
+from ..buffers import RowBuffer, enlarged, shift_front
 from ..config import Gravity
 from ..marks import EPS_T, Phase
 from ..results import Segment
@@ -82,8 +82,7 @@ class Epochs:
         if k <= 0 or 8 * k < self.n:
             return
         for name in ("tr", "pf", "dx", "t", "upd"):
-            a = getattr(self, name)
-            a[: self.n - k] = a[k : self.n]
+            shift_front(getattr(self, name), k, self.n)
         self.n -= k
         self.offset = e
         if self.tr.shape[0] > 2 * self.n + 1024:  # a long survey's peak is not kept
