@@ -164,14 +164,18 @@ def refine_mark(samples, kind, tm, config: NavConfig, dt: float, lo=-np.inf, hi=
     (the previous mark as refined) and ``hi`` (the next as pressed)."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
     t = samples[:, 0]
-    stat = stationary_stat(samples, config, 1.0 / dt)
     threshold = config.detector_threshold
-    still = stat < threshold
     low = low_ratio * threshold
     win = config.samples("detector_window", 1.0 / dt)
     n_rest = max(1, int(round(min_rest / dt)))
     a = int(np.searchsorted(t, tm - max_shift))
     b = int(np.searchsorted(t, tm + max_shift))
+    # a sample's statistic is its trailing window's, so a prefix of the span gives the
+    # same values: computed as far as the tests below read (a third of the span), the
+    # whole of it only for a stop whose scan forward to the lower threshold runs past
+    m = min(len(t), b + n_rest + 2 * win)
+    stat = stationary_stat(samples[:m], config, 1.0 / dt)
+    still = stat < threshold
     new, notes = None, []
     if kind == "go":
         mv = np.nonzero(~still[a:b])[0]
@@ -187,7 +191,11 @@ def refine_mark(samples, kind, tm, config: NavConfig, dt: float, lo=-np.inf, hi=
         ok = np.nonzero(cs[n_rest:] - cs[:-n_rest] == n_rest)[0]
         ok = ok[ok < b - a]
         if ok.size:
-            new = t[max(_rest_start(stat >= low, a + int(ok[0]), win), a)]
+            k = a + int(ok[0])
+            high = stat >= low
+            if m < len(t) and high[k:].all():  # the scan would go on past the prefix
+                high = stationary_stat(samples, config, 1.0 / dt) >= low
+            new = t[max(_rest_start(high, k, win), a)]
     if new is not None and (new > tm if kind == "go" else new < tm):
         # only toward more of the motion in its segment: a go earlier, a stop later.
         # A segment with some rest at its ends is what the ZUPT assumes anyway; one

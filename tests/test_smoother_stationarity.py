@@ -51,6 +51,28 @@ def test_refinement_undoes_a_persons_jitter_and_flags_a_false_mark():
     assert len(notes) == 1 and "stop mark" in notes[0]
 
 
+def test_a_stop_whose_rest_settles_late_is_refined_from_the_whole_span():
+    # moving, then 4.2 s between the two thresholds (still, but not yet at rest), then at
+    # rest: the scan forward to the lower threshold runs past the prefix of the span the
+    # statistic is first computed on, so the whole span decides
+    rng = np.random.default_rng(5)
+    cfg = NavConfig()
+    sa, sg = cfg.imu.sample_sigma(RATE)
+    sd = np.array([sa] * 3 + [sg] * 3)
+    tm, n = 10.0, int(20.0 * RATE)
+    t = np.arange(n) / RATE
+    scale = np.where(t < tm - 0.2, 20.0, np.where(t < tm + 4.0, np.sqrt(3.5), 1.0))
+    samples = np.column_stack([t, rng.normal(0.0, 1.0, (n, 6)) * sd * scale[:, None]])
+    (kind, new), = refine_marks(samples, [("stop", tm)], cfg)[0]
+    assert kind == "stop" and tm + 3.9 < new < tm + 4.1, new
+    stat = stationary_stat(samples, cfg)
+    settled = stat[int((tm + 4.1) * RATE):int((tm + 6.0) * RATE)]
+    between = stat[int((tm + 0.1) * RATE):int((tm + 3.9) * RATE)]
+    low = 0.4 * cfg.detector_threshold
+    assert (settled < low).mean() > 0.99 and (between >= low).all()
+    assert (between < cfg.detector_threshold).mean() > 0.99
+
+
 def test_survey_with_auto_marks_matches_button_marks():
     sim = simulate(interval=20.0, seed=4)
     cfg = NavConfig(strategy="smoother", imu=imu_spec(sim.accel, sim.gyro))
