@@ -117,7 +117,8 @@ def bench_files(laps: int, workdir, csv: str | None = None) -> dict:
     """The readers and the replay of a survey's CSV: seconds per million samples for
     each reader (insd's CSV and Parquet, pandas' when it is installed) and, for each
     strategy, ``insd replay``'s wall time and peak memory in a process of its own (as a
-    user runs it), against the time pandas takes only to read the same CSV.
+    user runs it), against the time pandas takes only to read the same CSV: the best
+    of two runs each against the best of the two pandas reads made just before them.
 
     The CSV is ``laps`` of the paper route with the columns of a field recording (t,
     the six channels, mark), or the file ``csv`` (a user's own; Parquet then not timed).
@@ -156,20 +157,28 @@ def bench_files(laps: int, workdir, csv: str | None = None) -> dict:
     try:
         import pandas as pd
     except ImportError:
-        pandas_s = None
+        pandas_read = None
     else:
-        pandas_s = best(lambda: pd.read_csv(csv_path))
-        read["pandas csv"] = pandas_s * per_m
-    replay = {}
+        def pandas_read():
+            return best(lambda: pd.read_csv(csv_path), 1)
+    replay, pandas_all = {}, []
     for strategy in ("stop-and-go", "smoother"):
-        # the best of two, as pandas' figure is
-        runs = [_peak_run(["replay", str(csv_path), "--json", "--strategy", strategy])
-                for _ in range(2)]  # fmt: skip
+        # the best of two, each beside a read of pandas' of its own: the machine's speed
+        # drifts over a minute, and what is compared is then measured in the same one
+        runs, beside = [], []
+        for _ in range(2):
+            if pandas_read is not None:
+                beside.append(pandas_read())
+            runs.append(_peak_run(["replay", str(csv_path), "--json", "--strategy", strategy]))
         wall, peak = min(r[0] for r in runs), max(r[1] for r in runs)
+        pandas_all += beside
         replay[strategy] = {
             "seconds": wall, "seconds_per_million": wall * per_m, "peak_rss_mb": peak,
-            "x_pandas": wall / pandas_s if pandas_s else None,
+            "pandas_seconds": min(beside) if beside else None,
+            "x_pandas": wall / min(beside) if beside else None,
         }  # fmt: skip
+    if pandas_all:
+        read["pandas csv"] = min(pandas_all) * per_m
     return {"samples": n, "csv": csv_path.name if csv else None,
             "csv_mb": csv_path.stat().st_size / 1e6,
             "read_seconds_per_million": read, "replay": replay,

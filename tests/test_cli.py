@@ -256,3 +256,26 @@ def test_bench_publish_feeds_the_daemons_pipeline_in_its_blocks():
     assert all(r[k] > 0 for k in ("block_us", "navigator_us", "publish_us", "nmea_us",
                                   "pos_message_us", "send_us", "nmea_fix_us"))  # fmt: skip
     assert r["block_us"] > r["navigator_us"] + r["publish_us"]
+
+
+@pytest.mark.timeout(600)
+def test_bench_files_puts_each_replay_beside_pandas_reads_of_its_own(tmp_path):
+    """insd bench files: each strategy's replay (a process of its own, the best of two)
+    over the best of the two pandas reads made beside it, not one read made before all."""
+    from daq.benchmarks import bench_files
+
+    r = bench_files(1, tmp_path)
+    rp = r["replay"]
+    assert set(rp) == {"stop-and-go", "smoother"} and r["samples"] > 10_000
+    for x in rp.values():
+        assert x["seconds"] > 0 and x["peak_rss_mb"] > 20
+        assert x["seconds_per_million"] == pytest.approx(x["seconds"] * 1e6 / r["samples"])
+    read = r["read_seconds_per_million"]
+    assert {"insd csv", "insd parquet"} <= set(read)
+    if "pandas csv" not in read:  # pandas not installed: no ratio
+        assert all(x["x_pandas"] is None for x in rp.values())
+        return
+    for x in rp.values():
+        assert x["x_pandas"] == pytest.approx(x["seconds"] / x["pandas_seconds"])
+    best = min(x["pandas_seconds"] for x in rp.values())
+    assert read["pandas csv"] == pytest.approx(best * 1e6 / r["samples"])
