@@ -243,6 +243,24 @@ def test_fake_button_is_for_the_fake_board_only(tmp_path, capsys):
     assert "--fake-button: only for the fake board" in capsys.readouterr().err
 
 
+def test_bench_daemon_rows_say_how_the_daemon_and_its_subscriber_were_scheduled():
+    from daq.cli.bench import rows
+
+    base = {"nice": 0, "cpu_percent": 3.1, "peak_rss_mb": 62.0, "latency_ms_p50": 2.5,
+            "latency_ms_p99": 9.0, "drops": 0, "targets": {"cpu_percent": 5.0}}
+
+    def cpu_note(**d):
+        return next(r[3] for r in rows({"daemon": base | d}) if r[0] == "daemon CPU")
+
+    assert cpu_note(busy=0, rt=0) == "target <= 5"
+    loaded = cpu_note(busy=2, rt=0, subscriber_rt=0)
+    assert "2 busy processes" in loaded and "normal scheduling" in loaded
+    assert "--rt 10" in loaded  # the unit's policy, to compare with
+    rt = cpu_note(busy=2, rt=10, subscriber_rt=0, scheduling="fifo 10",
+                  subscriber_scheduling="other")
+    assert rt.endswith("the daemon fifo 10, the subscriber other") and "normal" not in rt
+
+
 def test_bench_publish_feeds_the_daemons_pipeline_in_its_blocks():
     """insd bench publish: every pos message of the 50 Hz and every 5 Hz fix of the
     seconds measured are counted, and each part of the wake-up has a cost."""

@@ -162,6 +162,10 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
         if d.get("rt") or d.get("subscriber_rt"):
             load += (f"; the daemon {d['scheduling']}, the subscriber "
                      f"{d['subscriber_scheduling']}")
+        elif d.get("busy"):  # the figure a loaded board gives without the unit's policy
+            from daq.realtime import DEFAULT_PRIORITY as P
+
+            load += f"; normal scheduling (the unit's is fifo {P}: --rt {P})"
         add("daemon CPU", d["cpu_percent"], "% of a core", _target(t, "cpu_percent") + load,
             "{:.1f}")  # fmt: skip
         add("daemon peak memory", d["peak_rss_mb"], "MB", _target(t, "peak_rss_mb"), "{:.0f}")
