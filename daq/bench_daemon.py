@@ -86,20 +86,10 @@ def _peak_rss_mb(pid: int) -> float:
     return float("nan")
 
 
-def run(
-    seconds: float = 60.0,
-    pos_rate_hz: float = 50.0,
-    warmup: float = 3.0,
-    read_period_ms: float | None = None, strategy: str | None = None,
-    web: str = "on", busy: int = 0, nice: int = 0, rt: int = 0,
-    subscriber_rt: int | None = None,
-) -> dict:
-    """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures.
-    ``web``: ``off``, ``on`` or ``page`` (module doc); ``busy``: processes spinning a
-    core each all the while, at nice 0 (a loaded board); ``nice``: the daemon's own
-    (the unit's ``Nice=``; below 0 needs root); ``rt``: 1..99, the daemon and the
-    reading subscriber at SCHED_FIFO of that priority (module doc; 0: normal);
-    ``subscriber_rt``: the reading subscriber's own (None: ``rt``'s; 0: normal)."""
+def check(web: str = "on", nice: int = 0, rt: int = 0, subscriber_rt: int | None = None) -> int:
+    """:func:`run`'s options checked before anything starts (ValueError naming the one
+    that cannot be; a priority this process may not take, too); returns the
+    subscriber's priority (0: normal)."""
     if web not in WEB_MODES:
         raise ValueError(f"web {web!r}: one of {', '.join(WEB_MODES)}")
     if nice < 0 and os.geteuid() != 0:
@@ -117,6 +107,24 @@ def run(
             raise ValueError(f"rt {top}: not permitted ({e.strerror}): needs root, "
                              "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least that") from e
         realtime.normal()
+    return sub_rt
+
+
+def run(
+    seconds: float = 60.0,
+    pos_rate_hz: float = 50.0,
+    warmup: float = 3.0,
+    read_period_ms: float | None = None, strategy: str | None = None,
+    web: str = "on", busy: int = 0, nice: int = 0, rt: int = 0,
+    subscriber_rt: int | None = None,
+) -> dict:
+    """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures.
+    ``web``: ``off``, ``on`` or ``page`` (module doc); ``busy``: processes spinning a
+    core each all the while, at nice 0 (a loaded board); ``nice``: the daemon's own
+    (the unit's ``Nice=``; below 0 needs root); ``rt``: 1..99, the daemon and the
+    reading subscriber at SCHED_FIFO of that priority (module doc; 0: normal);
+    ``subscriber_rt``: the reading subscriber's own (None: ``rt``'s; 0: normal)."""
+    sub_rt = check(web, nice, rt, subscriber_rt)
     stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
     web_port = _port()
     with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:

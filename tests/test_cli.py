@@ -243,6 +243,15 @@ def test_fake_button_is_for_the_fake_board_only(tmp_path, capsys):
     assert "--fake-button: only for the fake board" in capsys.readouterr().err
 
 
+def test_bench_daemon_refuses_a_bad_priority_before_running_anything(capsys):
+    for argv, what in ((["--subscriber-rt", "200"], "subscriber rt 200"),
+                       (["--rt", "-1"], "rt -1"), (["--web", "off", "--rt", "100"], "rt 100")):
+        assert main(["bench", "nav", "daemon", *argv]) == 2
+        err = capsys.readouterr()
+        assert f"insd bench: error: {what}: a SCHED_FIFO priority 1 .. 99" in err.err
+        assert "Traceback" not in err.err and err.out == ""  # nav did not run either
+
+
 def test_bench_daemon_rows_say_how_the_daemon_and_its_subscriber_were_scheduled():
     from daq.cli.bench import rows
 

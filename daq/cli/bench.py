@@ -59,6 +59,14 @@ def register(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    if "daemon" in args.what:  # its options before any other benchmark runs
+        from daq import bench_daemon
+        from daq.cli.options import OptionError
+
+        try:
+            bench_daemon.check(args.web, args.nice, args.rt, args.subscriber_rt)
+        except ValueError as e:
+            raise OptionError(str(e)) from None
     if "soak" in args.what:  # hours of the daemon: RSS and CPU drift (daq.soak)
         from daq import soak
 
