@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .buffers import enlarged
+from .buffers import enlarged, shift_front
 from .marks import EPS_T
 from .results import Segment, StateBlock
 
@@ -139,7 +139,7 @@ class Stitcher:
         out = {k: a[:f].copy() for k, a in c.items()}
         rest = n - f
         for a in c.values():
-            a[:rest] = a[f:n]
+            shift_front(a, f, n)
         self._n = rest
         start, self.start = self.start, self.start + f
         st = StateBlock(*(out[k] for k in _STATE_FIELDS))
