@@ -123,7 +123,9 @@ A_ANYSTAT = 13  # 1.0 once a sample was at rest (detector)
 _A_ANYSTAT = cython.declare(cython.Py_ssize_t, A_ANYSTAT)
 A_SAT = 14  # samples in the epoch at the end of an accelerometer's range
 _A_SAT = cython.declare(cython.Py_ssize_t, A_SAT)
-ACC_SIZE = 15
+A_F2 = 15  # (3) sum of the corrected specific forces' squares (the epoch's spread)
+_A_F2 = cython.declare(cython.Py_ssize_t, A_F2)
+ACC_SIZE = 18
 # filter settings (float64[CFG_SIZE])
 C_M = 0  # samples per epoch
 _C_M = cython.declare(cython.Py_ssize_t, C_M)
@@ -131,6 +133,7 @@ C_GAMMA = 1  # detector threshold (these four: the filter's Detector is made of 
 C_WIN = 2  # detector window, samples
 C_SA = 3  # per-sample accelerometer noise, m/s^2
 C_SG = 4  # per-sample gyro noise, rad/s
+_C_SA = cython.declare(cython.Py_ssize_t, C_SA)
 C_TWIN = 5  # detector window, s
 _C_TWIN = cython.declare(cython.Py_ssize_t, C_TWIN)
 C_TURNS = 6  # 1.0: the detector tests the mean rate too (window_turn)
@@ -500,9 +503,12 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     dt = t - acc[_A_TPREV]
     cnt = acc[_A_COUNT]
     _dcm(state[_Q0 : _Q0 + 4], c)
+    fvar: cython.double = 0.0
     for k in range(3):
         fb[k] = acc[_A_F + k] / cnt
         wb[k] = acc[_A_W + k] / cnt
+        # the spread of the specific force in the epoch beyond the sensor's noise
+        fvar += max(acc[_A_F2 + k] / cnt - fb[k] * fb[k] - cfg[_C_SA] * cfg[_C_SA], 0.0)
     for i in range(3):
         f[i] = 0.0
         for k in range(3):
@@ -516,6 +522,8 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     ctx: EpochContext = ws.ctx
     ctx.state, ctx.params, ctx.noise = state, params, noise
     ctx.dt = dt
+    ctx.P = P
+    ctx.fvar = fvar
     ctx.marked = phase_ok
     ctx.at_rest = acc[_A_STAT] > 0.5
     ctx.rolling = (not phase_ok) and acc[_A_ANYSTAT] < 0.5
@@ -563,6 +571,7 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     for k in range(3):
         acc[_A_W + k] = 0.0
         acc[_A_F + k] = 0.0
+        acc[_A_F2 + k] = 0.0
     return upd
 
 
@@ -656,7 +665,9 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
         if s_ok:
             acc[_A_ANYSTAT] = 1.0
         for k in range(3):
-            acc[_A_F + k] += rowv[0, _SF0 + k] - bias[_BA0 + k]
+            fk = rowv[0, _SF0 + k] - bias[_BA0 + k]
+            acc[_A_F + k] += fk
+            acc[_A_F2 + k] += fk * fk
             acc[_A_W + k] += samples[i, _SW0 + k] - bias[_BG0 + k]
         acc[_A_COUNT] += 1.0
         for k in range(3):

@@ -3,10 +3,12 @@
 cdef class EpochContext:
     cdef double[:] state
     cdef double[:, :] c
+    cdef double[:, :] P
     cdef double[:] wb
     cdef double[:] params
     cdef double[:] noise
     cdef double dt
+    cdef double fvar
     cdef bint marked
     cdef bint at_rest
     cdef bint rolling
@@ -21,6 +23,7 @@ cdef class Zupt(Measurement):
     cdef double var
     cdef double lever2
     cdef public int disagreed
+    cdef public int gated
     cpdef Py_ssize_t rows(self, EpochContext ctx, double[:, :] H, double[:] z, double[:] r,
                           long[:] unit, Py_ssize_t k)
 

@@ -32,30 +32,44 @@ _PHI0 = cython.declare(cython.Py_ssize_t, _s.PHI0)
 _DBG0 = cython.declare(cython.Py_ssize_t, _s.DBG0)
 _E_OMEGA0 = cython.declare(cython.Py_ssize_t, _s.E_OMEGA0)  # Earth.params(): the Earth rate
 _N_GYRO0 = cython.declare(cython.Py_ssize_t, _s.N_GYRO0)  # ImuSpec.vector(): gyro density^2
+#: s: how long a stay's shaking lasts as velocity (its specific force's spread times it)
+MOTION_TAU = 0.25
+_MOTION_TAU = cython.declare(cython.double, MOTION_TAU)
+#: a zero-velocity innovation of a stay the detector sees move, beyond this many of its
+#: predicted variances (chi-square, a degree, 99.99 %), is refused
+GATE = 15.1
+_GATE = cython.declare(cython.double, GATE)
 
 
 @cython.cclass
 class EpochContext:
     """What a measurement sees at an epoch's close: ``state`` the strap-down state after
-    the epoch (fixed frame), ``c`` its C_b^f (3 x 3), ``wb`` the epoch's mean
-    bias-corrected body rate (rad/s), ``dt`` its length (s), ``marked`` the marks say
+    the epoch (fixed frame), ``c`` its C_b^f (3 x 3), ``P`` the error covariance
+    propagated to its close (before its updates), ``wb`` the epoch's mean
+    bias-corrected body rate (rad/s), ``dt`` its length (s), ``fvar`` the spread of its
+    specific force beyond the sensors' noise, summed over the axes ((m/s^2)^2: the
+    platform's vibration or sway), ``marked`` the marks say
     the platform stands (a stay), ``at_rest`` every sample at rest by the marks and the
     detector, ``rolling`` the marks say moving and the detector found no sample at
     rest, ``params`` ``Earth.params()``, ``noise`` ``ImuSpec.vector()``."""
 
     state: cython.double[:]
     c: cython.double[:, :]
+    P: cython.double[:, :]
     wb: cython.double[:]
     params: cython.double[:]
     noise: cython.double[:]
     dt: cython.double
+    fvar: cython.double
     marked: cython.bint
     at_rest: cython.bint
     rolling: cython.bint
 
     def __init__(self, state, c, wb, params, noise):
         self.state, self.c, self.wb, self.params, self.noise = state, c, wb, params, noise
+        self.P = np.zeros((_NX, _NX))
         self.dt = 0.0
+        self.fvar = 0.0
         self.marked = False
         self.at_rest = False
         self.rolling = False
@@ -94,17 +108,23 @@ class Zupt(Measurement):
     the detector agrees (``at_rest``) its 1-sigma is ``sigma`` m/s; where it sees
     motion, the platform stands but moves about its stand (a foot rolls from heel to
     toe, a cart is turned by hand about a wheel): the velocity of a point ``lever`` m
-    from the axis it turns about, ``lever |w|`` with w the epoch's mean rate, joins the
-    variance. ``disagreed`` counts those epochs."""
+    from the axis it turns about, ``lever |w|`` with w the epoch's mean rate, and what
+    the epoch's shaking can hold, its specific force's spread times ``MOTION_TAU``,
+    join the variance; and a row whose innovation is beyond ``GATE`` times its
+    predicted variance is not taken: a stay marked where the platform still rolls (a
+    mark pressed late) must not stop the filter. ``disagreed`` counts those epochs,
+    ``gated`` the rows refused."""
 
     var: cython.double
     lever2: cython.double
     disagreed: cython.int  # public (measurements.pxd)
+    gated: cython.int
 
     def __init__(self, sigma: float, lever: float = 0.1):
         self.var = sigma * sigma
         self.lever2 = lever * lever
         self.disagreed = 0
+        self.gated = 0
         self.reset()
 
     @cython.ccall
@@ -117,12 +137,21 @@ class Zupt(Measurement):
         if not ctx.at_rest:
             w = ctx.wb
             v += self.lever2 * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+            v += ctx.fvar * (_MOTION_TAU * _MOTION_TAU)
             self.disagreed += 1
+        p: cython.double[:, :] = ctx.P
+        n: cython.Py_ssize_t = 0
         for i in range(3):
-            _unit_row(H, unit, k + i, _DV0 + i, 1.0)
-            z[k + i] = ctx.state[_V0 + i]
-            r[k + i] = v
-        return 3
+            zi = ctx.state[_V0 + i]
+            # the innovation is z - dv, dv zero before the epoch's first update
+            if not ctx.at_rest and zi * zi > _GATE * (p[_DV0 + i, _DV0 + i] + v):
+                self.gated += 1
+                continue
+            _unit_row(H, unit, k + n, _DV0 + i, 1.0)
+            z[k + n] = zi
+            r[k + n] = v
+            n += 1
+        return n
 
 
 @cython.cclass

@@ -37,9 +37,26 @@ from .earth import G0, Earth
 from .knownpoints import DEFAULT_SIGMA
 from .marks import EPS_T, Mark, MarkError, Phase, mark_kind
 from .results import Segment, StateBlock
-from .state import O_Q, O_R, O_T, O_V, OUT_COLS, SAMPLE_COLS, SENSORS, SF, ST, Q, R, V
+from .state import O_Q, O_R, O_T, O_V, OUT_COLS, SAMPLE_COLS, SENSORS, SF, ST, SW, Q, R, V
 from .strategies import strategy_class
 from .strategies.base import Rows
+
+# what a platform aligning cannot show: a rate (rad/s, 10 deg/s: far over any gyro's bias
+# at rest), a specific force off gravity (m/s^2, 0.1 g), or shaking (a batch's spread of
+# the specific force, m/s^2, 15 mg: over any accelerometer's noise at rest)
+MOVING_RATE = math.radians(10.0)
+MOVING_FORCE = 1.0
+MOVING_SHAKE = 0.15
+
+
+def fatal_problem(problems: list[str]) -> str | None:
+    """The first of a survey's ``problems`` that leaves it without trustworthy
+    positions (an alignment too short to level, a survey that never left it although
+    its data moves), or None: a command exits 2 with it."""
+    for p in problems:
+        if (p.startswith("alignment: ") and "align_min" in p) or p.startswith("no go marked"):
+            return p
+    return None
 
 
 class Navigator:
@@ -70,6 +87,9 @@ class Navigator:
         self.counts = {"samples": 0, "rejected": 0, "gaps": 0, "marks": 0}
         self.problems: list[str] = []
         self._next_level = -math.inf
+        # motion seen while aligning: its first and last sample times, s (a survey that
+        # never has a go and moves is no survey: ``finish`` says so)
+        self._align_motion = (math.nan, math.nan)
         self.strategy = strategy_class(cfg.strategy)(self)
         self._alloc(1024)
 
@@ -241,6 +261,8 @@ class Navigator:
             self._flags[i:j] = np.where(ok, 0, strapdown.FLAG_REJECTED)
             self.counts["rejected"] += int((~ok).sum())
         self._trim_rest()
+        if self.phase == Phase.ALIGN:
+            self._watch_align_motion(samples[i:j], ok)
         if self.phase == Phase.ALIGN and self.rest.n and self._tclean[j - 1] >= self._next_level:
             # a provisional leveling, refreshed once a second, for the live display
             self._next_level = self._tclean[j - 1] + 1.0
@@ -389,8 +411,33 @@ class Navigator:
         (``smoother``); ValueError otherwise."""
         self.strategy.known_point(r, sigma)
 
+    def _watch_align_motion(self, samples: np.ndarray, ok: np.ndarray) -> None:
+        """Note when samples while aligning show motion: a rate over ``MOVING_RATE``, a
+        specific force off gravity by more than ``MOVING_FORCE``, or a batch shaking
+        beyond ``MOVING_SHAKE`` (no platform stands like that; a car driving, a walker
+        does)."""
+        s = samples if ok.all() else samples[ok]
+        if not s.shape[0]:
+            return
+        w = np.abs(s[:, SW]).max(axis=1)
+        fn = np.sqrt(np.square(s[:, SF]).sum(axis=1))
+        moving = (w > MOVING_RATE) | (np.abs(fn - self.earth.gamma0) > MOVING_FORCE)
+        if s.shape[0] > 1 and float(s[:, SF].std(axis=0).max()) > MOVING_SHAKE:
+            moving[:] = True
+        if moving.any():
+            t = s[moving, ST]
+            first = self._align_motion[0]
+            self._align_motion = (float(t[0]) if math.isnan(first) else first, float(t[-1]))
+
     def finish(self) -> None:
-        """The survey is over: the strategy publishes what is not yet."""
+        """The survey is over: the strategy publishes what is not yet. A survey that
+        never left its alignment although its data moves is said to be none."""
+        a, b = self._align_motion
+        if self.phase == Phase.ALIGN and not math.isnan(a):
+            self.problems.append(
+                f"no go marked: the data moves from t={a:.3f} s to {b:.3f} s ({b - a:.1f} "
+                "s) but the survey never left its alignment, no position was navigated: "
+                "mark the stops and goes, use --marks auto, or give GNSS")  # fmt: skip
         self.strategy.finish()
 
     def pop_segments(self) -> list[Segment]:

@@ -21,6 +21,8 @@ threshold (hysteresis), since motion from rest starts gently.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .config import DEFAULT_RATE_HZ, NavConfig
@@ -275,10 +277,17 @@ def auto_marks_stream(chunks, config: NavConfig, min_stay=1.0, min_move=0.5, low
     rests = [(a, b) for a, b in _runs(~moving) if (b - a) * dt >= min_stay or a == 0]
     marks = []
     for i, (a, b) in enumerate(rests):
+        # a rest's stop is where its statistic settles, its go where it last was low:
+        # for a rest that only just passed min_stay they may cross; such a rest is none,
+        # and a stop is never before the go it follows
+        stop = float(t[_rest_start(high, a, win)]) if i > 0 else -math.inf
+        go = float(t[_onset(high, b)]) if b < len(t) else math.inf
+        if i > 0 and (stop >= go or stop <= marks[-1][1]):
+            continue
         if i > 0:
-            marks.append((Mark.STOP, float(t[_rest_start(high, a, win)])))
+            marks.append((Mark.STOP, stop))
         if b < len(t):
-            marks.append((Mark.GO, float(t[_onset(high, b)])))
+            marks.append((Mark.GO, go))
     if marks and marks[-1][0] == Mark.GO:
         marks.pop()
     if not any(k == Mark.STOP for k, _ in marks) and moving.any():

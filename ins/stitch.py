@@ -151,9 +151,17 @@ class Stitcher:
 def stitch(states: StateBlock, segments: list[Segment]) -> np.ndarray:
     """Positions (n, 3) m of a whole survey's ``states`` with each segment replaced by its
     corrected version and each stay held at the corrected stop position."""
+    return stitch_sigma(states, segments)[0]
+
+
+def stitch_sigma(states: StateBlock, segments: list[Segment]):
+    """``stitch``'s positions and their 1-sigma, horizontal and vertical (n,) m: the
+    smoother's where it gave them, else the real-time ones."""
     s = Stitcher()
     s.add(states)
     for seg in segments:
         s.segment(seg)
     done = s.take(final=True)
-    return done.pos if done is not None else np.zeros((0, 3))
+    if done is None:
+        return np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+    return done.pos, done.sigma_h, done.sigma_v

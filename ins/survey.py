@@ -23,7 +23,7 @@ from .marks import EPS_T, Mark, MarkError, check_marks
 from .navigator import Navigator, make_navigator
 from .results import Segment, StateBlock
 from .state import SAMPLE_COLS, ST
-from .stitch import stitch
+from .stitch import stitch_sigma
 
 BATCH = 1 << 16  # samples per navigator call of a whole survey
 
@@ -36,6 +36,9 @@ class SurveyResult:
     navigator: Navigator
     problems: list[str] = field(default_factory=list)
     marks: list = field(default_factory=list)  # the marks used (after refinement)
+    # the corrected positions' 1-sigma (n,), m: the smoother's, else the real-time ones
+    sigma_h: np.ndarray | None = None
+    sigma_v: np.ndarray | None = None
 
     def end_index(self, marks) -> int:
         """Index of the sample at the final stop (the survey's end point), or the
@@ -263,5 +266,6 @@ def run_survey(
     for a in range(0, n, step):
         collect(stream.feed(samples[a : a + step]))
     collect(stream.close())
-    return SurveyResult(states, segments, stitch(states, segments), stream.navigator,
-                        stream.problems, stream.marks)  # fmt: skip
+    pos, sigma_h, sigma_v = stitch_sigma(states, segments)
+    return SurveyResult(states, segments, pos, stream.navigator, stream.problems,
+                        stream.marks, sigma_h, sigma_v)  # fmt: skip

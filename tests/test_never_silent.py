@@ -1,6 +1,7 @@
 """Never a silently wrong position: a short alignment, no stop found, marks kept in
 order, strict JSON, absurd samples."""
 
+import itertools
 import json
 import math
 
@@ -167,3 +168,65 @@ def test_a_sample_beyond_the_range_is_rejected_like_a_nan(value):
     assert got.counts["rejected"] == want.counts["rejected"] == 2
     assert np.array_equal(got.position, want.position)
     assert np.isfinite(got.position).all()
+
+
+def test_a_survey_that_moves_and_never_has_a_go_says_so_and_replay_exits_2(tmp_path, capsys):
+    # a car recording moving from its first sample, no marks: it was replayed as zero
+    # segments, end at (0, 0, 0), no problem, exit 0
+    write_samples(tmp_path / "drive.csv", moving_without_stop(Earth()))
+    assert main(["replay", str(tmp_path / "drive.csv"), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("insd replay: no go marked: the data moves from t=")
+    assert "no position was navigated: mark the stops and goes, use --marks auto, or give " \
+        "GNSS" in err  # fmt: skip
+    # standing still with no go is no problem: a box left on a table
+    write_samples(tmp_path / "still.csv", motion.rest(20.0, Earth()))
+    assert main(["replay", str(tmp_path / "still.csv"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["problems"] == []
+
+
+def test_auto_marks_come_in_order_even_where_rests_only_just_count():
+    # rests a shade over the shortest stay, between short bursts of motion: each one's
+    # settle and leave (the detector's lag) may cross; no mark may pass the one before
+    from ins.stationarity import auto_marks
+
+    earth = Earth()
+    rng = np.random.default_rng(5)
+    blocks, t0 = [motion.rest(3.0, earth)], 3.0
+    for _ in range(12):
+        blocks.append(motion.straight(0.6, rng.uniform(0.5, 2.0), earth, t0=t0)[0])
+        t0 += 0.6
+        d = rng.uniform(0.95, 1.3)
+        blocks.append(motion.rest(d, earth, t0=t0))
+        t0 += d
+    samples = motion.chain(*blocks)
+    moving = np.zeros(len(samples), bool)
+    k = 0
+    for i, b in enumerate(blocks):
+        moving[k : k + len(b)] = i % 2 == 1
+        k += len(b)
+    samples[moving, 3] += 0.5 * np.sin(2 * np.pi * 13.0 * samples[moving, 0])
+    marks = auto_marks(samples, NavConfig())
+    times = [t for _, t in marks]
+    assert times == sorted(times) and len(set(times)) == len(times)
+    assert all(a != b for (a, _), (b, _) in itertools.pairwise(marks))  # go, stop, go, ...
+
+
+def test_the_json_summary_carries_the_end_points_sigma_and_the_filters_consistency(capsys):
+    assert main(["simulate", "--seed", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert 0 < out["sigma_h"] < 1.0 and 0 < out["sigma_v"] < 1.0
+    assert out["nees_h"] == pytest.approx(out["eps_h"] ** 2 / out["sigma_h"] ** 2)
+    c = out["consistency"]
+    assert c["rows"] > 1000 and c["stays_beyond"] == 0 and c["dynamic_scale"] == 1.0
+
+
+def test_a_smoother_whose_marks_are_late_says_its_stays_never_stood_still(capsys):
+    # every mark 5 s late: each marked stay is the trailer driving on. The smoother was
+    # silent (problems: []) with eps_h 13 m; it must say so, and not do worse than that
+    assert main(["simulate", "--seed", "2", "--mark-error", "5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["eps_h"] < 20.0
+    said = " ".join(out["problems"])
+    assert "beyond the filter's spread" in said and "beyond 3 sigma" in said
+    assert out["consistency"]["stays_beyond"] >= 5

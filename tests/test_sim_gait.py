@@ -42,3 +42,27 @@ def test_a_foot_is_fast_in_its_swings_and_never_quite_still_at_its_stances():
     assert 0.003 < v.max() < 0.03  # a sway of millimetres a second, not a standstill
     assert 10 < w[stance].max() < 40  # and a heel-to-toe rock: the rate is not the Earth's
     assert np.linalg.norm(tr.v[tr.t < 1.0], axis=1).max() == 0.0  # the first standstill is
+
+
+def test_on_a_walking_foot_the_smoother_is_no_worse_than_the_papers_method():
+    """The failure real data showed, reproduced and mended: on the mems foot (marks
+    where it stands, the detector never agreeing) the default smoother ended 1.6 to
+    2.1 m off with 73 to 86 m on the way; now, seed for seed, at most the paper's
+    method's end error plus 5 cm, and never a metre off on the way."""
+    from ins.config import NavConfig
+    from ins.imupresets import preset_spec
+    from ins.survey import run_survey
+
+    out = {}
+    for seed in (1, 2, 3):
+        sim = simulate(route="walk", motion="foot", gyro="mems", accel="mems", seed=seed,
+                       align=1.0)  # fmt: skip
+        for strategy in ("stop-and-go", "smoother"):
+            cfg = NavConfig(strategy=strategy, imu=preset_spec("mems", "mems"), nhc=False,
+                            align_min=0.5)  # fmt: skip
+            r = run_survey(sim.samples, list(sim.marks), cfg, sim.earth)
+            d = np.linalg.norm((r.corrected - sim.truth.r)[:, :2], axis=1)
+            out[seed, strategy] = (d[-1], d.max())
+    for seed in (1, 2, 3):
+        (paper, _), (smoother, worst) = out[seed, "stop-and-go"], out[seed, "smoother"]
+        assert smoother <= paper + 0.05 and worst < 1.0, out

@@ -23,7 +23,7 @@ from hal.fake import FakeBoard
 from hal.sim import Scenario
 from ins.config import NavConfig
 from ins.results import StateBlock
-from ins.survey import stitch
+from ins.stitch import stitch
 
 ROOT = Path(__file__).resolve().parents[1]
 

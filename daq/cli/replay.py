@@ -16,6 +16,7 @@ from daq.post.postprocess import navigate_file
 from daq.record.tables import TableError, table_format
 from ins.config import NavConfig
 from ins.marks import MarkError
+from ins.navigator import fatal_problem
 
 
 def _known_points_file(path: str) -> dict:
@@ -120,11 +121,11 @@ def main(args: argparse.Namespace) -> int:
         _discard(partial)
         print(f"insd replay: {exc}", file=sys.stderr)
         return 2
-    short = [p for p in out["problems"] if p.startswith("alignment: ") and "align_min" in p]
-    if short:
-        # positions from too short a standstill: an error, not a survey to trust
+    fatal = fatal_problem(out["problems"])
+    if fatal:
+        # positions from too short a standstill, or none at all: an error, not a survey
         _discard(partial)
-        print(f"insd replay: {short[0]}", file=sys.stderr)
+        print(f"insd replay: {fatal}", file=sys.stderr)
         return 2
     if partial:
         try:
@@ -199,10 +200,10 @@ def replay_recordings(args: argparse.Namespace) -> int:
             print(f"insd replay: {d}: {e}", file=sys.stderr)
             return 2
     for r in results:
-        short = [p for p in r["problems"] if p.startswith("alignment: ") and "align_min" in p]
-        if short:
-            # positions from too short a standstill: an error, not a survey to trust
-            print(f"insd replay: {r['recording']}: {short[0]}", file=sys.stderr)
+        fatal = fatal_problem(r["problems"])
+        if fatal:
+            # positions from too short a standstill, or none at all: an error, not a survey
+            print(f"insd replay: {r['recording']}: {fatal}", file=sys.stderr)
             return 2
     for r in results:
         r.pop("_pos"), r.pop("_setup")

@@ -72,10 +72,12 @@ class SummarySink:
             k = int(np.searchsorted(t, tm - EPS_T))
             if k >= n:
                 break
-            self._at[self._next_mark] = (float(t[k]), done.pos[k].copy(),
-                                         None if truth is None else truth[k].copy())  # fmt: skip
+            self._at[self._next_mark] = (
+                float(t[k]), done.pos[k].copy(), None if truth is None else truth[k].copy(),
+                float(done.sigma_h[k]), float(done.sigma_v[k]))  # fmt: skip
             self._next_mark += 1
-        self._last = (float(t[-1]), done.pos[-1].copy(), None if truth is None else truth[-1])
+        self._last = (float(t[-1]), done.pos[-1].copy(), None if truth is None else truth[-1],
+                      float(done.sigma_h[-1]), float(done.sigma_v[-1]))  # fmt: skip
         if truth is not None:
             self._truth = True
             ok = np.isfinite(truth).all(axis=1)
@@ -100,6 +102,10 @@ class SummarySink:
             "segments": segments,
             "duration_s": float(duration),
             "end_estimate": [float(v) for v in end[1]],
+            # the end point's 1-sigma, m (None: the strategy gives none)
+            "sigma_h": end[3] if np.isfinite(end[3]) else None,
+            "sigma_v": end[4] if np.isfinite(end[4]) else None,
+            "consistency": nav.strategy.consistency(),
             "rejected": nav.counts["rejected"],
             "gaps": nav.counts["gaps"],
             "problems": problems,
@@ -108,6 +114,12 @@ class SummarySink:
             out["eps_h"] = metrics.eps_h(end[1], end[2])
             out["eps_v"] = metrics.eps_v(end[1], end[2])
             out["max_h"] = float(np.max(self._max_h)) if self._max_h else 0.0
+            for what, eps, sig in (("horizontal", out["eps_h"], out["sigma_h"]),
+                                   ("vertical", out["eps_v"], out["sigma_v"])):  # fmt: skip
+                if sig is not None and np.isfinite(sig) and sig > 0 and eps > 3.0 * sig:
+                    problems.append(f"end point: its {what} error against the truth, "
+                                    f"{eps:.3f} m, is {eps / sig:.1f} times its 1-sigma "
+                                    f"({sig:.3f} m): beyond 3 sigma")  # fmt: skip
         return out
 
 

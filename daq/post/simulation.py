@@ -99,7 +99,12 @@ class SimSummarySink(SummarySink):
             "distance_m": self.route_length, "horizontal_m": self._walked,
             "duration_s": base["duration_s"], "samples": base["samples"],
             "segments": base["segments"], "end_estimate": base["end_estimate"],
-            "end_true": [float(v) for v in self.end[2]], "rejected": base["rejected"],
+            "end_true": [float(v) for v in self.end[2]],
+            "sigma_h": base["sigma_h"], "sigma_v": base["sigma_v"],
+            # the end point's normalised error squared (expectation 2 and 1)
+            "nees_h": base["eps_h"] ** 2 / base["sigma_h"] ** 2 if base["sigma_h"] else None,
+            "nees_v": base["eps_v"] ** 2 / base["sigma_v"] ** 2 if base["sigma_v"] else None,
+            "consistency": base["consistency"], "rejected": base["rejected"],
             "gaps": base["gaps"], "problems": base["problems"],
         }  # fmt: skip
 
@@ -111,7 +116,7 @@ def summary(sim, marks, result) -> dict:
 
     st = result.states
     sink = SimSummarySink(sim.marks, sim.route.length)
-    sink.rows(Stitched(0, st, result.corrected, st.sigma_h, st.sigma_v, {}), sim.truth.r)
+    sink.rows(Stitched(0, st, result.corrected, result.sigma_h, result.sigma_v, {}), sim.truth.r)
     return sink.result(result.navigator, result.problems,
                        len({s.index for s in result.segments}))  # fmt: skip
 

@@ -180,6 +180,11 @@ class Strategy:
         self.nav.to_moving(t)
 
     # ---------------------------------------------------------------- updates
+    def consistency(self) -> dict | None:
+        """The strategy's test of itself over the survey so far (a filter's: its
+        normalised innovations squared), None for one that has none."""
+        return None
+
     def known_point(self, r, sigma) -> None:
         """The platform stands on a point of coordinates ``r`` (m, fixed frame), 1-sigma
         ``sigma`` (m): a position update, for a strategy that ``takes_known_points``."""

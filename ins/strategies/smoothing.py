@@ -150,6 +150,7 @@ class FilterSmoother(Strategy):
         self._scale = 1.0  # the covariance's inflation of the stay being smoothed
         self._unstill = 0  # stays in which the detector saw no rest
         self._stays = 0
+        self._nis = [0.0, 0, 0]  # the survey's zero-velocity NIS, its rows, stays beyond
 
     def make_measurements(self) -> list:
         """The filter's measurements, in the order it takes them (``ins.measurements``)."""
@@ -158,6 +159,15 @@ class FilterSmoother(Strategy):
         self._zupt = m.Zupt(cfg.zupt_sigma, cfg.zupt_lever)
         return [self._zupt, m.Zaru(), self._known] + (
             [m.Nhc(cfg.nhc_sigma)] if cfg.nhc else [])  # fmt: skip
+
+    def consistency(self) -> dict | None:
+        """The zero-velocity updates' NIS over the survey so far: per row (about 1
+        when the filter is right), how many rows, how many stays beyond their bound, and
+        the dynamic error's variance now in units of the IMU description's."""
+        nis, rows, bad = self._nis
+        return {"nis_per_row": nis / rows if rows else None, "rows": rows,
+                "stays_beyond": bad, "stays": self._stays,
+                "dynamic_scale": float(self._cfgv[eskf.C_DYN]) or 1.0}  # fmt: skip
 
     @property
     def known_points_used(self) -> int:
@@ -322,8 +332,11 @@ class FilterSmoother(Strategy):
                     "such stays)")  # fmt: skip
         n, nis = z.nrows, z.nis
         z.reset()
+        self._nis[0] += nis
+        self._nis[1] += n
         if n < 3 or nis <= chi2_bound(n):
             return 1.0
+        self._nis[2] += 1
         k = min(nis / n, MAX_INFLATION)
         # the motion outgrew the calibration residuals the description gives: the
         # dynamic error's variance taken up by the mean, for the segments to come
