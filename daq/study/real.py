@@ -201,7 +201,10 @@ def run_peer(recs: list[realdata.Recording], python: str | None = None) -> tuple
                 return [], (f"peer ({PEER}) skipped: gaitmap does not import here ({e}); "
                             "give --peer-python or $INSD_PEER_PYTHON, a Python with "
                             f"gaitmap=={peer_gaitmap.VERSION}")  # fmt: skip
-            results = [peer_gaitmap.run(j["table"], j["heading"], j["rate"]) for j in jobs]
+            try:
+                results = [peer_gaitmap.run(j["table"], j["heading"], j["rate"]) for j in jobs]
+            except Exception as e:  # the peer's own failure: a note, not the study's
+                return [], f"peer ({PEER}) failed in-process: {type(e).__name__}: {e}"
             how = f"{PEER} (gaitmap {results[0]['gaitmap']}) in-process"
             rc, tracks = 0, [(r["t"], r["pos"], r["zupts"]) for r in results]
         else:
@@ -209,8 +212,9 @@ def run_peer(recs: list[realdata.Recording], python: str | None = None) -> tuple
             with open(spec, "w") as fh:
                 json.dump(jobs, fh)
             try:
-                done = subprocess.run([python, peer_gaitmap.__file__, spec], capture_output=True,
-                                      text=True, timeout=900)  # fmt: skip
+                # isolated (-I): the script's folder, insd's modules, is not on its path
+                done = subprocess.run([python, "-I", peer_gaitmap.__file__, spec],
+                                      capture_output=True, text=True, timeout=900)  # fmt: skip
             except (OSError, subprocess.TimeoutExpired) as e:
                 return [], f"peer ({PEER}) skipped: {python}: {e}"
             rc = done.returncode
@@ -254,7 +258,7 @@ def run_study(names, strategies=None, peer: bool = True, python: str | None = No
         try:
             recs[name] = realdata.convert(name, cache)
         except realdata.Unavailable as e:
-            notes.append(f"{name}: not run: {e}")
+            notes.append(f"not run: {e}")
     runs: dict[str, list[Run]] = {n: [] for n in recs}
     todo = [(n, s) for n, r in recs.items() for s in (strategies or r.meta["strategies"])]
     for i, (name, s) in enumerate(todo):
