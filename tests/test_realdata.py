@@ -74,6 +74,10 @@ def test_a_changed_member_is_refused(tmp_path, monkeypatch):
     with pytest.raises(realdata.Mismatch, match=r"imu_sample.csv: sha256 .*not the pinned "
                        r"fdb91f0a"):  # fmt: skip
         realdata.convert("gaitmap-left", tmp_path)
+    # one without a member the converter reads
+    fake = realdata.Archive(**{**fake.__dict__, "members": {"gaitmap-2.6.0/x.csv": "0"}})
+    with pytest.raises(realdata.Mismatch, match="no member gaitmap-2.6.0/x.csv"):
+        realdata._member(fake, tmp_path / "archives" / fake.file, "gaitmap-2.6.0/x.csv")
 
 
 def test_no_pip_is_unavailable_with_the_reason(tmp_path):

@@ -207,15 +207,18 @@ def _pip_reason(done: subprocess.CompletedProcess) -> str:
 
 def _member(arc: Archive, path: Path, member: str) -> bytes:
     """A member of the archive, checked against its pin."""
-    if arc.kind == "wheel":
-        with zipfile.ZipFile(path) as z:
-            data = z.read(member)
-    else:
-        with tarfile.open(path) as t:
-            fh = t.extractfile(member)
-            if fh is None:
-                raise Mismatch(f"{path}: {member} is not a file")
-            data = fh.read()
+    try:
+        if arc.kind == "wheel":
+            with zipfile.ZipFile(path) as z:
+                data = z.read(member)
+        else:
+            with tarfile.open(path) as t:
+                fh = t.extractfile(member)
+                if fh is None:
+                    raise Mismatch(f"{path}: {member} is not a file")
+                data = fh.read()
+    except KeyError:
+        raise Mismatch(f"{path}: no member {member}: refused") from None
     got = hashlib.sha256(data).hexdigest()
     if got != arc.members[member]:
         raise Mismatch(f"{path}: {member}: sha256 {got}, not the pinned "
