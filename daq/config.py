@@ -9,6 +9,7 @@ Sections (every one optional, every unknown key rejected)::
     [stream]       StreamConfig                 (ZeroMQ PUB)
     [control]      ControlConfig                (ZeroMQ REP, localhost)
     [nmea]         daq.outputs.nmea.NmeaConfig          (NMEA 0183 over TCP / a pty, for gpsd)
+    [gnss]         hal.gnss.config.GnssConfig   (fixes from gpsd or an NMEA receiver)
     [recording]    RecordingConfig
     [web]          daq.web.config.WebConfig     (the live page and its JSON API)
     [daemon]       DaemonSection                (ring buffer, batching, status)
@@ -31,11 +32,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from daq.client import CONTROL, STREAM
 from daq.outputs.geodesy import Origin
-from daq.outputs.nmea import NmeaConfig
+from daq.outputs.nmea import NmeaConfig, parse_endpoint
 from daq.web.config import WebConfig
 from hal import tomlfile
 from hal.config import ButtonConfig, CalibrationConfig, FakeSourceConfig, SourceConfig
 from hal.frames import DEFAULT_RATE_HZ
+from hal.gnss.config import GnssConfig
 from ins.config import NavConfig
 from ins.earth import DEFAULT_LATITUDE
 
@@ -265,6 +267,7 @@ class DaemonConfig(_Model):
     stream: StreamConfig = StreamConfig()
     control: ControlConfig = ControlConfig()
     nmea: NmeaConfig = NmeaConfig()
+    gnss: GnssConfig = GnssConfig()
     recording: RecordingConfig = RecordingConfig()
     web: WebConfig = WebConfig()
     daemon: DaemonSection = DaemonSection()
@@ -288,6 +291,7 @@ class DaemonConfig(_Model):
                              f"than 1.5 sample periods at {rate:g} Hz; set it to at least "
                              f"{1.5 / rate:.3g} s")  # fmt: skip
         self._secure()
+        self._no_gnss_loop()
         if src.kind != "fake":  # (by value: a recording's snapshot lists every field)
             for name, unset in (("laps", None), ("lap_surveys", True)):
                 if getattr(self.daemon, name) != unset:
@@ -322,6 +326,32 @@ class DaemonConfig(_Model):
                 raise ValueError(f"control.endpoint: {e} is beyond loopback: list the clients "
                                  "it takes marks from in security.curve_clients (a directory "
                                  "of their public keys, insd keys --client)")  # fmt: skip
+
+    def _no_gnss_loop(self) -> None:
+        """insd never reads its own NMEA back as fixes: a GNSS source that can only be
+        insd's own output is refused, naming both fields (reports of insd's own device
+        through gpsd are dropped at run time, ``hal.gnss.config.OwnDevices``)."""
+        from hal.gnss.config import device_endpoint, same_path, same_tcp
+
+        g, n = self.gnss, self.nmea
+        if g.source == "none" or not self.nmea_active:
+            return
+        loop = "insd would read its own positions back as fixes"
+        own = parse_endpoint(n.endpoint)
+        if g.source == "nmea" and same_path(g.port, n.pty):
+            raise ValueError(f"gnss.port: {g.port} is insd's own NMEA output (nmea.pty = "
+                             f"{n.pty!r}): {loop}; give the receiver's port")  # fmt: skip
+        if g.source == "gpsd" and same_tcp(g.address, own):
+            raise ValueError(f"gnss.gpsd: {g.gpsd} is insd's own NMEA server (nmea.endpoint "
+                             f"= {n.endpoint!r}), not gpsd: {loop}")  # fmt: skip
+        if g.source == "gpsd" and g.device:
+            ep = device_endpoint(g.device)
+            if ep is not None and same_tcp(ep, own) or ep is None and same_path(g.device,
+                                                                                 n.pty):
+                what = f"nmea.endpoint = {n.endpoint!r}" if ep else f"nmea.pty = {n.pty!r}"
+                raise ValueError(f"gnss.device: {g.device} is insd's own NMEA output "
+                                 f"({what}) as gpsd reads it: {loop}; name the "
+                                 "receiver's device")  # fmt: skip
 
     def web_blocked(self) -> str | None:
         """Why the page's server cannot reach the daemon, or None. It reads the stream
