@@ -15,6 +15,11 @@ With an origin on the Earth every ``pos`` carries WGS84 latitude, longitude and
 ellipsoidal height (and the grid's easting and northing when one is configured),
 through ``daq.outputs.geodesy``.
 
+GNSS fixes (``gnss_fix``, from the daemon's GNSS source) are recorded at their stream
+position and handed to the navigator by a ``daq.daemon.gnss.GnssBridge`` (placed on the
+sample timebase by this clock fit, dropped when too old, the first one the origin on
+the Earth when none is configured); the survey's GNSS state is ``gnss_status()``.
+
 Observers (``observers``: objects with ``states(st, valid, utc)``, ``segment(seg)``
 and ``known_point(name, t, r)``) see every block of states with its validity and
 UTC, every segment and every accepted known point: the NMEA output and the export's
@@ -74,6 +79,7 @@ class Pipeline:
         utc_offset: float = 0.0,
         recorder=None,
         observers=(),
+        gnss=None,
     ):
         self.nav_config = nav_config
         self.nav = make_navigator(nav_config, rate_hz=rate_hz)
@@ -116,6 +122,12 @@ class Pipeline:
         lossy = button is not None and button.config.mode in ("toggle", "two-button")
         self.phase_check = PhaseCheck(nav_config, rate_hz) if lossy else None
         self._clear_after = -math.inf  # a stop clears a gap only at or after this (s)
+        # GNSS (hal.gnss.config.GnssConfig, or None: the defaults, no source)
+        from daq.daemon.gnss import GnssBridge
+        from hal.gnss.config import GnssConfig
+
+        self.gnss = GnssBridge(gnss or GnssConfig(), self.nav, rate_hz, self.origin,
+                               self._gnss_event, self._origin_from_fix)  # fmt: skip
 
     def _next(self, topic: str) -> int:
         s = self.seq[topic]
@@ -220,6 +232,39 @@ class Pipeline:
             self.phase_check.arm(t)
             self._clear_after = math.inf
 
+    # ------------------------------------------------------------------ GNSS
+    def gnss_fix(self, fix) -> None:
+        """A GNSS fix (``hal.gnss.fix.GnssFix``, with its host ``arrival``) at this
+        stream position: placed on the sample timebase by the clock fit, recorded,
+        handed on (``daq.daemon.gnss``). Replay records the same fix at the same
+        position and so decides the same."""
+        fix = self.gnss.place(fix, self.clock, self.utc_offset)
+        if self.recorder is not None:
+            self.recorder.gnss(fix.to_json())
+        t = self.state["t"]
+        self.gnss.fix(fix, self.utc_offset, -math.inf if t is None else t)
+
+    def gnss_status(self, utc_now: float | None = None) -> dict:
+        return self.gnss.status(utc_now)
+
+    def _gnss_event(self, detail: str, t, accepted: bool = True) -> None:
+        self._event("gnss", t, "gnss", accepted=accepted, detail=detail)
+
+    def _origin_from_fix(self, lat: float, lon: float, h: float):
+        """No origin on the Earth was configured: the first fix is it (its antenna's
+        position, the configured declination kept). From here every ``pos`` carries
+        latitude and longitude. The navigator's Earth model keeps the configured
+        latitude (gravity, the Earth's rate: set it near the survey's)."""
+        from daq.outputs.geodesy import Origin, geodetic_frame
+
+        self.origin = Origin(latitude=lat, longitude=lon, height=h,
+                             declination=self.nav_config.origin.declination)  # fmt: skip
+        self._geo = geodetic_frame(self.origin)
+        self._event("gnss", self.state["t"], "gnss", detail=(
+            f"origin from the first fix: {lat:.9f} {lon:.9f} h {h:.3f} m (no "
+            "navigation.origin longitude configured)"))  # fmt: skip
+        return self.origin
+
     # ------------------------------------------------------------------ frames
     def feed(self, blk: FrameBlock) -> None:
         n = len(blk)
@@ -260,6 +305,7 @@ class Pipeline:
         for seg in segs:
             self._segment(seg)
         self.position += n
+        self.gnss.check(self.state["t"])
 
     def _verify_phase(self, s: np.ndarray, st) -> None:
         """Armed after a gap: a verdict of the data on the phase (daq.daemon.phasecheck) derives

@@ -24,10 +24,11 @@ from pydantic import ValidationError
 
 from daq.config import DaemonConfig, format_errors, upgrade, with_navigation
 from daq.daemon.pipeline import Pipeline
-from daq.record.recorder import EVENT, FRAMES, MARK, Recording, RecordingError
+from daq.record.recorder import EVENT, FRAMES, GNSS, MARK, Recording, RecordingError
 from hal.button import DinButton
 from hal.calibration import Calibration
 from hal.config import CalibrationConfig
+from hal.gnss.fix import GnssFix
 
 
 class ReplayMismatch(RuntimeError):
@@ -100,13 +101,16 @@ def replay_setup(path: str | Path | Recording, strict: bool = False,
 def replay_messages(
     path: str | Path | Recording, topics=("pos", "seg", "event"), observers=(),
     setup: ReplaySetup | None = None, strict: bool = False, navigation: dict | None = None,
+    gnss_verdicts: list | None = None,
 ) -> Iterator[tuple[str, bytes]]:  # fmt: skip
     """``(topic, JSON bytes)`` of every message the survey's pipeline produces (``path``
     a survey directory, or one opened as a :class:`Recording`); ``observers`` see its
     states and segments as the daemon's did (``daq.daemon.pipeline``); ``strict``: damaged
     records raise RecordingError instead of being skipped with a warning; with
     ``navigation`` (fields of ``[navigation]``, e.g. ``{"nhc": False}``) over the
-    recording's own, navigated again otherwise (no longer the live messages)."""
+    recording's own, navigated again otherwise (no longer the live messages);
+    ``gnss_verdicts``: a list that gets (t, verdict) of each fix handed to the
+    navigator."""
     setup = setup or replay_setup(path, strict, navigation)
     rec, cfg, cal, run = setup.recording, setup.config, setup.calibration, setup.run
     out: list[tuple[str, bytes]] = []
@@ -119,8 +123,10 @@ def replay_messages(
     p = Pipeline(
         cfg.navigation.nav_config(), cal, run["survey"], emit, run["seq"],
         rate_hz=run["rate_hz"], pos_rate_hz=cfg.stream.pos_rate_hz, button=button,
-        utc_offset=run["utc_offset"], observers=observers,
+        utc_offset=run["utc_offset"], observers=observers, gnss=cfg.gnss,
     )  # fmt: skip
+    if gnss_verdicts is not None:
+        p.gnss.verdicts = gnss_verdicts
     for r in rec.records:
         if r.type == FRAMES:
             p.feed(r.frames)
@@ -141,6 +147,15 @@ def replay_messages(
             p.known_point(name, at, sigma)
         elif r.type == EVENT and r.data.get("kind") == "device-gap":
             p.device_gap(r.data.get("detail", ""))
+        elif r.type == GNSS:
+            if r.data["position"] != p.position:
+                raise ReplayMismatch(f"GNSS fix at position {r.data['position']} but "
+                                     f"{p.position} frames replayed")  # fmt: skip
+            try:
+                fix = GnssFix.from_json(r.data)
+            except (TypeError, ValueError) as e:
+                raise ReplayMismatch(f"GNSS record at position {p.position}: {e}") from None
+            p.gnss_fix(fix)
         yield from out
         out.clear()
 

@@ -19,6 +19,11 @@ payload; then the payload:
   frames' ``din`` and are re-derived). Replay hands it over at the same point.
 - ``EVENT`` (3): JSON incidents (gap, overflow, device state, relevel).
 - ``END`` (4): JSON totals, written by a clean close.
+- ``GNSS`` (5): JSON of one fix as it reached the daemon (``hal.gnss.fix.GnssFix``: its
+  UTC, position, sigmas, quality, device and host arrival time; NaN as null) and its
+  ``position``: handed to the pipeline after that many frames, so replay places it on
+  the same sample and decides the same (``daq.daemon.gnss``). Readers before it skip
+  these records as damage (with a warning) and replay the rest.
 
 Writes are buffered, flushed at least every ``fsync_interval`` s and fsynced right
 after by a helper thread (so a slow card never stalls the navigator loop). A write,
@@ -58,8 +63,8 @@ from hal.frames import FrameBlock
 FILE_MAGIC = b"INSDREC1"
 REC_MAGIC = b"\xa5R"
 HEADER = struct.Struct("<2sBBII")
-FRAMES, MARK, EVENT, END = 1, 2, 3, 4
-TYPE_NAMES = {FRAMES: "frames", MARK: "mark", EVENT: "event", END: "end"}
+FRAMES, MARK, EVENT, END, GNSS = 1, 2, 3, 4, 5
+TYPE_NAMES = {FRAMES: "frames", MARK: "mark", EVENT: "event", END: "end", GNSS: "gnss"}
 
 
 class RecordingWarning(UserWarning):
@@ -300,6 +305,10 @@ class Recorder:
     def event(self, **fields) -> None:
         self._json(EVENT, {"position": self.frames, **fields})
 
+    def gnss(self, fix: dict) -> None:
+        """A GNSS fix (``GnssFix.to_json()``) at this stream position."""
+        self._json(GNSS, {**fix, "position": self.frames})
+
     def _json(self, rtype: int, obj: dict) -> None:
         self._write(rtype, json.dumps(obj, sort_keys=True).encode())
 
@@ -362,6 +371,7 @@ class Record:
 
 
 MARK_KEYS = frozenset({"kind", "t", "source", "position"})
+GNSS_KEYS = frozenset({"utc", "lat", "lon", "position"})
 _FRAME_BYTES = 8 + 8 + 2  # counter, host_time, din per frame (+ 4 per channel)
 
 
@@ -389,6 +399,8 @@ def _decode(rtype: int, payload: bytes) -> Record:
     if not isinstance(data, dict):
         raise ValueError("record payload is not a JSON object")
     if (rtype == MARK) != (data.keys() == MARK_KEYS):  # a type byte flipped MARK <-> EVENT
+        raise ValueError("record fields do not match its type")
+    if rtype in (GNSS, EVENT) and (rtype == GNSS) != (GNSS_KEYS <= data.keys()):
         raise ValueError("record fields do not match its type")
     return Record(rtype, data=data)
 
@@ -473,13 +485,13 @@ def _reposition(records: list[Record], damaged: set[int]) -> int:
         if r.type == FRAMES:
             read += len(r.frames)
             continue
-        pos = r.data.get("position") if r.type in (MARK, EVENT) else r.data.get("frames")
+        pos = r.data.get("position") if r.type in (MARK, EVENT, GNSS) else r.data.get("frames")
         if not isinstance(pos, int) or isinstance(pos, bool):
             continue
         if pending:
             shift = max(shift, pos - read)
             pending = False
-        if shift and r.type in (MARK, EVENT):
+        if shift and r.type in (MARK, EVENT, GNSS):
             r.data["position"] = pos - shift
     return shift
 
