@@ -112,12 +112,39 @@ class EventMsg(_Msg):
     survey: str
     kind: str = Field(
         description="stop | go | survey-start | survey-end | gap | overflow | device "
-        "| board-restart | relevel | known-point | problem | recording"
+        "| board-restart | relevel | known-point | problem | recording | gnss"
     )
     t: float | None = Field(None, description="board time of the event, s")
-    source: str = Field("daemon", description="din (board input) | gpio | software | daemon")
+    source: str = Field("daemon", description="din (board input) | gpio | software | daemon "
+                        "| gnss")
     accepted: bool = True
     detail: str = ""
+
+
+class GnssStatus(BaseModel):
+    """The GNSS part of ``status`` (``[gnss]`` source configured)."""
+
+    model_config = ConfigDict(extra="allow")
+    source: str = Field(description="gpsd | nmea")
+    state: str = Field(description="connecting | connected | lost (the source's link)")
+    error: str = Field("", description="why the source is not connected ('' if it is)")
+    mode: int | None = Field(None, description="the latest report's fix mode: 1 none, 2 2-D, "
+                             "3 3-D")  # fmt: skip
+    status: int | None = Field(None, description="gpsd's status of it: 1 gps, 2 dgps, 3 RTK "
+                               "fixed, 4 RTK float, 5 dead reckoning, ...")  # fmt: skip
+    quality: str | None = Field(None, description="the latest fix's status by name")
+    satellites: int | None = Field(None, description="satellites used (-1: not reported)")
+    age: float | None = Field(None, description="s from the latest fix's UTC to now")
+    sigma_h: float | None = Field(None, description="the latest fix's 1-sigma horizontal, m")
+    sigma_v: float | None = Field(None, description="its 1-sigma vertical, m")
+    fixes: int = Field(0, description="fixes this survey")
+    used: int = Field(0, description="fixes the filter took")
+    gated: int = Field(0, description="fixes the innovation gate refused")
+    not_used: int = Field(0, description="fixes this strategy takes none of")
+    dropped_late: int = Field(0, description="older than gnss.latency_budget on arrival")
+    dropped_ahead: int = Field(0, description="ahead of the host's clock by more than it")
+    dropped_early: int = Field(0, description="before the survey's first sample")
+    lost: bool = Field(False, description="no fix for gnss.lost_after s")
 
 
 class StatusMsg(_Msg):
@@ -159,6 +186,7 @@ class StatusMsg(_Msg):
         0, description="samples of downtime across those restarts, kept as gaps")
     device_error: str = Field(
         "", description="why the device is not delivering (which port, and why); '' if it is")
+    gnss: GnssStatus | None = Field(None, description="GNSS ([gnss] source), or null")
 
 
 POS_SCHEMA = "insd.pos/2"

@@ -53,4 +53,29 @@ def run(args) -> int:
     print(f"recording {s['recording'] or 'none'}{disk}")
     if s.get("recording_error"):
         print(f"          {s['recording_error']}")
+    g = s.get("gnss")
+    if g:
+        print(f"gnss      {gnss_line(g)}")
     return 0
+
+
+def gnss_line(g: dict) -> str:
+    """One line of the GNSS status: the source, the fix, its age and sigma, the counts."""
+    if g.get("state") != "connected":
+        why = f" ({g['error']})" if g.get("error") else ""
+        head = f"{g.get('source', '?')} {g.get('state', '?')}{why}"
+    else:
+        mode = {1: "no fix", 2: "2-D", 3: "3-D"}.get(g.get("mode"), "no report")
+        sats = g.get("satellites")
+        head = f"{mode} {g.get('quality') or ''}".rstrip()
+        if isinstance(sats, int) and sats >= 0:
+            head += f", {sats} satellites"
+        if g.get("age") is not None:
+            head += f", age {g['age']:.1f} s"
+        if g.get("sigma_h") is not None:
+            head += f", 1-sigma {g['sigma_h']:.3f} m h {g.get('sigma_v') or 0:.3f} m v"
+        if g.get("lost"):
+            head += ", LOST"
+    dropped = g.get("dropped_late", 0) + g.get("dropped_ahead", 0) + g.get("dropped_early", 0)
+    return (f"{head}; fixes {g.get('fixes', 0)}: used {g.get('used', 0)}, dropped {dropped}, "
+            f"gated {g.get('gated', 0)}, not used {g.get('not_used', 0)}")  # fmt: skip

@@ -98,6 +98,9 @@ class Daemon:
         self._gpio_marks: queue.SimpleQueue = queue.SimpleQueue()
         self._new_survey_requested = False
         self.nmea = None  # daq.outputs.nmea.NmeaFeed while serving NMEA
+        self.gnss = None  # hal.gnss.gpsd.GnssThread while a GNSS source is configured
+        self._gnss_state = ""  # the source's state last reported
+        self._gnss_own = False  # gpsd reads insd's own NMEA: said once
         self.web = None  # daq.web.launcher.WebLauncher while serving the page
         self._resets: deque = deque()  # board restarts whose first frame is yet to come
         self._device_error = ""  # the last reason logged for the device not delivering
@@ -149,6 +152,7 @@ class Daemon:
             self.cfg.navigation.nav_config(), self.calibration, sid, self.pub.send, seq,
             rate_hz=self.rate, pos_rate_hz=self.cfg.stream.pos_rate_hz, button=button,
             utc_offset=utc_offset, recorder=rec, observers=[self.nmea] if self.nmea else [],
+            gnss=self.cfg.gnss,
         )  # fmt: skip
         self._event("survey-start", detail=str(rec.dir) if rec else "not recorded")
         log.info("survey %s started%s", sid, f", recording to {rec.dir}" if rec else "")
@@ -362,7 +366,7 @@ class Daemon:
             "din_mismatch": h.get("din_mismatch", 0),
             "counter_resets": h.get("counter_resets", 0),
             "reset_gap_frames": h.get("reset_gap_frames", 0),
-            "device_error": self.device_error(),
+            "device_error": self.device_error(), "gnss": self.gnss_status(),
         }  # fmt: skip
 
     def device_error(self) -> str:
@@ -519,6 +523,8 @@ class Daemon:
             from daq.web.launcher import connect_endpoint
 
             self.web.start(connect_endpoint(self.pub.endpoints), cfg.control.endpoint)
+        if cfg.gnss.source != "none":
+            self._start_gnss()
         self.acq.start()
         poller = zmq.Poller()
         poller.register(rep, zmq.POLLIN)
@@ -557,6 +563,8 @@ class Daemon:
                 if not self._drain() and self.nmea is not None:
                     self.nmea.server.poll()  # clients connect while the device is quiet
                 self._apply_gpio()
+                if self.gnss is not None:
+                    self._apply_gnss()
                 if rep in events:
                     try:
                         frames = rep.recv_multipart(zmq.NOBLOCK)  # all of it, so REP can reply
@@ -605,6 +613,8 @@ class Daemon:
                 self.web.stop()  # its shutdown overlaps the recording's close
             self.acq.stop.set()
             self.acq.join(1.0)
+            if self.gnss is not None:
+                self.gnss.stop()
             self._drain()
             self._end_survey()
             for s, h in old.items():
@@ -685,6 +695,61 @@ class Daemon:
             btn.close()
 
         threading.Thread(target=loop, name="gpio", daemon=True).start()
+
+    def _start_gnss(self) -> None:
+        """The ``[gnss]`` source in its own thread; insd's own NMEA output (its pty,
+        its TCP endpoint) named so that gpsd's reports of it are dropped."""
+        from hal.gnss import open_gnss
+        from hal.gnss.config import OwnDevices
+
+        cfg = self.cfg
+        own = OwnDevices()
+        if self.nmea is not None:
+            srv = self.nmea.server
+            own = OwnDevices(srv.pty_path, srv.address)
+        self.gnss = open_gnss(cfg.gnss, own)
+        where = cfg.gnss.gpsd if cfg.gnss.source == "gpsd" else cfg.gnss.port
+        log.info("GNSS from %s %s%s", cfg.gnss.source, where,
+                 f", device {cfg.gnss.device}" if cfg.gnss.device else "")  # fmt: skip
+
+    def _apply_gnss(self) -> None:
+        """The fixes that came since the last loop, to the survey at this position; the
+        source's state changes as events."""
+        g = self.gnss
+        fixes = g.take()
+        if self.pipeline is not None:
+            for fix in fixes:
+                self.pipeline.gnss_fix(fix)
+        state = g.state + (f": {g.last_error}" if g.last_error else "")
+        if state != self._gnss_state:
+            if self._gnss_state or g.state != "connecting":
+                self._event("gnss", source="gnss", accepted=g.state == "connected",
+                            detail=f"source {state}")  # fmt: skip
+            self._gnss_state = state
+        own = getattr(getattr(g, "reports", None), "own_seen", None)
+        if own and not self._gnss_own:
+            self._gnss_own = True
+            detail = (f"gpsd reads insd's own NMEA ({', '.join(sorted(own))}): its reports "
+                      "are ignored (never fixes)")  # fmt: skip
+            log.warning("gnss: %s", detail)
+            self._event("gnss", source="gnss", accepted=False, detail=detail)
+
+    def gnss_status(self) -> dict | None:
+        """The GNSS part of the status (None without a source): the source's state and
+        latest report, the survey's fixes, their age and sigma."""
+        g = self.gnss
+        if g is None:
+            return None
+        p = self.pipeline
+        out = p.gnss_status(time.time()) if p is not None else {}
+        last = g.last or {}
+        if "mode" not in out or last.get("at", -math.inf) > time.monotonic() - 2.0:
+            # the receiver's latest report, fix or not (mode 1 in an outage)
+            out.update({k: last[k] for k in ("mode", "satellites") if k in last})
+            if last.get("status") is not None:
+                out["status"] = last["status"]
+        return {"source": self.cfg.gnss.source, "state": g.state, "error": g.last_error,
+                "receiver": dict(g.stats), **out}  # fmt: skip
 
     def _apply_gpio(self) -> None:
         while not self._gpio_marks.empty() and self.pipeline is not None:

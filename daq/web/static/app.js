@@ -143,6 +143,25 @@ function showStatus() {
   setVal("v-dev", s.device, s.device !== "streaming");
   setVal("v-drops", String(s.drops), s.drops > 0);
   $("v-survey").textContent = s.survey + (s.recording ? " (recording)" : " (not recorded)");
+  showGnss(s.gnss);
+}
+
+// one line: the fix, its age and sigma, the fixes used and dropped (status.gnss)
+function showGnss(g) {
+  $("gnss-row").hidden = !g;
+  if (!g) return;
+  let text;
+  if (g.state !== "connected") text = `${g.source} ${g.state}`;
+  else {
+    text = { 1: "no fix", 2: "2-D", 3: "3-D" }[g.mode] || "no report";
+    if (g.quality) text += ` ${g.quality}`;
+    if (g.satellites >= 0) text += `, ${g.satellites} sat`;
+    if (g.age !== null && g.age !== undefined) text += `, ${fmt(g.age, 1)} s old`;
+    if (g.sigma_h !== null && g.sigma_h !== undefined) text += `, \u00b1${fmt(g.sigma_h, 3)} m`;
+  }
+  const dropped = (g.dropped_late || 0) + (g.dropped_ahead || 0) + (g.dropped_early || 0);
+  text += ` \u00b7 used ${g.used || 0}/${g.fixes || 0}, dropped ${dropped}, gated ${g.gated || 0}`;
+  setVal("v-gnss", text, g.lost || g.state !== "connected" || g.mode !== 3 && g.mode !== 2);
 }
 
 function setVal(id, text, bad) {
