@@ -69,10 +69,16 @@ class SurveyStream:
     .refine_mark``) once the samples of its ``refine_span`` are in, and the samples
     wait for it: the navigator sees every mark before the samples it moves, as it
     would a whole survey's. ``rate_hz``: the samples' nominal rate, if known.
+
+    ``aids`` [(t, call)]: calls made with the navigator once the samples up to ``t``
+    (s) are in and before the next one (a GNSS fix handed over at its time, with no
+    latency; ``daq.post.gnssfile``), sorted by t; those after the last sample are
+    never made (``aids_left`` counts them).
     """
 
     def __init__(self, config: NavConfig | None = None, earth=None,
-                 rate_hz: float | None = None, marks=(), known_points=()) -> None:  # fmt: skip
+                 rate_hz: float | None = None, marks=(), known_points=(),
+                 aids=()) -> None:  # fmt: skip
         self.config = config = config or NavConfig()
         self.navigator = nav = make_navigator(config, earth, rate_hz)
         self.refines = bool(nav.strategy.refines_marks and config.refine_marks)
@@ -89,6 +95,7 @@ class SurveyStream:
         self._closed = False
         self._take_marks(marks)
         self._known.extend(sorted(known_points or (), key=lambda k: k[0]))
+        self._aids: deque = deque(sorted(aids, key=lambda a: a[0]))
 
     def feed(self, samples: np.ndarray, marks=(), known_points=()) -> Iterator[Step]:
         """The next chunk (m, 7) with the marks and known points that fall in it."""
@@ -131,6 +138,11 @@ class SurveyStream:
                             f"({nav.t_last:.3f} s)")  # fmt: skip
         nav.finish()
         yield Step(self._next, None, nav.pop_segments())
+
+    @property
+    def aids_left(self) -> int:
+        """Aids not made (their time after the last sample so far)."""
+        return len(self._aids)
 
     @property
     def problems(self) -> list[str]:
@@ -183,20 +195,32 @@ class SurveyStream:
             self._buf_start += keep
 
     def _navigate(self, samples: np.ndarray, start: int) -> Iterator[Step]:
-        """Samples ``start ..`` through the navigator, cut at each known point."""
+        """Samples ``start ..`` through the navigator, cut at each known point (before
+        the first sample at or after it) and each aid (after the last sample at or
+        before its time)."""
         nav, i, n = self.navigator, 0, samples.shape[0]
+        t = samples[:, 0]
         while i < n:
-            j = n
-            if self._known:
-                j = i + int(np.searchsorted(samples[i:, 0], self._known[0][0]))
+            tk = self._known[0][0] if self._known else math.inf
+            ta = self._aids[0][0] if self._aids else math.inf
+            aid = ta < tk
+            if aid:
+                j = i + int(np.searchsorted(t[i:], ta, "right"))
+            else:
+                j = n if tk == math.inf else i + int(np.searchsorted(t[i:], tk))
             if j > i:
                 block = nav.process(samples[i:j])
                 self._next = start + j
                 yield Step(start + i, block, nav.pop_segments())
-            if j < n:
+            if aid and (j < n or ta <= t[n - 1]):
+                self._aids.popleft()[1](nav)
+            elif not aid and j < n:
                 _, r, sigma = self._known.popleft()
                 nav.known_point(r, sigma)
             i = j
+        while (n and self._aids and self._aids[0][0] <= t[n - 1]
+               and (not self._known or self._aids[0][0] < self._known[0][0])):  # fmt: skip
+            self._aids.popleft()[1](nav)
 
 
 def run_survey(

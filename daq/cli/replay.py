@@ -67,12 +67,57 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="FILE", help="write the trajectory, every sample, "
                    "in the columns of `insd export --format csv` (docs/outputs.md); Parquet "
                    "or Arrow IPC by the suffix (.parquet, .arrow)")  # fmt: skip
+    p.add_argument("--live-out", metavar="FILE", help="write the trajectory as the daemon "
+                   "publishes it live (every sample's state as it came, before any "
+                   "smoothing), in --out's columns: the real-time and post-processed "
+                   "figures on one file")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--strict", action="store_true",
                    help="a recording: exit 2 on a damaged record rather than skip it with "
                    "a warning (a cut-off tail is no damage)")  # fmt: skip
     add_table_arguments(p)
+    g = p.add_argument_group("GNSS (a table of samples; a recording has its own fixes)")
+    g.add_argument("--gnss", metavar="FIXES", help="fixes: a CSV (t on the IMU file's "
+                   "timebase, or utc; lat, lon deg WGS84, h m ellipsoidal; optional "
+                   "sigma_h, sigma_v, vn, ve, vd), an NMEA log or a GPX track; without an "
+                   "origin the first fix is it")  # fmt: skip
+    g.add_argument("--gnss-utc0", metavar="UTC", type=_utc, help="the UTC of the IMU file's "
+                   "t = 0 (Unix s or ISO 8601), for fixes given by UTC only")  # fmt: skip
+    g.add_argument("--gnss-lever-arm", metavar=("X", "Y", "Z"), nargs=3, type=float,
+                   default=(0.0, 0.0, 0.0), help="the antenna in the body frame, m (x "
+                   "forward, y left, z up; default 0 0 0)")  # fmt: skip
+    g.add_argument("--gnss-sigma-floor", metavar="M", type=float, default=0.01,
+                   help="the least 1-sigma a fix is taken at, m (default 0.01)")
     p.set_defaults(func=main)
+
+
+def _utc(text: str) -> float:
+    from daq.post.gnssfile import parse_utc
+
+    try:
+        return parse_utc(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: Unix s or ISO 8601 UTC") from None
+
+
+def _gnss(args, nav):
+    """--gnss: the fixes (``daq.post.gnssfile``) and the navigation, its origin the first
+    fix when none is given (so the Earth model's latitude is the survey's too)."""
+    from daq.post.gnssfile import FileFixes, read_fixes
+    from hal.gnss.config import GnssConfig
+
+    fixes, notes = read_fixes(args.gnss, args.gnss_utc0)
+    if not fixes:
+        raise ValueError(f"{args.gnss}: no fix in it")
+    if not nav.origin.geodetic:
+        f = fixes[0]
+        origin = nav.origin.model_copy(update={
+            "latitude": f.lat, "longitude": f.lon, "height": f.h if f.h == f.h else 0.0})
+        nav = nav.replace(origin=origin)
+        notes.append(f"origin: the first fix, {f.lat:.9f} {f.lon:.9f} h {origin.height:.3f} m "
+                     f"(t={f.t:.3f} s)")  # fmt: skip
+    cfg = GnssConfig(lever_arm=tuple(args.gnss_lever_arm), sigma_floor=args.gnss_sigma_floor)
+    return FileFixes(fixes, cfg, nav.origin), nav, notes
 
 
 def add_table_arguments(p: argparse.ArgumentParser) -> None:
@@ -87,32 +132,47 @@ def add_table_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.out:  # before the navigation: MissingExtra (exit 2) when it cannot be written
-        from daq.outputs.export import require
+    for flag, path in (("--out", args.out), ("--live-out", args.live_out)):
+        if path:  # before the navigation: MissingExtra (exit 2) when it cannot be written
+            from daq.outputs.export import require
 
-        require(table_format(args.out), f"--out {args.out}")
+            require(table_format(path), f"{flag} {path}")
     if os.path.isdir(args.path):
+        if args.gnss:
+            print("insd replay: --gnss is for a table of samples: a recording replays the "
+                  "fixes it recorded", file=sys.stderr)  # fmt: skip
+            return 2
         return replay_recordings(args)
     if args.strict:
         print("insd replay: --strict is for a recording directory, not a CSV", file=sys.stderr)
         return 2
     auto = args.marks == "auto"
     nav, points = placed(args)
-    out_path = partial = None
+    gnss, notes = None, []
+    if args.gnss:
+        try:
+            gnss, nav, notes = _gnss(args, nav)
+        except (OSError, ValueError) as exc:
+            print(f"insd replay: {exc}", file=sys.stderr)
+            return 2
+    outs = []  # (side file, the name asked for)
     sinks = []
-    if args.out:
+    if args.out or args.live_out:
         from daq.outputs.export import TrackWriter
-        from daq.post.trajectory import TrackFileSink, geo_origin
+        from daq.post.trajectory import LiveTrackFileSink, TrackFileSink, geo_origin
 
         # written as the survey is navigated, to a side file renamed at the end: a
         # replay that fails leaves no half a trajectory under the name asked for
-        out_path = args.out
-        partial = f"{out_path}.partial"
-        writer = TrackWriter(table_format(out_path), partial)
-        sinks.append(TrackFileSink(writer, geo_origin(nav.origin)))
+        for path, sink in ((args.out, TrackFileSink), (args.live_out, LiveTrackFileSink)):
+            if path:
+                outs.append((f"{path}.partial", path))
+                writer = TrackWriter(table_format(path), outs[-1][0])
+                sinks.append(sink(writer, geo_origin(nav.origin)))
+    partial = [a for a, _ in outs]
     try:
         try:
-            out, reader = navigate_file(args.path, nav, auto, points, sinks)
+            out, reader = navigate_file(args.path, nav, auto, points, sinks,
+                                        aids=gnss.aids() if gnss else ())  # fmt: skip
         finally:
             for s in sinks:
                 s.writer.close()
@@ -120,20 +180,22 @@ def main(args: argparse.Namespace) -> int:
         _discard(partial)
         print(f"insd replay: {exc}", file=sys.stderr)
         return 2
+    if gnss is not None:
+        out["gnss"] = gnss.counts
     short = [p for p in out["problems"] if p.startswith("alignment: ") and "align_min" in p]
     if short:
         # positions from too short a standstill: an error, not a survey to trust
         _discard(partial)
         print(f"insd replay: {short[0]}", file=sys.stderr)
         return 2
-    if partial:
+    for side, path in outs:
         try:
-            os.replace(partial, out_path)
+            os.replace(side, path)
         except OSError as exc:
             _discard(partial)
-            print(f"insd replay: {out_path}: {exc.strerror or exc}", file=sys.stderr)
+            print(f"insd replay: {path}: {exc.strerror or exc}", file=sys.stderr)
             return 2
-    out["problems"] = reader.notes + out["problems"]
+    out["problems"] = notes + reader.notes + out["problems"]
     if args.json:
         from daq.strictjson import dumps
 
@@ -144,14 +206,18 @@ def main(args: argparse.Namespace) -> int:
                 f"N {e[0]:.3f} W {e[1]:.3f} Z {e[2]:.3f} m")  # fmt: skip
         if "eps_h" in out:
             line += f", eps_h {out['eps_h']:.3f} m, eps_v {out['eps_v']:.3f} m"
+        if "gnss" in out:
+            g = out["gnss"]
+            line += (f"; GNSS {g['fixes']} fixes, {g['used']} used, {g['gated']} gated, "
+                     f"{g['not_used']} not used by this strategy")  # fmt: skip
         print(line)
     for p in out["problems"]:
         print(f"warning: {p}", file=sys.stderr)
     return 0
 
 
-def _discard(path) -> None:
-    if path:
+def _discard(paths) -> None:
+    for path in [paths] if isinstance(paths, str) else paths or ():
         try:
             os.unlink(path)
         except FileNotFoundError:
@@ -163,7 +229,7 @@ def replay_recordings(args: argparse.Namespace) -> int:
     cannot be replayed, or, with ``--strict``, one with damaged records (without it they
     are skipped, counted and warned of)."""
     from daq.post.playback import ReplayMismatch, find_recordings, summarize
-    from daq.post.trajectory import TrackBuilder, recording_track
+    from daq.post.trajectory import LiveTrackBuilder, TrackBuilder, recording_track
     from daq.record.recorder import RecordingError
 
     path = args.path
@@ -171,8 +237,8 @@ def replay_recordings(args: argparse.Namespace) -> int:
     if not dirs:
         print(f"insd replay: {path}: no recording (no stream.rec)", file=sys.stderr)
         return 2
-    out = args.out
-    if out and len(dirs) > 1:
+    out, live = args.out, args.live_out
+    if (out or live) and len(dirs) > 1:
         names = ", ".join(d.name for d in dirs[:3]) + (", ..." if len(dirs) > 3 else "")
         print(f"insd replay: {path} holds {len(dirs)} surveys; --out writes one: name its "
               f"directory ({names})", file=sys.stderr)  # fmt: skip
@@ -185,13 +251,15 @@ def replay_recordings(args: argparse.Namespace) -> int:
     strict = args.strict
     for d in dirs:
         builder = TrackBuilder() if out else None
+        live_builder = LiveTrackBuilder() if live else None
+        observers = [b for b in (builder, live_builder) if b is not None]
         try:
-            results.append(summarize(d, [builder] if builder else (), strict,
-                                     navigation=nav))  # fmt: skip
-            if out:
-                from daq.outputs.export import write
+            results.append(summarize(d, observers, strict, navigation=nav))
+            from daq.outputs.export import write
 
-                write(recording_track(builder, results[-1]["_setup"], d), table_format(out), out)
+            for b, path in ((builder, out), (live_builder, live)):
+                if b is not None:
+                    write(recording_track(b, results[-1]["_setup"], d), table_format(path), path)
         except RecordingError as e:  # names the file itself
             print(f"insd replay: {e}", file=sys.stderr)
             return 2

@@ -27,8 +27,44 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="FILE",
                    help="write samples, marks, truth and estimate per sample: CSV, or "
                    "Parquet / Arrow IPC by the suffix (.parquet, .arrow)")
+    g = p.add_argument_group("the simulated GNSS receiver (hal.sim.gnss)")
+    g.add_argument("--gnss", metavar="QUALITY", help="simulate a receiver: rtk-fixed (rtk, "
+                   "about 2 cm), rtk-float, dgps or gps (code, about 1.5 m); its fixes go to "
+                   "the navigator, and with --out beside the samples: OUT.gnss.csv (what "
+                   "insd replay --gnss reads) and OUT.gnss.nmea (its NMEA log, for gpsfake)")
+    g.add_argument("--gnss-rate", metavar="HZ", type=float, default=1.0,
+                   help="fixes a second, 1..10 (default 1)")
+    g.add_argument("--gnss-utc0", metavar="UTC", help="UTC of the survey's t = 0 (Unix s or "
+                   "ISO 8601; default 2024-06-01T01:00:00Z)")  # fmt: skip
+    g.add_argument("--gnss-lever-arm", metavar=("X", "Y", "Z"), nargs=3, type=float,
+                   default=(0.0, 0.0, 0.0), help="the antenna in the body frame, m")
+    g.add_argument("--gnss-outage", metavar="START:LENGTH", action="append", default=[],
+                   help="no fix from START m along the route for LENGTH m (besides the "
+                   "route file's [[gnss.outage]]); repeatable")  # fmt: skip
     add_nav_arguments(p)
     p.set_defaults(func=main)
+
+
+def _gnss_args(args) -> dict | None:
+    if not args.gnss:
+        return None
+    from daq.cli.options import OptionError
+    from daq.post.gnssfile import parse_utc
+    from hal.sim.gnss import grade_name
+
+    try:
+        quality = grade_name(args.gnss)
+        utc0 = None if args.gnss_utc0 is None else parse_utc(args.gnss_utc0)
+        outages = []
+        for o in args.gnss_outage:
+            a, _, b = o.partition(":")
+            outages.append((float(a), float(b)))
+        if not 1.0 <= args.gnss_rate <= 10.0:
+            raise ValueError(f"--gnss-rate: 1 to 10 fixes a second, not {args.gnss_rate:g}")
+    except ValueError as e:
+        raise OptionError(f"--gnss: {e}") from None
+    return {"quality": quality, "rate_hz": args.gnss_rate, "utc0": utc0,
+            "lever_arm": tuple(args.gnss_lever_arm), "outages": outages}
 
 
 def main(args: argparse.Namespace) -> int:
@@ -43,8 +79,18 @@ def main(args: argparse.Namespace) -> int:
     scenario = model_from_args(Scenario, args, **extra)
     # made, navigated and written chunk by chunk: an eight-hour day in the memory of a
     # few minutes of it
+    gnss = _gnss_args(args)
     _, _, out = stream_survey(cfg, scenario, mark_error=args.mark_error,
-                              auto_marks=args.marks == "auto", out=args.out)  # fmt: skip
+                              auto_marks=args.marks == "auto", out=args.out,
+                              gnss=gnss)  # fmt: skip
+    epochs = out.pop("_gnss", None)
+    if epochs is not None and args.out:
+        from hal.sim.gnss import write_fixes_csv, write_nmea_log
+
+        stem = args.out.rsplit(".", 1)[0] if "." in args.out.rsplit("/", 1)[-1] else args.out
+        out["gnss"]["files"] = [f"{stem}.gnss.csv", f"{stem}.gnss.nmea"]
+        write_fixes_csv(f"{stem}.gnss.csv", epochs)
+        write_nmea_log(f"{stem}.gnss.nmea", epochs)
     drawn, imu = sensors(cfg, scenario)  # the sensors simulated (--imu alone: its own)
     gyro = str(getattr(drawn.get("gyro", scenario.gyro), "name", drawn.get("gyro", scenario.gyro)))
     out.update({"route": scenario.route, "speed": scenario.speed, "strategy": cfg.strategy.value,
@@ -63,4 +109,9 @@ def main(args: argparse.Namespace) -> int:
             f"max_h {out['max_h']:.3f} m   ({out['samples']} samples, "
             f"{out['segments']} segments)"
         )
+        if "gnss" in out:
+            g = out["gnss"]
+            print(f"  GNSS {g['quality']}: {g['epochs']} epochs, {g['outage_epochs']} in "
+                  f"outages; {g['fixes']} fixes, {g['used']} used, {g['not_used']} not used "
+                  "by this strategy" + "".join(f"\n  wrote {f}" for f in g.get("files", ())))
     return 0

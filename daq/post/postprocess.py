@@ -113,21 +113,22 @@ class SummarySink:
 
 def navigate_file(path, cfg: NavConfig, auto_marks: bool = False,
                   known_points: dict | None = None, sinks=(), rows: int = 1 << 16,
-                  truth: bool = True) -> tuple[dict, SampleReader]:  # fmt: skip
+                  truth: bool = True, aids=()) -> tuple[dict, SampleReader]:  # fmt: skip
     """Navigate the table at ``path`` as it is read (:func:`navigate_chunks` of a
     ``daq.record.tables.SampleReader``); returns the summary and the reader (its ``notes``).
     ``truth``: False when no sink wants a simulated file's truth (not read then, and
-    the summary has no errors). TableError, MarkError or ValueError for what cannot be
-    right."""
+    the summary has no errors); ``aids``: see ``navigate_chunks``. TableError, MarkError
+    or ValueError for what cannot be right."""
     reader = SampleReader(path, rows, truth)
     marks = auto_file_marks(path, cfg, rows) if auto_marks else None
-    out, _ = navigate_chunks(reader, cfg, marks, known_points, sinks)
+    out, _ = navigate_chunks(reader, cfg, marks, known_points, sinks, aids=aids)
     return out, reader
 
 
 def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | None = None,
                     sinks=(), summary: SummarySink | None = None, earth=None,
-                    rate_hz: float | None = None) -> tuple[dict, SurveyStream]:  # fmt: skip
+                    rate_hz: float | None = None,
+                    aids=()) -> tuple[dict, SurveyStream]:  # fmt: skip
     """Navigate a survey given as successive ``daq.record.tables.SampleTable`` chunks, handing
     each final piece to the ``sinks`` (``rows(done: ins.stitch.Stitched, truth (n, 3) or
     None)``, and ``segment(seg)``, ``points(points)``, ``close()`` where they have them):
@@ -135,11 +136,12 @@ def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | Non
 
     ``marks``: None, each chunk's own (pressed) marks; or a list [(kind, t)] given up
     front (the chunks' ignored). The end point is at the last stop of the marks the
-    ``summary`` is told (default: the ones navigated, as pressed). Returns the summary's
-    figures and the stream."""
+    ``summary`` is told (default: the ones navigated, as pressed). ``aids`` [(t, call)]:
+    calls with the navigator at those times (GNSS fixes: ``daq.post.gnssfile``).
+    Returns the summary's figures and the stream."""
     from ins.strategies import strategy_class
 
-    stream = SurveyStream(cfg, earth, rate_hz, marks=marks or ())
+    stream = SurveyStream(cfg, earth, rate_hz, marks=marks or (), aids=aids)
     kind = strategy_class(cfg.strategy)
     # a known point's closure moves samples already corrected; with none to be had (no
     # coordinates given: a point in the file is refused below) a sample is final as soon

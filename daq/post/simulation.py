@@ -116,13 +116,42 @@ def summary(sim, marks, result) -> dict:
                        len({s.index for s in result.segments}))  # fmt: skip
 
 
+def gnss_origin(nav: NavConfig) -> tuple[float, float, float]:
+    """The simulated survey's start on the Earth: the navigation's origin, or where it has
+    no longitude the fake board's placeholder (``daq.config.FAKE_ORIGIN``) at its
+    latitude."""
+    from daq.config import FAKE_ORIGIN
+
+    o = nav.origin
+    if o.geodetic:
+        return (o.latitude, o.longitude, o.height)
+    return (o.latitude, FAKE_ORIGIN["longitude"], FAKE_ORIGIN["height"])
+
+
+def simulate_gnss(nav: NavConfig, sim, quality: str, rate_hz: float = 1.0,
+                  utc0: float | None = None, lever_arm=(0.0, 0.0, 0.0), outages=(),
+                  seed: int | None = None):  # fmt: skip
+    """The simulated receiver's epochs over ``sim`` (``hal.sim.SimChunks``)
+    (``hal.sim.gnss.simulate_fixes``), at the navigation's origin and declination."""
+    from hal.sim.gnss import DEFAULT_UTC0, simulate_fixes
+
+    return simulate_fixes(sim.route, sim.profile, sim.earth, gnss_origin(nav),
+                          nav.origin.declination, quality, rate_hz,
+                          sim.seed if seed is None else seed,
+                          DEFAULT_UTC0 if utc0 is None else utc0, lever_arm,
+                          duration=sim.duration, outages=outages)  # fmt: skip
+
+
 def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
-                  auto_marks: bool = False, out=None):  # fmt: skip
+                  auto_marks: bool = False, out=None, gnss=None):  # fmt: skip
     """``simulate_survey`` and ``summary`` in bounded memory, for a survey of any length:
     the simulator makes it chunk by chunk (``hal.sim.simulate_scenario_chunks``), the
     navigator takes each chunk as it comes (``daq.post.postprocess.navigate_chunks``), and
     ``out`` (a path) gets :func:`write_csv`'s columns as the samples become final.
-    Returns (the simulation's chunks, the marks navigated, the figures)."""
+    ``gnss``: the keywords of :func:`simulate_gnss` (quality, rate_hz, ...): the
+    receiver's fixes handed to the navigator at their time (``daq.post.gnssfile``), the
+    figures' ``gnss`` its counts and ``_gnss`` the epochs. Returns (the simulation's
+    chunks, the marks navigated, the figures)."""
     from daq.post.postprocess import navigate_chunks
     from daq.record.tables import SampleTable, rechunk
     from hal.sim import simulate_scenario_chunks
@@ -150,9 +179,26 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
     sinks = []
     if out is not None:
         sinks.append(_CsvSink(out, marks))
+    aids, fixes, epochs = (), None, None
+    if gnss is not None:
+        from daq.post.gnssfile import FileFixes
+        from hal.gnss.config import GnssConfig
+
+        g = dict(gnss)
+        epochs = simulate_gnss(nav, sim, **g)
+        lat, lon, h = gnss_origin(nav)
+        origin = nav.origin.model_copy(update={"latitude": lat, "longitude": lon, "height": h})
+        fixes = FileFixes(epochs.fixes(), GnssConfig(lever_arm=tuple(g.get("lever_arm",
+                                                                            (0, 0, 0)))),
+                          origin, sim.rate)  # fmt: skip
+        aids = fixes.aids()
     summary_ = SimSummarySink(sim.marks, sim.route.length)
     figures, _ = navigate_chunks(chunks(), nav, marks, sinks=sinks, summary=summary_,
-                                 earth=sim.earth, rate_hz=sim.rate)  # fmt: skip
+                                 earth=sim.earth, rate_hz=sim.rate, aids=aids)  # fmt: skip
+    if fixes is not None:
+        figures["gnss"] = {"quality": epochs.quality, "epochs": len(epochs),
+                           "outage_epochs": int((~epochs.ok).sum()), **fixes.counts}
+        figures["_gnss"] = epochs
     marks = [(str(k), t) for k, t in marks]
     return sim, marks, figures
 

@@ -294,3 +294,26 @@ def phase_names(phase: np.ndarray) -> np.ndarray:
     """Phase codes (ins.marks.Phase) as their names."""
     names = np.array([Phase(i).label for i in range(len(Phase))], dtype=object)
     return names[np.asarray(phase, int)]
+
+
+class LiveTrackBuilder(TrackBuilder):
+    """The trajectory as the daemon published it live (``insd replay --live-out``): the
+    navigator's state of every sample as it came, before any smoothing; a corrected
+    segment lists its stop and moves nothing."""
+
+    def segment(self, seg) -> None:
+        if len(seg.t):
+            self.add_stop(seg.index, seg.t_stop, seg.pos[-1])
+
+
+class LiveTrackFileSink(TrackFileSink):
+    """:class:`TrackFileSink` of the real-time states (``insd replay FILE --live-out``):
+    each sample's position and 1-sigma as the navigator gave them when it came, not the
+    corrected ones."""
+
+    def rows(self, done, truth) -> None:
+        st = done.states
+        self.writer.write(Track(t=st.t, xyz=st.pos, utc=np.full(len(st), np.nan),
+                                sigma_h=st.sigma_h, sigma_v=st.sigma_v, segment=st.segment,
+                                valid=st.valid, vel=st.vel, att=attitude_deg(st.quat),
+                                phase=st.phase, origin=self.origin))  # fmt: skip

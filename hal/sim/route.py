@@ -131,6 +131,7 @@ class Route:
         bend_radius: float = 15.0,
         vertical_curve: float = 10.0,
         name: str = "route",
+        gnss_outages: tuple[tuple[float, float], ...] = (),
     ) -> None:
         if len(waypoints) < 2:
             raise RouteError(f"{name}: waypoint: need at least 2 waypoints, got {len(waypoints)}")
@@ -139,6 +140,9 @@ class Route:
         if not vertical_curve > 0:
             raise RouteError(f"{name}: vertical_curve: must be > 0, got {vertical_curve}")
         self.name = name
+        # where the sky is closed: (start, length) m of inclined distance along the route
+        # (``[[gnss.outage]]`` start_m, length_m: under trees, a bridge, a tunnel)
+        self.gnss_outages = tuple((float(a), float(b)) for a, b in gnss_outages)
         self.bend_radius = float(bend_radius)
         self.vertical_curve = float(vertical_curve)
         w0 = waypoints[0]
@@ -379,7 +383,7 @@ class Route:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "route") -> Route:
-        known = {"name", "description", "bend_radius", "vertical_curve", "waypoint"}
+        known = {"name", "description", "bend_radius", "vertical_curve", "waypoint", "gnss"}
         for key in data:
             if key not in known:
                 raise RouteError(f"{source}: {key}: unknown field (known: {sorted(known)})")
@@ -409,7 +413,35 @@ class Route:
                     ),
                 )
             )
-        return cls(wps, bend_radius=bend, vertical_curve=vcurve, name=name)
+        return cls(wps, bend_radius=bend, vertical_curve=vcurve, name=name,
+                   gnss_outages=_outages(data.get("gnss", {}), source))  # fmt: skip
+
+
+def _outages(gnss, source: str) -> list[tuple[float, float]]:
+    """``[gnss]`` of a route file: ``[[gnss.outage]]`` tables of ``start_m`` (distance
+    along the route where the sky closes, m) and ``length_m`` (m)."""
+    if not isinstance(gnss, dict):
+        raise RouteError(f"{source}: gnss: expected a table ([[gnss.outage]] start_m, length_m)")
+    for key in gnss:
+        if key != "outage":
+            raise RouteError(f"{source}: gnss.{key}: unknown field (known: ['outage'])")
+    raw = gnss.get("outage", [])
+    if not isinstance(raw, list):
+        raise RouteError(f"{source}: gnss.outage: expected an array of tables [[gnss.outage]]")
+    out = []
+    for i, o in enumerate(raw):
+        where = f"{source}: gnss.outage[{i}]"
+        if not isinstance(o, dict):
+            raise RouteError(f"{where}: expected a table with start_m, length_m")
+        for key in o:
+            if key not in ("start_m", "length_m", "name"):
+                raise RouteError(f"{where}.{key}: unknown field")
+        a = _number(o, "start_m", where, None, prefix=True)
+        b = _number(o, "length_m", where, None, prefix=True)
+        if a < 0 or b <= 0:
+            raise RouteError(f"{where}: start_m >= 0 and length_m > 0, not {a:g}, {b:g}")
+        out.append((a, b))
+    return out
 
 
 def _number(d, key, where, default, prefix=False, optional=False):
