@@ -144,6 +144,7 @@ class GnssStatus(BaseModel):
     dropped_late: int = Field(0, description="older than gnss.latency_budget on arrival")
     dropped_ahead: int = Field(0, description="ahead of the host's clock by more than it")
     dropped_early: int = Field(0, description="before the survey's first sample")
+    pending: int = Field(0, description="fixes ahead of the samples, waiting for them")
     lost: bool = Field(False, description="no fix for gnss.lost_after s")
 
 

@@ -219,8 +219,8 @@ class GnssBridge:
         """The counters and the latest fix's quality (``age``: s from its UTC to
         ``utc_now``)."""
         f = self.last
-        out = {**self.counts, "lost": self.lost, "verdict": self.last_verdict,
-               "takes": self._takes}  # fmt: skip
+        out = {**self.counts, "pending": len(self._pending), "lost": self.lost,
+               "verdict": self.last_verdict, "takes": self._takes}  # fmt: skip
         if f is not None:
             out.update(mode=f.mode, status=f.status, quality=f.quality,
                        satellites=f.satellites, sigma_h=f.floored(self.cfg.sigma_floor).sigma_h,

@@ -707,7 +707,7 @@ class Daemon:
         if self.nmea is not None:
             srv = self.nmea.server
             own = OwnDevices(srv.pty_path, srv.address)
-        self.gnss = open_gnss(cfg.gnss, own)
+        self.gnss = open_gnss(cfg.gnss, own, cfg.daemon.reopen_backoff)
         where = cfg.gnss.gpsd if cfg.gnss.source == "gpsd" else cfg.gnss.port
         log.info("GNSS from %s %s%s", cfg.gnss.source, where,
                  f", device {cfg.gnss.device}" if cfg.gnss.device else "")  # fmt: skip
@@ -720,12 +720,14 @@ class Daemon:
         if self.pipeline is not None:
             for fix in fixes:
                 self.pipeline.gnss_fix(fix)
-        state = g.state + (f": {g.last_error}" if g.last_error else "")
-        if state != self._gnss_state:
-            if self._gnss_state or g.state != "connecting":
-                self._event("gnss", source="gnss", accepted=g.state == "connected",
-                            detail=f"source {state}")  # fmt: skip
-            self._gnss_state = state
+        # an event when the link comes up and when it goes (or first fails), not at each
+        # retry: the state flips between connecting and lost while gpsd is away
+        up = "up" if g.state == "connected" else "down" if g.last_error else ""
+        if up and up != self._gnss_state:
+            self._event("gnss", source="gnss", accepted=up == "up",
+                        detail="source connected" if up == "up" else f"source lost: "
+                        f"{g.last_error} (retrying)")  # fmt: skip
+            self._gnss_state = up
         own = getattr(getattr(g, "reports", None), "own_seen", None)
         if own and not self._gnss_own:
             self._gnss_own = True

@@ -16,16 +16,18 @@ from hal.gnss.fix import GnssFix
 __all__ = ["GnssConfig", "GnssFix", "open_gnss"]
 
 
-def open_gnss(cfg: GnssConfig, ignore: Callable[[str], bool] | None = None):
+def open_gnss(cfg: GnssConfig, ignore: Callable[[str], bool] | None = None,
+              backoff: tuple[float, float] = (0.5, 8.0)):  # fmt: skip
     """The running source of ``cfg`` (a :class:`hal.gnss.gpsd.GnssThread`), or None for
-    ``source = "none"``. ``ignore(device)``: True for insd's own NMEA device."""
+    ``source = "none"``. ``ignore(device)``: True for insd's own NMEA device;
+    ``backoff``: the first and longest wait before reconnecting, s."""
     if cfg.source == "gpsd":
         from hal.gnss.gpsd import GpsdClient
 
         host, port = cfg.address
-        return GpsdClient(host, port, cfg.device, ignore).start()
+        return GpsdClient(host, port, cfg.device, ignore, backoff).start()
     if cfg.source == "nmea":
         from hal.gnss.nmea import NmeaSerialReader
 
-        return NmeaSerialReader(cfg.port, cfg.baud).start()
+        return NmeaSerialReader(cfg.port, cfg.baud, backoff).start()
     return None

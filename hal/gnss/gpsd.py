@@ -13,7 +13,8 @@ What gpsd 3.22 does that shapes this (found with gpsfake, see the tests):
 
 - a TPV comes when the receiver's cycle ends (RMC); the GST of the same epoch may come
   after it, so a TPV is held until its GST arrives, the next TPV comes or
-  :data:`GST_WAIT` passes, once this device has sent a GST at all;
+  :data:`GST_WAIT` passes, while this device sends GST (and for its first epochs, until
+  that is known);
 - the first TPV of a device may lack ``time``: it is no fix;
 - ``eph``/``epv`` come from DOPs times a user range error at 95 % (15 m for HDOP 0.8
   on an RTK fix): taken as the sigma only without GST, at face value (pessimistic);
@@ -38,6 +39,8 @@ from hal.gnss.fix import NAN, NOT_A_FIX, GnssFix, is_real
 log = logging.getLogger("insd")
 #: s a TPV waits for its epoch's GST (once the device has sent one)
 GST_WAIT = 0.5
+#: a device's first epochs wait for a GST before it is known whether it sends any
+LEARN_EPOCHS = 3
 WATCH = '?WATCH={"enable":true,"json":true}\n'
 
 
@@ -117,6 +120,7 @@ class GpsdReports:
         self._pending: dict[str, tuple[dict, float]] = {}  # device -> (TPV, arrival)
         self._gst: dict[str, dict] = {}  # device -> latest GST
         self._gst_seen: set[str] = set()
+        self._tpvs: dict[str, int] = {}  # device -> TPVs with a time seen
         self._sats: dict[str, int] = {}
         self._done: dict[str, str] = {}  # device -> time of the last fix given
         self.devices: list[str] = []  # gpsd's devices (DEVICES), as last reported
@@ -163,8 +167,12 @@ class GpsdReports:
             held = self._pending.pop(dev, None)
             if held is not None and held[0].get("time") != r.get("time"):
                 out += self._release(dev, *held)  # the next epoch: its GST is not coming
-            if dev in self._gst_seen and self._gst.get(dev, {}).get("time") != r.get("time"):
-                self._pending[dev] = (r, now)  # wait for this epoch's GST
+            self._tpvs[dev] = n = self._tpvs.get(dev, 0) + 1
+            # wait for this epoch's GST where the device sends one, or may (its first
+            # epochs: a receiver without GST costs those a wait, once)
+            may = dev in self._gst_seen or n <= LEARN_EPOCHS
+            if may and self._gst.get(dev, {}).get("time") != r.get("time"):
+                self._pending[dev] = (r, now)
             else:
                 out += self._release(dev, r, now)
         elif cls == "GST":

@@ -207,8 +207,8 @@ def _angle(value: float, deg_digits: int, hemis: str) -> tuple[str, str]:
 
 
 def epoch_sentences(sim: SimFixes, k: int, talker: str = "GN") -> list[str]:
-    """The sentences of epoch ``k``: GGA, RMC, GST and VTG with a fix, GGA, RMC and VTG
-    without one (an outage); times to 1/100 s, the ellipsoidal height as GGA's
+    """The sentences of epoch ``k``: GGA, RMC, GST and VTG with a fix, GGA, RMC, GSA
+    (mode 1) and VTG without one (an outage); times to 1/100 s, the ellipsoidal height as GGA's
     altitude with geoid separation 0 (as insd's own NMEA)."""
     cs = round(float(sim.utc[k]) * 100.0)
     u = datetime.fromtimestamp(cs // 100, UTC)
@@ -216,9 +216,10 @@ def epoch_sentences(sim: SimFixes, k: int, talker: str = "GN") -> list[str]:
     date = f"{u:%d%m%y}"
     gga_q, _ = QUALITIES[sim.quality]
     faa = _FAA[sim.quality]
-    if not sim.ok[k]:
+    if not sim.ok[k]:  # four sentences too, so a log paced by sentences keeps time
         return [_sentence(f"{talker}GGA,{hms},,,,,0,00,,,M,,M,,"),
                 _sentence(f"{talker}RMC,{hms},V,,,,,,,{date},,,N"),
+                _sentence(f"{talker}GSA,A,1,,,,,,,,,,,,,,,"),
                 _sentence(f"{talker}VTG,,T,,M,,N,,K,N")]  # fmt: skip
     lat, ns = _angle(float(sim.lat[k]), 2, "NS")
     lon, ew = _angle(float(sim.lon[k]), 3, "EW")
