@@ -153,9 +153,10 @@ class GnssBridge:
         self.release(t_last)
         if (not self.lost and self.last is not None
                 and t_last - self._last_t > self.cfg.lost_after):  # fmt: skip
-            self.lost = True
+            self.lost = True  # at the moment it became so, whatever the read's length
             self._event(f"GNSS lost: no fix for {self.cfg.lost_after:g} s (the last at "
-                        f"t={self._last_t:.3f} s)", t_last, accepted=False)  # fmt: skip
+                        f"t={self._last_t:.3f} s)", self._last_t + self.cfg.lost_after,
+                        accepted=False)  # fmt: skip
 
     # ------------------------------------------------------------------ internals
     def _drop(self, what: str, fix: GnssFix, why: str) -> None:
