@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -239,3 +241,49 @@ def test_the_daemon_reads_gpsd_places_the_fixes_in_time_and_replays_them(tmp_pat
             replayed_ev.append(no_seq(x))
     assert matched > 100 and not streamed
     assert len(streamed_ev) >= 3 and replayed_ev == streamed_ev
+
+
+def test_gpsd_reading_insds_own_nmea_pty_gives_no_fix_and_an_event(tmp_path):
+    """insd serves NMEA on a pty and gpsd reads that pty: gpsd names the device by the
+    path it was given (the symlink); its reports are insd's own, dropped, said once."""
+    from tests.test_daq_e2e import Daemon
+
+    port = free_port()
+    link = tmp_path / "insd-gps0"
+    toml = (DAEMON.format(port=port) + f'[nmea]\nenabled = true\nendpoint = '
+            f'"tcp://127.0.0.1:{free_port()}"\npty = "{link}"\n')  # fmt: skip
+    d = Daemon(tmp_path, toml)
+    gpsd = None
+    try:
+        d.pump(until=lambda t, m: t == "pos" and m["t"] > 0.5)
+        assert link.is_symlink()
+        gpsd = subprocess.Popen(["gpsd", "-N", "-n", "-b", "-S", str(port), str(link)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        ev = d.pump(until=lambda t, m: t == "event" and m["kind"] == "gnss"
+                    and "own NMEA" in m["detail"], timeout=30)  # fmt: skip
+        assert str(link) in ev["detail"] and not ev["accepted"]
+        st = d.pump(until=lambda t, m: t == "status" and m["gnss"]["receiver"]["own"] > 5,
+                    timeout=30)  # fmt: skip
+        d.terminate()
+    finally:
+        if gpsd is not None:
+            gpsd.terminate()
+            gpsd.wait(5)
+        d.close()
+    g = st["gnss"]
+    assert g["fixes"] == 0 and g["receiver"]["fixes"] == 0 and g["state"] == "connected"
+
+
+def test_insd_run_check_refuses_a_loop_and_says_what_it_reads(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cfg = tmp_path / "insd.toml"
+    cfg.write_text(f'[nmea]\npty = "{tmp_path}/gps0"\n[gnss]\nsource = "nmea"\n'
+                   f'port = "{tmp_path}/gps0"\n')  # fmt: skip
+    cmd = [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--check"]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "gnss.port" in r.stderr and "nmea.pty" in r.stderr
+    cfg.write_text(f'[recording]\ndirectory = "{tmp_path}/rec"\n[gnss]\nsource = "gpsd"\n'
+                   'device = "/dev/ttyACM0"\nlever_arm = [0.3, 0.0, 1.2]\n')  # fmt: skip
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "gnss: gpsd at 127.0.0.1:2947, device /dev/ttyACM0; lever arm 0.3 0 1.2 m" in r.stdout

@@ -22,7 +22,7 @@ from tests.test_web_daemon import FAKE, wait_for
 
 LEAN = ROOT / "tests" / "lean"
 LEAN_PATH = f"{LEAN}{os.pathsep}{ROOT}"
-CORE = ("numpy", "serial", "can", "cantools", "zmq", "pydantic", "pymap3d", "starlette",
+CORE = ("numpy", "serial", "can", "cantools", "zmq", "pydantic", "pymap3d", "pynmea2", "starlette",
         "uvicorn")  # fmt: skip
 
 

@@ -89,9 +89,21 @@ def checked(cfg) -> list[str]:
         f"stream: {', '.join(cfg.stream.endpoints)}",
         f"control: {cfg.control.endpoint}",
         f"nmea: {cfg.nmea.endpoint}" if cfg.nmea_active else "nmea: off",
+        _gnss_line(cfg.gnss),
         f"recording: {cfg.recording.root()}" if cfg.recording.enabled else "recording: off",
     ]
     return lines
+
+
+def _gnss_line(g) -> str:
+    if g.source == "none":
+        return "gnss: off"
+    where = f"gpsd at {g.gpsd}" + (f", device {g.device}" if g.device else ", any device "
+                                   "but insd's own") if g.source == "gpsd" else \
+        f"NMEA on {g.port} at {g.baud} baud"  # fmt: skip
+    x, y, z = g.lever_arm
+    return (f"gnss: {where}; lever arm {x:g} {y:g} {z:g} m, sigma floor {g.sigma_floor:g} m, "
+            f"latency budget {g.latency_budget:g} s")  # fmt: skip
 
 
 def _overrides(cfg, args):

@@ -1,7 +1,7 @@
 """A recorded survey run through the same pipeline as live (``insd replay DIR``).
 
 The recording holds the frames exactly as the navigator consumed them, the
-software marks at their stream position, the config and calibration snapshot and
+software marks and the GNSS fixes at their stream position, the config and calibration snapshot and
 the first ``seq`` of each topic, so the replayed ``pos`` and ``seg`` messages are
 byte-identical to the ones the daemon published (the navigator is batch-invariant;
 the marks reach it at the same point of the sample stream). A recording cut off by
