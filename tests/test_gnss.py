@@ -413,3 +413,37 @@ def test_replay_with_fixes_and_the_live_trajectory(tmp_path):
     assert final[0] == live[0] and len(final) == len(live)
     assert final[1:] != live[1:]  # corrected at the stops, live as it came
     assert ",35.7" in live[1]  # on the map: the first fix's origin
+
+
+def test_the_simulated_receiver_on_a_pty_read_by_the_nmea_serial_reader(tmp_path):
+    """``[gnss] source = "nmea"``'s reader (pyserial, pynmea2) on the simulator's receiver
+    served in real time on a pseudo-terminal, as a USB receiver is."""
+    import time
+
+    from hal.gnss.nmea import NmeaSerialReader
+    from hal.sim.gnss import NmeaPty
+
+    sc = simulate_scenario_chunks(Scenario(route="walk", interval=None))
+    utc0 = time.time() - 9.5  # the survey began 9.5 s ago: the epochs from t = 10 s on
+    sim = simulate_fixes(sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "dgps", 5.0, 1, utc0,
+                         duration=13.0)  # fmt: skip
+    link = str(tmp_path / "gps0")
+    srv = NmeaPty(sim, link, latency=0.05).start()
+    rd = NmeaSerialReader(link, 115200, backoff=(0.05, 0.1)).start()
+    got, end = [], time.monotonic() + 10.0
+    try:
+        while time.monotonic() < end and len(got) < 10:
+            got += rd.take()
+            time.sleep(0.05)
+    finally:
+        rd.stop()
+        srv.stop()
+    assert len(got) >= 10 and rd.stats["checksum"] == 0, (rd.stats, rd.last_error)
+    truth = {round(u, 2): k for k, u in enumerate(sim.utc)}
+    for f in got:
+        k = truth[round(f.utc, 2)]
+        assert f.status == 2 and f.mode == 3 and f.satellites == 14
+        assert f.lat == pytest.approx(sim.lat[k], abs=1e-8) and f.device == link
+        assert f.sigma_h == pytest.approx(sim.sigma_h, rel=1e-3)
+        # out 50 ms after its epoch, complete at its last sentence
+        assert 0.0 < f.arrival - (time.monotonic() - time.time()) - f.utc < 0.5

@@ -287,3 +287,32 @@ def test_insd_run_check_refuses_a_loop_and_says_what_it_reads(tmp_path):
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert "gnss: gpsd at 127.0.0.1:2947, device /dev/ttyACM0; lever arm 0.3 0 1.2 m" in r.stdout
+
+
+def test_gpsd_reads_the_simulated_receiver_on_a_pty_in_real_time(tmp_path):
+    """The receiver as gpsd meets a USB one: ``gpsd -N -n /dev/pts/N`` on the simulator's
+    pty (``hal.sim.gnss.NmeaPty``), each epoch written 80 ms after its UTC."""
+    from hal.sim.gnss import NmeaPty
+
+    sc = simulate_scenario_chunks(Scenario(route="walk", interval=None))
+    utc0 = time.time() - 9.0  # the standstill's end: the fixes from t = 10 s on
+    sim = simulate_fixes(sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "rtk", 2.0, 1, utc0,
+                         duration=20.0)  # fmt: skip
+    srv = NmeaPty(sim, latency=0.08).start()
+    port = free_port()
+    gpsd = subprocess.Popen(["gpsd", "-N", "-n", "-b", "-S", str(port), srv.path],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        got, client = _collect(port, 8, 20.0)
+    finally:
+        gpsd.terminate()
+        gpsd.wait(5)
+        srv.stop()
+    assert len(got) >= 8, client.stats
+    offset = time.time() - time.monotonic()
+    truth = {round(u, 2): k for k, u in enumerate(sim.utc)}
+    for f in got:
+        k = truth[round(f.utc, 2)]
+        assert f.device == srv.path and f.status == 3
+        assert f.lat == pytest.approx(sim.lat[k], abs=1e-8)
+        assert 0.08 < f.arrival + offset - f.utc < 1.0  # the receiver's latency and gpsd's

@@ -5,9 +5,9 @@ command, and what insd needs is small: TPV (mode, status, time, lat, lon, altHAE
 velN/E/D or speed/track/climb, eph, epv, epx, epy), GST (the receiver's 1-sigma
 errors) and SKY (satellites used), from one device, with reconnection. gpsd's own
 Python client (Debian's python3-gps, the ``gps`` module) is not on PyPI and blocks in
-its reads; gpsd-py3 polls with ``?POLL`` and drops GST. Sixty lines of socket code
-that never block the daemon, tested against the real gpsd (tests/test_gnss_gpsd.py),
-cost less than either.
+its reads; gpsd-py3 polls with ``?POLL`` and drops GST. Some seventy lines of socket
+code that never block the daemon, tested against the real gpsd
+(tests/test_gnss_gpsd.py), cost less than either.
 
 What gpsd 3.22 does that shapes this (found with gpsfake, see the tests):
 

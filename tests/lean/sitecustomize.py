@@ -8,7 +8,7 @@ import sys
 #: every extra's libraries (daq.extras.EXTRA), the libraries they bring, the test tools
 BLOCKED = frozenset({
     "pyarrow", "pyproj", "geojson", "gpxpy", "simplekml", "matplotlib", "allantools", "scipy",
-    "distributed", "dask", "pandas", "pynmea2", "selenium", "httpx",
+    "distributed", "dask", "pandas", "selenium", "httpx",
 })  # fmt: skip
 
 
