@@ -429,6 +429,9 @@ class Navigator:
             first = self._align_motion[0]
             self._align_motion = (float(t[0]) if math.isnan(first) else first, float(t[-1]))
 
+    #: s of motion after the last go, not closed by a stop, beyond which the end is said
+    OPEN_END_S = 30.0
+
     def finish(self) -> None:
         """The survey is over: the strategy publishes what is not yet. A survey that
         never left its alignment although its data moves is said to be none."""
@@ -438,6 +441,11 @@ class Navigator:
                 f"no go marked: the data moves from t={a:.3f} s to {b:.3f} s ({b - a:.1f} "
                 "s) but the survey never left its alignment, no position was navigated: "
                 "mark the stops and goes, use --marks auto, or give GNSS")  # fmt: skip
+        open_s = self.t_last - self.t_go
+        if self.phase == Phase.MOVING and open_s > self.OPEN_END_S:
+            self.problems.append(
+                f"the survey ends moving: no stop after the go at t={self.t_go:.3f} s, its "
+                f"last {open_s:.1f} s were never closed by a stop (free-inertial error)")
         self.strategy.finish()
 
     def pop_segments(self) -> list[Segment]:

@@ -109,8 +109,11 @@ def test_a_daemon_started_on_a_full_disk_runs_and_records_again_once_space_is_ba
         except OSError:
             pass
     d = _daemon(daemon_factory, small_disk, warn=0.5, reserve=0, pace="realtime")
+    # the refusal at the survey's start, or (if it went out before this subscriber was
+    # heard: ZeroMQ's slow joiner) the low-space warning after it; status keeps the why
     ev = d.pump(until=lambda t, m: t == "event" and m["kind"] == "recording", timeout=30)
-    assert not ev["accepted"] and ev["detail"].startswith("not recorded: "), ev
+    assert not ev["accepted"], ev
+    assert d.ctl.status()["recording_error"].startswith("not recorded: ")
     _positions_go_on(d)
     assert d.ctl.status()["recording"] is None
     filler.unlink()

@@ -230,3 +230,36 @@ def test_a_smoother_whose_marks_are_late_says_its_stays_never_stood_still(capsys
     said = " ".join(out["problems"])
     assert "beyond the filter's spread" in said and "beyond 3 sigma" in said
     assert out["consistency"]["stays_beyond"] >= 5
+
+
+@pytest.mark.parametrize("strategy", ["stop-and-go", "smoother"])
+def test_a_survey_that_ends_moving_long_after_its_go_says_so(strategy):
+    # a car from its stop, one go and no stop after: 77 km free-inertial with no problem
+    earth = Earth()
+    a, _ = motion.straight(40.0, 0.3, earth)
+    samples = vibrating(motion.chain(motion.rest(5.0, earth), a), 2501, None)
+    go = float(samples[2500, 0])
+    res = run_survey(samples, [("go", go)], NavConfig(strategy=strategy), earth)
+    ends = [p for p in res.problems if p.startswith("the survey ends moving")]
+    assert ends == [f"the survey ends moving: no stop after the go at t={go:.3f} s, its last "
+                    "40.0 s were never closed by a stop (free-inertial error)"]  # fmt: skip
+    # closed by a stop: nothing to say
+    samples, marks = short_alignment(earth, align=2.0)
+    res = run_survey(samples, marks, NavConfig(strategy=strategy), earth)
+    assert not [p for p in res.problems if p.startswith("the survey ends moving")]
+
+
+def test_a_platform_that_slides_says_its_non_holonomic_constraint_does_not_hold():
+    # a car's NHC innovations on a real drive were 22 times their variance, its end 28
+    # sigma off, and nothing said so
+    earth = Earth()
+    a, _ = motion.straight(20.0, 0.5, earth)  # 0.05 g, as a car in a turn
+    sideways = a.copy()
+    sideways[:, [1, 2]] = a[:, [2, 1]]  # the same motion along body y: sliding
+    for moving, says in ((sideways, True), (a, False)):
+        samples = vibrating(motion.chain(motion.rest(5.0, earth), moving), 2501, None)
+        res = run_survey(samples, [("go", float(samples[2500, 0]))], NavConfig(), earth)
+        nhc = [p for p in res.problems if p.startswith("non-holonomic constraint: ")]
+        assert len(nhc) == says, res.problems
+    off = run_survey(samples, [("go", float(samples[2500, 0]))], NavConfig(nhc=False), earth)
+    assert not [p for p in off.problems if p.startswith("non-holonomic")]

@@ -41,6 +41,7 @@ import numpy as np
 
 from daq.post import realdata
 from ins.config import NavConfig, Strategy
+from ins.navigator import fatal_problem
 
 PEER = "gaitmap RtsKalman"
 COLUMNS = (
@@ -95,12 +96,6 @@ def nav_config(meta: dict, strategy: str) -> NavConfig:
     return NavConfig(**fields, **nav)
 
 
-def _short_alignment(problems) -> str | None:
-    """The problem ``insd replay`` exits 2 on (daq.cli.replay): positions from too short
-    an alignment standstill are invalid."""
-    return next((p for p in problems if p.startswith("alignment: ") and "align_min" in p), None)
-
-
 def run_insd(rec: realdata.Recording, strategy: str) -> Run:
     """``insd replay`` of the recording's table with ``strategy``, scored."""
     from daq.post.postprocess import navigate_file
@@ -120,7 +115,7 @@ def run_insd(rec: realdata.Recording, strategy: str) -> Run:
     row["seconds"] = time.perf_counter() - t0
     problems = reader.notes + out["problems"]
     row["problems"] = len(problems)
-    short = _short_alignment(problems)
+    short = fatal_problem(problems)
     if short:
         row |= {"rc": 2, "status": short}
         return Run(row, notes=problems)

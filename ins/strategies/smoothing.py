@@ -152,22 +152,30 @@ class FilterSmoother(Strategy):
         self._stays = 0
         self._nis = [0.0, 0, 0]  # the survey's zero-velocity NIS, its rows, stays beyond
 
+    #: the non-holonomic constraint's NIS a row beyond which it does not hold (a row's
+    #: chi-square 1-dof 99.7 % is 9; the mean over many rows is near 1 when it holds)
+    NHC_NIS_MAX = 9.0
+    NHC_ROWS_MIN = 500
+
     def make_measurements(self) -> list:
         """The filter's measurements, in the order it takes them (``ins.measurements``)."""
         cfg = self.nav.config
         m = measurements
         self._zupt = m.Zupt(cfg.zupt_sigma, cfg.zupt_lever)
-        return [self._zupt, m.Zaru(), self._known] + (
-            [m.Nhc(cfg.nhc_sigma)] if cfg.nhc else [])  # fmt: skip
+        self._nhc = m.Nhc(cfg.nhc_sigma) if cfg.nhc else None
+        return [self._zupt, m.Zaru(), self._known] + ([self._nhc] if cfg.nhc else [])
 
     def consistency(self) -> dict | None:
         """The zero-velocity updates' NIS over the survey so far: per row (about 1
         when the filter is right), how many rows, how many stays beyond their bound, and
         the dynamic error's variance now in units of the IMU description's."""
         nis, rows, bad = self._nis
+        nhc = self._nhc
         return {"nis_per_row": nis / rows if rows else None, "rows": rows,
                 "stays_beyond": bad, "stays": self._stays,
-                "dynamic_scale": float(self._cfgv[eskf.C_DYN]) or 1.0}  # fmt: skip
+                "dynamic_scale": float(self._cfgv[eskf.C_DYN]) or 1.0,
+                "nhc_nis_per_row": nhc.nis / nhc.nrows if nhc is not None and nhc.nrows
+                else None}  # fmt: skip
 
     @property
     def known_points_used(self) -> int:
@@ -362,6 +370,15 @@ class FilterSmoother(Strategy):
                 self._scale = self._stay_consistency()
             self._smooth(nav.segment, nav.t_go, t_stop)
             self._scale = 1.0
+        nhc = self._nhc
+        rows = nhc.nrows if nhc is not None else 0
+        if rows >= self.NHC_ROWS_MIN and nhc.nis > self.NHC_NIS_MAX * rows:
+            nav.problems.append(
+                f"non-holonomic constraint: its innovations are {nhc.nis / nhc.nrows:.0f} "
+                f"times their predicted variance over {nhc.nrows} rows (about 1 when it "
+                "holds): the platform slides, or turns about a point far from the IMU; "
+                "the positions' sigma is understated: raise navigation.nhc_sigma, or "
+                "--no-nhc")  # fmt: skip
         if self._unstill > 1:
             nav.problems.append(
                 f"{self._unstill} of {self._stays} stays: the detector saw the platform "
