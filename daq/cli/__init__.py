@@ -11,8 +11,8 @@ import importlib
 import os
 import sys
 
-COMMANDS = ("run", "subscribe", "control", "status", "simulate", "replay", "export", "report",
-            "calibrate", "experiment", "bench", "keys")  # fmt: skip
+COMMANDS = ("run", "subscribe", "control", "status", "simulate", "replay", "adjust", "export",
+            "report", "calibrate", "experiment", "bench", "keys")  # fmt: skip
 
 
 class _Version(argparse.Action):

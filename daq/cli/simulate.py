@@ -24,6 +24,10 @@ def register(sub) -> None:
     p.add_argument("--marks", choices=("button", "auto"), default="button",
                    help="stops from the button (the simulated marks), or found in the data")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--known-ends", action="store_true", help="start on the origin and end "
+                   "on a known point (the last stay, its true coordinates, 5 mm), adjusted "
+                   "as a whole on it: --out's corrected columns and the summary's "
+                   "'adjustment' (stops, closure)")  # fmt: skip
     p.add_argument("--out", metavar="FILE",
                    help="write samples, marks, truth and estimate per sample: CSV, or "
                    "Parquet / Arrow IPC by the suffix (.parquet, .arrow)")
@@ -82,7 +86,7 @@ def main(args: argparse.Namespace) -> int:
     gnss = _gnss_args(args)
     _, _, out = stream_survey(cfg, scenario, mark_error=args.mark_error,
                               auto_marks=args.marks == "auto", out=args.out,
-                              gnss=gnss)  # fmt: skip
+                              gnss=gnss, known_ends=args.known_ends)  # fmt: skip
     epochs = out.pop("_gnss", None)
     if epochs is not None and args.out:
         from hal.sim.gnss import write_fixes_csv, write_nmea_log

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from daq.post.postprocess import SummarySink
@@ -12,7 +14,12 @@ from hal.sim.sensors import imu_spec
 from ins import metrics
 from ins.attitude import euler_from_quat
 from ins.config import NavConfig
+from ins.knownpoints import KnownPoint
+from ins.marks import Mark
 from ins.survey import BATCH, run_survey
+
+#: s into the last stay where ``known_ends`` stands the survey on its known point
+END_SETTLE = 1.0
 
 
 def sensors(nav: NavConfig, scenario: Scenario) -> tuple[dict, object]:
@@ -148,15 +155,20 @@ def simulate_gnss(nav: NavConfig, sim, quality: str, rate_hz: float = 1.0,
 
 
 def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
-                  auto_marks: bool = False, out=None, gnss=None):  # fmt: skip
+                  auto_marks: bool = False, out=None, gnss=None,
+                  known_ends: bool = False):  # fmt: skip
     """``simulate_survey`` and ``summary`` in bounded memory, for a survey of any length:
     the simulator makes it chunk by chunk (``hal.sim.simulate_scenario_chunks``), the
     navigator takes each chunk as it comes (``daq.post.postprocess.navigate_chunks``), and
     ``out`` (a path) gets :func:`write_csv`'s columns as the samples become final.
     ``gnss``: the keywords of :func:`simulate_gnss` (quality, rate_hz, ...): the
     receiver's fixes handed to the navigator at their time (``daq.post.gnssfile``), the
-    figures' ``gnss`` its counts and ``_gnss`` the epochs. Returns (the simulation's
-    chunks, the marks navigated, the figures)."""
+    figures' ``gnss`` its counts and ``_gnss`` the epochs. ``known_ends``: the survey
+    starts on its origin and ends on a known point, the last stay (its true position,
+    ``DEFAULT_SIGMA``), and is adjusted as a whole on it (``daq.post.adjust``): the
+    corrected columns are the adjusted trajectory, the figures' ``adjustment`` its
+    stops and closure. Returns (the simulation's chunks, the marks navigated, the
+    figures)."""
     from daq.post.postprocess import navigate_chunks
     from daq.record.tables import SampleTable, rechunk
     from hal.sim import simulate_scenario_chunks
@@ -174,14 +186,36 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
         marks = [(k, min(max(t + mark_error, 0.0), sim.duration)) for k, t in sim.marks]
     marks = check_marks(marks, 0.0, sim.duration)
 
+    known, t_end = None, math.nan
+    if known_ends:
+        from daq.post.adjust import adjust_config
+
+        nav = adjust_config(nav)
+        known = {}  # END, filled from the truth when its chunk is made
+        stops = [t for k, t in marks if k == Mark.STOP]
+        t_end = min(stops[-1] + END_SETTLE, sim.duration) if stops else math.nan
+
+    def points(c):
+        t = c.samples[:, 0]
+        if not (t[0] <= t_end <= t[-1]):
+            return []
+        k = int(np.searchsorted(t, t_end))
+        known["END"] = KnownPoint("END", c.truth.r[k].copy())
+        return [("END", float(t[k]))]
+
     def chunks():
         # the navigator in run_survey's batches, so that a survey streamed is the survey
         # processed whole (simulate_survey) to the bit
-        yield from rechunk((SampleTable(c.samples, [], c.truth.r, [],
+        yield from rechunk((SampleTable(c.samples, [], c.truth.r, points(c),
                                         extra={"raw": c.samples, "q": c.truth.q})
                             for c in sim), BATCH)  # fmt: skip
 
     sinks = []
+    if known_ends:
+        from daq.post.adjust import StopsSink
+
+        adjusted = StopsSink(known)
+        sinks.append(adjusted)
     if out is not None:
         sinks.append(_CsvSink(out, marks))
     aids, fixes, epochs = (), None, None
@@ -198,8 +232,11 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
                           origin, sim.rate)  # fmt: skip
         aids = fixes.aids()
     summary_ = SimSummarySink(sim.marks, sim.route.length)
-    figures, _ = navigate_chunks(chunks(), nav, marks, sinks=sinks, summary=summary_,
+    figures, _ = navigate_chunks(chunks(), nav, marks, known, sinks=sinks, summary=summary_,
                                  earth=sim.earth, rate_hz=sim.rate, aids=aids)  # fmt: skip
+    if known_ends:
+        figures["adjustment"] = adjusted.summary()
+        figures["problems"] = adjusted.problems() + figures["problems"]
     if fixes is not None:
         figures["gnss"] = {"quality": epochs.quality, "epochs": len(epochs),
                            "outage_epochs": int((~epochs.ok).sum()), **fixes.counts}

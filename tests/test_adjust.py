@@ -1,0 +1,101 @@
+"""insd adjust and simulate --known-ends: a traverse adjusted as a whole on its known
+point, the stops' table, the closure report and its blunder test."""
+
+import csv
+import json
+import math
+
+import pytest
+
+from daq.cli import main
+from daq.post.simulation import stream_survey
+from hal.sim import Scenario
+from ins.config import NavConfig
+
+
+def _figures(**kw):
+    _, _, out = stream_survey(NavConfig(), Scenario(seed=1), **kw)
+    return out
+
+
+def test_the_closure_at_the_end_reaches_every_stop_of_the_traverse(tmp_path):
+    plain_csv, adj_csv = tmp_path / "plain.csv", tmp_path / "adjusted.csv"
+    _figures(out=str(plain_csv))
+    out = _figures(known_ends=True, out=str(adj_csv))
+    a = out["adjustment"]
+    (c,) = a["closures"]
+    # seed 1 ends 0.55 m off: the heading's drift, which no stop observes
+    assert c["name"] == "END" and 0.3 < c["misclosure_h"] < 1.0
+    assert c["test"] < c["bound"] and c["residual_h"] < 0.005
+    assert a["stops"] == 17 and a["stops_max_h"] < 0.1
+    # the stops' errors from the plain survey's corrected columns: far larger
+    rows = list(csv.DictReader(open(plain_csv)))
+    worst = max(math.hypot(float(r["x_corrected"]) - float(r["x_true"]),
+                           float(r["y_corrected"]) - float(r["y_true"]))
+                for r in rows[-3000:])  # fmt: skip
+    assert worst > 0.3
+    # each stop's sigma consistent with its error (expectation 2 for the horizontal)
+    assert 0.5 < a["stops_nees_h"] < 4.0
+    assert not out["problems"]
+
+
+def _table_with_point(tmp_path, shift=0.0):
+    """A simulated survey's table with its last stay named END, the known point at its
+    true coordinates (``shift`` m north of them: a wrong point)."""
+    sim = tmp_path / "sim.csv"
+    _figures(out=str(sim))
+    rows = list(csv.DictReader(open(sim)))
+    stop = max(i for i, r in enumerate(rows) if r["mark"] == "stop")
+    k = stop + 500
+    for r in rows:
+        r["point"] = ""
+    rows[k]["point"] = "END"
+    path = tmp_path / "survey.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    x, y, z = (float(rows[k][c]) for c in ("x_true", "y_true", "z_true"))
+    (tmp_path / "points.toml").write_text(
+        f"[points.END]\nnorth = {x + shift}\nwest = {y}\nup = {z}\nsigma = 0.005\n")
+    return path, tmp_path / "points.toml"
+
+
+def test_insd_adjust_writes_the_stops_and_the_closure(tmp_path, capsys):
+    path, points = _table_with_point(tmp_path)
+    stops = tmp_path / "stops.csv"
+    assert main(["adjust", str(path), "--known-points", str(points), "--stops", str(stops),
+                 "--out", str(tmp_path / "adj.csv"), "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    a = out["adjustment"]
+    assert a["stops"] == 17 and a["stops_max_h"] < 0.1 and len(a["closures"]) == 1
+    table = list(csv.DictReader(open(stops)))
+    assert len(table) == 17 and table[-1]["point"] == "END"
+    assert list(table[0])[:9] == ["stop", "t_stop", "t_go", "northing", "westing",
+                                  "elevation", "sigma_h", "sigma_v", "point"]  # fmt: skip
+    assert float(table[-1]["err_h"]) < 0.005
+    # replayed with the daemon's 60 s of history, the closure reaches only the last stops
+    assert main(["replay", str(path), "--known-points", str(points), "--json",
+                 "--out", str(tmp_path / "rep.csv")]) == 0  # fmt: skip
+    capsys.readouterr()
+
+
+def test_a_wrong_known_point_is_a_blunder_said(tmp_path, capsys):
+    path, points = _table_with_point(tmp_path, shift=3.0)
+    assert main(["adjust", str(path), "--known-points", str(points), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (c,) = out["adjustment"]["closures"]
+    assert c["test"] > c["bound"]
+    said = [p for p in out["problems"] if p.startswith("known point END at t=")]
+    assert said and "a blunder?" in said[0]
+
+
+@pytest.mark.parametrize("flags, says", [
+    (["--strategy", "stop-and-go"], "the adjustment is the smoother's"),
+])  # fmt: skip
+def test_insd_adjust_refuses_what_it_cannot_adjust(tmp_path, capsys, flags, says):
+    path, points = _table_with_point(tmp_path)
+    assert main(["adjust", str(path), "--known-points", str(points), *flags]) == 2
+    assert says in capsys.readouterr().err
+    assert main(["adjust", str(tmp_path)]) == 2
+    assert "a recording directory is not adjusted yet" in capsys.readouterr().err
