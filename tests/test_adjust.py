@@ -99,3 +99,15 @@ def test_insd_adjust_refuses_what_it_cannot_adjust(tmp_path, capsys, flags, says
     assert says in capsys.readouterr().err
     assert main(["adjust", str(tmp_path)]) == 2
     assert "a recording directory is not adjusted yet" in capsys.readouterr().err
+
+
+def test_the_adjustment_study_tabulates_open_and_closed(tmp_path, capsys):
+    assert main(["experiment", "adjust", "--out", str(tmp_path), "--routes", "paper",
+                 "--seeds", "1", "--no-figures"]) == 0  # fmt: skip
+    md = capsys.readouterr().out
+    rows = json.loads((tmp_path / "rows.json").read_text())["rows"]
+    open_, closed = (next(r for r in rows if r["closed"] == c) for c in (False, True))
+    assert closed["stops_max_h_m"] < 0.5 * open_["stops_max_h_m"]
+    assert "| paper | closed on its end | 1 | 17 |" in md
+    assert (tmp_path / "adjust.csv").read_text().startswith("route,seed,closed,stops,")
+    assert main(["experiment", "adjust", "--out", str(tmp_path), "--routes", "nowhere"]) == 2

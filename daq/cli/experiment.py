@@ -97,7 +97,50 @@ def register(sub) -> None:
     i.add_argument("--stay", type=float, default=2.0, help="seconds at each stop")
     i.set_defaults(func=instruments_main)
     _register_real(exp)
+    a = exp.add_parser(
+        "adjust",
+        help="each route open and closed on its end point, adjusted as a whole",
+        description="The paper's route, r10 and r36 (shared/routes beside the checkout) "
+        "with fog + JA-5V and stops every 10 m, each navigated as the field does and "
+        "closed on a known point at its end and adjusted as a whole: writes adjust.csv, "
+        "adjust.md, rows.json and adjust.png into --out.",
+    )  # fmt: skip
+    a.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    a.add_argument("--routes", default=None, metavar="NAME,...",
+                   help="only these routes (paper, r10, r36)")
+    a.add_argument("--seeds", type=_positive_int, default=None,
+                   help="seeds per route (default 5, 5, 3)")
+    a.add_argument("--jobs", type=_positive_int, default=1, help="local processes")
+    a.add_argument("--no-figures", action="store_true", help="no adjust.png")
+    a.set_defaults(func=adjust_main)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def adjust_main(args: argparse.Namespace) -> int:
+    from daq.study import adjust as study
+    from daq.study.pool import executor
+
+    if not args.no_figures:
+        _figures("or --no-figures")
+    routes = args.routes.split(",") if args.routes else None
+    known = [r for r, _, _ in study.ROUTES]
+    if routes and set(routes) - set(known):
+        print(f"insd experiment adjust: --routes {args.routes}: of {', '.join(known)}",
+              file=sys.stderr)
+        return 2
+
+    def progress(i, n):
+        sys.stderr.write(f"\r{i}/{n} surveys")
+        sys.stderr.flush()
+
+    with executor(args.jobs) as pool:
+        rows, notes = study.run(routes, args.seeds, pool=pool, progress=progress)
+    sys.stderr.write("\n")
+    command = "insd experiment adjust --out DIR" + (f" --routes {args.routes}" if routes
+                                                    else "") + (
+        f" --seeds {args.seeds}" if args.seeds else "")  # fmt: skip
+    print(study.write_outputs(args.out, rows, notes, command, not args.no_figures))
+    return 0
 
 
 def _names(choices):

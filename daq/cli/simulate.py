@@ -88,6 +88,7 @@ def main(args: argparse.Namespace) -> int:
                               auto_marks=args.marks == "auto", out=args.out,
                               gnss=gnss, known_ends=args.known_ends)  # fmt: skip
     epochs = out.pop("_gnss", None)
+    out.pop("_stops", None)
     if epochs is not None and args.out:
         from hal.sim.gnss import write_fixes_csv, write_nmea_log
 

@@ -156,7 +156,7 @@ def simulate_gnss(nav: NavConfig, sim, quality: str, rate_hz: float = 1.0,
 
 def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
                   auto_marks: bool = False, out=None, gnss=None,
-                  known_ends: bool = False):  # fmt: skip
+                  known_ends: bool = False, stops: bool = False):  # fmt: skip
     """``simulate_survey`` and ``summary`` in bounded memory, for a survey of any length:
     the simulator makes it chunk by chunk (``hal.sim.simulate_scenario_chunks``), the
     navigator takes each chunk as it comes (``daq.post.postprocess.navigate_chunks``), and
@@ -167,8 +167,8 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
     starts on its origin and ends on a known point, the last stay (its true position,
     ``DEFAULT_SIGMA``), and is adjusted as a whole on it (``daq.post.adjust``): the
     corrected columns are the adjusted trajectory, the figures' ``adjustment`` its
-    stops and closure. Returns (the simulation's chunks, the marks navigated, the
-    figures)."""
+    stops and closure (``stops``: the stops' figures without the closure too).
+    Returns (the simulation's chunks, the marks navigated, the figures)."""
     from daq.post.postprocess import navigate_chunks
     from daq.record.tables import SampleTable, rechunk
     from hal.sim import simulate_scenario_chunks
@@ -211,7 +211,7 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
                             for c in sim), BATCH)  # fmt: skip
 
     sinks = []
-    if known_ends:
+    if known_ends or stops:
         from daq.post.adjust import StopsSink
 
         adjusted = StopsSink(known)
@@ -234,8 +234,9 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
     summary_ = SimSummarySink(sim.marks, sim.route.length)
     figures, _ = navigate_chunks(chunks(), nav, marks, known, sinks=sinks, summary=summary_,
                                  earth=sim.earth, rate_hz=sim.rate, aids=aids)  # fmt: skip
-    if known_ends:
+    if known_ends or stops:
         figures["adjustment"] = adjusted.summary()
+        figures["_stops"] = adjusted.stops
         figures["problems"] = adjusted.problems() + figures["problems"]
     if fixes is not None:
         figures["gnss"] = {"quality": epochs.quality, "epochs": len(epochs),

@@ -1,0 +1,178 @@
+"""The adjustment study (``insd experiment adjust``): each route surveyed with the
+default instrument (fog + JA-5V) and the smoother, once as the field sees it (each
+segment smoothed at its stop) and once closed on a known point at its end and adjusted
+as a whole (``insd simulate --known-ends``, ``daq.post.adjust``).
+
+Scored per run at every stop of the final trajectory (the stay's mean position against
+the truth's): the largest and the median horizontal error, and the stops' normalised
+errors squared (expectation 2 horizontally, 1 vertically); the end point's misclosure
+before adjustment. Medians over seeds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+#: (label, route as ``--route`` names it, seeds by default)
+ROUTES = (("paper", "paper", 5), ("r10", "shared/routes/r10.toml", 5),
+          ("r36", "shared/routes/r36.toml", 3))  # fmt: skip
+COLUMNS = ("route", "seed", "closed", "stops", "stops_max_h_m", "stops_median_h_m",
+           "stops_max_v_m", "nees_h", "nees_v", "misclosure_h_m", "seconds")  # fmt: skip
+
+
+def one(route: str, label: str, seed: int, closed: bool, interval: float) -> dict:
+    """One survey of ``route`` (a name or a TOML path), adjusted on its end (``closed``)
+    or not; its row, with the stops' errors in ``_err_h`` and their distance along."""
+    from daq.post.simulation import stream_survey
+    from hal.sim import Scenario
+    from ins.config import NavConfig
+
+    t0 = time.perf_counter()
+    _, _, out = stream_survey(NavConfig(), Scenario(route=route, seed=seed, interval=interval),
+                              known_ends=closed, stops=True)  # fmt: skip
+    a, stops = out["adjustment"], out["_stops"]
+    c = a["closures"][0] if a["closures"] else {}
+    return {"route": label, "seed": seed, "closed": closed, "stops": a["stops"],
+            "stops_max_h_m": a.get("stops_max_h"), "stops_median_h_m": a.get("stops_median_h"),
+            "stops_max_v_m": a.get("stops_max_v"), "nees_h": a.get("stops_nees_h"),
+            "nees_v": a.get("stops_nees_v"), "misclosure_h_m": c.get("misclosure_h"),
+            "seconds": time.perf_counter() - t0, "problems": len(out["problems"]),
+            "_err_h": [s["err_h"] for s in stops],
+            "_along": [math.hypot(s["x_true"], s["y_true"]) for s in stops]}  # fmt: skip
+
+
+def resolve(route: str) -> str:
+    """A route of ``ROUTES``: a name of the package, or a file of the repository's
+    ``shared/routes`` (beside the checkout, or under it)."""
+    if not route.endswith(".toml"):
+        return route
+    here = os.path.dirname(os.path.abspath(__file__))
+    for base in (os.path.join(here, "..", "..", ".."), os.path.join(here, "..", "..")):
+        p = os.path.normpath(os.path.join(base, route))
+        if os.path.exists(p):
+            return p
+    raise FileNotFoundError(f"{route}: not found beside the checkout")
+
+
+def run(routes=None, seeds: int | None = None, interval: float = 10.0, pool=None,
+        progress=None) -> tuple[list[dict], list[str]]:  # fmt: skip
+    """Every route (labels of ``ROUTES``, default all), seed and closed/open: the rows
+    and the notes (a route that cannot be had)."""
+    jobs, notes = [], []
+    for label, route, n in ROUTES:
+        if routes is not None and label not in routes:
+            continue
+        try:
+            path = resolve(route)
+        except FileNotFoundError as e:
+            notes.append(f"{label}: {e}")
+            continue
+        for seed in range(1, (seeds or n) + 1):
+            for closed in (False, True):
+                jobs.append((path, label, seed, closed, interval))
+    rows = []
+    if pool is None:
+        for i, j in enumerate(jobs):
+            rows.append(one(*j))
+            if progress:
+                progress(i + 1, len(jobs))
+    else:
+        futures = [pool.submit(one, *j) for j in jobs]
+        for i, f in enumerate(futures):
+            rows.append(f.result())
+            if progress:
+                progress(i + 1, len(jobs))
+    return rows, notes
+
+
+def table(rows: list[dict]) -> list[dict]:
+    """Per route and open/closed: the medians over seeds."""
+    out = []
+    for label, _, _ in ROUTES:
+        for closed in (False, True):
+            sub = [r for r in rows if r["route"] == label and r["closed"] == closed]
+            if not sub:
+                continue
+
+            def med(k, sub=sub):
+                v = [r[k] for r in sub if r[k] is not None]
+                return float(np.median(v)) if v else None
+
+            out.append({"route": label, "adjusted": "closed on its end" if closed else
+                        "segments smoothed (the field's)", "seeds": len(sub),
+                        "stops": sub[0]["stops"],
+                        **{f"{k}_median": med(k) for k in ("stops_max_h_m", "stops_median_h_m",
+                                                           "nees_h", "nees_v", "seconds")},
+                        "misclosure_h_m_median": med("misclosure_h_m") if closed else None,
+                        })  # fmt: skip
+    return out
+
+
+def markdown(tab: list[dict], command: str) -> str:
+    def f(v, d=3):
+        return "–" if v is None else f"{v:.{d}f}"
+
+    lines = ["| route | trajectory | seeds | stops | largest error at a stop (m) | median "
+             "error at the stops (m) | NEES_h (2) | NEES_v (1) | end misclosure (m) | s |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for t in tab:
+        lines.append(f"| {t['route']} | {t['adjusted']} | {t['seeds']} | {t['stops']} | "
+                     f"{f(t['stops_max_h_m_median'])} | {f(t['stops_median_h_m_median'])} | "
+                     f"{f(t['nees_h_median'], 2)} | {f(t['nees_v_median'], 2)} | "
+                     f"{f(t['misclosure_h_m_median'])} | {f(t['seconds_median'], 1)} |")
+    lines += ["", "Medians over seeds; fog + JA-5V, 1.4 m/s, stops every 10 m, the smoother; "
+              "errors at each stay's mean position against the truth's.", "",
+              f"Made by `{command}`."]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def figure(rows: list[dict], path: str) -> None:
+    """Per route (seed 1): the horizontal error at each stop against its distance from
+    the start, open and closed."""
+    from daq.extras import need
+
+    matplotlib = need("matplotlib", "drawing the figures")
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [r for r, _, _ in ROUTES if any(x["route"] == r for x in rows)]
+    fig, axes = plt.subplots(len(labels), 1, figsize=(8.0, 3.0 * len(labels)), squeeze=False)
+    for ax, label in zip(axes[:, 0], labels, strict=True):
+        for closed, style, name in ((False, "o-", "segments smoothed at each stop"),
+                                    (True, "s-", "closed on the end point, adjusted whole")):
+            r = next((x for x in rows if x["route"] == label and x["seed"] == 1
+                      and x["closed"] == closed), None)  # fmt: skip
+            if r is not None:
+                ax.plot(r["_along"], r["_err_h"], style, ms=3, lw=1, label=name)
+        ax.set_title(f"{label} route, seed 1", fontsize=10)
+        ax.set_xlabel("stop's distance from the start (m)")
+        ax.set_ylabel("horizontal error\nat the stop (m)")
+        ax.grid(True, alpha=0.4)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(out_dir: str, rows: list[dict], notes: list[str], command: str,
+                  figures: bool = True) -> str:  # fmt: skip
+    """rows.json (with each stop's error), adjust.csv, adjust.md (returned), adjust.png."""
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(out_dir, "rows.json"), "w") as fh:
+        json.dump({"rows": rows, "notes": notes, "command": command}, fh, indent=1)
+    with open(os.path.join(out_dir, "adjust.csv"), "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(COLUMNS), extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    md = markdown(table(rows), command) + "".join(f"\nNote: {n}\n" for n in notes)
+    with open(os.path.join(out_dir, "adjust.md"), "w") as fh:
+        fh.write(md)
+    if figures:
+        figure(rows, os.path.join(out_dir, "adjust.png"))
+    return md
