@@ -98,7 +98,7 @@ def test_insd_adjust_refuses_what_it_cannot_adjust(tmp_path, capsys, flags, says
     assert main(["adjust", str(path), "--known-points", str(points), *flags]) == 2
     assert says in capsys.readouterr().err
     assert main(["adjust", str(tmp_path)]) == 2
-    assert "a recording directory is not adjusted yet" in capsys.readouterr().err
+    assert "no recording (no stream.rec)" in capsys.readouterr().err
 
 
 def test_the_adjustment_study_tabulates_open_and_closed(tmp_path, capsys):

@@ -373,6 +373,19 @@ known_points = "{tmp_path / 'points.toml'}"
     # every attempt is recorded, the rejected ones too, and replays the same way
     ev = [json.loads(x) for t, x in replay_messages(rec_dir, ("event",))]
     assert [e["accepted"] for e in ev if e["kind"] == "known-point"] == [False, True, False]
+    # adjusted as a whole in the office: the closure's report from the recording
+    out = subprocess.run([sys.executable, "-m", "daq.cli", "adjust", str(rec_dir), "--json",
+                          "--stops", str(tmp_path / "stops.csv")],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    adjusted = json.loads(out.stdout)
+    (c,) = adjusted["adjustment"]["closures"]
+    assert c["name"] == "BM1" and abs(c["misclosure_h"] - 0.05) < 0.005 < c["sigma_h_before"]
+    assert c["residual_h"] < 0.005
+    # 5 cm after 5 m is near the survey's 3 sigma: the test says which side it is
+    blunder = [p for p in adjusted["problems"] if p.startswith("known point BM1 ")]
+    assert bool(blunder) == (c["test"] > c["bound"])
+    assert "BM1" in (tmp_path / "stops.csv").read_text()
 
 
 def test_the_daemon_on_a_can_board_through_an_slcan_adapter(daemon_factory):

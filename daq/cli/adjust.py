@@ -23,7 +23,8 @@ def register(sub) -> None:
         "the adjusted trajectory, the table of stops and the closure report.",
     )  # fmt: skip
     p.add_argument("path", help="a table of samples (CSV, .parquet, .arrow) with marks and "
-                   "a 'point' column naming the known points stood on")  # fmt: skip
+                   "a 'point' column naming the known points stood on, or a recording "
+                   "directory of one survey (its known points as the crew gave them)")  # fmt: skip
     p.add_argument("--out", metavar="FILE", help="the adjusted trajectory, every sample, "
                    "in the columns of `insd export --format csv`")  # fmt: skip
     p.add_argument("--stops", metavar="FILE.csv", help="the table of stops: their adjusted "
@@ -42,9 +43,7 @@ def main(args: argparse.Namespace) -> int:
     from daq.post.postprocess import navigate_file
 
     if os.path.isdir(args.path):
-        print("insd adjust: a table of samples (a recording directory is not adjusted "
-              "yet: replay it with --out and the flags of this survey)", file=sys.stderr)
-        return 2
+        return _recording(args)
     if args.out:
         from daq.outputs.export import require
 
@@ -99,7 +98,10 @@ def main(args: argparse.Namespace) -> int:
         return 2
     out["problems"] = notes + reader.notes + stops.problems() + out["problems"]
     out["adjustment"] = stops.summary()
-    if args.json:
+    return _report(out, args.json)
+
+def _report(out: dict, as_json: bool) -> int:
+    if as_json:
         from daq.strictjson import dumps
 
         sys.stdout.write(dumps(out) + "\n")
@@ -116,3 +118,49 @@ def main(args: argparse.Namespace) -> int:
     for p in out["problems"]:
         print(f"warning: {p}", file=sys.stderr)
     return 0
+
+
+def _recording(args: argparse.Namespace) -> int:
+    """``insd adjust DIR``: one recorded survey, replayed with the whole traverse kept."""
+    from daq.cli.options import given_fields
+    from daq.post.adjust import adjust_recording, write_stops
+    from daq.post.playback import ReplayMismatch, find_recordings
+    from daq.record.recorder import RecordingError
+    from ins.config import NavConfig
+
+    dirs = find_recordings(args.path)
+    if len(dirs) != 1:
+        print(f"insd adjust: {args.path}: " + (f"holds {len(dirs)} surveys: name one's "
+              "directory" if dirs else "no recording (no stream.rec)"), file=sys.stderr)
+        return 2
+    if args.gnss or args.known_points:
+        print("insd adjust: a recording adjusts on the known points and fixes it recorded "
+              "(--known-points and --gnss are for a table)", file=sys.stderr)  # fmt: skip
+        return 2
+    nav = given_fields(NavConfig, args)
+    try:
+        out, track, sink = adjust_recording(dirs[0], nav)
+    except RecordingError as e:
+        print(f"insd adjust: {e}", file=sys.stderr)
+        return 2
+    except (OSError, ValueError, ReplayMismatch) as e:
+        print(f"insd adjust: {dirs[0]}: {e}", file=sys.stderr)
+        return 2
+    fatal = fatal_problem(out["problems"])
+    if fatal:
+        print(f"insd adjust: {dirs[0].name}: {fatal}", file=sys.stderr)
+        return 2
+    try:
+        if args.out:
+            from daq.outputs.export import write
+
+            write(track, table_format(args.out), args.out)
+        if args.stops:
+            write_stops(args.stops, sink.stops)
+    except OSError as exc:
+        print(f"insd adjust: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    out.pop("_pos"), out.pop("_setup")
+    out["problems"] = sink.problems() + out["problems"]
+    out["adjustment"] = sink.summary()
+    return _report(out, args.json)

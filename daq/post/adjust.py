@@ -56,7 +56,7 @@ class StopsSink:
 
     def rows(self, done, truth) -> None:
         st = done.states
-        n = len(st)
+        n = len(done)
         if not n:
             return
         t = st.t
@@ -112,10 +112,15 @@ class StopsSink:
                     "err_h": math.hypot(row["northing"] - tr[0], row["westing"] - tr[1]),
                     "err_v": abs(row["elevation"] - tr[2])}  # fmt: skip
         self.stops.append(row)
-        for c in self.closures:  # a point stood on names its stop
-            if not c.get("stop") and row["t_stop"] <= c["t"] <= row["t_go"]:
-                c["stop"] = row["stop"]
-                row["point"] = c["name"]
+        for c in self.closures:
+            self._link(c, row)
+
+    @staticmethod
+    def _link(c: dict, row: dict) -> None:
+        """A point stood on names its stop, and the stop the point."""
+        if not c.get("stop") and row["t_stop"] <= c["t"] <= row["t_go"]:
+            c["stop"] = row["stop"]
+            row["point"] = c["name"]
 
     def _closure(self, name, tp, live, lsh, lsv, adj, ash, asv) -> None:
         p = self.known_points.get(name)
@@ -137,6 +142,8 @@ class StopsSink:
             "residual_v": float(adj[2] - r[2]),
             "sigma_h_after": float(ash), "sigma_v_after": float(asv),
         })  # fmt: skip
+        for row in self.stops:
+            self._link(self.closures[-1], row)
 
     # ------------------------------------------------------------------ results
     def problems(self) -> list[str]:
@@ -188,3 +195,42 @@ def _cell(v):
     if isinstance(v, float):
         return f"{v:.4f}" if abs(v) < 1e6 else f"{v:.6g}"
     return v
+
+
+def adjust_recording(path, navigation: dict | None = None, strict: bool = False):
+    """A recording of ``insd run`` (one survey's directory) replayed with the whole
+    traverse kept (``navigation``: more fields of ``[navigation]``): (the replay's
+    summary, the adjusted track, the :class:`StopsSink` of its stops and closures). The
+    recording keeps a known point's coordinates, not its sigma: ``DEFAULT_SIGMA``."""
+    from types import SimpleNamespace
+
+    from daq.post.playback import summarize
+    from daq.post.trajectory import LiveTrackBuilder, TrackBuilder, recording_track
+    from ins.knownpoints import DEFAULT_SIGMA, KnownPoint
+
+    builder, live = TrackBuilder(), LiveTrackBuilder()
+    nav = {**(navigation or {}), "max_history": WHOLE_TRAVERSE}
+    out = summarize(path, [builder, live], strict, navigation=nav)
+    track = recording_track(builder, out["_setup"], path)
+    lt = live.track()
+    points = {k[0]: KnownPoint(k[0], k[2], DEFAULT_SIGMA) for k in track.known_points}
+    sink = StopsSink(points)
+    sink.points([(k[0], k[1]) for k in track.known_points])
+    n = min(len(track.t), len(lt.t))
+    if n:
+        states = SimpleNamespace(t=track.t[:n], pos=lt.xyz[:n], sigma_h=lt.sigma_h[:n],
+                                 sigma_v=lt.sigma_v[:n], phase=track.phase[:n],
+                                 segment=track.segment[:n])  # fmt: skip
+        sink.rows(_Piece(states, track.xyz[:n], track.sigma_h[:n], track.sigma_v[:n]), None)
+    sink.close()
+    return out, track, sink
+
+
+class _Piece:
+    """A stitched piece's face (``ins.stitch.Stitched``) over a whole track."""
+
+    def __init__(self, states, pos, sigma_h, sigma_v) -> None:
+        self.states, self.pos, self.sigma_h, self.sigma_v = states, pos, sigma_h, sigma_v
+
+    def __len__(self) -> int:
+        return len(self.pos)
