@@ -29,6 +29,28 @@ from dataclasses import dataclass
 import numpy as np
 
 DEFAULT_SIGMA = 0.005  # m
+#: a table's point column names a loop closure so: "same:3", this stop is stop 3's place
+SAME_PREFIX = "same:"
+
+
+@dataclass(frozen=True)
+class SameAs:
+    """A loop closure: the platform stands where it stood at stop ``stop`` (1, 2, ...:
+    the stay after segment ``stop``), its coordinates not known, only that they are
+    that stop's."""
+
+    stop: int
+
+
+def parse_same(name: str) -> SameAs | None:
+    """``same:N`` as a :class:`SameAs`, None for any other name; ValueError for a
+    ``same:`` that is not followed by a stop number."""
+    if not name.startswith(SAME_PREFIX):
+        return None
+    text = name[len(SAME_PREFIX):].strip()
+    if not text.isdigit() or int(text) < 1:
+        raise ValueError(f"{name!r}: a loop closure names a stop by its number, 'same:3'")
+    return SameAs(int(text))
 
 
 @dataclass(frozen=True)

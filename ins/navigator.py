@@ -411,6 +411,12 @@ class Navigator:
         (``smoother``); ValueError otherwise."""
         self.strategy.known_point(r, sigma)
 
+    def same_as(self, stop: int) -> None:
+        """A loop closure: the platform stands where it stood at stop ``stop`` (the stay
+        after segment ``stop``); ValueError for a strategy that takes no position
+        updates, or a stop not yet made."""
+        self.strategy.same_as(stop)
+
     def _watch_align_motion(self, samples: np.ndarray, ok: np.ndarray) -> None:
         """Note when samples while aligning show motion: a rate over ``MOVING_RATE``, a
         specific force off gravity by more than ``MOVING_FORCE``, or a batch shaking

@@ -19,6 +19,7 @@ import numpy as np
 
 from .buffers import RowBuffer
 from .config import DEFAULT_RATE_HZ, NavConfig
+from .knownpoints import SameAs
 from .marks import EPS_T, Mark, MarkError, check_marks
 from .navigator import Navigator, make_navigator
 from .results import Segment, StateBlock
@@ -134,8 +135,7 @@ class SurveyStream:
             yield from self._advance()
         nav = self.navigator
         while self._known:
-            _, r, sigma = self._known.popleft()
-            nav.known_point(r, sigma)
+            _place(nav, *self._known.popleft()[1:])
         pending = nav.pending_marks()
         if pending:
             kind, t = pending[0]
@@ -236,12 +236,19 @@ class SurveyStream:
             if aid and (j < n or ta <= t[n - 1]):
                 self._aids.popleft()[1](nav)
             elif not aid and j < n:
-                _, r, sigma = self._known.popleft()
-                nav.known_point(r, sigma)
+                _place(nav, *self._known.popleft()[1:])
             i = j
         while (n and self._aids and self._aids[0][0] <= t[n - 1]
                and (not self._known or self._aids[0][0] < self._known[0][0])):  # fmt: skip
             self._aids.popleft()[1](nav)
+
+
+def _place(nav, r, sigma) -> None:
+    """A known point (``r`` its coordinates) or a loop closure (``r`` a SameAs)."""
+    if isinstance(r, SameAs):
+        nav.same_as(r.stop)
+    else:
+        nav.known_point(r, sigma)
 
 
 def run_survey(

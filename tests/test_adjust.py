@@ -111,3 +111,78 @@ def test_the_adjustment_study_tabulates_open_and_closed(tmp_path, capsys):
     assert "| paper | closed on its end | 1 | 17 |" in md
     assert (tmp_path / "adjust.csv").read_text().startswith("route,seed,closed,stops,")
     assert main(["experiment", "adjust", "--out", str(tmp_path), "--routes", "nowhere"]) == 2
+
+
+LOOP = """name = "loop"
+bend_radius = 5.0
+vertical_curve = 12.0
+[[waypoint]]
+x = 0.0
+y = 0.0
+z = 0.0
+[[waypoint]]
+x = 40.0
+y = 0.0
+z = 0.0
+[[waypoint]]
+x = 40.0
+y = 40.0
+z = 0.5
+[[waypoint]]
+x = 0.0
+y = 40.0
+z = 0.5
+[[waypoint]]
+x = 0.0
+y = 0.0
+z = 0.0
+[[waypoint]]
+x = 10.0
+y = 0.0
+z = 0.0
+"""
+
+
+def _loop_table(tmp_path, name="same:1"):
+    """A square of 40 m whose last stop is its first one's place (10 m from the start),
+    the last stay's point column saying so."""
+    (tmp_path / "loop.toml").write_text(LOOP)
+    sim = tmp_path / "sim.csv"
+    stream_survey(NavConfig(), Scenario(route=str(tmp_path / "loop.toml"), seed=3),
+                  out=str(sim))  # fmt: skip
+    rows = list(csv.DictReader(open(sim)))
+    last = max(i for i, r in enumerate(rows) if r["mark"] == "stop")
+    for r in rows:
+        r["point"] = ""
+    rows[last + 500]["point"] = name
+    path = tmp_path / "loop.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return sim, path
+
+
+def test_a_loop_closure_pulls_the_traverse_to_the_stop_it_returns_to(tmp_path, capsys):
+    sim, path = _loop_table(tmp_path)
+    assert main(["adjust", str(sim), "--json"]) == 0
+    free = json.loads(capsys.readouterr().out)["adjustment"]
+    assert main(["adjust", str(path), "--json"]) == 0
+    a = json.loads(capsys.readouterr().out)["adjustment"]
+    (loop,) = a["loops"]
+    assert loop["stop_same"] == 1 and loop["misclosure_h"] > 0.1
+    assert loop["residual_h"] < loop["misclosure_h"] / 3
+    # seed 3: the worst stop 0.20 m without the closure, 0.10 m with it
+    assert a["stops_max_h"] < 0.7 * free["stops_max_h"]
+    # replayed, its samples would be handed out before the closure could move them
+    assert main(["replay", str(path)]) == 2
+    assert "closes loops (same:N" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name, says", [("same:x", "a loop closure names a stop by its "
+                                          "number"), ("same:99", "same as stop 99: no such "
+                                                      "stop yet (stops 1..15)")])  # fmt: skip
+def test_a_loop_closure_to_no_stop_is_an_error_naming_it(tmp_path, capsys, name, says):
+    _, path = _loop_table(tmp_path, name)
+    assert main(["adjust", str(path)]) == 2
+    assert says in capsys.readouterr().err

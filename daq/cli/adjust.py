@@ -74,7 +74,8 @@ def main(args: argparse.Namespace) -> int:
     try:
         try:
             out, reader = navigate_file(args.path, nav, args.marks == "auto", points, sinks,
-                                        aids=gnss.aids() if gnss else ())  # fmt: skip
+                                        aids=gnss.aids() if gnss else (),
+                                        loops=True)  # fmt: skip
         finally:
             for s in sinks[1:]:
                 s.writer.close()

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from ins.config import NavConfig
+from ins.knownpoints import parse_same
 from ins.marks import Phase
 
 #: s of history the adjustment keeps: the whole traverse back to the previous known point
@@ -48,6 +49,7 @@ class StopsSink:
         self.known_points = known_points if known_points is not None else {}
         self.stops: list[dict] = []
         self.closures: list[dict] = []
+        self.loops: list[dict] = []  # loop closures (same:N), reported in summary()
         self._cur: dict | None = None  # the stay being summed
         self._pending: list[tuple[str, float]] = []  # points not yet reached
 
@@ -123,6 +125,12 @@ class StopsSink:
             row["point"] = c["name"]
 
     def _closure(self, name, tp, live, lsh, lsv, adj, ash, asv) -> None:
+        same = parse_same(name)
+        if same is not None:  # its stop's final coordinates are known at the end
+            self.loops.append({"name": name, "stop_same": same.stop, "t": float(tp),
+                               "_live": np.array(live, float), "_adj": np.array(adj, float),
+                               "sigma_h_before": float(lsh), "sigma_v_before": float(lsv)})
+            return
         p = self.known_points.get(name)
         if p is None:
             return
@@ -145,6 +153,21 @@ class StopsSink:
         for row in self.stops:
             self._link(self.closures[-1], row)
 
+    def _loop(self, c: dict) -> dict:
+        """A loop closure's report: where the survey stood at it before adjustment
+        against its stop's adjusted coordinates, and after."""
+        out = {k: v for k, v in c.items() if not k.startswith("_")}
+        n = c["stop_same"]
+        if not 1 <= n <= len(self.stops):
+            return out | {"misclosure_h": None}
+        s = self.stops[n - 1]
+        r = np.array([s["northing"], s["westing"], s["elevation"]])
+        live, adj = c["_live"], c["_adj"]
+        return out | {"misclosure_h": math.hypot(*(live[:2] - r[:2])),
+                      "misclosure_v": float(live[2] - r[2]),
+                      "residual_h": math.hypot(*(adj[:2] - r[:2])),
+                      "residual_v": float(adj[2] - r[2])}  # fmt: skip
+
     # ------------------------------------------------------------------ results
     def problems(self) -> list[str]:
         """A closure beyond its bound: a blunder, said."""
@@ -159,7 +182,8 @@ class StopsSink:
     def summary(self) -> dict:
         """The stops' figures (with truth: their largest and median horizontal error and
         normalised errors squared, expectation 2 and 1) and the closures."""
-        out: dict = {"stops": len(self.stops), "closures": self.closures}
+        out: dict = {"stops": len(self.stops), "closures": self.closures,
+                     "loops": [self._loop(c) for c in self.loops]}
         with_truth = [s for s in self.stops if "err_h" in s]
         if with_truth:
             eh = np.array([s["err_h"] for s in with_truth])

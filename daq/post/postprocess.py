@@ -21,6 +21,7 @@ from daq.record.tables import SampleReader
 from ins import metrics
 from ins.buffers import RowBuffer
 from ins.config import NavConfig
+from ins.knownpoints import SameAs, parse_same
 from ins.marks import EPS_T, Mark
 from ins.stitch import Stitcher
 from ins.survey import SurveyStream
@@ -30,13 +31,25 @@ from ins.survey import SurveyStream
 HORIZON_MARGIN = 30.0
 
 
-def known_point_updates(points, table: dict) -> list:
+def known_point_updates(points, table: dict | None) -> list:
     """[(t, r, sigma)] for the CSV's named points ``points`` [(name, t)], from the
-    control points ``table`` (name -> KnownPoint)."""
-    missing = sorted({name for name, _ in points} - set(table))
+    control points ``table`` (name -> KnownPoint); a loop closure ``same:N`` as (t,
+    SameAs(N), None). ValueError for a name not in the table (or no table)."""
+    out, missing = [], set()
+    for name, t in points:
+        same = parse_same(name)
+        if same is not None:
+            out.append((t, same, None))
+        elif table is None or name not in table:
+            missing.add(name)
+        else:
+            out.append((t, table[name].r, table[name].sigma))
+    if missing and table is None:
+        raise ValueError("the CSV names known points: give --known-points FILE.toml")
     if missing:
-        raise ValueError(f"no known point named {', '.join(missing)} in the known points")
-    return [(t, table[name].r, table[name].sigma) for name, t in points]
+        raise ValueError(f"no known point named {', '.join(sorted(missing))} in the known "
+                         "points")  # fmt: skip
+    return out
 
 
 class SummarySink:
@@ -125,7 +138,8 @@ class SummarySink:
 
 def navigate_file(path, cfg: NavConfig, auto_marks: bool = False,
                   known_points: dict | None = None, sinks=(), rows: int = 1 << 16,
-                  truth: bool = True, aids=()) -> tuple[dict, SampleReader]:  # fmt: skip
+                  truth: bool = True, aids=(),
+                  loops: bool = False) -> tuple[dict, SampleReader]:  # fmt: skip
     """Navigate the table at ``path`` as it is read (:func:`navigate_chunks` of a
     ``daq.record.tables.SampleReader``); returns the summary and the reader (its ``notes``).
     ``truth``: False when no sink wants a simulated file's truth (not read then, and
@@ -133,14 +147,14 @@ def navigate_file(path, cfg: NavConfig, auto_marks: bool = False,
     or ValueError for what cannot be right."""
     reader = SampleReader(path, rows, truth)
     marks = auto_file_marks(path, cfg, rows) if auto_marks else None
-    out, _ = navigate_chunks(reader, cfg, marks, known_points, sinks, aids=aids)
+    out, _ = navigate_chunks(reader, cfg, marks, known_points, sinks, aids=aids, loops=loops)
     return out, reader
 
 
 def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | None = None,
                     sinks=(), summary: SummarySink | None = None, earth=None,
-                    rate_hz: float | None = None,
-                    aids=()) -> tuple[dict, SurveyStream]:  # fmt: skip
+                    rate_hz: float | None = None, aids=(),
+                    loops: bool = False) -> tuple[dict, SurveyStream]:  # fmt: skip
     """Navigate a survey given as successive ``daq.record.tables.SampleTable`` chunks, handing
     each final piece to the ``sinks`` (``rows(done: ins.stitch.Stitched, truth (n, 3) or
     None)``, and ``segment(seg)``, ``points(points)``, ``close()`` where they have them):
@@ -158,7 +172,8 @@ def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | Non
     # a known point's closure moves samples already corrected; with none to be had (no
     # coordinates given: a point in the file is refused below) a sample is final as soon
     # as the next segment is corrected
-    closes = kind.takes_known_points and known_points is not None
+    # (a loop closure, "same:N" in the point column, closes as a known point does)
+    closes = kind.takes_known_points and (known_points is not None or loops)
     horizon = cfg.max_history + HORIZON_MARGIN if closes else None
     stitcher = Stitcher(horizon, corrects=kind.name != "nonstop")
     if summary is None:
@@ -186,9 +201,11 @@ def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | Non
                 s.rows(done, done.extra.get("truth"))
 
     for chunk in chunks:
-        if chunk.points and known_points is None:
-            raise ValueError("the CSV names known points: give --known-points FILE.toml")
         known = known_point_updates(chunk.points, known_points) if chunk.points else []
+        if not closes and any(isinstance(k[1], SameAs) for k in known):
+            # its closure would move samples already handed out
+            raise ValueError("the table closes loops (same:N in its point column): adjust "
+                             "it with insd adjust, or give --known-points")  # fmt: skip
         if known and not kind.takes_known_points:
             raise ValueError(f"known points need --strategy smoother (not {cfg.strategy.value})")
         carried.put(({"truth": chunk.truth} if chunk.truth is not None else {}) | chunk.extra)

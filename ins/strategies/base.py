@@ -191,6 +191,12 @@ class Strategy:
         raise ValueError(f"known points are position updates of strategy "
                          f"'{StrategyName.SMOOTHER}' (strategy is '{self.name}')")  # fmt: skip
 
+    def same_as(self, stop: int) -> None:
+        """A loop closure: the platform stands where it stood at stop ``stop``: a
+        position update, for a strategy that ``takes_known_points``."""
+        raise ValueError(f"loop closures are position updates of strategy "
+                         f"'{StrategyName.SMOOTHER}' (strategy is '{self.name}')")  # fmt: skip
+
     # ---------------------------------------------------------------- the end
     def finish(self) -> None:
         """The survey is over: publish what is not yet."""

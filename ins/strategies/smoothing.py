@@ -151,6 +151,7 @@ class FilterSmoother(Strategy):
         self._unstill = 0  # stays in which the detector saw no rest
         self._stays = 0
         self._nis = [0.0, 0, 0]  # the survey's zero-velocity NIS, its rows, stays beyond
+        self._stop_at: dict[int, tuple] = {}  # stop -> (position, 1-sigma): loop closures
 
     #: the non-holonomic constraint's NIS a row beyond which it does not hold (a row's
     #: chi-square 1-dof 99.7 % is 9; the mean over many rows is near 1 when it holds)
@@ -185,6 +186,30 @@ class FilterSmoother(Strategy):
         """A position update at the next epoch at rest of this stay (dropped, with a
         problem noted, at the go if none came)."""
         self._known.set(r, sigma)
+
+    def same_as(self, stop: int) -> None:
+        """A loop closure as a position update: stop ``stop``'s coordinates as smoothed
+        so far, with their 1-sigma per axis. Their error's correlation with the
+        present one (the drift they share up to that stop) is not modelled: the
+        closure is taken as a control point surveyed by the first occupation, as a
+        traverse closed on a point it set out."""
+        self._collect()
+        got = self._stop_at.get(int(stop))
+        if got is None:
+            made = sorted(self._stop_at)
+            raise ValueError(f"same as stop {stop}: no such stop yet (stops "
+                             f"{made[0]}..{made[-1]})" if made else
+                             f"same as stop {stop}: no stop yet")  # fmt: skip
+        self._known.set(*got)
+
+    def _remember(self, segments: list) -> None:
+        """Segments made: published, and each stop's smoothed position and 1-sigma per
+        axis (m, fixed frame) kept for loop closures (40 bytes a stop)."""
+        for seg in segments:
+            if len(seg.t) and seg.cov is not None:
+                sig = np.sqrt(np.maximum(np.diagonal(seg.cov[-1]), 1e-12))
+                self._stop_at[int(seg.index)] = (np.array(seg.pos[-1], float), sig)
+        self.segments += segments
 
     # ------------------------------------------------------------------ samples
     def run(self, rows: Rows) -> None:
@@ -420,7 +445,7 @@ class FilterSmoother(Strategy):
                 job.start()
         else:  # here and now, before the records it reads are compacted below
             job.run()
-            self.segments += job.result()
+            self._remember(job.result())
         self._windows.append((a, b, index, t_go, t_stop, nav.valid, self._scale))
         self._smooth_end = b
         if self._known_in_window:
@@ -451,7 +476,7 @@ class FilterSmoother(Strategy):
         if job is not None:
             if job.ident is None:  # not started: lazy
                 job.run()
-            self.segments += job.result()
+            self._remember(job.result())
 
 
 #: the largest inflation of the covariance a stay's consistency test applies
