@@ -175,7 +175,7 @@ def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | Non
     # (a loop closure, "same:N" in the point column, closes as a known point does)
     closes = kind.takes_known_points and (known_points is not None or loops)
     horizon = cfg.max_history + HORIZON_MARGIN if closes else None
-    stitcher = Stitcher(horizon, corrects=kind.name != "nonstop")
+    stitcher = Stitcher(horizon, corrects=kind.corrects)
     if summary is None:
         summary = SummarySink()
         summary.marks(marks or ())

@@ -13,12 +13,12 @@ What the navigator asks of a strategy (``Strategy``; the defaults are below):
 - ``run(rows)``: samples ``i:j`` of a batch, all in one phase (``Rows``);
 - ``rerun(samples)``: samples given as resting, now moving (a go behind them);
 - ``stop_behind(t)``, ``go_behind(t)``: a mark behind the last sample;
-- ``known_point(r, sigma)``: a position update (refused unless
+- ``known_point(r, sigma)``, ``same_as(stop)``: a position update (refused unless
   ``takes_known_points``);
 - ``finish()``: the survey is over; ``pop_segments()``: the corrected segments made
   since the last call;
 - and what it is (class attributes): ``name`` (its ``ins.config.Strategy``),
-  ``holds_at_rest``, ``refines_marks``, ``takes_known_points``.
+  ``holds_at_rest``, ``refines_marks``, ``takes_known_points``, ``corrects``.
 
 What a strategy may use of the navigator (public, and nothing else):
 
@@ -138,6 +138,7 @@ class Strategy:
     holds_at_rest: ClassVar[bool] = False  # stays are held (not integrated): a stop sample
     # is shown at its corrected position and a stay can be re-levelled
     takes_known_points: ClassVar[bool] = False
+    corrects: ClassVar[bool] = True  # its segments correct samples already given out
 
     def __init__(self, nav: Navigator) -> None:
         self.nav = nav

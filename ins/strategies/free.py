@@ -12,6 +12,7 @@ class FreeInertial(Strategy):
     """The integration never pauses and nothing is corrected."""
 
     name = StrategyName.NONSTOP
+    corrects = False  # its samples are final as they come
 
     def run(self, rows: Rows) -> None:
         self.nav.integrate(rows)
