@@ -103,6 +103,8 @@ DETECTOR_MAX = 1024  # the detector's largest window, samples (ins.detector.DET_
 # the samples' rate, Hz, where neither their source nor the samples tell it (a survey of one
 # sample): a board's default rate (hal.frames.DEFAULT_RATE_HZ, the same figure)
 DEFAULT_RATE_HZ = 500.0
+#: the known point's default gate: chi-square with 3 degrees at 99.9 %
+KNOWN_POINT_GATE = 16.27
 
 
 class NavConfig(BaseModel):
@@ -179,6 +181,11 @@ class NavConfig(BaseModel):
     max_history: float = Field(
         60.0, ge=0, description="s of filter history a known point's closure spreads back "
         "over (smoother; about 0.12 MB of memory a second)")  # fmt: skip
+    known_point_gate: float = Field(
+        KNOWN_POINT_GATE, ge=0, description="a known point's test: the squared distance "
+        "from the estimate in units of its and the estimate's covariance (chi-square, 3 "
+        "degrees; 16.27 is 99.9 %) beyond which the point is refused as a blunder, a wrong "
+        "name or a typo (smoother; 0: no test)")  # fmt: skip
 
     @model_validator(mode="before")
     @classmethod

@@ -31,6 +31,12 @@ import numpy as np
 DEFAULT_SIGMA = 0.005  # m
 
 
+class KnownPointRefused(ValueError):
+    """A known point too far from the estimate for their covariances (a blunder: a wrong
+    name, a typo): not applied. The message gives the figures and the test; the
+    navigator has noted it among its problems."""
+
+
 @dataclass(frozen=True)
 class KnownPoint:
     name: str

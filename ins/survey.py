@@ -19,6 +19,7 @@ import numpy as np
 
 from .buffers import RowBuffer
 from .config import DEFAULT_RATE_HZ, NavConfig
+from .knownpoints import KnownPointRefused
 from .marks import EPS_T, Mark, MarkError, check_marks
 from .navigator import Navigator, make_navigator
 from .results import Segment, StateBlock
@@ -134,8 +135,7 @@ class SurveyStream:
             yield from self._advance()
         nav = self.navigator
         while self._known:
-            _, r, sigma = self._known.popleft()
-            nav.known_point(r, sigma)
+            self._known_point(*self._known.popleft())
         pending = nav.pending_marks()
         if pending:
             kind, t = pending[0]
@@ -215,6 +215,14 @@ class SurveyStream:
             self._buf.drop_front(keep)
             self._buf_start += keep
 
+    def _known_point(self, t: float, r, sigma) -> None:
+        """A known point to the navigator; one refused as a blunder is among its problems
+        (``ins.knownpoints.KnownPointRefused``) and the survey goes on without it."""
+        try:
+            self.navigator.known_point(r, sigma)
+        except KnownPointRefused:
+            pass
+
     def _navigate(self, samples: np.ndarray, start: int) -> Iterator[Step]:
         """Samples ``start ..`` through the navigator, cut at each known point (before
         the first sample at or after it) and each aid (after the last sample at or
@@ -236,8 +244,7 @@ class SurveyStream:
             if aid and (j < n or ta <= t[n - 1]):
                 self._aids.popleft()[1](nav)
             elif not aid and j < n:
-                _, r, sigma = self._known.popleft()
-                nav.known_point(r, sigma)
+                self._known_point(*self._known.popleft())
             i = j
         while (n and self._aids and self._aids[0][0] <= t[n - 1]
                and (not self._known or self._aids[0][0] < self._known[0][0])):  # fmt: skip

@@ -338,17 +338,18 @@ known_points = "{tmp_path / 'points.toml'}"
         assert not reply["ok"] and "known-point" in reply["error"], reply
     first = d.pump(until=lambda t, m: t == "seg" and m["index"] == 1, timeout=40)
     d.pump(until=lambda t, m: t == "pos" and m["phase"] == "stopped", timeout=5)
-    # a control point 5 cm north of where the filter thinks the trailer stands now
+    # a control point 2 cm north of where the filter thinks the trailer stands now
     # (the ZUPTs of the stay still move it by millimetres), known far better than the
-    # filter knows its position after 5 m
+    # filter knows its position after 5 m (about 1 cm an axis: 5 cm would be refused by
+    # the known point's gate)
     x, y, z = d.ctl.status()["position"]
-    r = [x + 0.05, y, z]
+    r = [x + 0.02, y, z]
     kp = d.ctl.request("known-point", name="BM1", r=r, sigma=0.0005)
     assert kp["ok"] and kp["accepted"], kp
     import re
 
     off = re.search(r"([0-9.]+) m horizontally and", kp["detail"])
-    assert off and abs(float(off.group(1)) - 0.05) < 0.003 and "1-sigma" in kp["detail"], kp
+    assert off and abs(float(off.group(1)) - 0.02) < 0.003 and "1-sigma" in kp["detail"], kp
     d.pump(until=lambda t, m: t == "pos" and m["phase"] == "moving", timeout=10)
     moving = d.ctl.request("known-point", name="BM0")
     assert moving["ok"] and not moving["accepted"] and "moving" in moving["detail"]
@@ -360,7 +361,7 @@ known_points = "{tmp_path / 'points.toml'}"
     assert len(again) == 1  # republished with the closure
     end0, end1 = np.array(first["end"]), np.array(again[0]["end"])
     assert np.linalg.norm(end1[:2] - np.array(r[:2])) < 0.005, (end0, end1, r)
-    assert 0.045 < end1[0] - end0[0] < 0.055
+    assert 0.015 < end1[0] - end0[0] < 0.025
     # the segment's start (the trailer at the origin) moved far less than its end
     assert np.linalg.norm(np.array(again[0]["pos"][0]) - first["pos"][0]) < 0.01
     events = [m for m in d.messages("event") if m["kind"] == "known-point"]

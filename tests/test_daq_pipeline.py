@@ -24,14 +24,16 @@ def test_a_known_point_left_pending_at_a_go_is_published_as_a_problem():
     go2 = board.mark_index[2]  # the go after the first stop
     p.feed(blk[:go2 - 1])
     assert p.state["phase"] == "stopped"
-    ok, detail = p.known_point("BM1", [50.0, 50.0, 5.0], 0.005)  # 1 sample before the go
+    # this stop's coordinates (within the gate here), 1 sample before the go: they must not
+    # land on the next stop, another point
+    ok, detail = p.known_point("BM1", list(p.state["pos"]), 0.005)
     assert ok, detail
     p.feed(blk[go2 - 1 : go2 + 2000])
     events = [m for t, m in got if t == "event"]
     problems = [e for e in events if e.kind == "problem"]
     assert len(problems) == 1 and "known point dropped" in problems[0].detail
     assert p.nav.strategy.known_points_used == 0
-    # and the coordinates, far from anything, moved no position
+    # and the coordinates, of another stop, moved no position
     pos = [m for t, m in got if t == "pos"]
     assert max(abs(m.x) for m in pos) < 20.0
 

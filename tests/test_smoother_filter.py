@@ -151,8 +151,9 @@ def test_a_known_point_given_after_the_last_epoch_at_rest_is_dropped_not_moved_o
     free = run_survey(sim.samples, sim.marks, cfg, sim.earth)
     t_go = [t for kind, t in free.marks if kind == "go"][2]  # as refined to the data
     # 1 ms before a go: no whole epoch at rest is left, and the next stop is another
-    # point, so coordinates far from it must not be applied there
-    late = [(t_go - 0.001, np.array([50.0, 50.0, 5.0]), 0.005)]
+    # point, so this stop's coordinates (within the gate here) must not be applied there
+    k = int(np.searchsorted(sim.samples[:, 0], t_go - 0.001))
+    late = [(t_go - 0.001, sim.truth.r[k], 0.005)]
     r = run_survey(sim.samples, sim.marks, cfg, sim.earth, known_points=late)
     assert any("known point dropped" in p for p in r.problems)
     assert r.navigator.strategy.known_points_used == 0

@@ -197,8 +197,8 @@ class Pipeline:
         else:
             try:
                 self.nav.known_point(r, sigma)
-            except ValueError as e:
-                ok, detail = False, str(e)
+            except ValueError as e:  # a blunder (KnownPointRefused) is also a problem
+                ok, detail = False, f"{name}: {e}"
             else:
                 px, py, pz = self.state["pos"]
                 off = math.hypot(x - px, y - py)
@@ -209,6 +209,7 @@ class Pipeline:
                                     f"from the estimate (its 1-sigma {self.state['sigma_h']:.3f} "
                                     f"m horizontally)")  # fmt: skip
         self._event("known-point", t, "software", accepted=ok, detail=detail)
+        self._report_problems()
         return ok, detail
 
     def device_gap(self, detail: str = "") -> None:

@@ -18,6 +18,11 @@ Rauch-Tung-Striebel smoother over each segment at each stop.
   epoch; at that stay's settle point the smoother runs back to the previous known
   point (or the start, or ``max_history`` seconds) and republishes every segment
   since, spreading the closure.
+- A known point is first tested against the estimate (``known_point_gate``): its
+  distance in units of the point's and the filter's position covariance, chi-square
+  with 3 degrees. Beyond the gate it is a blunder (a wrong name, a typo) and refused
+  with the figures: applied, an update of 100 m against centimetres of covariance
+  drives the filter unstable (72 m/s while standing still).
 - Real-time states carry the filter's 1-sigma (``sigma_h``, ``sigma_v``).
 - In a long batch (a file's chunk), on more than one core, a stay's smoothing runs on a
   thread of its own while the filter goes on (the compiled smoother lets the GIL go),
@@ -40,7 +45,7 @@ from ..buffers import RowBuffer, enlarged, shift_front
 from ..config import Gravity
 from ..config import Strategy as StrategyName
 from ..detector import Detector
-from ..knownpoints import DEFAULT_SIGMA
+from ..knownpoints import DEFAULT_SIGMA, KnownPointRefused
 from ..marks import EPS_T, Phase
 from ..matrix import pack_sym
 from ..results import Segment
@@ -65,6 +70,7 @@ from ..state import (
     PRIMED,
     ST,
     Q,
+    R,
     T,
     V,
 )
@@ -125,6 +131,7 @@ class FilterSmoother(Strategy):
         cfg = nav.config
         self.imu = cfg.imu
         self._known = measurements.KnownPoint()
+        self._known_untested: tuple | None = None  # (r, sigma) given while moving
         self.measurements = self.make_measurements()
         self._nv = self.imu.vector()
         self._cfgv = np.zeros(eskf.CFG_SIZE)  # set at the first go, when the rate is known
@@ -175,8 +182,45 @@ class FilterSmoother(Strategy):
 
     def known_point(self, r, sigma=DEFAULT_SIGMA) -> None:
         """A position update at the next epoch at rest of this stay (dropped, with a
-        problem noted, at the go if none came)."""
+        problem noted, at the go if none came). Stopped, it is tested against the
+        estimate now; given while moving, at the stop it waits for. Refused beyond the
+        gate: KnownPointRefused here (a pending point of the stay kept), a problem
+        noted either way."""
+        r = np.array(r, float).reshape(3)
+        s = np.broadcast_to(np.asarray(sigma, float), (3,)).copy()
+        tested = self.nav.phase == Phase.STOPPED
+        if tested and np.all(np.isfinite(r)) and np.all(np.isfinite(s)) and np.all(s > 0):
+            why = self._blunder(r, s)
+            if why is not None:
+                self.nav.problems.append(why)
+                raise KnownPointRefused(why)
         self._known.set(r, sigma)
+        self._known_untested = None if tested else (r, s)
+
+    def _blunder(self, r: np.ndarray, s: np.ndarray) -> str | None:
+        """Why the point ``r`` (m) of 1-sigma ``s`` (3,) m is a blunder, or None: the
+        innovation (estimate - point) against the filter's position covariance plus the
+        point's, chi-square with 3 degrees, beyond ``known_point_gate`` (0: no test)."""
+        gate = self.nav.config.known_point_gate
+        if not gate or self.nav.phase == Phase.ALIGN:  # no filter yet: the start is the origin
+            return None
+        d = self.nav.state[R] - r
+        pr = self.P[DR, DR]
+        S = pr + np.diag(s * s)
+        try:
+            chi2 = float(d @ np.linalg.solve(S, d))
+        except np.linalg.LinAlgError:
+            chi2 = math.inf
+        if chi2 <= gate:
+            return None
+        sig = f"{s[0]:g}" if np.all(s == s[0]) else "/".join(f"{v:g}" for v in s)
+        return (f"known point refused: {math.hypot(d[0], d[1]):.3f} m horizontally and "
+                f"{-d[2]:+.3f} m vertically from the estimate (its 1-sigma "
+                f"{math.sqrt(max(pr[0, 0] + pr[1, 1], 0.0)):.3f} m horizontally, "
+                f"{math.sqrt(max(pr[2, 2], 0.0)):.3f} m vertically; the point's {sig} m): "
+                f"chi-square {chi2:.4g} over 3 degrees, beyond the gate {gate:g} "
+                f"(known_point_gate; 16.27 is 99.9 %): a blunder (a wrong name, a typo?), "
+                "not applied")  # fmt: skip
 
     # ------------------------------------------------------------------ samples
     def run(self, rows: Rows) -> None:
@@ -240,6 +284,7 @@ class FilterSmoother(Strategy):
         self._leave_stay(t_go)
 
     def _leave_stay(self, t_go: float) -> None:
+        self._known_untested = None
         if self._known.drop():
             # given too late in the stay for an epoch at rest: it must not land on the
             # next stop, which is another point
@@ -250,6 +295,12 @@ class FilterSmoother(Strategy):
     def stop(self, t_stop: float) -> None:
         nav = self.nav
         self._t_stop = t_stop
+        if self._known_untested is not None:  # a point given while moving: tested here
+            why = self._blunder(*self._known_untested)
+            self._known_untested = None
+            if why is not None:
+                self._known.drop()
+                nav.problems.append(f"stop at t={t_stop:.3f} s: {why}")
         self._zupt.reset()  # the stay's consistency, from its first update on
         self._zupt.disagreed = 0
         self._acc[eskf.A_NSTAY] = 0.0
