@@ -61,13 +61,23 @@ class ButtonLogic:
 
 
 class DinButton:
-    """Marks from the board's digital inputs, exact to the sample."""
+    """Marks from the board's digital inputs, exact to the sample. ``state``: where a
+    survey before left it (``state()``), so a toggle's next press means the same across
+    a survey boundary (``insd survey new``); None: the config's ``initial``."""
 
-    def __init__(self, config: ButtonConfig = DEFAULT):
+    def __init__(self, config: ButtonConfig = DEFAULT, state: dict | None = None):
         self.config = config
         self.logic = ButtonLogic(config.mode, config.initial)
         self._last: int | None = None  # last din word seen (the button bits, active high)
         self._last_raw: int | None = None  # the last din word as read
+        if state is not None:
+            self.logic.stopped = bool(state["stopped"])
+            self._last = None if state.get("din") is None else int(state["din"])
+
+    def state(self) -> dict:
+        """What the next survey's button carries on from: ``stopped`` (the toggle's
+        phase) and ``din`` (the last button bits seen, active high; None before any)."""
+        return {"stopped": self.logic.stopped, "din": self._last}
 
     def process(self, block: FrameBlock) -> list[Mark]:
         """Marks for the samples of ``block`` on which a button input changed."""

@@ -8,9 +8,11 @@ for the samples to reach it, an earlier one is applied retroactively within the
 current segment or stay.
 
 Phases: ``ALIGN`` (the standstill before the first go: leveling), ``MOVING``
-(segment n), ``STOPPED`` (the stay after segment n). What a phase means for the
-samples (integrated, held, filtered) is the strategy's: the paper's ZUPT
-(``stop-and-go``), free inertial (``nonstop``) or the filter and smoother
+(segment n), ``STOPPED`` (the stay after segment n). A stop while aligning (a survey
+begun on the move) starts the standstill again there; positions held at the start
+while the data moves (or, ``started_moving``, until that stop) are invalid. What a
+phase means for the samples (integrated, held, filtered) is the strategy's: the
+paper's ZUPT (``stop-and-go``), free inertial (``nonstop``) or the filter and smoother
 (``smoother``), chosen by ``NavConfig.strategy``.
 
 Outputs: per sample a state (time, position, velocity, attitude, segment, phase,
@@ -90,6 +92,8 @@ class Navigator:
         # motion seen while aligning: its first and last sample times, s (a survey that
         # never has a go and moves is no survey: ``finish`` says so)
         self._align_motion = (math.nan, math.nan)
+        self._align_on_move = False  # begun on the move: aligning is invalid to a stop
+        self._align_rolled = math.nan  # the first sample aligning that turned or shook, s
         self.strategy = strategy_class(cfg.strategy)(self)
         self._alloc(1024)
 
@@ -122,7 +126,11 @@ class Navigator:
         if not math.isfinite(t):
             raise MarkError(f"{kind} mark at t={t}: not a finite time")
         at = f"{kind} mark at t={t:.3f} s" if abs(t) < 1e9 else f"{kind} mark at t={t:.6g} s"
-        if kind != self._expect:
+        # a stop while aligning (no go yet): the platform was moving, the standstill starts
+        # again there (``restart_standstill``); a toggle's stop, not two stops
+        restart = (kind == Mark.STOP and self._expect == Mark.GO and self.phase == Phase.ALIGN
+                   and not self._pending)  # fmt: skip
+        if kind != self._expect and not restart:
             what = "go without a stop" if kind == Mark.GO else "stop without a go (two stops?)"
             raise MarkError(f"{at}: {what}")
         if self._t_first is not None and t < self._t_first - EPS_T:
@@ -137,6 +145,8 @@ class Navigator:
             raise MarkError(f"{at}: before the previous mark")
         if t > self.t_last or self._pending:
             self._pending.append((kind, t))
+        elif restart:
+            self.restart_standstill(t)
         elif kind == Mark.STOP:
             self.strategy.stop_behind(t)
         elif self.phase == Phase.ALIGN:
@@ -146,6 +156,26 @@ class Navigator:
         self._expect = Mark.STOP if kind == Mark.GO else Mark.GO
         self._t_mark = t
         self.counts["marks"] += 1
+
+    def started_moving(self) -> None:
+        """The survey begins on the move (a toggle button's last press, in the survey
+        before, was a go): the positions held while aligning are invalid until a stop
+        starts the standstill (``restart_standstill``)."""
+        self._align_on_move = True
+
+    def restart_standstill(self, t: float) -> None:
+        """A stop while aligning (a survey begun on the move: ``insd survey new`` while
+        rolling, a toggle's stop): the samples before ``t`` are no standstill, and the
+        motion seen in them no longer counts; the alignment's standstill starts at
+        ``t``."""
+        rest = self.rest.view()
+        k = int(np.searchsorted(rest[:, ST], t - EPS_T))
+        if k:
+            self.rest.drop_front(k)
+        self._align_motion = (math.nan, math.nan)
+        self._align_on_move = False
+        self._align_rolled = math.nan
+        self._next_level = -math.inf
 
     def late_go(self, t: float) -> None:
         """A go behind the last sample, at rest: the standstill's samples from the
@@ -194,7 +224,9 @@ class Navigator:
             if kind is not None:
                 self._pending.popleft()
                 t_mark = float(tclean[idx])
-                if kind == Mark.STOP:
+                if kind == Mark.STOP and self.phase == Phase.ALIGN:
+                    self.restart_standstill(t_mark)
+                elif kind == Mark.STOP:
                     self.to_stopped(t_mark)
                     if self.strategy.holds_at_rest:
                         # the stop sample is where the trailer stands: show it corrected
@@ -270,6 +302,11 @@ class Navigator:
                                   math.radians(self.config.heading))  # fmt: skip
             out[:, O_Q] = self.state[Q]
         self._valid[i:j] = self.valid
+        if self.phase == Phase.ALIGN and self._align_on_move:
+            self._valid[i:j] = False
+        elif self.phase == Phase.ALIGN and not math.isnan(self._align_rolled):
+            # held at the start while the data moves: not where the platform is
+            self._valid[i:j] &= self._tclean[i:j] < self._align_rolled
 
     def integrate(self, rows: Rows) -> None:
         """Rows integrated by the strap-down kernel (``state``, ``bias``); the flagged
@@ -421,13 +458,17 @@ class Navigator:
             return
         w = np.abs(s[:, SW]).max(axis=1)
         fn = np.sqrt(np.square(s[:, SF]).sum(axis=1))
-        moving = (w > MOVING_RATE) | (np.abs(fn - self.earth.gamma0) > MOVING_FORCE)
+        # turning or shaking: the platform moves (a force off gravity may be a dead sensor)
+        rolled = w > MOVING_RATE
         if s.shape[0] > 1 and float(s[:, SF].std(axis=0).max()) > MOVING_SHAKE:
-            moving[:] = True
+            rolled[:] = True
+        moving = rolled | (np.abs(fn - self.earth.gamma0) > MOVING_FORCE)
         if moving.any():
             t = s[moving, ST]
             first = self._align_motion[0]
             self._align_motion = (float(t[0]) if math.isnan(first) else first, float(t[-1]))
+        if math.isnan(self._align_rolled) and rolled.any():
+            self._align_rolled = float(s[rolled, ST][0])
 
     def finish(self) -> None:
         """The survey is over: the strategy publishes what is not yet. A survey that

@@ -58,7 +58,8 @@ def test_replay_strategy_switch_changes_the_result(tmp_path, capsys):
         ("t,ax,ay,az,gx,gy\n", "missing column(s) gz"),
         ("t,ax,ay,az,gx,gy,gz\n0,1,2,x,4,5,6\n", "line 2: column 'az': 'x' is not a number"),
         ("t,ax,ay,az,gx,gy,gz,mark\n0,0,0,9.8,0,0,0,halt\n", "'halt' is not 'stop' or 'go'"),
-        ("t,ax,ay,az,gx,gy,gz,mark\n0,0,0,9.8,0,0,0,stop\n", "stop without a go"),
+        ("t,ax,ay,az,gx,gy,gz,mark\n0,0,0,9.8,0,0,0,go\n0.002,0,0,9.8,0,0,0,stop\n"
+         "0.004,0,0,9.8,0,0,0,stop\n", "stop without a go"),
     ],
 )
 def test_replay_bad_csv_is_a_clear_error(tmp_path, capsys, content, message):

@@ -118,8 +118,8 @@ def test_late_stop_mark_gives_the_same_segment():
 
 def test_inconsistent_marks_are_refused():
     nav = Navigator()
-    with pytest.raises(MarkError, match="stop without a go"):
-        nav.mark("stop", 1.0)
+    nav.mark("stop", 0.9)  # while aligning: the standstill starts again there (no error)
+    assert nav.expected_mark == "go"
     nav.mark("go", 1.0)
     with pytest.raises(MarkError, match="go without a stop"):
         nav.mark("go", 2.0)
@@ -129,6 +129,8 @@ def test_inconsistent_marks_are_refused():
         nav.mark("halt", 3.0)
     nav.process(motion.rest(2.0, nav.earth, t0=0.5))
     nav.mark("stop", 2.2)
+    with pytest.raises(MarkError, match="stop without a go"):
+        nav.mark("stop", 2.3)
     with pytest.raises(MarkError, match="before the first sample"):
         nav.mark("go", 0.1)
 

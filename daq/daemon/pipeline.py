@@ -83,6 +83,10 @@ class Pipeline:
     ):
         self.nav_config = nav_config
         self.nav = make_navigator(nav_config, rate_hz=rate_hz)
+        if button is not None and not button.logic.stopped:
+            # the survey before ended after a go (``insd survey new`` on the move): no
+            # standstill to align on until the button's next press, a stop
+            self.nav.started_moving()
         # a stop's smoothing (20 to 40 ms live) runs after the read's positions are out
         self.nav.strategy.lazy_smoothing = True
         self.cal = calibration
@@ -146,6 +150,11 @@ class Pipeline:
         # a mark from outside the frames means "now": at most MARK_AHEAD_S after the last
         # sample, so a wild time can never wait forever in front of every later mark
         ahead = None if source == "din" else MARK_AHEAD_S
+        nav = self.nav
+        if (kind == Mark.STOP and nav.phase == Phase.ALIGN and nav.expected_mark == Mark.GO
+                and not nav.pending_marks()):  # fmt: skip
+            detail = detail or ("while aligning: the alignment's standstill starts again "
+                                "here (the data before it moved, or was no standstill)")
         try:
             self.nav.mark(kind, t, ahead=ahead)
         except MarkError as e:

@@ -97,6 +97,7 @@ class Daemon:
         self._last_host = 0.0
         self._gpio_marks: queue.SimpleQueue = queue.SimpleQueue()
         self._new_survey_requested = False
+        self._button_state: dict | None = None  # the board button's, at the last survey's end
         self.nmea = None  # daq.outputs.nmea.NmeaFeed while serving NMEA
         self.gnss = None  # hal.gnss.gpsd.GnssThread while a GNSS source is configured
         self._gnss_state = ""  # the source's state last reported
@@ -118,6 +119,10 @@ class Daemon:
         utc_offset = time.time() - time.monotonic()
         seq = self.pub.seq
         rec = None
+        din = self.cfg.button.source == "din"
+        # the toggle's state carries on from the survey before (its next press means the
+        # same across `insd survey new`); recorded, so the replay's button starts alike
+        button = DinButton(self.cfg.button, self._button_state) if din else None
         if self.cfg.recording.enabled:
             meta = {
                 "survey": sid, "insd": VERSION, "started_utc": time.time(),
@@ -126,6 +131,8 @@ class Daemon:
                 "first_counter": first_counter, "source": self.cfg.source.kind,
                 "complete": False,
             }  # fmt: skip
+            if button is not None and self._button_state is not None:
+                meta["button"] = button.state()
             snapshot = {
                 "daemon": self.cfg.snapshot(),
                 "calibration": self.calibration.config.model_dump(mode="json"),
@@ -147,7 +154,6 @@ class Daemon:
         self.survey = sid
         self.surveys.append(sid)
         self.recorder = rec
-        button = DinButton(self.cfg.button) if self.cfg.button.source == "din" else None
         self.pipeline = Pipeline(
             self.cfg.navigation.nav_config(), self.calibration, sid, self.pub.send, seq,
             rate_hz=self.rate, pos_rate_hz=self.cfg.stream.pos_rate_hz, button=button,
@@ -236,6 +242,8 @@ class Daemon:
                                 segments=p.segments, gaps=p.gaps)  # fmt: skip
             log.info("survey %s closed: %d samples, %d segments, %d marks", self.survey,
                      p.position, p.segments, p.marks)  # fmt: skip
+        if p.button is not None:
+            self._button_state = p.button.state()
         self.pipeline = None
         self.recorder = None
 

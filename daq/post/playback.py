@@ -44,13 +44,13 @@ def _number(v) -> bool:
 class ReplaySetup:
     """What a survey's recording says about how it was made: its records, the daemon's
     configuration (upgraded to today's form), the calibration and the pipeline's
-    settings (``survey``, ``rate_hz``, ``utc_offset``, ``seq``), all checked."""
+    settings (``survey``, ``rate_hz``, ``utc_offset``, ``seq``, ``button``), all checked."""
 
     recording: Recording
     config: DaemonConfig
     calibration: Calibration
     meta: dict  # meta.json as recorded
-    run: dict  # survey, rate_hz, utc_offset, seq: checked, with their defaults
+    run: dict  # survey, rate_hz, utc_offset, seq, button: checked, with their defaults
 
 
 def replay_setup(path: str | Path | Recording, strict: bool = False,
@@ -93,8 +93,17 @@ def replay_setup(path: str | Path | Recording, strict: bool = False,
         raise RecordingError(f"{meta}: seq_start {seq_start!r} is not a table of counts")
     seq = {"pos": 0, "seg": 0, "event": 0, "status": 0} | {
         k: v for k, v in seq_start.items() if k in ("pos", "seg", "event", "status")}
+    # the board button's state the survey began with (a survey after another carries on
+    # the toggle's; none recorded: the config's initial)
+    button = rec.meta.get("button")
+    if button is not None and not (
+            isinstance(button, dict) and isinstance(button.get("stopped"), bool)
+            and (button.get("din") is None or (isinstance(button["din"], int)
+                                               and not isinstance(button["din"], bool)))):
+        raise RecordingError(f"{meta}: button {button!r} is not a button's state "
+                             '({"stopped": true|false, "din": bits or null})')  # fmt: skip
     run = {"survey": survey, "rate_hz": float(rate), "utc_offset": float(utc_offset),
-           "seq": seq}  # fmt: skip
+           "seq": seq, "button": button}  # fmt: skip
     return ReplaySetup(rec, cfg, cal, rec.meta, run)
 
 
@@ -119,7 +128,7 @@ def replay_messages(
         if topic in topics:
             out.append((topic, msg.to_json()))
 
-    button = DinButton(cfg.button) if cfg.button.source == "din" else None
+    button = DinButton(cfg.button, run["button"]) if cfg.button.source == "din" else None
     p = Pipeline(
         cfg.navigation.nav_config(), cal, run["survey"], emit, run["seq"],
         rate_hz=run["rate_hz"], pos_rate_hz=cfg.stream.pos_rate_hz, button=button,
