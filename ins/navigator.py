@@ -49,6 +49,9 @@ from .strategies.base import Rows
 MOVING_RATE = math.radians(10.0)
 MOVING_FORCE = 1.0
 MOVING_SHAKE = 0.15
+# s the data may turn or shake before the first go without a word (a go pressed as the
+# platform starts); longer, the go was pressed late: what moved is not in the survey
+LATE_GO_S = 0.5
 
 
 def fatal_problem(problems: list[str]) -> str | None:
@@ -366,6 +369,7 @@ class Navigator:
         at the first, the strategy's ``begin`` or ``go``, the next segment."""
         rest = self.rest.view()
         if self.phase == Phase.ALIGN:
+            self._check_late_go(rest, t_go)
             self._align(rest, t_go)
             self.strategy.begin(rest, t_go)
         else:
@@ -374,6 +378,25 @@ class Navigator:
         self.phase = Phase.MOVING
         self.segment += 1
         self.t_go = t_go
+
+    def _check_late_go(self, rest: np.ndarray, t_go: float) -> None:
+        """The first go: a problem noted when the stationarity detector saw the standstill's
+        last ``LATE_GO_S`` or more move (a go pressed late: a fake board's trailer keeps
+        its own timetable, a crew watching the page presses after it rolled)."""
+        if rest.shape[0] < 2:
+            return
+        from .stationarity import stationary_stat
+
+        cfg = self.config
+        still = stationary_stat(rest, cfg, self.rate_hz or self.sample_rate()) < \
+            cfg.detector_threshold  # fmt: skip
+        k = int(np.flatnonzero(still)[-1]) if still.any() else 0
+        moved = t_go - float(rest[k, ST])
+        if moved >= LATE_GO_S:
+            self.problems.append(
+                f"alignment: the data moves from t={float(rest[k, ST]):.3f} s, {moved:.2f} s "
+                f"before the go at t={t_go:.3f} s (the go pressed late?): what moved before "
+                "it is not in the survey, and the leveling took it in")  # fmt: skip
 
     def to_stopped(self, t_stop: float) -> None:
         """The phase changes to stopped at ``t_stop`` (a stop mark's sample): the

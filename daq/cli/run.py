@@ -22,7 +22,10 @@ def register(sub) -> None:
     p.add_argument("--fast", action="store_true", help="fake board: faster than real time")
     p.add_argument("--fake-button", choices=("din", "gpio", "off"),
                    help="fake board: how it presses stop and go itself (off: only `insd "
-                   "mark` and the page do; default: din, the board's input)")  # fmt: skip
+                   "mark` and the page do, and the trailer keeps its own timetable, "
+                   "source.align, interval and stay: by default it leaves at 10 s and stops "
+                   "every 10 m for 5 s; a first go pressed late is reported as a problem; "
+                   "default: din, the board's input)")  # fmt: skip
     p.add_argument("--no-status-line", action="store_true", help="plain logs even on a tty")
     p.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
     from daq.cli.options import add_nav_arguments
