@@ -72,7 +72,10 @@ def register(sub) -> None:
                    "publishes it live (every sample's state as it came, before any "
                    "smoothing), in --out's columns: the real-time and post-processed "
                    "figures on one file")  # fmt: skip
-    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON: one "
+                   "object on one line, a table's and a recording's alike (a line a survey "
+                   "of a directory), each with samples, segments, end_estimate and problems "
+                   "(docs/outputs.md)")  # fmt: skip
     p.add_argument("--strict", action="store_true",
                    help="a recording: exit 2 on a damaged record rather than skip it with "
                    "a warning (a cut-off tail is no damage)")  # fmt: skip
@@ -277,10 +280,11 @@ def replay_recordings(args: argparse.Namespace) -> int:
         r.pop("_pos"), r.pop("_setup")
         for w in r["warnings"]:
             print(f"insd replay: warning: {w}", file=sys.stderr)
-    if args.json:
+    if args.json:  # as a table's: one object on one line, a line a survey
         from daq.strictjson import dumps
 
-        print(dumps(results[0] if len(results) == 1 else results, indent=2))
+        for r in results:
+            print(dumps(r))
     else:
         for r in results:
             e = r["end"] or {}

@@ -186,9 +186,11 @@ def summarize(path: str | Path, observers=(), strict: bool = False,
               setup: ReplaySetup | None = None,
               navigation: dict | None = None) -> dict:  # fmt: skip
     """Replay one survey (``navigation``: see ``replay_messages``); its figures (what
-    ``insd replay DIR --json`` prints), with what damage cost: ``skipped_records``,
-    ``skipped_bytes``, ``lost_frames`` (in skipped records) and ``truncated`` (why the
-    tail is not a whole record; None if it is)."""
+    ``insd replay DIR --json`` prints): those of a table's replay too (``samples``,
+    ``segments``, ``end_estimate``: the last segment's corrected end, m, else the last
+    position; ``problems``), the recording's own, and what damage cost:
+    ``skipped_records``, ``skipped_bytes``, ``lost_frames`` (in skipped records) and
+    ``truncated`` (why the tail is not a whole record; None if it is)."""
 
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
@@ -199,17 +201,22 @@ def summarize(path: str | Path, observers=(), strict: bool = False,
     segs = [json.loads(m) for t, m in msgs if t == "seg"]
     ev = [json.loads(m) for t, m in msgs if t == "event"]
     last = pos[-1] if pos else None
+    closure = None if not segs else segs[-1]["end"]
     return {
         "recording": str(path),
+        # the keys every `insd replay --json` has, a table's too (daq.post.postprocess)
+        "samples": sum(len(r.frames) for r in rec.records if r.type == FRAMES),
+        "segments": len(segs),
+        "end_estimate": closure if closure is not None or last is None
+        else [last["x"], last["y"], last["z"]],
         "warnings": [str(x.message) for x in w],
         "pos_messages": len(pos),
-        "segments": len(segs),
         "marks": sum(1 for e in ev if e["kind"] in ("stop", "go") and e["accepted"]),
         "marks_rejected": sum(1 for e in ev if e["kind"] in ("stop", "go") and not e["accepted"]),
         "problems": [e.get("detail", "") for e in ev if e["kind"] == "problem"],
         "end": None if last is None else {k: last[k] for k in
                                           ("t", "northing", "westing", "elevation", "valid")},
-        "closure_m": None if not segs else segs[-1]["end"],
+        "closure_m": closure,
         "skipped_records": rec.skipped_records, "skipped_bytes": rec.skipped_bytes,
         "lost_frames": rec.lost_frames, "truncated": rec.truncated,
         "_pos": pos, "_setup": setup,
