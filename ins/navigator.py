@@ -445,14 +445,12 @@ class Navigator:
         """Re-level the attitude (roll, pitch; yaw kept) from the standstill so far.
 
         Only at rest (aligning, or stopped with a strategy that holds its stays) with
-        at least ``min_seconds`` of accepted samples; returns whether it was done.
+        at least ``min_seconds`` of accepted samples; returns whether it was done
+        (``relevel_refusal`` says why not).
         """
-        rest = self.rest.view()
-        at_rest = self.phase == Phase.ALIGN or (
-            self.phase == Phase.STOPPED and self.strategy.holds_at_rest
-        )
-        if not at_rest or rest.shape[0] < 2 or rest[-1, ST] - rest[0, ST] < min_seconds:
+        if self.relevel_refusal(min_seconds):
             return False
+        rest = self.rest.view()
         roll, pitch = level_from_specific_force(rest[:, SF].mean(axis=0))
         yaw = float(euler_from_quat(self.state[Q])[2])
         # Level against the local vertical, which away from the origin is tilted
@@ -463,6 +461,22 @@ class Navigator:
         tilt /= np.linalg.norm(tilt)
         self.state[Q] = quat_mul(tilt, quat_from_euler(roll, pitch, yaw))
         return True
+
+    def relevel_refusal(self, min_seconds: float = 0.5) -> str:
+        """Why ``relevel`` would not re-level now ('' if it would)."""
+        if self.phase == Phase.MOVING:
+            return "moving: re-level at rest (aligning, or stopped)"
+        if self.phase == Phase.STOPPED and not self.strategy.holds_at_rest:
+            return (f"strategy '{self.strategy.name}' levels the attitude itself at every "
+                    "stop (its zero-velocity updates observe the tilt; its gyros followed "
+                    "the trailer set down): nothing to re-level; re-level while aligning, "
+                    "or at the stops of strategy 'stop-and-go'")  # fmt: skip
+        rest = self.rest.view()
+        span = float(rest[-1, ST] - rest[0, ST]) if rest.shape[0] > 1 else 0.0
+        if span < min_seconds:
+            return (f"not at rest long enough: {span:.2f} s of standstill so far, at least "
+                    f"{min_seconds:g} s")  # fmt: skip
+        return ""
 
     # ------------------------------------------------------------------ strategy's
     def known_point(self, r, sigma=DEFAULT_SIGMA) -> None:

@@ -233,6 +233,33 @@ def test_relevel_at_a_stop_takes_the_new_tilt_and_keeps_the_heading():
     assert yaw == pytest.approx(0.0, abs=1e-6)
 
 
+def test_a_refused_relevel_says_why_truly():
+    """The smoother was refused at every stop as "not at rest long enough (or moving)"."""
+    earth = Earth()
+    samples, marks = stop_and_go_data(earth)
+    n_stop = int(np.searchsorted(samples[:, 0], marks[1][1])) + 1
+    for cfg in (PAPER, NavConfig(strategy="smoother")):
+        nav = Navigator(cfg, earth)
+        for m in marks[:2]:
+            nav.mark(*m)
+        nav.process(samples[:100])
+        assert nav.relevel_refusal().startswith("not at rest long enough: 0.20 s")
+        assert not nav.relevel()
+        k_go = int(np.searchsorted(samples[:, 0], marks[0][1]))
+        nav.process(samples[100:k_go - 1])
+        assert nav.relevel_refusal() == "" and nav.relevel()  # aligning, long enough
+        k = k_go + 200
+        nav.process(samples[k_go - 1 : k])
+        assert nav.relevel_refusal().startswith("moving") and not nav.relevel()
+        nav.process(samples[k : n_stop + 1000])
+        assert nav.phase == Phase.STOPPED
+        if cfg is PAPER:
+            assert nav.relevel_refusal() == "" and nav.relevel()
+        else:
+            assert "levels the attitude itself at every stop" in nav.relevel_refusal()
+            assert not nav.relevel()
+
+
 def test_the_stop_sample_shows_the_corrected_end_of_its_segment():
     earth = Earth()
     samples, marks = stop_and_go_data(earth)

@@ -35,7 +35,7 @@ class StubPipeline:
 
     def relevel(self):
         return (self.phase != "moving", "re-levelled" if self.phase != "moving" else
-                "not at rest long enough (or moving): not re-levelled")
+                "not re-levelled: moving: re-level at rest (aligning, or stopped)")
 
     def known_point(self, name, r, sigma):
         if self.phase != "stopped":

@@ -28,7 +28,9 @@ def register(sub) -> None:
     p.add_argument("action", choices=["new"])
     _common(p)
     p.set_defaults(func=lambda a: request(a, "new-survey"))
-    p = sub.add_parser("relevel", help="restart the leveling (while aligning)")
+    p = sub.add_parser("relevel", help="level roll and pitch again from the standstill, "
+                       "heading kept: while aligning, or at a stop of strategy stop-and-go "
+                       "(the smoother levels itself at every stop; the reply says why not)")
     _common(p)
     p.set_defaults(func=lambda a: request(a, "relevel"))
     p = sub.add_parser("known-point", help="the trailer stands on a control point (smoother)")

@@ -184,8 +184,9 @@ class Pipeline:
         kept). Recorded at its stream position, so replay re-levels at the same sample."""
         if self.recorder is not None:
             self.recorder.event(kind="relevel")
+        why = self.nav.relevel_refusal()
         ok = self.nav.relevel()
-        detail = "re-levelled" if ok else "not at rest long enough (or moving): not re-levelled"
+        detail = "re-levelled" if ok else f"not re-levelled: {why}"
         self._event("relevel", self.state["t"], "software", accepted=ok, detail=detail)
         return ok, detail
 
