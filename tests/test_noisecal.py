@@ -269,6 +269,35 @@ def test_toml_takes_the_unmeasurable_from_a_base_preset_or_file(fit, tmp_path):
         fit.to_toml("box", base="laser")
 
 
+def test_the_project_s_own_preset_pair_is_a_base_and_one_triad_s_is_said_so(fit):
+    """--base ja5v+fog was refused (neither preset list has the pair); --base fog gave
+    [imu.accel] none of the base's fields under a header saying they came from it."""
+    from hal.imufile import resolve_imu
+
+    text = fit.to_toml("box", base="ja5v+fog")
+    doc = tomllib.loads(text)["imu"]
+    spec = resolve_imu("ja5v+fog")
+    for sensor in ("accel", "gyro"):
+        table = getattr(spec, sensor).model_dump(exclude_none=True)
+        for key in noisecal.NOT_MEASURABLE:
+            assert np.allclose(doc[sensor][key], table[key], rtol=1e-9), (sensor, key)
+    assert 'taken from the base "ja5v+fog" where it has them: turn_on_bias' in text
+    text = fit.to_toml("box", base="fog")
+    doc = tomllib.loads(text)["imu"]
+    assert "turn_on_bias" in doc["gyro"] and "turn_on_bias" not in doc["accel"]
+    assert 'from the base "fog" for the gyros where it has them' in text
+    assert "# the accelerometers' figures are left out (the base has none)" in text
+
+
+def test_a_base_that_cannot_be_read_is_said_before_the_recording_is(tmp_path, capsys):
+    from daq.cli import main
+
+    missing = tmp_path / "twelve-hours.csv"  # never read: the base is refused first
+    assert main(["calibrate", "noise", str(missing), "--base", "ja5v+laser"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown base 'ja5v+laser'" in err and "ja5v+fog" in err and "No such" not in err
+
+
 def test_an_undetermined_axis_takes_the_base_or_is_left_out(short):
     text = short.to_toml("short")
     doc = tomllib.loads(text)["imu"]

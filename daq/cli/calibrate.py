@@ -47,8 +47,9 @@ def register(subparsers) -> None:
     n.add_argument("-o", "--output", metavar="FILE.toml", help="write the IMU description")
     n.add_argument("--name", help="the IMU's name in the TOML (default: the source's)")
     n.add_argument("--base", help="the figures a standstill cannot give (turn-on bias, "
-                   "residual bounds, range, resolution, bandwidth) from this preset or IMU "
-                   "TOML (default: left out)")  # fmt: skip
+                   "residual bounds, range, resolution, bandwidth) from this IMU TOML or "
+                   "preset, as --imu takes them (ja5v+fog, mems), or one triad's (fog: the "
+                   "gyros only) (default: left out)")  # fmt: skip
     n.add_argument("--plot", metavar="FILE.png", help="draw the Allan deviation")
     n.add_argument("--rate", type=float, help="sample rate, Hz (default: from the time "
                    "column, which must agree with it to 1 %%)")  # fmt: skip
@@ -182,6 +183,7 @@ def noise(args) -> int:
     if args.plot:  # before the analysis: MissingExtra, exit 2
         need("matplotlib", "--plot", extra="noise")
     try:
+        noisecal.check_base(args.base)  # before hours of samples are read
         samples = noisecal.load_samples(args.source)
         fit = noisecal.analyse(samples, args.rate, tau_min=args.tau_min)
         name = args.name or Path(args.source).stem

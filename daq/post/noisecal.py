@@ -76,6 +76,7 @@ TERMS = ("noise_density", "bias_instability", "bias_tau", "rate_random_walk")
 NOT_MEASURABLE = (
     "turn_on_bias", "scale_factor", "misalignment", "range", "resolution", "bandwidth",
 )  # fmt: skip
+SENSOR_NAMES = {"accel": "accelerometers", "gyro": "gyros"}
 
 
 class NoiseCalError(ValueError):
@@ -219,10 +220,17 @@ class NoiseFit:
             "# Each value is followed by its datasheet units and its 1-sigma uncertainty.",
         ]
         if base_tables:
+            given = [s for s in ("accel", "gyro") if base_tables.get(s)]
+            who = "" if len(given) == 2 else f" for the {SENSOR_NAMES[given[0]]}"
             out.append(
                 "# Not measurable from a standstill, taken from the base "
-                f"{origin}: {', '.join(NOT_MEASURABLE)}."
+                f"{origin}{who} where it has them: {', '.join(NOT_MEASURABLE)}"
+                + ("." if len(given) == 2 else ";")
             )
+            if len(given) < 2:
+                other = SENSOR_NAMES["gyro" if given == ["accel"] else "accel"]
+                out.append(f"# the {other}' figures are left out (the base has none): add them "
+                           "from the datasheet.")  # fmt: skip
         else:
             out.append(
                 f"# Not measurable from a standstill and left out: {', '.join(NOT_MEASURABLE)};"
@@ -929,17 +937,30 @@ def _base_tables(base) -> dict:
             return _base_tables(read_toml(p, "base IMU file"))
         except TomlFileError as exc:
             raise NoiseCalError(str(exc)) from None
+    from hal.imufile import resolve_imu
     from hal.sim.sensors import ACCEL_PRESETS, GYRO_PRESETS
 
-    out = {}
+    try:  # an IMU preset or an "accel+gyro" pair (ja5v+fog), as --imu takes them
+        spec = resolve_imu(text)
+        return {s: getattr(spec, s).model_dump(exclude_none=True) for s in ("accel", "gyro")}
+    except ValueError:
+        pass
+    out = {}  # one triad's preset (fog: a gyro; ja5v: an accelerometer)
     if text in ACCEL_PRESETS:
         out["accel"] = _preset_table(ACCEL_PRESETS[text]())
     if text in GYRO_PRESETS:
         out["gyro"] = _preset_table(GYRO_PRESETS[text]())
     if not out:
         known = sorted(set(ACCEL_PRESETS) | set(GYRO_PRESETS))
-        raise NoiseCalError(f"unknown base {text!r}: neither a TOML file nor a preset {known}")
+        raise NoiseCalError(f"unknown base {text!r}: neither a TOML file, a preset {known} "
+                            "nor a pair ACCEL+GYRO of them (ja5v+fog)")  # fmt: skip
     return out
+
+
+def check_base(base) -> None:
+    """NoiseCalError if ``base`` (see ``NoiseFit.to_toml``) cannot be read: said before a
+    long recording is analysed, not after."""
+    _base_tables(base)
 
 
 def _preset_table(m) -> dict:
