@@ -166,6 +166,12 @@ class Navigator:
         starts the standstill (``restart_standstill``)."""
         self._align_on_move = True
 
+    @property
+    def aligning_on_the_move(self) -> bool:
+        """Begun on the move (``started_moving``) and waiting still for the stop that
+        starts the standstill: the survey has the platform moving."""
+        return self.phase == Phase.ALIGN and self._align_on_move
+
     def restart_standstill(self, t: float) -> None:
         """A stop while aligning (a survey begun on the move: ``insd survey new`` while
         rolling, a toggle's stop): the samples before ``t`` are no standstill, and the

@@ -128,3 +128,31 @@ def test_the_daemon_survey_new_just_after_the_board_s_go(daemon_factory, board):
     (rec,) = [r for r in find_recordings(d.rec) if r.name == new]
     assert json.loads((rec / "meta.json").read_text())["button"]["stopped"] is False
     assert streamed_equals_replay(d) > 100  # the replay's button starts where the live one was
+
+
+def test_a_stop_lost_in_a_gap_while_aligning_on_the_move_is_derived(board):
+    """Begun on the move, the survey has the trailer moving until the stop that starts
+    its standstill: a gap that loses that press derives the stop (not a go on the
+    rolling), and the board's next press is the go."""
+    t_go, t_stop, t_go2, t_stop2 = (board.marks[k][1] for k in range(4))
+    blk = board.block()
+    keep = (blk.counter >= (t_go + 2.0) * RATE) & (blk.counter < 60.0 * RATE)
+    keep &= ~((blk.counter >= (t_stop - 0.3) * RATE) & (blk.counter < (t_stop + 0.7) * RATE))
+    out = {"pos": [], "event": [], "seg": []}
+    p = Pipeline(NavConfig(strategy="smoother"), board.cal, "s",
+                 lambda t, m: out[t].append(json.loads(m.to_json())),
+                 {"pos": 0, "seg": 0, "event": 0, "status": 0}, rate_hz=RATE,
+                 button=DinButton(ButtonConfig(), {"stopped": False, "din": 0}))  # fmt: skip
+    blk = blk[keep]
+    for i in range(0, len(blk), 20):
+        p.feed(blk[i : i + 20])
+    marks = [(e["kind"], e["source"]) for e in out["event"]
+             if e["kind"] in ("stop", "go") and e["accepted"]]  # fmt: skip
+    assert marks[:3] == [("stop", "detector"), ("go", "din"), ("stop", "din")], marks
+    assert not [e for e in out["event"] if e["kind"] == "problem"
+                and e["detail"].startswith("alignment")]  # fmt: skip
+    assert not wrong(board, out["pos"])
+    # invalid from the gap to the stop after the phase was found right (the go's rolling),
+    # valid once that stop's segment is out (the smoother's settle, 1 s)
+    at_stop2 = next(m for m in out["pos"] if m["t"] > t_stop2 + 2.0)
+    assert at_stop2["valid"] and abs(at_stop2["northing"] - 10.0) < 0.5, at_stop2

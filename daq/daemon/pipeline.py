@@ -323,7 +323,10 @@ class Pipeline:
         the lost mark, or resolves the check; either re-synchronises the toggle."""
         if self.nav.pending_marks():
             return  # a mark is on its way: the phase is about to change anyway
-        v = self.phase_check.feed(s, st.phase)
+        phase = st.phase
+        if self.nav.aligning_on_the_move:  # the toggle has it moving: a gap can lose the stop
+            phase = np.where(phase == Phase.ALIGN, np.uint8(Phase.MOVING), phase)
+        v = self.phase_check.feed(s, phase)
         if v is None:
             return
         if v.kind == "agree":
