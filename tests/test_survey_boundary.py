@@ -130,14 +130,17 @@ def test_the_daemon_survey_new_just_after_the_board_s_go(daemon_factory, board):
     assert streamed_equals_replay(d) > 100  # the replay's button starts where the live one was
 
 
-def test_a_stop_lost_in_a_gap_while_aligning_on_the_move_is_derived(board):
+@pytest.mark.parametrize("lost", [True, False])
+def test_a_gap_while_aligning_on_the_move(board, lost):
     """Begun on the move, the survey has the trailer moving until the stop that starts
     its standstill: a gap that loses that press derives the stop (not a go on the
-    rolling), and the board's next press is the go."""
+    rolling), and the board's next press is the go; a gap while rolling that loses no
+    press leaves the toggle as it was (the board's stop is a stop)."""
     t_go, t_stop, t_go2, t_stop2 = (board.marks[k][1] for k in range(4))
     blk = board.block()
     keep = (blk.counter >= (t_go + 2.0) * RATE) & (blk.counter < 60.0 * RATE)
-    keep &= ~((blk.counter >= (t_stop - 0.3) * RATE) & (blk.counter < (t_stop + 0.7) * RATE))
+    hole = (t_stop - 0.3, t_stop + 0.7) if lost else (t_go + 4.0, t_go + 4.5)
+    keep &= ~((blk.counter >= hole[0] * RATE) & (blk.counter < hole[1] * RATE))
     out = {"pos": [], "event": [], "seg": []}
     p = Pipeline(NavConfig(strategy="smoother"), board.cal, "s",
                  lambda t, m: out[t].append(json.loads(m.to_json())),
@@ -148,7 +151,8 @@ def test_a_stop_lost_in_a_gap_while_aligning_on_the_move_is_derived(board):
         p.feed(blk[i : i + 20])
     marks = [(e["kind"], e["source"]) for e in out["event"]
              if e["kind"] in ("stop", "go") and e["accepted"]]  # fmt: skip
-    assert marks[:3] == [("stop", "detector"), ("go", "din"), ("stop", "din")], marks
+    first = ("stop", "detector") if lost else ("stop", "din")
+    assert marks[:3] == [first, ("go", "din"), ("stop", "din")], marks
     assert not [e for e in out["event"] if e["kind"] == "problem"
                 and e["detail"].startswith("alignment")]  # fmt: skip
     assert not wrong(board, out["pos"])

@@ -342,7 +342,8 @@ class Pipeline:
                 f"s while the survey had it {was} (a press lost in the gap?); the button's "
                 f"next press is a {'stop' if v.kind == 'go' else 'go'}"))  # fmt: skip
         if self.button is not None:  # the toggle's state is the survey's again
-            self.button.logic.stopped = self.nav.expected_mark == Mark.GO
+            self.button.logic.stopped = (self.nav.expected_mark == Mark.GO
+                                         and not self.nav.aligning_on_the_move)
 
     def _overlay(self, st, segs) -> np.ndarray:
         """Validity with a gap: False until the first stop after it that comes once the
