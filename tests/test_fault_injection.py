@@ -4,19 +4,26 @@ The board (tests/chaos_board.py: the simulated trailer's wire bytes, real time, 
 clock never pausing) serves a daemon reading it as a serial board, while this module
 injects, at random moments and in a random order: garbage between frames, a flipped
 bit, a few frames dropped, a burst of frames dropped, a counter jump, a board restart, a
-device that vanishes, a flood of hostile control requests, and marks with bad times.
+device that vanishes, a flood of hostile control requests, marks with bad times, the
+recording's disk filling up (a tmpfs of its own; freed again after the recording stopped,
+then a new survey, as the crew would start one; needs the right to mount, else that one
+fault is skipped) and a known point 100 m off sent at a stop.
 The seed is ``INSD_FAULT_SEED`` (default 12); the schedule is printed with any failure.
 
 Invariants:
 
-- the daemon never dies, answers every request, refuses every bad mark, and stops
-  cleanly on SIGTERM;
+- the daemon never dies, answers every request, refuses every bad mark and the wrong
+  known point (by its gate, when the survey has the trailer stopped), and stops cleanly
+  on SIGTERM;
 - no position is valid from a fault that lost data (the board's log and the holes in the
   daemon's own recording) to the trailer's next stop; every valid position is in the
   trailer's true phase (a stay held or filtered as a stay, motion as motion), toggle
   presses lost in the gaps notwithstanding; and after the last fault valid positions
   come back;
-- every recorded frame is replayable (daq.post.playback) to the bytes that were published;
+- every recorded frame is replayable (daq.post.playback) to the bytes that were published
+  (only what came after the full disk stopped a recording is not recorded);
+- no valid position moves faster than the trailer can (a known point applied anyway
+  would drive the filter to tens of m/s);
 - the status counts what was injected (restarts, reconnects, CRC errors).
 """
 
@@ -24,8 +31,10 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import threading
 import time
+import uuid
 
 import numpy as np
 import pytest
@@ -48,7 +57,9 @@ BAD_MARKS = [{"kind": "stop", "t": 1e300}, {"kind": "go", "t": -5.0}, {"kind": "
 # is lost with it (the toggle's stop and go would be inverted from there on)
 FAULTS = [("garbage", 48), ("bitflip", None), ("drop", 5), ("drop", 60), ("jump", 500),
           ("restart", 1.0), ("vanish", 1.0), ("vanish", "press"), ("requests", None),
-          ("marks", None)]  # fmt: skip
+          ("marks", None), ("disk", None), ("known-point", None)]  # fmt: skip
+DISK_MB, WARN_MB, RESERVE_MB = 16, 4, 2  # the recording's tmpfs and its thresholds
+FAST = 3.0  # m/s: faster than the trailer ever rolls (1.4 m/s)
 LOSES_DATA = {"drop": lambda arg: arg > 10, "jump": lambda arg: True,
               "restart": lambda arg: True, "vanish": lambda arg: True}  # fmt: skip
 
@@ -68,15 +79,45 @@ def offsets(board: ChaosBoard):
     return lambda i: next((off for j, off in reversed(steps) if i >= j), 0)
 
 
+@pytest.fixture
+def recording_disk(tmp_path):
+    """A small tmpfs for the recordings (None where mounting is not allowed)."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={DISK_MB}m",
+                        f"insd-chaos-{uuid.uuid4().hex}", str(disk)], capture_output=True)
+    if r.returncode != 0:
+        yield None
+        return
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+def wait(cond, timeout: float, step: float = 0.05) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(step)
+    return False
+
+
 @pytest.mark.timeout(240)
-def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path):
+def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recording_disk):
     plan = schedule(SEED)
     note = f"seed {SEED}, schedule " + ", ".join(f"{k}({a}) at {t:.1f} s" for t, k, a in plan)
     link = str(tmp_path / "ttyCHAOS")
     board = ChaosBoard(link, SCENARIO, seed=SEED)
+    disk = recording_disk
+    rec_root = tmp_path / "rec" if disk is None else disk / "rec"
     d = daemon_factory(f'[source]\nkind = "serial"\nport = "{link}"\nreconnect_s = 0.2\n'
-                       "[daemon]\nreopen_backoff = [0.2, 0.5]\n")  # fmt: skip
+                       "[daemon]\nreopen_backoff = [0.2, 0.5]\n"
+                       + ("" if disk is None else f'[recording]\ndirectory = "{rec_root}"\n'
+                          f"warn_free_mb = {WARN_MB}\nreserve_free_mb = {RESERVE_MB}\n"))
     replies: list[tuple[str, dict | None]] = []
+    known: list[tuple[str, dict]] = []  # (the survey's phase then, the reply)
     stop = threading.Event()
 
     def control_faults(kind: str) -> None:
@@ -94,6 +135,41 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path):
                     replies.append(("mark", None))
 
     presses = [i for _, i in board.marks()]
+    stop_presses = [i for k, i in board.marks() if k == "stop"]
+
+    def fill_disk(entry: dict) -> None:
+        """The disk full to the last byte until the recording has stopped, then freed,
+        then a new survey (recorded again)."""
+        ctl = Control(d.control, timeout=5.0)
+        entry["survey"] = ctl.status()["survey"]
+        if disk is None:
+            entry["arg"] = "skipped: no tmpfs"
+            return
+        filler = disk / "filler"
+        with open(filler, "wb") as f:
+            try:
+                while True:
+                    f.write(b"\0" * 65536)
+                    f.flush()
+            except OSError:
+                pass
+        entry["stopped"] = wait(lambda: ctl.status()["recording"] is None, 5.0)
+        filler.unlink()
+        wait(lambda: (ctl.status()["disk_free_mb"] or 0) >= WARN_MB, 5.0)
+        entry["new_survey"] = ctl.request("new-survey")
+        entry["new_i"] = board.i
+
+    def wrong_point() -> None:
+        """1 s into the next stay, a known point 100 m north of the estimate."""
+        at = min((i for i in stop_presses if i > board.i + 0.2 * board.rate),
+                 default=board.n) + board.rate  # fmt: skip
+        while board.i < at and not stop.is_set():
+            time.sleep(0.005)
+        ctl = Control(d.control, timeout=5.0)
+        st = ctl.status()
+        x, y, z = st["position"]
+        known.append((st["phase"], ctl.request("known-point", name="WRONG",
+                                               r=[x + 100.0, y, z])))
 
     def inject() -> None:
         for t, kind, arg in plan:
@@ -105,12 +181,21 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path):
                     time.sleep(0.005)
                 arg = 1.0
             # bytes sent while the link is away, or before the daemon has it open again,
-            # are lost with it: garbage and a flipped bit go to a reader
-            while kind in ("garbage", "bitflip") and board.up_for < 1.5 and not stop.is_set():
+            # are lost with it: garbage and a flipped bit go to a reader (and a full disk
+            # waits for the link, so that no hole of another fault is cut by it)
+            while kind in ("garbage", "bitflip", "disk") and board.up_for < 1.5 and \
+                    not stop.is_set():  # fmt: skip
                 time.sleep(0.01)
             if stop.is_set():
                 return
-            if kind in ("requests", "marks"):
+            if kind == "known-point":
+                wrong_point()
+                board.log.append({"kind": kind, "arg": arg, "i": board.i, "daemon_offset": 0})
+            elif kind == "disk":
+                entry = {"kind": kind, "arg": arg, "i": board.i, "daemon_offset": 0}
+                board.log.append(entry)
+                fill_disk(entry)
+            elif kind in ("requests", "marks"):
                 board.log.append({"kind": kind, "arg": arg, "i": board.i, "daemon_offset": 0})
                 control_faults(kind)
             else:
@@ -137,6 +222,16 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path):
     assert replies and all(r is not None and not r.get("accepted", r["ok"]) for _, r in replies), (
         note, replies)  # fmt: skip
     assert sum(k == "mark" for k, _ in replies) == len(BAD_MARKS)
+    # the wrong known point: refused, by the gate when the survey had the trailer stopped
+    ((phase_then, kp),) = known
+    assert kp["ok"] and not kp["accepted"], (note, kp)
+    if phase_then == "stopped":
+        assert kp["detail"].startswith("WRONG: known point refused: 100.") and \
+            "chi-square" in kp["detail"], (note, kp)  # fmt: skip
+    # the full disk: the recording stopped, the survey went on, a new one was recorded
+    (full,) = [e for e in board.log if e["kind"] == "disk"]
+    if disk is not None:
+        assert full["stopped"] and full["new_survey"]["ok"], (note, full)
 
     # -- the status counts what was done to it
     assert status["counter_resets"] == 1 and status["reconnects"] >= 1, (note, status)
@@ -159,7 +254,7 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path):
     faults = [t_daemon(e["i"]) for e in board.log
               if e["kind"] in LOSES_DATA and LOSES_DATA[e["kind"]](e["arg"])]  # fmt: skip
     holes = []  # (first, last) s of the holes in the daemon's own recording
-    for r in find_recordings(d.rec):
+    for r in find_recordings(rec_root):
         c = np.concatenate([b.counter for b in Recording(r, warn=False).frames()])
         holes += [(c[k] / board.rate, c[k + 1] / board.rate)
                   for k in np.nonzero(np.diff(c) > 10)[0]]  # fmt: skip
@@ -168,11 +263,14 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path):
     # pressed in a hole resolves nothing (the board's log has a fault's start only; the
     # hole it made, its end)
     spans = sorted([(tf, tf) for tf in faults] + holes)
+    surveys = np.array([m["survey"] for m in pos])
     # (0.1 s either side: a restart's downtime is bridged by host time, within the read
-    # period, so the board's samples land on the daemon's timebase that close)
+    # period, so the board's samples land on the daemon's timebase that close); a fault
+    # is its survey's (a new survey after it aligns afresh)
     for tf, tb in spans:
         nxt = min((s for s in stops if s > tb + 0.05), default=np.inf)
-        bad = (t > tf + 0.1) & (t < nxt - 0.1) & valid
+        hit = surveys[min(int(np.searchsorted(t, tf)), len(t) - 1)]
+        bad = (t > tf + 0.1) & (t < nxt - 0.1) & valid & (surveys == hit)
         assert not bad.any(), (note, f"valid after the fault at {tf:.2f} s, before the stop "
                                f"at {nxt:.2f} s", [pos[k] for k in np.nonzero(bad)[0][:3]])
 
@@ -187,11 +285,15 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path):
     wrong = [m for m in pos if m["valid"] and m["phase"] != "align"
              and min(abs(m["t"] - tm) for tm in near) > 0.5 and m["phase"] != phase(m["t"])]
     assert not wrong, (note, wrong[:3])
+    fast = [m for m in pos if m["valid"] and np.hypot(m["vx"], m["vy"]) > FAST]
+    assert not fast, (note, fast[:3])
     # valid again from the stop that ends the first run of ROLL_S rolling (while the
     # survey is moving) after the last hole: a stay proves nothing (phasecheck); 1 s for
     # the trailer to get rolling and the detector's window (a run between ROLL_S and that
     # is not counted on: the next stop is asked for)
     last = max(tb for _, tb in spans)
+    if "new_i" in full:  # the new survey after the full disk aligns afresh
+        last = max(last, t_daemon(full["new_i"]))
     runs = [(tg, ts) for (kg, tg), (ks, ts) in zip(marks, marks[1:], strict=False)
             if kg == "go" and ks == "stop" and ts > last]  # fmt: skip
     back = next(ts for tg, ts in runs if ts - max(tg, last) > ROLL_S + 1.0)
@@ -203,13 +305,19 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path):
     seg_streamed = {(json.loads(x)["survey"], json.loads(x)["seq"]): x
                     for tp, x in d.got if tp == "seg"}  # fmt: skip
     frames = 0
-    for r in find_recordings(d.rec):
+    last_seq = {"pos": {}, "seg": {}}  # the last message of each a survey's recording gives
+    for r in find_recordings(rec_root):
         frames += Recording(r, warn=False).n_frames
         for tp, x in replay_messages(r, ("pos", "seg")):
             key = (r.name, json.loads(x)["seq"])
+            last_seq[tp][r.name] = max(last_seq[tp].get(r.name, -1), key[1])
             if tp == "pos" and key in streamed:
                 assert streamed.pop(key) == x, (note, key)
             elif tp == "seg" and key in seg_streamed:
                 assert seg_streamed.pop(key) == x, (note, key)
-    assert not streamed and not seg_streamed, (note, len(streamed), len(seg_streamed))
+    # not recorded: only what the survey the disk stopped published after its last record
+    cut = full.get("survey") if disk is not None else None
+    unrecorded = [(tp, k) for tp, left in (("pos", streamed), ("seg", seg_streamed))
+                  for k in left if k[0] != cut or k[1] <= last_seq[tp].get(cut, -1)]
+    assert not unrecorded, (note, len(unrecorded), unrecorded[:3])
     assert frames > 0.7 * END * board.rate
