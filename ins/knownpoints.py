@@ -53,6 +53,12 @@ def parse_same(name: str) -> SameAs | None:
     return SameAs(int(text))
 
 
+class KnownPointRefused(ValueError):
+    """A known point too far from the estimate for their covariances (a blunder: a wrong
+    name, a typo): not applied. The message gives the figures and the test; the
+    navigator has noted it among its problems."""
+
+
 @dataclass(frozen=True)
 class KnownPoint:
     name: str

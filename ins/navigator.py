@@ -8,9 +8,11 @@ for the samples to reach it, an earlier one is applied retroactively within the
 current segment or stay.
 
 Phases: ``ALIGN`` (the standstill before the first go: leveling), ``MOVING``
-(segment n), ``STOPPED`` (the stay after segment n). What a phase means for the
-samples (integrated, held, filtered) is the strategy's: the paper's ZUPT
-(``stop-and-go``), free inertial (``nonstop``) or the filter and smoother
+(segment n), ``STOPPED`` (the stay after segment n). A stop while aligning (a survey
+begun on the move) starts the standstill again there; positions held at the start
+while the data moves (or, ``started_moving``, until that stop) are invalid. What a
+phase means for the samples (integrated, held, filtered) is the strategy's: the
+paper's ZUPT (``stop-and-go``), free inertial (``nonstop``) or the filter and smoother
 (``smoother``), chosen by ``NavConfig.strategy``.
 
 Outputs: per sample a state (time, position, velocity, attitude, segment, phase,
@@ -47,6 +49,9 @@ from .strategies.base import Rows
 MOVING_RATE = math.radians(10.0)
 MOVING_FORCE = 1.0
 MOVING_SHAKE = 0.15
+# s the data may turn or shake before the first go without a word (a go pressed as the
+# platform starts); longer, the go was pressed late: what moved is not in the survey
+LATE_GO_S = 0.5
 
 
 def fatal_problem(problems: list[str]) -> str | None:
@@ -90,6 +95,8 @@ class Navigator:
         # motion seen while aligning: its first and last sample times, s (a survey that
         # never has a go and moves is no survey: ``finish`` says so)
         self._align_motion = (math.nan, math.nan)
+        self._align_on_move = False  # begun on the move: aligning is invalid to a stop
+        self._align_rolled = math.nan  # the first sample aligning that turned or shook, s
         self.strategy = strategy_class(cfg.strategy)(self)
         self._alloc(1024)
 
@@ -122,7 +129,11 @@ class Navigator:
         if not math.isfinite(t):
             raise MarkError(f"{kind} mark at t={t}: not a finite time")
         at = f"{kind} mark at t={t:.3f} s" if abs(t) < 1e9 else f"{kind} mark at t={t:.6g} s"
-        if kind != self._expect:
+        # a stop while aligning (no go yet): the platform was moving, the standstill starts
+        # again there (``restart_standstill``); a toggle's stop, not two stops
+        restart = (kind == Mark.STOP and self._expect == Mark.GO and self.phase == Phase.ALIGN
+                   and not self._pending)  # fmt: skip
+        if kind != self._expect and not restart:
             what = "go without a stop" if kind == Mark.GO else "stop without a go (two stops?)"
             raise MarkError(f"{at}: {what}")
         if self._t_first is not None and t < self._t_first - EPS_T:
@@ -137,6 +148,8 @@ class Navigator:
             raise MarkError(f"{at}: before the previous mark")
         if t > self.t_last or self._pending:
             self._pending.append((kind, t))
+        elif restart:
+            self.restart_standstill(t)
         elif kind == Mark.STOP:
             self.strategy.stop_behind(t)
         elif self.phase == Phase.ALIGN:
@@ -146,6 +159,32 @@ class Navigator:
         self._expect = Mark.STOP if kind == Mark.GO else Mark.GO
         self._t_mark = t
         self.counts["marks"] += 1
+
+    def started_moving(self) -> None:
+        """The survey begins on the move (a toggle button's last press, in the survey
+        before, was a go): the positions held while aligning are invalid until a stop
+        starts the standstill (``restart_standstill``)."""
+        self._align_on_move = True
+
+    @property
+    def aligning_on_the_move(self) -> bool:
+        """Begun on the move (``started_moving``) and waiting still for the stop that
+        starts the standstill: the survey has the platform moving."""
+        return self.phase == Phase.ALIGN and self._align_on_move
+
+    def restart_standstill(self, t: float) -> None:
+        """A stop while aligning (a survey begun on the move: ``insd survey new`` while
+        rolling, a toggle's stop): the samples before ``t`` are no standstill, and the
+        motion seen in them no longer counts; the alignment's standstill starts at
+        ``t``."""
+        rest = self.rest.view()
+        k = int(np.searchsorted(rest[:, ST], t - EPS_T))
+        if k:
+            self.rest.drop_front(k)
+        self._align_motion = (math.nan, math.nan)
+        self._align_on_move = False
+        self._align_rolled = math.nan
+        self._next_level = -math.inf
 
     def late_go(self, t: float) -> None:
         """A go behind the last sample, at rest: the standstill's samples from the
@@ -194,7 +233,9 @@ class Navigator:
             if kind is not None:
                 self._pending.popleft()
                 t_mark = float(tclean[idx])
-                if kind == Mark.STOP:
+                if kind == Mark.STOP and self.phase == Phase.ALIGN:
+                    self.restart_standstill(t_mark)
+                elif kind == Mark.STOP:
                     self.to_stopped(t_mark)
                     if self.strategy.holds_at_rest:
                         # the stop sample is where the trailer stands: show it corrected
@@ -270,6 +311,11 @@ class Navigator:
                                   math.radians(self.config.heading))  # fmt: skip
             out[:, O_Q] = self.state[Q]
         self._valid[i:j] = self.valid
+        if self.phase == Phase.ALIGN and self._align_on_move:
+            self._valid[i:j] = False
+        elif self.phase == Phase.ALIGN and not math.isnan(self._align_rolled):
+            # held at the start while the data moves: not where the platform is
+            self._valid[i:j] &= self._tclean[i:j] < self._align_rolled
 
     def integrate(self, rows: Rows) -> None:
         """Rows integrated by the strap-down kernel (``state``, ``bias``); the flagged
@@ -329,6 +375,7 @@ class Navigator:
         at the first, the strategy's ``begin`` or ``go``, the next segment."""
         rest = self.rest.view()
         if self.phase == Phase.ALIGN:
+            self._check_late_go(rest, t_go)
             self._align(rest, t_go)
             self.strategy.begin(rest, t_go)
         else:
@@ -337,6 +384,25 @@ class Navigator:
         self.phase = Phase.MOVING
         self.segment += 1
         self.t_go = t_go
+
+    def _check_late_go(self, rest: np.ndarray, t_go: float) -> None:
+        """The first go: a problem noted when the stationarity detector saw the standstill's
+        last ``LATE_GO_S`` or more move (a go pressed late: a fake board's trailer keeps
+        its own timetable, a crew watching the page presses after it rolled)."""
+        if rest.shape[0] < 2:
+            return
+        from .stationarity import stationary_stat
+
+        cfg = self.config
+        still = stationary_stat(rest, cfg, self.rate_hz or self.sample_rate()) < \
+            cfg.detector_threshold  # fmt: skip
+        k = int(np.flatnonzero(still)[-1]) if still.any() else 0
+        moved = t_go - float(rest[k, ST])
+        if moved >= LATE_GO_S:
+            self.problems.append(
+                f"alignment: the data moves from t={float(rest[k, ST]):.3f} s, {moved:.2f} s "
+                f"before the go at t={t_go:.3f} s (the go pressed late?): what moved before "
+                "it is not in the survey, and the leveling took it in")  # fmt: skip
 
     def to_stopped(self, t_stop: float) -> None:
         """The phase changes to stopped at ``t_stop`` (a stop mark's sample): the
@@ -385,14 +451,12 @@ class Navigator:
         """Re-level the attitude (roll, pitch; yaw kept) from the standstill so far.
 
         Only at rest (aligning, or stopped with a strategy that holds its stays) with
-        at least ``min_seconds`` of accepted samples; returns whether it was done.
+        at least ``min_seconds`` of accepted samples; returns whether it was done
+        (``relevel_refusal`` says why not).
         """
-        rest = self.rest.view()
-        at_rest = self.phase == Phase.ALIGN or (
-            self.phase == Phase.STOPPED and self.strategy.holds_at_rest
-        )
-        if not at_rest or rest.shape[0] < 2 or rest[-1, ST] - rest[0, ST] < min_seconds:
+        if self.relevel_refusal(min_seconds):
             return False
+        rest = self.rest.view()
         roll, pitch = level_from_specific_force(rest[:, SF].mean(axis=0))
         yaw = float(euler_from_quat(self.state[Q])[2])
         # Level against the local vertical, which away from the origin is tilted
@@ -403,6 +467,22 @@ class Navigator:
         tilt /= np.linalg.norm(tilt)
         self.state[Q] = quat_mul(tilt, quat_from_euler(roll, pitch, yaw))
         return True
+
+    def relevel_refusal(self, min_seconds: float = 0.5) -> str:
+        """Why ``relevel`` would not re-level now ('' if it would)."""
+        if self.phase == Phase.MOVING:
+            return "moving: re-level at rest (aligning, or stopped)"
+        if self.phase == Phase.STOPPED and not self.strategy.holds_at_rest:
+            return (f"strategy '{self.strategy.name}' levels the attitude itself at every "
+                    "stop (its zero-velocity updates observe the tilt; its gyros followed "
+                    "the trailer set down): nothing to re-level; re-level while aligning, "
+                    "or at the stops of strategy 'stop-and-go'")  # fmt: skip
+        rest = self.rest.view()
+        span = float(rest[-1, ST] - rest[0, ST]) if rest.shape[0] > 1 else 0.0
+        if span < min_seconds:
+            return (f"not at rest long enough: {span:.2f} s of standstill so far, at least "
+                    f"{min_seconds:g} s")  # fmt: skip
+        return ""
 
     # ------------------------------------------------------------------ strategy's
     def known_point(self, r, sigma=DEFAULT_SIGMA) -> None:
@@ -427,13 +507,17 @@ class Navigator:
             return
         w = np.abs(s[:, SW]).max(axis=1)
         fn = np.sqrt(np.square(s[:, SF]).sum(axis=1))
-        moving = (w > MOVING_RATE) | (np.abs(fn - self.earth.gamma0) > MOVING_FORCE)
+        # turning or shaking: the platform moves (a force off gravity may be a dead sensor)
+        rolled = w > MOVING_RATE
         if s.shape[0] > 1 and float(s[:, SF].std(axis=0).max()) > MOVING_SHAKE:
-            moving[:] = True
+            rolled[:] = True
+        moving = rolled | (np.abs(fn - self.earth.gamma0) > MOVING_FORCE)
         if moving.any():
             t = s[moving, ST]
             first = self._align_motion[0]
             self._align_motion = (float(t[0]) if math.isnan(first) else first, float(t[-1]))
+        if math.isnan(self._align_rolled) and rolled.any():
+            self._align_rolled = float(s[rolled, ST][0])
 
     #: s of motion after the last go, not closed by a stop, beyond which the end is said
     OPEN_END_S = 30.0

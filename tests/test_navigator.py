@@ -118,8 +118,8 @@ def test_late_stop_mark_gives_the_same_segment():
 
 def test_inconsistent_marks_are_refused():
     nav = Navigator()
-    with pytest.raises(MarkError, match="stop without a go"):
-        nav.mark("stop", 1.0)
+    nav.mark("stop", 0.9)  # while aligning: the standstill starts again there (no error)
+    assert nav.expected_mark == "go"
     nav.mark("go", 1.0)
     with pytest.raises(MarkError, match="go without a stop"):
         nav.mark("go", 2.0)
@@ -129,6 +129,8 @@ def test_inconsistent_marks_are_refused():
         nav.mark("halt", 3.0)
     nav.process(motion.rest(2.0, nav.earth, t0=0.5))
     nav.mark("stop", 2.2)
+    with pytest.raises(MarkError, match="stop without a go"):
+        nav.mark("stop", 2.3)
     with pytest.raises(MarkError, match="before the first sample"):
         nav.mark("go", 0.1)
 
@@ -229,6 +231,33 @@ def test_relevel_at_a_stop_takes_the_new_tilt_and_keeps_the_heading():
     # (the detector sees the step as motion for a window, 0.05 s, where the attitude
     # follows the gyros: the Earth rate in the other tilt, 1e-7 rad of heading)
     assert yaw == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_refused_relevel_says_why_truly():
+    """The smoother was refused at every stop as "not at rest long enough (or moving)"."""
+    earth = Earth()
+    samples, marks = stop_and_go_data(earth)
+    n_stop = int(np.searchsorted(samples[:, 0], marks[1][1])) + 1
+    for cfg in (PAPER, NavConfig(strategy="smoother")):
+        nav = Navigator(cfg, earth)
+        for m in marks[:2]:
+            nav.mark(*m)
+        nav.process(samples[:100])
+        assert nav.relevel_refusal().startswith("not at rest long enough: 0.20 s")
+        assert not nav.relevel()
+        k_go = int(np.searchsorted(samples[:, 0], marks[0][1]))
+        nav.process(samples[100:k_go - 1])
+        assert nav.relevel_refusal() == "" and nav.relevel()  # aligning, long enough
+        k = k_go + 200
+        nav.process(samples[k_go - 1 : k])
+        assert nav.relevel_refusal().startswith("moving") and not nav.relevel()
+        nav.process(samples[k : n_stop + 1000])
+        assert nav.phase == Phase.STOPPED
+        if cfg is PAPER:
+            assert nav.relevel_refusal() == "" and nav.relevel()
+        else:
+            assert "levels the attitude itself at every stop" in nav.relevel_refusal()
+            assert not nav.relevel()
 
 
 def test_the_stop_sample_shows_the_corrected_end_of_its_segment():

@@ -83,6 +83,10 @@ class Pipeline:
     ):
         self.nav_config = nav_config
         self.nav = make_navigator(nav_config, rate_hz=rate_hz)
+        if button is not None and not button.logic.stopped:
+            # the survey before ended after a go (``insd survey new`` on the move): no
+            # standstill to align on until the button's next press, a stop
+            self.nav.started_moving()
         # a stop's smoothing (20 to 40 ms live) runs after the read's positions are out
         self.nav.strategy.lazy_smoothing = True
         self.cal = calibration
@@ -146,6 +150,11 @@ class Pipeline:
         # a mark from outside the frames means "now": at most MARK_AHEAD_S after the last
         # sample, so a wild time can never wait forever in front of every later mark
         ahead = None if source == "din" else MARK_AHEAD_S
+        nav = self.nav
+        if (kind == Mark.STOP and nav.phase == Phase.ALIGN and nav.expected_mark == Mark.GO
+                and not nav.pending_marks()):  # fmt: skip
+            detail = detail or ("while aligning: the alignment's standstill starts again "
+                                "here (the data before it moved, or was no standstill)")
         try:
             self.nav.mark(kind, t, ahead=ahead)
         except MarkError as e:
@@ -175,8 +184,9 @@ class Pipeline:
         kept). Recorded at its stream position, so replay re-levels at the same sample."""
         if self.recorder is not None:
             self.recorder.event(kind="relevel")
+        why = self.nav.relevel_refusal()
         ok = self.nav.relevel()
-        detail = "re-levelled" if ok else "not at rest long enough (or moving): not re-levelled"
+        detail = "re-levelled" if ok else f"not re-levelled: {why}"
         self._event("relevel", self.state["t"], "software", accepted=ok, detail=detail)
         return ok, detail
 
@@ -197,8 +207,8 @@ class Pipeline:
         else:
             try:
                 self.nav.known_point(r, sigma)
-            except ValueError as e:
-                ok, detail = False, str(e)
+            except ValueError as e:  # a blunder (KnownPointRefused) is also a problem
+                ok, detail = False, f"{name}: {e}"
             else:
                 px, py, pz = self.state["pos"]
                 off = math.hypot(x - px, y - py)
@@ -209,6 +219,7 @@ class Pipeline:
                                     f"from the estimate (its 1-sigma {self.state['sigma_h']:.3f} "
                                     f"m horizontally)")  # fmt: skip
         self._event("known-point", t, "software", accepted=ok, detail=detail)
+        self._report_problems()
         return ok, detail
 
     def device_gap(self, detail: str = "") -> None:
@@ -312,7 +323,10 @@ class Pipeline:
         the lost mark, or resolves the check; either re-synchronises the toggle."""
         if self.nav.pending_marks():
             return  # a mark is on its way: the phase is about to change anyway
-        v = self.phase_check.feed(s, st.phase)
+        phase = st.phase
+        if self.nav.aligning_on_the_move:  # the toggle has it moving: a gap can lose the stop
+            phase = np.where(phase == Phase.ALIGN, np.uint8(Phase.MOVING), phase)
+        v = self.phase_check.feed(s, phase)
         if v is None:
             return
         if v.kind == "agree":
@@ -328,7 +342,8 @@ class Pipeline:
                 f"s while the survey had it {was} (a press lost in the gap?); the button's "
                 f"next press is a {'stop' if v.kind == 'go' else 'go'}"))  # fmt: skip
         if self.button is not None:  # the toggle's state is the survey's again
-            self.button.logic.stopped = self.nav.expected_mark == Mark.GO
+            self.button.logic.stopped = (self.nav.expected_mark == Mark.GO
+                                         and not self.nav.aligning_on_the_move)
 
     def _overlay(self, st, segs) -> np.ndarray:
         """Validity with a gap: False until the first stop after it that comes once the
