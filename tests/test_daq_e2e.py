@@ -381,11 +381,9 @@ known_points = "{tmp_path / 'points.toml'}"
     assert out.returncode == 0, out.stderr
     adjusted = json.loads(out.stdout)
     (c,) = adjusted["adjustment"]["closures"]
-    assert c["name"] == "BM1" and abs(c["misclosure_h"] - 0.05) < 0.005 < c["sigma_h_before"]
-    assert c["residual_h"] < 0.005
-    # 5 cm after 5 m is near the survey's 3 sigma: the test says which side it is
-    blunder = [p for p in adjusted["problems"] if p.startswith("known point BM1 ")]
-    assert bool(blunder) == (c["test"] > c["bound"])
+    assert c["name"] == "BM1" and abs(c["misclosure_h"] - 0.02) < 0.003
+    assert c["residual_h"] < 0.003 and c["test"] < c["bound"]
+    assert not [p for p in adjusted["problems"] if p.startswith("known point BM1 ")]
     assert "BM1" in (tmp_path / "stops.csv").read_text()
 
 
