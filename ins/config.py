@@ -179,6 +179,14 @@ class NavConfig(BaseModel):
     max_history: float = Field(
         60.0, ge=0, description="s of filter history a known point's closure spreads back "
         "over (smoother; about 0.12 MB of memory a second)")  # fmt: skip
+    gnss_correlation: float = Field(
+        20.0, ge=0, description="s over which a GNSS fix's error is correlated (multipath, "
+        "the satellites' geometry): a fix taken dt after the previous weighs as one of "
+        "variance sigma^2 (1 + this / dt), so a minute of fixes counts as the few "
+        "independent ones it holds and the covariance stays honest (smoother)")  # fmt: skip
+    segment_max_s: float = Field(
+        60.0, gt=0, description="s: with GNSS fixes and no stop, a segment ends at the "
+        "first fix this long after the last one smoothed (smoother; the memory it holds)")
 
     @model_validator(mode="before")
     @classmethod

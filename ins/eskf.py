@@ -28,7 +28,7 @@ detector is integrated with its attitude held); the covariance is propagated onc
 ``m`` accepted samples (``NavConfig.epoch``, 0.02 s: 10 at 500 Hz) with Phi = I + F dt +
 (F dt)^2 / 2 and Q = G Qc G^T dt (``transition``). At an epoch's close the filter asks
 each of its measurements (``ins.measurements``: ``Zupt``, ``Zaru``, ``KnownPoint``,
-``Nhc``, small pieces behind one interface) for the rows it has for this epoch, takes
+``Nhc``, ``Gnss``, small pieces behind one interface) for the rows it has for this epoch, takes
 them as scalar updates, feeds the estimate back (closed loop) and zeroes it. Each
 epoch's transition inputs (``TRC`` floats), updated covariance (upper triangle, ``NP``)
 and applied correction are recorded for the Rauch-Tung-Striebel smoother
@@ -53,7 +53,7 @@ except ImportError:  # not built and no Cython: the same code runs uncompiled
 if cython.compiled:
     from cython.cimports.ins.detector import Detector
     from cython.cimports.ins.matrix import mm, pack_sym
-    from cython.cimports.ins.measurements import EpochContext, KnownPoint, Measurement
+    from cython.cimports.ins.measurements import EpochContext, Gnss, KnownPoint, Measurement
     from cython.cimports.ins.strapdown import integrate, quat_matrix, quat_product
     from cython.cimports.libc.math import INFINITY, fabs, isfinite, sqrt
 else:
@@ -62,7 +62,7 @@ else:
 
     from .detector import Detector
     from .matrix import mm, pack_sym
-    from .measurements import EpochContext, KnownPoint, Measurement
+    from .measurements import EpochContext, Gnss, KnownPoint, Measurement
     from .strapdown import integrate, quat_matrix, quat_product
 
 NX = _s.NX
@@ -144,7 +144,9 @@ C_DYN = 8  # the dynamic error's variance now, in units of ImuSpec.vector's (1: 
 _C_DYN = cython.declare(cython.Py_ssize_t, C_DYN)
 C_DYN_X = 9  # 1.0: the body-x column's residuals too (0.0: the DK states estimate them)
 _C_DYN_X = cython.declare(cython.Py_ssize_t, C_DYN_X)
-CFG_SIZE = 10
+C_BREAK_GNSS = 10  # 1.0: ``run`` returns right after an epoch that took a GNSS fix
+_C_BREAK_GNSS = cython.declare(cython.Py_ssize_t, C_BREAK_GNSS)
+CFG_SIZE = 11
 #: a reading within this fraction of its range's end is taken as clipped
 CLIP = 0.99
 _CLIP = cython.declare(cython.double, CLIP)
@@ -168,7 +170,8 @@ _TR_QV = cython.declare(cython.Py_ssize_t, TR_QV)
 _TRC = cython.declare(cython.Py_ssize_t, TRC)
 NP = _s.NX * (_s.NX + 1) // 2
 # an epoch's update kinds (recorded per epoch)
-UPD_NONE, UPD_REST, UPD_KNOWN = 0.0, 1.0, 2.0
+UPD_NONE, UPD_REST, UPD_KNOWN, UPD_GNSS = 0.0, 1.0, 2.0, 3.0
+_UPD_GNSS = cython.declare(cython.double, UPD_GNSS)
 
 
 def new_acc() -> np.ndarray:
@@ -482,7 +485,8 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     """Close the epoch the accumulator ``acc`` holds, ending at sample time ``t``:
     propagate P, take the rows the ``measurements`` have for it, feed the correction
     back, record it (``tr``, ``pf``, ``dx``) and reset the accumulator. Returns the
-    update kind: UPD_REST at rest, UPD_KNOWN with a known point, else UPD_NONE."""
+    update kind: UPD_REST at rest, UPD_KNOWN with a known point or a GNSS fix at rest,
+    UPD_GNSS with a fix while moving, else UPD_NONE."""
     c: cython.double[:, :] = ws.c
     phi: cython.double[:, ::1] = ws.phi
     qd: cython.double[:, ::1] = ws.qd
@@ -530,6 +534,7 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     n: cython.Py_ssize_t = 0
     i0: cython.Py_ssize_t
     known: cython.bint = False
+    fixed: cython.bint = False
     meas: Measurement
     nis: cython.double
     for m in measurements:
@@ -538,6 +543,8 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
         got: cython.Py_ssize_t = meas.rows(ctx, H, z, r, unit, n)
         if got and isinstance(m, KnownPoint):
             known = True
+        if got and isinstance(m, Gnss):
+            fixed = True
         n += got
         # its rows taken in turn (one after the other: their NIS add up to the
         # vector's), and their consistency counted on the measurement
@@ -556,8 +563,10 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
         apply_correction(state, bias, kx, x)
     upd = UPD_NONE
     if ctx.at_rest:
-        upd = UPD_KNOWN if known else UPD_REST
+        upd = UPD_KNOWN if known or fixed else UPD_REST
         acc[_A_NSTAY] += 1.0
+    elif fixed:
+        upd = _UPD_GNSS
     pack_sym(P, pf)
     for k in range(_NX):
         dx[k] = x[k]
@@ -594,7 +603,8 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
     ``rec_*`` arrays.
     Returns (samples consumed, epochs recorded, samples flagged): it stops early
     right after the epoch at which the stay's count of epochs at rest reaches
-    ``acc[_A_SETTLE]``.
+    ``acc[_A_SETTLE]``, and (``cfg[C_BREAK_GNSS]``) right after one that took a fix
+    while moving.
     """
     m = cfg[_C_M]
     upd: cython.double
@@ -686,5 +696,7 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
         rec_upd[ne] = upd
         ne += 1
         if upd > 0.0 and acc[_A_NSTAY] == acc[_A_SETTLE]:
+            break
+        if upd == _UPD_GNSS and cfg[_C_BREAK_GNSS] != 0.0:
             break
     return i, ne, nflag

@@ -45,3 +45,19 @@ cdef class Nhc(Measurement):
     cdef double var
     cpdef Py_ssize_t rows(self, EpochContext ctx, double[:, :] H, double[:] z, double[:] r,
                           long[:] unit, Py_ssize_t k)
+
+cdef class Gnss(Measurement):
+    cdef double[:] fix
+    cdef double[:] var
+    cdef double[:] vel
+    cdef double[:] var_v
+    cdef double[:] anchor
+    cdef double[:] v_anchor
+    cdef double[:] lever
+    cdef double t_fix
+    cdef readonly bint pending
+    cdef readonly int used
+    cdef Py_ssize_t _fill(self, double[:] state, double[:, :] c, double[:] wb,
+                          double[:, :] H, double[:] z, double[:] r, Py_ssize_t k)
+    cpdef Py_ssize_t rows(self, EpochContext ctx, double[:, :] H, double[:] z, double[:] r,
+                          long[:] unit, Py_ssize_t k)

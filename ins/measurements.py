@@ -7,8 +7,9 @@ epoch; ``ins.eskf.close_epoch`` takes them as scalar updates and adds each row's
 normalised innovation squared to its measurement's ``nis`` (``nrows`` rows), the
 filter's test of its own consistency. ``Zupt`` (at a stay the velocity is zero),
 ``Zaru`` (at rest the rate is the Earth rate), ``KnownPoint`` (the
-platform stands on known coordinates) and ``Nhc`` (a wheeled trailer neither slides nor
-leaves the road) are the filter's (``ins.strategies.smoothing``). Fixed frame unless
+platform stands on known coordinates), ``Nhc`` (a wheeled trailer neither slides nor
+leaves the road) and ``Gnss`` (a receiver's fix of its antenna) are the filter's
+(``ins.strategies.smoothing``). Fixed frame unless
 noted, SI units.
 """
 
@@ -30,6 +31,7 @@ _DR0 = cython.declare(cython.Py_ssize_t, _s.DR0)
 _DV0 = cython.declare(cython.Py_ssize_t, _s.DV0)
 _PHI0 = cython.declare(cython.Py_ssize_t, _s.PHI0)
 _DBG0 = cython.declare(cython.Py_ssize_t, _s.DBG0)
+_T = cython.declare(cython.Py_ssize_t, _s.T)
 _E_OMEGA0 = cython.declare(cython.Py_ssize_t, _s.E_OMEGA0)  # Earth.params(): the Earth rate
 _N_GYRO0 = cython.declare(cython.Py_ssize_t, _s.N_GYRO0)  # ImuSpec.vector(): gyro density^2
 #: s: how long a stay's shaking lasts as velocity (its specific force's spread times it)
@@ -282,6 +284,148 @@ class Nhc(Measurement):
             r[k + i] = self.var
             unit[k + i] = -1
         return 2
+
+
+@cython.cclass
+class Gnss(Measurement):
+    """A GNSS fix of the antenna, ``lever`` m from the IMU in the body frame (x forward,
+    y left, z up), taken once at the first epoch's close after ``set``.
+
+    The fix is of time t_f, at or before the close t_e: ``anchor`` is the IMU's position
+    at t_f on the nominal of the close (the strategy integrates it back from the
+    filter's history), so to first order its error is dr - (t_e - t_f) dv. The antenna
+    is r + C l, with C = (I + [phi x]) C_true: its error is dr - [(C l) x] phi, so the
+    position rows are H = [I, -(t_e - t_f) I, -[(C l) x], 0, 0, 0] and
+    z = anchor + C l - r_fix, with C turned back to t_f by the epoch's mean rate
+    (C(t_f) l = C (l - (t_e - t_f) w x l)). The antenna's velocity v + C (w x l) (the
+    Earth rate left out): with w_est = w - dbg its rows are
+    H = [0, I, -[(C (w x l)) x], 0, C [l x], 0] and z = v_anchor + C (w x l) - v_fix.
+    A component whose variance is NaN is not measured (a 2-D fix's height, NMEA's
+    vertical velocity). The gate is the strategy's, before ``set`` (``predict`` gives
+    the rows it tests). ``used`` counts the fixes taken."""
+
+    fix: cython.double[:]
+    var: cython.double[:]
+    vel: cython.double[:]
+    var_v: cython.double[:]
+    anchor: cython.double[:]
+    v_anchor: cython.double[:]
+    lever: cython.double[:]
+    t_fix: cython.double
+    pending: cython.bint  # readonly from Python (measurements.pxd)
+    used: cython.int  # readonly from Python
+
+    def __init__(self):
+        self.fix, self.var = np.zeros(3), np.full(3, np.nan)
+        self.vel, self.var_v = np.zeros(3), np.full(3, np.nan)
+        self.anchor, self.v_anchor = np.zeros(3), np.zeros(3)
+        self.lever = np.zeros(3)
+        self.t_fix = 0.0
+        self.pending = False
+        self.used = 0
+        self.reset()
+
+    def set(self, t_fix, anchor, v_anchor, r, var, v, var_v, lever) -> None:
+        """A fix at ``t_fix`` (s): the IMU's position ``anchor`` and velocity
+        ``v_anchor`` then on the current nominal, the antenna's position ``r`` (m) and
+        its variances ``var`` (m^2), its velocity ``v`` (m/s) and ``var_v`` ((m/s)^2;
+        NaN: not measured), the ``lever`` arm (m, body). Taken at the next close."""
+        def vec(x):
+            return np.array(x, float).reshape(3)
+
+        self.t_fix = float(t_fix)
+        self.anchor, self.v_anchor, self.fix = vec(anchor), vec(v_anchor), vec(r)
+        self.var, self.vel, self.var_v, self.lever = vec(var), vec(v), vec(var_v), vec(lever)
+        self.pending = True
+
+    def drop(self) -> bool:
+        """Forget a pending fix; returns whether there was one."""
+        had = self.pending
+        self.pending = False
+        return had
+
+    def predict(self, state, c, wb, H, z, r) -> int:
+        """The rows the fix would give at a close now (``state``, ``c`` C_b^f, ``wb``
+        the body rate, rad/s) into ``H``, ``z``, ``r`` (from row 0): the strategy's gate
+        tests them before ``set``. Returns how many; the position's come first."""
+        return self._fill(state, c, wb, H, z, r, 0)
+
+    @cython.cfunc
+    def _fill(self, state: cython.double[:], c: cython.double[:, :], wb: cython.double[:],
+              H: cython.double[:, :], z: cython.double[:], r: cython.double[:],
+              k: cython.Py_ssize_t) -> cython.Py_ssize_t:  # fmt: skip
+        dt: cython.double = state[_T] - self.t_fix
+        lv: cython.double[:] = self.lever
+        # w x l (body), the lever turned back to the fix's time, and both in the fixed frame
+        wl0 = wb[1] * lv[2] - wb[2] * lv[1]
+        wl1 = wb[2] * lv[0] - wb[0] * lv[2]
+        wl2 = wb[0] * lv[1] - wb[1] * lv[0]
+        la0, la1, la2 = lv[0] - dt * wl0, lv[1] - dt * wl1, lv[2] - dt * wl2
+        cl0 = c[0, 0] * la0 + c[0, 1] * la1 + c[0, 2] * la2
+        cl1 = c[1, 0] * la0 + c[1, 1] * la1 + c[1, 2] * la2
+        cl2 = c[2, 0] * la0 + c[2, 1] * la1 + c[2, 2] * la2
+        cw0 = c[0, 0] * wl0 + c[0, 1] * wl1 + c[0, 2] * wl2
+        cw1 = c[1, 0] * wl0 + c[1, 1] * wl1 + c[1, 2] * wl2
+        cw2 = c[2, 0] * wl0 + c[2, 1] * wl1 + c[2, 2] * wl2
+        n: cython.Py_ssize_t = 0
+        i: cython.Py_ssize_t
+        j: cython.Py_ssize_t
+        for i in range(3):
+            if not self.var[i] > 0.0:
+                continue
+            for j in range(_NX):
+                H[k + n, j] = 0.0
+            H[k + n, _DR0 + i] = 1.0
+            H[k + n, _DV0 + i] = -dt
+            _cross_row(H, k + n, i, cl0, cl1, cl2, -1.0)
+            z[k + n] = self.anchor[i] + (cl0, cl1, cl2)[i] - self.fix[i]
+            r[k + n] = self.var[i]
+            n += 1
+        for i in range(3):
+            if not self.var_v[i] > 0.0:
+                continue
+            for j in range(_NX):
+                H[k + n, j] = 0.0
+            H[k + n, _DV0 + i] = 1.0
+            _cross_row(H, k + n, i, cw0, cw1, cw2, -1.0)
+            # C [l x] on the gyro bias: row i of C times [l x]
+            H[k + n, _DBG0] = c[i, 1] * lv[2] - c[i, 2] * lv[1]
+            H[k + n, _DBG0 + 1] = c[i, 2] * lv[0] - c[i, 0] * lv[2]
+            H[k + n, _DBG0 + 2] = c[i, 0] * lv[1] - c[i, 1] * lv[0]
+            z[k + n] = self.v_anchor[i] + (cw0, cw1, cw2)[i] - self.vel[i]
+            r[k + n] = self.var_v[i]
+            n += 1
+        return n
+
+    @cython.ccall
+    def rows(self, ctx: EpochContext, H: cython.double[:, :], z: cython.double[:],
+             r: cython.double[:], unit: cython.long[:],
+             k: cython.Py_ssize_t) -> cython.Py_ssize_t:  # fmt: skip
+        if not self.pending:
+            return 0
+        n = self._fill(ctx.state, ctx.c, ctx.wb, H, z, r, k)
+        for i in range(n):
+            unit[k + i] = -1
+        self.pending = False
+        self.used += 1
+        return n
+
+
+@cython.cfunc
+def _cross_row(H: cython.double[:, :], row: cython.Py_ssize_t, i: cython.Py_ssize_t,
+               a0: cython.double, a1: cython.double, a2: cython.double,
+               sign: cython.double) -> cython.int:  # fmt: skip
+    """Row ``i`` of ``sign`` [a x] into the attitude columns of H's row ``row``."""
+    if i == 0:
+        H[row, _PHI0 + 1] = -sign * a2
+        H[row, _PHI0 + 2] = sign * a1
+    elif i == 1:
+        H[row, _PHI0] = sign * a2
+        H[row, _PHI0 + 2] = -sign * a0
+    else:
+        H[row, _PHI0] = -sign * a1
+        H[row, _PHI0 + 1] = sign * a0
+    return 0
 
 
 @cython.cfunc

@@ -87,6 +87,7 @@ class Navigator:
         self.counts = {"samples": 0, "rejected": 0, "gaps": 0, "marks": 0}
         self.problems: list[str] = []
         self._next_level = -math.inf
+        self._cut_at = -1  # the batch row a strategy's ``cut`` starts the next segment at
         # motion seen while aligning: its first and last sample times, s (a survey that
         # never has a go and moves is no survey: ``finish`` says so)
         self._align_motion = (math.nan, math.nan)
@@ -236,9 +237,14 @@ class Navigator:
         if self.phase == Phase.ALIGN:
             self.hold(rows)
             self._sig[i:j] = np.nan
+            self._segno[i:j] = self.segment
         else:
+            seg = self.segment
+            self._cut_at = -1
             self.strategy.run(rows)
-        self._segno[i:j] = self.segment
+            self._segno[i:j] = seg
+            if self.segment != seg:  # the strategy cut the segment (``cut``)
+                self._segno[max(self._cut_at, i) : j] = self.segment
         self._phase[i:j] = self.phase
 
     # --- what a strategy does with rows (ins.strategies.base): hold them, or integrate
@@ -410,6 +416,27 @@ class Navigator:
         with 1-sigma ``sigma`` (m): a position update of strategies that take them
         (``smoother``); ValueError otherwise."""
         self.strategy.known_point(r, sigma)
+
+    def gnss_fix(self, t: float, r, sigma, v=None, *, sigma_vel=None, lever_arm,
+                 gate: float) -> str:  # fmt: skip
+        """A GNSS fix of the antenna at ``t`` (s, at or before the last sample): ``r``
+        (3,) m in the fixed frame (``r[2]`` NaN: 2-D), 1-sigma ``sigma`` (3,) m, velocity
+        ``v`` (3,) m/s or None (NaN components not measured) and ``sigma_vel``,
+        ``lever_arm`` (3,) m the antenna in the body frame, ``gate`` the innovation
+        gate's chi-square (3 dof). Returns "used", "gated", "ignored" (the strategy takes
+        no fixes) or "late" (``daq.daemon.gnss.GnssAiding``)."""
+        verdict = self.strategy.gnss_fix(t, r, sigma, v, sigma_vel=sigma_vel,
+                                         lever_arm=lever_arm, gate=gate)  # fmt: skip
+        if verdict == "used":
+            self.counts["gnss_used"] = self.counts.get("gnss_used", 0) + 1
+        return verdict
+
+    def cut(self, k: int) -> None:
+        """Moving on, the rows being run from row ``k`` on (``Rows``: from ``i + k``) are
+        the next segment (a strategy's bounded span without a stop)."""
+        self._cut_at = self._rows.i + k
+        self.segment += 1
+        self.t_go = self.t_last
 
     def _watch_align_motion(self, samples: np.ndarray, ok: np.ndarray) -> None:
         """Note when samples while aligning show motion: a rate over ``MOVING_RATE``, a

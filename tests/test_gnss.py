@@ -189,13 +189,13 @@ class TakesFixes:
         return self.verdict
 
 
-def _pipeline(origin=None, verdict=None, gnss=None, recorder=None):
+def _pipeline(origin=None, verdict=None, gnss=None, recorder=None, **nav_kw):
     from hal.gnss.config import GnssConfig
 
     board = FakeBoard.from_sim(scenario=Scenario(interval=10.0, seed=3))
     blk = board.block()[:15000]
     blk.host_time[:] = 1000.0 + np.arange(len(blk)) / 500.0  # received at once
-    nav = NavConfig() if origin is None else NavConfig(origin=origin)
+    nav = NavConfig(**nav_kw) if origin is None else NavConfig(origin=origin, **nav_kw)
     got = []
     p = Pipeline(nav, board.cal, "t", lambda topic, m: got.append((topic, m)),
                  {"pos": 0, "seg": 0, "event": 0, "status": 0}, utc_offset=1.7e9,
@@ -271,13 +271,17 @@ def test_late_fixes_are_dropped_lost_and_regained_are_events_and_the_first_fix_t
     assert pos[0].lat is None and pos[-1].lat is not None  # on the map from the first fix
 
 
-def test_a_navigator_without_the_call_counts_the_fixes_not_used():
-    p, blk, _ = _pipeline({"latitude": 35.7, "longitude": 139.7, "height": 40.0})
-    assert not hasattr(p.nav, "gnss_fix") or not p.gnss.takes
+def test_a_strategy_that_takes_no_fixes_counts_them_not_used_and_says_so_once():
+    p, blk, _ = _pipeline({"latitude": 35.7, "longitude": 139.7, "height": 40.0},
+                          strategy="stop-and-go")  # fmt: skip
     p.feed(blk[:1000])
-    p.gnss_fix(GnssFix(utc=1.7e9 + 1000.5, lat=35.7, lon=139.7, h=40.0, arrival=1000.6))
+    for k in range(2):
+        p.gnss_fix(GnssFix(utc=1.7e9 + 1000.5 + 0.5 * k, lat=35.7, lon=139.7, h=40.0,
+                           arrival=1000.6 + 0.5 * k))  # fmt: skip
     st = p.gnss_status()
-    assert st["fixes"] == 1 and st["not_used"] == 1 and st["used"] == 0
+    assert st["fixes"] == 2 and st["not_used"] == 2 and st["used"] == 0 and not st["takes"]
+    said = [x for x in p.nav.problems if "GNSS fixes are not used" in x]
+    assert len(said) == 1 and "'stop-and-go'" in said[0]
 
 
 def test_fixes_are_recorded_and_replayed_to_the_same_messages(tmp_path):

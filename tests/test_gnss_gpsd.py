@@ -196,9 +196,10 @@ def test_the_daemon_reads_gpsd_places_the_fixes_in_time_and_replays_them(tmp_pat
     assert g["sigma_h"] == pytest.approx(sim.sigma_h, rel=0.03)
     dropped = g["dropped_late"] + g["dropped_ahead"] + g["dropped_early"]
     # every fix but the first ones gpsfake sent before its gpsd read them; those ahead of
-    # the samples (gpsfake's pace) wait for them; none used: the filter takes none yet
+    # the samples (gpsfake's pace) wait for them; the rest the filter's (used or gated)
     assert g["fixes"] >= sim.ok.sum() - 4 and dropped <= 2
-    assert g["not_used"] + g["pending"] == g["fixes"] - dropped and g["used"] == 0
+    handed = g["used"] + g["gated"] + g["late"] + g["not_used"]
+    assert handed + g["pending"] == g["fixes"] - dropped and g["used"] >= 1
 
     fixes, rec = _records(tmp_path / "rec")
     assert len(fixes) == g["fixes"]

@@ -91,9 +91,9 @@ class GnssBridge:
         self.lost = False
         self._drop_reason = ""  # the reason of the latest drop (one event per run)
         self._last_t = -math.inf  # board time of the latest fix placed
-        take = getattr(nav, "gnss_fix", None)
-        strategy = getattr(nav, "strategy", None)
-        self._takes = take is not None and getattr(strategy, "takes_gnss", True)
+        # a navigator's strategy that takes no fixes says so at the first ("ignored"):
+        # the rest are not offered
+        self._takes = getattr(nav, "gnss_fix", None) is not None
         self.verdicts: list[tuple[float, str]] | None = None  # (t, verdict): tests, replay
 
     @property

@@ -157,8 +157,10 @@ def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | Non
     kind = strategy_class(cfg.strategy)
     # a known point's closure moves samples already corrected; with none to be had (no
     # coordinates given: a point in the file is refused below) a sample is final as soon
-    # as the next segment is corrected
-    closes = kind.takes_known_points and known_points is not None
+    # as the next segment is corrected; GNSS fixes after an outage close it as a known
+    # point does
+    closes = ((kind.takes_known_points and known_points is not None)
+              or (bool(aids) and kind.takes_gnss))  # fmt: skip
     horizon = cfg.max_history + HORIZON_MARGIN if closes else None
     stitcher = Stitcher(horizon, corrects=kind.name != "nonstop")
     if summary is None:

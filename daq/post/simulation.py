@@ -148,15 +148,18 @@ def simulate_gnss(nav: NavConfig, sim, quality: str, rate_hz: float = 1.0,
 
 
 def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
-                  auto_marks: bool = False, out=None, gnss=None):  # fmt: skip
+                  auto_marks: bool = False, out=None, gnss=None, sinks=(),
+                  probes=()):  # fmt: skip
     """``simulate_survey`` and ``summary`` in bounded memory, for a survey of any length:
     the simulator makes it chunk by chunk (``hal.sim.simulate_scenario_chunks``), the
     navigator takes each chunk as it comes (``daq.post.postprocess.navigate_chunks``), and
     ``out`` (a path) gets :func:`write_csv`'s columns as the samples become final.
     ``gnss``: the keywords of :func:`simulate_gnss` (quality, rate_hz, ...): the
     receiver's fixes handed to the navigator at their time (``daq.post.gnssfile``), the
-    figures' ``gnss`` its counts and ``_gnss`` the epochs. Returns (the simulation's
-    chunks, the marks navigated, the figures)."""
+    figures' ``gnss`` its counts and ``_gnss`` the epochs. ``sinks``: more of
+    ``navigate_chunks``'; ``probes`` [(t, call(nav))]: more aids (a study's look at the
+    navigator at a time). Returns (the simulation's chunks, the marks navigated, the
+    figures)."""
     from daq.post.postprocess import navigate_chunks
     from daq.record.tables import SampleTable, rechunk
     from hal.sim import simulate_scenario_chunks
@@ -181,10 +184,10 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
                                         extra={"raw": c.samples, "q": c.truth.q})
                             for c in sim), BATCH)  # fmt: skip
 
-    sinks = []
+    sinks = list(sinks)
     if out is not None:
         sinks.append(_CsvSink(out, marks))
-    aids, fixes, epochs = (), None, None
+    aids, fixes, epochs = list(probes), None, None
     if gnss is not None:
         from daq.post.gnssfile import FileFixes
         from hal.gnss.config import GnssConfig
@@ -196,7 +199,7 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
         fixes = FileFixes(epochs.fixes(), GnssConfig(lever_arm=tuple(g.get("lever_arm",
                                                                             (0, 0, 0)))),
                           origin, sim.rate)  # fmt: skip
-        aids = fixes.aids()
+        aids += fixes.aids()
     summary_ = SimSummarySink(sim.marks, sim.route.length)
     figures, _ = navigate_chunks(chunks(), nav, marks, sinks=sinks, summary=summary_,
                                  earth=sim.earth, rate_hz=sim.rate, aids=aids)  # fmt: skip

@@ -14,11 +14,12 @@ What the navigator asks of a strategy (``Strategy``; the defaults are below):
 - ``rerun(samples)``: samples given as resting, now moving (a go behind them);
 - ``stop_behind(t)``, ``go_behind(t)``: a mark behind the last sample;
 - ``known_point(r, sigma)``: a position update (refused unless
-  ``takes_known_points``);
+  ``takes_known_points``); ``gnss_fix(t, r, sigma, v, ...)``: a GNSS fix of the antenna
+  (``"ignored"`` unless ``takes_gnss``, said once in ``problems``);
 - ``finish()``: the survey is over; ``pop_segments()``: the corrected segments made
   since the last call;
 - and what it is (class attributes): ``name`` (its ``ins.config.Strategy``),
-  ``holds_at_rest``, ``refines_marks``, ``takes_known_points``.
+  ``holds_at_rest``, ``refines_marks``, ``takes_known_points``, ``takes_gnss``.
 
 What a strategy may use of the navigator (public, and nothing else):
 
@@ -33,8 +34,10 @@ What a strategy may use of the navigator (public, and nothing else):
   ``integrate_samples(samples)`` (samples outside the batch: their output rows),
   ``account(flags, nflag, valid)`` (the counts and validity of rows a strategy
   integrated itself), ``to_stopped(t)``, ``to_moving(t)`` (the phase changes, as at
-  a mark) and ``late_go(t)`` (a go behind the last sample of a held stay: its samples
-  from ``t`` on run again as moving).
+  a mark), ``late_go(t)`` (a go behind the last sample of a held stay: its samples
+  from ``t`` on run again as moving) and ``cut(k)`` (moving on, the samples from row
+  ``k`` of the rows being run are the next segment: a strategy that ends its segments
+  at a bounded span where there is no stop).
 
 The navigator writes each row's segment and phase itself, after ``run``.
 
@@ -138,6 +141,7 @@ class Strategy:
     holds_at_rest: ClassVar[bool] = False  # stays are held (not integrated): a stop sample
     # is shown at its corrected position and a stay can be re-levelled
     takes_known_points: ClassVar[bool] = False
+    takes_gnss: ClassVar[bool] = False
 
     def __init__(self, nav: Navigator) -> None:
         self.nav = nav
@@ -190,6 +194,14 @@ class Strategy:
         ``sigma`` (m): a position update, for a strategy that ``takes_known_points``."""
         raise ValueError(f"known points are position updates of strategy "
                          f"'{StrategyName.SMOOTHER}' (strategy is '{self.name}')")  # fmt: skip
+
+    def gnss_fix(self, t, r, sigma, v=None, *, sigma_vel=None, lever_arm, gate) -> str:
+        """A GNSS fix of the antenna (``ins.navigator.Navigator.gnss_fix``): this
+        strategy takes none. Said once (a note in ``problems``); returns "ignored"."""
+        self.nav.problems.append(
+            f"GNSS fixes are not used by strategy '{self.name}' (its positions are the "
+            f"inertial ones); strategy '{StrategyName.SMOOTHER}' takes them")  # fmt: skip
+        return "ignored"
 
     # ---------------------------------------------------------------- the end
     def finish(self) -> None:

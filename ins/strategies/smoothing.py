@@ -18,6 +18,13 @@ Rauch-Tung-Striebel smoother over each segment at each stop.
   epoch; at that stay's settle point the smoother runs back to the previous known
   point (or the start, or ``max_history`` seconds) and republishes every segment
   since, spreading the closure.
+- A GNSS fix (``gnss_fix``) is a position (and velocity) update of the antenna at the
+  next epoch's close (``ins.measurements.Gnss``: the lever arm, the attitude error, the
+  fix's time), behind a chi-square gate on its innovation; an epoch with a fix is, for
+  the smoother, what a known point's is: the segments since the last fix before an
+  outage are smoothed again and republished when fixes return. While aligning, the fixes
+  give the start position. Where fixes come and no stop does, a segment ends at the
+  first fix ``segment_max_s`` after the last smoothing (memory stays bounded).
 - Real-time states carry the filter's 1-sigma (``sigma_h``, ``sigma_v``).
 - In a long batch (a file's chunk), on more than one core, a stay's smoothing runs on a
   thread of its own while the filter goes on (the compiled smoother lets the GIL go),
@@ -50,6 +57,7 @@ from ..state import (
     DBG,
     DK,
     DR,
+    DR0,
     DV,
     H_EID,
     H_R,
@@ -64,7 +72,9 @@ from ..state import (
     PHI0,
     PRIMED,
     ST,
+    W_PREV,
     Q,
+    R,
     T,
     V,
 )
@@ -119,12 +129,21 @@ class FilterSmoother(Strategy):
     name = StrategyName.SMOOTHER
     refines_marks = True
     takes_known_points = True
+    takes_gnss = True
 
     def __init__(self, nav) -> None:
         super().__init__(nav)
         cfg = nav.config
         self.imu = cfg.imu
         self._known = measurements.KnownPoint()
+        self._gnss = measurements.Gnss()
+        self._gnss_gated_run = 0  # fixes gated in a row
+        self._gnss_said = 0  # problems said about fixes (a few, then counted)
+        self._align_fix = None  # while aligning: (sum of positions, n, variance) of fixes
+        self._align_arm = np.zeros(3)
+        self._t_fix_prev = -math.inf  # the latest fix taken, s
+        self._cut_armed = False  # eskf.run returns after a fix: a bounded span may end
+        self._gnss_buf = (np.zeros((6, NX)), np.zeros(6), np.zeros(6))  # predict's rows
         self.measurements = self.make_measurements()
         self._nv = self.imu.vector()
         self._cfgv = np.zeros(eskf.CFG_SIZE)  # set at the first go, when the rate is known
@@ -158,7 +177,7 @@ class FilterSmoother(Strategy):
         m = measurements
         self._zupt = m.Zupt(cfg.zupt_sigma, cfg.zupt_lever)
         return [self._zupt, m.Zaru(), self._known] + (
-            [m.Nhc(cfg.nhc_sigma)] if cfg.nhc else [])  # fmt: skip
+            [m.Nhc(cfg.nhc_sigma)] if cfg.nhc else []) + [self._gnss]  # fmt: skip
 
     def consistency(self) -> dict | None:
         """The zero-velocity updates' NIS over the survey so far: per row (about 1
@@ -178,6 +197,130 @@ class FilterSmoother(Strategy):
         problem noted, at the go if none came)."""
         self._known.set(r, sigma)
 
+    # ------------------------------------------------------------------ GNSS
+    @property
+    def gnss_used(self) -> int:
+        return self._gnss.used
+
+    def gnss_fix(self, t, r, sigma, v=None, *, sigma_vel=None, lever_arm, gate) -> str:
+        """A fix of the antenna (``ins.navigator.Navigator.gnss_fix``): tested against
+        the filter's prediction now (chi-square ``gate`` on the position's innovation,
+        the velocity's apart: a velocity beyond it is left out) and, passed, an update at
+        the next epoch's close. While aligning it gives the start position (the IMU at
+        the fixes' mean minus the lever arm). ``GATE_RUN`` fixes gated in a row say the
+        filter, not the fixes, has gone astray: the next is taken with its innovation
+        as its spread (a problem says so)."""
+        nav = self.nav
+        r = np.asarray(r, float).reshape(3)
+        var = np.square(np.asarray(sigma, float).reshape(3))
+        var[~np.isfinite(r)] = np.nan
+        arm = np.asarray(lever_arm, float).reshape(3)
+        if not (np.all(np.isfinite(r[:2])) and np.all(var[:2] > 0)):
+            raise ValueError("gnss fix: the horizontal position and its sigma must be finite")
+        if nav.phase == Phase.ALIGN:
+            verdict = self._align_gnss(r, var, arm, gate)
+            if verdict == "used":
+                self._t_fix_prev = t
+            return verdict
+        if t < nav.t_last - LATE_S:
+            return "late"
+        # a fix's error is correlated over gnss_correlation s (multipath, the satellites'
+        # geometry): the fixes of that span weigh as about one of independent error
+        dt = t - self._t_fix_prev if t > self._t_fix_prev else math.inf
+        var = var * (1.0 + nav.config.gnss_correlation / dt)
+        anchor, v_anchor = self._anchor_at(t)
+        if v is None:
+            vel, var_v = np.zeros(3), np.full(3, np.nan)
+        else:
+            vel = np.asarray(v, float).reshape(3)
+            sv = np.full(3, SIGMA_VEL) if sigma_vel is None else np.asarray(sigma_vel, float)
+            var_v = np.square(sv) * np.ones(3)
+            var_v[~np.isfinite(vel)] = np.nan
+            vel = np.where(np.isfinite(vel), vel, 0.0)
+        g = self._gnss
+        g.set(t, anchor, v_anchor, np.where(np.isfinite(r), r, 0.0), var, vel, var_v, arm)
+        H, z, rv = self._gnss_buf
+        st = nav.state
+        c = dcm_from_quat(st[Q])
+        n = g.predict(st, c, st[W_PREV], H, z, rv)
+        npos = int(np.count_nonzero(var > 0))
+        nis_p = _nis(H[:npos], z[:npos], rv[:npos], self.P)
+        if nis_p > gate:
+            self._gnss_gated_run += 1
+            if self._gnss_gated_run < GATE_RUN:
+                g.drop()
+                return "gated"
+            # the filter has gone astray (a long outage beyond its covariance): taken
+            # with the innovation as its spread
+            inn = np.zeros(3)
+            inn[var > 0] = z[:npos]
+            var = var + inn * inn
+            self._note(f"GNSS fix at t={t:.3f} s: {GATE_RUN} fixes in a row beyond the "
+                       f"gate (NIS {nis_p:.1f} > {gate:g}): the filter had gone astray; "
+                       "taken with its innovation as its spread")  # fmt: skip
+        self._gnss_gated_run = 0
+        self._t_fix_prev = t
+        if n > npos and _nis(H[npos:n], z[npos:n], rv[npos:n], self.P) > gate:
+            var_v[:] = np.nan  # a velocity jump: the position alone
+        g.set(t, anchor, v_anchor, np.where(np.isfinite(r), r, 0.0), var, vel, var_v, arm)
+        span = nav.t_last - self.epochs.t[self._smooth_end - self.epochs.offset]
+        self._cut_armed = nav.phase == Phase.MOVING and span >= nav.config.segment_max_s
+        return "used"
+
+    def _align_gnss(self, r, var, arm, gate) -> str:
+        """A fix while aligning: the start position is the fixes' mean less the lever
+        arm (the variance a fix's: their errors are correlated)."""
+        if self._align_fix is not None:
+            s, n, v0 = self._align_fix
+            d = r - s / n
+            ok = np.isfinite(d) & (v0 > 0)
+            if float(np.sum(d[ok] ** 2 / (v0[ok] * (1 + 1 / n)))) > gate:
+                return "gated"
+            self._align_fix = (s + np.where(np.isfinite(r), r, 0.0), n + 1,
+                               np.fmin(v0, var))  # fmt: skip
+        else:
+            self._align_fix = (np.where(np.isfinite(r), r, 0.0), 1, var)
+        self._place_start(arm)
+        return "used"
+
+    def _place_start(self, arm=None) -> None:
+        """The IMU at the aligning fixes' mean less the lever arm (``C_b^f arm``)."""
+        if arm is not None:
+            self._align_arm = arm
+        s, n, var = self._align_fix
+        st = self.nav.state
+        p = s / n - dcm_from_quat(st[Q]) @ self._align_arm
+        known = np.isfinite(var) & (var > 0)
+        st[R] = np.where(known, p, st[R])
+
+    def _anchor_at(self, t: float):
+        """The IMU's position and velocity at ``t`` (<= the last sample) on the current
+        nominal: the state now less the history's velocity integrated from ``t``
+        (trapezoids; the history's own positions jump at each correction)."""
+        st = self.nav.state
+        h = self._hist.view()
+        k = int(np.searchsorted(h[:, H_T], t)) if h.shape[0] else 0
+        if k >= h.shape[0] or t >= st[T]:
+            dt = t - st[T]
+            return st[R] + dt * st[V], st[V].copy()
+        tt, vv = h[k:, H_T], h[k:, H_V]
+        if k > 0:  # the piece from t to the first row at or after it
+            t0, v0 = h[k - 1, H_T], h[k - 1, H_V]
+            u = (t - t0) / (tt[0] - t0) if tt[0] > t0 else 1.0
+            vt = v0 + u * (vv[0] - v0)
+        else:
+            vt = vv[0]
+        tt = np.concatenate([[t], tt])
+        vv = np.vstack([vt, vv])
+        disp = (0.5 * (vv[1:] + vv[:-1]) * np.diff(tt)[:, None]).sum(axis=0)
+        # the correction since the history's last row (an epoch closed at it) too
+        return st[R] - disp - (st[T] - tt[-1]) * st[V], vt + (st[V] - vv[-1])
+
+    def _note(self, text: str) -> None:
+        self._gnss_said += 1
+        if self._gnss_said <= MAX_NOTES:
+            self.nav.problems.append(text)
+
     # ------------------------------------------------------------------ samples
     def run(self, rows: Rows) -> None:
         n = rows.j - rows.i
@@ -186,18 +329,20 @@ class FilterSmoother(Strategy):
             self._eid = np.zeros(self._stat.shape[0])
         self._left = rows.after  # the batch's samples after these
         self._filter(rows.samples, rows.out, rows.flags, rows.sig, self._stat[:n],
-                     self._eid[:n], rows.valid)  # fmt: skip
+                     self._eid[:n], rows.valid, cuts=True)  # fmt: skip
 
     def rerun(self, samples: np.ndarray) -> None:
         n = samples.shape[0]
         self._filter(samples, np.empty((n, strapdown.OUT_COLS)), np.zeros(n, np.uint8),
                      np.empty((n, 2)), np.zeros(n, np.uint8), np.zeros(n))  # fmt: skip
 
-    def _filter(self, samples, out, flags, sig, stat, eid, valid=None) -> None:
+    def _filter(self, samples, out, flags, sig, stat, eid, valid=None, cuts=False) -> None:
         nav = self.nav
         k, n = 0, samples.shape[0]
         m = int(self._cfgv[eskf.C_M])
         phase_ok = nav.phase == Phase.STOPPED
+        cfgv = self._cfgv
+        cfgv[eskf.C_BREAK_GNSS] = 1.0 if self._cut_armed and cuts and not phase_ok else 0.0
         while k < n:
             ep = self.epochs
             ep.reserve((n - k) // m + 2)
@@ -228,6 +373,14 @@ class FilterSmoother(Strategy):
                 # the batch goes on for a while (a file's chunk, not the daemon's read):
                 # smoothed beside the filter, on a core of its own
                 self._smooth_stay(background=n - k + self._left >= BACKGROUND_MIN)
+            elif cfgv[eskf.C_BREAK_GNSS] != 0.0 and ne and ep.upd[ep.n - 1] == eskf.UPD_GNSS:
+                # a bounded span without a stop ends at this fix: its segment smoothed
+                # and published, the samples from here on the next segment
+                cfgv[eskf.C_BREAK_GNSS] = 0.0
+                self._cut_armed = False
+                self._smooth(nav.segment, nav.t_go, float(ep.t[ep.n - 1]),
+                             background=n - k + self._left >= BACKGROUND_MIN)
+                nav.cut(k)
 
     # ------------------------------------------------------------------ phases
     def begin(self, rest: np.ndarray, t_go: float) -> None:
@@ -293,6 +446,15 @@ class FilterSmoother(Strategy):
         self.P = initial_covariance(nav.state[Q], imu, nav.earth.gamma0, max(span, 0.1),
                                     cfg.heading_sigma, cfg.zupt_sigma, cfg.gravity,
                                     body_x=cfg.nhc)  # fmt: skip
+        if self._align_fix is not None:
+            # the start from the fixes (the attitude now levelled): as uncertain as a fix
+            self._place_start()
+            var = self._align_fix[2]
+            for i in range(3):
+                if var[i] > 0:
+                    self.P[DR0 + i, :] = 0.0
+                    self.P[:, DR0 + i] = 0.0
+                    self.P[DR0 + i, DR0 + i] = var[i]
         self._acc = eskf.new_acc()
         self._kx[:] = 0.0
         ep = self.epochs
@@ -435,6 +597,24 @@ class FilterSmoother(Strategy):
             if job.ident is None:  # not started: lazy
                 job.run()
             self.segments += job.result()
+
+
+#: s: a fix older than this behind the last sample is "late" (not taken)
+LATE_S = 2.0
+#: fixes gated in a row after which the filter, not the fixes, is taken to be astray
+GATE_RUN = 5
+#: m/s: a fix's velocity 1-sigma where the receiver gives none
+SIGMA_VEL = 0.1
+#: problems said about the fixes at most (the rest counted by the bridge)
+MAX_NOTES = 5
+
+
+def _nis(H, z, r, P) -> float:
+    """z^T (H P H^T + diag r)^-1 z: the rows' normalised innovation squared."""
+    if not len(z):
+        return 0.0
+    S = H @ P @ H.T + np.diag(r)
+    return float(z @ np.linalg.solve(S, z))
 
 
 #: the largest inflation of the covariance a stay's consistency test applies

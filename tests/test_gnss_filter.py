@@ -1,0 +1,160 @@
+"""GNSS fixes in the filter (strategy "smoother"): position and velocity updates of the
+antenna with its lever arm, the innovation gate, the smoother's pass over them, and the
+paper's method ignoring them (docs/gnss.md)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from daq.post.simulation import stream_survey
+from hal.scenario import Scenario
+from ins.config import NavConfig, Strategy
+
+ARM = (0.3, 0.0, 1.2)
+GYRO = "vibration"  # the ENV-05A: the inertial survey drifts metres, the aided one not
+
+
+class Track:
+    """A sink: time, live and final horizontal positions and the truth's."""
+
+    def __init__(self):
+        self.parts = []
+
+    def rows(self, done, truth):
+        st = done.states
+        self.parts.append(np.column_stack([st.t, st.pos[:, :2], done.pos[:, :2], truth[:, :2]]))
+
+    def errors(self):
+        a = np.concatenate(self.parts)
+        return a[:, 0], np.hypot(*(a[:, 1:3] - a[:, 5:7]).T), np.hypot(*(a[:, 3:5] - a[:, 5:7]).T)
+
+
+def _survey(gnss=True, strategy=Strategy.SMOOTHER, quality="rtk-fixed", outages=((40.0, 60.0),),
+            jump=None, **nav):  # fmt: skip
+    track = Track()
+    cfg = NavConfig(strategy=strategy, max_history=300.0, **nav)
+    g = None
+    if gnss:
+        g = {"quality": quality, "rate_hz": 1.0, "lever_arm": ARM, "outages": list(outages)}
+    if jump is not None:
+        import daq.post.gnssfile as gf
+
+        real = gf.FileFixes.aids
+
+        def aids(self):  # one fix 50 m off to the north: a multipath jump
+            k = jump
+            f = self.fixes[k]
+            self.fixes[k] = f.with_(lat=f.lat + 50.0 / 111_000.0)
+            return real(self)
+
+        gf.FileFixes.aids, restore = aids, real
+    try:
+        _, _, fig = stream_survey(cfg, Scenario(seed=2, gyro=GYRO), gnss=g, sinks=[track])
+    finally:
+        if jump is not None:
+            gf.FileFixes.aids = restore
+    return fig, track
+
+
+@pytest.fixture(scope="module")
+def aided():
+    return _survey()
+
+
+@pytest.fixture(scope="module")
+def unaided():
+    return _survey(gnss=False)
+
+
+def test_rtk_fixes_bound_the_survey_far_below_the_inertial_one(aided, unaided):
+    fig, track = aided
+    t, live, final = track.errors()
+    assert fig["gnss"]["used"] > 80 and fig["gnss"]["gated"] == 0
+    # the paper route (164 m) with a 60 m outage: the end among the fixes again
+    # (measured: 0.026 m against 0.155 m; the live states' largest 0.80 m against 1.20 m)
+    _, live0, final0 = unaided[1].errors()
+    assert final[-1] < 0.06 and final[-1] < final0[-1] / 4
+    assert final.max() < final0.max() / 3
+    # the honest sigma: the end within 3 of its own
+    assert fig["eps_h"] < 3 * fig["sigma_h"] + 0.01
+
+
+def test_the_smoother_spreads_the_fixes_after_the_outage_back_over_it(aided):
+    fig, track = aided
+    ep = fig["_gnss"]
+    t0, t1 = ep.t[~ep.ok].min(), ep.t[~ep.ok].max()
+    t, live, final = track.errors()
+    inside = (t >= t0) & (t <= t1)
+    # the live filter drifts in the outage (0.80 m); the backward pass from the fixes
+    # after it ties both ends (0.08 m; the stops' alone leave 0.43 m: the unaided one)
+    assert final[inside].max() < 0.2 * live[inside].max()
+    assert final[inside].max() < 0.15
+
+
+def test_a_multipath_jump_of_50_m_is_gated_and_counted():
+    fig, track = _survey(outages=(), jump=20)
+    g = fig["gnss"]
+    assert g["gated"] == 1 and g["used"] == g["fixes"] - 1
+    t, live, final = track.errors()
+    assert live.max() < 0.15  # not one sample pulled towards it
+
+
+def test_the_papers_method_ignores_the_fixes_and_says_so_once():
+    fig, track = _survey(strategy=Strategy.STOP_AND_GO)
+    g = fig["gnss"]
+    assert g["used"] == 0 and g["not_used"] == g["fixes"]
+    said = [p for p in fig["problems"] if "not used by strategy 'stop-and-go'" in p]
+    assert len(said) == 1
+
+
+def test_the_fixes_give_the_start_where_the_origin_is_elsewhere():
+    # every fix 5 m east of where it is (an origin 5 m off): the start follows them
+    from daq.post import gnssfile as gf
+
+    real = gf.FileFixes.aids
+
+    def aids(self):
+        self.fixes = [f.with_(lon=f.lon + 5.0 / (111_320.0 * math.cos(math.radians(f.lat))))
+                      for f in self.fixes]  # fmt: skip
+        return real(self)
+
+    gf.FileFixes.aids = aids
+    try:
+        track = Track()
+        _, _, fig = stream_survey(NavConfig(), Scenario(seed=2),
+                                  gnss={"quality": "rtk-fixed", "lever_arm": ARM},
+                                  sinks=[track])  # fmt: skip
+    finally:
+        gf.FileFixes.aids = real
+    a = np.concatenate(track.parts)
+    off = a[:, 3:5] - a[:, 5:7]  # final minus truth: 5 m east is -5 m in Y (west)
+    np.testing.assert_allclose(np.median(off, axis=0), [0.0, -5.0], atol=0.05)
+    assert fig["gnss"]["gated"] == 0
+
+
+def test_a_fix_is_a_measurement_of_the_antenna_with_the_attitude_error():
+    """H of a position row: the lever arm's attitude term, -[(C l) x]; z the antenna's
+    predicted position minus the fix."""
+    from ins.measurements import Gnss
+    from ins.state import DR0, DV0, NX, PHI0, R0, STATE_SIZE, V0, T
+
+    g = Gnss()
+    st = np.zeros(STATE_SIZE)
+    st[T] = 10.0
+    st[V0] = 1.0
+    c = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # heading 90 deg
+    arm = np.array([0.3, 0.0, 1.2])
+    g.set(10.0, st[R0:R0 + 3], st[V0:V0 + 3], [0.0, 0.3, 1.2], [1e-4] * 3, [1.0, 0.0, 0.0],
+          [4e-4] * 3, arm)  # fmt: skip
+    H, z, r = np.zeros((6, NX)), np.zeros(6), np.zeros(6)
+    assert g.predict(st, c, np.zeros(3), H, z, r) == 6
+    np.testing.assert_allclose(z, 0.0, atol=1e-12)  # C l = (0, 0.3, 1.2)
+    np.testing.assert_allclose(H[0, DR0:DR0 + 3], [1, 0, 0])
+    cl = c @ arm
+    skew = np.array([[0, -cl[2], cl[1]], [cl[2], 0, -cl[0]], [-cl[1], cl[0], 0]])
+    np.testing.assert_allclose(H[:3, PHI0:PHI0 + 3], -skew, atol=1e-12)
+    np.testing.assert_allclose(H[3:, DV0:DV0 + 3], np.eye(3))
+    np.testing.assert_allclose(r, [1e-4] * 3 + [4e-4] * 3)
