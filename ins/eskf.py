@@ -146,7 +146,13 @@ C_DYN_X = 9  # 1.0: the body-x column's residuals too (0.0: the DK states estima
 _C_DYN_X = cython.declare(cython.Py_ssize_t, C_DYN_X)
 C_BREAK_GNSS = 10  # 1.0: ``run`` returns right after an epoch that took a GNSS fix
 _C_BREAK_GNSS = cython.declare(cython.Py_ssize_t, C_BREAK_GNSS)
-CFG_SIZE = 11
+# (3 x 3, row-major) the gyros' scale-factor and misalignment residuals squared times the
+# time their error stays correlated (s): the attitude's variance an epoch beyond the
+# white noise is, per body axis i, dt sum_j C_GDYN[i, j] w_j^2 (zero: none, as without
+# GNSS; the strategy sets them once fixes observe what a turn does to the heading)
+C_GDYN0 = 11
+_C_GDYN0 = cython.declare(cython.Py_ssize_t, C_GDYN0)
+CFG_SIZE = 20
 #: a reading within this fraction of its range's end is taken as clipped
 CLIP = 0.99
 _CLIP = cython.declare(cython.double, CLIP)
@@ -158,7 +164,8 @@ _MAX_ROWS = cython.declare(cython.Py_ssize_t, MAX_ROWS)
 # covariance's upper triangle (NP floats)
 TR_C, TR_F, TR_FBX, TR_DT, TR_MFRAC, TR_PARAMS = 0, 9, 12, 13, 14, 15
 TR_QV = TR_PARAMS + _s.EARTH_SIZE  # velocity variance beyond the white noise, (m/s)^2
-TRC = TR_QV + 1  # 29
+TR_QA = TR_QV + 1  # (3) attitude variance per body axis beyond the white noise, rad^2
+TRC = TR_QA + 3  # 32
 # the same as C constants, for the loops that run without the GIL
 _TR_C = cython.declare(cython.Py_ssize_t, TR_C)
 _TR_F = cython.declare(cython.Py_ssize_t, TR_F)
@@ -167,6 +174,7 @@ _TR_DT = cython.declare(cython.Py_ssize_t, TR_DT)
 _TR_MFRAC = cython.declare(cython.Py_ssize_t, TR_MFRAC)
 _TR_PARAMS = cython.declare(cython.Py_ssize_t, TR_PARAMS)
 _TR_QV = cython.declare(cython.Py_ssize_t, TR_QV)
+_TR_QA = cython.declare(cython.Py_ssize_t, TR_QA)
 _TRC = cython.declare(cython.Py_ssize_t, TRC)
 NP = _s.NX * (_s.NX + 1) // 2
 # an epoch's update kinds (recorded per epoch)
@@ -195,14 +203,16 @@ def _dcm(q: cython.double[:], c: cython.double[:, :]) -> cython.int:
 @cython.ccall
 def transition(c: cython.double[:, :], f: cython.double[:], params: cython.double[:],
                noise: cython.double[:], dt: cython.double, mfrac: cython.double,
-               fbx: cython.double, qv: cython.double, phi: cython.double[:, :],
-               qd: cython.double[:, :], work: cython.double[:, :, ::1]) -> cython.int:  # fmt: skip
+               fbx: cython.double, qv: cython.double, qa: cython.double[:],
+               phi: cython.double[:, :], qd: cython.double[:, :],
+               work: cython.double[:, :, ::1]) -> cython.int:  # fmt: skip
     """Phi and Q (NX x NX) of one epoch of length ``dt`` with attitude ``c`` (C_b^f),
     mean fixed-frame specific force ``f`` and mean body-x specific force ``fbx``;
     ``mfrac`` is the fraction of the epoch whose attitude was integrated from the gyros
     (not held at rest); ``qv`` the velocity variance per axis beyond the sensors'
     white noise ((m/s)^2: ``dynamic_qv``'s, the calibration residuals in the
-    manoeuvre and the clipped readings).
+    manoeuvre and the clipped readings); ``qa`` (3) the attitude variance per body axis
+    beyond the gyros' white noise (rad^2: their residuals in a turn, ``C_GDYN``).
     ``work`` (>= 2, NX, NX) is scratch. The smoother rebuilds an
     epoch's with it from what ``record_transition`` kept: anything new it reads must
     be recorded there too."""
@@ -258,15 +268,23 @@ def transition(c: cython.double[:, :], f: cython.double[:], params: cython.doubl
         qd[_DV0 + i, _DV0 + i] += qv
         qd[_DBA0 + i, _DBA0 + i] = noise[_N_BA0 + i] * dt
         qd[_DBG0 + i, _DBG0 + i] = noise[_N_BG0 + i] * dt
+    if qa[0] != 0.0 or qa[1] != 0.0 or qa[2] != 0.0:
+        for i in range(3):
+            for j in range(3):
+                sg = 0.0
+                for k in range(3):
+                    sg += c[i, k] * qa[k] * c[j, k]
+                qd[_PHI0 + i, _PHI0 + j] += sg * mfrac
     return 0
 
 
 @cython.cfunc
 def record_transition(c: cython.double[:, :], f: cython.double[:], params: cython.double[:],
                       dt: cython.double, mfrac: cython.double, fbx: cython.double,
-                      qv: cython.double, tr: cython.double[:]) -> cython.int:  # fmt: skip
+                      qv: cython.double, qa: cython.double[:],
+                      tr: cython.double[:]) -> cython.int:  # fmt: skip
     """What ``transition`` was given, into ``tr`` (TRC): c (9, row-major), f (3),
-    fbx, dt, mfrac, params (13), qv, so that the smoother rebuilds Phi and Q
+    fbx, dt, mfrac, params (13), qv, qa (3), so that the smoother rebuilds Phi and Q
     exactly."""
     for i in range(3):
         for j in range(3):
@@ -276,6 +294,8 @@ def record_transition(c: cython.double[:, :], f: cython.double[:], params: cytho
     for i in range(_EARTH_SIZE):
         tr[_TR_PARAMS + i] = params[i]
     tr[_TR_QV] = qv
+    for i in range(3):
+        tr[_TR_QA + i] = qa[i]
     return 0
 
 
@@ -316,7 +336,8 @@ def rebuild_transition(tr: cython.double[:], noise: cython.double[:], phi: cytho
         for j in range(3):
             cv[i, j] = tr[_TR_C + 3 * i + j]
     transition(cv, tr[_TR_F : _TR_F + 3], tr[_TR_PARAMS:_TR_QV], noise, tr[_TR_DT],
-               tr[_TR_MFRAC], tr[_TR_FBX], tr[_TR_QV], phi, qd, work)  # fmt: skip
+               tr[_TR_MFRAC], tr[_TR_FBX], tr[_TR_QV], tr[_TR_QA : _TR_QA + 3], phi, qd,
+               work)  # fmt: skip
     return 0
 
 
@@ -452,6 +473,7 @@ class Workspace:
     sample: cython.double[:, ::1]
     ref: cython.double[:]  # the detector's rate at rest and the variance of its mean
     var_m: cython.double[:]
+    qa: cython.double[:]  # the epoch's attitude variance beyond the gyros' white noise
     ctx: EpochContext
 
     def __init__(self, state, wb_size: int = 3) -> None:
@@ -473,6 +495,7 @@ class Workspace:
         self.sample = np.empty((1, _s.SAMPLE_COLS))
         self.ref = np.empty(3)
         self.var_m = np.empty(3)
+        self.qa = np.zeros(3)
         self.ctx = EpochContext(state, c, wb, np.zeros(_s.EARTH_SIZE), np.zeros(_s.NOISE_SIZE))
 
 
@@ -520,8 +543,14 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     mfrac = 1.0 - acc[_A_HELD] / cnt
     qv = dynamic_qv(fb, c, params, noise, cfg[_C_DYN], cfg[_C_DYN_X], acc[_A_SAT],
                     cfg[_C_RANGE_A], dt, cnt)  # fmt: skip
-    transition(c, f, params, noise, dt, mfrac, fb[0], qv, phi, qd, work)
-    record_transition(c, f, params, dt, mfrac, fb[0], qv, tr)
+    qa: cython.double[:] = ws.qa
+    for i in range(3):
+        qa[i] = 0.0
+        for k in range(3):
+            qa[i] += cfg[_C_GDYN0 + 3 * i + k] * wb[k] * wb[k]
+        qa[i] *= dt
+    transition(c, f, params, noise, dt, mfrac, fb[0], qv, qa, phi, qd, work)
+    record_transition(c, f, params, dt, mfrac, fb[0], qv, qa, tr)
     propagate(P, phi, qd, work)
     ctx: EpochContext = ws.ctx
     ctx.state, ctx.params, ctx.noise = state, params, noise

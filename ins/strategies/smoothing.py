@@ -142,6 +142,8 @@ class FilterSmoother(Strategy):
         self._align_fix = None  # while aligning: (sum of positions, n, variance) of fixes
         self._align_arm = np.zeros(3)
         self._t_fix_prev = -math.inf  # the latest fix taken, s
+        self._turns_modelled = False
+        self._astray = False  # fixes beyond the gate taken, widened, until one passes
         self._cut_armed = False  # eskf.run returns after a fix: a bounded span may end
         self._gnss_buf = (np.zeros((6, NX)), np.zeros(6), np.zeros(6))  # predict's rows
         self.measurements = self.make_measurements()
@@ -247,25 +249,47 @@ class FilterSmoother(Strategy):
         nis_p = _nis(H[:npos], z[:npos], rv[:npos], self.P)
         if nis_p > gate:
             self._gnss_gated_run += 1
-            if self._gnss_gated_run < GATE_RUN:
+            if self._gnss_gated_run < GATE_RUN and not self._astray:
                 g.drop()
                 return "gated"
             # the filter has gone astray (a long outage beyond its covariance): taken
-            # with the innovation as its spread
+            # with the innovation as its spread, until a fix passes the gate again
             inn = np.zeros(3)
             inn[var > 0] = z[:npos]
             var = var + inn * inn
-            self._note(f"GNSS fix at t={t:.3f} s: {GATE_RUN} fixes in a row beyond the "
-                       f"gate (NIS {nis_p:.1f} > {gate:g}): the filter had gone astray; "
-                       "taken with its innovation as its spread")  # fmt: skip
+            if not self._astray:
+                self._note(f"GNSS fix at t={t:.3f} s: {GATE_RUN} fixes in a row beyond the "
+                           f"gate (NIS {nis_p:.1f} > {gate:g}): the filter had gone astray; "
+                           "the fixes taken with their innovations as their spread until "
+                           "one passes the gate")  # fmt: skip
+            self._astray = True
+        else:
+            self._astray = False
         self._gnss_gated_run = 0
         self._t_fix_prev = t
+        if not self._turns_modelled:
+            self._model_turns()
         if n > npos and _nis(H[npos:n], z[npos:n], rv[npos:n], self.P) > gate:
             var_v[:] = np.nan  # a velocity jump: the position alone
         g.set(t, anchor, v_anchor, np.where(np.isfinite(r), r, 0.0), var, vel, var_v, arm)
         span = nav.t_last - self.epochs.t[self._smooth_end - self.epochs.offset]
         self._cut_armed = nav.phase == Phase.MOVING and span >= nav.config.segment_max_s
         return "used"
+
+    def _model_turns(self) -> None:
+        """From the first fix on, the gyros' scale-factor and misalignment residuals
+        enter the attitude's process noise in proportion to the rate (``eskf.C_GDYN``):
+        without them a MEMS triad's 0.5 % turns a 90 deg bend into 0.45 deg of heading
+        the filter does not know of, and it refuses the fixes that show it. Each bound
+        read as uniform (bound^2 / 3), correlated over ``GYRO_TURN_TAU`` s (a bend)."""
+        self._turns_modelled = True
+        g = self.imu.gyro
+        sf2 = np.square(np.asarray(g.scale_factor, float))
+        m2 = np.square(np.asarray(g.misalignment, float))
+        # error about body axis i per rotation about j: its scale (i == j), else axis i's
+        # misalignment
+        m = np.where(np.eye(3, dtype=bool), sf2[None, :], m2[:, None])
+        self._cfgv[eskf.C_GDYN0 : eskf.C_GDYN0 + 9] = (m / 3.0 * GYRO_TURN_TAU).ravel()
 
     def _align_gnss(self, r, var, arm, gate) -> str:
         """A fix while aligning: the start position is the fixes' mean less the lever
@@ -607,6 +631,8 @@ GATE_RUN = 5
 SIGMA_VEL = 0.1
 #: problems said about the fixes at most (the rest counted by the bridge)
 MAX_NOTES = 5
+#: s: how long a gyro's scale-factor error in a turn stays correlated (about a bend)
+GYRO_TURN_TAU = 10.0
 
 
 def _nis(H, z, r, P) -> float:
