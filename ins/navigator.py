@@ -47,12 +47,16 @@ from .strategies.base import Rows
 MOVING_RATE = math.radians(10.0)
 MOVING_FORCE = 1.0
 MOVING_SHAKE = 0.15
+#: s: a go found from the data (no go marked, GNSS fixes) is this long before the first
+#: sample seen moving (the thresholds above see a start late)
+GO_LEAD = 0.5
 
 
 def fatal_problem(problems: list[str]) -> str | None:
     """The first of a survey's ``problems`` that leaves it without trustworthy
     positions (an alignment too short to level, a survey that never left it although
-    its data moves), or None: a command exits 2 with it."""
+    its data moves), or None: a command exits 2 with it. (A survey without a go whose
+    GNSS fixes are taken goes when it moves: ``Navigator._go_from_motion``.)"""
     for p in problems:
         if (p.startswith("alignment: ") and "align_min" in p) or p.startswith("no go marked"):
             return p
@@ -205,6 +209,9 @@ class Navigator:
                 else:
                     self.to_moving(t_mark)
             i = j
+        if (self.phase == Phase.ALIGN and self.counts.get("gnss_used")
+                and not math.isnan(self._align_motion[0]) and not self._pending):  # fmt: skip
+            self._go_from_motion()
         out = self._out
         return StateBlock(
             out[:n, O_T], out[:n, O_R], out[:n, O_V], out[:n, O_Q],
@@ -430,6 +437,21 @@ class Navigator:
         if verdict == "used":
             self.counts["gnss_used"] = self.counts.get("gnss_used", 0) + 1
         return verdict
+
+    def _go_from_motion(self) -> None:
+        """No go marked, the data moving and GNSS fixes taken while aligning: the
+        survey goes at the motion's start (``GO_LEAD`` s before the first sample seen
+        moving), as a late go mark would, and a note says so. Stops are not needed
+        where fixes come; a mark still may be given after (a stop)."""
+        rest = self.rest.view()
+        if not rest.shape[0]:
+            return
+        first = self._align_motion[0]
+        t = float(max(first - GO_LEAD, rest[0, ST]))
+        self.problems.append(f"go at t={t:.3f} s from the data: no go marked, the platform "
+                             f"moves from t={first:.3f} s and GNSS fixes are taken")  # fmt: skip
+        self.late_go(t)
+        self._expect, self._t_mark = Mark.STOP, t
 
     def cut(self, k: int) -> None:
         """Moving on, the rows being run from row ``k`` on (``Rows``: from ``i + k``) are

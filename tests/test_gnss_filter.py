@@ -158,3 +158,40 @@ def test_a_fix_is_a_measurement_of_the_antenna_with_the_attitude_error():
     np.testing.assert_allclose(H[:3, PHI0:PHI0 + 3], -skew, atol=1e-12)
     np.testing.assert_allclose(H[3:, DV0:DV0 + 3], np.eye(3))
     np.testing.assert_allclose(r, [1e-4] * 3 + [4e-4] * 3)
+
+
+def test_without_marks_the_fixes_carry_the_survey_in_bounded_segments():
+    """No button at all: the survey goes when the data moves (the fixes taken while it
+    stood), and the smoother's segments end at the first fix segment_max_s after the
+    last, not at stops."""
+    from ins.navigator import fatal_problem
+
+    track, spans = Track(), []
+
+    class Segments:
+        def rows(self, done, truth):
+            pass
+
+        def segment(self, seg):
+            spans.append((seg.index, seg.t[0], seg.t[-1]))
+
+    _, _, fig = stream_survey(NavConfig(segment_max_s=30.0), Scenario(interval=None, seed=2),
+                              gnss={"quality": "rtk-fixed", "lever_arm": ARM},
+                              sinks=[track, Segments()], marks=[])  # fmt: skip
+    assert fatal_problem(fig["problems"]) is None
+    assert any(p.startswith("go at t=9.5") and "no go marked" in p for p in fig["problems"])
+    idx = sorted({i for i, _, _ in spans})
+    assert len(idx) >= 4 and idx == list(range(1, len(idx) + 1))
+    for i in idx[:-1]:
+        t0 = min(a for k, a, _ in spans if k == i)
+        t1 = max(b for k, _, b in spans if k == i)
+        assert 30.0 <= t1 - t0 <= 31.5  # the first fix 30 s on
+    t, live, final = track.errors()
+    assert final[t > 10.0].max() < 0.1 and fig["gnss"]["gated"] == 0
+
+
+def test_without_marks_or_fixes_a_moving_survey_is_still_none():
+    from ins.navigator import fatal_problem
+
+    _, _, fig = stream_survey(NavConfig(), Scenario(interval=None, seed=2), marks=[])
+    assert fatal_problem(fig["problems"]).startswith("no go marked")

@@ -149,7 +149,7 @@ def simulate_gnss(nav: NavConfig, sim, quality: str, rate_hz: float = 1.0,
 
 def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
                   auto_marks: bool = False, out=None, gnss=None, sinks=(),
-                  probes=()):  # fmt: skip
+                  probes=(), marks=None):  # fmt: skip
     """``simulate_survey`` and ``summary`` in bounded memory, for a survey of any length:
     the simulator makes it chunk by chunk (``hal.sim.simulate_scenario_chunks``), the
     navigator takes each chunk as it comes (``daq.post.postprocess.navigate_chunks``), and
@@ -158,7 +158,8 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
     receiver's fixes handed to the navigator at their time (``daq.post.gnssfile``), the
     figures' ``gnss`` its counts and ``_gnss`` the epochs. ``sinks``: more of
     ``navigate_chunks``'; ``probes`` [(t, call(nav))]: more aids (a study's look at the
-    navigator at a time). Returns (the simulation's chunks, the marks navigated, the
+    navigator at a time); ``marks``: navigated instead of the simulation's (``[]``: a
+    survey without a button). Returns (the simulation's chunks, the marks navigated, the
     figures)."""
     from daq.post.postprocess import navigate_chunks
     from daq.record.tables import SampleTable, rechunk
@@ -169,7 +170,9 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
     overrides, imu = sensors(nav, scenario)
     sim = simulate_scenario_chunks(scenario, earth=nav.earth(), **overrides)
     nav = nav.replace(imu=imu)
-    if auto_marks:
+    if marks is not None:
+        pass
+    elif auto_marks:
         from ins.stationarity import auto_marks_stream
 
         marks = auto_marks_stream((c.samples for c in sim), nav)
