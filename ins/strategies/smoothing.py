@@ -313,7 +313,7 @@ class FilterSmoother(Strategy):
             self._align_arm = arm
         s, n, var = self._align_fix
         st = self.nav.state
-        p = s / n - dcm_from_quat(st[Q]) @ self._align_arm
+        p = s / n - _rotate(dcm_from_quat(st[Q]), self._align_arm)
         known = np.isfinite(var) & (var > 0)
         st[R] = np.where(known, p, st[R])
 
@@ -336,7 +336,8 @@ class FilterSmoother(Strategy):
             vt = vv[0]
         tt = np.concatenate([[t], tt])
         vv = np.vstack([vt, vv])
-        disp = (0.5 * (vv[1:] + vv[:-1]) * np.diff(tt)[:, None]).sum(axis=0)
+        steps = 0.5 * (vv[1:] + vv[:-1]) * np.diff(tt)[:, None]
+        disp = np.array([math.fsum(steps[:, i]) for i in range(3)])
         # the correction since the history's last row (an epoch closed at it) too
         return st[R] - disp - (st[T] - tt[-1]) * st[V], vt + (st[V] - vv[-1])
 
@@ -633,6 +634,12 @@ SIGMA_VEL = 0.1
 MAX_NOTES = 5
 #: s: how long a gyro's scale-factor error in a turn stays correlated (about a bend)
 GYRO_TURN_TAU = 10.0
+
+
+def _rotate(c, a) -> np.ndarray:
+    """c @ a for a 3 x 3 ``c``, summed in a fixed order: a BLAS product's last bits
+    depend on where its arrays lie in memory, and a replay must give the same bits."""
+    return np.array([c[i, 0] * a[0] + c[i, 1] * a[1] + c[i, 2] * a[2] for i in range(3)])
 
 
 def _nis(H, z, r, P) -> float:
