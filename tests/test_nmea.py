@@ -386,6 +386,42 @@ def test_fixes_nobody_listens_to_are_counted_not_formatted():
     assert srv.stats["unheard"] == 10
 
 
+def test_gga_says_the_receivers_quality_while_fixes_aid_and_6_in_an_outage():
+    """The pipeline's states with the survey's GNSS beside them: within lost_after of
+    the latest fix the filter took, GGA carries that fix's quality (4: RTK fixed) and
+    RMC its mode (R); after it, 6 and E (dead reckoning); GST the filter's sigma."""
+    from types import SimpleNamespace
+
+    from daq.daemon.nmeaserver import NmeaFeed
+    from daq.outputs.geodesy import Origin
+    from ins.results import StateBlock
+
+    origin = Origin(latitude=35.7, longitude=139.7, height=40.0)
+    n = 250  # 5 s at 50 Hz
+    t = np.arange(n) / 50.0
+    st = StateBlock(t, np.zeros((n, 3)), np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1)),
+                    np.ones(n, np.int32), np.ones(n, np.uint8), np.ones(n, bool),
+                    np.zeros(n, np.uint8), np.full(n, 0.03), np.full(n, 0.05))  # fmt: skip
+    with NmeaServer("tcp://127.0.0.1:0") as srv:
+        client = _connect(srv)
+        feed = NmeaFeed(NmeaConfig(rate_hz=1), origin, srv)
+        feed.aid = SimpleNamespace(last_used=SimpleNamespace(t=1.0, status=3),
+                                   cfg=SimpleNamespace(lost_after=2.0))  # fmt: skip
+        for i in range(0, n, 25):
+            part = StateBlock(*(getattr(st, f)[i:i + 25] for f in StateBlock.__dataclass_fields__))
+            feed.states(part, part.valid, UTC0 + part.t)
+        msgs = [parse(x) for x in _read_lines(client, 25)]
+        client.close()
+    gga = [m for m in msgs if m.sentence_type == "GGA"]
+    rmc = [m for m in msgs if m.sentence_type == "RMC"]
+    gst = [m for m in msgs if m.sentence_type == "GST"]
+    sent = [datetime.combine(date(2024, 7, 1), m.timestamp).timestamp() - UTC0 for m in gga]
+    q = [int(m.gps_qual) for m in gga]
+    assert len(gga) == 5 and q == [4 if s <= 3.0 else 6 for s in sent] and 6 in q and 4 in q
+    assert [m.mode_indicator for m in rmc] == ["R" if x == 4 else "E" for x in q]
+    assert float(gst[0].std_dev_latitude) == pytest.approx(0.03 / math.sqrt(2), abs=1e-3)
+
+
 def test_the_feed_turns_a_batch_of_fixed_frame_samples_into_sentences():
     from daq.daemon.nmeaserver import NmeaFeed
     from daq.outputs.geodesy import Origin, local_to_geodetic

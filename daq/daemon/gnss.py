@@ -87,6 +87,7 @@ class GnssBridge:
         self.counts = {"fixes": 0, "used": 0, "gated": 0, "not_used": 0, "late": 0,
                        "dropped_late": 0, "dropped_ahead": 0, "dropped_early": 0}  # fmt: skip
         self.last: GnssFix | None = None  # the latest fix placed (not dropped)
+        self.last_used: GnssFix | None = None  # the latest fix the navigator took
         self.last_verdict = ""
         self.lost = False
         self._drop_reason = ""  # the reason of the latest drop (one event per run)
@@ -211,6 +212,8 @@ class GnssBridge:
             self.counts["not_used"] += 1
         else:
             self.counts[verdict] += 1
+        if verdict == "used":
+            self.last_used = fix
         if verdict == "gated":
             self._event(f"fix at t={fix.t:.3f} s gated (innovation beyond chi-square "
                         f"{self.cfg.gate_chi2:g}): {self._quality(fix)}", fix.t,

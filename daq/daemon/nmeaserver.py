@@ -303,7 +303,9 @@ class NmeaFeed:
     WGS84 and true course through ``daq.outputs.geodesy`` and sends their sentences to
     ``server``. Returns the number of fixes sent: none while no client is connected
     and there is no pty (counted in ``server.stats["unheard"]``). NMEA needs the origin
-    on the Earth.
+    on the Earth. ``aid``: the survey's GNSS (``daq.daemon.gnss.GnssBridge``, set by the
+    pipeline): a sample within its ``lost_after`` of the latest fix the filter took
+    says that fix's quality in GGA (and RMC's and VTG's mode), else 6 (dead reckoning).
     """
 
     def __init__(self, cfg: NmeaConfig, origin, server: NmeaServer):
@@ -314,10 +316,18 @@ class NmeaFeed:
             )
         self.cfg, self.origin, self.server = cfg, origin, server
         self.gate = RateGate(cfg.rate_hz)
+        self.aid = None
 
     # the pipeline's observer calls (daq.daemon.pipeline): states go out, the rest is not NMEA's
     def states(self, st, valid, utc) -> None:
-        self.feed(utc, st.pos, st.vel, st.sigma_h, st.sigma_v, valid)
+        quality = None
+        used = getattr(self.aid, "last_used", None)
+        if used is not None:
+            from daq.outputs.nmea import quality_of
+
+            aided = np.asarray(st.t) - used.t <= self.aid.cfg.lost_after
+            quality = np.where(aided, quality_of(used.status), 6)
+        self.feed(utc, st.pos, st.vel, st.sigma_h, st.sigma_v, valid, quality)
 
     def segment(self, seg) -> None:
         pass
@@ -325,7 +335,7 @@ class NmeaFeed:
     def known_point(self, name, t, r) -> None:
         pass
 
-    def feed(self, utc, xyz, vel, sigma_h, sigma_v, valid) -> int:
+    def feed(self, utc, xyz, vel, sigma_h, sigma_v, valid, quality=None) -> int:
         picks = self.gate.pick(utc)
         if picks.size == 0:
             if self.server.backlog:  # else nothing to write: clients come at the next fix
@@ -346,11 +356,12 @@ class NmeaFeed:
         sh = np.asarray(sigma_h, float)[picks]
         sv = np.asarray(sigma_v, float)[picks]
         ok = np.asarray(valid, bool)[picks]
+        q = np.full(picks.size, 6) if quality is None else np.asarray(quality)[picks]
         lines = []
         for j in range(picks.size):
             fix = Fix(float(utc[j]), float(lat[j]), float(lon[j]), float(h[j]),
                       float(speed[j]), float(course[j]), float(sh[j]), float(sv[j]),
-                      bool(ok[j]))  # fmt: skip
+                      bool(ok[j]), int(q[j]))  # fmt: skip
             lines += sentences(fix, self.cfg.talker, self.cfg.sentences, self.origin.declination)
         self.server.send(lines)
         return int(picks.size)

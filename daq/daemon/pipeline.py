@@ -128,6 +128,9 @@ class Pipeline:
 
         self.gnss = GnssBridge(gnss or GnssConfig(), self.nav, rate_hz, self.origin,
                                self._gnss_event, self._origin_from_fix)  # fmt: skip
+        for o in self.observers:
+            if hasattr(o, "aid"):  # the NMEA output says what aids the position
+                o.aid = self.gnss
 
     def _next(self, topic: str) -> int:
         s = self.seq[topic]

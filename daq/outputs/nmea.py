@@ -4,16 +4,20 @@ section of the daemon that serves them (``daq.daemon.nmeaserver``).
 insd is an inertial position source, so it says so in the sentences' own terms:
 
 =====  ==========================================================================
-GGA    fix quality 6 ("estimated / dead reckoning") while the position is valid, 0 and
-       empty position fields when not; no satellites (``00``), HDOP empty. Altitude:
+GGA    fix quality 6 ("estimated / dead reckoning") while the position is valid and
+       inertial, 0 and empty position fields when not; while GNSS fixes aid it (the
+       latest taken within ``[gnss] lost_after`` s), the receiver's quality: 1 GPS,
+       2 DGPS, 4 RTK fixed, 5 RTK float (``quality_of``); no satellites (``00``), HDOP
+       empty. Altitude:
        the WGS84 **ellipsoidal** height with geoid separation ``0.0``: insd carries no
        geoid model, so the "above mean sea level" field holds the ellipsoidal height and
        a reader that adds the separation gets the ellipsoidal height back exactly
        (gpsd's ``altHAE``).
 RMC    status ``A`` and FAA mode ``E`` (estimated) while valid, ``V`` and ``N`` when
-       not; magnetic variation from the declination when it is given.
+       not (aided: the receiver's, ``A``, ``D``, ``R``, ``F``); magnetic variation from
+       the declination when it is given.
 VTG    course over ground (true, and magnetic when the declination is given), speed in
-       knots and km/h, mode ``E`` / ``N``.
+       knots and km/h, mode ``E`` / ``N`` (aided: as RMC's).
 GST    1-sigma errors, m: ``sigma_h`` (the root of the two horizontal variances) split
        evenly onto latitude and longitude (``sigma_h / sqrt 2`` each; the filter's
        horizontal error is taken as circular), the same for the ellipse's axes
@@ -55,7 +59,9 @@ class Fix:
     deg; ``h``: ellipsoidal height, m; ``speed``: over ground, m/s; ``course``: over
     ground, deg clockwise from true north (NaN: empty); ``sigma_h``: 1-sigma horizontal
     (root of the north and east variances), m; ``sigma_v``: 1-sigma vertical, m (NaN:
-    empty); ``valid``: the navigator stands by this position.
+    empty); ``valid``: the navigator stands by this position; ``quality``: GGA's fix
+    quality while valid, 6 (estimated: inertial) or, aided by GNSS, the receiver's
+    (``quality_of``).
     """
 
     utc: float
@@ -67,6 +73,18 @@ class Fix:
     sigma_h: float = math.nan
     sigma_v: float = math.nan
     valid: bool = True
+    quality: int = 6
+
+
+#: GGA quality of a receiver's fix by its gpsd status (1 gps, 2 dgps, 3 RTK fixed, 4 RTK
+#: float), and the FAA mode of RMC and VTG by GGA quality
+GGA_QUALITY = {1: 1, 2: 2, 3: 4, 4: 5}
+FAA_MODE = {1: "A", 2: "D", 4: "R", 5: "F", 6: "E"}
+
+
+def quality_of(status: int) -> int:
+    """GGA's quality of a position aided by a fix of gpsd ``status`` (6 if unknown)."""
+    return GGA_QUALITY.get(int(status), 6)
 
 
 def checksum(body: str) -> str:
@@ -122,13 +140,19 @@ def _valid(fix: Fix) -> bool:
     return bool(fix.valid) and _finite(fix.lat) and _finite(fix.lon)
 
 
+def _mode(fix: Fix) -> str:
+    return FAA_MODE.get(fix.quality, "E")
+
+
 def gga(fix: Fix, talker: str = "GN") -> str:
-    """GGA: time, position, quality 6 (estimated) or 0, ellipsoidal height as altitude
+    """GGA: time, position, quality (6 estimated, the receiver's while aided) or 0,
+    ellipsoidal height as altitude
     with geoid separation 0 (see the module's notes)."""
     t = _centiseconds(fix.utc)
     ok = _valid(fix)
     alt = [_num(fix.h, 3), "M", "0.0", "M"] if ok and _finite(fix.h) else ["", "M", "", "M"]
-    fields = [_hhmmss(t), *_position(fix), "6" if ok else "0", "00", "", *alt, "", ""]
+    fields = [_hhmmss(t), *_position(fix), str(fix.quality) if ok else "0", "00", "", *alt,
+              "", ""]  # fmt: skip
     return _sentence(talker, "GGA", fields)
 
 
@@ -144,7 +168,7 @@ def rmc(fix: Fix, talker: str = "GN", declination: float | None = None) -> str:
         _hhmmss(t), "A" if ok else "V", *_position(fix),
         _num(fix.speed * KNOTS_PER_MPS, 3) if ok else "",
         _num(fix.course % 360.0, 2) if ok else "",
-        "" if t is None else f"{t:%d%m%y}", *var, "E" if ok else "N",
+        "" if t is None else f"{t:%d%m%y}", *var, _mode(fix) if ok else "N",
     ]  # fmt: skip
     return _sentence(talker, "RMC", fields)
 
@@ -160,7 +184,8 @@ def vtg(fix: Fix, talker: str = "GN", declination: float | None = None) -> str:
     speed = fix.speed if ok else math.nan
     fields = [
         _num(course, 2), "T", _num(mag, 2), "M",
-        _num(speed * KNOTS_PER_MPS, 3), "N", _num(speed * 3.6, 3), "K", "E" if ok else "N",
+        _num(speed * KNOTS_PER_MPS, 3), "N", _num(speed * 3.6, 3), "K",
+        _mode(fix) if ok else "N",
     ]  # fmt: skip
     return _sentence(talker, "VTG", fields)
 
