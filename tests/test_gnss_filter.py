@@ -195,3 +195,19 @@ def test_without_marks_or_fixes_a_moving_survey_is_still_none():
 
     _, _, fig = stream_survey(NavConfig(), Scenario(interval=None, seed=2), marks=[])
     assert fatal_problem(fig["problems"]).startswith("no go marked")
+
+
+def test_insd_experiment_gnss_prints_the_targets_table(tmp_path, capsys):
+    import json
+
+    from daq.cli import main
+
+    assert main(["experiment", "gnss", "--seeds", "1", "--quiet", "--out", str(tmp_path)]) == 0
+    table = capsys.readouterr().out
+    assert "| rtk-fixed | 155 |" in table and "| 120 | 168 |" in table
+    rows = json.loads((tmp_path / "rows.json").read_text())
+    fog = {r["quality"]: r for r in rows if r["case"] == "fog"}
+    # RTK before and after a 100 m outage: the smoother ties it to a decimetre
+    assert fog["rtk-fixed"]["final_max"] < 0.1 < fog["rtk-fixed"]["live_max"] < 0.5
+    assert fog["gps"]["final_max"] > fog["rtk-fixed"]["final_max"]
+    assert (tmp_path / "summary.md").read_text().startswith("GNSS outage study")

@@ -1,5 +1,5 @@
-"""``insd experiment paper|smoother|instruments``: simulation studies, with their figures;
-``insd experiment real``: insd on public recordings with truth."""
+"""``insd experiment paper|smoother|instruments|gnss``: simulation studies, with their
+figures; ``insd experiment real``: insd on public recordings with truth."""
 
 from __future__ import annotations
 
@@ -96,6 +96,21 @@ def register(sub) -> None:
     i.add_argument("--speed", type=float, default=1.0, help="cruise speed, m/s")
     i.add_argument("--stay", type=float, default=2.0, help="seconds at each stop")
     i.set_defaults(func=instruments_main)
+    g = exp.add_parser(
+        "gnss",
+        help="GNSS fixes bridging an outage: live and smoothed errors in it, against its "
+        "length; the heading the fixes give",
+        description="The trailer at 1.4 m/s with fixes at 1 Hz before and after one "
+        "outage (daq.study.gnss): fog + JA-5V with stops every 10 m (RTK and code fixes, "
+        "100 m of travel), the mems preset rolling through (10, 30, 60, 120 s), the "
+        "heading after 30 m; medians over seeds, printed as a table.",
+    )
+    g.add_argument("--seeds", type=_positive_int, default=3, help="seeds 1..N (default 3)")
+    g.add_argument("--out", metavar="DIR", help="write rows.json and summary.md (and the "
+                   "route of the mems runs) here")  # fmt: skip
+    g.add_argument("--json", action="store_true", help="print the rows as JSON")
+    g.add_argument("--quiet", action="store_true", help="no line per run")
+    g.set_defaults(func=gnss_main)
     _register_real(exp)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -298,4 +313,21 @@ def smoother_main(args: argparse.Namespace) -> int:
         print()
     else:
         print(report(s))
+    return 0
+
+
+def gnss_main(args: argparse.Namespace) -> int:
+    from daq.study.gnss import run_gnss
+
+    out = run_gnss(args.seeds, args.out, progress=not args.quiet)
+    if args.out:
+        with open(os.path.join(args.out, "rows.json"), "w") as f:
+            json.dump(out["rows"], f, indent=1, default=str)
+        with open(os.path.join(args.out, "summary.md"), "w") as f:
+            f.write(out["table"] + "\n")
+    if args.json:
+        json.dump(out["rows"], sys.stdout, indent=1, default=str)
+        print()
+    else:
+        print(out["table"])
     return 0
