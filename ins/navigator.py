@@ -92,6 +92,10 @@ class Navigator:
         self.problems: list[str] = []
         self._next_level = -math.inf
         self._cut_at = -1  # the batch row a strategy's ``cut`` starts the next segment at
+        # (heading rad clockwise from north, its 1-sigma rad, the window's start t0 s and
+        # the velocities at it and at the go, m/s) of an alignment in motion
+        # (``_go_from_motion``), None for one at rest
+        self.motion_align: tuple[float, float] | None = None
         # motion seen while aligning: its first and last sample times, s (a survey that
         # never has a go and moves is no survey: ``finish`` says so)
         self._align_motion = (math.nan, math.nan)
@@ -363,7 +367,8 @@ class Navigator:
         n = rest.shape[0]
         span = float(rest[-1, ST] - rest[0, ST]) if n > 1 else 0.0
         seconds = span * n / (n - 1) if n > 1 else 0.0  # n samples of a period each
-        if n == 0 or (cfg.align_min > 0 and (n < 2 or seconds < cfg.align_min)):
+        moving = self.motion_align is not None
+        if n == 0 or (not moving and cfg.align_min > 0 and (n < 2 or seconds < cfg.align_min)):
             # too few samples to level and to know the biases by: navigated, but flagged
             self.problems.append(
                 f"alignment: {seconds:.2f} s of standstill ({n} samples) before the go at "
@@ -372,7 +377,10 @@ class Navigator:
             if n == 0:
                 self.aligned = False
                 return
-        f_mean = rest[:, SF].mean(axis=0)
+        if moving:
+            f_mean = self._moving_level_force(rest)
+        else:
+            f_mean = rest[:, SF].mean(axis=0)
         fn = float(np.linalg.norm(f_mean))
         # an alignment whose |f| is not within half of standard gravity fails
         if not 0.5 * G0 < fn < 1.5 * G0:
@@ -383,16 +391,33 @@ class Navigator:
             )
             self.aligned, self.align_failed, self.valid = False, True, False
             return
-        q = level(f_mean, math.radians(cfg.heading))
+        q = level(f_mean, self.motion_align[0] if moving else math.radians(cfg.heading))
         if cfg.gravity == Gravity.MEASURED:
             self.earth = self.earth.with_g0(gravity_from_rest(f_mean))
             self.params = self.earth.params()
         self.state[Q] = q
         self.bias = (
             rest_biases(rest, q, self.earth, self.state[R]) if cfg.bias_correction
-            else np.zeros(6)
+            and not moving else np.zeros(6)
         )  # fmt: skip
         self.aligned = True
+
+    def _moving_level_force(self, rest: np.ndarray) -> np.ndarray:
+        """The mean specific force of an alignment in motion's window (from the first
+        aligning fix with a velocity to the go) less its kinematic acceleration, the
+        fixes' change of velocity over it, in body axes by the track's heading (level to
+        first order): what is left is gravity to level on."""
+        heading, _, t0, v0, v1 = self.motion_align
+        k = int(np.searchsorted(rest[:, ST], t0))
+        win = rest[k:] if rest.shape[0] - k > 1 else rest
+        span = float(win[-1, ST] - win[0, ST]) if win.shape[0] > 1 else 0.0
+        f = win[:, SF].mean(axis=0)
+        if span <= 0.0:
+            return f
+        a = (v1 - v0) / span  # fixed frame: X north, Y west, Z up
+        c, s = math.cos(heading), math.sin(heading)
+        # body x forward (cos, -sin, 0), y left (sin, cos, 0), z up
+        return f - np.array([a[0] * c - a[1] * s, a[0] * s + a[1] * c, a[2]])
 
     def relevel(self, min_seconds: float = 0.5) -> bool:
         """Re-level the attitude (roll, pitch; yaw kept) from the standstill so far.
@@ -448,10 +473,33 @@ class Navigator:
             return
         first = self._align_motion[0]
         t = float(max(first - GO_LEAD, rest[0, ST]))
-        self.problems.append(f"go at t={t:.3f} s from the data: no go marked, the platform "
-                             f"moves from t={first:.3f} s and GNSS fixes are taken")  # fmt: skip
+        still = t - float(rest[0, ST])
+        if self.config.align_min > 0 and still < self.config.align_min:
+            # no standstill to align on: in motion, at a fix whose track gives the heading
+            track = getattr(self.strategy, "gnss_track", lambda t: None)(float(rest[0, ST]))
+            if track is None:
+                return  # not yet: the fixes' speed must allow it
+            t, heading, sigma, t0, v0, v1 = track
+            if t <= t0 or t < float(rest[0, ST]):
+                return
+            self.problems.append(
+                f"alignment in motion at t={t:.3f} s: no standstill ({still:.2f} s before "
+                f"the motion from t={first:.3f} s); levelled from the accelerometers, "
+                f"heading {math.degrees(heading) % 360.0:.2f} deg from the GNSS track "
+                f"(1-sigma {math.degrees(sigma):.2f} deg), no biases from rest")  # fmt: skip
+            self.motion_align = (heading, sigma, t0, np.asarray(v0), np.asarray(v1))
+        else:
+            self.problems.append(f"go at t={t:.3f} s from the data: no go marked, the "
+                                 f"platform moves from t={first:.3f} s and GNSS fixes are "
+                                 "taken")  # fmt: skip
         self.late_go(t)
         self._expect, self._t_mark = Mark.STOP, t
+
+    @property
+    def align_moving(self) -> bool:
+        """Aligning, and the data has shown motion already (a survey that may go in
+        motion: ``_go_from_motion``)."""
+        return self.phase == Phase.ALIGN and not math.isnan(self._align_motion[0])
 
     def cut(self, k: int) -> None:
         """Moving on, the rows being run from row ``k`` on (``Rows``: from ``i + k``) are

@@ -211,3 +211,34 @@ def test_insd_experiment_gnss_prints_the_targets_table(tmp_path, capsys):
     assert fog["rtk-fixed"]["final_max"] < 0.1 < fog["rtk-fixed"]["live_max"] < 0.5
     assert fog["gps"]["final_max"] > fog["rtk-fixed"]["final_max"]
     assert (tmp_path / "summary.md").read_text().startswith("GNSS outage study")
+
+
+def test_a_survey_that_starts_rolling_aligns_in_motion_on_the_gnss_track():
+    """No standstill, no marks, and the configured heading 90 deg off: levelled from the
+    accelerometers less the fixes' change of velocity, the heading from the track once
+    the speed allows (its sigma the Doppler's over the speed), the biases not from
+    rest; RTK fixes then carry it."""
+    import re
+
+    track = Track()
+    _, _, fig = stream_survey(NavConfig(heading=90.0), Scenario(interval=None, align=0.0, seed=2),
+                              gnss={"quality": "rtk-fixed", "lever_arm": ARM}, sinks=[track],
+                              marks=[])  # fmt: skip
+    (said,) = [p for p in fig["problems"] if p.startswith("alignment in motion at t=")]
+    heading, sigma = map(float, re.search(r"heading ([\d.]+) deg .*1-sigma ([\d.]+) deg",
+                                          said).groups())  # fmt: skip
+    truth = 0.0  # the paper route starts heading north
+    err = (heading - truth + 180.0) % 360.0 - 180.0
+    assert abs(err) < 3 * sigma and sigma < 3.0
+    t, live, final = track.errors()
+    assert fig["gnss"]["gated"] == 0
+    assert final[t > 5.0].max() < 0.1 and live[t > 5.0].max() < 0.4
+
+
+def test_alignment_in_motion_waits_for_rtk_grade_fixes():
+    from ins.navigator import fatal_problem
+
+    _, _, fig = stream_survey(NavConfig(), Scenario(interval=None, align=0.0, seed=2),
+                              gnss={"quality": "gps", "lever_arm": ARM}, marks=[])
+    assert any(p.startswith("alignment in motion needs RTK-grade") for p in fig["problems"])
+    assert fatal_problem(fig["problems"]).startswith("no go marked")

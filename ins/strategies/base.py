@@ -18,13 +18,17 @@ What the navigator asks of a strategy (``Strategy``; the defaults are below):
   (``"ignored"`` unless ``takes_gnss``, said once in ``problems``);
 - ``finish()``: the survey is over; ``pop_segments()``: the corrected segments made
   since the last call;
+- ``gnss_track(t_from)`` where it has one: the heading the aligning fixes' track
+  gives, for an alignment in motion (``Navigator._go_from_motion``);
 - and what it is (class attributes): ``name`` (its ``ins.config.Strategy``),
   ``holds_at_rest``, ``refines_marks``, ``takes_known_points``, ``takes_gnss``.
 
 What a strategy may use of the navigator (public, and nothing else):
 
 - to read: ``config``, ``earth``, ``params`` (``Earth.params()``), ``rate_hz``,
-  ``sample_rate()``, ``phase``, ``segment``, ``t_go``, ``t_last``, ``align_failed``;
+  ``sample_rate()``, ``phase``, ``segment``, ``t_go``, ``t_last``, ``align_failed``,
+  ``align_moving`` (aligning, and the data already moves) and ``motion_align`` (an
+  alignment in motion's heading, its sigma and its window, or None);
 - to read and change: ``state`` (the strap-down state, slots in ``ins.state``),
   ``bias`` (6: ``ins.state.BA``, ``BG``), ``valid``, ``rest`` (the current stay's
   accepted samples, an ``ins.buffers.RowBuffer``), ``problems`` (notes for the

@@ -59,6 +59,7 @@ from ..state import (
     DR,
     DR0,
     DV,
+    DV0,
     H_EID,
     H_R,
     H_T,
@@ -141,6 +142,10 @@ class FilterSmoother(Strategy):
         self._gnss_said = 0  # problems said about fixes (a few, then counted)
         self._align_fix = None  # while aligning: (sum of positions, n, variance) of fixes
         self._align_arm = np.zeros(3)
+        self._align_track = None  # (t, velocity, its 1-sigma) of the track's fix
+        self._align_vel: list = []  # (t, velocity, its 1-sigma) of the aligning fixes
+        self._align_sh = math.inf  # the latest aligning fix's horizontal 1-sigma, m
+        self._said_motion = False
         self._t_fix_prev = -math.inf  # the latest fix taken, s
         self._turns_modelled = False
         self._astray = False  # fixes beyond the gate taken, widened, until one passes
@@ -220,7 +225,7 @@ class FilterSmoother(Strategy):
         if not (np.all(np.isfinite(r[:2])) and np.all(var[:2] > 0)):
             raise ValueError("gnss fix: the horizontal position and its sigma must be finite")
         if nav.phase == Phase.ALIGN:
-            verdict = self._align_gnss(r, var, arm, gate)
+            verdict = self._align_gnss(r, var, arm, gate, t, v, sigma_vel)
             if verdict == "used":
                 self._t_fix_prev = t
             return verdict
@@ -291,9 +296,30 @@ class FilterSmoother(Strategy):
         m = np.where(np.eye(3, dtype=bool), sf2[None, :], m2[:, None])
         self._cfgv[eskf.C_GDYN0 : eskf.C_GDYN0 + 9] = (m / 3.0 * GYRO_TURN_TAU).ravel()
 
-    def _align_gnss(self, r, var, arm, gate) -> str:
+    def _align_gnss(self, r, var, arm, gate, t, v=None, sigma_vel=None) -> str:
         """A fix while aligning: the start position is the fixes' mean less the lever
-        arm (the variance a fix's: their errors are correlated)."""
+        arm (the variance a fix's: their errors are correlated). While the platform
+        already moves (no standstill: an alignment in motion), the latest fix is the
+        start, and its velocity the track (``gnss_track``)."""
+        if v is not None:  # the aligning fixes' velocities: the track and the window's change
+            vel = np.asarray(v, float).reshape(3)
+            sv = SIGMA_VEL if sigma_vel is None else float(np.max(sigma_vel))
+            if np.all(np.isfinite(vel[:2])):
+                self._align_vel.append((t, np.where(np.isfinite(vel), vel, 0.0), sv))
+                del self._align_vel[:-TRACK_KEEP]
+        if self.nav.align_moving:
+            self._align_fix = (np.where(np.isfinite(r), r, 0.0), 1, var)
+            self._place_start(arm)
+            sh = math.sqrt(float(var[0] + var[1]))
+            if sh > MOTION_ALIGN_SIGMA and not self._said_motion:
+                self._said_motion = True
+                self.nav.problems.append(
+                    f"alignment in motion needs RTK-grade fixes (sigma_h <= "
+                    f"{MOTION_ALIGN_SIGMA:g} m; these {sh:.3f} m): without a standstill "
+                    "the gyros' turn-on biases outgrow poorer fixes; the survey waits for "
+                    "a standstill or a go")  # fmt: skip
+            self._align_sh = sh
+            return "used"
         if self._align_fix is not None:
             s, n, v0 = self._align_fix
             d = r - s / n
@@ -306,6 +332,40 @@ class FilterSmoother(Strategy):
             self._align_fix = (np.where(np.isfinite(r), r, 0.0), 1, var)
         self._place_start(arm)
         return "used"
+
+    def gnss_track(self, t_from: float = -math.inf):
+        """(t, heading, sigma, t0, v0, v) once the aligning fixes' track gives the
+        heading within ``TRACK_SIGMA_MAX``: the course (rad clockwise from north, the
+        trailer moving along its body x) of the latest fixes moving at ``TRACK_SPEED``
+        or more (up to ``TRACK_FIXES`` of them, their velocities averaged where their
+        courses agree: a straight start), its 1-sigma (the Doppler's over the speed,
+        and ``TRACK_FLOOR`` for a crab or the lever's turn), the latest fix's time and
+        velocity, and the earliest aligning fix at or after ``t_from`` with its velocity
+        (the window's mean acceleration, which the levelling takes out); or None."""
+        if not self._align_vel or not self._align_sh <= MOTION_ALIGN_SIGMA:
+            return None
+        t, v, sv = self._align_vel[-1]
+        moving = []
+        for x in reversed(self._align_vel[-TRACK_FIXES:]):
+            if not math.hypot(x[1][0], x[1][1]) >= TRACK_SPEED:
+                break
+            moving.append(x)
+        if not moving:
+            return None
+        course = np.array([math.atan2(-x[1][1], x[1][0]) for x in moving])
+        speed = np.array([math.hypot(x[1][0], x[1][1]) for x in moving])
+        one = math.sqrt(2.0) * sv / speed  # each course's 1-sigma, rad
+        dev = np.abs(np.remainder(course - course[0] + math.pi, 2 * math.pi) - math.pi)
+        k = int(np.argmax(dev > 3.0 * one[0] + TRACK_FLOOR)) if np.any(
+            dev > 3.0 * one[0] + TRACK_FLOOR) else len(moving)  # the straight stretch
+        u = np.array([[x[1][0], x[1][1]] for x in moving[:k]]).sum(axis=0)
+        sigma = math.hypot(math.sqrt(2.0) * sv / (float(speed[:k].mean()) * math.sqrt(k)),
+                           TRACK_FLOOR)  # fmt: skip
+        if sigma > TRACK_SIGMA_MAX:
+            return None
+        self._align_track = (t, v, sv)
+        t0, v0, _ = next((x for x in self._align_vel if x[0] >= t_from), self._align_vel[0])
+        return t, math.atan2(-u[1], u[0]), sigma, t0, v0, v
 
     def _place_start(self, arm=None) -> None:
         """The IMU at the aligning fixes' mean less the lever arm (``C_b^f arm``)."""
@@ -471,6 +531,8 @@ class FilterSmoother(Strategy):
         self.P = initial_covariance(nav.state[Q], imu, nav.earth.gamma0, max(span, 0.1),
                                     cfg.heading_sigma, cfg.zupt_sigma, cfg.gravity,
                                     body_x=cfg.nhc)  # fmt: skip
+        if nav.motion_align is not None:
+            self._start_in_motion(span)
         if self._align_fix is not None:
             # the start from the fixes (the attitude now levelled): as uncertain as a fix
             self._place_start()
@@ -488,6 +550,27 @@ class FilterSmoother(Strategy):
         pack_sym(self.P, ep.pf[0])
         ep.dx[0], ep.t[0], ep.upd[0] = 0.0, t_go, 0.0
         ep.n = 1
+
+    def _start_in_motion(self, span: float) -> None:
+        """The filter of an alignment in motion (``Navigator.motion_align``): the
+        velocity the track's, the heading's prior its sigma, the tilt levelled on a
+        moving platform (``MOTION_TILT``), the gyro biases not measured at rest (their
+        turn-on spread)."""
+        nav, P = self.nav, self.P
+        heading, sigma = nav.motion_align[:2]
+        if self._align_track is not None:
+            _, v, sv = self._align_track
+            nav.state[V] = np.where(np.isfinite(v), v, 0.0)
+            for i in range(3):
+                P[DV0 + i, :] = 0.0
+                P[:, DV0 + i] = 0.0
+                P[DV0 + i, DV0 + i] = sv * sv
+        P[PHI0 + 2, :] = 0.0
+        P[:, PHI0 + 2] = 0.0
+        P[PHI0 + 2, PHI0 + 2] = sigma * sigma
+        P[PHI0, PHI0] += MOTION_TILT**2
+        P[PHI0 + 1, PHI0 + 1] += MOTION_TILT**2
+        P[DBG, DBG] = np.diag(self.imu.gyro_bias_var(max(span, 0.1), estimated=False))
 
     # ------------------------------------------------------------------ smoothing
     def _smooth_stay(self, background: bool = False) -> None:
@@ -634,6 +717,25 @@ SIGMA_VEL = 0.1
 MAX_NOTES = 5
 #: s: how long a gyro's scale-factor error in a turn stays correlated (about a bend)
 GYRO_TURN_TAU = 10.0
+#: m/s: the speed from which an aligning fix's velocity gives the heading (its track)
+TRACK_SPEED = 0.5
+#: rad: the track's course against the body's heading beyond the Doppler's noise (a
+#: crab, the lever arm's turn, the IMU's boresight on the trailer)
+TRACK_FLOOR = math.radians(1.0)
+#: rad: 1-sigma of the tilt levelled on a moving platform (what the fixes' velocities
+#: leave of its mean acceleration over the window, 0.1 m/s^2, is 0.6 deg)
+MOTION_TILT = 0.01
+#: the aligning fixes' velocities kept
+TRACK_KEEP = 64
+#: the track's heading is taken once its 1-sigma is within this (rad: 3 deg; a code
+#: fix's Doppler at walking pace needs several fixes of a straight start)
+TRACK_SIGMA_MAX = math.radians(3.0)
+#: the latest moving fixes whose velocities the track averages at most
+TRACK_FIXES = 10
+#: m: an alignment in motion takes fixes this good or better (RTK fixed): with poorer
+#: ones the paper's FOG, its turn-on biases not measured at rest, diverged (DGPS, code)
+#: or strayed 33 m before it recovered (RTK float) on the simulated trailer
+MOTION_ALIGN_SIGMA = 0.1
 
 
 def _rotate(c, a) -> np.ndarray:
