@@ -189,7 +189,8 @@ def test_the_daemon_reads_gpsd_places_the_fixes_in_time_and_replays_them(tmp_pat
     # lost 2 s of samples after the last fix before the outage; regained at the first
     # after it
     t_out = sim.t[~sim.ok]
-    assert t_out[0] + 1.0 <= lost[0]["t"] <= t_out[0] + 2.6
+    # (the last fix's board time is its UTC through the clock fit: within 2 ms of it)
+    assert t_out[0] + 1.0 - 0.002 <= lost[0]["t"] <= t_out[0] + 2.6
     assert t_out[-1] < back[0]["t"] < t_out[-1] + 1.5
     g = st["gnss"]
     assert g["state"] == "connected" and g["mode"] == 3 and g["status"] == 3
