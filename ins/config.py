@@ -186,6 +186,14 @@ class NavConfig(BaseModel):
         "from the estimate in units of its and the estimate's covariance (chi-square, 3 "
         "degrees; 16.27 is 99.9 %) beyond which the point is refused as a blunder, a wrong "
         "name or a typo (smoother; 0: no test)")  # fmt: skip
+    gnss_correlation: float = Field(
+        20.0, ge=0, description="s over which a GNSS fix's error is correlated (multipath, "
+        "the satellites' geometry): a fix taken dt after the previous weighs as one of "
+        "variance sigma^2 (1 + this / dt), so a minute of fixes counts as the few "
+        "independent ones it holds and the covariance stays honest (smoother)")  # fmt: skip
+    segment_max_s: float = Field(
+        60.0, gt=0, description="s: with GNSS fixes and no stop, a segment ends at the "
+        "first fix this long after the last one smoothed (smoother; the memory it holds)")
 
     @model_validator(mode="before")
     @classmethod

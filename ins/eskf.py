@@ -28,7 +28,7 @@ detector is integrated with its attitude held); the covariance is propagated onc
 ``m`` accepted samples (``NavConfig.epoch``, 0.02 s: 10 at 500 Hz) with Phi = I + F dt +
 (F dt)^2 / 2 and Q = G Qc G^T dt (``transition``). At an epoch's close the filter asks
 each of its measurements (``ins.measurements``: ``Zupt``, ``Zaru``, ``KnownPoint``,
-``Nhc``, small pieces behind one interface) for the rows it has for this epoch, takes
+``Nhc``, ``Gnss``, small pieces behind one interface) for the rows it has for this epoch, takes
 them as scalar updates, feeds the estimate back (closed loop) and zeroes it. Each
 epoch's transition inputs (``TRC`` floats), updated covariance (upper triangle, ``NP``)
 and applied correction are recorded for the Rauch-Tung-Striebel smoother
@@ -53,7 +53,7 @@ except ImportError:  # not built and no Cython: the same code runs uncompiled
 if cython.compiled:
     from cython.cimports.ins.detector import Detector
     from cython.cimports.ins.matrix import mm, pack_sym
-    from cython.cimports.ins.measurements import EpochContext, KnownPoint, Measurement
+    from cython.cimports.ins.measurements import EpochContext, Gnss, KnownPoint, Measurement
     from cython.cimports.ins.strapdown import integrate, quat_matrix, quat_product
     from cython.cimports.libc.math import INFINITY, fabs, isfinite, sqrt
 else:
@@ -62,7 +62,7 @@ else:
 
     from .detector import Detector
     from .matrix import mm, pack_sym
-    from .measurements import EpochContext, KnownPoint, Measurement
+    from .measurements import EpochContext, Gnss, KnownPoint, Measurement
     from .strapdown import integrate, quat_matrix, quat_product
 
 NX = _s.NX
@@ -144,7 +144,15 @@ C_DYN = 8  # the dynamic error's variance now, in units of ImuSpec.vector's (1: 
 _C_DYN = cython.declare(cython.Py_ssize_t, C_DYN)
 C_DYN_X = 9  # 1.0: the body-x column's residuals too (0.0: the DK states estimate them)
 _C_DYN_X = cython.declare(cython.Py_ssize_t, C_DYN_X)
-CFG_SIZE = 10
+C_BREAK_GNSS = 10  # 1.0: ``run`` returns right after an epoch that took a GNSS fix
+_C_BREAK_GNSS = cython.declare(cython.Py_ssize_t, C_BREAK_GNSS)
+# (3 x 3, row-major) the gyros' scale-factor and misalignment residuals squared times the
+# time their error stays correlated (s): the attitude's variance an epoch beyond the
+# white noise is, per body axis i, dt sum_j C_GDYN[i, j] w_j^2 (zero: none, as without
+# GNSS; the strategy sets them once fixes observe what a turn does to the heading)
+C_GDYN0 = 11
+_C_GDYN0 = cython.declare(cython.Py_ssize_t, C_GDYN0)
+CFG_SIZE = 20
 #: a reading within this fraction of its range's end is taken as clipped
 CLIP = 0.99
 _CLIP = cython.declare(cython.double, CLIP)
@@ -156,7 +164,8 @@ _MAX_ROWS = cython.declare(cython.Py_ssize_t, MAX_ROWS)
 # covariance's upper triangle (NP floats)
 TR_C, TR_F, TR_FBX, TR_DT, TR_MFRAC, TR_PARAMS = 0, 9, 12, 13, 14, 15
 TR_QV = TR_PARAMS + _s.EARTH_SIZE  # velocity variance beyond the white noise, (m/s)^2
-TRC = TR_QV + 1  # 29
+TR_QA = TR_QV + 1  # (3) attitude variance per body axis beyond the white noise, rad^2
+TRC = TR_QA + 3  # 32
 # the same as C constants, for the loops that run without the GIL
 _TR_C = cython.declare(cython.Py_ssize_t, TR_C)
 _TR_F = cython.declare(cython.Py_ssize_t, TR_F)
@@ -165,10 +174,12 @@ _TR_DT = cython.declare(cython.Py_ssize_t, TR_DT)
 _TR_MFRAC = cython.declare(cython.Py_ssize_t, TR_MFRAC)
 _TR_PARAMS = cython.declare(cython.Py_ssize_t, TR_PARAMS)
 _TR_QV = cython.declare(cython.Py_ssize_t, TR_QV)
+_TR_QA = cython.declare(cython.Py_ssize_t, TR_QA)
 _TRC = cython.declare(cython.Py_ssize_t, TRC)
 NP = _s.NX * (_s.NX + 1) // 2
 # an epoch's update kinds (recorded per epoch)
-UPD_NONE, UPD_REST, UPD_KNOWN = 0.0, 1.0, 2.0
+UPD_NONE, UPD_REST, UPD_KNOWN, UPD_GNSS = 0.0, 1.0, 2.0, 3.0
+_UPD_GNSS = cython.declare(cython.double, UPD_GNSS)
 
 
 def new_acc() -> np.ndarray:
@@ -192,14 +203,16 @@ def _dcm(q: cython.double[:], c: cython.double[:, :]) -> cython.int:
 @cython.ccall
 def transition(c: cython.double[:, :], f: cython.double[:], params: cython.double[:],
                noise: cython.double[:], dt: cython.double, mfrac: cython.double,
-               fbx: cython.double, qv: cython.double, phi: cython.double[:, :],
-               qd: cython.double[:, :], work: cython.double[:, :, ::1]) -> cython.int:  # fmt: skip
+               fbx: cython.double, qv: cython.double, qa: cython.double[:],
+               phi: cython.double[:, :], qd: cython.double[:, :],
+               work: cython.double[:, :, ::1]) -> cython.int:  # fmt: skip
     """Phi and Q (NX x NX) of one epoch of length ``dt`` with attitude ``c`` (C_b^f),
     mean fixed-frame specific force ``f`` and mean body-x specific force ``fbx``;
     ``mfrac`` is the fraction of the epoch whose attitude was integrated from the gyros
     (not held at rest); ``qv`` the velocity variance per axis beyond the sensors'
     white noise ((m/s)^2: ``dynamic_qv``'s, the calibration residuals in the
-    manoeuvre and the clipped readings).
+    manoeuvre and the clipped readings); ``qa`` (3) the attitude variance per body axis
+    beyond the gyros' white noise (rad^2: their residuals in a turn, ``C_GDYN``).
     ``work`` (>= 2, NX, NX) is scratch. The smoother rebuilds an
     epoch's with it from what ``record_transition`` kept: anything new it reads must
     be recorded there too."""
@@ -255,15 +268,23 @@ def transition(c: cython.double[:, :], f: cython.double[:], params: cython.doubl
         qd[_DV0 + i, _DV0 + i] += qv
         qd[_DBA0 + i, _DBA0 + i] = noise[_N_BA0 + i] * dt
         qd[_DBG0 + i, _DBG0 + i] = noise[_N_BG0 + i] * dt
+    if qa[0] != 0.0 or qa[1] != 0.0 or qa[2] != 0.0:
+        for i in range(3):
+            for j in range(3):
+                sg = 0.0
+                for k in range(3):
+                    sg += c[i, k] * qa[k] * c[j, k]
+                qd[_PHI0 + i, _PHI0 + j] += sg * mfrac
     return 0
 
 
 @cython.cfunc
 def record_transition(c: cython.double[:, :], f: cython.double[:], params: cython.double[:],
                       dt: cython.double, mfrac: cython.double, fbx: cython.double,
-                      qv: cython.double, tr: cython.double[:]) -> cython.int:  # fmt: skip
+                      qv: cython.double, qa: cython.double[:],
+                      tr: cython.double[:]) -> cython.int:  # fmt: skip
     """What ``transition`` was given, into ``tr`` (TRC): c (9, row-major), f (3),
-    fbx, dt, mfrac, params (13), qv, so that the smoother rebuilds Phi and Q
+    fbx, dt, mfrac, params (13), qv, qa (3), so that the smoother rebuilds Phi and Q
     exactly."""
     for i in range(3):
         for j in range(3):
@@ -273,6 +294,8 @@ def record_transition(c: cython.double[:, :], f: cython.double[:], params: cytho
     for i in range(_EARTH_SIZE):
         tr[_TR_PARAMS + i] = params[i]
     tr[_TR_QV] = qv
+    for i in range(3):
+        tr[_TR_QA + i] = qa[i]
     return 0
 
 
@@ -313,7 +336,8 @@ def rebuild_transition(tr: cython.double[:], noise: cython.double[:], phi: cytho
         for j in range(3):
             cv[i, j] = tr[_TR_C + 3 * i + j]
     transition(cv, tr[_TR_F : _TR_F + 3], tr[_TR_PARAMS:_TR_QV], noise, tr[_TR_DT],
-               tr[_TR_MFRAC], tr[_TR_FBX], tr[_TR_QV], phi, qd, work)  # fmt: skip
+               tr[_TR_MFRAC], tr[_TR_FBX], tr[_TR_QV], tr[_TR_QA : _TR_QA + 3], phi, qd,
+               work)  # fmt: skip
     return 0
 
 
@@ -449,6 +473,7 @@ class Workspace:
     sample: cython.double[:, ::1]
     ref: cython.double[:]  # the detector's rate at rest and the variance of its mean
     var_m: cython.double[:]
+    qa: cython.double[:]  # the epoch's attitude variance beyond the gyros' white noise
     ctx: EpochContext
 
     def __init__(self, state, wb_size: int = 3) -> None:
@@ -470,6 +495,7 @@ class Workspace:
         self.sample = np.empty((1, _s.SAMPLE_COLS))
         self.ref = np.empty(3)
         self.var_m = np.empty(3)
+        self.qa = np.zeros(3)
         self.ctx = EpochContext(state, c, wb, np.zeros(_s.EARTH_SIZE), np.zeros(_s.NOISE_SIZE))
 
 
@@ -482,7 +508,8 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     """Close the epoch the accumulator ``acc`` holds, ending at sample time ``t``:
     propagate P, take the rows the ``measurements`` have for it, feed the correction
     back, record it (``tr``, ``pf``, ``dx``) and reset the accumulator. Returns the
-    update kind: UPD_REST at rest, UPD_KNOWN with a known point, else UPD_NONE."""
+    update kind: UPD_REST at rest, UPD_KNOWN with a known point or a GNSS fix at rest,
+    UPD_GNSS with a fix while moving, else UPD_NONE."""
     c: cython.double[:, :] = ws.c
     phi: cython.double[:, ::1] = ws.phi
     qd: cython.double[:, ::1] = ws.qd
@@ -516,8 +543,14 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     mfrac = 1.0 - acc[_A_HELD] / cnt
     qv = dynamic_qv(fb, c, params, noise, cfg[_C_DYN], cfg[_C_DYN_X], acc[_A_SAT],
                     cfg[_C_RANGE_A], dt, cnt)  # fmt: skip
-    transition(c, f, params, noise, dt, mfrac, fb[0], qv, phi, qd, work)
-    record_transition(c, f, params, dt, mfrac, fb[0], qv, tr)
+    qa: cython.double[:] = ws.qa
+    for i in range(3):
+        qa[i] = 0.0
+        for k in range(3):
+            qa[i] += cfg[_C_GDYN0 + 3 * i + k] * wb[k] * wb[k]
+        qa[i] *= dt
+    transition(c, f, params, noise, dt, mfrac, fb[0], qv, qa, phi, qd, work)
+    record_transition(c, f, params, dt, mfrac, fb[0], qv, qa, tr)
     propagate(P, phi, qd, work)
     ctx: EpochContext = ws.ctx
     ctx.state, ctx.params, ctx.noise = state, params, noise
@@ -530,6 +563,7 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     n: cython.Py_ssize_t = 0
     i0: cython.Py_ssize_t
     known: cython.bint = False
+    fixed: cython.bint = False
     meas: Measurement
     nis: cython.double
     for m in measurements:
@@ -538,6 +572,8 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
         got: cython.Py_ssize_t = meas.rows(ctx, H, z, r, unit, n)
         if got and isinstance(m, KnownPoint):
             known = True
+        if got and isinstance(m, Gnss):
+            fixed = True
         n += got
         # its rows taken in turn (one after the other: their NIS add up to the
         # vector's), and their consistency counted on the measurement
@@ -556,8 +592,10 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
         apply_correction(state, bias, kx, x)
     upd = UPD_NONE
     if ctx.at_rest:
-        upd = UPD_KNOWN if known else UPD_REST
+        upd = UPD_KNOWN if known or fixed else UPD_REST
         acc[_A_NSTAY] += 1.0
+    elif fixed:
+        upd = _UPD_GNSS
     pack_sym(P, pf)
     for k in range(_NX):
         dx[k] = x[k]
@@ -594,7 +632,8 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
     ``rec_*`` arrays.
     Returns (samples consumed, epochs recorded, samples flagged): it stops early
     right after the epoch at which the stay's count of epochs at rest reaches
-    ``acc[_A_SETTLE]``.
+    ``acc[_A_SETTLE]``, and (``cfg[C_BREAK_GNSS]``) right after one that took a fix
+    while moving.
     """
     m = cfg[_C_M]
     upd: cython.double
@@ -686,5 +725,7 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
         rec_upd[ne] = upd
         ne += 1
         if upd > 0.0 and acc[_A_NSTAY] == acc[_A_SETTLE]:
+            break
+        if upd == _UPD_GNSS and cfg[_C_BREAK_GNSS] != 0.0:
             break
     return i, ne, nflag

@@ -52,12 +52,16 @@ MOVING_SHAKE = 0.15
 # s the data may turn or shake before the first go without a word (a go pressed as the
 # platform starts); longer, the go was pressed late: what moved is not in the survey
 LATE_GO_S = 0.5
+#: s: a go found from the data (no go marked, GNSS fixes) is this long before the first
+#: sample seen moving (the thresholds above see a start late)
+GO_LEAD = 0.5
 
 
 def fatal_problem(problems: list[str]) -> str | None:
     """The first of a survey's ``problems`` that leaves it without trustworthy
     positions (an alignment too short to level, a survey that never left it although
-    its data moves), or None: a command exits 2 with it."""
+    its data moves), or None: a command exits 2 with it. (A survey without a go whose
+    GNSS fixes are taken goes when it moves: ``Navigator._go_from_motion``.)"""
     for p in problems:
         if (p.startswith("alignment: ") and "align_min" in p) or p.startswith("no go marked"):
             return p
@@ -92,6 +96,11 @@ class Navigator:
         self.counts = {"samples": 0, "rejected": 0, "gaps": 0, "marks": 0}
         self.problems: list[str] = []
         self._next_level = -math.inf
+        self._cut_at = -1  # the batch row a strategy's ``cut`` starts the next segment at
+        # (heading rad clockwise from north, its 1-sigma rad, the window's start t0 s and
+        # the velocities at it and at the go, m/s) of an alignment in motion
+        # (``_go_from_motion``), None for one at rest
+        self.motion_align: tuple[float, float] | None = None
         # motion seen while aligning: its first and last sample times, s (a survey that
         # never has a go and moves is no survey: ``finish`` says so)
         self._align_motion = (math.nan, math.nan)
@@ -245,6 +254,9 @@ class Navigator:
                 else:
                     self.to_moving(t_mark)
             i = j
+        if (self.phase == Phase.ALIGN and self.counts.get("gnss_used")
+                and not math.isnan(self._align_motion[0]) and not self._pending):  # fmt: skip
+            self._go_from_motion()
         out = self._out
         return StateBlock(
             out[:n, O_T], out[:n, O_R], out[:n, O_V], out[:n, O_Q],
@@ -277,9 +289,14 @@ class Navigator:
         if self.phase == Phase.ALIGN:
             self.hold(rows)
             self._sig[i:j] = np.nan
+            self._segno[i:j] = self.segment
         else:
+            seg = self.segment
+            self._cut_at = -1
             self.strategy.run(rows)
-        self._segno[i:j] = self.segment
+            self._segno[i:j] = seg
+            if self.segment != seg:  # the strategy cut the segment (``cut``)
+                self._segno[max(self._cut_at, i) : j] = self.segment
         self._phase[i:j] = self.phase
 
     # --- what a strategy does with rows (ins.strategies.base): hold them, or integrate
@@ -416,7 +433,8 @@ class Navigator:
         n = rest.shape[0]
         span = float(rest[-1, ST] - rest[0, ST]) if n > 1 else 0.0
         seconds = span * n / (n - 1) if n > 1 else 0.0  # n samples of a period each
-        if n == 0 or (cfg.align_min > 0 and (n < 2 or seconds < cfg.align_min)):
+        moving = self.motion_align is not None
+        if n == 0 or (not moving and cfg.align_min > 0 and (n < 2 or seconds < cfg.align_min)):
             # too few samples to level and to know the biases by: navigated, but flagged
             self.problems.append(
                 f"alignment: {seconds:.2f} s of standstill ({n} samples) before the go at "
@@ -425,7 +443,10 @@ class Navigator:
             if n == 0:
                 self.aligned = False
                 return
-        f_mean = rest[:, SF].mean(axis=0)
+        if moving:
+            f_mean = self._moving_level_force(rest)
+        else:
+            f_mean = rest[:, SF].mean(axis=0)
         fn = float(np.linalg.norm(f_mean))
         # an alignment whose |f| is not within half of standard gravity fails
         if not 0.5 * G0 < fn < 1.5 * G0:
@@ -436,16 +457,33 @@ class Navigator:
             )
             self.aligned, self.align_failed, self.valid = False, True, False
             return
-        q = level(f_mean, math.radians(cfg.heading))
+        q = level(f_mean, self.motion_align[0] if moving else math.radians(cfg.heading))
         if cfg.gravity == Gravity.MEASURED:
             self.earth = self.earth.with_g0(gravity_from_rest(f_mean))
             self.params = self.earth.params()
         self.state[Q] = q
         self.bias = (
             rest_biases(rest, q, self.earth, self.state[R]) if cfg.bias_correction
-            else np.zeros(6)
+            and not moving else np.zeros(6)
         )  # fmt: skip
         self.aligned = True
+
+    def _moving_level_force(self, rest: np.ndarray) -> np.ndarray:
+        """The mean specific force of an alignment in motion's window (from the first
+        aligning fix with a velocity to the go) less its kinematic acceleration, the
+        fixes' change of velocity over it, in body axes by the track's heading (level to
+        first order): what is left is gravity to level on."""
+        heading, _, t0, v0, v1 = self.motion_align
+        k = int(np.searchsorted(rest[:, ST], t0))
+        win = rest[k:] if rest.shape[0] - k > 1 else rest
+        span = float(win[-1, ST] - win[0, ST]) if win.shape[0] > 1 else 0.0
+        f = win[:, SF].mean(axis=0)
+        if span <= 0.0:
+            return f
+        a = (v1 - v0) / span  # fixed frame: X north, Y west, Z up
+        c, s = math.cos(heading), math.sin(heading)
+        # body x forward (cos, -sin, 0), y left (sin, cos, 0), z up
+        return f - np.array([a[0] * c - a[1] * s, a[0] * s + a[1] * c, a[2]])
 
     def relevel(self, min_seconds: float = 0.5) -> bool:
         """Re-level the attitude (roll, pitch; yaw kept) from the standstill so far.
@@ -497,6 +535,65 @@ class Navigator:
         updates, or a stop not yet made."""
         self.strategy.same_as(stop)
 
+    def gnss_fix(self, t: float, r, sigma, v=None, *, sigma_vel=None, lever_arm,
+                 gate: float) -> str:  # fmt: skip
+        """A GNSS fix of the antenna at ``t`` (s, at or before the last sample): ``r``
+        (3,) m in the fixed frame (``r[2]`` NaN: 2-D), 1-sigma ``sigma`` (3,) m, velocity
+        ``v`` (3,) m/s or None (NaN components not measured) and ``sigma_vel``,
+        ``lever_arm`` (3,) m the antenna in the body frame, ``gate`` the innovation
+        gate's chi-square (3 dof). Returns "used", "gated", "ignored" (the strategy takes
+        no fixes) or "late" (``daq.daemon.gnss.GnssAiding``)."""
+        verdict = self.strategy.gnss_fix(t, r, sigma, v, sigma_vel=sigma_vel,
+                                         lever_arm=lever_arm, gate=gate)  # fmt: skip
+        if verdict == "used":
+            self.counts["gnss_used"] = self.counts.get("gnss_used", 0) + 1
+        return verdict
+
+    def _go_from_motion(self) -> None:
+        """No go marked, the data moving and GNSS fixes taken while aligning: the
+        survey goes at the motion's start (``GO_LEAD`` s before the first sample seen
+        moving), as a late go mark would, and a note says so. Stops are not needed
+        where fixes come; a mark still may be given after (a stop)."""
+        rest = self.rest.view()
+        if not rest.shape[0]:
+            return
+        first = self._align_motion[0]
+        t = float(max(first - GO_LEAD, rest[0, ST]))
+        still = t - float(rest[0, ST])
+        if self.config.align_min > 0 and still < self.config.align_min:
+            # no standstill to align on: in motion, at a fix whose track gives the heading
+            track = getattr(self.strategy, "gnss_track", lambda t: None)(float(rest[0, ST]))
+            if track is None:
+                return  # not yet: the fixes' speed must allow it
+            t, heading, sigma, t0, v0, v1 = track
+            if t <= t0 or t < float(rest[0, ST]):
+                return
+            self.problems.append(
+                f"alignment in motion at t={t:.3f} s: no standstill ({still:.2f} s before "
+                f"the motion from t={first:.3f} s); levelled from the accelerometers, "
+                f"heading {math.degrees(heading) % 360.0:.2f} deg from the GNSS track "
+                f"(1-sigma {math.degrees(sigma):.2f} deg), no biases from rest")  # fmt: skip
+            self.motion_align = (heading, sigma, t0, np.asarray(v0), np.asarray(v1))
+        else:
+            self.problems.append(f"go at t={t:.3f} s from the data: no go marked, the "
+                                 f"platform moves from t={first:.3f} s and GNSS fixes are "
+                                 "taken")  # fmt: skip
+        self.late_go(t)
+        self._expect, self._t_mark = Mark.STOP, t
+
+    @property
+    def align_moving(self) -> bool:
+        """Aligning, and the data has shown motion already (a survey that may go in
+        motion: ``_go_from_motion``)."""
+        return self.phase == Phase.ALIGN and not math.isnan(self._align_motion[0])
+
+    def cut(self, k: int) -> None:
+        """Moving on, the rows being run from row ``k`` on (``Rows``: from ``i + k``) are
+        the next segment (a strategy's bounded span without a stop)."""
+        self._cut_at = self._rows.i + k
+        self.segment += 1
+        self.t_go = self.t_last
+
     def _watch_align_motion(self, samples: np.ndarray, ok: np.ndarray) -> None:
         """Note when samples while aligning show motion: a rate over ``MOVING_RATE``, a
         specific force off gravity by more than ``MOVING_FORCE``, or a batch shaking
@@ -532,7 +629,8 @@ class Navigator:
                 "s) but the survey never left its alignment, no position was navigated: "
                 "mark the stops and goes, use --marks auto, or give GNSS")  # fmt: skip
         open_s = self.t_last - self.t_go
-        if self.phase == Phase.MOVING and open_s > self.OPEN_END_S:
+        aided = self.counts.get("gnss_used", 0) > 0  # the fixes bound what no stop closed
+        if self.phase == Phase.MOVING and open_s > self.OPEN_END_S and not aided:
             self.problems.append(
                 f"the survey ends moving: no stop after the go at t={self.t_go:.3f} s, its "
                 f"last {open_s:.1f} s were never closed by a stop (free-inertial error)")

@@ -87,13 +87,14 @@ class GnssBridge:
         self.counts = {"fixes": 0, "used": 0, "gated": 0, "not_used": 0, "late": 0,
                        "dropped_late": 0, "dropped_ahead": 0, "dropped_early": 0}  # fmt: skip
         self.last: GnssFix | None = None  # the latest fix placed (not dropped)
+        self.last_used: GnssFix | None = None  # the latest fix the navigator took
         self.last_verdict = ""
         self.lost = False
         self._drop_reason = ""  # the reason of the latest drop (one event per run)
         self._last_t = -math.inf  # board time of the latest fix placed
-        take = getattr(nav, "gnss_fix", None)
-        strategy = getattr(nav, "strategy", None)
-        self._takes = take is not None and getattr(strategy, "takes_gnss", True)
+        # a navigator's strategy that takes no fixes says so at the first ("ignored"):
+        # the rest are not offered
+        self._takes = getattr(nav, "gnss_fix", None) is not None
         self.verdicts: list[tuple[float, str]] | None = None  # (t, verdict): tests, replay
 
     @property
@@ -211,6 +212,8 @@ class GnssBridge:
             self.counts["not_used"] += 1
         else:
             self.counts[verdict] += 1
+        if verdict == "used":
+            self.last_used = fix
         if verdict == "gated":
             self._event(f"fix at t={fix.t:.3f} s gated (innovation beyond chi-square "
                         f"{self.cfg.gate_chi2:g}): {self._quality(fix)}", fix.t,

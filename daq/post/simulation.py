@@ -155,20 +155,24 @@ def simulate_gnss(nav: NavConfig, sim, quality: str, rate_hz: float = 1.0,
 
 
 def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
-                  auto_marks: bool = False, out=None, gnss=None,
-                  known_ends: bool = False, stops: bool = False):  # fmt: skip
+                  auto_marks: bool = False, out=None, gnss=None, sinks=(),
+                  probes=(), marks=None, known_ends: bool = False,
+                  stops: bool = False):  # fmt: skip
     """``simulate_survey`` and ``summary`` in bounded memory, for a survey of any length:
     the simulator makes it chunk by chunk (``hal.sim.simulate_scenario_chunks``), the
     navigator takes each chunk as it comes (``daq.post.postprocess.navigate_chunks``), and
     ``out`` (a path) gets :func:`write_csv`'s columns as the samples become final.
     ``gnss``: the keywords of :func:`simulate_gnss` (quality, rate_hz, ...): the
     receiver's fixes handed to the navigator at their time (``daq.post.gnssfile``), the
-    figures' ``gnss`` its counts and ``_gnss`` the epochs. ``known_ends``: the survey
-    starts on its origin and ends on a known point, the last stay (its true position,
-    ``DEFAULT_SIGMA``), and is adjusted as a whole on it (``daq.post.adjust``): the
-    corrected columns are the adjusted trajectory, the figures' ``adjustment`` its
-    stops and closure (``stops``: the stops' figures without the closure too).
-    Returns (the simulation's chunks, the marks navigated, the figures)."""
+    figures' ``gnss`` its counts and ``_gnss`` the epochs. ``sinks``: more of
+    ``navigate_chunks``'; ``probes`` [(t, call(nav))]: more aids (a study's look at the
+    navigator at a time); ``marks``: navigated instead of the simulation's (``[]``: a
+    survey without a button). ``known_ends``: the survey starts on its origin and ends
+    on a known point, the last stay (its true position, ``DEFAULT_SIGMA``), and is
+    adjusted as a whole on it (``daq.post.adjust``): the corrected columns are the
+    adjusted trajectory, the figures' ``adjustment`` its stops and closure (``stops``:
+    the stops' figures without the closure too). Returns (the simulation's chunks, the
+    marks navigated, the figures)."""
     from daq.post.postprocess import navigate_chunks
     from daq.record.tables import SampleTable, rechunk
     from hal.sim import simulate_scenario_chunks
@@ -178,7 +182,9 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
     overrides, imu = sensors(nav, scenario)
     sim = simulate_scenario_chunks(scenario, earth=nav.earth(), **overrides)
     nav = nav.replace(imu=imu)
-    if auto_marks:
+    if marks is not None:
+        pass
+    elif auto_marks:
         from ins.stationarity import auto_marks_stream
 
         marks = auto_marks_stream((c.samples for c in sim), nav)
@@ -192,8 +198,8 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
 
         nav = adjust_config(nav)
         known = {}  # END, filled from the truth when its chunk is made
-        stops = [t for k, t in marks if k == Mark.STOP]
-        t_end = min(stops[-1] + END_SETTLE, sim.duration) if stops else math.nan
+        stop_t = [t for k, t in marks if k == Mark.STOP]
+        t_end = min(stop_t[-1] + END_SETTLE, sim.duration) if stop_t else math.nan
 
     def points(c):
         t = c.samples[:, 0]
@@ -210,7 +216,7 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
                                         extra={"raw": c.samples, "q": c.truth.q})
                             for c in sim), BATCH)  # fmt: skip
 
-    sinks = []
+    sinks = list(sinks)
     if known_ends or stops:
         from daq.post.adjust import StopsSink
 
@@ -218,7 +224,7 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
         sinks.append(adjusted)
     if out is not None:
         sinks.append(_CsvSink(out, marks))
-    aids, fixes, epochs = (), None, None
+    aids, fixes, epochs = list(probes), None, None
     if gnss is not None:
         from daq.post.gnssfile import FileFixes
         from hal.gnss.config import GnssConfig
@@ -230,7 +236,7 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
         fixes = FileFixes(epochs.fixes(), GnssConfig(lever_arm=tuple(g.get("lever_arm",
                                                                             (0, 0, 0)))),
                           origin, sim.rate)  # fmt: skip
-        aids = fixes.aids()
+        aids += fixes.aids()
     summary_ = SimSummarySink(sim.marks, sim.route.length)
     figures, _ = navigate_chunks(chunks(), nav, marks, known, sinks=sinks, summary=summary_,
                                  earth=sim.earth, rate_hz=sim.rate, aids=aids)  # fmt: skip

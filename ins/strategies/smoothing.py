@@ -23,6 +23,13 @@ Rauch-Tung-Striebel smoother over each segment at each stop.
   with 3 degrees. Beyond the gate it is a blunder (a wrong name, a typo) and refused
   with the figures: applied, an update of 100 m against centimetres of covariance
   drives the filter unstable (72 m/s while standing still).
+- A GNSS fix (``gnss_fix``) is a position (and velocity) update of the antenna at the
+  next epoch's close (``ins.measurements.Gnss``: the lever arm, the attitude error, the
+  fix's time), behind a chi-square gate on its innovation; an epoch with a fix is, for
+  the smoother, what a known point's is: the segments since the last fix before an
+  outage are smoothed again and republished when fixes return. While aligning, the fixes
+  give the start position. Where fixes come and no stop does, a segment ends at the
+  first fix ``segment_max_s`` after the last smoothing (memory stays bounded).
 - Real-time states carry the filter's 1-sigma (``sigma_h``, ``sigma_v``).
 - In a long batch (a file's chunk), on more than one core, a stay's smoothing runs on a
   thread of its own while the filter goes on (the compiled smoother lets the GIL go),
@@ -55,7 +62,9 @@ from ..state import (
     DBG,
     DK,
     DR,
+    DR0,
     DV,
+    DV0,
     H_EID,
     H_R,
     H_T,
@@ -69,6 +78,7 @@ from ..state import (
     PHI0,
     PRIMED,
     ST,
+    W_PREV,
     Q,
     R,
     T,
@@ -125,6 +135,7 @@ class FilterSmoother(Strategy):
     name = StrategyName.SMOOTHER
     refines_marks = True
     takes_known_points = True
+    takes_gnss = True
 
     def __init__(self, nav) -> None:
         super().__init__(nav)
@@ -132,6 +143,20 @@ class FilterSmoother(Strategy):
         self.imu = cfg.imu
         self._known = measurements.KnownPoint()
         self._known_untested: tuple | None = None  # (r, sigma) given while moving
+        self._gnss = measurements.Gnss()
+        self._gnss_gated_run = 0  # fixes gated in a row
+        self._gnss_said = 0  # problems said about fixes (a few, then counted)
+        self._align_fix = None  # while aligning: (sum of positions, n, variance) of fixes
+        self._align_arm = np.zeros(3)
+        self._align_track = None  # (t, velocity, its 1-sigma) of the track's fix
+        self._align_vel: list = []  # (t, velocity, its 1-sigma) of the aligning fixes
+        self._align_sh = math.inf  # the latest aligning fix's horizontal 1-sigma, m
+        self._said_motion = False
+        self._t_fix_prev = -math.inf  # the latest fix taken, s
+        self._turns_modelled = False
+        self._astray = False  # fixes beyond the gate taken, widened, until one passes
+        self._cut_armed = False  # eskf.run returns after a fix: a bounded span may end
+        self._gnss_buf = (np.zeros((6, NX)), np.zeros(6), np.zeros(6))  # predict's rows
         self.measurements = self.make_measurements()
         self._nv = self.imu.vector()
         self._cfgv = np.zeros(eskf.CFG_SIZE)  # set at the first go, when the rate is known
@@ -171,7 +196,8 @@ class FilterSmoother(Strategy):
         m = measurements
         self._zupt = m.Zupt(cfg.zupt_sigma, cfg.zupt_lever)
         self._nhc = m.Nhc(cfg.nhc_sigma) if cfg.nhc else None
-        return [self._zupt, m.Zaru(), self._known] + ([self._nhc] if cfg.nhc else [])
+        return [self._zupt, m.Zaru(), self._known] + ([self._nhc] if cfg.nhc else []) + [
+            self._gnss]  # fmt: skip
 
     def consistency(self) -> dict | None:
         """The zero-velocity updates' NIS over the survey so far: per row (about 1
@@ -255,6 +281,208 @@ class FilterSmoother(Strategy):
                 self._stop_at[int(seg.index)] = (np.array(seg.pos[-1], float), sig)
         self.segments += segments
 
+    # ------------------------------------------------------------------ GNSS
+    @property
+    def gnss_used(self) -> int:
+        return self._gnss.used
+
+    def gnss_fix(self, t, r, sigma, v=None, *, sigma_vel=None, lever_arm, gate) -> str:
+        """A fix of the antenna (``ins.navigator.Navigator.gnss_fix``): tested against
+        the filter's prediction now (chi-square ``gate`` on the position's innovation,
+        the velocity's apart: a velocity beyond it is left out) and, passed, an update at
+        the next epoch's close. While aligning it gives the start position (the IMU at
+        the fixes' mean minus the lever arm). ``GATE_RUN`` fixes gated in a row say the
+        filter, not the fixes, has gone astray: the next is taken with its innovation
+        as its spread (a problem says so)."""
+        nav = self.nav
+        r = np.asarray(r, float).reshape(3)
+        var = np.square(np.asarray(sigma, float).reshape(3))
+        var[~np.isfinite(r)] = np.nan
+        arm = np.asarray(lever_arm, float).reshape(3)
+        if not (np.all(np.isfinite(r[:2])) and np.all(var[:2] > 0)):
+            raise ValueError("gnss fix: the horizontal position and its sigma must be finite")
+        if nav.phase == Phase.ALIGN:
+            verdict = self._align_gnss(r, var, arm, gate, t, v, sigma_vel)
+            if verdict == "used":
+                self._t_fix_prev = t
+            return verdict
+        if t < nav.t_last - LATE_S:
+            return "late"
+        # a fix's error is correlated over gnss_correlation s (multipath, the satellites'
+        # geometry): the fixes of that span weigh as about one of independent error
+        dt = t - self._t_fix_prev if t > self._t_fix_prev else math.inf
+        var = var * (1.0 + nav.config.gnss_correlation / dt)
+        anchor, v_anchor = self._anchor_at(t)
+        if v is None:
+            vel, var_v = np.zeros(3), np.full(3, np.nan)
+        else:
+            vel = np.asarray(v, float).reshape(3)
+            sv = np.full(3, SIGMA_VEL) if sigma_vel is None else np.asarray(sigma_vel, float)
+            var_v = np.square(sv) * np.ones(3)
+            var_v[~np.isfinite(vel)] = np.nan
+            vel = np.where(np.isfinite(vel), vel, 0.0)
+        g = self._gnss
+        g.set(t, anchor, v_anchor, np.where(np.isfinite(r), r, 0.0), var, vel, var_v, arm)
+        H, z, rv = self._gnss_buf
+        st = nav.state
+        c = dcm_from_quat(st[Q])
+        n = g.predict(st, c, st[W_PREV], H, z, rv)
+        npos = int(np.count_nonzero(var > 0))
+        nis_p = _nis(H[:npos], z[:npos], rv[:npos], self.P)
+        if nis_p > gate:
+            self._gnss_gated_run += 1
+            if self._gnss_gated_run < GATE_RUN and not self._astray:
+                g.drop()
+                return "gated"
+            # the filter has gone astray (a long outage beyond its covariance): taken
+            # with the innovation as its spread, until a fix passes the gate again
+            inn = np.zeros(3)
+            inn[var > 0] = z[:npos]
+            var = var + inn * inn
+            if not self._astray:
+                self._note(f"GNSS fix at t={t:.3f} s: {GATE_RUN} fixes in a row beyond the "
+                           f"gate (NIS {nis_p:.1f} > {gate:g}): the filter had gone astray; "
+                           "the fixes taken with their innovations as their spread until "
+                           "one passes the gate")  # fmt: skip
+            self._astray = True
+        else:
+            self._astray = False
+        self._gnss_gated_run = 0
+        self._t_fix_prev = t
+        if not self._turns_modelled:
+            self._model_turns()
+        if n > npos and _nis(H[npos:n], z[npos:n], rv[npos:n], self.P) > gate:
+            var_v[:] = np.nan  # a velocity jump: the position alone
+        g.set(t, anchor, v_anchor, np.where(np.isfinite(r), r, 0.0), var, vel, var_v, arm)
+        span = nav.t_last - self.epochs.t[self._smooth_end - self.epochs.offset]
+        self._cut_armed = nav.phase == Phase.MOVING and span >= nav.config.segment_max_s
+        return "used"
+
+    def _model_turns(self) -> None:
+        """From the first fix on, the gyros' scale-factor and misalignment residuals
+        enter the attitude's process noise in proportion to the rate (``eskf.C_GDYN``):
+        without them a MEMS triad's 0.5 % turns a 90 deg bend into 0.45 deg of heading
+        the filter does not know of, and it refuses the fixes that show it. Each bound
+        read as uniform (bound^2 / 3), correlated over ``GYRO_TURN_TAU`` s (a bend)."""
+        self._turns_modelled = True
+        g = self.imu.gyro
+        sf2 = np.square(np.asarray(g.scale_factor, float))
+        m2 = np.square(np.asarray(g.misalignment, float))
+        # error about body axis i per rotation about j: its scale (i == j), else axis i's
+        # misalignment
+        m = np.where(np.eye(3, dtype=bool), sf2[None, :], m2[:, None])
+        self._cfgv[eskf.C_GDYN0 : eskf.C_GDYN0 + 9] = (m / 3.0 * GYRO_TURN_TAU).ravel()
+
+    def _align_gnss(self, r, var, arm, gate, t, v=None, sigma_vel=None) -> str:
+        """A fix while aligning: the start position is the fixes' mean less the lever
+        arm (the variance a fix's: their errors are correlated). While the platform
+        already moves (no standstill: an alignment in motion), the latest fix is the
+        start, and its velocity the track (``gnss_track``)."""
+        if v is not None:  # the aligning fixes' velocities: the track and the window's change
+            vel = np.asarray(v, float).reshape(3)
+            sv = SIGMA_VEL if sigma_vel is None else float(np.max(sigma_vel))
+            if np.all(np.isfinite(vel[:2])):
+                self._align_vel.append((t, np.where(np.isfinite(vel), vel, 0.0), sv))
+                del self._align_vel[:-TRACK_KEEP]
+        if self.nav.align_moving:
+            self._align_fix = (np.where(np.isfinite(r), r, 0.0), 1, var)
+            self._place_start(arm)
+            sh = math.sqrt(float(var[0] + var[1]))
+            if sh > MOTION_ALIGN_SIGMA and not self._said_motion:
+                self._said_motion = True
+                self.nav.problems.append(
+                    f"alignment in motion needs RTK-grade fixes (sigma_h <= "
+                    f"{MOTION_ALIGN_SIGMA:g} m; these {sh:.3f} m): without a standstill "
+                    "the gyros' turn-on biases outgrow poorer fixes; the survey waits for "
+                    "a standstill or a go")  # fmt: skip
+            self._align_sh = sh
+            return "used"
+        if self._align_fix is not None:
+            s, n, v0 = self._align_fix
+            d = r - s / n
+            ok = np.isfinite(d) & (v0 > 0)
+            if float(np.sum(d[ok] ** 2 / (v0[ok] * (1 + 1 / n)))) > gate:
+                return "gated"
+            self._align_fix = (s + np.where(np.isfinite(r), r, 0.0), n + 1,
+                               np.fmin(v0, var))  # fmt: skip
+        else:
+            self._align_fix = (np.where(np.isfinite(r), r, 0.0), 1, var)
+        self._place_start(arm)
+        return "used"
+
+    def gnss_track(self, t_from: float = -math.inf):
+        """(t, heading, sigma, t0, v0, v) once the aligning fixes' track gives the
+        heading within ``TRACK_SIGMA_MAX``: the course (rad clockwise from north, the
+        trailer moving along its body x) of the latest fixes moving at ``TRACK_SPEED``
+        or more (up to ``TRACK_FIXES`` of them, their velocities averaged where their
+        courses agree: a straight start), its 1-sigma (the Doppler's over the speed,
+        and ``TRACK_FLOOR`` for a crab or the lever's turn), the latest fix's time and
+        velocity, and the earliest aligning fix at or after ``t_from`` with its velocity
+        (the window's mean acceleration, which the levelling takes out); or None."""
+        if not self._align_vel or not self._align_sh <= MOTION_ALIGN_SIGMA:
+            return None
+        t, v, sv = self._align_vel[-1]
+        moving = []
+        for x in reversed(self._align_vel[-TRACK_FIXES:]):
+            if not math.hypot(x[1][0], x[1][1]) >= TRACK_SPEED:
+                break
+            moving.append(x)
+        if not moving:
+            return None
+        course = np.array([math.atan2(-x[1][1], x[1][0]) for x in moving])
+        speed = np.array([math.hypot(x[1][0], x[1][1]) for x in moving])
+        one = math.sqrt(2.0) * sv / speed  # each course's 1-sigma, rad
+        dev = np.abs(np.remainder(course - course[0] + math.pi, 2 * math.pi) - math.pi)
+        k = int(np.argmax(dev > 3.0 * one[0] + TRACK_FLOOR)) if np.any(
+            dev > 3.0 * one[0] + TRACK_FLOOR) else len(moving)  # the straight stretch
+        u = np.array([[x[1][0], x[1][1]] for x in moving[:k]]).sum(axis=0)
+        sigma = math.hypot(math.sqrt(2.0) * sv / (float(speed[:k].mean()) * math.sqrt(k)),
+                           TRACK_FLOOR)  # fmt: skip
+        if sigma > TRACK_SIGMA_MAX:
+            return None
+        self._align_track = (t, v, sv)
+        t0, v0, _ = next((x for x in self._align_vel if x[0] >= t_from), self._align_vel[0])
+        return t, math.atan2(-u[1], u[0]), sigma, t0, v0, v
+
+    def _place_start(self, arm=None) -> None:
+        """The IMU at the aligning fixes' mean less the lever arm (``C_b^f arm``)."""
+        if arm is not None:
+            self._align_arm = arm
+        s, n, var = self._align_fix
+        st = self.nav.state
+        p = s / n - _rotate(dcm_from_quat(st[Q]), self._align_arm)
+        known = np.isfinite(var) & (var > 0)
+        st[R] = np.where(known, p, st[R])
+
+    def _anchor_at(self, t: float):
+        """The IMU's position and velocity at ``t`` (<= the last sample) on the current
+        nominal: the state now less the history's velocity integrated from ``t``
+        (trapezoids; the history's own positions jump at each correction)."""
+        st = self.nav.state
+        h = self._hist.view()
+        k = int(np.searchsorted(h[:, H_T], t)) if h.shape[0] else 0
+        if k >= h.shape[0] or t >= st[T]:
+            dt = t - st[T]
+            return st[R] + dt * st[V], st[V].copy()
+        tt, vv = h[k:, H_T], h[k:, H_V]
+        if k > 0:  # the piece from t to the first row at or after it
+            t0, v0 = h[k - 1, H_T], h[k - 1, H_V]
+            u = (t - t0) / (tt[0] - t0) if tt[0] > t0 else 1.0
+            vt = v0 + u * (vv[0] - v0)
+        else:
+            vt = vv[0]
+        tt = np.concatenate([[t], tt])
+        vv = np.vstack([vt, vv])
+        steps = 0.5 * (vv[1:] + vv[:-1]) * np.diff(tt)[:, None]
+        disp = np.array([math.fsum(steps[:, i]) for i in range(3)])
+        # the correction since the history's last row (an epoch closed at it) too
+        return st[R] - disp - (st[T] - tt[-1]) * st[V], vt + (st[V] - vv[-1])
+
+    def _note(self, text: str) -> None:
+        self._gnss_said += 1
+        if self._gnss_said <= MAX_NOTES:
+            self.nav.problems.append(text)
+
     # ------------------------------------------------------------------ samples
     def run(self, rows: Rows) -> None:
         n = rows.j - rows.i
@@ -263,18 +491,20 @@ class FilterSmoother(Strategy):
             self._eid = np.zeros(self._stat.shape[0])
         self._left = rows.after  # the batch's samples after these
         self._filter(rows.samples, rows.out, rows.flags, rows.sig, self._stat[:n],
-                     self._eid[:n], rows.valid)  # fmt: skip
+                     self._eid[:n], rows.valid, cuts=True)  # fmt: skip
 
     def rerun(self, samples: np.ndarray) -> None:
         n = samples.shape[0]
         self._filter(samples, np.empty((n, strapdown.OUT_COLS)), np.zeros(n, np.uint8),
                      np.empty((n, 2)), np.zeros(n, np.uint8), np.zeros(n))  # fmt: skip
 
-    def _filter(self, samples, out, flags, sig, stat, eid, valid=None) -> None:
+    def _filter(self, samples, out, flags, sig, stat, eid, valid=None, cuts=False) -> None:
         nav = self.nav
         k, n = 0, samples.shape[0]
         m = int(self._cfgv[eskf.C_M])
         phase_ok = nav.phase == Phase.STOPPED
+        cfgv = self._cfgv
+        cfgv[eskf.C_BREAK_GNSS] = 1.0 if self._cut_armed and cuts and not phase_ok else 0.0
         while k < n:
             ep = self.epochs
             ep.reserve((n - k) // m + 2)
@@ -305,6 +535,14 @@ class FilterSmoother(Strategy):
                 # the batch goes on for a while (a file's chunk, not the daemon's read):
                 # smoothed beside the filter, on a core of its own
                 self._smooth_stay(background=n - k + self._left >= BACKGROUND_MIN)
+            elif cfgv[eskf.C_BREAK_GNSS] != 0.0 and ne and ep.upd[ep.n - 1] == eskf.UPD_GNSS:
+                # a bounded span without a stop ends at this fix: its segment smoothed
+                # and published, the samples from here on the next segment
+                cfgv[eskf.C_BREAK_GNSS] = 0.0
+                self._cut_armed = False
+                self._smooth(nav.segment, nav.t_go, float(ep.t[ep.n - 1]),
+                             background=n - k + self._left >= BACKGROUND_MIN)
+                nav.cut(k)
 
     # ------------------------------------------------------------------ phases
     def begin(self, rest: np.ndarray, t_go: float) -> None:
@@ -377,6 +615,17 @@ class FilterSmoother(Strategy):
         self.P = initial_covariance(nav.state[Q], imu, nav.earth.gamma0, max(span, 0.1),
                                     cfg.heading_sigma, cfg.zupt_sigma, cfg.gravity,
                                     body_x=cfg.nhc)  # fmt: skip
+        if nav.motion_align is not None:
+            self._start_in_motion(span)
+        if self._align_fix is not None:
+            # the start from the fixes (the attitude now levelled): as uncertain as a fix
+            self._place_start()
+            var = self._align_fix[2]
+            for i in range(3):
+                if var[i] > 0:
+                    self.P[DR0 + i, :] = 0.0
+                    self.P[:, DR0 + i] = 0.0
+                    self.P[DR0 + i, DR0 + i] = var[i]
         self._acc = eskf.new_acc()
         self._kx[:] = 0.0
         ep = self.epochs
@@ -385,6 +634,27 @@ class FilterSmoother(Strategy):
         pack_sym(self.P, ep.pf[0])
         ep.dx[0], ep.t[0], ep.upd[0] = 0.0, t_go, 0.0
         ep.n = 1
+
+    def _start_in_motion(self, span: float) -> None:
+        """The filter of an alignment in motion (``Navigator.motion_align``): the
+        velocity the track's, the heading's prior its sigma, the tilt levelled on a
+        moving platform (``MOTION_TILT``), the gyro biases not measured at rest (their
+        turn-on spread)."""
+        nav, P = self.nav, self.P
+        heading, sigma = nav.motion_align[:2]
+        if self._align_track is not None:
+            _, v, sv = self._align_track
+            nav.state[V] = np.where(np.isfinite(v), v, 0.0)
+            for i in range(3):
+                P[DV0 + i, :] = 0.0
+                P[:, DV0 + i] = 0.0
+                P[DV0 + i, DV0 + i] = sv * sv
+        P[PHI0 + 2, :] = 0.0
+        P[:, PHI0 + 2] = 0.0
+        P[PHI0 + 2, PHI0 + 2] = sigma * sigma
+        P[PHI0, PHI0] += MOTION_TILT**2
+        P[PHI0 + 1, PHI0 + 1] += MOTION_TILT**2
+        P[DBG, DBG] = np.diag(self.imu.gyro_bias_var(max(span, 0.1), estimated=False))
 
     # ------------------------------------------------------------------ smoothing
     def _smooth_stay(self, background: bool = False) -> None:
@@ -528,6 +798,51 @@ class FilterSmoother(Strategy):
             if job.ident is None:  # not started: lazy
                 job.run()
             self._remember(job.result())
+
+
+#: s: a fix older than this behind the last sample is "late" (not taken)
+LATE_S = 2.0
+#: fixes gated in a row after which the filter, not the fixes, is taken to be astray
+GATE_RUN = 5
+#: m/s: a fix's velocity 1-sigma where the receiver gives none
+SIGMA_VEL = 0.1
+#: problems said about the fixes at most (the rest counted by the bridge)
+MAX_NOTES = 5
+#: s: how long a gyro's scale-factor error in a turn stays correlated (about a bend)
+GYRO_TURN_TAU = 10.0
+#: m/s: the speed from which an aligning fix's velocity gives the heading (its track)
+TRACK_SPEED = 0.5
+#: rad: the track's course against the body's heading beyond the Doppler's noise (a
+#: crab, the lever arm's turn, the IMU's boresight on the trailer)
+TRACK_FLOOR = math.radians(1.0)
+#: rad: 1-sigma of the tilt levelled on a moving platform (what the fixes' velocities
+#: leave of its mean acceleration over the window, 0.1 m/s^2, is 0.6 deg)
+MOTION_TILT = 0.01
+#: the aligning fixes' velocities kept
+TRACK_KEEP = 64
+#: the track's heading is taken once its 1-sigma is within this (rad: 3 deg; a code
+#: fix's Doppler at walking pace needs several fixes of a straight start)
+TRACK_SIGMA_MAX = math.radians(3.0)
+#: the latest moving fixes whose velocities the track averages at most
+TRACK_FIXES = 10
+#: m: an alignment in motion takes fixes this good or better (RTK fixed): with poorer
+#: ones the paper's FOG, its turn-on biases not measured at rest, diverged (DGPS, code)
+#: or strayed 33 m before it recovered (RTK float) on the simulated trailer
+MOTION_ALIGN_SIGMA = 0.1
+
+
+def _rotate(c, a) -> np.ndarray:
+    """c @ a for a 3 x 3 ``c``, summed in a fixed order: a BLAS product's last bits
+    depend on where its arrays lie in memory, and a replay must give the same bits."""
+    return np.array([c[i, 0] * a[0] + c[i, 1] * a[1] + c[i, 2] * a[2] for i in range(3)])
+
+
+def _nis(H, z, r, P) -> float:
+    """z^T (H P H^T + diag r)^-1 z: the rows' normalised innovation squared."""
+    if not len(z):
+        return 0.0
+    S = H @ P @ H.T + np.diag(r)
+    return float(z @ np.linalg.solve(S, z))
 
 
 #: the largest inflation of the covariance a stay's consistency test applies
