@@ -540,10 +540,13 @@ def read_toml(path, field: str | None = None) -> dict:
 
 def with_navigation(data: dict, nav: dict) -> dict:
     """A config mapping (``model_dump(mode="json")``) with the navigation fields
-    ``nav`` (``daq.cli.options.given_fields`` of the flags) put over its
-    ``[navigation]``, field by field (a nested table such as ``origin`` merged)."""
+    ``nav`` (``daq.cli.options.nav_fields`` of the flags) put over its
+    ``[navigation]``, field by field (a nested table such as ``origin`` merged; a
+    function of the config's value, such as ``--gyro`` over its ``imu``, applied)."""
     out = {**data, "navigation": dict(data.get("navigation", {}))}
     for k, v in nav.items():
+        if callable(v):
+            v = v(out["navigation"].get(k, NavConfig.model_fields[k].get_default()))
         if isinstance(v, dict):
             out["navigation"][k] = {**out["navigation"].get(k, {}), **v}
         else:

@@ -180,6 +180,10 @@ def test_the_navigation_flags_come_from_the_one_config_definition(capsys):
     (["simulate", "--route", "nope.toml"], "--route", "no such route file"),
     (["simulate", "--latitude", "95"], "--latitude", "less than or equal to 90"),
     (["replay", "x.csv", "--known-points", "nope.toml"], "--known-points", "no such file"),
+    (["replay", "x.csv", "--gyro", "banana"], "--gyro",
+     "not a preset: fog, mems, perfect, tactical, vibration"),
+    (["run", "--accel", "nope"], "--accel", "not a preset: ja5v, mems, perfect, tactical"),
+    (["replay", "x.csv", "--accel", "none.toml"], "--accel", "no such IMU file"),
 ])  # fmt: skip
 def test_a_bad_value_is_refused_at_the_parser_naming_the_flag(capsys, argv, flag, says):
     with pytest.raises(SystemExit) as e:
@@ -420,3 +424,30 @@ def test_simulate_imu_draws_the_sensors_from_that_description(capsys):
     told = run("--imu", "tactical", "--gyro", "fog")
     assert told["gyro"] == "fog" and told["imu"] == "tactical+tactical"
     assert told["eps_h"] != default["eps_h"]
+
+
+def test_gyro_and_accel_describe_each_triad_over_imu_on_replay_and_run(tmp_path, capsys):
+    csv = tmp_path / "run.csv"
+    run_json(capsys, "simulate", "--seed", "5", "--interval", "30", "--json", "--out", str(csv))
+
+    def end(*flags):
+        out = run_json(capsys, "replay", str(csv), "--json", *flags)
+        return out["end_estimate"], out["sigma_h"]
+
+    default = end()
+    assert end("--gyro", "fog", "--accel", "ja5v") == default  # the default's two triads
+    assert end("--imu", "tactical", "--gyro", "fog", "--accel", "ja5v") == default  # over --imu
+    pair = end("--imu", "tactical+fog")
+    assert end("--accel", "tactical") == pair != default  # the default's gyros kept
+    # the daemon: over its config's [navigation.imu], the other triad kept
+    from ins.imupresets import FOG, JA5V, MEMS_GYRO
+
+    assert main(["run", "--gyro", "mems", "--print-config", "--check"]) == 0
+    imu = json.loads(capsys.readouterr().out)["navigation"]["imu"]
+    assert imu["name"] == "ja5v+mems"
+    assert imu["gyro"] == MEMS_GYRO.spec.model_dump(mode="json")
+    assert imu["accel"] == JA5V.spec.model_dump(mode="json")
+    assert main(["run", "--imu", "mems", "--accel", "ja5v", "--gyro", "fog", "--print-config",
+                 "--check"]) == 0  # fmt: skip
+    imu = json.loads(capsys.readouterr().out)["navigation"]["imu"]
+    assert imu["name"] == "ja5v+fog" and imu["gyro"] == FOG.spec.model_dump(mode="json")

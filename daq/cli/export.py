@@ -16,9 +16,8 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from daq.cli.options import OptionError, _messages, given_fields
+from daq.cli.options import OptionError, _messages, nav_fields
 from daq.cli.replay import add_table_arguments, placed
-from ins.config import NavConfig
 
 #: the export's default sample rate, Hz: a point every 14 cm at walking pace, and a
 #: day's survey in a file GIS opens at once (0: every sample)
@@ -95,7 +94,7 @@ def _recording_track(args, src: str, rate):
     if len(dirs) > 1:
         names = ", ".join(d.name for d in dirs[:3]) + (", ..." if len(dirs) > 3 else "")
         raise OptionError(f"{src} holds {len(dirs)} surveys: name one ({names})")
-    given = given_fields(NavConfig, args)
+    given = nav_fields(args)
     place = given.pop("origin", {})
     if given:
         # as insd replay: navigated again with them over the recording's config

@@ -124,13 +124,81 @@ def model_from_args(model: type[BaseModel], args: argparse.Namespace, **extra):
         raise OptionError(_messages(e, "--")) from None
 
 
-def add_nav_arguments(p: argparse.ArgumentParser) -> None:
-    """The navigation flags of ``insd simulate``, ``replay`` and ``run``."""
+def add_nav_arguments(p: argparse.ArgumentParser, triads: bool = False) -> None:
+    """The navigation flags of ``insd simulate``, ``replay`` and ``run``; ``triads``:
+    ``--gyro`` and ``--accel`` too, each triad's description on its own (``simulate``
+    has flags of those names for the sensors it simulates)."""
     add_model_arguments(p, NavConfig, title="navigation", flatten=("origin",))
     p.add_argument("--imu", metavar="FILE.toml|PRESET", type=_imu, dest="imu",
                    default=argparse.SUPPRESS, help="the IMU description (docs/imu.md): an "
                    "IMU TOML file, a preset (mems, tactical, perfect) or accel+gyro presets "
                    "(ja5v+fog, the default)")  # fmt: skip
+    if not triads:
+        return
+    from ins.imupresets import PRESETS
+
+    for kind, what in (("gyro", "gyros"), ("accel", "accelerometers")):
+        p.add_argument(f"--{kind}", metavar="PRESET|FILE.toml", type=_triad(kind),
+                       dest=f"{kind}_triad", default=argparse.SUPPRESS,
+                       help=f"the {what}' description alone, over --imu's (or the default's): "
+                       f"a preset ({', '.join(sorted(PRESETS[kind]))}) or an IMU TOML file "
+                       f"(its [imu.{kind}])")  # fmt: skip
+
+
+def _triad(kind: str):
+    """An argparse ``type``: (the name, the ``kind`` triad's SensorSpec) of a preset or
+    an IMU TOML file; the presets listed when it is neither."""
+    def check(text: str):
+        from hal.imufile import is_spec_file, load_spec
+        from ins.imupresets import PRESETS
+
+        try:
+            if is_spec_file(text):
+                return text, getattr(load_spec(text), kind)
+            if text in PRESETS[kind]:
+                return text, PRESETS[kind][text].spec
+        except (OSError, ValueError) as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not a preset: "
+                                         f"{', '.join(sorted(PRESETS[kind]))}, or an IMU "
+                                         ".toml file")  # fmt: skip
+
+    check.__name__ = kind
+    return check
+
+
+def imu_over(args: argparse.Namespace):
+    """What ``--gyro`` / ``--accel`` make of an IMU description: a function of the
+    description they go over (``--imu``'s when given, else the config's or the default)
+    giving the combined one, named "accel+gyro"; None without either flag."""
+    triads = {k: getattr(args, f"{k}_triad") for k in ("accel", "gyro")
+              if hasattr(args, f"{k}_triad")}  # fmt: skip
+    if not triads:
+        return None
+    from ins.imu import ImuSpec
+
+    def over(base) -> ImuSpec:
+        base = ImuSpec.model_validate(base)
+        a, plus, g = base.name.partition("+")
+        names = {"accel": a, "gyro": g if plus else a}
+        specs = {"accel": base.accel, "gyro": base.gyro}
+        for k, (name, spec) in triads.items():
+            names[k], specs[k] = name, spec
+        rate = None if len(triads) == 2 else base.rate_hz  # informative: the base's
+        return ImuSpec(name=f"{names['accel']}+{names['gyro']}", rate_hz=rate, **specs)
+
+    return over
+
+
+def nav_fields(args: argparse.Namespace) -> dict:
+    """``given_fields(NavConfig, args)``, ``imu`` with ``--gyro`` / ``--accel`` over
+    ``--imu`` or, without it, a function of the config's (``daq.config.with_navigation``
+    applies it)."""
+    nav = given_fields(NavConfig, args)
+    over = imu_over(args)
+    if over is not None:
+        nav["imu"] = over(nav["imu"]) if "imu" in nav else over
+    return nav
 
 
 def _imu(text: str):
@@ -147,6 +215,9 @@ def nav_config(args: argparse.Namespace) -> NavConfig:
     when ``--grid`` is not a grid PROJ knows here or pyproj (the 'grid' extra) is not
     installed: checked at once, as the daemon's config is, not where it is first used."""
     nav = model_from_args(NavConfig, args)
+    over = imu_over(args)
+    if over is not None:
+        nav = nav.replace(imu=over(nav.imu))
     if nav.origin.grid is not None:
         from daq.outputs.geodesy import Origin
 

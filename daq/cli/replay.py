@@ -11,10 +11,9 @@ import argparse
 import os
 import sys
 
-from daq.cli.options import OptionError, add_nav_arguments, given_fields, nav_config
+from daq.cli.options import OptionError, add_nav_arguments, nav_config, nav_fields
 from daq.post.postprocess import navigate_file
 from daq.record.tables import TableError, table_format
-from ins.config import NavConfig
 from ins.marks import MarkError
 from ins.navigator import fatal_problem
 
@@ -129,7 +128,7 @@ def add_table_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--known-points", metavar="FILE.toml", type=_known_points_file,
                    help="control points; the table's 'point' column names the one a stop "
                    "stands on")  # fmt: skip
-    add_nav_arguments(p)
+    add_nav_arguments(p, triads=True)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -244,7 +243,7 @@ def replay_recordings(args: argparse.Namespace) -> int:
         print(f"insd replay: {path} holds {len(dirs)} surveys; --out writes one: name its "
               f"directory ({names})", file=sys.stderr)  # fmt: skip
         return 2
-    nav = given_fields(NavConfig, args)
+    nav = nav_fields(args)
     if nav:
         print(f"insd replay: navigating with {', '.join(sorted(nav))} over the recording's "
               "config: the messages are not the live ones", file=sys.stderr)  # fmt: skip

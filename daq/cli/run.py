@@ -27,7 +27,7 @@ def register(sub) -> None:
     p.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
     from daq.cli.options import add_nav_arguments
 
-    add_nav_arguments(p)  # override the config's [navigation], field by field
+    add_nav_arguments(p, triads=True)  # override the config's [navigation], field by field
     p.set_defaults(func=run)
 
 
@@ -107,11 +107,10 @@ def _gnss_line(g) -> str:
 
 
 def _overrides(cfg, args):
-    from daq.cli.options import given_fields
+    from daq.cli.options import nav_fields
     from daq.config import ConfigError, parse_config, with_navigation
-    from ins.config import NavConfig
 
-    nav = given_fields(NavConfig, args)
+    nav = nav_fields(args)
     if not (args.recordings or args.laps or args.fast or args.fake_button or nav):
         return cfg
     data = with_navigation(cfg.model_dump(mode="json", exclude_unset=False), nav)
