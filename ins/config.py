@@ -162,9 +162,11 @@ class NavConfig(BaseModel):
         True, description="the detector sees turns (the mean rate against the bias "
         "estimate): a platform turned at a stop is not still, and the paper's method "
         "follows the turn (off: the window's variance only, as insd 0.1)")  # fmt: skip
-    detector_threshold: float = Field(
-        30.0, gt=0, description="stationarity detector threshold, in units of the sensors' "
-        "noise variance (about 6 at rest)")  # fmt: skip
+    detector_threshold: float | None = Field(
+        None, gt=0, description="stationarity detector threshold, in units of the sensors' "
+        "noise variance (the statistic is about 6 at rest); none: its quantile at rest "
+        "from the IMU description, scaled by the rest measured at the alignment "
+        "(ins.stationarity.threshold)")  # fmt: skip
     heading_sigma: float = Field(
         0.05, gt=0, description="1-sigma of the initial heading, deg (smoother)")
     nhc: bool = Field(

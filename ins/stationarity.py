@@ -14,14 +14,20 @@ smooth cruise: the detector relies on the road's vibration, as the trailer does.
 - ``auto_marks``: marks from the data alone (``--marks auto``), of a whole array or
   (``auto_marks_stream``) of a survey in chunks.
 
-The threshold is in units of the sensors' noise (``ins.imu.ImuSpec.sample_sigma``);
-onsets are located by backtracking to where the statistic last was below a lower
-threshold (hysteresis), since motion from rest starts gently.
+The threshold is in units of the sensors' noise (``ins.imu.ImuSpec.sample_sigma``):
+unless ``detector_threshold`` is set, the statistic's quantile at rest (``threshold``),
+from the description (each axis's noise, its output filter, the window), and where a
+standstill was measured (the alignment's), with each channel's variance there over the
+described one (``rest_scale``). Onsets are located by backtracking to where the
+statistic last was below a lower threshold (hysteresis), since motion from rest starts
+gently.
 """
 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
+from statistics import NormalDist
 
 import numpy as np
 
@@ -60,6 +66,169 @@ def stationary_stat(samples: np.ndarray, config: NavConfig,
     return out
 
 
+#: the chance that one window of samples at rest reads as motion: the threshold is the
+#: rest statistic's quantile at 1 - this (at 500 Hz a false motion about once in half an
+#: hour of rest, counting every window though they overlap)
+FALSE_MOTION = 1e-6
+#: the measured rest's variance over the described, per channel, is taken within this:
+#: a sensor quieter than its description keeps the description's threshold, and a
+#: standstill noisier than ten times it is no measure of the noise (it moved)
+REST_SCALE = (1.0, 10.0)
+
+
+@lru_cache(maxsize=64)
+def _window_eigen(n: int, rho: float) -> np.ndarray:
+    """The eigenvalues of ``_window_moments``' A S A: the sum of squared deviations of
+    the window is sum_i e_i X_i^2, X_i independent standard normal."""
+    k = np.arange(n)
+    cov = rho ** np.abs(k[:, None] - k[None, :]) if rho > 0.0 else np.eye(n)
+    a = np.eye(n) - 1.0 / n
+    return np.clip(np.linalg.eigvalsh(a @ cov @ a), 0.0, None)
+
+
+@lru_cache(maxsize=64)
+def _window_moments(n: int, rho: float) -> tuple[float, float]:
+    """(mean, variance) of a window's sum of squared deviations from its mean, sum_k
+    (x_k - mean x)^2, for ``n`` samples of unit-variance Gaussian noise with the
+    correlation ``rho`` ^ |i - j| (a first-order output filter, sampled): tr(A S) and
+    2 tr((A S)^2), A the centring matrix."""
+    k = np.arange(n)
+    cov = rho ** np.abs(k[:, None] - k[None, :]) if rho > 0.0 else np.eye(n)
+    m = cov - cov.mean(axis=0, keepdims=True)  # A S
+    return float(np.trace(m)), float(2.0 * np.einsum("ij,ji->", m, m))
+
+
+def _channels(imu, rate_hz: float):
+    """Per channel (ax, ay, az, gx, gy, gz): its variance at rest over the detector's
+    scale (``ImuSpec.sample_sigma``, the triad's largest axis): the in-band noise and
+    the quantisation's step^2 / 12; and its samples' correlation (the output filter's,
+    exp(-2 pi f_c / rate))."""
+    ratio, rho = np.empty(6), np.empty(6)
+    scales = imu.sample_sigma(rate_hz)
+    for i, (s, dens) in enumerate(zip((imu.accel, imu.gyro), imu.densities(), strict=True)):
+        var = np.square(dens) * (math.pi * s.bandwidth if s.bandwidth else rate_hz)
+        if s.resolution:
+            var = var + np.square(np.asarray(s.resolution, float)) / 12.0
+        ratio[3 * i : 3 * i + 3] = var / scales[i] ** 2
+        rho[3 * i : 3 * i + 3] = math.exp(-2.0 * math.pi * s.bandwidth / rate_hz) \
+            if s.bandwidth else 0.0  # fmt: skip
+    return ratio, rho
+
+
+#: the quantile at rest of the lower threshold (the hysteresis of a derived threshold):
+#: above most of the rest, so that an onset backtracks to the rest's last samples
+LOW_QUANTILE = 0.9
+
+
+def threshold(config: NavConfig, rate_hz: float, scale=None) -> float:
+    """The detector's threshold at ``rate_hz``: ``config.detector_threshold`` if set;
+    else the statistic's (1 - FALSE_MOTION) quantile at rest (``rest_quantile``)."""
+    if config.detector_threshold is not None:
+        return float(config.detector_threshold)
+    return rest_quantile(config, rate_hz, 1.0 - FALSE_MOTION, scale)
+
+
+def _chi2_3_sf(x: float) -> float:
+    """The chance that a chi-square of 3 degrees of freedom exceeds ``x``."""
+    return math.erfc(math.sqrt(x / 2.0)) + math.sqrt(2.0 * x / math.pi) * math.exp(-x / 2.0)
+
+
+def turn_ratio(config: NavConfig, gamma: float) -> float:
+    """The turn test's threshold (``ins.detector.window_turn``, a chi-square of 3 degrees
+    of freedom at rest) over the variance test's ``gamma``, the factor its variance at
+    rest is multiplied by so that the one threshold serves both: with a threshold set,
+    1 (both tests at it); derived, the turn statistic's (1 - FALSE_MOTION) quantile
+    over ``gamma``."""
+    if config.detector_threshold is not None:
+        return 1.0
+    lo, hi = 0.0, 200.0
+    for _ in range(60):  # bisection: the survival function falls monotonically
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _chi2_3_sf(mid) > FALSE_MOTION else (lo, mid)
+    return 0.5 * (lo + hi) / gamma
+
+
+def low_threshold(config: NavConfig, rate_hz: float, low_ratio: float = 0.4,
+                  scale=None) -> float:  # fmt: skip
+    """The lower threshold of the refinement's hysteresis: ``low_ratio`` of a threshold
+    set; of a derived one, the statistic's LOW_QUANTILE at rest (``low_ratio`` of it
+    would be under the rest's own values)."""
+    if config.detector_threshold is not None:
+        return low_ratio * float(config.detector_threshold)
+    return rest_quantile(config, rate_hz, LOW_QUANTILE, scale)
+
+
+def rest_quantile(config: NavConfig, rate_hz: float, p: float, scale=None) -> float:
+    """The detector statistic's ``p`` quantile at rest, for the window's samples and the
+    six channels of ``config.imu`` (each its own noise, over the detector's scale, and
+    its output filter's correlation), each channel's variance times ``scale`` (6,: the
+    rest measured over the description, ``rest_scale``; none: 1)."""
+    n = config.samples("detector_window", rate_hz)
+    ratio, rho = _channels(config.imu, rate_hz)
+    if scale is not None:
+        ratio = ratio * np.asarray(scale, float)
+    return _quantile(n, tuple(float(r) for r in ratio),
+                     tuple(round(float(c), 12) for c in rho), float(p))  # fmt: skip
+
+
+@lru_cache(maxsize=256)
+def _quantile(n: int, ratio: tuple, rho: tuple, p: float) -> float:
+    """``rest_quantile``: the statistic at rest is a weighted sum of chi-squares of one
+    degree of freedom, sum_i l_i X_i^2, the l_i each channel's ratio / (n - 1) times the
+    eigenvalues of its window's centred correlation matrix; its quantile by the
+    saddlepoint approximation of the tail (Lugannani and Rice), exact to a few per
+    cent far into the tail where a scaled chi-square of its first two moments falls
+    short."""
+    lam = np.concatenate([r / (n - 1) * _window_eigen(n, c)
+                          for r, c in zip(ratio, rho, strict=True)])  # fmt: skip
+    lam = lam[lam > 1e-12 * lam.max()]
+    mean = float(lam.sum())
+    if abs(p - 0.5) < 1e-9:
+        p += 1e-6  # the approximation's removable singularity at the saddle point 0
+    norm = NormalDist()
+
+    def tail(s: float) -> tuple[float, float]:  # (x, P(X > x)) at the saddle point s
+        d = 1.0 - 2.0 * lam * s
+        x = float(np.sum(lam / d))
+        k = -0.5 * float(np.sum(np.log(d)))
+        k2 = 2.0 * float(np.sum(np.square(lam / d)))
+        w = math.copysign(math.sqrt(max(2.0 * (s * x - k), 0.0)), s)
+        u = s * math.sqrt(k2)
+        if abs(w) < 1e-8 or abs(u) < 1e-8:
+            return x, 0.5
+        return x, 1.0 - norm.cdf(w) + norm.pdf(w) * (1.0 / u - 1.0 / w)
+
+    hi = 0.5 / float(lam.max())  # the cumulant generating function's pole
+    lo = -50.0 / mean
+    for _ in range(200):  # the tail falls as the saddle point rises
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if tail(mid)[1] > 1.0 - p else (lo, mid)
+        if hi - lo < 1e-12 * (abs(lo) + abs(hi)):
+            break
+    return tail(0.5 * (lo + hi))[0]
+
+
+def rest_scale(rest: np.ndarray, config: NavConfig, rate_hz: float) -> np.ndarray | None:
+    """Per channel (6,), the detector windows' variance over ``rest`` (m, 7: samples of
+    a standstill, the alignment's) over what the description expects of them, within
+    REST_SCALE; None when the standstill is shorter than two windows (or holds a
+    non-finite value)."""
+    n = config.samples("detector_window", rate_hz)
+    x = np.asarray(rest, float)[:, ST + 1 : ST + 7]
+    if x.shape[0] < 2 * n or not np.isfinite(x).all():
+        return None
+    x = x - x.mean(axis=0)  # the sums below without the offsets' cancellation
+    c1 = np.concatenate([np.zeros((1, 6)), np.cumsum(x, axis=0)])
+    c2 = np.concatenate([np.zeros((1, 6)), np.cumsum(x * x, axis=0)])
+    s1, s2 = c1[n:] - c1[:-n], c2[n:] - c2[:-n]
+    measured = ((s2 - s1 * s1 / n) / (n - 1)).mean(axis=0)  # each window's variance
+    ratio, rho = _channels(config.imu, rate_hz)
+    sa, sg = config.imu.sample_sigma(rate_hz)
+    unit = np.repeat([sa * sa, sg * sg], 3) * ratio  # each channel's variance
+    expected = unit * np.array([_window_moments(n, round(float(c), 12))[0] for c in rho]) / (n - 1)
+    return np.clip(measured / expected, *REST_SCALE)
+
+
 def still_samples(samples: np.ndarray, config: NavConfig, rate_hz: float,
                   rest_rate=None, bias_var=None) -> np.ndarray:  # fmt: skip
     """Per sample (n,) of ``samples`` (n, 7), whether the trailing detector window
@@ -80,18 +249,24 @@ def still_samples(samples: np.ndarray, config: NavConfig, rate_hz: float,
     return out.view(np.bool_)
 
 
-def detector(config: NavConfig, rate_hz: float, bias_var=None) -> Detector:
+def detector(config: NavConfig, rate_hz: float, bias_var=None, scale=None) -> Detector:
     """The streaming stationarity detector (``ins.detector.Detector``) of ``config`` at
-    ``rate_hz``; with ``bias_var`` (3,: the variance of the gyro bias estimate,
-    (rad/s)^2) it tests the window's mean rate too, against a reference given per
-    batch, its variance at rest the white noise averaged over the window plus that."""
+    ``rate_hz``, its thresholds those of the description and the rest measured
+    (``scale``, ``rest_scale``; none: the description's); with ``bias_var`` (3,: the
+    variance of the gyro bias estimate, (rad/s)^2) it tests the window's mean rate
+    too, against a reference given per batch, its variance at rest the white noise
+    averaged over the window (times the gyros' measured scale) plus that, times
+    ``turn_ratio``."""
     win = config.samples("detector_window", rate_hz)
     sa, sg = config.imu.sample_sigma(rate_hz)
     var_m = None
+    gamma = threshold(config, rate_hz, scale)
     if bias_var is not None:
         dens2 = np.square(config.imu.densities()[1])
-        var_m = dens2 / (win / rate_hz) + np.asarray(bias_var, float)
-    return Detector(win, sa, sg, config.detector_threshold, var_m)
+        if scale is not None:
+            dens2 = dens2 * np.asarray(scale, float)[3:]
+        var_m = (dens2 / (win / rate_hz) + np.asarray(bias_var, float)) * turn_ratio(config, gamma)
+    return Detector(win, sa, sg, gamma, var_m)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -133,13 +308,14 @@ def refine_span(config: NavConfig, dt: float, max_shift=1.0, min_rest=0.5) -> tu
 
 
 def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
-                 low_ratio=0.4):  # fmt: skip
+                 low_ratio=0.4, scale=None):  # fmt: skip
     """Marks moved to the data, and notes on the marks the data contradicts.
 
     A go moves to the sample where motion began (the detector's first persistent
     detection within ``max_shift`` s of the mark, backtracked to where the statistic
-    was last below ``low_ratio * threshold``); a stop to the first sample of a rest
-    of at least ``min_rest`` s within ``max_shift`` s. Only earlier for a go and later
+    was last below the lower threshold); a stop to the first sample of a rest
+    of at least ``min_rest`` s within ``max_shift`` s (the lower threshold:
+    ``low_threshold``). Only earlier for a go and later
     for a stop: a press the data shows inside the motion. A mark with nothing of the
     kind near it is kept as it is and noted; one whose refinement would reach its
     neighbour (the previous one as refined, the next as pressed) too.
@@ -156,21 +332,23 @@ def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
         lo = out[i - 1][1] if i > 0 else -np.inf
         hi = float(marks[i + 1][1]) if i + 1 < len(marks) else np.inf
         new, note = refine_mark(samples[a:b], kind, tm, config, dt, lo, hi, max_shift,
-                                min_rest, low_ratio)  # fmt: skip
+                                min_rest, low_ratio, scale)  # fmt: skip
         out.append((kind, new))
         notes += note
     return out, notes
 
 
 def refine_mark(samples, kind, tm, config: NavConfig, dt: float, lo=-np.inf, hi=np.inf,
-                max_shift=1.0, min_rest=0.5, low_ratio=0.4) -> tuple[float, list[str]]:  # fmt: skip
+                max_shift=1.0, min_rest=0.5, low_ratio=0.4,
+                scale=None) -> tuple[float, list[str]]:  # fmt: skip
     """One mark of ``refine_marks``: its refined time and the notes on it, from the
     ``samples`` of its ``refine_span`` at period ``dt`` s, between its neighbours ``lo``
-    (the previous mark as refined) and ``hi`` (the next as pressed)."""
+    (the previous mark as refined) and ``hi`` (the next as pressed); the thresholds'
+    ``scale``: the rest measured (``rest_scale``), if it was."""
     samples = np.ascontiguousarray(samples, dtype=np.float64)
     t = samples[:, ST]
-    threshold = config.detector_threshold
-    low = low_ratio * threshold
+    gamma = threshold(config, 1.0 / dt, scale)
+    low = low_threshold(config, 1.0 / dt, low_ratio, scale)
     win = config.samples("detector_window", 1.0 / dt)
     n_rest = max(1, int(round(min_rest / dt)))
     a = int(np.searchsorted(t, tm - max_shift))
@@ -180,7 +358,7 @@ def refine_mark(samples, kind, tm, config: NavConfig, dt: float, lo=-np.inf, hi=
     # whole of it only for a stop whose scan forward to the lower threshold runs past
     m = min(len(t), b + n_rest + 2 * win)
     stat = stationary_stat(samples[:m], config, 1.0 / dt)
-    still = stat < threshold
+    still = stat < gamma
     new, notes = None, []
     if kind == Mark.GO:
         mv = np.nonzero(~still[a:b])[0]
@@ -245,8 +423,7 @@ def auto_marks_stream(chunks, config: NavConfig, min_stay=1.0, min_move=0.5, low
     detector runs chunk by chunk (each with the previous one's last window as its
     history, so the statistic is the whole survey's); what is kept is the times and two
     bits a sample (10 bytes), not the samples."""
-    threshold = config.detector_threshold
-    low = low_ratio * threshold
+    gamma = low = math.nan
     ts, stills, highs, med = [], [], [], []
     hist, dt, win, seen = None, None, 0, 0
     for c in chunks:
@@ -256,11 +433,13 @@ def auto_marks_stream(chunks, config: NavConfig, min_stay=1.0, min_move=0.5, low
         if dt is None:
             dt = sample_period(c[:, ST])
             win = config.samples("detector_window", 1.0 / dt)
+            gamma = threshold(config, 1.0 / dt)
+            low = low_threshold(config, 1.0 / dt, low_ratio)
             hist = c[:0]
         x = np.concatenate([hist, c]) if hist.shape[0] else c
         stat = stationary_stat(x, config, 1.0 / dt)[hist.shape[0] :]
         ts.append(c[:, ST].copy())
-        stills.append(stat < threshold)
+        stills.append(stat < gamma)
         highs.append(stat >= low)
         med.append(stat[(-seen) % _MEDIAN_EVERY :: _MEDIAN_EVERY].astype(np.float32))
         seen += c.shape[0]
@@ -300,6 +479,6 @@ def auto_marks_stream(chunks, config: NavConfig, min_stay=1.0, min_move=0.5, low
             f"no stop found; the detector saw {float(still.mean()) * 100:.0f} % of "
             f"{(len(t) - 1) * dt:.1f} s still, its longest rest {max(runs, default=0.0):.2f} s "
             f"(a stop needs {min_stay:g} s after {min_move:g} s of motion); its statistic's "
-            f"median {m:.3g} against the threshold {threshold:g} (window "
+            f"median {m:.3g} against the threshold {gamma:.3g} (window "
             f"{win} samples): mark the stops, or set navigation.detector_threshold")
     return marks

@@ -97,6 +97,7 @@ class SurveyStream:
         self._t_max = -math.inf  # the latest finite time fed
         self._dt: float | None = None  # the samples' period, from the first ones
         self._span = (0.0, 0.0)
+        self._rest_scale = None  # the alignment standstill's noise over the description
         self._closed = False
         self._take_marks(marks)
         self._known.extend(sorted(known_points or (), key=lambda k: k[0]))
@@ -177,7 +178,7 @@ class SurveyStream:
     def _advance(self) -> Iterator[Step]:
         """Refine the marks whose look-ahead is in, and navigate what no mark to come can
         move."""
-        from .stationarity import refine_mark
+        from .stationarity import refine_mark, rest_scale
 
         before, after = self._span
         buf = self._buf.view()
@@ -189,9 +190,14 @@ class SurveyStream:
             hi = float(self._pressed[0][1]) if self._pressed else np.inf
             dt = self._dt or 1.0 / DEFAULT_RATE_HZ
             if self.marks or kind != Mark.GO:
-                new, notes = refine_mark(buf[a:b], kind, tm, self.config, dt, lo, hi)
-            else:  # the first go ends the alignment's standstill: it stays as pressed
+                new, notes = refine_mark(buf[a:b], kind, tm, self.config, dt, lo, hi,
+                                         scale=self._rest_scale)  # fmt: skip
+            else:  # the first go ends the alignment's standstill: it stays as pressed,
+                # and the samples of it here measure the rest for the detector's thresholds
                 new, notes = float(tm), []
+                rest = buf[a : int(np.searchsorted(t, tm))]
+                self._rest_scale = rest_scale(rest[np.isfinite(rest).all(axis=1)],
+                                              self.config, 1.0 / dt)  # fmt: skip
             self._note(notes)
             self.navigator.mark(kind, new)
             self.marks.append((kind, new))

@@ -102,7 +102,7 @@ def test_auto_marks_finding_no_stop_on_moving_data_is_an_error():
     msg = str(e.value)
     assert msg.startswith("no stop found; the detector saw 14 % of 35.0 s still, its "
                           "longest rest 5.00 s (a stop needs 1 s after 0.5 s of motion); ")
-    assert msg.endswith("against the threshold 30 (window 25 samples): mark the stops, or "
+    assert msg.endswith("against the threshold 11.7 (window 25 samples): mark the stops, or "
                         "set navigation.detector_threshold")  # fmt: skip
 
 

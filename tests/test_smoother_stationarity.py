@@ -56,7 +56,7 @@ def test_a_stop_whose_rest_settles_late_is_refined_from_the_whole_span():
     # rest: the scan forward to the lower threshold runs past the prefix of the span the
     # statistic is first computed on, so the whole span decides
     rng = np.random.default_rng(5)
-    cfg = NavConfig()
+    cfg = NavConfig(detector_threshold=30.0)  # the two thresholds a set one gives
     sa, sg = cfg.imu.sample_sigma(RATE)
     sd = np.array([sa] * 3 + [sg] * 3)
     tm, n = 10.0, int(20.0 * RATE)

@@ -6,7 +6,7 @@ import pytest
 
 from ins.config import NavConfig
 from ins.detector import DET_MAX, Detector, window_stat, window_turn
-from ins.stationarity import still_samples
+from ins.stationarity import still_samples, threshold, turn_ratio
 
 SA, SG = 1e-3, 1e-4  # per-sample noise, m/s^2 and rad/s
 
@@ -136,8 +136,9 @@ def test_still_samples_is_the_stream_over_the_whole_array():
     still = still_samples(x, cfg, 500.0, ref, bias_var)
     win = cfg.samples("detector_window", 500.0)
     sa, sg = cfg.imu.sample_sigma(500.0)
-    var_m = np.square(cfg.imu.densities()[1]) / (win / 500.0) + bias_var
-    det = Detector(win, sa, sg, cfg.detector_threshold, var_m)
+    gamma = threshold(cfg, 500.0)
+    var_m = (np.square(cfg.imu.densities()[1]) / (win / 500.0) + bias_var) * turn_ratio(cfg, gamma)
+    det = Detector(win, sa, sg, gamma, var_m)
     assert np.array_equal(in_batches(det, x, ref, rng), still)
     with pytest.raises(ValueError, match="needs bias_var"):
         still_samples(x, cfg, 500.0, ref)

@@ -36,7 +36,7 @@ import numpy as np
 
 from ins.config import NavConfig
 from ins.marks import Phase
-from ins.stationarity import sample_period, stationary_stat
+from ins.stationarity import sample_period, stationary_stat, threshold
 
 ROLL_S = 1.0  # s of rolling that settle the phase
 REST_S = 2.0  # s at rest while moving that make a stop
@@ -61,7 +61,7 @@ class PhaseCheck:
         self.config = config
         self.rate_hz = rate_hz  # the source's; else the samples' own, at the first feed
         self.win = config.samples("detector_window", rate_hz) if rate_hz else 0
-        self.threshold = float(config.detector_threshold)
+        self.threshold = threshold(config, rate_hz) if rate_hz else None
         self.armed = False
         self.arms = 0
         self._tail = np.empty((0, 7))
@@ -88,6 +88,8 @@ class PhaseCheck:
         if not self.rate_hz:
             self.rate_hz = 1.0 / sample_period(both[:, 0])
             self.win = self.config.samples("detector_window", self.rate_hz)
+        if self.threshold is None:
+            self.threshold = threshold(self.config, self.rate_hz)
         stat = stationary_stat(both, self.config, self.rate_hz)[k:]
         known = np.isfinite(stat)  # the window is full (and holds no bad sample)
         still = stat < self.threshold

@@ -47,7 +47,7 @@ from ..state import (
     T,
     V,
 )
-from ..stationarity import detector
+from ..stationarity import detector, rest_scale
 from ..zupt import correct_segment
 from .base import Rows, Strategy
 
@@ -80,8 +80,11 @@ class PaperZupt(Strategy):
                 or nav.sample_rate() or DEFAULT_RATE_HZ
             self._align_s = span
             if nav.config.detector_turns:
-                self._det = detector(nav.config, self._rate, self._bias_var())
-                self._det_go = detector(nav.config, self._rate, self._bias_var())
+                # the threshold of the description and the standstill measured
+                cfg = nav.config
+                scale = rest_scale(rest, cfg, self._rate)
+                self._det = detector(cfg, self._rate, self._bias_var(), scale)
+                self._det_go = detector(cfg, self._rate, self._bias_var(), scale)
 
     def _bias_var(self) -> np.ndarray:
         """The variance of the gyro bias estimate (rad/s)^2: the standstill's average,

@@ -68,6 +68,7 @@ from ..state import (
     T,
     V,
 )
+from ..stationarity import rest_scale, threshold, turn_ratio
 from .base import Rows, Strategy
 
 BACKGROUND_MIN = 5000  # samples of the batch still to filter for a background smoothing
@@ -273,8 +274,15 @@ class FilterSmoother(Strategy):
         rate = nav.rate_hz or measured  # the source's, else the alignment's
         sa, sg = imu.sample_sigma(rate)
         m, win = cfg.samples("epoch", rate), cfg.samples("detector_window", rate)
+        # the detector's thresholds from the description and the standstill measured; the
+        # turn test's variance (the gyro noise over C_TWIN) scaled by the gyros' measured
+        # noise and to its own threshold (stationarity.detector's, the kernel's bias
+        # variance term unscaled)
+        scale = rest_scale(rest, cfg, rate)
+        gamma = threshold(cfg, rate, scale)
+        turn = turn_ratio(cfg, gamma) * (1.0 if scale is None else float(np.mean(scale[3:])))
         self._cfgv[[eskf.C_M, eskf.C_GAMMA, eskf.C_WIN, eskf.C_SA, eskf.C_SG, eskf.C_TWIN,
-                    eskf.C_TURNS]] = (m, cfg.detector_threshold, win, sa, sg, win / rate,
+                    eskf.C_TURNS]] = (m, gamma, win, sa, sg, win / rate / turn,
                                       float(cfg.detector_turns))  # fmt: skip
         # the accelerometers' range (inf: none given, nothing is clipped)
         rng = imu.accel.range
