@@ -1,5 +1,5 @@
-"""``insd experiment paper|smoother|instruments``: simulation studies, with their figures;
-``insd experiment real``: insd on public recordings with truth."""
+"""``insd experiment paper|smoother|instruments|consistency``: simulation studies, with
+their figures; ``insd experiment real``: insd on public recordings with truth."""
 
 from __future__ import annotations
 
@@ -96,6 +96,21 @@ def register(sub) -> None:
     i.add_argument("--speed", type=float, default=1.0, help="cruise speed, m/s")
     i.add_argument("--stay", type=float, default=2.0, help="seconds at each stop")
     i.set_defaults(func=instruments_main)
+    c = exp.add_parser(
+        "consistency",
+        help="each IMU preset's end-point NEES over seeds: is its sigma honest",
+        description="Each IMU preset (ja5v+fog, ja5v+vibration, tactical, mems, perfect) "
+        "simulated as `insd simulate --imu PRESET --seed S --json` does, seeds 1..N: the "
+        "median and mean of the end point's nees_h and nees_v (expectation 1 each), and "
+        "whether each mean is within 0.5-2x of it; with --out, rows.json and consistency.md.",
+    )
+    c.add_argument("--seeds", type=_positive_int, default=5, help="seeds per preset (1..N)")
+    c.add_argument("--interval", type=float, default=10.0, help="stop interval, m")
+    c.add_argument("--instruments", default=None, metavar="NAME,...",
+                   help="only these presets, as --imu names them")
+    c.add_argument("--out", metavar="DIR", help="write rows.json and consistency.md")
+    c.add_argument("--json", action="store_true", help="print the summary as JSON")
+    c.set_defaults(func=consistency_main)
     _register_real(exp)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -228,6 +243,37 @@ def instruments_main(args: argparse.Namespace) -> int:
     if args.instruments:
         command += f" --instruments {args.instruments}"
     print(study.write_outputs(args.out, rows, command, survey))
+    return 0
+
+
+def consistency_main(args: argparse.Namespace) -> int:
+    from daq.study import consistency as study
+    from daq.study.instruments import INSTRUMENTS, imu_name
+
+    only = [x.strip() for x in args.instruments.split(",")] if args.instruments else None
+    known = [imu_name(a, g) for _, a, g in INSTRUMENTS]
+    if only and not set(only) <= set(known):
+        print(f"insd experiment consistency: --instruments {args.instruments}: expected "
+              f"names among {', '.join(known)}", file=sys.stderr)  # fmt: skip
+        return 2
+
+    def progress(i, n):
+        sys.stderr.write(f"\r{i}/{n} surveys")
+        sys.stderr.flush()
+
+    rows = study.run(args.seeds, args.interval, only, progress)
+    sys.stderr.write("\n")
+    summary = study.summarize(rows)
+    command = f"insd experiment consistency --seeds {args.seeds} --interval {args.interval:g}"
+    if args.instruments:
+        command += f" --instruments {args.instruments}"
+    if args.out:
+        study.write_outputs(args.out, rows, summary, command + " --out DIR")
+    if args.json:
+        json.dump(summary, sys.stdout, indent=1)
+        print()
+    else:
+        print(study.report(summary, command), end="")
     return 0
 
 

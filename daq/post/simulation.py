@@ -101,7 +101,8 @@ class SimSummarySink(SummarySink):
             "segments": base["segments"], "end_estimate": base["end_estimate"],
             "end_true": [float(v) for v in self.end[2]],
             "sigma_h": base["sigma_h"], "sigma_v": base["sigma_v"],
-            # the end point's normalised error squared (expectation 2 and 1)
+            # the end point's normalised errors squared, expectation 1 each (sigma_h^2 is
+            # the sum of the two horizontal variances)
             "nees_h": base["eps_h"] ** 2 / base["sigma_h"] ** 2 if base["sigma_h"] else None,
             "nees_v": base["eps_v"] ** 2 / base["sigma_v"] ** 2 if base["sigma_v"] else None,
             "consistency": base["consistency"], "rejected": base["rejected"],
