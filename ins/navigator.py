@@ -408,11 +408,14 @@ class Navigator:
         its own timetable, a crew watching the page presses after it rolled)."""
         if rest.shape[0] < 2:
             return
-        from .stationarity import stationary_stat
+        from .stationarity import rest_scale, stationary_stat, threshold
 
         cfg = self.config
-        still = stationary_stat(rest, cfg, self.rate_hz or self.sample_rate()) < \
-            cfg.detector_threshold  # fmt: skip
+        rate = self.rate_hz or self.sample_rate()
+        # the threshold as the filter takes it, its noise measured on the standstill's
+        # first half (a late go moves its end)
+        gamma = threshold(cfg, rate, rest_scale(rest[: rest.shape[0] // 2], cfg, rate))
+        still = stationary_stat(rest, cfg, rate) < gamma
         k = int(np.flatnonzero(still)[-1]) if still.any() else 0
         moved = t_go - float(rest[k, ST])
         if moved >= LATE_GO_S:
