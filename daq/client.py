@@ -101,9 +101,14 @@ def _wait(sock, timeout: float | None, on_silence, silence: float) -> bool:
 class Control:
     """Requests to the daemon's REP socket (JSON in, JSON out)."""
 
-    def __init__(self, endpoint: str = CONTROL, timeout: float = 2.0, context=None,
-                 server_key: bytes | str | None = None,
-                 keypair: tuple[bytes, bytes] | None = None):  # fmt: skip
+    def __init__(
+        self,
+        endpoint: str = CONTROL,
+        timeout: float = 2.0,
+        context=None,
+        server_key: bytes | str | None = None,
+        keypair: tuple[bytes, bytes] | None = None,
+    ):
         """``server_key``, ``keypair``: CURVE, for a control socket beyond loopback (the
         module docstring)."""
         self.endpoint = endpoint

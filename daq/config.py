@@ -75,6 +75,7 @@ class NavigationConfig(NavConfig):
 
             return resolve_imu(v)
         return v
+
     known_points: str | None = Field(
         None, description="TOML file of control points (ins.knownpoints), strategy smoother"
     )
@@ -87,8 +88,10 @@ class NavigationConfig(NavConfig):
         strategy = info.data.get("strategy")
         if v and strategy is not None and not STRATEGIES[strategy].takes_known_points:
             takers = " or ".join(f"'{s}'" for s, c in STRATEGIES.items() if c.takes_known_points)
-            raise ValueError(f"control points are position updates of strategy {takers} "
-                             f"(strategy is '{strategy}')")  # fmt: skip
+            raise ValueError(
+                f"control points are position updates of strategy {takers} "
+                f"(strategy is '{strategy}')"
+            )
         return v
 
     def nav_config(self) -> NavConfig:
@@ -110,9 +113,7 @@ def _tcp_port(endpoint: str) -> None:
 class StreamConfig(_Model):
     """The ZeroMQ PUB socket(s) positions, segments, events and status go out on."""
 
-    endpoints: list[str] = Field(
-        [STREAM], min_length=1, description="PUB bind addresses"
-    )
+    endpoints: list[str] = Field([STREAM], min_length=1, description="PUB bind addresses")
     ipc: bool = Field(True, description="also bind ipc://$RUNTIME_DIRECTORY/stream.sock")
     pos_rate_hz: float = Field(POS_RATE_HZ, gt=0, le=500, description="pos messages per second")
     sndhwm: int = Field(1000, ge=1, description="messages queued per subscriber, then dropped")
@@ -131,8 +132,11 @@ class ControlConfig(_Model):
     """The REP socket for marks, status, new survey and re-level (localhost, or beyond it
     with CURVE and a list of clients: ``[security]``)."""
 
-    endpoint: str = Field(CONTROL, description="REP bind address "
-                          "(tcp://127.0.0.1:PORT or ipc://PATH; beyond loopback: [security])")
+    endpoint: str = Field(
+        CONTROL,
+        description="REP bind address "
+        "(tcp://127.0.0.1:PORT or ipc://PATH; beyond loopback: [security])",
+    )
 
     @field_validator("endpoint")
     @classmethod
@@ -152,11 +156,16 @@ class RecordingConfig(_Model):
     )
     fsync_interval: float = Field(1.0, gt=0, le=1.0, description="flush+fsync period, s")
     warn_free_mb: float = Field(
-        200.0, ge=0, description="an event and the page's warning when the recording's disk "
-        "has less free, MB")  # fmt: skip
+        200.0,
+        ge=0,
+        description="an event and the page's warning when the recording's disk has less free, MB",
+    )
     reserve_free_mb: float = Field(
-        20.0, ge=0, description="recording stops (closed, replayable) when the disk has less "
-        "free, MB; navigating and publishing go on")  # fmt: skip
+        20.0,
+        ge=0,
+        description="recording stops (closed, replayable) when the disk has less "
+        "free, MB; navigating and publishing go on",
+    )
 
     def root(self) -> Path:
         if self.directory:
@@ -175,11 +184,15 @@ class DaemonSection(_Model):
     """The acquisition and processing loop."""
 
     ring_seconds: float = Field(
-        30.0, gt=0, le=3600,
+        30.0,
+        gt=0,
+        le=3600,
         description="ring buffer capacity, s of samples (at most 1,000,000 frames at the "
-        "board's rate)")  # fmt: skip
-    read_frames: int = Field(1024, ge=1, le=65536,
-                             description="frames asked of the source per read")  # fmt: skip
+        "board's rate)",
+    )
+    read_frames: int = Field(
+        1024, ge=1, le=65536, description="frames asked of the source per read"
+    )
     read_period_ms: float = Field(
         50.0, ge=0, le=50, description="shortest interval between source reads, ms (0: at once)"
     )
@@ -190,31 +203,41 @@ class DaemonSection(_Model):
         description="the navigator runs at least this often, ms; at once "
         "when a frame due for publishing arrives",
     )
-    status_interval: float = Field(1.0, ge=0.05, le=60,
-                                   description="status messages, s (0.05 .. 60)")  # fmt: skip
+    status_interval: float = Field(
+        1.0, ge=0.05, le=60, description="status messages, s (0.05 .. 60)"
+    )
     laps: int | None = Field(
         None, ge=1, description="fake board: stop after this many laps (None: run until stopped)"
     )
     lap_surveys: bool = Field(True, description="fake board: each lap is a new survey")
     reopen_backoff: tuple[float, float] = Field(
-        (0.5, 8.0), description="first and longest wait before reopening a device, s "
-        "(0.01 <= first <= longest <= 600)"
+        (0.5, 8.0),
+        description="first and longest wait before reopening a device, s "
+        "(0.01 <= first <= longest <= 600)",
     )
     status_line: Literal["auto", "on", "off"] = "auto"
     scheduling: Literal["inherit", "fifo", "rr"] = Field(
-        "inherit", description="the daemon's CPU scheduling: inherit (as started: under "
+        "inherit",
+        description="the daemon's CPU scheduling: inherit (as started: under "
         "systemd the unit's CPUSchedulingPolicy=), or real time, fifo or rr, at `priority`, "
         "set by the daemon for all its threads (needs CAP_SYS_NICE or LimitRTPRIO=, and "
-        "RestrictRealtime=no; the page's server stays a normal process)")  # fmt: skip
+        "RestrictRealtime=no; the page's server stays a normal process)",
+    )
     priority: int | None = Field(
-        None, ge=1, le=99, description="the real-time priority with scheduling fifo or rr, "
-        "1 .. 99 (None: daq.daemon.realtime.DEFAULT_PRIORITY, 10)")  # fmt: skip
+        None,
+        ge=1,
+        le=99,
+        description="the real-time priority with scheduling fifo or rr, "
+        "1 .. 99 (None: daq.daemon.realtime.DEFAULT_PRIORITY, 10)",
+    )
 
     @model_validator(mode="after")
     def _priority_needs_policy(self) -> DaemonSection:
         if self.priority is not None and self.scheduling == "inherit":
-            raise ValueError(f"priority: {self.priority} is a real-time priority: "
-                             "set daemon.scheduling = 'fifo' or 'rr' too")  # fmt: skip
+            raise ValueError(
+                f"priority: {self.priority} is a real-time priority: "
+                "set daemon.scheduling = 'fifo' or 'rr' too"
+            )
         return self
 
     @field_validator("reopen_backoff")
@@ -223,8 +246,7 @@ class DaemonSection(_Model):
         first, longest = v
         if not 0.01 <= first <= longest <= 600:
             # a wait of 0 or less is a busy loop at 100 % CPU while the device is away
-            raise ValueError(f"[{first:g}, {longest:g}]: need 0.01 <= first <= longest <= "
-                             "600 (s)")  # fmt: skip
+            raise ValueError(f"[{first:g}, {longest:g}]: need 0.01 <= first <= longest <= 600 (s)")
         return v
 
 
@@ -233,18 +255,25 @@ class SecurityConfig(_Model):
     ipc sockets mode 0660 for a group. Loopback tcp and ipc endpoints stay plain."""
 
     curve_secret: str | None = Field(
-        None, description="the daemon's CURVE keypair, a .key_secret file of insd keys (mode "
+        None,
+        description="the daemon's CURVE keypair, a .key_secret file of insd keys (mode "
         "0600); a relative path is in $CREDENTIALS_DIRECTORY (systemd LoadCredential=), else "
-        "next to the config; needed for any endpoint beyond loopback")  # fmt: skip
+        "next to the config; needed for any endpoint beyond loopback",
+    )
     curve_clients: str | None = Field(
-        None, description="directory of the public keys (*.key) of the clients let in; none: "
+        None,
+        description="directory of the public keys (*.key) of the clients let in; none: "
         "any client that knows the daemon's public key (the stream only: a control socket "
-        "beyond loopback needs it)")  # fmt: skip
+        "beyond loopback needs it)",
+    )
     insecure: bool = Field(
-        False, description="serve beyond loopback without CURVE: anyone who reaches the port "
-        "reads the stream and, on control, marks and starts surveys")  # fmt: skip
+        False,
+        description="serve beyond loopback without CURVE: anyone who reaches the port "
+        "reads the stream and, on control, marks and starts surveys",
+    )
     ipc_group: str | None = Field(
-        None, description="group of the ipc sockets, mode 0660 (none: the daemon's group)")
+        None, description="group of the ipc sockets, mode 0660 (none: the daemon's group)"
+    )
 
     def secret_path(self) -> Path | None:
         """Where the daemon's keypair is (None: no CURVE)."""
@@ -279,24 +308,32 @@ class DaemonConfig(_Model):
         src, rate = self.source, float(self.source.rate_hz)
         frames = self.daemon.ring_seconds * rate
         if frames > MAX_RING_FRAMES:
-            raise ValueError(f"daemon.ring_seconds: {self.daemon.ring_seconds:g} s at "
-                             f"{rate:g} Hz is {frames:.3g} frames; at most "
-                             f"{MAX_RING_FRAMES:,} (about 42 MB)")  # fmt: skip
+            raise ValueError(
+                f"daemon.ring_seconds: {self.daemon.ring_seconds:g} s at "
+                f"{rate:g} Hz is {frames:.3g} frames; at most "
+                f"{MAX_RING_FRAMES:,} (about 42 MB)"
+            )
         if self.stream.pos_rate_hz > rate:
-            raise ValueError(f"stream.pos_rate_hz: {self.stream.pos_rate_hz:g} Hz is more "
-                             f"than the board's {rate:g} Hz (source.rate_hz)")  # fmt: skip
+            raise ValueError(
+                f"stream.pos_rate_hz: {self.stream.pos_rate_hz:g} Hz is more "
+                f"than the board's {rate:g} Hz (source.rate_hz)"
+            )
         if self.navigation.max_gap < 1.5 / rate:
             # every sample step would be a gap: positions invalid from the first go on
-            raise ValueError(f"navigation.max_gap: {self.navigation.max_gap:g} s is less "
-                             f"than 1.5 sample periods at {rate:g} Hz; set it to at least "
-                             f"{1.5 / rate:.3g} s")  # fmt: skip
+            raise ValueError(
+                f"navigation.max_gap: {self.navigation.max_gap:g} s is less "
+                f"than 1.5 sample periods at {rate:g} Hz; set it to at least "
+                f"{1.5 / rate:.3g} s"
+            )
         self._secure()
         self._no_gnss_loop()
         if src.kind != "fake":  # (by value: a recording's snapshot lists every field)
             for name, unset in (("laps", None), ("lap_surveys", True)):
                 if getattr(self.daemon, name) != unset:
-                    raise ValueError(f"daemon.{name}: only for the fake board (source.kind "
-                                     f"= 'fake'), not {src.kind!r}")  # fmt: skip
+                    raise ValueError(
+                        f"daemon.{name}: only for the fake board (source.kind "
+                        f"= 'fake'), not {src.kind!r}"
+                    )
         return self
 
     def _secure(self) -> None:
@@ -311,21 +348,27 @@ class DaemonConfig(_Model):
             return
         nmea = self.nmea.endpoint
         if self.nmea_active and not is_local(nmea) and not self.nmea.allow_remote:
-            raise ValueError(f"nmea.endpoint: {nmea} is not on loopback: NMEA has no "
-                             "authentication (CURVE cannot cover it), anyone who reaches it "
-                             "reads the positions; set nmea.allow_remote = true to serve it "
-                             "so, or security.insecure = true")  # fmt: skip
+            raise ValueError(
+                f"nmea.endpoint: {nmea} is not on loopback: NMEA has no "
+                "authentication (CURVE cannot cover it), anyone who reaches it "
+                "reads the positions; set nmea.allow_remote = true to serve it "
+                "so, or security.insecure = true"
+            )
         for field, e in wide:
             if not sec.curve_secret:
                 where = "localhost" if field == "control.endpoint" else "loopback"
-                raise ValueError(f"{field}: {e} is not on {where}: anyone who reaches it "
-                                 f"could {'mark' if field.startswith('control') else 'read'}"
-                                 "; give security.curve_secret (a keypair of insd keys) or "
-                                 "set security.insecure = true")  # fmt: skip
+                raise ValueError(
+                    f"{field}: {e} is not on {where}: anyone who reaches it "
+                    f"could {'mark' if field.startswith('control') else 'read'}"
+                    "; give security.curve_secret (a keypair of insd keys) or "
+                    "set security.insecure = true"
+                )
             if field == "control.endpoint" and not sec.curve_clients:
-                raise ValueError(f"control.endpoint: {e} is beyond loopback: list the clients "
-                                 "it takes marks from in security.curve_clients (a directory "
-                                 "of their public keys, insd keys --client)")  # fmt: skip
+                raise ValueError(
+                    f"control.endpoint: {e} is beyond loopback: list the clients "
+                    "it takes marks from in security.curve_clients (a directory "
+                    "of their public keys, insd keys --client)"
+                )
 
     def _no_gnss_loop(self) -> None:
         """insd never reads its own NMEA back as fixes: a GNSS source that can only be
@@ -339,19 +382,24 @@ class DaemonConfig(_Model):
         loop = "insd would read its own positions back as fixes"
         own = parse_endpoint(n.endpoint)
         if g.source == "nmea" and same_path(g.port, n.pty):
-            raise ValueError(f"gnss.port: {g.port} is insd's own NMEA output (nmea.pty = "
-                             f"{n.pty!r}): {loop}; give the receiver's port")  # fmt: skip
+            raise ValueError(
+                f"gnss.port: {g.port} is insd's own NMEA output (nmea.pty = "
+                f"{n.pty!r}): {loop}; give the receiver's port"
+            )
         if g.source == "gpsd" and same_tcp(g.address, own):
-            raise ValueError(f"gnss.gpsd: {g.gpsd} is insd's own NMEA server (nmea.endpoint "
-                             f"= {n.endpoint!r}), not gpsd: {loop}")  # fmt: skip
+            raise ValueError(
+                f"gnss.gpsd: {g.gpsd} is insd's own NMEA server (nmea.endpoint "
+                f"= {n.endpoint!r}), not gpsd: {loop}"
+            )
         if g.source == "gpsd" and g.device:
             ep = device_endpoint(g.device)
-            if ep is not None and same_tcp(ep, own) or ep is None and same_path(g.device,
-                                                                                 n.pty):
+            if ep is not None and same_tcp(ep, own) or ep is None and same_path(g.device, n.pty):
                 what = f"nmea.endpoint = {n.endpoint!r}" if ep else f"nmea.pty = {n.pty!r}"
-                raise ValueError(f"gnss.device: {g.device} is insd's own NMEA output "
-                                 f"({what}) as gpsd reads it: {loop}; name the "
-                                 "receiver's device")  # fmt: skip
+                raise ValueError(
+                    f"gnss.device: {g.device} is insd's own NMEA output "
+                    f"({what}) as gpsd reads it: {loop}; name the "
+                    "receiver's device"
+                )
 
     def web_blocked(self) -> str | None:
         """Why the page's server cannot reach the daemon, or None. It reads the stream
@@ -368,9 +416,11 @@ class DaemonConfig(_Model):
             why = "every stream endpoint speaks CURVE"
         else:
             return None
-        return (f"the page's server reads the stream and sends marks as a local client, "
-                f"and {why}: keep stream.ipc = true (or a tcp://127.0.0.1 endpoint) and "
-                "control.endpoint on localhost, or set web.enabled = false")  # fmt: skip
+        return (
+            f"the page's server reads the stream and sends marks as a local client, "
+            f"and {why}: keep stream.ipc = true (or a tcp://127.0.0.1 endpoint) and "
+            "control.endpoint on localhost, or set web.enabled = false"
+        )
 
     @model_validator(mode="after")
     def _web_reaches_the_daemon(self):
@@ -389,8 +439,10 @@ class DaemonConfig(_Model):
         if self.nmea.enabled:
             origin = self.navigation.origin
             if not (origin.geodetic or origin.point):
-                raise ValueError("nmea.enabled: NMEA needs the start point on the Earth: set "
-                                 "[navigation.origin] latitude and longitude")  # fmt: skip
+                raise ValueError(
+                    "nmea.enabled: NMEA needs the start point on the Earth: set "
+                    "[navigation.origin] latitude and longitude"
+                )
         return self
 
     @property
@@ -455,9 +507,11 @@ class DaemonConfig(_Model):
         used = sorted(out.accel.channels + out.gyro.channels)
         nch = self.source.nch
         if used[-1] >= nch or used[0] < 0:
-            raise ConfigError(f"source.nch: {nch} channels a frame, but the calibration reads "
-                              f"channels {used} (accel.channels {out.accel.channels}, "
-                              f"gyro.channels {out.gyro.channels})")  # fmt: skip
+            raise ConfigError(
+                f"source.nch: {nch} channels a frame, but the calibration reads "
+                f"channels {used} (accel.channels {out.accel.channels}, "
+                f"gyro.channels {out.gyro.channels})"
+            )
         return out
 
     def known_points_table(self) -> dict:
@@ -478,8 +532,10 @@ class DaemonConfig(_Model):
         if origin.point is None:
             return self
         if not self.navigation.known_points:
-            raise ConfigError(f"navigation.origin.point: {origin.point!r} names a known "
-                              "point, but navigation.known_points names no file")  # fmt: skip
+            raise ConfigError(
+                f"navigation.origin.point: {origin.point!r} names a known "
+                "point, but navigation.known_points names no file"
+            )
         table = load_known_points(self.navigation.known_points, "navigation.known_points")
         new = place_origin(origin, table, "navigation.origin.point")
         nav = self.navigation.model_copy(update={"origin": new})
@@ -496,14 +552,15 @@ def place_origin(origin, table: dict, field: str = "origin.point"):
         raise ConfigError(f"{field}: no known point named {name!r} (the file has: {known})")
     p = table[name]
     if p.geodetic is None:
-        raise ConfigError(f"{field}: known point {name!r} is given in the fixed frame (north, "
-                          "west, up); the start point needs its latitude, longitude and "
-                          "height")  # fmt: skip
+        raise ConfigError(
+            f"{field}: known point {name!r} is given in the fixed frame (north, "
+            "west, up); the start point needs its latitude, longitude and "
+            "height"
+        )
     lat, lon, h = p.geodetic
     data = origin.model_dump(include=origin.model_fields_set - {"point"})
     try:
-        return type(origin).model_validate(data | {"latitude": lat, "longitude": lon,
-                                                   "height": h})  # fmt: skip
+        return type(origin).model_validate(data | {"latitude": lat, "longitude": lon, "height": h})
     except ValidationError as e:
         raise ConfigError(format_errors(e, prefix=field.rsplit(".", 1)[0])) from None
 
@@ -520,9 +577,11 @@ def localize_points(table: dict, origin, field: str = "known points") -> dict:
     for name, p in table.items():
         if p.geodetic is not None:
             if origin is None or not origin.geodetic:
-                raise ConfigError(f"{field}: known point {name!r} is given by latitude and "
-                                  "longitude: the start point needs them too "
-                                  "([navigation.origin] latitude, longitude)")  # fmt: skip
+                raise ConfigError(
+                    f"{field}: known point {name!r} is given by latitude and "
+                    "longitude: the start point needs them too "
+                    "([navigation.origin] latitude, longitude)"
+                )
             p = replace(p, r=geodetic_to_local(*p.geodetic, origin)[0])
         out[name] = p
     return out
@@ -570,8 +629,9 @@ def _on_the_earth(data: dict) -> bool:
     """Whether a daemon config's data places the start point on the Earth."""
     nav = data.get("navigation")
     origin = nav.get("origin") if isinstance(nav, dict) else None
-    return isinstance(origin, dict) and (origin.get("longitude") is not None
-                                          or origin.get("point") is not None)
+    return isinstance(origin, dict) and (
+        origin.get("longitude") is not None or origin.get("point") is not None
+    )
 
 
 def upgrade(data: dict) -> dict:
@@ -598,8 +658,11 @@ def upgrade(data: dict) -> dict:
         # insd 0.2.0 recorded the default as if asked for; without an origin it was off
         data = {**data, "nmea": {**nmea, "enabled": False}}
     nmea = data.get("nmea")
-    if isinstance(nmea, dict) and "allow_remote" not in nmea and not is_local(
-            str(nmea.get("endpoint", "tcp://127.0.0.1:0"))):  # fmt: skip
+    if (
+        isinstance(nmea, dict)
+        and "allow_remote" not in nmea
+        and not is_local(str(nmea.get("endpoint", "tcp://127.0.0.1:0")))
+    ):
         # before nmea.allow_remote, NMEA was served beyond loopback without asking
         data = {**data, "nmea": {**nmea, "allow_remote": True}}
     nav = data.get("navigation")
@@ -607,8 +670,7 @@ def upgrade(data: dict) -> dict:
         return data
     nav = dict(nav)
     if "origin" not in nav:
-        nav["origin"] = {k: nav.pop(k) for k in ("latitude", "height", "declination")
-                         if k in nav}  # fmt: skip
+        nav["origin"] = {k: nav.pop(k) for k in ("latitude", "height", "declination") if k in nav}
     if "noise" in nav:
         nav["imu"] = _imu_from_noise(nav.pop("noise"))
     if "epoch_samples" in nav:
@@ -634,11 +696,17 @@ def _noise_defaults() -> dict:
 
     out = {}
     for k, s in (("accel", PAPER_IMU.accel), ("gyro", PAPER_IMU.gyro)):
-        out |= {f"{k}_density": s.noise_density[0], f"{k}_bandwidth": s.bandwidth,
-                f"{k}_instability": s.bias_instability[0], f"{k}_tau": s.bias_tau[0],
-                f"{k}_bias": s.turn_on_bias[0]}  # fmt: skip
-    return out | {"accel_scale": PAPER_IMU.accel.scale_factor[0] / math.sqrt(3.0),
-                  "accel_misalignment": PAPER_IMU.accel.misalignment[0] / math.sqrt(3.0)}
+        out |= {
+            f"{k}_density": s.noise_density[0],
+            f"{k}_bandwidth": s.bandwidth,
+            f"{k}_instability": s.bias_instability[0],
+            f"{k}_tau": s.bias_tau[0],
+            f"{k}_bias": s.turn_on_bias[0],
+        }
+    return out | {
+        "accel_scale": PAPER_IMU.accel.scale_factor[0] / math.sqrt(3.0),
+        "accel_misalignment": PAPER_IMU.accel.misalignment[0] / math.sqrt(3.0),
+    }
 
 
 def _imu_from_noise(noise) -> dict:
@@ -648,9 +716,13 @@ def _imu_from_noise(noise) -> dict:
     n = {**_noise_defaults(), **noise}
 
     def triad(k):
-        return {"noise_density": n[f"{k}_density"], "bandwidth": n[f"{k}_bandwidth"],
-                "bias_instability": n[f"{k}_instability"], "bias_tau": n[f"{k}_tau"],
-                "turn_on_bias": n[f"{k}_bias"]}  # fmt: skip
+        return {
+            "noise_density": n[f"{k}_density"],
+            "bandwidth": n[f"{k}_bandwidth"],
+            "bias_instability": n[f"{k}_instability"],
+            "bias_tau": n[f"{k}_tau"],
+            "turn_on_bias": n[f"{k}_bias"],
+        }
 
     accel = triad("accel")
     # ImuNoise held the residuals' 1-sigma; the description holds their bounds, from
@@ -665,9 +737,12 @@ def _bound_of_sigma(sigma: float) -> float:
     that rounds back; sigma sqrt(3) itself when none does)."""
     r3 = math.sqrt(3.0)
     b = sigma * r3
-    for cand in (b, *(math.nextafter(b, d) for d in (math.inf, -math.inf)),
-                 math.nextafter(math.nextafter(b, math.inf), math.inf),
-                 math.nextafter(math.nextafter(b, -math.inf), -math.inf)):  # fmt: skip
+    for cand in (
+        b,
+        *(math.nextafter(b, d) for d in (math.inf, -math.inf)),
+        math.nextafter(math.nextafter(b, math.inf), math.inf),
+        math.nextafter(math.nextafter(b, -math.inf), -math.inf),
+    ):
         if cand / r3 == sigma:
             return cand
     return b
@@ -708,11 +783,11 @@ def check_security(cfg: DaemonConfig) -> None:
     from daq import security
 
     sec = cfg.security
-    checks = (("curve_secret", lambda: sec.curve_secret and security.load_keypair(
-                   sec.secret_path())),
-              ("curve_clients", lambda: sec.curve_clients and security.client_keys(
-                   sec.curve_clients)),
-              ("ipc_group", lambda: security.group_id(sec.ipc_group)))  # fmt: skip
+    checks = (
+        ("curve_secret", lambda: sec.curve_secret and security.load_keypair(sec.secret_path())),
+        ("curve_clients", lambda: sec.curve_clients and security.client_keys(sec.curve_clients)),
+        ("ipc_group", lambda: security.group_id(sec.ipc_group)),
+    )
     for field, check in checks:
         try:
             check()
@@ -753,11 +828,11 @@ def format_errors(e: ValidationError, prefix: str = "") -> str:
             msg = "unknown key (not allowed)"
         named = re.match(r"([a-z_][a-z0-9_.]*): ", msg)
         if named and not loc:  # a check across sections names its field itself
-            loc, msg = named.group(1), msg[named.end():]
+            loc, msg = named.group(1), msg[named.end() :]
         elif named and loc.endswith(named.group(1)):  # said twice
-            msg = msg[named.end():]
+            msg = msg[named.end() :]
         elif named and "." not in loc:  # a section's check names its field
-            loc, msg = f"{loc}.{named.group(1)}", msg[named.end():]
+            loc, msg = f"{loc}.{named.group(1)}", msg[named.end() :]
         lines.append(f"{loc}: {msg}" if loc else msg)
     return "\n".join(lines)
 
@@ -767,8 +842,9 @@ def _is_tag(p) -> bool:
     # unions the member's type
     from hal.config import BUILTIN_KINDS
 
-    return isinstance(p, str) and (p in BUILTIN_KINDS or p in ("plugin", "CalibrationConfig")
-                                   or "[" in p)  # fmt: skip
+    return isinstance(p, str) and (
+        p in BUILTIN_KINDS or p in ("plugin", "CalibrationConfig") or "[" in p
+    )
 
 
 def parse_config(data: dict) -> DaemonConfig:

@@ -32,13 +32,14 @@ class MissingExtra(ImportError):
     install 'insd[export]'``). ``what`` the feature, ``extra`` the extra's name,
     ``hint`` what else would do (``or --no-figures``)."""
 
-    def __init__(self, what: str, module: str, extra: str | None = None,
-                 hint: str = "") -> None:  # fmt: skip
+    def __init__(self, what: str, module: str, extra: str | None = None, hint: str = "") -> None:
         top = module.split(".")[0]
         self.what, self.extra = what, extra or EXTRA[top]
-        super().__init__(f"{what} needs the '{self.extra}' extra ({top}): "
-                         f"pip install 'insd[{self.extra}]'{hint and ', ' + hint}",
-                         name=top)  # fmt: skip
+        super().__init__(
+            f"{what} needs the '{self.extra}' extra ({top}): "
+            f"pip install 'insd[{self.extra}]'{hint and ', ' + hint}",
+            name=top,
+        )
 
 
 def need(module: str, what: str, extra: str | None = None, hint: str = ""):

@@ -51,8 +51,10 @@ class PosMsg(_Msg):
     t: float = Field(description="board time, s (sample counter / rate)")
     counter: int = Field(description="board sample counter (widened)")
     host_time: float = Field(description="host CLOCK_MONOTONIC at receipt of its read, s")
-    utc: float = Field(description="the sample's own time, Unix s: its counter mapped to "
-                       "UTC by the clock fit (one per sample)")  # fmt: skip
+    utc: float = Field(
+        description="the sample's own time, Unix s: its counter mapped to "
+        "UTC by the clock fit (one per sample)"
+    )
     x: float = Field(description="fixed frame X (magnetic north), m")
     y: float = Field(description="fixed frame Y (west), m")
     z: float = Field(description="fixed frame Z (up), m")
@@ -60,15 +62,21 @@ class PosMsg(_Msg):
     westing: float = Field(description="= y, m")
     easting: float = Field(description="= -y, m")
     elevation: float = Field(description="= z, m")
-    lat: float | None = Field(None, description="WGS84 latitude, deg (null: no origin on the "
-                              "Earth, navigation.origin.longitude unset)")  # fmt: skip
+    lat: float | None = Field(
+        None,
+        description="WGS84 latitude, deg (null: no origin on the "
+        "Earth, navigation.origin.longitude unset)",
+    )
     lon: float | None = Field(None, description="WGS84 longitude, deg east (null: no origin)")
-    h: float | None = Field(None, description="height above the WGS84 ellipsoid, m (null: "
-                            "no origin)")  # fmt: skip
-    grid_easting: float | None = Field(None, description="easting in navigation.origin.grid, "
-                                       "the grid's unit (null: no grid)")  # fmt: skip
-    grid_northing: float | None = Field(None, description="northing in navigation.origin.grid "
-                                        "(null: no grid)")  # fmt: skip
+    h: float | None = Field(
+        None, description="height above the WGS84 ellipsoid, m (null: no origin)"
+    )
+    grid_easting: float | None = Field(
+        None, description="easting in navigation.origin.grid, the grid's unit (null: no grid)"
+    )
+    grid_northing: float | None = Field(
+        None, description="northing in navigation.origin.grid (null: no grid)"
+    )
     vx: float = Field(description="m/s, fixed frame")
     vy: float = Field(description="m/s")
     vz: float = Field(description="m/s")
@@ -115,8 +123,7 @@ class EventMsg(_Msg):
         "| board-restart | relevel | known-point | problem | recording | gnss"
     )
     t: float | None = Field(None, description="board time of the event, s")
-    source: str = Field("daemon", description="din (board input) | gpio | software | daemon "
-                        "| gnss")
+    source: str = Field("daemon", description="din (board input) | gpio | software | daemon | gnss")
     accepted: bool = True
     detail: str = ""
 
@@ -128,10 +135,12 @@ class GnssStatus(BaseModel):
     source: str = Field(description="gpsd | nmea")
     state: str = Field(description="connecting | connected | lost (the source's link)")
     error: str = Field("", description="why the source is not connected ('' if it is)")
-    mode: int | None = Field(None, description="the latest report's fix mode: 1 none, 2 2-D, "
-                             "3 3-D")  # fmt: skip
-    status: int | None = Field(None, description="gpsd's status of it: 1 gps, 2 dgps, 3 RTK "
-                               "fixed, 4 RTK float, 5 dead reckoning, ...")  # fmt: skip
+    mode: int | None = Field(None, description="the latest report's fix mode: 1 none, 2 2-D, 3 3-D")
+    status: int | None = Field(
+        None,
+        description="gpsd's status of it: 1 gps, 2 dgps, 3 RTK "
+        "fixed, 4 RTK float, 5 dead reckoning, ...",
+    )
     quality: str | None = Field(None, description="the latest fix's status by name")
     satellites: int | None = Field(None, description="satellites used (-1: not reported)")
     age: float | None = Field(None, description="s from the latest fix's UTC to now")
@@ -171,22 +180,31 @@ class StatusMsg(_Msg):
     position: list[float] = Field(description="latest x, y, z, m")
     marks: int
     marks_rejected: int
-    recording: str | None = Field(description="the survey's recording directory; None if it "
-                                  "is not recorded (recording_error says why)")
+    recording: str | None = Field(
+        description="the survey's recording directory; None if it "
+        "is not recorded (recording_error says why)"
+    )
     recording_error: str = Field(
-        "", description="why the survey is not, or no longer, recorded ('' while it is, or "
-        "with recording off)")  # fmt: skip
+        "",
+        description="why the survey is not, or no longer, recorded ('' while it is, or "
+        "with recording off)",
+    )
     disk_free_mb: float | None = Field(
-        None, description="free space on the recording's filesystem, MB")
+        None, description="free space on the recording's filesystem, MB"
+    )
     unconfirmed_frames: int = Field(
-        0, description="frames dropped: their counter jumped and the next ones disagreed")
+        0, description="frames dropped: their counter jumped and the next ones disagreed"
+    )
     din_mismatch: int = Field(
-        0, description="CAN samples whose two frames disagreed on din (the DBC's din frame won)")
+        0, description="CAN samples whose two frames disagreed on din (the DBC's din frame won)"
+    )
     counter_resets: int = Field(0, description="board restarts (its counter went back)")
     reset_gap_frames: int = Field(
-        0, description="samples of downtime across those restarts, kept as gaps")
+        0, description="samples of downtime across those restarts, kept as gaps"
+    )
     device_error: str = Field(
-        "", description="why the device is not delivering (which port, and why); '' if it is")
+        "", description="why the device is not delivering (which port, and why); '' if it is"
+    )
     gnss: GnssStatus | None = Field(None, description="GNSS ([gnss] source), or null")
 
 

@@ -25,8 +25,7 @@ from pathlib import Path
 import zmq
 
 LOOPBACK_NAMES = ("localhost", "ip6-localhost")
-_BANNER = ("#   ****  Generated on {} by insd keys  ****\n"
-           "#   ZeroMQ CURVE {} Certificate\n{}\n")  # fmt: skip
+_BANNER = "#   ****  Generated on {} by insd keys  ****\n#   ZeroMQ CURVE {} Certificate\n{}\n"
 
 
 class KeyFileError(ValueError):
@@ -60,11 +59,15 @@ def write_keypair(directory: str | Path, name: str, force: bool = False) -> tupl
     public, secret = zmq.curve_keypair()
     pub_path, sec_path = d / f"{name}.key", d / f"{name}.key_secret"
     now = datetime.datetime.now().isoformat(timespec="seconds")
-    pub_text = (_BANNER.format(now, "Public", "#   Give it to whoever must know the key.")
-                + f'\nmetadata\ncurve\n    public-key = "{public.decode()}"\n')  # fmt: skip
-    sec_text = (_BANNER.format(now, "**Secret**", "#   Keep it: readable by its owner only.")
-                + f'\nmetadata\ncurve\n    public-key = "{public.decode()}"\n'
-                f'    secret-key = "{secret.decode()}"\n')  # fmt: skip
+    pub_text = (
+        _BANNER.format(now, "Public", "#   Give it to whoever must know the key.")
+        + f'\nmetadata\ncurve\n    public-key = "{public.decode()}"\n'
+    )
+    sec_text = (
+        _BANNER.format(now, "**Secret**", "#   Keep it: readable by its owner only.")
+        + f'\nmetadata\ncurve\n    public-key = "{public.decode()}"\n'
+        f'    secret-key = "{secret.decode()}"\n'
+    )
     flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if force else os.O_EXCL)
     for path, text, mode in ((sec_path, sec_text, 0o600), (pub_path, pub_text, 0o644)):
         fd = os.open(path, flags, mode)
@@ -133,8 +136,9 @@ def serve_curve(sock: zmq.Socket, keypair: tuple[bytes, bytes]) -> None:
     sock.curve_server = True
 
 
-def connect_curve(sock: zmq.Socket, server_key: bytes | str,
-                  keypair: tuple[bytes, bytes] | None = None) -> None:  # fmt: skip
+def connect_curve(
+    sock: zmq.Socket, server_key: bytes | str, keypair: tuple[bytes, bytes] | None = None
+) -> None:
     """Make ``sock`` a CURVE client of the server whose public key is ``server_key``
     (Z85), as ``keypair`` (public, secret; None: a new one, for servers that let any
     client in). Before it connects."""

@@ -18,9 +18,14 @@ except ImportError:  # not built and no Cython: the same code runs uncompiled
     from ins import cyshim as cython
 
 
-def triads(counts: cython.const[cython.int][:, :], chans: cython.const[cython.int][:, :],
-           G: cython.const[cython.double][:, :, :], h: cython.const[cython.double][:, :],
-           out: cython.double[:, :], col: cython.Py_ssize_t) -> None:  # fmt: skip
+def triads(
+    counts: cython.const[cython.int][:, :],
+    chans: cython.const[cython.int][:, :],
+    G: cython.const[cython.double][:, :, :],
+    h: cython.const[cython.double][:, :],
+    out: cython.double[:, :],
+    col: cython.Py_ssize_t,
+) -> None:
     """``out[i, col + 3k + r]`` = SI of triad ``k``'s axis ``r`` for each sample ``i``.
 
     ``counts`` int32 (n, nch) ADC counts; ``chans`` int32 (ntriads, 3) the channels of
@@ -41,5 +46,6 @@ def triads(counts: cython.const[cython.int][:, :], chans: cython.const[cython.in
             c2 = float(counts[i, chans[k, 2]])
             o = col + 3 * k
             for r in range(3):
-                out[i, o + r] = ((c0 * float(G[k, r, 0]) + c1 * float(G[k, r, 1]))
-                                 + c2 * float(G[k, r, 2])) + float(h[k, r])  # fmt: skip
+                out[i, o + r] = (
+                    (c0 * float(G[k, r, 0]) + c1 * float(G[k, r, 1])) + c2 * float(G[k, r, 2])
+                ) + float(h[k, r])

@@ -81,8 +81,10 @@ class Calibration:
         made, for the live loop (``daq.daemon.pipeline``: the columns after the time)."""
         counts = self._counts(counts)
         if out.shape[0] != counts.shape[0] or out.shape[1] < col + 6 or col < 0:
-            raise ValueError(f"out: {out.shape} has no room for {counts.shape[0]} rows "
-                             f"of 6 columns from column {col}")  # fmt: skip
+            raise ValueError(
+                f"out: {out.shape} has no room for {counts.shape[0]} rows "
+                f"of 6 columns from column {col}"
+            )
         affine.triads(counts, self._chans, self._G, self._h, out, col)
 
     def _counts(self, counts) -> np.ndarray:
@@ -102,8 +104,10 @@ class Calibration:
         with np.errstate(invalid="ignore"):  # a NaN's cast: refused just below
             c32 = counts.astype(np.int32)
         if not np.array_equal(c32, counts):
-            raise ValueError("counts: whole ADC counts expected (int32); these have "
-                             "fractions, NaN or values beyond it (volts or SI?)")  # fmt: skip
+            raise ValueError(
+                "counts: whole ADC counts expected (int32); these have "
+                "fractions, NaN or values beyond it (volts or SI?)"
+            )
         return c32
 
     def to_counts(self, si: np.ndarray, nch: int = 6) -> np.ndarray:

@@ -33,8 +33,9 @@ class ClockSync:
     fit), never a half-updated offset with a new period.
     """
 
-    def __init__(self, rate_hz: float = DEFAULT_RATE_HZ, window_s: float = 30.0,
-                 bin_s: float = 0.5):  # fmt: skip
+    def __init__(
+        self, rate_hz: float = DEFAULT_RATE_HZ, window_s: float = 30.0, bin_s: float = 0.5
+    ):
         self.nominal_period = 1.0 / rate_hz
         self.window_s = window_s
         self.bin_s = bin_s

@@ -40,8 +40,12 @@ MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 10000.0  # boards from a slow logger to a fast I
 
 
 class _SourceCommon(_Model):
-    rate_hz: float = Field(DEFAULT_RATE_HZ, ge=MIN_RATE_HZ, le=MAX_RATE_HZ,
-                           description="board sample rate, Hz (1 .. 10000)")  # fmt: skip
+    rate_hz: float = Field(
+        DEFAULT_RATE_HZ,
+        ge=MIN_RATE_HZ,
+        le=MAX_RATE_HZ,
+        description="board sample rate, Hz (1 .. 10000)",
+    )
     nch: int = Field(6, ge=1, le=16, description="ADC channels per frame")
 
 
@@ -50,13 +54,14 @@ class SerialSourceConfig(_SourceCommon):
 
     kind: Literal["serial"] = "serial"
     port: str = Field(description="device; prefer /dev/serial/by-id/... (stable on replug)")
-    baud: int = Field(460800, ge=230400, le=12_000_000,
-                      description="8N1 line rate; >= 230400 for 500 Hz x 6 ch")  # fmt: skip
+    baud: int = Field(
+        460800, ge=230400, le=12_000_000, description="8N1 line rate; >= 230400 for 500 Hz x 6 ch"
+    )
     exclusive: bool = Field(True, description="open with an exclusive lock (TIOCEXCL / flock)")
     read_size: int = Field(4096, ge=1, le=1 << 20, description="bytes asked for per read")
-    reconnect_s: float = Field(1.0, ge=0.01, le=600,
-                               description="retry period after the device vanished, s "
-                               "(0.01 .. 600)")  # fmt: skip
+    reconnect_s: float = Field(
+        1.0, ge=0.01, le=600, description="retry period after the device vanished, s (0.01 .. 600)"
+    )
 
     @field_validator("port")
     @classmethod
@@ -82,8 +87,9 @@ class CanSourceConfig(_SourceCommon):
     tty_baudrate: int = Field(115200, description="slcan only: serial rate to the adapter")
     dbc: str | None = Field(None, description="DBC path; None = the shipped hal/data/insd.dbc")
     nch: int = Field(6, ge=6, le=6)
-    stale_frames: int = Field(16, ge=1, le=2048,
-                              description="samples a frame waits for its partner")  # fmt: skip
+    stale_frames: int = Field(
+        16, ge=1, le=2048, description="samples a frame waits for its partner"
+    )
 
 
 class FaultConfig(_Model):
@@ -95,11 +101,14 @@ class FaultConfig(_Model):
     counter_jump_at: int | None = Field(None, description="sample index where the counter jumps")
     counter_jump: int = Field(1000, description="size of that jump, samples")
     vanish_at: float | None = Field(None, ge=0, description="simulated time the device vanishes, s")
-    vanish_for: float = Field(1.0, ge=0, le=3600,
-                              description="how long it stays away, s (wall clock)")  # fmt: skip
+    vanish_for: float = Field(
+        1.0, ge=0, le=3600, description="how long it stays away, s (wall clock)"
+    )
     vanish_keeps_sampling: bool = Field(
-        False, description="the board samples on while the link is away (a pulled USB "
-        "cable): the frames of that time never arrive; else it resumes where it left off")
+        False,
+        description="the board samples on while the link is away (a pulled USB "
+        "cable): the frames of that time never arrive; else it resumes where it left off",
+    )
     seed: int = 0
 
 
@@ -111,11 +120,14 @@ class FakeSourceConfig(_SourceCommon, Scenario):
     transport: Literal["serial", "serial-ascii", "can", "slcan"] = "serial"
     pace: Literal["realtime", "fast"] = "realtime"
     button: Literal["din", "gpio", "off"] = Field(
-        "din", description="how the board presses stop and go at the route's stops: on its "
+        "din",
+        description="how the board presses stop and go at the route's stops: on its "
         "digital input, as GPIO edges, or off (marks come only from insd mark, the page, a "
-        "real button)")  # fmt: skip
-    calibration: str | None = Field(None, description="TOML; None = the nominal calibration "
-                                    "(hal/data/calibration.toml)")  # fmt: skip
+        "real button)",
+    )
+    calibration: str | None = Field(
+        None, description="TOML; None = the nominal calibration (hal/data/calibration.toml)"
+    )
     faults: FaultConfig = FaultConfig()
 
 
@@ -135,8 +147,12 @@ class PluginSourceConfig(BaseModel):
 
     model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
     kind: str
-    rate_hz: float = Field(DEFAULT_RATE_HZ, ge=MIN_RATE_HZ, le=MAX_RATE_HZ,
-                           description="board sample rate, Hz (1 .. 10000)")  # fmt: skip
+    rate_hz: float = Field(
+        DEFAULT_RATE_HZ,
+        ge=MIN_RATE_HZ,
+        le=MAX_RATE_HZ,
+        description="board sample rate, Hz (1 .. 10000)",
+    )
     nch: int = Field(6, ge=1, le=16, description="ADC channels per frame")
 
     @field_validator("kind")

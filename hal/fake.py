@@ -223,8 +223,9 @@ class FakeBoard:
                 return
             keep = self._keep(a, b)
             sl = np.arange(a, b)[keep]
-            adapter.send(encode_can(self.counter[sl] % 4096, self.din[sl], self.counts[sl]),
-                         timeout=5.0)  # fmt: skip
+            adapter.send(
+                encode_can(self.counter[sl] % 4096, self.din[sl], self.counts[sl]), timeout=5.0
+            )
 
         if start:
             self.go.set()
@@ -266,8 +267,9 @@ class FakeSource(DelegatingSource):
             return make_source({"kind": c.transport, "port": pty.path, "reconnect_s": 0.1})
         if c.transport == "slcan":
             self._pty, self._adapter = self.board.serve_slcan(c.pace, start=False)
-            return make_source({"kind": "can", "interface": "slcan", "channel": self._pty.path,
-                                "bitrate": 500000})  # fmt: skip
+            return make_source(
+                {"kind": "can", "interface": "slcan", "channel": self._pty.path, "bitrate": 500000}
+            )
         import can
 
         chan = f"insd-fake-{next(_ids)}"

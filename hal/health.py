@@ -95,8 +95,17 @@ class _Run:
     held frames in the batch being processed; ``held``: those of earlier batches (their
     ``counter`` holds ``rel``)."""
 
-    __slots__ = ("first_raw", "first_host", "first_t", "last_raw", "last_host", "last_t",
-                 "rel", "idx", "held")  # fmt: skip
+    __slots__ = (
+        "first_raw",
+        "first_host",
+        "first_t",
+        "last_raw",
+        "last_host",
+        "last_t",
+        "rel",
+        "idx",
+        "held",
+    )
 
     def __init__(self, raw: int, host, t, i: int):
         self.first_raw = self.last_raw = raw
@@ -164,8 +173,14 @@ class CounterTrack:
         return None if a is None or b is None else a - b
 
     # ------------------------------------------------------------------ frames
-    def accept(self, raw, host_time: float | None, counts: np.ndarray, din: np.ndarray,
-               steady: bool = False) -> FrameBlock:  # fmt: skip
+    def accept(
+        self,
+        raw,
+        host_time: float | None,
+        counts: np.ndarray,
+        din: np.ndarray,
+        steady: bool = False,
+    ) -> FrameBlock:
         """The frames to hand out, of ``raw`` (k,) counters with their ``counts`` (k, nch)
         int32 and ``din`` (k,) uint16, received at ``host_time`` (s, CLOCK_MONOTONIC):
         a :class:`FrameBlock` with widened counters, in order, possibly with frames held
@@ -183,7 +198,8 @@ class CounterTrack:
                 # numpy's Python-level ones (np.diff, .all: 30 us each on the daemon's
                 # cold caches, against 10 for a ufunc)
                 if raw[0] == (self._last_raw + 1) & (self.mod - 1) and (
-                        steady or np.logical_and.reduce(raw[1:] - raw[:-1] == 1)):  # fmt: skip
+                    steady or np.logical_and.reduce(raw[1:] - raw[:-1] == 1)
+                ):
                     wide = np.arange(last + 1, last + 1 + n, dtype=np.int64)
                 else:
                     # step - 1 modulo 2**bits: 0 .. JUMP_WINDOW-1 for a good step
@@ -229,8 +245,11 @@ class CounterTrack:
                 s_old = s = self._step(r - self._last_raw, self._dt(host, self._last_host))
                 if 1 <= s <= JUMP_WINDOW:
                     self._drop_runs(runs)
-                    j = int(breaks[np.searchsorted(breaks, i, "right")]) if breaks.size and \
-                        breaks[-1] > i else n  # fmt: skip
+                    j = (
+                        int(breaks[np.searchsorted(breaks, i, "right")])
+                        if breaks.size and breaks[-1] > i
+                        else n
+                    )
                     steps = np.empty(j - i, dtype=np.int64)
                     steps[0] = s
                     steps[1:] = ((np.diff(raw[i:j]) - 1) & (self.mod - 1)) + 1
@@ -276,8 +295,9 @@ class CounterTrack:
                 piece = FrameBlock(
                     np.array(run.rel[len(run) - len(run.idx) :], dtype=np.int64),
                     np.full(len(run.idx), np.nan if host is None else host),
-                    counts[run.idx].copy(), din[run.idx].copy(),
-                )  # fmt: skip
+                    counts[run.idx].copy(),
+                    din[run.idx].copy(),
+                )
                 run.held = piece if run.held is None else FrameBlock.concat([run.held, piece])
                 run.idx = []
         blk = FrameBlock(wide, np.full(n, np.nan if host is None else host), counts, din)[keep]
@@ -294,8 +314,9 @@ class CounterTrack:
         if self.last is None:  # the very first frames
             base = run.first_raw
         else:
-            s = self._step(run.first_raw - self._last_raw,
-                           self._dt(run.first_host, self._last_host))  # fmt: skip
+            s = self._step(
+                run.first_raw - self._last_raw, self._dt(run.first_host, self._last_host)
+            )
             if s > 0:  # a forward jump: the board skipped samples (or the link lost them)
                 base = self.last + s
                 h.counter_gaps += 1
@@ -308,8 +329,7 @@ class CounterTrack:
                 base = self.last + step
                 h.counter_resets += 1
                 h.reset_gap_frames += step - 1
-                h.note_reset(CounterReset(base, self.last, run.first_raw, step - 1,
-                                          run.first_host))  # fmt: skip
+                h.note_reset(CounterReset(base, self.last, run.first_raw, step - 1, run.first_host))
         rel = np.asarray(run.rel, dtype=np.int64)
         inner = np.diff(rel)
         big = inner > 1

@@ -30,9 +30,13 @@ def load_spec(path) -> ImuSpec:
     try:
         return ImuSpec.model_validate(table)
     except ValidationError as e:
-        raise ValueError(f"{p}: " + "; ".join(
-            f"imu.{'.'.join(map(str, x['loc']))}: {x['msg'].removeprefix('Value error, ')}"
-            for x in e.errors())) from None  # fmt: skip
+        raise ValueError(
+            f"{p}: "
+            + "; ".join(
+                f"imu.{'.'.join(map(str, x['loc']))}: {x['msg'].removeprefix('Value error, ')}"
+                for x in e.errors()
+            )
+        ) from None
 
 
 def resolve_imu(text: str) -> ImuSpec:
@@ -47,7 +51,9 @@ def resolve_imu(text: str) -> ImuSpec:
     if a in ACCELEROMETERS and g in GYROS:
         return preset_spec(a, g)
     both = sorted(set(ACCELEROMETERS) & set(GYROS))
-    raise ValueError(f"{text!r} is not an IMU .toml file, a preset of both triads "
-                     f"({', '.join(both)}) or accel+gyro presets (accel: "
-                     f"{', '.join(sorted(ACCELEROMETERS))}; gyro: "
-                     f"{', '.join(sorted(GYROS))})")  # fmt: skip
+    raise ValueError(
+        f"{text!r} is not an IMU .toml file, a preset of both triads "
+        f"({', '.join(both)}) or accel+gyro presets (accel: "
+        f"{', '.join(sorted(ACCELEROMETERS))}; gyro: "
+        f"{', '.join(sorted(GYROS))})"
+    )

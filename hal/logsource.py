@@ -62,9 +62,7 @@ class ReplaySource(Source):
 
             dec = (BinaryDecoder if fmt == "binary" else AsciiDecoder)(self.nch, self._health)
             blk = dec.feed(p.read_bytes(), 0.0)
-            blk.host_time[:] = (
-                blk.counter - (blk.counter[0] if len(blk) else 0)
-            ) / self.rate_hz
+            blk.host_time[:] = (blk.counter - (blk.counter[0] if len(blk) else 0)) / self.rate_hz
         if fmt == "frames":
             self._health.frames = 0
         self._t0 = time.monotonic()

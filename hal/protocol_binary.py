@@ -104,8 +104,9 @@ class BinaryDecoder:
         self.health.crc_errors += crcerr
         if k == 0:
             return FrameBlock.empty(0, nch)
-        blk = self.track.accept(raw[:k].astype(np.int64), host_time, counts[:k], din[:k],
-                                steady=bool(steady))  # fmt: skip
+        blk = self.track.accept(
+            raw[:k].astype(np.int64), host_time, counts[:k], din[:k], steady=bool(steady)
+        )
         self.health.frames += len(blk)
         return blk
 

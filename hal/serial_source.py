@@ -72,7 +72,8 @@ class SerialSource(Source):
             if not data:  # readable with nothing to read: a hang-up (pyserial's words)
                 raise serial.SerialException(
                     "device reports readiness to read but returned no data (device "
-                    "disconnected or multiple access on port?)")  # fmt: skip
+                    "disconnected or multiple access on port?)"
+                )
         except BlockingIOError:  # readiness gone by the read: nothing yet
             return FrameBlock.empty(0, self.nch)
         except (serial.SerialException, OSError, TypeError, ValueError) as e:

@@ -33,8 +33,16 @@ from hal.registry import SourceError, register_source, source_class
 
 RECONNECT_S = 1.0  # retry period after a device was lost, s (the config's reconnect_s if any)
 
-__all__ = ["DelegatingSource", "Source", "SourceError", "make_source", "open_source",
-           "register_source", "source_class"]
+__all__ = [
+    "DelegatingSource",
+    "Source",
+    "SourceError",
+    "make_source",
+    "open_source",
+    "register_source",
+    "source_class",
+]
+
 
 def _errno_of(e: BaseException | None) -> int | None:
     """The errno somewhere in an exception's chain (pyserial and python-can wrap the

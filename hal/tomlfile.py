@@ -23,8 +23,9 @@ from pathlib import Path
 from typing import Any
 
 # tomllib's message: "<reason> (at line L, column C)" or "<reason> (at end of document)"
-_AT = re.compile(r"(?P<reason>.*) \(at (?:(?P<line>line \d+, column \d+)|end of document)\)",
-                 re.DOTALL)  # fmt: skip
+_AT = re.compile(
+    r"(?P<reason>.*) \(at (?:(?P<line>line \d+, column \d+)|end of document)\)", re.DOTALL
+)
 
 
 class TomlFileError(ValueError):

@@ -27,9 +27,15 @@ def frame_length(nch: int = 6) -> int:
     return HEADER + FIXED + 3 * nch + 3
 
 
-def scan(buf: cython.uchar[:], data, n: cython.Py_ssize_t, nch: cython.Py_ssize_t,
-         raw: cython.uint[:], din: cython.ushort[:], counts: cython.int[:, :],
-         ) -> tuple:  # fmt: skip
+def scan(
+    buf: cython.uchar[:],
+    data,
+    n: cython.Py_ssize_t,
+    nch: cython.Py_ssize_t,
+    raw: cython.uint[:],
+    din: cython.ushort[:],
+    counts: cython.int[:, :],
+) -> tuple:
     """The good frames of ``buf[:n]``, in order (``buf`` and ``data``: the same bytearray,
     read by the loop and sliced for the CRCs), written to ``raw`` (the board's u32
     counters), ``din`` and ``counts`` (i24 sign-extended), each with room for
@@ -76,8 +82,12 @@ def scan(buf: cython.uchar[:], data, n: cython.Py_ssize_t, nch: cython.Py_ssize_
         if buf[j + 1] == lenb and buf[j + L - 1] == EOF:
             if crc(data[j + 1 : j + L - 1], 0xFFFF) == 0:
                 bad += j - i
-                r = (buf[j + 2] | (buf[j + 3] << 8) | (buf[j + 4] << 16)
-                     | (cython.cast(cython.ulonglong, buf[j + 5]) << 24))  # fmt: skip
+                r = (
+                    buf[j + 2]
+                    | (buf[j + 3] << 8)
+                    | (buf[j + 4] << 16)
+                    | (cython.cast(cython.ulonglong, buf[j + 5]) << 24)
+                )
                 if k and r != ((prev + 1) & 0xFFFFFFFF):
                     steady = 0
                 prev = r

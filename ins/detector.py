@@ -38,8 +38,13 @@ _DET_MASK = cython.declare(cython.Py_ssize_t, DET_MAX - 1)  # DET_MAX is a power
 
 
 @cython.ccall
-def window_stat(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.Py_ssize_t,
-                sa: cython.double, sg: cython.double) -> cython.double:  # fmt: skip
+def window_stat(
+    buf: cython.double[:, :],
+    nfill: cython.Py_ssize_t,
+    win: cython.Py_ssize_t,
+    sa: cython.double,
+    sg: cython.double,
+) -> cython.double:
     """Stationarity statistic of the last ``win`` raw samples in the ring ``buf``
     (_DET_MAX, 6): per channel the squared deviations from the window's mean summed,
     accelerometers over sa^2 and gyros over sg^2, all over ``win - 1`` (about 6 at
@@ -106,8 +111,13 @@ def window_stat(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.
 
 
 @cython.ccall
-def window_turn(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.Py_ssize_t,
-                ref: cython.double[:], var_m: cython.double[:]) -> cython.double:  # fmt: skip
+def window_turn(
+    buf: cython.double[:, :],
+    nfill: cython.Py_ssize_t,
+    win: cython.Py_ssize_t,
+    ref: cython.double[:],
+    var_m: cython.double[:],
+) -> cython.double:
     """Rotation statistic of the last ``win`` raw samples in the ring ``buf``: per gyro
     axis the squared difference of the window's mean rate from ``ref`` (what the gyro
     reads at rest: its bias plus the Earth rate, rad/s) over ``var_m``, that
@@ -134,8 +144,13 @@ def window_turn(buf: cython.double[:, :], nfill: cython.Py_ssize_t, win: cython.
     return total
 
 
-def stationary_series(samples: cython.double[:, :], win: cython.Py_ssize_t, sa: cython.double,
-                      sg: cython.double, out: cython.double[:]) -> cython.int:  # fmt: skip
+def stationary_series(
+    samples: cython.double[:, :],
+    win: cython.Py_ssize_t,
+    sa: cython.double,
+    sg: cython.double,
+    out: cython.double[:],
+) -> cython.int:
     """``window_stat`` of the trailing window at every sample of ``samples`` (n, 7),
     into ``out`` (n,): inf until the window is full."""
     buf = np.zeros((DET_MAX, 6))
@@ -209,8 +224,10 @@ class Detector:
         if vm.shape != (3,) or not (vm > 0).all() or not np.isfinite(vm).all():
             raise ValueError(f"detector var_m: expected 3 positive variances, got {var_m!r}")
         if not (0 < sa < np.inf and 0 < sg < np.inf and 0 < gamma < np.inf):
-            raise ValueError(f"detector: noise {sa!r}, {sg!r} and threshold {gamma!r} must be "
-                             "positive and finite")  # fmt: skip
+            raise ValueError(
+                f"detector: noise {sa!r}, {sg!r} and threshold {gamma!r} must be "
+                "positive and finite"
+            )
         self.ring = np.zeros((DET_MAX, 6))
         self.mom = np.zeros(30)
         self.row = np.zeros(6)
@@ -218,8 +235,9 @@ class Detector:
         self.var_m = vm
         self.win, self.sa, self.sg, self.gamma = int(win), float(sa), float(sg), float(gamma)
         # the shortcut's scales (the exact functions divide, as they always did)
-        self.inv = np.concatenate([np.full(3, 1.0 / (self.sa * self.sa)),
-                                   np.full(3, 1.0 / (self.sg * self.sg))])  # fmt: skip
+        self.inv = np.concatenate(
+            [np.full(3, 1.0 / (self.sa * self.sa)), np.full(3, 1.0 / (self.sg * self.sg))]
+        )
         self.rn, self.rn1 = 1.0 / self.win, 1.0 / (self.win - 1)
         self.nfill, self.base = 0, -1
 
@@ -252,8 +270,9 @@ class Detector:
         return k
 
     @cython.ccall
-    def test(self, samples: cython.double[:, :], ref: cython.double[:],
-             out: cython.uchar[:]) -> cython.Py_ssize_t:  # fmt: skip
+    def test(
+        self, samples: cython.double[:, :], ref: cython.double[:], out: cython.uchar[:]
+    ) -> cython.Py_ssize_t:
         """Push every row of ``samples`` (n, 7), writing ``out[i]`` 1 where its window is
         still (``ref`` (3,) the gyros' reading at rest, rad/s, for the turn test);
         returns how many are."""
@@ -383,8 +402,11 @@ class Detector:
         dl: cython.double
         for k in range(3):
             d = (self.mom[3 + k] + self.mom[9 + k] * self.rn) - ref[k]
-            dl = _MARGIN * _U * ((n + 1.0) * (self.mom[21 + k] + self.mom[27 + k]) + fabs(d)
-                                 + fabs(ref[k]))  # fmt: skip
+            dl = (
+                _MARGIN
+                * _U
+                * ((n + 1.0) * (self.mom[21 + k] + self.mom[27 + k]) + fabs(d) + fabs(ref[k]))
+            )
             t += d * d / var_m[k]
             e += (2.0 * fabs(d) + dl) * dl / var_m[k]
         e = e * (1.0 + _MARGIN * _U) + _MARGIN * _U * t

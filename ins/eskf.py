@@ -194,18 +194,28 @@ def new_acc() -> np.ndarray:
 @cython.cfunc
 def _dcm(q: cython.double[:], c: cython.double[:, :]) -> cython.int:
     """C_b^f from the quaternion q [w, x, y, z], into c (3 x 3)."""
-    (c[0, 0], c[0, 1], c[0, 2], c[1, 0], c[1, 1], c[1, 2], c[2, 0], c[2, 1],
-     c[2, 2]) = quat_matrix(q[0], q[1], q[2], q[3])  # fmt: skip
+    (c[0, 0], c[0, 1], c[0, 2], c[1, 0], c[1, 1], c[1, 2], c[2, 0], c[2, 1], c[2, 2]) = quat_matrix(
+        q[0], q[1], q[2], q[3]
+    )
     return 0
 
 
 @cython.nogil
 @cython.ccall
-def transition(c: cython.double[:, :], f: cython.double[:], params: cython.double[:],
-               noise: cython.double[:], dt: cython.double, mfrac: cython.double,
-               fbx: cython.double, qv: cython.double, qa: cython.double[:],
-               phi: cython.double[:, :], qd: cython.double[:, :],
-               work: cython.double[:, :, ::1]) -> cython.int:  # fmt: skip
+def transition(
+    c: cython.double[:, :],
+    f: cython.double[:],
+    params: cython.double[:],
+    noise: cython.double[:],
+    dt: cython.double,
+    mfrac: cython.double,
+    fbx: cython.double,
+    qv: cython.double,
+    qa: cython.double[:],
+    phi: cython.double[:, :],
+    qd: cython.double[:, :],
+    work: cython.double[:, :, ::1],
+) -> cython.int:
     """Phi and Q (NX x NX) of one epoch of length ``dt`` with attitude ``c`` (C_b^f),
     mean fixed-frame specific force ``f`` and mean body-x specific force ``fbx``;
     ``mfrac`` is the fraction of the epoch whose attitude was integrated from the gyros
@@ -279,10 +289,17 @@ def transition(c: cython.double[:, :], f: cython.double[:], params: cython.doubl
 
 
 @cython.cfunc
-def record_transition(c: cython.double[:, :], f: cython.double[:], params: cython.double[:],
-                      dt: cython.double, mfrac: cython.double, fbx: cython.double,
-                      qv: cython.double, qa: cython.double[:],
-                      tr: cython.double[:]) -> cython.int:  # fmt: skip
+def record_transition(
+    c: cython.double[:, :],
+    f: cython.double[:],
+    params: cython.double[:],
+    dt: cython.double,
+    mfrac: cython.double,
+    fbx: cython.double,
+    qv: cython.double,
+    qa: cython.double[:],
+    tr: cython.double[:],
+) -> cython.int:
     """What ``transition`` was given, into ``tr`` (TRC): c (9, row-major), f (3),
     fbx, dt, mfrac, params (13), qv, qa (3), so that the smoother rebuilds Phi and Q
     exactly."""
@@ -301,10 +318,18 @@ def record_transition(c: cython.double[:, :], f: cython.double[:], params: cytho
 
 @cython.cfunc
 @cython.exceptval(check=False)
-def dynamic_qv(fb: cython.double[:], c: cython.double[:, :], params: cython.double[:],
-               noise: cython.double[:], scale: cython.double, dyn_x: cython.double,
-               nclip: cython.double, range_a: cython.double, dt: cython.double,
-               cnt: cython.double) -> cython.double:  # fmt: skip
+def dynamic_qv(
+    fb: cython.double[:],
+    c: cython.double[:, :],
+    params: cython.double[:],
+    noise: cython.double[:],
+    scale: cython.double,
+    dyn_x: cython.double,
+    nclip: cython.double,
+    range_a: cython.double,
+    dt: cython.double,
+    cnt: cython.double,
+) -> cython.double:
     """An epoch's velocity variance per axis beyond the sensors' white noise, (m/s)^2:
     the calibration residuals' error in proportion to the kinematic acceleration in
     body axes, a_b = f_b - C^T (0, 0, g0) with ``fb`` the epoch's mean specific force,
@@ -318,8 +343,15 @@ def dynamic_qv(fb: cython.double[:], c: cython.double[:, :], params: cython.doub
     ax = fb[0] - g0 * c[2, 0]
     ay = fb[1] - g0 * c[2, 1]
     az = fb[2] - g0 * c[2, 2]
-    q = scale * (dyn_x * noise[_N_DYN0] * ax * ax + noise[_N_DYN0 + 1] * ay * ay
-                 + noise[_N_DYN0 + 2] * az * az) * dt
+    q = (
+        scale
+        * (
+            dyn_x * noise[_N_DYN0] * ax * ax
+            + noise[_N_DYN0 + 1] * ay * ay
+            + noise[_N_DYN0 + 2] * az * az
+        )
+        * dt
+    )
     if nclip > 0.0:
         q += nclip * (range_a * dt / cnt) * (range_a * dt / cnt)
     return q
@@ -327,24 +359,44 @@ def dynamic_qv(fb: cython.double[:], c: cython.double[:, :], params: cython.doub
 
 @cython.nogil
 @cython.ccall
-def rebuild_transition(tr: cython.double[:], noise: cython.double[:], phi: cython.double[:, :],
-                       qd: cython.double[:, :], work: cython.double[:, :, ::1]) -> cython.int:
+def rebuild_transition(
+    tr: cython.double[:],
+    noise: cython.double[:],
+    phi: cython.double[:, :],
+    qd: cython.double[:, :],
+    work: cython.double[:, :, ::1],
+) -> cython.int:
     """Phi and Q from ``record_transition``'s ``tr``: the filter's, bit for bit
     (``work`` (3, NX, NX) scratch)."""
     cv: cython.double[:, :] = work[2, 0:3, 0:3]
     for i in range(3):
         for j in range(3):
             cv[i, j] = tr[_TR_C + 3 * i + j]
-    transition(cv, tr[_TR_F : _TR_F + 3], tr[_TR_PARAMS:_TR_QV], noise, tr[_TR_DT],
-               tr[_TR_MFRAC], tr[_TR_FBX], tr[_TR_QV], tr[_TR_QA : _TR_QA + 3], phi, qd,
-               work)  # fmt: skip
+    transition(
+        cv,
+        tr[_TR_F : _TR_F + 3],
+        tr[_TR_PARAMS:_TR_QV],
+        noise,
+        tr[_TR_DT],
+        tr[_TR_MFRAC],
+        tr[_TR_FBX],
+        tr[_TR_QV],
+        tr[_TR_QA : _TR_QA + 3],
+        phi,
+        qd,
+        work,
+    )
     return 0
 
 
 @cython.nogil
 @cython.ccall
-def propagate(P: cython.double[:, ::1], phi: cython.double[:, ::1], qd: cython.double[:, ::1],
-              work: cython.double[:, :, ::1]) -> cython.int:  # fmt: skip
+def propagate(
+    P: cython.double[:, ::1],
+    phi: cython.double[:, ::1],
+    qd: cython.double[:, ::1],
+    work: cython.double[:, :, ::1],
+) -> cython.int:
     """P <- Phi P Phi^T + Q (in place; ``work`` (>= 2, n, n) scratch; ``work[0]`` is
     left holding Phi P of the P given, which the smoother uses).
 
@@ -368,9 +420,16 @@ def propagate(P: cython.double[:, ::1], phi: cython.double[:, ::1], qd: cython.d
 
 
 @cython.cfunc
-def _scalar_update(P: cython.double[:, :], x: cython.double[:], j: cython.Py_ssize_t,
-                   sign: cython.double, z: cython.double, r: cython.double,
-                   k: cython.double[:], row: cython.double[:]) -> cython.double:  # fmt: skip
+def _scalar_update(
+    P: cython.double[:, :],
+    x: cython.double[:],
+    j: cython.Py_ssize_t,
+    sign: cython.double,
+    z: cython.double,
+    r: cython.double,
+    k: cython.double[:],
+    row: cython.double[:],
+) -> cython.double:
     """Measurement z = sign * x[j] + noise (var r): x and P updated in place; returns
     the normalised innovation squared (innovation^2 over its predicted variance; -1
     when the row could not be taken)."""
@@ -396,8 +455,14 @@ def _scalar_update(P: cython.double[:, :], x: cython.double[:], j: cython.Py_ssi
 
 
 @cython.cfunc
-def _row_update(P: cython.double[:, :], x: cython.double[:], h: cython.double[:],
-                z: cython.double, r: cython.double, ph: cython.double[:]) -> cython.double:
+def _row_update(
+    P: cython.double[:, :],
+    x: cython.double[:],
+    h: cython.double[:],
+    z: cython.double,
+    r: cython.double,
+    ph: cython.double[:],
+) -> cython.double:
     """Measurement z = h . x + noise (var r) for a general row ``h`` (_NX): x and P
     updated in place; returns the normalised innovation squared (-1: not taken)."""
     n = P.shape[0]
@@ -425,8 +490,9 @@ def _row_update(P: cython.double[:, :], x: cython.double[:], h: cython.double[:]
 
 
 @cython.ccall
-def apply_correction(state: cython.double[:], bias: cython.double[:], kx: cython.double[:],
-                     x: cython.double[:]) -> cython.int:  # fmt: skip
+def apply_correction(
+    state: cython.double[:], bias: cython.double[:], kx: cython.double[:], x: cython.double[:]
+) -> cython.int:
     """Feed the error estimate ``x`` (_NX) back into the mechanization state, the
     biases and the body-x sensitivity ``kx``."""
     fx_prev = state[_F0]
@@ -500,11 +566,23 @@ class Workspace:
 
 
 @cython.cfunc
-def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.double[:],
-                kx: cython.double[:], P: cython.double[:, ::1], acc: cython.double[:],
-                noise: cython.double[:], t: cython.double, phase_ok: cython.bint,
-                measurements: list, ws: Workspace, tr: cython.double[:], pf: cython.double[:],
-                dx: cython.double[:], cfg: cython.double[:]) -> cython.double:  # fmt: skip
+def close_epoch(
+    state: cython.double[:],
+    params: cython.double[:],
+    bias: cython.double[:],
+    kx: cython.double[:],
+    P: cython.double[:, ::1],
+    acc: cython.double[:],
+    noise: cython.double[:],
+    t: cython.double,
+    phase_ok: cython.bint,
+    measurements: list,
+    ws: Workspace,
+    tr: cython.double[:],
+    pf: cython.double[:],
+    dx: cython.double[:],
+    cfg: cython.double[:],
+) -> cython.double:
     """Close the epoch the accumulator ``acc`` holds, ending at sample time ``t``:
     propagate P, take the rows the ``measurements`` have for it, feed the correction
     back, record it (``tr``, ``pf``, ``dx``) and reset the accumulator. Returns the
@@ -541,8 +619,9 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
         for k in range(3):
             f[i] += c[i, k] * fb[k]
     mfrac = 1.0 - acc[_A_HELD] / cnt
-    qv = dynamic_qv(fb, c, params, noise, cfg[_C_DYN], cfg[_C_DYN_X], acc[_A_SAT],
-                    cfg[_C_RANGE_A], dt, cnt)  # fmt: skip
+    qv = dynamic_qv(
+        fb, c, params, noise, cfg[_C_DYN], cfg[_C_DYN_X], acc[_A_SAT], cfg[_C_RANGE_A], dt, cnt
+    )
     qa: cython.double[:] = ws.qa
     for i in range(3):
         qa[i] = 0.0
@@ -613,15 +692,32 @@ def close_epoch(state: cython.double[:], params: cython.double[:], bias: cython.
     return upd
 
 
-def run(state: cython.double[::1], params: cython.double[::1], bias: cython.double[::1],
-        kx: cython.double[:], P: cython.double[:, ::1], acc: cython.double[:],
-        noise: cython.double[:], cfg: cython.double[:], detector: Detector,
-        samples: cython.double[:, :], phase_ok: cython.bint,
-        out: cython.double[:, ::1], flags: cython.uchar[::1], sig: cython.double[:, :],
-        stat: cython.uchar[:], epoch_id: cython.double[:], max_gap: cython.double,
-        rec_tr: cython.double[:, :], rec_pf: cython.double[:, :],
-        rec_dx: cython.double[:, :], rec_t: cython.double[:], rec_upd: cython.double[:],
-        measurements: list, ws: Workspace):  # fmt: skip
+def run(
+    state: cython.double[::1],
+    params: cython.double[::1],
+    bias: cython.double[::1],
+    kx: cython.double[:],
+    P: cython.double[:, ::1],
+    acc: cython.double[:],
+    noise: cython.double[:],
+    cfg: cython.double[:],
+    detector: Detector,
+    samples: cython.double[:, :],
+    phase_ok: cython.bint,
+    out: cython.double[:, ::1],
+    flags: cython.uchar[::1],
+    sig: cython.double[:, :],
+    stat: cython.uchar[:],
+    epoch_id: cython.double[:],
+    max_gap: cython.double,
+    rec_tr: cython.double[:, :],
+    rec_pf: cython.double[:, :],
+    rec_dx: cython.double[:, :],
+    rec_t: cython.double[:],
+    rec_upd: cython.double[:],
+    measurements: list,
+    ws: Workspace,
+):
     """Integrate ``samples`` (n, 7) and run the filter over them.
 
     ``phase_ok``: the marks say the platform is at rest (the measurements at rest may
@@ -662,9 +758,11 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
                 # the Earth rate (a cart turned by hand at a stop)
                 _dcm(state[_Q0 : _Q0 + 4], c)
                 for k in range(3):
-                    ref[k] = bias[_BG0 + k] + (c[0, k] * params[_E_OMEGA0]
-                                               + c[1, k] * params[_E_OMEGA0 + 1]
-                                               + c[2, k] * params[_E_OMEGA0 + 2])  # fmt: skip
+                    ref[k] = bias[_BG0 + k] + (
+                        c[0, k] * params[_E_OMEGA0]
+                        + c[1, k] * params[_E_OMEGA0 + 1]
+                        + c[2, k] * params[_E_OMEGA0 + 2]
+                    )
                     var_m[k] = noise[_N_GYRO0 + k] / cfg[_C_TWIN] + P[_DBG0 + k, _DBG0 + k]
                 s_ok = detector.still_turn(ref, var_m)
         hold: cython.bint = s_ok and phase_ok and state[_PRIMED] != 0.0
@@ -679,7 +777,8 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
             _dcm(state[_Q0 : _Q0 + 4], c)
             for k in range(3):
                 rowv[0, _SW0 + k] = bias[_BG0 + k] + (
-                    c[0, k] * params[_E_OMEGA0] + c[1, k] * params[_E_OMEGA0 + 1]
+                    c[0, k] * params[_E_OMEGA0]
+                    + c[1, k] * params[_E_OMEGA0 + 1]
                     + c[2, k] * params[_E_OMEGA0 + 2]
                 )
         fl = integrate(state, params, bias, rowv, out[i : i + 1], flags[i : i + 1], max_gap)
@@ -719,8 +818,23 @@ def run(state: cython.double[::1], params: cython.double[::1], bias: cython.doub
         if acc[_A_COUNT] < m:
             continue
         # ---------------------------------------------------------- epoch
-        upd = close_epoch(state, params, bias, kx, P, acc, noise, t, phase_ok, measurements, ws,
-                          rec_tr[ne], rec_pf[ne], rec_dx[ne], cfg)  # fmt: skip
+        upd = close_epoch(
+            state,
+            params,
+            bias,
+            kx,
+            P,
+            acc,
+            noise,
+            t,
+            phase_ok,
+            measurements,
+            ws,
+            rec_tr[ne],
+            rec_pf[ne],
+            rec_dx[ne],
+            cfg,
+        )
         rec_t[ne] = t
         rec_upd[ne] = upd
         ne += 1

@@ -40,8 +40,11 @@ _INF = cython.declare(cython.double, math.inf)
 
 @cython.cfunc
 @cython.exceptval(check=False)
-def _heikkinen(x: cython.double, y: cython.double, z: cython.double,
-               ) -> tuple[cython.double, cython.double, cython.double]:  # fmt: skip
+def _heikkinen(
+    x: cython.double,
+    y: cython.double,
+    z: cython.double,
+) -> tuple[cython.double, cython.double, cython.double]:
     """ECEF (m) -> (lat deg, lon deg in [-180, 180), h m), a C tuple when built (no
     object made, nothing shared between threads). NaN or infinite input gives NaN out,
     all three; so does a point within 43 km of the Earth's centre (``g <= 0``), where the
@@ -62,8 +65,9 @@ def _heikkinen(x: cython.double, y: cython.double, z: cython.double,
     q: cython.double = sqrt(1.0 + 2.0 * e2 * e2 * pp)
     # at a pole the root's argument is 0 less rounding: clipped, the form stays exact
     # (NaN is not below 0, so it goes on)
-    rr: cython.double = (0.5 * a * a * (1.0 + 1.0 / q) - pp * (1.0 - e2) * z * z / (q * (1.0 + q))
-                         - 0.5 * pp * p * p)  # fmt: skip
+    rr: cython.double = (
+        0.5 * a * a * (1.0 + 1.0 / q) - pp * (1.0 - e2) * z * z / (q * (1.0 + q)) - 0.5 * pp * p * p
+    )
     if rr < 0.0:
         rr = 0.0
     r0: cython.double = -pp * e2 * p / (1.0 + q) + sqrt(rr)
@@ -84,7 +88,8 @@ def ecef_to_geodetic(ecef: cython.const[cython.double][:, :], out: cython.double
     for i in range(ecef.shape[0]):
         # float(): a C double built; as Python, a float, not numpy's scalar
         out[i, 0], out[i, 1], out[i, 2] = _heikkinen(
-            float(ecef[i, 0]), float(ecef[i, 1]), float(ecef[i, 2]))
+            float(ecef[i, 0]), float(ecef[i, 1]), float(ecef[i, 2])
+        )
 
 
 @cython.cclass
@@ -104,16 +109,30 @@ class TangentPlane:
     y0: cython.double
     z0: cython.double
 
-    def __init__(self, sd: float, cd: float, clat: float, slat: float, clon: float,
-                 slon: float, x0: float, y0: float, z0: float):  # fmt: skip
+    def __init__(
+        self,
+        sd: float,
+        cd: float,
+        clat: float,
+        slat: float,
+        clon: float,
+        slon: float,
+        x0: float,
+        y0: float,
+        z0: float,
+    ):
         self.sd, self.cd = sd, cd
         self.clat, self.slat, self.clon, self.slon = clat, slat, clon, slon
         self.x0, self.y0, self.z0 = x0, y0, z0
 
     @cython.cfunc
     @cython.exceptval(check=False)
-    def _to(self, x: cython.double, y: cython.double, z: cython.double,
-            ) -> tuple[cython.double, cython.double, cython.double]:  # fmt: skip
+    def _to(
+        self,
+        x: cython.double,
+        y: cython.double,
+        z: cython.double,
+    ) -> tuple[cython.double, cython.double, cython.double]:
         # Σ(XYZ) -> ENU (daq.outputs.geodesy.local_to_enu), then pymap3d's enu2uvw and its shift
         e: cython.double = x * self.sd - y * self.cd
         n: cython.double = x * self.cd + y * self.sd
@@ -136,4 +155,5 @@ class TangentPlane:
         i: cython.Py_ssize_t
         for i in range(xyz.shape[0]):
             out[i, 0], out[i, 1], out[i, 2] = self._to(
-                float(xyz[i, 0]), float(xyz[i, 1]), float(xyz[i, 2]))
+                float(xyz[i, 0]), float(xyz[i, 1]), float(xyz[i, 2])
+            )

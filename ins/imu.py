@@ -90,14 +90,14 @@ class SensorSpec(BaseModel):
     misalignment: Axes = Field((0.0,) * 3, description="rad, residual misalignment bound")
     range: PositiveAxes | None = Field(None, description="q, full scale +-")
     resolution: PositiveAxes | None = Field(None, description="q, one count")
-    bandwidth: float | None = Field(None, gt=0, allow_inf_nan=False,
-                                    description="Hz, output low-pass (first order)")  # fmt: skip
+    bandwidth: float | None = Field(
+        None, gt=0, allow_inf_nan=False, description="Hz, output low-pass (first order)"
+    )
 
     @model_validator(mode="after")
     def _tau(self) -> SensorSpec:
         if any(self.bias_instability) and self.bias_tau is None:
-            raise ValueError("bias_tau: required with a bias_instability (its correlation "
-                             "time, s)")  # fmt: skip
+            raise ValueError("bias_tau: required with a bias_instability (its correlation time, s)")
         return self
 
     # ------------------------------------------------------------ derivations
@@ -128,8 +128,9 @@ class ImuSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     name: str = Field("custom", description="free text")
-    rate_hz: float | None = Field(None, gt=0, allow_inf_nan=False,
-                                  description="the sample rate it was measured at, Hz")  # fmt: skip
+    rate_hz: float | None = Field(
+        None, gt=0, allow_inf_nan=False, description="the sample rate it was measured at, Hz"
+    )
     accel: SensorSpec
     gyro: SensorSpec
 
@@ -137,14 +138,18 @@ class ImuSpec(BaseModel):
     def densities(self) -> tuple[np.ndarray, np.ndarray]:
         """White-noise densities per axis (accel m/s^2/sqrt(Hz), gyro rad/s/sqrt(Hz)),
         floored so that even a perfect sensor keeps the filter's statistics finite."""
-        return (np.maximum(np.asarray(self.accel.noise_density), DENSITY_FLOOR["accel"]),
-                np.maximum(np.asarray(self.gyro.noise_density), DENSITY_FLOOR["gyro"]))  # fmt: skip
+        return (
+            np.maximum(np.asarray(self.accel.noise_density), DENSITY_FLOOR["accel"]),
+            np.maximum(np.asarray(self.gyro.noise_density), DENSITY_FLOOR["gyro"]),
+        )
 
     def sample_sigma(self, rate_hz: float) -> tuple[float, float]:
         """Per-sample 1-sigma at rest (accelerometer m/s^2, gyro rad/s), the largest
         axis, with the densities' floor: the stationarity detector's scale."""
-        return (self.accel.sample_sigma(rate_hz, DENSITY_FLOOR["accel"]),
-                self.gyro.sample_sigma(rate_hz, DENSITY_FLOOR["gyro"]))  # fmt: skip
+        return (
+            self.accel.sample_sigma(rate_hz, DENSITY_FLOOR["accel"]),
+            self.gyro.sample_sigma(rate_hz, DENSITY_FLOOR["gyro"]),
+        )
 
     def vector(self) -> np.ndarray:
         """The flat float64 vector the filter kernel reads (``ins.eskf.transition``;
@@ -184,13 +189,17 @@ class ImuSpec(BaseModel):
 
     def turn_on_sigma(self) -> tuple[np.ndarray, np.ndarray]:
         """The bias priors at switch-on, 1-sigma per axis (accel m/s^2, gyro rad/s)."""
-        return (np.maximum(np.asarray(self.accel.turn_on_bias), PRIOR_FLOOR),
-                np.maximum(np.asarray(self.gyro.turn_on_bias), PRIOR_FLOOR))  # fmt: skip
+        return (
+            np.maximum(np.asarray(self.accel.turn_on_bias), PRIOR_FLOOR),
+            np.maximum(np.asarray(self.gyro.turn_on_bias), PRIOR_FLOOR),
+        )
 
     def wander_sigma(self) -> tuple[np.ndarray, np.ndarray]:
         """The bias instability, 1-sigma per axis, floored (accel m/s^2, gyro rad/s)."""
-        return (np.maximum(np.asarray(self.accel.bias_instability), PRIOR_FLOOR),
-                np.maximum(np.asarray(self.gyro.bias_instability), PRIOR_FLOOR))  # fmt: skip
+        return (
+            np.maximum(np.asarray(self.accel.bias_instability), PRIOR_FLOOR),
+            np.maximum(np.asarray(self.gyro.bias_instability), PRIOR_FLOOR),
+        )
 
     def gyro_bias_var(self, seconds: float, estimated: bool = True) -> np.ndarray:
         """Variance per axis of the gyro bias known after ``seconds`` of standstill
@@ -205,11 +214,12 @@ class ImuSpec(BaseModel):
         """1-sigma of the accelerometers' residual scale factor and misalignment, the
         largest axis' bounds read as uniform (bound / sqrt(3)): the prior of the
         filter's body-x sensitivity states (``ins.state.DK``)."""
-        return (max(self.accel.scale_factor) / math.sqrt(3.0),
-                max(self.accel.misalignment) / math.sqrt(3.0))  # fmt: skip
+        return (
+            max(self.accel.scale_factor) / math.sqrt(3.0),
+            max(self.accel.misalignment) / math.sqrt(3.0),
+        )
 
     def limits(self) -> np.ndarray:
         """The screen's bounds (6,): |f| per accelerometer axis (m/s^2), |w| per gyro
         axis (rad/s); a sample beyond one is rejected like a NaN."""
         return np.concatenate([self.accel.limit("accel"), self.gyro.limit("gyro")])
-

@@ -53,18 +53,28 @@ class Preset:
     about: str = field(default="", repr=False, compare=False)
 
 
-def _preset(name: str, about: str, bias=(0.0,) * 3, scale_factor=(0.0,) * 3,
-            misalignment=((0.0,) * 3,) * 3, **spec) -> Preset:  # fmt: skip
+def _preset(
+    name: str,
+    about: str,
+    bias=(0.0,) * 3,
+    scale_factor=(0.0,) * 3,
+    misalignment=((0.0,) * 3,) * 3,
+    **spec,
+) -> Preset:
     """A preset of the unit's errors and the class's other figures (``SensorSpec``'s
     keys); the class's turn-on bias and residual bounds are the largest of the unit's."""
     bias = tuple(float(b) for b in bias)
     scale_factor = tuple(float(s) for s in scale_factor)
-    misalignment = tuple(tuple(0.0 if i == j else float(m) for j, m in enumerate(row))
-                         for i, row in enumerate(misalignment))  # fmt: skip
-    spec = SensorSpec(turn_on_bias=max(abs(b) for b in bias),
-                      scale_factor=max(abs(s) for s in scale_factor),
-                      misalignment=max(abs(m) for row in misalignment for m in row),
-                      **spec)  # fmt: skip
+    misalignment = tuple(
+        tuple(0.0 if i == j else float(m) for j, m in enumerate(row))
+        for i, row in enumerate(misalignment)
+    )
+    spec = SensorSpec(
+        turn_on_bias=max(abs(b) for b in bias),
+        scale_factor=max(abs(s) for s in scale_factor),
+        misalignment=max(abs(m) for row in misalignment for m in row),
+        **spec,
+    )
     return Preset(name, spec, bias, scale_factor, misalignment, about)
 
 
@@ -273,13 +283,18 @@ walk 0.3 °/h/√h; output low-pass first order at 66 Hz; quantisation at the
     range=400.0 * DEG,
 )
 
-PERFECT = _preset("perfect", about="No errors at all: the output is the ideal signal.",
-                  noise_density=0.0)
+PERFECT = _preset(
+    "perfect", about="No errors at all: the output is the ideal signal.", noise_density=0.0
+)
 
-ACCELEROMETERS = {"ja5v": JA5V, "mems": MEMS_ACCEL, "tactical": TACTICAL_ACCEL,
-                  "perfect": PERFECT}  # fmt: skip
-GYROS = {"fog": FOG, "vibration": VIBRATION_GYRO, "mems": MEMS_GYRO, "tactical": TACTICAL_GYRO,
-         "perfect": PERFECT}  # fmt: skip
+ACCELEROMETERS = {"ja5v": JA5V, "mems": MEMS_ACCEL, "tactical": TACTICAL_ACCEL, "perfect": PERFECT}
+GYROS = {
+    "fog": FOG,
+    "vibration": VIBRATION_GYRO,
+    "mems": MEMS_GYRO,
+    "tactical": TACTICAL_GYRO,
+    "perfect": PERFECT,
+}
 PRESETS = {"accel": ACCELEROMETERS, "gyro": GYROS}
 _WHAT = {"accel": "accelerometer", "gyro": "gyro"}
 
@@ -291,14 +306,16 @@ def preset(kind: str, name: str) -> Preset:
     try:
         return presets[str(name)]
     except KeyError:
-        raise ValueError(f"unknown {_WHAT[kind]} preset {name!r} (have: "
-                         f"{sorted(presets)})") from None  # fmt: skip
+        raise ValueError(
+            f"unknown {_WHAT[kind]} preset {name!r} (have: {sorted(presets)})"
+        ) from None
 
 
 def preset_spec(accel: str = "ja5v", gyro: str = "fog") -> ImuSpec:
     """The IMU description of a pair of presets, named ``accel+gyro``."""
-    return ImuSpec(name=f"{accel}+{gyro}", accel=preset("accel", accel).spec,
-                   gyro=preset("gyro", gyro).spec)  # fmt: skip
+    return ImuSpec(
+        name=f"{accel}+{gyro}", accel=preset("accel", accel).spec, gyro=preset("gyro", gyro).spec
+    )
 
 
 PAPER_IMU = preset_spec("ja5v", "fog")

@@ -28,8 +28,18 @@ import sys
 import warnings
 from pathlib import Path
 
-MODULES = ("ins.strapdown", "ins.matrix", "ins.detector", "ins.measurements", "ins.eskf",
-           "ins.smoother", "hal.sim.signal", "hal.wire", "ins.geodetic", "hal.affine")
+MODULES = (
+    "ins.strapdown",
+    "ins.matrix",
+    "ins.detector",
+    "ins.measurements",
+    "ins.eskf",
+    "ins.smoother",
+    "hal.sim.signal",
+    "hal.wire",
+    "ins.geodetic",
+    "hal.affine",
+)
 _ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -57,10 +67,17 @@ def _want_source() -> bool:
         _sources = os.environ.get("INSD_PURE") == "1"
         for name in MODULES:
             src, ext = _paths(name)
-            if (not _sources and _SOURCE_TREE and ext is not None
-                    and src.stat().st_mtime > ext.stat().st_mtime):  # fmt: skip
-                warnings.warn(f"{ext.name} is older than {src.name}: running the sources of "
-                              "the compiled loops (rebuild: make build)", stacklevel=4)  # fmt: skip
+            if (
+                not _sources
+                and _SOURCE_TREE
+                and ext is not None
+                and src.stat().st_mtime > ext.stat().st_mtime
+            ):
+                warnings.warn(
+                    f"{ext.name} is older than {src.name}: running the sources of "
+                    "the compiled loops (rebuild: make build)",
+                    stacklevel=4,
+                )
                 _sources = True
     return _sources
 

@@ -47,7 +47,7 @@ def parse_same(name: str) -> SameAs | None:
     ``same:`` that is not followed by a stop number."""
     if not name.startswith(SAME_PREFIX):
         return None
-    text = name[len(SAME_PREFIX):].strip()
+    text = name[len(SAME_PREFIX) :].strip()
     if not text.isdigit() or int(text) < 1:
         raise ValueError(f"{name!r}: a loop closure names a stop by its number, 'same:3'")
     return SameAs(int(text))
@@ -83,8 +83,10 @@ def parse_known_points(table: dict) -> dict[str, KnownPoint]:
             raise ValueError(f"known point {name!r}: a table of coordinates, not {p!r}")
         has_local, has_geo = any(k in p for k in local), any(k in p for k in geo)
         if has_local and has_geo:
-            raise ValueError(f"known point {name!r}: give north, west, up or latitude, "
-                             "longitude, height, not both")  # fmt: skip
+            raise ValueError(
+                f"known point {name!r}: give north, west, up or latitude, "
+                "longitude, height, not both"
+            )
         keys = geo if has_geo else local
         unknown = set(p) - set(keys) - {"sigma"}
         if unknown:
@@ -93,14 +95,17 @@ def parse_known_points(table: dict) -> dict[str, KnownPoint]:
             v = np.array([float(p[k]) for k in keys])
             sigma = float(p.get("sigma", DEFAULT_SIGMA))
         except (KeyError, TypeError, ValueError) as e:
-            raise ValueError(f"known point {name!r}: needs numbers {', '.join(keys)} "
-                             f"({e})") from None  # fmt: skip
+            raise ValueError(
+                f"known point {name!r}: needs numbers {', '.join(keys)} ({e})"
+            ) from None
         if not (np.all(np.isfinite(v)) and sigma > 0):
             raise ValueError(f"known point {name!r}: coordinates must be finite and sigma > 0")
         if has_geo:
             if not (-90 <= v[0] <= 90 and -180 <= v[1] <= 180):
-                raise ValueError(f"known point {name!r}: latitude must be in [-90, 90] and "
-                                 "longitude in [-180, 180]")  # fmt: skip
+                raise ValueError(
+                    f"known point {name!r}: latitude must be in [-90, 90] and "
+                    "longitude in [-180, 180]"
+                )
             out[name] = KnownPoint(name, np.full(3, np.nan), sigma, (v[0], v[1], v[2]))
         else:
             out[name] = KnownPoint(name, v, sigma)

@@ -31,7 +31,7 @@ class Phase(IntEnum):
 
     @property
     def label(self) -> str:
-        """"align", "moving" or "stopped" (as the stream's messages name it)."""
+        """ "align", "moving" or "stopped" (as the stream's messages name it)."""
         return PHASE_NAMES[self]
 
 

@@ -13,8 +13,9 @@ except ImportError:  # not built and no Cython: the same code runs uncompiled
 
 @cython.nogil
 @cython.ccall
-def mm(a: cython.double[:, ::1], b: cython.double[:, ::1],
-       out: cython.double[:, ::1]) -> cython.int:
+def mm(
+    a: cython.double[:, ::1], b: cython.double[:, ::1], out: cython.double[:, ::1]
+) -> cython.int:
     """out = a b (n x n; ``out`` must not be ``a`` or ``b``). Each element is summed
     over k in order; the innermost loops run over contiguous rows (the compiler
     vectorises them without reordering any sum). A zero a[i, k] is skipped: its
@@ -65,8 +66,13 @@ def mm(a: cython.double[:, ::1], b: cython.double[:, ::1],
 @cython.cfunc
 @cython.inline
 @cython.exceptval(check=False)
-def _row1(out: cython.double[:, ::1], i: cython.Py_ssize_t, b: cython.double[:, ::1],
-          k0: cython.Py_ssize_t, a0: cython.double) -> cython.int:  # fmt: skip
+def _row1(
+    out: cython.double[:, ::1],
+    i: cython.Py_ssize_t,
+    b: cython.double[:, ::1],
+    k0: cython.Py_ssize_t,
+    a0: cython.double,
+) -> cython.int:
     """out[i] += a0 b[k0] (``mm``'s one term)."""
     for j in range(out.shape[1]):
         out[i, j] += a0 * b[k0, j]
@@ -77,10 +83,19 @@ def _row1(out: cython.double[:, ::1], i: cython.Py_ssize_t, b: cython.double[:, 
 @cython.cfunc
 @cython.inline
 @cython.exceptval(check=False)
-def _row4(out: cython.double[:, ::1], i: cython.Py_ssize_t, b: cython.double[:, ::1],
-          k0: cython.Py_ssize_t, a0: cython.double, k1: cython.Py_ssize_t, a1: cython.double,
-          k2: cython.Py_ssize_t, a2: cython.double, k3: cython.Py_ssize_t,
-          a3: cython.double) -> cython.int:  # fmt: skip
+def _row4(
+    out: cython.double[:, ::1],
+    i: cython.Py_ssize_t,
+    b: cython.double[:, ::1],
+    k0: cython.Py_ssize_t,
+    a0: cython.double,
+    k1: cython.Py_ssize_t,
+    a1: cython.double,
+    k2: cython.Py_ssize_t,
+    a2: cython.double,
+    k3: cython.Py_ssize_t,
+    a3: cython.double,
+) -> cython.int:
     """out[i] += a0 b[k0], then a1 b[k1], a2 b[k2], a3 b[k3] (``mm``'s four terms)."""
     for j in range(out.shape[1]):
         out[i, j] = (((out[i, j] + a0 * b[k0, j]) + a1 * b[k1, j]) + a2 * b[k2, j]) + a3 * b[k3, j]

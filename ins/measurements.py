@@ -96,9 +96,15 @@ class Measurement:
         self.nis, self.nrows = 0.0, 0
 
     @cython.ccall
-    def rows(self, ctx: EpochContext, H: cython.double[:, :], z: cython.double[:],
-             r: cython.double[:], unit: cython.long[:],
-             k: cython.Py_ssize_t) -> cython.Py_ssize_t:  # fmt: skip
+    def rows(
+        self,
+        ctx: EpochContext,
+        H: cython.double[:, :],
+        z: cython.double[:],
+        r: cython.double[:],
+        unit: cython.long[:],
+        k: cython.Py_ssize_t,
+    ) -> cython.Py_ssize_t:
         return 0
 
 
@@ -130,9 +136,15 @@ class Zupt(Measurement):
         self.reset()
 
     @cython.ccall
-    def rows(self, ctx: EpochContext, H: cython.double[:, :], z: cython.double[:],
-             r: cython.double[:], unit: cython.long[:],
-             k: cython.Py_ssize_t) -> cython.Py_ssize_t:  # fmt: skip
+    def rows(
+        self,
+        ctx: EpochContext,
+        H: cython.double[:, :],
+        z: cython.double[:],
+        r: cython.double[:],
+        unit: cython.long[:],
+        k: cython.Py_ssize_t,
+    ) -> cython.Py_ssize_t:
         if not (ctx.at_rest or ctx.marked):
             return 0
         v = self.var
@@ -166,16 +178,21 @@ class Zaru(Measurement):
         self.reset()
 
     @cython.ccall
-    def rows(self, ctx: EpochContext, H: cython.double[:, :], z: cython.double[:],
-             r: cython.double[:], unit: cython.long[:],
-             k: cython.Py_ssize_t) -> cython.Py_ssize_t:  # fmt: skip
+    def rows(
+        self,
+        ctx: EpochContext,
+        H: cython.double[:, :],
+        z: cython.double[:],
+        r: cython.double[:],
+        unit: cython.long[:],
+        k: cython.Py_ssize_t,
+    ) -> cython.Py_ssize_t:
         if not ctx.at_rest:
             return 0
         c: cython.double[:, :] = ctx.c
         p: cython.double[:] = ctx.params
         for i in range(3):
-            e_b = (c[0, i] * p[_E_OMEGA0] + c[1, i] * p[_E_OMEGA0 + 1]
-                   + c[2, i] * p[_E_OMEGA0 + 2])  # fmt: skip
+            e_b = c[0, i] * p[_E_OMEGA0] + c[1, i] * p[_E_OMEGA0 + 1] + c[2, i] * p[_E_OMEGA0 + 2]
             _unit_row(H, unit, k + i, _DBG0 + i, -1.0)
             z[k + i] = ctx.wb[i] - e_b
             r[k + i] = ctx.noise[_N_GYRO0 + i] / ctx.dt
@@ -216,9 +233,15 @@ class KnownPoint(Measurement):
         return had
 
     @cython.ccall
-    def rows(self, ctx: EpochContext, H: cython.double[:, :], z: cython.double[:],
-             r: cython.double[:], unit: cython.long[:],
-             k: cython.Py_ssize_t) -> cython.Py_ssize_t:  # fmt: skip
+    def rows(
+        self,
+        ctx: EpochContext,
+        H: cython.double[:, :],
+        z: cython.double[:],
+        r: cython.double[:],
+        unit: cython.long[:],
+        k: cython.Py_ssize_t,
+    ) -> cython.Py_ssize_t:
         if not (self.pending and ctx.at_rest):
             return 0
         for i in range(3):
@@ -231,8 +254,9 @@ class KnownPoint(Measurement):
 
 
 @cython.ccall
-def nhc_row(c: cython.double[:, :], v: cython.double[:], j: cython.Py_ssize_t,
-            h: cython.double[:]) -> cython.double:  # fmt: skip
+def nhc_row(
+    c: cython.double[:, :], v: cython.double[:], j: cython.Py_ssize_t, h: cython.double[:]
+) -> cython.double:
     """Row ``h`` (_NX) of the non-holonomic constraint on body axis ``j`` (1: y, 2: z)
     for the nominal attitude ``c`` (C_b^f) and velocity ``v`` (fixed frame); returns
     the measurement z = (C^T v)_j (the truth is 0). See ``Nhc``."""
@@ -273,9 +297,15 @@ class Nhc(Measurement):
         self.reset()
 
     @cython.ccall
-    def rows(self, ctx: EpochContext, H: cython.double[:, :], z: cython.double[:],
-             r: cython.double[:], unit: cython.long[:],
-             k: cython.Py_ssize_t) -> cython.Py_ssize_t:  # fmt: skip
+    def rows(
+        self,
+        ctx: EpochContext,
+        H: cython.double[:, :],
+        z: cython.double[:],
+        r: cython.double[:],
+        unit: cython.long[:],
+        k: cython.Py_ssize_t,
+    ) -> cython.Py_ssize_t:
         if not ctx.rolling:
             return 0
         v: cython.double[:] = ctx.state[_V0 : _V0 + 3]
@@ -330,6 +360,7 @@ class Gnss(Measurement):
         ``v_anchor`` then on the current nominal, the antenna's position ``r`` (m) and
         its variances ``var`` (m^2), its velocity ``v`` (m/s) and ``var_v`` ((m/s)^2;
         NaN: not measured), the ``lever`` arm (m, body). Taken at the next close."""
+
         def vec(x):
             return np.array(x, float).reshape(3)
 
@@ -351,9 +382,16 @@ class Gnss(Measurement):
         return self._fill(state, c, wb, H, z, r, 0)
 
     @cython.cfunc
-    def _fill(self, state: cython.double[:], c: cython.double[:, :], wb: cython.double[:],
-              H: cython.double[:, :], z: cython.double[:], r: cython.double[:],
-              k: cython.Py_ssize_t) -> cython.Py_ssize_t:  # fmt: skip
+    def _fill(
+        self,
+        state: cython.double[:],
+        c: cython.double[:, :],
+        wb: cython.double[:],
+        H: cython.double[:, :],
+        z: cython.double[:],
+        r: cython.double[:],
+        k: cython.Py_ssize_t,
+    ) -> cython.Py_ssize_t:
         dt: cython.double = state[_T] - self.t_fix
         lv: cython.double[:] = self.lever
         # w x l (body), the lever turned back to the fix's time, and both in the fixed frame
@@ -398,9 +436,15 @@ class Gnss(Measurement):
         return n
 
     @cython.ccall
-    def rows(self, ctx: EpochContext, H: cython.double[:, :], z: cython.double[:],
-             r: cython.double[:], unit: cython.long[:],
-             k: cython.Py_ssize_t) -> cython.Py_ssize_t:  # fmt: skip
+    def rows(
+        self,
+        ctx: EpochContext,
+        H: cython.double[:, :],
+        z: cython.double[:],
+        r: cython.double[:],
+        unit: cython.long[:],
+        k: cython.Py_ssize_t,
+    ) -> cython.Py_ssize_t:
         if not self.pending:
             return 0
         n = self._fill(ctx.state, ctx.c, ctx.wb, H, z, r, k)
@@ -412,9 +456,15 @@ class Gnss(Measurement):
 
 
 @cython.cfunc
-def _cross_row(H: cython.double[:, :], row: cython.Py_ssize_t, i: cython.Py_ssize_t,
-               a0: cython.double, a1: cython.double, a2: cython.double,
-               sign: cython.double) -> cython.int:  # fmt: skip
+def _cross_row(
+    H: cython.double[:, :],
+    row: cython.Py_ssize_t,
+    i: cython.Py_ssize_t,
+    a0: cython.double,
+    a1: cython.double,
+    a2: cython.double,
+    sign: cython.double,
+) -> cython.int:
     """Row ``i`` of ``sign`` [a x] into the attitude columns of H's row ``row``."""
     if i == 0:
         H[row, _PHI0 + 1] = -sign * a2
@@ -429,8 +479,13 @@ def _cross_row(H: cython.double[:, :], row: cython.Py_ssize_t, i: cython.Py_ssiz
 
 
 @cython.cfunc
-def _unit_row(H: cython.double[:, :], unit: cython.long[:], i: cython.Py_ssize_t,
-              j: cython.Py_ssize_t, sign: cython.double) -> cython.int:  # fmt: skip
+def _unit_row(
+    H: cython.double[:, :],
+    unit: cython.long[:],
+    i: cython.Py_ssize_t,
+    j: cython.Py_ssize_t,
+    sign: cython.double,
+) -> cython.int:
     H[i, j] = sign
     unit[i] = j
     return 0

@@ -71,8 +71,12 @@ def fatal_problem(problems: list[str]) -> str | None:
 class Navigator:
     """Streaming strap-down navigator (see the module docstring)."""
 
-    def __init__(self, config: NavConfig | None = None, earth: Earth | None = None,
-                 rate_hz: float | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        config: NavConfig | None = None,
+        earth: Earth | None = None,
+        rate_hz: float | None = None,
+    ) -> None:
         self.config = cfg = config or NavConfig()
         # the samples' nominal rate (Hz) when the source knows it; None: from the data
         self.rate_hz = rate_hz
@@ -140,8 +144,12 @@ class Navigator:
         at = f"{kind} mark at t={t:.3f} s" if abs(t) < 1e9 else f"{kind} mark at t={t:.6g} s"
         # a stop while aligning (no go yet): the platform was moving, the standstill starts
         # again there (``restart_standstill``); a toggle's stop, not two stops
-        restart = (kind == Mark.STOP and self._expect == Mark.GO and self.phase == Phase.ALIGN
-                   and not self._pending)  # fmt: skip
+        restart = (
+            kind == Mark.STOP
+            and self._expect == Mark.GO
+            and self.phase == Phase.ALIGN
+            and not self._pending
+        )
         if kind != self._expect and not restart:
             what = "go without a stop" if kind == Mark.GO else "stop without a go (two stops?)"
             raise MarkError(f"{at}: {what}")
@@ -150,8 +158,10 @@ class Navigator:
         if ahead is not None and t > self.t_last + ahead:
             if self.t_last == -math.inf:
                 raise MarkError(f"{at}: no sample yet")
-            raise MarkError(f"{at}: {t - self.t_last:.6g} s after the last sample "
-                            f"({self.t_last:.3f} s); at most {ahead:g} s ahead")  # fmt: skip
+            raise MarkError(
+                f"{at}: {t - self.t_last:.6g} s after the last sample "
+                f"({self.t_last:.3f} s); at most {ahead:g} s ahead"
+            )
         last_pending = self._pending[-1][1] if self._pending else -math.inf
         if t < max(last_pending, self._t_mark) - EPS_T:
             raise MarkError(f"{at}: before the previous mark")
@@ -254,15 +264,26 @@ class Navigator:
                 else:
                     self.to_moving(t_mark)
             i = j
-        if (self.phase == Phase.ALIGN and self.counts.get("gnss_used")
-                and not math.isnan(self._align_motion[0]) and not self._pending):  # fmt: skip
+        if (
+            self.phase == Phase.ALIGN
+            and self.counts.get("gnss_used")
+            and not math.isnan(self._align_motion[0])
+            and not self._pending
+        ):
             self._go_from_motion()
         out = self._out
         return StateBlock(
-            out[:n, O_T], out[:n, O_R], out[:n, O_V], out[:n, O_Q],
-            self._segno[:n], self._phase[:n], self._valid[:n], self._flags[:n],
-            self._sig[:n, 0], self._sig[:n, 1],
-        )  # fmt: skip
+            out[:n, O_T],
+            out[:n, O_R],
+            out[:n, O_V],
+            out[:n, O_Q],
+            self._segno[:n],
+            self._phase[:n],
+            self._valid[:n],
+            self._flags[:n],
+            self._sig[:n, 0],
+            self._sig[:n, 1],
+        )
 
     def _start(self, t0: float) -> None:
         self._t_first = t0
@@ -324,8 +345,9 @@ class Navigator:
         if self.phase == Phase.ALIGN and self.rest.n and self._tclean[j - 1] >= self._next_level:
             # a provisional leveling, refreshed once a second, for the live display
             self._next_level = self._tclean[j - 1] + 1.0
-            self.state[Q] = level(self.rest.view()[:, SF].mean(axis=0),
-                                  math.radians(self.config.heading))  # fmt: skip
+            self.state[Q] = level(
+                self.rest.view()[:, SF].mean(axis=0), math.radians(self.config.heading)
+            )
             out[:, O_Q] = self.state[Q]
         self._valid[i:j] = self.valid
         if self.phase == Phase.ALIGN and self._align_on_move:
@@ -339,8 +361,15 @@ class Navigator:
         samples counted and the validity written (``account``)."""
         i, j = rows.i, rows.j
         flags = self._flags[i:j]
-        nflag = strapdown.integrate(self.state, self.params, self.bias, rows.batch[i:j],
-                                    self._out[i:j], flags, self.config.max_gap)  # fmt: skip
+        nflag = strapdown.integrate(
+            self.state,
+            self.params,
+            self.bias,
+            rows.batch[i:j],
+            self._out[i:j],
+            flags,
+            self.config.max_gap,
+        )
         if nflag:
             self.account(flags, nflag, self._valid[i:j])
         else:  # account's common case, without its call (a sample a call at 500 Hz)
@@ -352,8 +381,9 @@ class Navigator:
         counted, the validity left as it is."""
         n = samples.shape[0]
         out, flags = np.empty((n, OUT_COLS)), np.zeros(n, np.uint8)
-        nflag = strapdown.integrate(self.state, self.params, self.bias, samples, out, flags,
-                                    self.config.max_gap)  # fmt: skip
+        nflag = strapdown.integrate(
+            self.state, self.params, self.bias, samples, out, flags, self.config.max_gap
+        )
         if nflag:
             self._count(flags, nflag)
         return out
@@ -422,7 +452,8 @@ class Navigator:
             self.problems.append(
                 f"alignment: the data moves from t={float(rest[k, ST]):.3f} s, {moved:.2f} s "
                 f"before the go at t={t_go:.3f} s (the go pressed late?): what moved before "
-                "it is not in the survey, and the leveling took it in")  # fmt: skip
+                "it is not in the survey, and the leveling took it in"
+            )
 
     def to_stopped(self, t_stop: float) -> None:
         """The phase changes to stopped at ``t_stop`` (a stop mark's sample): the
@@ -441,7 +472,8 @@ class Navigator:
             # too few samples to level and to know the biases by: navigated, but flagged
             self.problems.append(
                 f"alignment: {seconds:.2f} s of standstill ({n} samples) before the go at "
-                f"t={t_go:.3f} s, under align_min ({cfg.align_min:g} s): positions invalid")
+                f"t={t_go:.3f} s, under align_min ({cfg.align_min:g} s): positions invalid"
+            )
             self.align_failed, self.valid = True, False
             if n == 0:
                 self.aligned = False
@@ -466,9 +498,10 @@ class Navigator:
             self.params = self.earth.params()
         self.state[Q] = q
         self.bias = (
-            rest_biases(rest, q, self.earth, self.state[R]) if cfg.bias_correction
-            and not moving else np.zeros(6)
-        )  # fmt: skip
+            rest_biases(rest, q, self.earth, self.state[R])
+            if cfg.bias_correction and not moving
+            else np.zeros(6)
+        )
         self.aligned = True
 
     def _moving_level_force(self, rest: np.ndarray) -> np.ndarray:
@@ -514,15 +547,19 @@ class Navigator:
         if self.phase == Phase.MOVING:
             return "moving: re-level at rest (aligning, or stopped)"
         if self.phase == Phase.STOPPED and not self.strategy.holds_at_rest:
-            return (f"strategy '{self.strategy.name}' levels the attitude itself at every "
-                    "stop (its zero-velocity updates observe the tilt; its gyros followed "
-                    "the trailer set down): nothing to re-level; re-level while aligning, "
-                    "or at the stops of strategy 'stop-and-go'")  # fmt: skip
+            return (
+                f"strategy '{self.strategy.name}' levels the attitude itself at every "
+                "stop (its zero-velocity updates observe the tilt; its gyros followed "
+                "the trailer set down): nothing to re-level; re-level while aligning, "
+                "or at the stops of strategy 'stop-and-go'"
+            )
         rest = self.rest.view()
         span = float(rest[-1, ST] - rest[0, ST]) if rest.shape[0] > 1 else 0.0
         if span < min_seconds:
-            return (f"not at rest long enough: {span:.2f} s of standstill so far, at least "
-                    f"{min_seconds:g} s")  # fmt: skip
+            return (
+                f"not at rest long enough: {span:.2f} s of standstill so far, at least "
+                f"{min_seconds:g} s"
+            )
         return ""
 
     # ------------------------------------------------------------------ strategy's
@@ -538,16 +575,18 @@ class Navigator:
         updates, or a stop not yet made."""
         self.strategy.same_as(stop)
 
-    def gnss_fix(self, t: float, r, sigma, v=None, *, sigma_vel=None, lever_arm,
-                 gate: float) -> str:  # fmt: skip
+    def gnss_fix(
+        self, t: float, r, sigma, v=None, *, sigma_vel=None, lever_arm, gate: float
+    ) -> str:
         """A GNSS fix of the antenna at ``t`` (s, at or before the last sample): ``r``
         (3,) m in the fixed frame (``r[2]`` NaN: 2-D), 1-sigma ``sigma`` (3,) m, velocity
         ``v`` (3,) m/s or None (NaN components not measured) and ``sigma_vel``,
         ``lever_arm`` (3,) m the antenna in the body frame, ``gate`` the innovation
         gate's chi-square (3 dof). Returns "used", "gated", "ignored" (the strategy takes
         no fixes) or "late" (``daq.daemon.gnss.GnssAiding``)."""
-        verdict = self.strategy.gnss_fix(t, r, sigma, v, sigma_vel=sigma_vel,
-                                         lever_arm=lever_arm, gate=gate)  # fmt: skip
+        verdict = self.strategy.gnss_fix(
+            t, r, sigma, v, sigma_vel=sigma_vel, lever_arm=lever_arm, gate=gate
+        )
         if verdict == "used":
             self.counts["gnss_used"] = self.counts.get("gnss_used", 0) + 1
         return verdict
@@ -575,12 +614,15 @@ class Navigator:
                 f"alignment in motion at t={t:.3f} s: no standstill ({still:.2f} s before "
                 f"the motion from t={first:.3f} s); levelled from the accelerometers, "
                 f"heading {math.degrees(heading) % 360.0:.2f} deg from the GNSS track "
-                f"(1-sigma {math.degrees(sigma):.2f} deg), no biases from rest")  # fmt: skip
+                f"(1-sigma {math.degrees(sigma):.2f} deg), no biases from rest"
+            )
             self.motion_align = (heading, sigma, t0, np.asarray(v0), np.asarray(v1))
         else:
-            self.problems.append(f"go at t={t:.3f} s from the data: no go marked, the "
-                                 f"platform moves from t={first:.3f} s and GNSS fixes are "
-                                 "taken")  # fmt: skip
+            self.problems.append(
+                f"go at t={t:.3f} s from the data: no go marked, the "
+                f"platform moves from t={first:.3f} s and GNSS fixes are "
+                "taken"
+            )
         self.late_go(t)
         self._expect, self._t_mark = Mark.STOP, t
 
@@ -630,13 +672,15 @@ class Navigator:
             self.problems.append(
                 f"no go marked: the data moves from t={a:.3f} s to {b:.3f} s ({b - a:.1f} "
                 "s) but the survey never left its alignment, no position was navigated: "
-                "mark the stops and goes, use --marks auto, or give GNSS")  # fmt: skip
+                "mark the stops and goes, use --marks auto, or give GNSS"
+            )
         open_s = self.t_last - self.t_go
         aided = self.counts.get("gnss_used", 0) > 0  # the fixes bound what no stop closed
         if self.phase == Phase.MOVING and open_s > self.OPEN_END_S and not aided:
             self.problems.append(
                 f"the survey ends moving: no stop after the go at t={self.t_go:.3f} s, its "
-                f"last {open_s:.1f} s were never closed by a stop (free-inertial error)")
+                f"last {open_s:.1f} s were never closed by a stop (free-inertial error)"
+            )
         self.strategy.finish()
 
     def pop_segments(self) -> list[Segment]:
@@ -671,8 +715,9 @@ class Navigator:
         return self.state[Q].copy()
 
 
-def make_navigator(config: NavConfig | None = None, earth: Earth | None = None,
-                   rate_hz: float | None = None) -> Navigator:  # fmt: skip
+def make_navigator(
+    config: NavConfig | None = None, earth: Earth | None = None, rate_hz: float | None = None
+) -> Navigator:
     """The navigator for ``config`` (its strategy from ``config.strategy``); ``rate_hz``
     the samples' nominal rate where the source knows it (else measured from them)."""
     return Navigator(config, earth, rate_hz)

@@ -52,8 +52,12 @@ class StateBlock:
     @staticmethod
     def empty(n: int, like: StateBlock) -> StateBlock:
         """``n`` rows of the fields of ``like`` (their dtypes and widths), uninitialised."""
-        return StateBlock(*(np.empty((n, *getattr(like, f).shape[1:]), getattr(like, f).dtype)
-                            for f in StateBlock.__dataclass_fields__))  # fmt: skip
+        return StateBlock(
+            *(
+                np.empty((n, *getattr(like, f).shape[1:]), getattr(like, f).dtype)
+                for f in StateBlock.__dataclass_fields__
+            )
+        )
 
     def put(self, i: int, block: StateBlock) -> None:
         """Copy ``block``'s rows into rows ``i ..`` of this one."""
@@ -62,8 +66,12 @@ class StateBlock:
 
     @staticmethod
     def concat(blocks: list[StateBlock]) -> StateBlock:
-        return StateBlock(*(np.concatenate([getattr(b, f) for b in blocks])
-                            for f in StateBlock.__dataclass_fields__))  # fmt: skip
+        return StateBlock(
+            *(
+                np.concatenate([getattr(b, f) for b in blocks])
+                for f in StateBlock.__dataclass_fields__
+            )
+        )
 
 
 @dataclass

@@ -52,8 +52,14 @@ _H_V0 = cython.declare(cython.Py_ssize_t, _s.H_V0)
 
 @cython.nogil
 @cython.cfunc
-def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.double[:, ::1],
-               d: cython.double[:], L: cython.double[:, ::1], col: cython.double[:]) -> cython.int:
+def _solve_spd(
+    a: cython.double[:, :],
+    b: cython.double[:, :],
+    out: cython.double[:, ::1],
+    d: cython.double[:],
+    L: cython.double[:, ::1],
+    col: cython.double[:],
+) -> cython.int:
     """out = a^-1 b for symmetric positive definite a (n x n), b (n x n): Cholesky
     on the diagonally scaled matrix (variances span many decades).
 
@@ -89,8 +95,7 @@ def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.doubl
             out[i, c] = b[i, c] * s
         k = 0
         while k + 4 <= i:
-            _sub4(out, i, k, L[i, k], k + 1, L[i, k + 1], k + 2, L[i, k + 2], k + 3,
-                  L[i, k + 3])  # fmt: skip
+            _sub4(out, i, k, L[i, k], k + 1, L[i, k + 1], k + 2, L[i, k + 2], k + 3, L[i, k + 3])
             k += 4
         while k < i:
             lik = L[i, k]
@@ -104,8 +109,7 @@ def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.doubl
     for i in range(n - 1, -1, -1):
         k = i + 1
         while k + 4 <= n:
-            _sub4(out, i, k, L[k, i], k + 1, L[k + 1, i], k + 2, L[k + 2, i], k + 3,
-                  L[k + 3, i])  # fmt: skip
+            _sub4(out, i, k, L[k, i], k + 1, L[k + 1, i], k + 2, L[k + 2, i], k + 3, L[k + 3, i])
             k += 4
         while k < n:
             lik = L[k, i]
@@ -126,9 +130,18 @@ def _solve_spd(a: cython.double[:, :], b: cython.double[:, :], out: cython.doubl
 @cython.cfunc
 @cython.inline
 @cython.exceptval(check=False)
-def _sub4(out: cython.double[:, ::1], i: cython.Py_ssize_t, k0: cython.Py_ssize_t,
-          l0: cython.double, k1: cython.Py_ssize_t, l1: cython.double, k2: cython.Py_ssize_t,
-          l2: cython.double, k3: cython.Py_ssize_t, l3: cython.double) -> cython.int:  # fmt: skip
+def _sub4(
+    out: cython.double[:, ::1],
+    i: cython.Py_ssize_t,
+    k0: cython.Py_ssize_t,
+    l0: cython.double,
+    k1: cython.Py_ssize_t,
+    l1: cython.double,
+    k2: cython.Py_ssize_t,
+    l2: cython.double,
+    k3: cython.Py_ssize_t,
+    l3: cython.double,
+) -> cython.int:
     """out[i] -= l0 out[k0], then l1 out[k1], l2 out[k2], l3 out[k3] (rows other than i)."""
     v: cython.double
     for c in range(out.shape[1]):
@@ -137,9 +150,16 @@ def _sub4(out: cython.double[:, ::1], i: cython.Py_ssize_t, k0: cython.Py_ssize_
     return 0
 
 
-def rts(tr: cython.double[:, :], pf: cython.double[:, :], dx: cython.double[:, :],
-        a: cython.Py_ssize_t, b: cython.Py_ssize_t, es: cython.double[:, :],
-        ps: cython.double[:, :, :], noise: cython.double[:]) -> cython.int:  # fmt: skip
+def rts(
+    tr: cython.double[:, :],
+    pf: cython.double[:, :],
+    dx: cython.double[:, :],
+    a: cython.Py_ssize_t,
+    b: cython.Py_ssize_t,
+    es: cython.double[:, :],
+    ps: cython.double[:, :, :],
+    noise: cython.double[:],
+) -> cython.int:
     """Smooth epochs a..b (inclusive; b the last filtered one): writes the smoothed
     errors ``es`` (b-a+1, nx) and covariances ``ps`` (b-a+1, nx, nx). Phi_{k+1},
     Q_{k+1} and the predicted covariance P-_{k+1} are rebuilt from the recorded
@@ -202,10 +222,18 @@ def rts(tr: cython.double[:, :], pf: cython.double[:, :], dx: cython.double[:, :
     return 0
 
 
-def correct_samples(rows: cython.double[:, :], eid: cython.double[:], a: cython.Py_ssize_t,
-                    es: cython.double[:, :], dx: cython.double[:, :], ps: cython.double[:, :, :],
-                    et: cython.double[:], pos: cython.double[:, :], vel: cython.double[:, :],
-                    cov: cython.double[:, :, :]) -> cython.int:  # fmt: skip
+def correct_samples(
+    rows: cython.double[:, :],
+    eid: cython.double[:],
+    a: cython.Py_ssize_t,
+    es: cython.double[:, :],
+    dx: cython.double[:, :],
+    ps: cython.double[:, :, :],
+    et: cython.double[:],
+    pos: cython.double[:, :],
+    vel: cython.double[:, :],
+    cov: cython.double[:, :, :],
+) -> cython.int:
     """Smoothed positions and velocities of the filter's history rows (m, HIST_COLS:
     ``ins.state`` H_T, H_R, H_V) whose intervals are the epochs ``eid`` (in a+1..b,
     epoch times ``et``): the nominal minus the smoothed error blended across the
@@ -226,6 +254,7 @@ def correct_samples(rows: cython.double[:, :], eid: cython.double[:], a: cython.
                 hi = es[k1, _DV0 + j] + dx[e, _DV0 + j]
                 vel[s, j] = rows[s, _H_V0 + j] - (lo + u * (hi - lo))
                 for i in range(3):
-                    cov[s, i, j] = ((1.0 - u) * ps[k0, _DR0 + i, _DR0 + j]
-                                    + u * ps[k1, _DR0 + i, _DR0 + j])  # fmt: skip
+                    cov[s, i, j] = (1.0 - u) * ps[k0, _DR0 + i, _DR0 + j] + u * ps[
+                        k1, _DR0 + i, _DR0 + j
+                    ]
     return 0

@@ -51,8 +51,9 @@ def sample_period(t: np.ndarray) -> float:
     return float(d[k]) if d.size % 2 else float((d[k - 1] + d[k]) / 2.0)
 
 
-def stationary_stat(samples: np.ndarray, config: NavConfig,
-                    rate_hz: float | None = None) -> np.ndarray:  # fmt: skip
+def stationary_stat(
+    samples: np.ndarray, config: NavConfig, rate_hz: float | None = None
+) -> np.ndarray:
     """Detector statistic per sample (n,), over a trailing window of
     ``config.detector_window`` s at ``rate_hz`` (default: the samples' own rate; inf
     until the window is full; NaN samples make their windows inf), in units of the
@@ -110,8 +111,9 @@ def _channels(imu, rate_hz: float):
         if s.resolution:
             var = var + np.square(np.asarray(s.resolution, float)) / 12.0
         ratio[3 * i : 3 * i + 3] = var / scales[i] ** 2
-        rho[3 * i : 3 * i + 3] = math.exp(-2.0 * math.pi * s.bandwidth / rate_hz) \
-            if s.bandwidth else 0.0  # fmt: skip
+        rho[3 * i : 3 * i + 3] = (
+            math.exp(-2.0 * math.pi * s.bandwidth / rate_hz) if s.bandwidth else 0.0
+        )
     return ratio, rho
 
 
@@ -148,8 +150,7 @@ def turn_ratio(config: NavConfig, gamma: float) -> float:
     return 0.5 * (lo + hi) / gamma
 
 
-def low_threshold(config: NavConfig, rate_hz: float, low_ratio: float = 0.4,
-                  scale=None) -> float:  # fmt: skip
+def low_threshold(config: NavConfig, rate_hz: float, low_ratio: float = 0.4, scale=None) -> float:
     """The lower threshold of the refinement's hysteresis: ``low_ratio`` of a threshold
     set; of a derived one, the statistic's LOW_QUANTILE at rest (``low_ratio`` of it
     would be under the rest's own values)."""
@@ -167,8 +168,9 @@ def rest_quantile(config: NavConfig, rate_hz: float, p: float, scale=None) -> fl
     ratio, rho = _channels(config.imu, rate_hz)
     if scale is not None:
         ratio = ratio * np.asarray(scale, float)
-    return _quantile(n, tuple(float(r) for r in ratio),
-                     tuple(round(float(c), 12) for c in rho), float(p))  # fmt: skip
+    return _quantile(
+        n, tuple(float(r) for r in ratio), tuple(round(float(c), 12) for c in rho), float(p)
+    )
 
 
 @lru_cache(maxsize=256)
@@ -179,8 +181,9 @@ def _quantile(n: int, ratio: tuple, rho: tuple, p: float) -> float:
     saddlepoint approximation of the tail (Lugannani and Rice), exact to a few per
     cent far into the tail where a scaled chi-square of its first two moments falls
     short."""
-    lam = np.concatenate([r / (n - 1) * _window_eigen(n, c)
-                          for r, c in zip(ratio, rho, strict=True)])  # fmt: skip
+    lam = np.concatenate(
+        [r / (n - 1) * _window_eigen(n, c) for r, c in zip(ratio, rho, strict=True)]
+    )
     lam = lam[lam > 1e-12 * lam.max()]
     mean = float(lam.sum())
     if abs(p - 0.5) < 1e-9:
@@ -229,8 +232,9 @@ def rest_scale(rest: np.ndarray, config: NavConfig, rate_hz: float) -> np.ndarra
     return np.clip(measured / expected, *REST_SCALE)
 
 
-def still_samples(samples: np.ndarray, config: NavConfig, rate_hz: float,
-                  rest_rate=None, bias_var=None) -> np.ndarray:  # fmt: skip
+def still_samples(
+    samples: np.ndarray, config: NavConfig, rate_hz: float, rest_rate=None, bias_var=None
+) -> np.ndarray:
     """Per sample (n,) of ``samples`` (n, 7), whether the trailing detector window
     ending there is still: the window's variance statistic under the threshold and,
     with ``config.detector_turns`` and ``rest_rate`` (3,: what the gyros read at rest,
@@ -307,8 +311,9 @@ def refine_span(config: NavConfig, dt: float, max_shift=1.0, min_rest=0.5) -> tu
     return max_shift + hist, max_shift + min_rest + REFINE_AFTER
 
 
-def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
-                 low_ratio=0.4, scale=None):  # fmt: skip
+def refine_marks(
+    samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5, low_ratio=0.4, scale=None
+):
     """Marks moved to the data, and notes on the marks the data contradicts.
 
     A go moves to the sample where motion began (the detector's first persistent
@@ -331,16 +336,27 @@ def refine_marks(samples, marks, config: NavConfig, max_shift=1.0, min_rest=0.5,
         a, b = np.searchsorted(t, [tm - before, tm + after])
         lo = out[i - 1][1] if i > 0 else -np.inf
         hi = float(marks[i + 1][1]) if i + 1 < len(marks) else np.inf
-        new, note = refine_mark(samples[a:b], kind, tm, config, dt, lo, hi, max_shift,
-                                min_rest, low_ratio, scale)  # fmt: skip
+        new, note = refine_mark(
+            samples[a:b], kind, tm, config, dt, lo, hi, max_shift, min_rest, low_ratio, scale
+        )
         out.append((kind, new))
         notes += note
     return out, notes
 
 
-def refine_mark(samples, kind, tm, config: NavConfig, dt: float, lo=-np.inf, hi=np.inf,
-                max_shift=1.0, min_rest=0.5, low_ratio=0.4,
-                scale=None) -> tuple[float, list[str]]:  # fmt: skip
+def refine_mark(
+    samples,
+    kind,
+    tm,
+    config: NavConfig,
+    dt: float,
+    lo=-np.inf,
+    hi=np.inf,
+    max_shift=1.0,
+    min_rest=0.5,
+    low_ratio=0.4,
+    scale=None,
+) -> tuple[float, list[str]]:
     """One mark of ``refine_marks``: its refined time and the notes on it, from the
     ``samples`` of its ``refine_span`` at period ``dt`` s, between its neighbours ``lo``
     (the previous mark as refined) and ``hi`` (the next as pressed); the thresholds'
@@ -390,15 +406,18 @@ def refine_mark(samples, kind, tm, config: NavConfig, dt: float, lo=-np.inf, hi=
         # gentle start and end put the marks 0.7 s inside the motion on a hand cart)
         new = tm
     if new is None:
-        notes.append(f"{kind} mark at t={tm:.3f} s: the data shows no "
-                     f"{'start of motion' if kind == Mark.GO else 'rest'} within "
-                     f"{max_shift:g} s; kept as marked")  # fmt: skip
+        notes.append(
+            f"{kind} mark at t={tm:.3f} s: the data shows no "
+            f"{'start of motion' if kind == Mark.GO else 'rest'} within "
+            f"{max_shift:g} s; kept as marked"
+        )
         new = tm
     new = float(new)
     # refinement must not reorder the marks
     if not lo < new < hi and new != float(tm):
-        notes.append(f"{kind} mark at t={tm:.3f} s: refinement would reorder the marks; "
-                     "kept as marked")  # fmt: skip
+        notes.append(
+            f"{kind} mark at t={tm:.3f} s: refinement would reorder the marks; kept as marked"
+        )
         new = float(tm)
     return new, notes
 
@@ -480,5 +499,6 @@ def auto_marks_stream(chunks, config: NavConfig, min_stay=1.0, min_move=0.5, low
             f"{(len(t) - 1) * dt:.1f} s still, its longest rest {max(runs, default=0.0):.2f} s "
             f"(a stop needs {min_stay:g} s after {min_move:g} s of motion); its statistic's "
             f"median {m:.3g} against the threshold {gamma:.3g} (window "
-            f"{win} samples): mark the stops, or set navigation.detector_threshold")
+            f"{win} samples): mark the stops, or set navigation.detector_threshold"
+        )
     return marks

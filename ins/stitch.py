@@ -72,8 +72,10 @@ class Stitcher:
         for k, v in (extra or {}).items():
             rows["x_" + k] = v
         if not self._cols:
-            self._cols = {k: np.empty((max(m, 4096), *np.shape(v)[1:]), np.asarray(v).dtype)
-                          for k, v in rows.items()}  # fmt: skip
+            self._cols = {
+                k: np.empty((max(m, 4096), *np.shape(v)[1:]), np.asarray(v).dtype)
+                for k, v in rows.items()
+            }
         elif self._n + m > len(self._cols["t"]):
             # by a quarter, in place (realloc moves a large block's pages, no copy): what
             # is held stays close to what the horizon and a batch need
@@ -103,8 +105,10 @@ class Stitcher:
         t = c["t"][:n]
         a = int(np.searchsorted(t, seg.t[0] - EPS_T))
         if a == 0 and self.start > 0 and n and seg.t[0] < t[0] - EPS_T:
-            raise RuntimeError(f"stitch: segment {seg.index} reaches back to t={seg.t[0]:.3f} s, "
-                               "before the samples already final")  # fmt: skip
+            raise RuntimeError(
+                f"stitch: segment {seg.index} reaches back to t={seg.t[0]:.3f} s, "
+                "before the samples already final"
+            )
         b = min(a + len(seg.t), n)
         c["corr_pos"][a:b] = seg.pos[: b - a]
         if seg.sigma_h is not None:
@@ -131,7 +135,7 @@ class Stitcher:
             f = int(np.searchsorted(self._cols["segment"][:n], self._done, "left")) if n else 0
             if self.horizon is not None and f:
                 t = self._cols["t"][:n]
-                newest = np.nanmax(t[-min(n, 64):]) if n else -math.inf
+                newest = np.nanmax(t[-min(n, 64) :]) if n else -math.inf
                 f = min(f, int(np.searchsorted(t, newest - self.horizon)))
         if f == 0:
             return None
@@ -144,8 +148,7 @@ class Stitcher:
         start, self.start = self.start, self.start + f
         st = StateBlock(*(out[k] for k in _STATE_FIELDS))
         extra = {k[2:]: v for k, v in out.items() if k.startswith("x_")}
-        return Stitched(start, st, out["corr_pos"], out["corr_sigma_h"], out["corr_sigma_v"],
-                        extra)  # fmt: skip
+        return Stitched(start, st, out["corr_pos"], out["corr_sigma_h"], out["corr_sigma_v"], extra)
 
 
 def stitch(states: StateBlock, segments: list[Segment]) -> np.ndarray:

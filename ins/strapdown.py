@@ -35,8 +35,16 @@ if cython.compiled:
 else:
     from math import cos, fabs, isfinite, sin, sqrt
 
-__all__ = ["OUT_COLS", "STATE_SIZE", "beyond", "integrate", "new_state", "quat_matrices",
-           "quat_products", "screen"]
+__all__ = [
+    "OUT_COLS",
+    "STATE_SIZE",
+    "beyond",
+    "integrate",
+    "new_state",
+    "quat_matrices",
+    "quat_products",
+    "screen",
+]
 
 # the slots of ins.state as C integers (compiled, a Python global costs a lookup)
 Q0 = cython.declare(cython.Py_ssize_t, _s.Q0)
@@ -85,42 +93,70 @@ def new_state() -> np.ndarray:
 @cython.inline
 @cython.nogil
 @cython.exceptval(check=False)
-def quat_product(aw: cython.double, ax: cython.double, ay: cython.double, az: cython.double,
-                 bw: cython.double, bx: cython.double, by: cython.double, bz: cython.double
-                 ) -> tuple[cython.double, cython.double, cython.double,
-                            cython.double]:  # fmt: skip
+def quat_product(
+    aw: cython.double,
+    ax: cython.double,
+    ay: cython.double,
+    az: cython.double,
+    bw: cython.double,
+    bx: cython.double,
+    by: cython.double,
+    bz: cython.double,
+) -> tuple[cython.double, cython.double, cython.double, cython.double]:
     """The Hamilton product a ⊗ b of quaternions [w, x, y, z] (the rotation b, then a)."""
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)  # fmt: skip
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
 
 
 @cython.cfunc
 @cython.inline
 @cython.nogil
 @cython.exceptval(check=False)
-def quat_matrix(w: cython.double, x: cython.double, y: cython.double, z: cython.double
-                ) -> tuple[cython.double, cython.double, cython.double, cython.double,
-                           cython.double, cython.double, cython.double, cython.double,
-                           cython.double]:  # fmt: skip
+def quat_matrix(
+    w: cython.double, x: cython.double, y: cython.double, z: cython.double
+) -> tuple[
+    cython.double,
+    cython.double,
+    cython.double,
+    cython.double,
+    cython.double,
+    cython.double,
+    cython.double,
+    cython.double,
+    cython.double,
+]:
     """C_b^f of the unit quaternion [w, x, y, z] (``ins.attitude``'s convention), row by
     row: c00, c01, c02, c10, ..., c22."""
-    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))  # fmt: skip
+    return (
+        1 - 2 * (y * y + z * z),
+        2 * (x * y - w * z),
+        2 * (x * z + w * y),
+        2 * (x * y + w * z),
+        1 - 2 * (x * x + z * z),
+        2 * (y * z - w * x),
+        2 * (x * z - w * y),
+        2 * (y * z + w * x),
+        1 - 2 * (x * x + y * y),
+    )
 
 
-def quat_products(a: cython.const[cython.double][:, :], b: cython.const[cython.double][:, :],
-                  out: cython.double[:, :]) -> cython.int:  # fmt: skip
+def quat_products(
+    a: cython.const[cython.double][:, :],
+    b: cython.const[cython.double][:, :],
+    out: cython.double[:, :],
+) -> cython.int:
     """``quat_product`` of each row of ``a`` and ``b`` (n, 4), into ``out`` (n, 4)."""
     n = a.shape[0]
-    if a.shape[1] < 4 or b.shape[0] != n or b.shape[1] < 4 or out.shape[0] != n \
-            or out.shape[1] < 4:
+    if a.shape[1] < 4 or b.shape[0] != n or b.shape[1] < 4 or out.shape[0] != n or out.shape[1] < 4:
         raise ValueError("quat_products: a, b and out (n, 4) expected")
     for i in range(n):
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = quat_product(
-            a[i, 0], a[i, 1], a[i, 2], a[i, 3], b[i, 0], b[i, 1], b[i, 2], b[i, 3])
+            a[i, 0], a[i, 1], a[i, 2], a[i, 3], b[i, 0], b[i, 1], b[i, 2], b[i, 3]
+        )
     return 0
 
 
@@ -130,17 +166,30 @@ def quat_matrices(q: cython.const[cython.double][:, :], out: cython.double[:, :,
     if q.shape[1] < 4 or out.shape[0] != n or out.shape[1] < 3 or out.shape[2] < 3:
         raise ValueError("quat_matrices: q (n, 4) and out (n, 3, 3) expected")
     for i in range(n):
-        (out[i, 0, 0], out[i, 0, 1], out[i, 0, 2], out[i, 1, 0], out[i, 1, 1], out[i, 1, 2],
-         out[i, 2, 0], out[i, 2, 1], out[i, 2, 2]) = quat_matrix(q[i, 0], q[i, 1], q[i, 2],
-                                                                 q[i, 3])  # fmt: skip
+        (
+            out[i, 0, 0],
+            out[i, 0, 1],
+            out[i, 0, 2],
+            out[i, 1, 0],
+            out[i, 1, 1],
+            out[i, 1, 2],
+            out[i, 2, 0],
+            out[i, 2, 1],
+            out[i, 2, 2],
+        ) = quat_matrix(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
     return 0
 
 
 @cython.cfunc
 @cython.inline
-def _write(out: cython.double[:, ::1], i: cython.Py_ssize_t, t: cython.double,
-           s: cython.double[::1], samples: cython.double[:, ::1],
-           accepted: cython.double) -> cython.int:  # fmt: skip
+def _write(
+    out: cython.double[:, ::1],
+    i: cython.Py_ssize_t,
+    t: cython.double,
+    s: cython.double[::1],
+    samples: cython.double[:, ::1],
+    accepted: cython.double,
+) -> cython.int:
     j: cython.Py_ssize_t
     out[i, O_T] = t
     out[i, O_OK] = accepted
@@ -154,9 +203,15 @@ def _write(out: cython.double[:, ::1], i: cython.Py_ssize_t, t: cython.double,
     return 0
 
 
-def integrate(state: cython.double[::1], params: cython.double[::1], bias: cython.double[::1],
-              samples: cython.double[:, ::1], out: cython.double[:, ::1],
-              flags: cython.uchar[::1], max_gap: cython.double) -> cython.int:  # fmt: skip
+def integrate(
+    state: cython.double[::1],
+    params: cython.double[::1],
+    bias: cython.double[::1],
+    samples: cython.double[:, ::1],
+    out: cython.double[:, ::1],
+    flags: cython.uchar[::1],
+    max_gap: cython.double,
+) -> cython.int:
     """Integrate ``samples`` (n, 7: t, f body m/s^2, w body rad/s) from ``state``.
 
     ``params`` is ``Earth.params()``: Ω, |g0|, the gravity gradient.
@@ -166,29 +221,100 @@ def integrate(state: cython.double[::1], params: cython.double[::1], bias: cytho
     Returns the number of samples flagged.
     """
     # the locals are C doubles when compiled
-    cython.declare(ox=cython.double, oy=cython.double, oz=cython.double, g0=cython.double,
-                   t=cython.double, fx=cython.double, fy=cython.double, fz=cython.double,
-                   wx=cython.double, wy=cython.double, wz=cython.double, dt=cython.double,
-                   px=cython.double, py=cython.double, pz=cython.double, qx0=cython.double,
-                   qy0=cython.double, qz0=cython.double, d2=cython.double, tx=cython.double,
-                   ty=cython.double, tz=cython.double, a2=cython.double, cb=cython.double,
-                   sb=cython.double, a=cython.double, bw=cython.double, bx=cython.double,
-                   by=cython.double, bz=cython.double, ex=cython.double, ey=cython.double,
-                   ez=cython.double, e2=cython.double, ce=cython.double, se=cython.double,
-                   ew=cython.double, q0w=cython.double, q0x=cython.double, q0y=cython.double,
-                   q0z=cython.double, mw=cython.double, mx=cython.double, my=cython.double,
-                   mz=cython.double, nw=cython.double, nx=cython.double, ny=cython.double,
-                   nz=cython.double, inv=cython.double, c00=cython.double, c01=cython.double,
-                   c02=cython.double, c10=cython.double, c11=cython.double, c12=cython.double,
-                   c20=cython.double, c21=cython.double, c22=cython.double, f0x=cython.double,
-                   f0y=cython.double, f0z=cython.double, f1x=cython.double, f1y=cython.double,
-                   f1z=cython.double, dvx=cython.double, dvy=cython.double, dvz=cython.double,
-                   vx=cython.double, vy=cython.double, vz=cython.double, rx=cython.double,
-                   ry=cython.double, rz=cython.double, gx=cython.double, gy=cython.double,
-                   gz=cython.double, ax=cython.double, ay=cython.double, az=cython.double,
-                   pvx=cython.double, pvy=cython.double, pvz=cython.double, mvx=cython.double,
-                   mvy=cython.double, mvz=cython.double, mrx=cython.double, mry=cython.double,
-                   mrz=cython.double, nvx=cython.double, nvy=cython.double, nvz=cython.double)
+    cython.declare(
+        ox=cython.double,
+        oy=cython.double,
+        oz=cython.double,
+        g0=cython.double,
+        t=cython.double,
+        fx=cython.double,
+        fy=cython.double,
+        fz=cython.double,
+        wx=cython.double,
+        wy=cython.double,
+        wz=cython.double,
+        dt=cython.double,
+        px=cython.double,
+        py=cython.double,
+        pz=cython.double,
+        qx0=cython.double,
+        qy0=cython.double,
+        qz0=cython.double,
+        d2=cython.double,
+        tx=cython.double,
+        ty=cython.double,
+        tz=cython.double,
+        a2=cython.double,
+        cb=cython.double,
+        sb=cython.double,
+        a=cython.double,
+        bw=cython.double,
+        bx=cython.double,
+        by=cython.double,
+        bz=cython.double,
+        ex=cython.double,
+        ey=cython.double,
+        ez=cython.double,
+        e2=cython.double,
+        ce=cython.double,
+        se=cython.double,
+        ew=cython.double,
+        q0w=cython.double,
+        q0x=cython.double,
+        q0y=cython.double,
+        q0z=cython.double,
+        mw=cython.double,
+        mx=cython.double,
+        my=cython.double,
+        mz=cython.double,
+        nw=cython.double,
+        nx=cython.double,
+        ny=cython.double,
+        nz=cython.double,
+        inv=cython.double,
+        c00=cython.double,
+        c01=cython.double,
+        c02=cython.double,
+        c10=cython.double,
+        c11=cython.double,
+        c12=cython.double,
+        c20=cython.double,
+        c21=cython.double,
+        c22=cython.double,
+        f0x=cython.double,
+        f0y=cython.double,
+        f0z=cython.double,
+        f1x=cython.double,
+        f1y=cython.double,
+        f1z=cython.double,
+        dvx=cython.double,
+        dvy=cython.double,
+        dvz=cython.double,
+        vx=cython.double,
+        vy=cython.double,
+        vz=cython.double,
+        rx=cython.double,
+        ry=cython.double,
+        rz=cython.double,
+        gx=cython.double,
+        gy=cython.double,
+        gz=cython.double,
+        ax=cython.double,
+        ay=cython.double,
+        az=cython.double,
+        pvx=cython.double,
+        pvy=cython.double,
+        pvz=cython.double,
+        mvx=cython.double,
+        mvy=cython.double,
+        mvz=cython.double,
+        mrx=cython.double,
+        mry=cython.double,
+        mrz=cython.double,
+        nvx=cython.double,
+        nvy=cython.double,
+        nvz=cython.double,
+    )
     ox, oy, oz = params[E_OMEGA0], params[E_OMEGA0 + 1], params[E_OMEGA0 + 2]
     g0 = params[E_GAMMA]
     G: cython.double[::1] = params[E_GRAD0 : E_GRAD0 + 9]
@@ -332,8 +458,12 @@ def beyond(samples: cython.double[:, :], limits: cython.double[:]) -> cython.Py_
     return k
 
 
-def screen(samples: cython.double[:, :], t_last: cython.double, t_clean: cython.double[:],
-           ok: cython.uchar[:]):  # fmt: skip
+def screen(
+    samples: cython.double[:, :],
+    t_last: cython.double,
+    t_clean: cython.double[:],
+    ok: cython.uchar[:],
+):
     """Screen a batch for rejected samples without integrating it.
 
     Writes ``ok[i]`` (1 if the sample is finite and later than every earlier accepted

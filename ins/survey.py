@@ -81,9 +81,15 @@ class SurveyStream:
     never made (``aids_left`` counts them).
     """
 
-    def __init__(self, config: NavConfig | None = None, earth=None,
-                 rate_hz: float | None = None, marks=(), known_points=(),
-                 aids=()) -> None:  # fmt: skip
+    def __init__(
+        self,
+        config: NavConfig | None = None,
+        earth=None,
+        rate_hz: float | None = None,
+        marks=(),
+        known_points=(),
+        aids=(),
+    ) -> None:
         self.config = config = config or NavConfig()
         self.navigator = nav = make_navigator(config, earth, rate_hz)
         self.refines = bool(nav.strategy.refines_marks and config.refine_marks)
@@ -140,8 +146,9 @@ class SurveyStream:
         pending = nav.pending_marks()
         if pending:
             kind, t = pending[0]
-            raise MarkError(f"{kind} mark at t={t:.3f} s is after the last sample "
-                            f"({nav.t_last:.3f} s)")  # fmt: skip
+            raise MarkError(
+                f"{kind} mark at t={t:.3f} s is after the last sample ({nav.t_last:.3f} s)"
+            )
         nav.finish()
         yield Step(self._next, None, nav.pop_segments())
 
@@ -152,9 +159,14 @@ class SurveyStream:
 
     @property
     def problems(self) -> list[str]:
-        kept = ([f"{self._kept} marks kept as pressed: the data shows no rest or start of "
-                 "motion beside them for the refinement"] if self._kept > len(self.notes)
-                else [])  # fmt: skip
+        kept = (
+            [
+                f"{self._kept} marks kept as pressed: the data shows no rest or start of "
+                "motion beside them for the refinement"
+            ]
+            if self._kept > len(self.notes)
+            else []
+        )
         return self.notes + kept + self.navigator.problems
 
     #: the refinement's notes listed one by one, the rest counted
@@ -190,14 +202,16 @@ class SurveyStream:
             hi = float(self._pressed[0][1]) if self._pressed else np.inf
             dt = self._dt or 1.0 / DEFAULT_RATE_HZ
             if self.marks or kind != Mark.GO:
-                new, notes = refine_mark(buf[a:b], kind, tm, self.config, dt, lo, hi,
-                                         scale=self._rest_scale)  # fmt: skip
+                new, notes = refine_mark(
+                    buf[a:b], kind, tm, self.config, dt, lo, hi, scale=self._rest_scale
+                )
             else:  # the first go ends the alignment's standstill: it stays as pressed,
                 # and the samples of it here measure the rest for the detector's thresholds
                 new, notes = float(tm), []
                 rest = buf[a : int(np.searchsorted(t, tm))]
-                self._rest_scale = rest_scale(rest[np.isfinite(rest).all(axis=1)],
-                                              self.config, 1.0 / dt)  # fmt: skip
+                self._rest_scale = rest_scale(
+                    rest[np.isfinite(rest).all(axis=1)], self.config, 1.0 / dt
+                )
             self._note(notes)
             self.navigator.mark(kind, new)
             self.marks.append((kind, new))
@@ -214,8 +228,11 @@ class SurveyStream:
         if upto > i:
             yield from self._navigate(buf[i:upto], self._next)
         # keep what a mark to come may read
-        keep = int(np.searchsorted(t, min(self._t_max, self._pressed[0][1] if self._pressed
-                                          else math.inf) - before))  # fmt: skip
+        keep = int(
+            np.searchsorted(
+                t, min(self._t_max, self._pressed[0][1] if self._pressed else math.inf) - before
+            )
+        )
         keep = min(keep, self._next - self._buf_start)
         if keep > 0:
             self._buf.drop_front(keep)
@@ -256,8 +273,12 @@ class SurveyStream:
             elif not aid and j < n:
                 self._known_point(*self._known.popleft())
             i = j
-        while (n and self._aids and self._aids[0][0] <= t[n - 1]
-               and (not self._known or self._aids[0][0] < self._known[0][0])):  # fmt: skip
+        while (
+            n
+            and self._aids
+            and self._aids[0][0] <= t[n - 1]
+            and (not self._known or self._aids[0][0] < self._known[0][0])
+        ):
             self._aids.popleft()[1](nav)
 
 
@@ -308,5 +329,6 @@ def run_survey(
         collect(stream.feed(samples[a : a + step]))
     collect(stream.close())
     pos, sigma_h, sigma_v = stitch_sigma(states, segments)
-    return SurveyResult(states, segments, pos, stream.navigator, stream.problems,
-                        stream.marks, sigma_h, sigma_v)  # fmt: skip
+    return SurveyResult(
+        states, segments, pos, stream.navigator, stream.problems, stream.marks, sigma_h, sigma_v
+    )

@@ -88,8 +88,10 @@ class ChaosBoard:
         return 0.0 if self._up_since is None else time.monotonic() - self._up_since
 
     def t_daemon(self, i: int, offset: int | None = None) -> float:
-        return (int(self.board.counter[min(i, self.n - 1)]) +
-                (self.daemon_offset if offset is None else offset)) / self.rate  # fmt: skip
+        return (
+            int(self.board.counter[min(i, self.n - 1)])
+            + (self.daemon_offset if offset is None else offset)
+        ) / self.rate
 
     def marks(self) -> list[tuple[str, int]]:
         """The board's button presses: (kind, board sample index)."""

@@ -43,9 +43,23 @@ def make_track(rate_hz: float = 10.0, origin: Origin | None = ORIGIN) -> Track:
         ("BM2", stops[2][1], stops[2][2] + [-0.050, 0.030, -0.010], stops[2][2]),
     ]
     return Track(
-        t=t, utc=UTC0 + t, xyz=xyz, sigma_h=np.array(sh), sigma_v=np.array(sv),
-        segment=np.array(seg), valid=valid, stops=stops, known_points=known, origin=origin,
-        meta={"instrument": {"accelerometer": "JA-5V", "gyro": "JG-35FD FOG", "rate_hz": 500},
-              "settings": {"strategy": "smoother", "bias_correction": True,
-                           "bias_window_s": 1.0, "declination_deg": -7.5}},
-    )  # fmt: skip
+        t=t,
+        utc=UTC0 + t,
+        xyz=xyz,
+        sigma_h=np.array(sh),
+        sigma_v=np.array(sv),
+        segment=np.array(seg),
+        valid=valid,
+        stops=stops,
+        known_points=known,
+        origin=origin,
+        meta={
+            "instrument": {"accelerometer": "JA-5V", "gyro": "JG-35FD FOG", "rate_hz": 500},
+            "settings": {
+                "strategy": "smoother",
+                "bias_correction": True,
+                "bias_window_s": 1.0,
+                "declination_deg": -7.5,
+            },
+        },
+    )

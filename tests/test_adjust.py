@@ -30,9 +30,13 @@ def test_the_closure_at_the_end_reaches_every_stop_of_the_traverse(tmp_path):
     assert a["stops"] == 17 and a["stops_max_h"] < 0.1
     # the stops' errors from the plain survey's corrected columns: far larger
     rows = list(csv.DictReader(open(plain_csv)))
-    worst = max(math.hypot(float(r["x_corrected"]) - float(r["x_true"]),
-                           float(r["y_corrected"]) - float(r["y_true"]))
-                for r in rows[-3000:])  # fmt: skip
+    worst = max(
+        math.hypot(
+            float(r["x_corrected"]) - float(r["x_true"]),
+            float(r["y_corrected"]) - float(r["y_true"]),
+        )
+        for r in rows[-3000:]
+    )
     assert worst > 0.3
     # each stop's sigma consistent with its error (expectation 2 for the horizontal)
     assert 0.5 < a["stops_nees_h"] < 4.0
@@ -57,26 +61,62 @@ def _table_with_point(tmp_path, shift=0.0):
         w.writerows(rows)
     x, y, z = (float(rows[k][c]) for c in ("x_true", "y_true", "z_true"))
     (tmp_path / "points.toml").write_text(
-        f"[points.END]\nnorth = {x + shift}\nwest = {y}\nup = {z}\nsigma = 0.005\n")
+        f"[points.END]\nnorth = {x + shift}\nwest = {y}\nup = {z}\nsigma = 0.005\n"
+    )
     return path, tmp_path / "points.toml"
 
 
 def test_insd_adjust_writes_the_stops_and_the_closure(tmp_path, capsys):
     path, points = _table_with_point(tmp_path)
     stops = tmp_path / "stops.csv"
-    assert main(["adjust", str(path), "--known-points", str(points), "--stops", str(stops),
-                 "--out", str(tmp_path / "adj.csv"), "--json"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "adjust",
+                str(path),
+                "--known-points",
+                str(points),
+                "--stops",
+                str(stops),
+                "--out",
+                str(tmp_path / "adj.csv"),
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     a = out["adjustment"]
     assert a["stops"] == 17 and a["stops_max_h"] < 0.1 and len(a["closures"]) == 1
     table = list(csv.DictReader(open(stops)))
     assert len(table) == 17 and table[-1]["point"] == "END"
-    assert list(table[0])[:9] == ["stop", "t_stop", "t_go", "northing", "westing",
-                                  "elevation", "sigma_h", "sigma_v", "point"]  # fmt: skip
+    assert list(table[0])[:9] == [
+        "stop",
+        "t_stop",
+        "t_go",
+        "northing",
+        "westing",
+        "elevation",
+        "sigma_h",
+        "sigma_v",
+        "point",
+    ]
     assert float(table[-1]["err_h"]) < 0.005
     # replayed with the daemon's 60 s of history, the closure reaches only the last stops
-    assert main(["replay", str(path), "--known-points", str(points), "--json",
-                 "--out", str(tmp_path / "rep.csv")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "replay",
+                str(path),
+                "--known-points",
+                str(points),
+                "--json",
+                "--out",
+                str(tmp_path / "rep.csv"),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
 
 
@@ -90,9 +130,12 @@ def test_a_wrong_known_point_is_a_blunder_said(tmp_path, capsys):
     assert said and "a blunder?" in said[0]
 
 
-@pytest.mark.parametrize("flags, says", [
-    (["--strategy", "stop-and-go"], "the adjustment is the smoother's"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "flags, says",
+    [
+        (["--strategy", "stop-and-go"], "the adjustment is the smoother's"),
+    ],
+)
 def test_insd_adjust_refuses_what_it_cannot_adjust(tmp_path, capsys, flags, says):
     path, points = _table_with_point(tmp_path)
     assert main(["adjust", str(path), "--known-points", str(points), *flags]) == 2
@@ -102,8 +145,22 @@ def test_insd_adjust_refuses_what_it_cannot_adjust(tmp_path, capsys, flags, says
 
 
 def test_the_adjustment_study_tabulates_open_and_closed(tmp_path, capsys):
-    assert main(["experiment", "adjust", "--out", str(tmp_path), "--routes", "paper",
-                 "--seeds", "1", "--no-figures"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "experiment",
+                "adjust",
+                "--out",
+                str(tmp_path),
+                "--routes",
+                "paper",
+                "--seeds",
+                "1",
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
     md = capsys.readouterr().out
     rows = json.loads((tmp_path / "rows.json").read_text())["rows"]
     open_, closed = (next(r for r in rows if r["closed"] == c) for c in (False, True))
@@ -148,8 +205,7 @@ def _loop_table(tmp_path, name="same:1"):
     the last stay's point column saying so."""
     (tmp_path / "loop.toml").write_text(LOOP)
     sim = tmp_path / "sim.csv"
-    stream_survey(NavConfig(), Scenario(route=str(tmp_path / "loop.toml"), seed=3),
-                  out=str(sim))  # fmt: skip
+    stream_survey(NavConfig(), Scenario(route=str(tmp_path / "loop.toml"), seed=3), out=str(sim))
     rows = list(csv.DictReader(open(sim)))
     last = max(i for i, r in enumerate(rows) if r["mark"] == "stop")
     for r in rows:
@@ -179,9 +235,13 @@ def test_a_loop_closure_pulls_the_traverse_to_the_stop_it_returns_to(tmp_path, c
     assert "closes loops (same:N" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("name, says", [("same:x", "a loop closure names a stop by its "
-                                          "number"), ("same:99", "same as stop 99: no such "
-                                                      "stop yet (stops 1..15)")])  # fmt: skip
+@pytest.mark.parametrize(
+    "name, says",
+    [
+        ("same:x", "a loop closure names a stop by its number"),
+        ("same:99", "same as stop 99: no such stop yet (stops 1..15)"),
+    ],
+)
 def test_a_loop_closure_to_no_stop_is_an_error_naming_it(tmp_path, capsys, name, says):
     _, path = _loop_table(tmp_path, name)
     assert main(["adjust", str(path)]) == 2

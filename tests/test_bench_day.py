@@ -36,9 +36,13 @@ def test_bench_day_runs_each_command_alone_with_its_own_peak(tmp_path):
     assert ballast.sum() == 50_000_000
     runs = out["runs"]
     assert list(runs) == [
-        "simulate --out (stop-and-go)", "replay (stop-and-go)", "replay (smoother)",
-        "export GeoJSON (smoother)", "export GPX (smoother)", "export KML (smoother)",
-    ]  # fmt: skip
+        "simulate --out (stop-and-go)",
+        "replay (stop-and-go)",
+        "replay (smoother)",
+        "export GeoJSON (smoother)",
+        "export GPX (smoother)",
+        "export KML (smoother)",
+    ]
     for name, r in runs.items():
         assert r["seconds"] > 0, name
         assert 20 < r["peak_rss_mb"] < 300, (name, r["peak_rss_mb"])

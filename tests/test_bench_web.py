@@ -25,15 +25,13 @@ def test_an_unknown_web_mode_is_refused():
 
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize(("subscriber_rt", "subscriber"), [(None, "fifo 9"), (0, "other")])
-def test_with_rt_the_daemon_and_the_reading_subscriber_run_sched_fifo(subscriber_rt,
-                                                                      subscriber):
+def test_with_rt_the_daemon_and_the_reading_subscriber_run_sched_fifo(subscriber_rt, subscriber):
     from daq.daemon import realtime
     from tests.test_daemon_realtime import rt_permitted
 
     if why := rt_permitted():
         pytest.skip(why)
-    r = bench_daemon.run(seconds=2.0, warmup=0.5, web="on", rt=9,
-                         subscriber_rt=subscriber_rt)  # fmt: skip
+    r = bench_daemon.run(seconds=2.0, warmup=0.5, web="on", rt=9, subscriber_rt=subscriber_rt)
     assert r["rt"] == 9 and r["pos_messages"] > 50
     assert r["scheduling"] == "fifo 9"  # every thread of the daemon, read from the kernel
     assert r["subscriber_scheduling"] == subscriber  # --subscriber-rt 0: the daemon's alone

@@ -58,8 +58,11 @@ def test_replay_strategy_switch_changes_the_result(tmp_path, capsys):
         ("t,ax,ay,az,gx,gy\n", "missing column(s) gz"),
         ("t,ax,ay,az,gx,gy,gz\n0,1,2,x,4,5,6\n", "line 2: column 'az': 'x' is not a number"),
         ("t,ax,ay,az,gx,gy,gz,mark\n0,0,0,9.8,0,0,0,halt\n", "'halt' is not 'stop' or 'go'"),
-        ("t,ax,ay,az,gx,gy,gz,mark\n0,0,0,9.8,0,0,0,go\n0.002,0,0,9.8,0,0,0,stop\n"
-         "0.004,0,0,9.8,0,0,0,stop\n", "stop without a go"),
+        (
+            "t,ax,ay,az,gx,gy,gz,mark\n0,0,0,9.8,0,0,0,go\n0.002,0,0,9.8,0,0,0,stop\n"
+            "0.004,0,0,9.8,0,0,0,stop\n",
+            "stop without a go",
+        ),
     ],
 )
 def test_replay_bad_csv_is_a_clear_error(tmp_path, capsys, content, message):
@@ -85,8 +88,11 @@ def test_replay_flags_nan_samples_without_crashing(tmp_path, capsys):
 def test_console_script_runs_as_a_real_process():
     proc = subprocess.run(
         [sys.executable, "-m", "daq.cli", "simulate", "--interval", "30", "--json"],
-        capture_output=True, text=True, timeout=120, check=True,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
     assert json.loads(proc.stdout)["samples"] > 50_000
 
 
@@ -103,8 +109,9 @@ def with_point_column(src, dst, name, at_time):
 
 def test_replay_with_a_known_end_point_closes_on_it(tmp_path, capsys):
     csv = tmp_path / "run.csv"
-    sim = run_json(capsys, "simulate", "--seed", "2", "--interval", "30", "--json",
-                   "--out", str(csv))  # fmt: skip
+    sim = run_json(
+        capsys, "simulate", "--seed", "2", "--interval", "30", "--json", "--out", str(csv)
+    )
     data = np.genfromtxt(csv, delimiter=",", names=True, dtype=None, encoding=None)
     stop_t = data["t"][data["mark"] == "stop"][-1]
     t_end = data["t"][-1]
@@ -114,35 +121,77 @@ def test_replay_with_a_known_end_point_closes_on_it(tmp_path, capsys):
         f"[points.END]\nnorth = {end[0]}\nwest = {end[1]}\nup = {end[2]}\nsigma = 0.003\n"
     )
     free = run_json(capsys, "replay", str(csv), "--json", "--strategy", "smoother")
-    fixed = run_json(capsys, "replay", str(tmp_path / "kp.csv"), "--json", "--strategy",
-                     "smoother", "--known-points", str(tmp_path / "points.toml"))  # fmt: skip
+    fixed = run_json(
+        capsys,
+        "replay",
+        str(tmp_path / "kp.csv"),
+        "--json",
+        "--strategy",
+        "smoother",
+        "--known-points",
+        str(tmp_path / "points.toml"),
+    )
     assert fixed["eps_h"] < 0.02 < free["eps_h"]
     # a point the file names but the table lacks is a clear error
     (tmp_path / "other.toml").write_text("[points.BM7]\nnorth = 0\nwest = 0\nup = 0\n")
-    assert main(["replay", str(tmp_path / "kp.csv"), "--strategy", "smoother",
-                 "--known-points", str(tmp_path / "other.toml")]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "replay",
+                str(tmp_path / "kp.csv"),
+                "--strategy",
+                "smoother",
+                "--known-points",
+                str(tmp_path / "other.toml"),
+            ]
+        )
+        == 2
+    )
     assert "no known point named END" in capsys.readouterr().err
 
 
 def test_simulate_with_auto_marks_finds_the_stops(capsys):
     button = run_json(capsys, "simulate", "--strategy", "smoother", "--interval", "30", "--json")
-    auto = run_json(capsys, "simulate", "--strategy", "smoother", "--interval", "30",
-                    "--marks", "auto", "--json")  # fmt: skip
+    auto = run_json(
+        capsys,
+        "simulate",
+        "--strategy",
+        "smoother",
+        "--interval",
+        "30",
+        "--marks",
+        "auto",
+        "--json",
+    )
     assert auto["segments"] == button["segments"]
     assert auto["eps_h"] < 1.5 * button["eps_h"] + 0.05
 
 
 def test_experiment_smoother_compares_the_methods(tmp_path, capsys):
-    out = run_json(capsys, "experiment", "smoother", "--seeds", "1", "--intervals", "50",
-                   "--json", "--out", str(tmp_path))  # fmt: skip
+    out = run_json(
+        capsys,
+        "experiment",
+        "smoother",
+        "--seeds",
+        "1",
+        "--intervals",
+        "50",
+        "--json",
+        "--out",
+        str(tmp_path),
+    )
     assert (tmp_path / "summary.md").exists() and (tmp_path / "eps_h.png").exists()
     assert list(out) == ["fixed", "drawn"] and list(out["drawn"]["table"]) == ["50.0"]
     assert out["fixed"]["nees_h_mean"] > 0 and out["drawn"]["nees_h_mean"] > 0
     rows = json.loads((tmp_path / "rows.json").read_text())
-    by = {(r["strategy"], r["nhc"]): r["eps_h"] for r in rows
-          if r["jitter"] == 0.0 and r["residuals"] == "fixed"}  # fmt: skip
-    drawn = {r["strategy"]: r["eps_h"] for r in rows
-             if r["jitter"] == 0.0 and r["residuals"] == "drawn"}  # fmt: skip
+    by = {
+        (r["strategy"], r["nhc"]): r["eps_h"]
+        for r in rows
+        if r["jitter"] == 0.0 and r["residuals"] == "fixed"
+    }
+    drawn = {
+        r["strategy"]: r["eps_h"] for r in rows if r["jitter"] == 0.0 and r["residuals"] == "drawn"
+    }
     assert drawn["smoother"] < drawn["stop-and-go"] / 3
     # at 50 m stops the filter and smoother beat the paper's ZUPT by far, with or without NHC
     assert by[("smoother", True)] < by[("stop-and-go", None)] / 3
@@ -165,27 +214,46 @@ def test_the_navigation_flags_come_from_the_one_config_definition(capsys):
         shown = getattr(default, "value", "none" if default is None else default)
         assert f"(default: {shown})" in helptext, (flag, shown)
     # the daemon takes the same flags, over its config's [navigation]
-    assert main(["run", "--strategy", "stop-and-go", "--no-nhc", "--detector-threshold",
-                 "40", "--print-config", "--check"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--strategy",
+                "stop-and-go",
+                "--no-nhc",
+                "--detector-threshold",
+                "40",
+                "--print-config",
+                "--check",
+            ]
+        )
+        == 0
+    )
     nav = json.loads(capsys.readouterr().out)["navigation"]
     assert (nav["strategy"], nav["nhc"], nav["detector_threshold"]) == ("stop-and-go", False, 40.0)
 
 
-@pytest.mark.parametrize("argv, flag, says", [
-    (["simulate", "--gyro", "banana"], "--gyro", "not a preset: fog"),
-    (["simulate", "--accel", "nope"], "--accel", "not a preset: ja5v"),
-    (["simulate", "--speed", "0"], "--speed", "greater than 0"),
-    (["simulate", "--speed", "-1"], "--speed", "greater than 0"),
-    (["simulate", "--interval", "0"], "--interval", "greater than 0"),
-    (["simulate", "--stay", "-3"], "--stay", "greater than or equal to 0"),
-    (["simulate", "--route", "nope.toml"], "--route", "no such route file"),
-    (["simulate", "--latitude", "95"], "--latitude", "less than or equal to 90"),
-    (["replay", "x.csv", "--known-points", "nope.toml"], "--known-points", "no such file"),
-    (["replay", "x.csv", "--gyro", "banana"], "--gyro",
-     "not a preset: fog, mems, perfect, tactical, vibration"),
-    (["run", "--accel", "nope"], "--accel", "not a preset: ja5v, mems, perfect, tactical"),
-    (["replay", "x.csv", "--accel", "none.toml"], "--accel", "no such IMU file"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "argv, flag, says",
+    [
+        (["simulate", "--gyro", "banana"], "--gyro", "not a preset: fog"),
+        (["simulate", "--accel", "nope"], "--accel", "not a preset: ja5v"),
+        (["simulate", "--speed", "0"], "--speed", "greater than 0"),
+        (["simulate", "--speed", "-1"], "--speed", "greater than 0"),
+        (["simulate", "--interval", "0"], "--interval", "greater than 0"),
+        (["simulate", "--stay", "-3"], "--stay", "greater than or equal to 0"),
+        (["simulate", "--route", "nope.toml"], "--route", "no such route file"),
+        (["simulate", "--latitude", "95"], "--latitude", "less than or equal to 90"),
+        (["replay", "x.csv", "--known-points", "nope.toml"], "--known-points", "no such file"),
+        (
+            ["replay", "x.csv", "--gyro", "banana"],
+            "--gyro",
+            "not a preset: fog, mems, perfect, tactical, vibration",
+        ),
+        (["run", "--accel", "nope"], "--accel", "not a preset: ja5v, mems, perfect, tactical"),
+        (["replay", "x.csv", "--accel", "none.toml"], "--accel", "no such IMU file"),
+    ],
+)
 def test_a_bad_value_is_refused_at_the_parser_naming_the_flag(capsys, argv, flag, says):
     with pytest.raises(SystemExit) as e:
         main(argv)
@@ -222,10 +290,15 @@ def test_run_check_says_what_it_checked(capsys):
     assert main(["run", "--check", "--fake-button", "off", "--strategy", "stop-and-go"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("insd: configuration OK (the embedded default config)")
-    for part in ("source: fake the simulated trailer over serial, realtime, button off, 500 Hz",
-                 "navigation: stop-and-go, bias correction on",
-                 "start point lat 35.7, lon 139.7, h 40 m", "stream: tcp://127.0.0.1:5557",
-                 "control: tcp://", "nmea: tcp://127.0.0.1:10110", "recording: "):  # fmt: skip
+    for part in (
+        "source: fake the simulated trailer over serial, realtime, button off, 500 Hz",
+        "navigation: stop-and-go, bias correction on",
+        "start point lat 35.7, lon 139.7, h 40 m",
+        "stream: tcp://127.0.0.1:5557",
+        "control: tcp://",
+        "nmea: tcp://127.0.0.1:10110",
+        "recording: ",
+    ):
         assert part in out, part
 
 
@@ -261,8 +334,11 @@ def test_bench_with_no_argument_runs_the_navigator_and_the_decoders(capsys):
 
 
 def test_bench_daemon_refuses_a_bad_priority_before_running_anything(capsys):
-    for argv, what in ((["--subscriber-rt", "200"], "subscriber rt 200"),
-                       (["--rt", "-1"], "rt -1"), (["--web", "off", "--rt", "100"], "rt 100")):
+    for argv, what in (
+        (["--subscriber-rt", "200"], "subscriber rt 200"),
+        (["--rt", "-1"], "rt -1"),
+        (["--web", "off", "--rt", "100"], "rt 100"),
+    ):
         assert main(["bench", "nav", "daemon", *argv]) == 2
         err = capsys.readouterr()
         assert f"insd bench: error: {what}: a SCHED_FIFO priority 1 .. 99" in err.err
@@ -272,8 +348,15 @@ def test_bench_daemon_refuses_a_bad_priority_before_running_anything(capsys):
 def test_bench_daemon_rows_say_how_the_daemon_and_its_subscriber_were_scheduled():
     from daq.cli.bench import rows
 
-    base = {"nice": 0, "cpu_percent": 3.1, "peak_rss_mb": 62.0, "latency_ms_p50": 2.5,
-            "latency_ms_p99": 9.0, "drops": 0, "targets": {"cpu_percent": 5.0}}
+    base = {
+        "nice": 0,
+        "cpu_percent": 3.1,
+        "peak_rss_mb": 62.0,
+        "latency_ms_p50": 2.5,
+        "latency_ms_p99": 9.0,
+        "drops": 0,
+        "targets": {"cpu_percent": 5.0},
+    }
 
     def cpu_note(**d):
         return next(r[3] for r in rows({"daemon": base | d}) if r[0] == "daemon CPU")
@@ -282,8 +365,9 @@ def test_bench_daemon_rows_say_how_the_daemon_and_its_subscriber_were_scheduled(
     loaded = cpu_note(busy=2, rt=0, subscriber_rt=0)
     assert "2 busy processes" in loaded and "normal scheduling" in loaded
     assert "--rt 10" in loaded  # the unit's policy, to compare with
-    rt = cpu_note(busy=2, rt=10, subscriber_rt=0, scheduling="fifo 10",
-                  subscriber_scheduling="other")
+    rt = cpu_note(
+        busy=2, rt=10, subscriber_rt=0, scheduling="fifo 10", subscriber_scheduling="other"
+    )
     assert rt.endswith("the daemon fifo 10, the subscriber other") and "normal" not in rt
 
 
@@ -297,8 +381,18 @@ def test_bench_publish_feeds_the_daemons_pipeline_in_its_blocks():
     assert r["block_frames"] == 25 and r["wakeups_hz"] == 20
     assert r["blocks"] == 80 and r["pos_messages"] == 200
     assert 19 <= r["nmea_fixes"] <= 21
-    assert all(r[k] > 0 for k in ("block_us", "navigator_us", "publish_us", "nmea_us",
-                                  "pos_message_us", "send_us", "nmea_fix_us"))  # fmt: skip
+    assert all(
+        r[k] > 0
+        for k in (
+            "block_us",
+            "navigator_us",
+            "publish_us",
+            "nmea_us",
+            "pos_message_us",
+            "send_us",
+            "nmea_fix_us",
+        )
+    )
     assert r["block_us"] > r["navigator_us"] + r["publish_us"]
 
 
@@ -331,14 +425,28 @@ def test_subscribe_with_no_daemon_says_so_and_a_timeout_is_an_error():
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    proc = subprocess.run([sys.executable, "-m", "daq.cli", "subscribe", "-e",
-                           f"tcp://127.0.0.1:{port}", "--timeout", "3.5"],
-                          capture_output=True, text=True, timeout=30)  # fmt: skip
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "daq.cli",
+            "subscribe",
+            "-e",
+            f"tcp://127.0.0.1:{port}",
+            "--timeout",
+            "3.5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert proc.returncode == 1 and proc.stdout == ""
     err = proc.stderr.splitlines()
-    assert err == [f"insd subscribe: nothing from tcp://127.0.0.1:{port} in 3 s: is the daemon "
-                   "running (insd status)? waiting ...",
-                   f"insd subscribe: no message from tcp://127.0.0.1:{port} in 3.5 s"]
+    assert err == [
+        f"insd subscribe: nothing from tcp://127.0.0.1:{port} in 3 s: is the daemon "
+        "running (insd status)? waiting ...",
+        f"insd subscribe: no message from tcp://127.0.0.1:{port} in 3.5 s",
+    ]
 
 
 def test_subscribe_prints_what_a_publisher_sends_without_the_hint():
@@ -360,9 +468,21 @@ def test_subscribe_prints_what_a_publisher_sends_without_the_hint():
     t = threading.Thread(target=publish, daemon=True)
     t.start()
     try:
-        proc = subprocess.run([sys.executable, "-m", "daq.cli", "subscribe", "-e",
-                               f"tcp://127.0.0.1:{port}", "-n", "2"],
-                              capture_output=True, text=True, timeout=30)  # fmt: skip
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "daq.cli",
+                "subscribe",
+                "-e",
+                f"tcp://127.0.0.1:{port}",
+                "-n",
+                "2",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
     finally:
         stop.set()
         t.join()
@@ -397,16 +517,23 @@ def test_every_option_says_what_it_does_and_its_default():
         if "issue" in text:
             bad.append((where, action.option_strings[-1], text))
     assert seen > 150 and bad == []
-    out = subprocess.run([sys.executable, "-m", "daq.cli", "experiment", "smoother", "--help"],
-                         capture_output=True, text=True, check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "daq.cli", "experiment", "smoother", "--help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "seeds per configuration (default: 10)" in " ".join(out.split())
     assert "stop intervals, m (default: 10,20,30,50)" in " ".join(out.split())
 
 
 def test_a_reader_that_goes_away_is_no_traceback():
     # `insd bench decoders | head -1`: the pipe is closed before the table is printed
-    proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "bench", "decoders"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "daq.cli", "bench", "decoders"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     proc.stdout.close()
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 0
@@ -448,7 +575,21 @@ def test_gyro_and_accel_describe_each_triad_over_imu_on_replay_and_run(tmp_path,
     assert imu["name"] == "ja5v+mems"
     assert imu["gyro"] == MEMS_GYRO.spec.model_dump(mode="json")
     assert imu["accel"] == JA5V.spec.model_dump(mode="json")
-    assert main(["run", "--imu", "mems", "--accel", "ja5v", "--gyro", "fog", "--print-config",
-                 "--check"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--imu",
+                "mems",
+                "--accel",
+                "ja5v",
+                "--gyro",
+                "fog",
+                "--print-config",
+                "--check",
+            ]
+        )
+        == 0
+    )
     imu = json.loads(capsys.readouterr().out)["navigation"]["imu"]
     assert imu["name"] == "ja5v+fog" and imu["gyro"] == FOG.spec.model_dump(mode="json")

@@ -22,56 +22,124 @@ LATIN1 = "# \u00e9t\u00e9\n".encode("latin-1")
 def nan_calibration() -> str:
     text = CAL.read_text()
     head, rest = text.split("[accel]", 1)
-    return "[calibration]\n" + head + "[calibration.accel]" + rest.replace(
-        "[gyro]", "[calibration.gyro]").replace("sensitivity = [5.0,", "sensitivity = [nan,", 1)
+    return (
+        "[calibration]\n"
+        + head
+        + "[calibration.accel]"
+        + rest.replace("[gyro]", "[calibration.gyro]").replace(
+            "sensitivity = [5.0,", "sensitivity = [nan,", 1
+        )
+    )
 
 
 # (name, config text or a callable making the file's bytes from tmp, field, reason)
 CASES = [
-    ("calibration not TOML", lambda tmp: f'calibration = "{w(tmp / "c.toml", "a = = b [")}"\n',
-     "calibration", "not valid TOML"),
-    ("calibration a directory", lambda tmp: f'calibration = "{d(tmp / "cal")}"\n',
-     "calibration", "a directory, not a TOML file"),
-    ("calibration not UTF-8",
-     lambda tmp: f'calibration = "{w(tmp / "c.toml", LATIN1)}"\n',
-     "calibration", "not UTF-8"),
-    ("calibration with nan", lambda tmp: nan_calibration(), "calibration.accel.sensitivity.0",
-     "finite number"),
-    ("fake board's calibration missing", lambda tmp: '[source]\nkind = "fake"\n'
-     f'calibration = "{tmp / "nope.toml"}"\n', "source.calibration", "nope.toml: no such file"),
-    ("unknown source kind", '[source]\nkind = "serail"\nport = "/dev/ttyUSB0"\n', "source.kind",
-     "unknown source kind 'serail'; known: can, fake, replay, serial, serial-ascii"),
+    (
+        "calibration not TOML",
+        lambda tmp: f'calibration = "{w(tmp / "c.toml", "a = = b [")}"\n',
+        "calibration",
+        "not valid TOML",
+    ),
+    (
+        "calibration a directory",
+        lambda tmp: f'calibration = "{d(tmp / "cal")}"\n',
+        "calibration",
+        "a directory, not a TOML file",
+    ),
+    (
+        "calibration not UTF-8",
+        lambda tmp: f'calibration = "{w(tmp / "c.toml", LATIN1)}"\n',
+        "calibration",
+        "not UTF-8",
+    ),
+    (
+        "calibration with nan",
+        lambda tmp: nan_calibration(),
+        "calibration.accel.sensitivity.0",
+        "finite number",
+    ),
+    (
+        "fake board's calibration missing",
+        lambda tmp: f'[source]\nkind = "fake"\ncalibration = "{tmp / "nope.toml"}"\n',
+        "source.calibration",
+        "nope.toml: no such file",
+    ),
+    (
+        "unknown source kind",
+        '[source]\nkind = "serail"\nport = "/dev/ttyUSB0"\n',
+        "source.kind",
+        "unknown source kind 'serail'; known: can, fake, replay, serial, serial-ascii",
+    ),
     ("a huge ring", "[daemon]\nring_seconds = 1e9\n", "daemon.ring_seconds", "less than"),
-    ("a ring of too many frames", SERIAL + "rate_hz = 10000\n[daemon]\nring_seconds = 600\n",
-     "daemon.ring_seconds", "6e+06 frames; at most 1,000,000"),
+    (
+        "a ring of too many frames",
+        SERIAL + "rate_hz = 10000\n[daemon]\nring_seconds = 600\n",
+        "daemon.ring_seconds",
+        "6e+06 frames; at most 1,000,000",
+    ),
     ("heading inf", "[navigation]\nheading = inf\n", "navigation.heading", "360"),
     ("height nan", "[navigation.origin]\nheight = nan\n", "navigation.origin.height", "finite"),
     ("height moved", "[navigation]\nheight = 40\n", "navigation.height", "moved"),
-    ("a rate of 1e-9 Hz", '[source]\nkind = "fake"\nrate_hz = 1e-9\n', "source.rate_hz",
-     "greater than or equal to 1"),
-    ("a rate of 1 MHz", SERIAL + "rate_hz = 1e6\n", "source.rate_hz",
-     "less than or equal to 10000"),
-    ("a rate whose samples are all gaps", SERIAL + "rate_hz = 50\n", "navigation.max_gap",
-     "at least 0.03 s"),
-    ("pos faster than the board", SERIAL + "rate_hz = 100\n[stream]\npos_rate_hz = 200\n",
-     "stream.pos_rate_hz", "more than the board's 100 Hz"),
-    ("negative backoff", "[daemon]\nreopen_backoff = [-1, -2]\n", "daemon.reopen_backoff",
-     "0.01 <= first <= longest <= 600"),
+    (
+        "a rate of 1e-9 Hz",
+        '[source]\nkind = "fake"\nrate_hz = 1e-9\n',
+        "source.rate_hz",
+        "greater than or equal to 1",
+    ),
+    (
+        "a rate of 1 MHz",
+        SERIAL + "rate_hz = 1e6\n",
+        "source.rate_hz",
+        "less than or equal to 10000",
+    ),
+    (
+        "a rate whose samples are all gaps",
+        SERIAL + "rate_hz = 50\n",
+        "navigation.max_gap",
+        "at least 0.03 s",
+    ),
+    (
+        "pos faster than the board",
+        SERIAL + "rate_hz = 100\n[stream]\npos_rate_hz = 200\n",
+        "stream.pos_rate_hz",
+        "more than the board's 100 Hz",
+    ),
+    (
+        "negative backoff",
+        "[daemon]\nreopen_backoff = [-1, -2]\n",
+        "daemon.reopen_backoff",
+        "0.01 <= first <= longest <= 600",
+    ),
     ("zero backoff", "[daemon]\nreopen_backoff = [0, 1]\n", "daemon.reopen_backoff", "0.01"),
     ("backoff backwards", "[daemon]\nreopen_backoff = [5, 1]\n", "daemon.reopen_backoff", "600"),
     ("reconnect at once", SERIAL + "reconnect_s = 0\n", "source.reconnect_s", "0.01"),
-    ("status all the time", "[daemon]\nstatus_interval = 1e-9\n", "daemon.status_interval",
-     "0.05"),
+    ("status all the time", "[daemon]\nstatus_interval = 1e-9\n", "daemon.status_interval", "0.05"),
     ("debounce forever", "[button]\ndebounce_ms = inf\n", "button.debounce_ms", "finite"),
-    ("recordings under a file", lambda tmp: f'[recording]\ndirectory = "{w(tmp / "f", "x")}/r"\n',
-     "recording.directory", "is not a directory"),
-    ("3 channels for a 6-channel calibration", SERIAL + "nch = 3\n", "source.nch",
-     "3 channels a frame, but the calibration reads channels [0, 1, 2, 3, 4, 5]"),
+    (
+        "recordings under a file",
+        lambda tmp: f'[recording]\ndirectory = "{w(tmp / "f", "x")}/r"\n',
+        "recording.directory",
+        "is not a directory",
+    ),
+    (
+        "3 channels for a 6-channel calibration",
+        SERIAL + "nch = 3\n",
+        "source.nch",
+        "3 channels a frame, but the calibration reads channels [0, 1, 2, 3, 4, 5]",
+    ),
     ("3 channels on the fake board", '[source]\nkind = "fake"\nnch = 3\n', "source.nch", "3"),
-    ("laps on a serial board", SERIAL + "[daemon]\nlaps = 2\n", "daemon.laps",
-     "only for the fake board"),
-    ("lap surveys on a serial board", SERIAL + "[daemon]\nlap_surveys = false\n",
-     "daemon.lap_surveys", "only for the fake board"),
+    (
+        "laps on a serial board",
+        SERIAL + "[daemon]\nlaps = 2\n",
+        "daemon.laps",
+        "only for the fake board",
+    ),
+    (
+        "lap surveys on a serial board",
+        SERIAL + "[daemon]\nlap_surveys = false\n",
+        "daemon.lap_surveys",
+        "only for the fake board",
+    ),
     ("an empty port", '[source]\nkind = "serial"\nport = ""\n', "source.port", "empty"),
     ("a blank port", '[source]\nkind = "serial"\nport = "  "\n', "source.port", "empty"),
 ]
@@ -89,8 +157,10 @@ def d(path: Path) -> Path:
 
 def config(tmp: Path, text: str, recording: bool = True) -> Path:
     """``text`` with sockets of its own (the daemon must refuse before binding them)."""
-    extra = (f'\n[stream]\nendpoints = ["tcp://127.0.0.1:{free_port()}"]\nipc = false\n'
-             f'[control]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n')  # fmt: skip
+    extra = (
+        f'\n[stream]\nendpoints = ["tcp://127.0.0.1:{free_port()}"]\nipc = false\n'
+        f'[control]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
+    )
     if recording and "[recording]" not in text:
         extra += f'[recording]\ndirectory = "{tmp / "rec"}"\n'
     if "[stream]" in text:
@@ -104,9 +174,14 @@ def insd(*args, cwd=ROOT) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     for k in ("NOTIFY_SOCKET", "STATE_DIRECTORY", "RUNTIME_DIRECTORY"):
         env.pop(k, None)
-    return subprocess.Popen([sys.executable, "-m", "daq.cli", "run", *args, "--no-status-line"],
-                            cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)  # fmt: skip
+    return subprocess.Popen(
+        [sys.executable, "-m", "daq.cli", "run", *args, "--no-status-line"],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def refused(p: subprocess.Popen, field: str, reason: str) -> str:
@@ -136,8 +211,10 @@ def test_refused_by_check_and_at_start_naming_the_field(tmp_path, name, text, fi
 def test_a_config_that_is_a_directory_or_not_utf8(tmp_path):
     (tmp_path / "cfg.toml").mkdir()
     w(tmp_path / "latin1.toml", "# caf\u00e9\n[stream]\npos_rate_hz = 50\n".encode("latin-1"))
-    for path, says in ((tmp_path / "cfg.toml", "a directory, not a TOML file"),
-                       (tmp_path / "latin1.toml", "not UTF-8 (byte 5)")):  # fmt: skip
+    for path, says in (
+        (tmp_path / "cfg.toml", "a directory, not a TOML file"),
+        (tmp_path / "latin1.toml", "not UTF-8 (byte 5)"),
+    ):
         for args in (("--check",), ()):
             p = insd(*args, "-c", str(path))
             _, err = p.communicate(timeout=60)
@@ -174,12 +251,26 @@ def test_the_shipped_examples_pass_the_check_from_anywhere(tmp_path, example):
     directory, with the recordings in a fresh state directory."""
     env_home = tmp_path / "home"
     p = subprocess.Popen(
-        [sys.executable, "-m", "daq.cli", "run", "--check", "-c",
-         str(ROOT / "config" / "examples" / example)],
-        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env=dict(os.environ, PYTHONPATH=str(ROOT), HOME=str(env_home),
-                 XDG_STATE_HOME=str(env_home / "state")),
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "daq.cli",
+            "run",
+            "--check",
+            "-c",
+            str(ROOT / "config" / "examples" / example),
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(
+            os.environ,
+            PYTHONPATH=str(ROOT),
+            HOME=str(env_home),
+            XDG_STATE_HOME=str(env_home / "state"),
+        ),
+    )
     out, err = p.communicate(timeout=60)
     assert p.returncode == 0, err
 

@@ -10,10 +10,13 @@ from daq.study import consistency
 
 def test_the_study_is_simulate_s_nees_per_preset_and_seed(capsys, tmp_path):
     rows = consistency.run(seeds=2, interval=30.0, instruments=["ja5v+fog", "tactical"])
-    assert [(r["imu"], r["seed"]) for r in rows] == [("ja5v+fog", 1), ("ja5v+fog", 2),
-                                                     ("tactical", 1), ("tactical", 2)]  # fmt: skip
-    assert main(["simulate", "--imu", "tactical", "--seed", "2", "--interval", "30",
-                 "--json"]) == 0  # fmt: skip
+    assert [(r["imu"], r["seed"]) for r in rows] == [
+        ("ja5v+fog", 1),
+        ("ja5v+fog", 2),
+        ("tactical", 1),
+        ("tactical", 2),
+    ]
+    assert main(["simulate", "--imu", "tactical", "--seed", "2", "--interval", "30", "--json"]) == 0
     sim = json.loads(capsys.readouterr().out)
     assert rows[3]["nees_h"] == sim["nees_h"] and rows[3]["nees_v"] == sim["nees_v"]
     assert sim["nees_h"] == sim["eps_h"] ** 2 / sim["sigma_h"] ** 2

@@ -28,7 +28,7 @@ def ask(d, *frames: bytes, timeout: float = 5.0) -> dict | None:
 HOSTILE = [
     (b"[" * 1000 + b"]" * 1000, "nested too deeply"),  # the 2 kB request
     (b"{" * 1500, "not JSON"),
-    (b"{\"a\":" * 600 + b"1" + b"}" * 600, "unknown command"),  # deep, under the limits
+    (b'{"a":' * 600 + b"1" + b"}" * 600, "unknown command"),  # deep, under the limits
     (b"[" * 5000, "too long"),
     (b" " * 5000 + b'{"cmd":"status"}', "too long"),
     (b"\xff\xfe\x00\x01", "not UTF-8"),
@@ -44,8 +44,10 @@ HOSTILE = [
     (b'{"cmd": "mark", "kind": "stop", "t": Infinity}', "Infinity is not JSON"),
     (b'{"cmd": "mark", "kind": {"a": 1}}', "mark kind"),
     (b'{"cmd": "known-point", "name": ["BM1"]}', "known-point"),
-    (b'{"cmd": "known-point", "name": "X", "r": [1e308, -1e308, 1e308], "sigma": -1}',
-     "known-point"),
+    (
+        b'{"cmd": "known-point", "name": "X", "r": [1e308, -1e308, 1e308], "sigma": -1}',
+        "known-point",
+    ),
 ]
 
 

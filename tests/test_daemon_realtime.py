@@ -18,7 +18,7 @@ from tests.test_web_daemon import FAKE, wait_for
 
 
 def rt_permitted() -> str:
-    """"" if this process may use SCHED_FIFO, else why not (tried on a thread of its own,
+    """ "" if this process may use SCHED_FIFO, else why not (tried on a thread of its own,
     which then ends: nothing else changes)."""
     why = []
 
@@ -26,8 +26,10 @@ def rt_permitted() -> str:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
         except OSError as e:
-            why.append(f"SCHED_FIFO not permitted here ({e.strerror}): needs root, "
-                       "CAP_SYS_NICE or RLIMIT_RTPRIO")  # fmt: skip
+            why.append(
+                f"SCHED_FIFO not permitted here ({e.strerror}): needs root, "
+                "CAP_SYS_NICE or RLIMIT_RTPRIO"
+            )
 
     t = threading.Thread(target=probe)
     t.start()
@@ -60,8 +62,7 @@ def test_the_priority_needs_a_real_time_policy_and_both_are_checked():
 
 
 @needs_rt
-def test_the_daemon_runs_sched_fifo_on_every_thread_and_its_page_server_does_not(
-        daemon_factory):  # fmt: skip
+def test_the_daemon_runs_sched_fifo_on_every_thread_and_its_page_server_does_not(daemon_factory):
     d = daemon_factory(FAKE + '[daemon]\nscheduling = "fifo"\npriority = 7\n')
     d.pump(until=lambda t, m: t == "status" and m["device"] == "streaming")
     wpid = wait_for(lambda: web_server_pid(d.proc.pid))
@@ -95,8 +96,10 @@ def test_started_real_time_as_the_unit_does_the_page_server_still_is_not(daemon_
 @pytest.mark.skipif(shutil.which("setpriv") is None, reason="setpriv (util-linux) not installed")
 @pytest.mark.skipif(os.geteuid() != 0, reason="drops CAP_SYS_NICE from root's set: needs root")
 def test_not_permitted_it_warns_naming_the_field_and_surveys_on(daemon_factory):
-    d = daemon_factory(FAKE + '[daemon]\nscheduling = "fifo"\n[web]\nenabled = false\n',
-                       wrap=["setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice"])
+    d = daemon_factory(
+        FAKE + '[daemon]\nscheduling = "fifo"\n[web]\nenabled = false\n',
+        wrap=["setpriv", "--inh-caps=-sys_nice", "--bounding-set=-sys_nice"],
+    )
     d.pump(until=lambda t, m: t == "pos" and m["phase"] == "align")
     out = d.output()
     assert "daemon.scheduling: cannot run fifo at priority 10 (Operation not permitted)" in out

@@ -24,8 +24,11 @@ def serial(link) -> str:
 
 def streamed_equals_replay(d) -> int:
     """Every streamed pos and seg message is what the replay of its recording gives."""
-    streamed = {(t, json.loads(x)["survey"], json.loads(x)["seq"]): x
-                for t, x in d.got if t in ("pos", "seg")}  # fmt: skip
+    streamed = {
+        (t, json.loads(x)["survey"], json.loads(x)["seq"]): x
+        for t, x in d.got
+        if t in ("pos", "seg")
+    }
     n = 0
     for rec in find_recordings(d.rec):
         for t, x in replay_messages(rec, ("pos", "seg")):
@@ -56,8 +59,12 @@ def test_a_board_restart_in_a_stay_is_an_event_and_a_gap_invalid_until_the_next_
         board.inject("restart", 1.0)
         ev = d.pump(until=lambda t, m: t == "event" and m["kind"] == "board-restart", timeout=10)
         assert "board restarted" in ev["detail"] and "back to 0" in ev["detail"], ev
-        gap = d.pump(until=lambda t, m: t == "event" and m["kind"] == "gap"
-                     and "board restarted" in m["detail"], timeout=5)  # fmt: skip
+        gap = d.pump(
+            until=lambda t, m: (
+                t == "event" and m["kind"] == "gap" and "board restarted" in m["detail"]
+            ),
+            timeout=5,
+        )
         st = d.pump(until=lambda t, m: t == "status" and m["counter_resets"] == 1, timeout=5)
         assert 400 <= st["reset_gap_frames"] <= 600, st  # 1 s down at 500 Hz
         assert st["lost_frames"] == 0 and st["unconfirmed_frames"] >= 0
@@ -82,9 +89,7 @@ def test_a_board_restart_in_a_stay_is_an_event_and_a_gap_invalid_until_the_next_
     assert streamed_equals_replay(d) > 100
 
 
-def test_why_a_serial_device_does_not_open_is_in_status_and_logged_once(
-    daemon_factory, tmp_path
-):
+def test_why_a_serial_device_does_not_open_is_in_status_and_logged_once(daemon_factory, tmp_path):
     """A port that is not there: status names it and why (not "opening" forever), the log
     says it once, not once per retry; when the board appears it clears and streams."""
     link = str(tmp_path / "ttyMISSING")
@@ -100,8 +105,7 @@ def test_why_a_serial_device_does_not_open_is_in_status_and_logged_once(
     assert any(f"opening: cannot open serial port {link}" in ln for ln in lines), lines
     board = ChaosBoard(link).start()
     try:
-        st = d.pump(until=lambda t, m: t == "status" and m["device"] == "streaming",
-                    timeout=20)  # fmt: skip
+        st = d.pump(until=lambda t, m: t == "status" and m["device"] == "streaming", timeout=20)
         assert st["device_error"] == ""
         assert "delivering again" in d.output()
         assert d.terminate() < 2.0 and d.proc.returncode == 0
@@ -140,17 +144,26 @@ def test_a_second_daemon_on_the_same_recording_directory_exits_2_naming_the_firs
         f'[recording]\ndirectory = "{first.rec}"\n'
         f"[web]\nport = {free_port()}\n"
     )
-    r = subprocess.run([sys.executable, "-m", "daq.cli", "run", "-c", str(cfg),
-                        "--no-status-line"], cwd=ROOT, capture_output=True, text=True,
-                       env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "daq.cli", "run", "-c", str(cfg), "--no-status-line"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        timeout=60,
+    )
     assert r.returncode == 2, r.stderr
     assert str(first.rec) in r.stderr and f"pid {first.proc.pid}" in r.stderr, r.stderr
     assert first.ctl.status()["ok"]  # the first one carries on
     assert first.terminate() < 2.0 and first.proc.returncode == 0
     # released at exit: the next one starts
-    again = subprocess.Popen([sys.executable, "-m", "daq.cli", "run", "-c", str(cfg),
-                              "--no-status-line"], cwd=ROOT, stderr=subprocess.PIPE,
-                             text=True, env=dict(os.environ, PYTHONPATH=str(ROOT)))  # fmt: skip
+    again = subprocess.Popen(
+        [sys.executable, "-m", "daq.cli", "run", "-c", str(cfg), "--no-status-line"],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
     try:
         time.sleep(4)
         assert again.poll() is None

@@ -31,18 +31,33 @@ def test_the_embedded_default_is_the_fake_board_with_the_smoother():
         ({"navigation": {"strategy": "zupt"}}, "navigation.strategy", "stop-and-go"),
         ({"recording": {"fsync_interval": 5}}, "recording.fsync_interval", "1"),
         ({"button": {"mode": "tap"}}, "button.mode", "toggle"),
-        ({"navigation": {"strategy": "stop-and-go", "known_points": "p.toml"}},
-         "navigation.known_points", "'smoother'"),
+        (
+            {"navigation": {"strategy": "stop-and-go", "known_points": "p.toml"}},
+            "navigation.known_points",
+            "'smoother'",
+        ),
         ({"navigation": {"max_history": -1}}, "navigation.max_history", "greater than or equal"),
         ({"navigation": {"origin": {"latitude": 91}}}, "navigation.origin.latitude", "90"),
-        ({"navigation": {"origin": {"latitude": 35, "longitude": 181}}},
-         "navigation.origin.longitude", "180"),
-        ({"navigation": {"origin": {"latitude": 35, "longitude": 139, "grid": "EPSG:99999"}}},
-         "navigation.origin.grid", "not an EPSG code PROJ knows"),
-        ({"navigation": {"origin": {"grid": "EPSG:6677"}}}, "navigation.origin",
-         "needs the origin's latitude and longitude"),
-        ({"source": {"kind": "serial", "port": "/dev/x"}, "nmea": {"enabled": True}},
-         "nmea.enabled", "NMEA needs the start point on the Earth"),
+        (
+            {"navigation": {"origin": {"latitude": 35, "longitude": 181}}},
+            "navigation.origin.longitude",
+            "180",
+        ),
+        (
+            {"navigation": {"origin": {"latitude": 35, "longitude": 139, "grid": "EPSG:99999"}}},
+            "navigation.origin.grid",
+            "not an EPSG code PROJ knows",
+        ),
+        (
+            {"navigation": {"origin": {"grid": "EPSG:6677"}}},
+            "navigation.origin",
+            "needs the origin's latitude and longitude",
+        ),
+        (
+            {"source": {"kind": "serial", "port": "/dev/x"}, "nmea": {"enabled": True}},
+            "nmea.enabled",
+            "NMEA needs the start point on the Earth",
+        ),
         ({"nmea": {"endpoint": "udp://x"}}, "nmea.endpoint", "'udp://x' is not tcp://HOST:PORT"),
         ({"nmea": {"rate_hz": 20}}, "nmea.rate_hz", "less than or equal to 10"),
     ],
@@ -61,13 +76,22 @@ def test_nmea_is_on_by_default_where_the_origin_is_on_the_map():
     assert parse_config({"source": {"kind": "serial", "port": "/dev/x"}, **placed}).nmea_active
 
 
-@pytest.mark.parametrize("data", [
-    {}, {"source": {"kind": "serial", "port": "/dev/x"}},
-    {"source": {"kind": "serial", "port": "/dev/x"}, "nmea": {"enabled": False},
-     "navigation": {"origin": {"latitude": 35.0, "longitude": 139.0}}},
-    {"source": {"kind": "serial", "port": "/dev/x"},
-     "navigation": {"origin": {"latitude": 35.0, "longitude": 139.0}}},
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "data",
+    [
+        {},
+        {"source": {"kind": "serial", "port": "/dev/x"}},
+        {
+            "source": {"kind": "serial", "port": "/dev/x"},
+            "nmea": {"enabled": False},
+            "navigation": {"origin": {"latitude": 35.0, "longitude": 139.0}},
+        },
+        {
+            "source": {"kind": "serial", "port": "/dev/x"},
+            "navigation": {"origin": {"latitude": 35.0, "longitude": 139.0}},
+        },
+    ],
+)
 def test_a_recordings_snapshot_validates_again_as_the_same_config(data):
     """What a recording keeps of the config is read back at replay: a serial board
     without an origin on the Earth (NMEA left off by default) must not read as NMEA asked

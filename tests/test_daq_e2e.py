@@ -32,8 +32,9 @@ def free_port() -> int:
 class Daemon:
     """``insd run --config`` in a subprocess with a subscriber attached."""
 
-    def __init__(self, tmp_path: Path, toml: str, env: dict | None = None,
-                 wrap: list[str] | None = None):  # fmt: skip
+    def __init__(
+        self, tmp_path: Path, toml: str, env: dict | None = None, wrap: list[str] | None = None
+    ):
         """``wrap``: a command that runs the daemon's (``setpriv ...``, ``chrt ...``)."""
         self.stream = f"tcp://127.0.0.1:{free_port()}"
         self.control = f"tcp://127.0.0.1:{free_port()}"
@@ -55,10 +56,21 @@ class Daemon:
         # otherwise put its next line over the log's first ones
         self.log = open(tmp_path / "daemon.log", "a+")  # noqa: SIM115
         self.proc = subprocess.Popen(
-            [*(wrap or []), sys.executable, "-m", "daq.cli", "run", "--config", str(cfg),
-             "--no-status-line"],
-            cwd=ROOT, env=env, stdout=self.log, stderr=subprocess.STDOUT,
-        )  # fmt: skip
+            [
+                *(wrap or []),
+                sys.executable,
+                "-m",
+                "daq.cli",
+                "run",
+                "--config",
+                str(cfg),
+                "--no-status-line",
+            ],
+            cwd=ROOT,
+            env=env,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+        )
         self.ctx = zmq.Context()
         self.sub = self.ctx.socket(zmq.SUB)
         self.sub.setsockopt(zmq.SUBSCRIBE, b"")
@@ -158,16 +170,33 @@ def test_stream_marks_sigterm_and_a_replay_equal_to_the_stream(daemon_factory):
     # the same through the command line tools
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     cli = [sys.executable, "-m", "daq.cli"]
-    r = subprocess.run([*cli, "status", "-e", d.control], env=env, cwd=ROOT,
-                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [*cli, "status", "-e", d.control],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 0 and "segment 1" in r.stdout and "streaming" in r.stdout, r.stderr
-    r = subprocess.run([*cli, "subscribe", "-e", d.stream, "-t", "status", "-n", "2",
-                        "--validate"], env=env, cwd=ROOT, capture_output=True, text=True,
-                       timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [*cli, "subscribe", "-e", d.stream, "-t", "status", "-n", "2", "--validate"],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     lines = [json.loads(x) for x in r.stdout.splitlines()]
     assert r.returncode == 0 and [x["topic"] for x in lines] == ["status", "status"]
-    r = subprocess.run([*cli, "mark", "stop", "-e", d.control], env=env, cwd=ROOT,
-                       capture_output=True, text=True, timeout=30)  # fmt: skip
+    r = subprocess.run(
+        [*cli, "mark", "stop", "-e", d.control],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert r.returncode == 1 and json.loads(r.stdout)["accepted"] is False  # still stopped
     d.pump(0.3)
     assert d.terminate() < 2.0
@@ -187,8 +216,10 @@ def test_stream_marks_sigterm_and_a_replay_equal_to_the_stream(daemon_factory):
     surveys = {m["survey"] for m in pos}
     dirs = {p.name: p for p in find_recordings(d.rec)}
     assert surveys <= set(dirs)
-    streamed = {(m["survey"], m["seq"]): data for (t, data), m in
-                zip([g for g in d.got if g[0] == "pos"], pos, strict=True)}  # fmt: skip
+    streamed = {
+        (m["survey"], m["seq"]): data
+        for (t, data), m in zip([g for g in d.got if g[0] == "pos"], pos, strict=True)
+    }
     streamed_seg = [data for t, data in d.got if t == "seg"]
     matched, replay_seg = 0, []
     for sid in surveys:
@@ -255,8 +286,7 @@ def test_a_survey_of_an_uncompiled_daemon_replays_to_its_bytes_compiled(daemon_f
     compiler; the paper's method, which keeps up with 500 Hz so), this process the
     compiled modules: the replay gives the streamed bytes, with no mode noted in the
     recording and no child process (the smoother's bits: tests/test_kernels.py)."""
-    d = daemon_factory(NO_BUTTON + '[navigation]\nstrategy = "stop-and-go"\n',
-                       {"INSD_PURE": "1"})
+    d = daemon_factory(NO_BUTTON + '[navigation]\nstrategy = "stop-and-go"\n', {"INSD_PURE": "1"})
     d.pump(until=lambda t, m: t == "pos" and m["phase"] == "align")
     go = d.ctl.mark("go")
     d.pump(until=lambda t, m: t == "pos" and m["phase"] == "moving" and m["t"] > go["t"] + 2)
@@ -292,12 +322,18 @@ def test_a_recording_cut_off_by_a_kill_replays_up_to_its_last_whole_record(daemo
     d.proc.kill()  # power loss: no clean close
     d.proc.wait(5)
     # the survey that was running when the power went (earlier laps were closed cleanly)
-    cut = [r for r in find_recordings(d.rec)
-           if not json.loads((r / "meta.json").read_text())["complete"]]  # fmt: skip
+    cut = [
+        r
+        for r in find_recordings(d.rec)
+        if not json.loads((r / "meta.json").read_text())["complete"]
+    ]
     assert len(cut) == 1
     rec_dir = cut[0]
-    streamed = {json.loads(x)["seq"]: x for t, x in d.got
-                if t == "pos" and json.loads(x)["survey"] == rec_dir.name}  # fmt: skip
+    streamed = {
+        json.loads(x)["seq"]: x
+        for t, x in d.got
+        if t == "pos" and json.loads(x)["survey"] == rec_dir.name
+    }
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         replayed = [x for t, x in replay_messages(rec_dir, ("pos",))]
@@ -326,7 +362,7 @@ interval = 5.0
 stay = 4.0
 [navigation]
 strategy = "smoother"
-known_points = "{tmp_path / 'points.toml'}"
+known_points = "{tmp_path / "points.toml"}"
 """
     )
     d.pump(until=lambda t, m: t == "pos" and m["phase"] == "align", timeout=60)
@@ -367,17 +403,32 @@ known_points = "{tmp_path / 'points.toml'}"
     events = [m for m in d.messages("event") if m["kind"] == "known-point"]
     assert [e["accepted"] for e in events] == [False, True, False]
     (rec_dir,) = [p for p in find_recordings(d.rec) if p.name == first["survey"]]
-    streamed = {json.loads(x)["seq"]: x for t, x in d.got
-                if t == "seg" and json.loads(x)["survey"] == rec_dir.name}  # fmt: skip
+    streamed = {
+        json.loads(x)["seq"]: x
+        for t, x in d.got
+        if t == "seg" and json.loads(x)["survey"] == rec_dir.name
+    }
     replayed = {json.loads(x)["seq"]: x for t, x in replay_messages(rec_dir, ("seg",))}
     assert len(streamed) == 3 and all(replayed[k] == x for k, x in streamed.items())
     # every attempt is recorded, the rejected ones too, and replays the same way
     ev = [json.loads(x) for t, x in replay_messages(rec_dir, ("event",))]
     assert [e["accepted"] for e in ev if e["kind"] == "known-point"] == [False, True, False]
     # adjusted as a whole in the office: the closure's report from the recording
-    out = subprocess.run([sys.executable, "-m", "daq.cli", "adjust", str(rec_dir), "--json",
-                          "--stops", str(tmp_path / "stops.csv")],
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "daq.cli",
+            "adjust",
+            str(rec_dir),
+            "--json",
+            "--stops",
+            str(tmp_path / "stops.csv"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     adjusted = json.loads(out.stdout)
     (c,) = adjusted["adjustment"]["closures"]

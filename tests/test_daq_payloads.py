@@ -80,17 +80,40 @@ def test_a_pos_built_as_fields_is_the_models_bytes():
         return float(rng.standard_normal() * 10.0 ** rng.integers(-12, 17))
 
     for i in range(3000):
-        f = {"schema": POS_SCHEMA, "seq": i, "survey": "20240701T120000-lap1", "t": num(),
-             "counter": int(rng.integers(0, 2**40)), "host_time": num(), "utc": num(),
-             "x": num(), "y": num(), "z": num(), "northing": num(), "westing": num(),
-             "easting": -0.0, "elevation": num(), "lat": num() if i % 2 else None,
-             "lon": num() if i % 2 else None, "h": num() if i % 2 else None,
-             "grid_easting": num() if i % 3 else None, "grid_northing": None,
-             "vx": num(), "vy": 0.0, "vz": math.nan if i % 7 == 0 else num(), "roll": num(),
-             "pitch": num(), "heading": num(), "segment": i % 5,
-             "phase": ("align", "moving", "stopped")[i % 3], "moving": i % 3 == 1,
-             "valid": i % 4 != 0, "flags": i % 8, "sigma_h": num() if i % 2 else None,
-             "sigma_v": None}  # fmt: skip
+        f = {
+            "schema": POS_SCHEMA,
+            "seq": i,
+            "survey": "20240701T120000-lap1",
+            "t": num(),
+            "counter": int(rng.integers(0, 2**40)),
+            "host_time": num(),
+            "utc": num(),
+            "x": num(),
+            "y": num(),
+            "z": num(),
+            "northing": num(),
+            "westing": num(),
+            "easting": -0.0,
+            "elevation": num(),
+            "lat": num() if i % 2 else None,
+            "lon": num() if i % 2 else None,
+            "h": num() if i % 2 else None,
+            "grid_easting": num() if i % 3 else None,
+            "grid_northing": None,
+            "vx": num(),
+            "vy": 0.0,
+            "vz": math.nan if i % 7 == 0 else num(),
+            "roll": num(),
+            "pitch": num(),
+            "heading": num(),
+            "segment": i % 5,
+            "phase": ("align", "moving", "stopped")[i % 3],
+            "moving": i % 3 == 1,
+            "valid": i % 4 != 0,
+            "flags": i % 8,
+            "sigma_h": num() if i % 2 else None,
+            "sigma_v": None,
+        }
         fields = Fields(f)
         model = PosMsg(**f)
         assert list(f) == [PosMsg.model_fields[k].alias or k for k in PosMsg.model_fields]

@@ -18,11 +18,16 @@ def test_a_known_point_left_pending_at_a_go_is_published_as_a_problem():
     blk = board.block()
     got = []
     seq = {"pos": 0, "seg": 0, "event": 0, "status": 0}
-    p = Pipeline(NavConfig(strategy="smoother"), board.cal, "test",
-                 lambda topic, msg: got.append((topic, msg)), seq,
-                 button=DinButton(ButtonConfig(source="din")))  # fmt: skip
+    p = Pipeline(
+        NavConfig(strategy="smoother"),
+        board.cal,
+        "test",
+        lambda topic, msg: got.append((topic, msg)),
+        seq,
+        button=DinButton(ButtonConfig(source="din")),
+    )
     go2 = board.mark_index[2]  # the go after the first stop
-    p.feed(blk[:go2 - 1])
+    p.feed(blk[: go2 - 1])
     assert p.state["phase"] == "stopped"
     # this stop's coordinates (within the gate here), 1 sample before the go: they must not
     # land on the next stop, another point
@@ -61,10 +66,15 @@ def test_each_pos_carries_its_own_utc_and_its_place_on_the_earth():
     _received_in_reads(blk, 500.0)
     origin = Origin(latitude=35.7, longitude=139.7, height=40.0, grid="EPSG:6677")
     got = []
-    p = Pipeline(NavConfig(strategy="stop-and-go", origin=origin), board.cal, "t",
-                 lambda topic, msg: got.append(msg) if topic == "pos" else None,
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0}, utc_offset=1.7e9,
-                 button=DinButton(ButtonConfig(source="din")))  # fmt: skip
+    p = Pipeline(
+        NavConfig(strategy="stop-and-go", origin=origin),
+        board.cal,
+        "t",
+        lambda topic, msg: got.append(msg) if topic == "pos" else None,
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        utc_offset=1.7e9,
+        button=DinButton(ButtonConfig(source="din")),
+    )
     for i in range(0, len(blk), 10):  # fed read by read, as live
         p.feed(blk[i : i + 10])
     utc = np.array([m.utc for m in got])
@@ -98,9 +108,13 @@ def test_each_pos_carries_its_own_utc_and_its_place_on_the_earth():
 def test_without_a_longitude_the_geodetic_fields_are_null():
     board = FakeBoard.from_sim(scenario=Scenario(interval=10.0, seed=3))
     got = []
-    p = Pipeline(NavConfig(strategy="stop-and-go"), board.cal, "t",
-                 lambda topic, msg: got.append(msg) if topic == "pos" else None,
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0})  # fmt: skip
+    p = Pipeline(
+        NavConfig(strategy="stop-and-go"),
+        board.cal,
+        "t",
+        lambda topic, msg: got.append(msg) if topic == "pos" else None,
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+    )
     p.feed(board.block()[:2000])
     m = json.loads(got[-1].to_json())
     assert m["lat"] is None and m["lon"] is None and m["h"] is None
@@ -113,9 +127,14 @@ def test_a_too_short_alignment_is_a_problem_event_and_invalid_positions():
     blk = board.block()
     got = []
     seq = {"pos": 0, "seg": 0, "event": 0, "status": 0}
-    p = Pipeline(NavConfig(strategy="stop-and-go", align_min=20.0), board.cal, "test",
-                 lambda topic, msg: got.append((topic, msg)), seq,
-                 button=DinButton(ButtonConfig(source="din")))  # fmt: skip
+    p = Pipeline(
+        NavConfig(strategy="stop-and-go", align_min=20.0),
+        board.cal,
+        "test",
+        lambda topic, msg: got.append((topic, msg)),
+        seq,
+        button=DinButton(ButtonConfig(source="din")),
+    )
     p.feed(blk[: board.mark_index[1] + 10])
     problems = [m for t, m in got if t == "event" and m.kind == "problem"]
     assert len(problems) == 1

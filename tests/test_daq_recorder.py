@@ -87,8 +87,10 @@ def test_a_known_point_record_without_its_fields_is_a_clear_replay_error(tmp_pat
     from daq.post.playback import ReplayMismatch, replay_messages
 
     cfg = DaemonConfig()
-    snap = {"daemon": cfg.model_dump(mode="json"),
-            "calibration": cfg.calibration_config().model_dump(mode="json")}  # fmt: skip
+    snap = {
+        "daemon": cfg.model_dump(mode="json"),
+        "calibration": cfg.calibration_config().model_dump(mode="json"),
+    }
     rec = Recorder(tmp_path / "s1", {"survey": "s1", "rate_hz": 500.0}, snap)
     rec.frames_block(block(0, 10))
     rec.event(kind="known-point", name="BM1", r=[1.0, 2.0, 3.0])  # no sigma
@@ -105,8 +107,10 @@ def test_a_recording_noting_the_kernels_of_an_older_insd_replays(tmp_path):
     from daq.post.playback import replay_recording
 
     cfg = DaemonConfig()
-    snap = {"daemon": cfg.model_dump(mode="json"),
-            "calibration": cfg.calibration_config().model_dump(mode="json")}  # fmt: skip
+    snap = {
+        "daemon": cfg.model_dump(mode="json"),
+        "calibration": cfg.calibration_config().model_dump(mode="json"),
+    }
     rec = Recorder(tmp_path / "s1", {"survey": "s1", "rate_hz": 500.0, "kernels": "plain"}, snap)
     rec.frames_block(block(0, 600))
     rec.close()

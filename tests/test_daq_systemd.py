@@ -26,16 +26,24 @@ needs_systemd = pytest.mark.skipif(
 
 @needs_systemd
 def test_the_unit_verifies_silently():
-    r = subprocess.run(["systemd-analyze", "verify", "--man=no", str(UNIT)],
-                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    r = subprocess.run(
+        ["systemd-analyze", "verify", "--man=no", str(UNIT)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0 and r.stdout == "" and r.stderr == "", r.stdout + r.stderr
 
 
 @needs_systemd
 def test_the_unit_scores_1_6_or_lower_in_the_security_audit():
     """The figure docs/daemon.md states; a change to the unit that raises it fails here."""
-    r = subprocess.run(["systemd-analyze", "security", "--offline=yes", str(UNIT)],
-                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    r = subprocess.run(
+        ["systemd-analyze", "security", "--offline=yes", str(UNIT)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     m = re.search(r"Overall exposure level for insd\.service: (\d+\.\d+)", r.stdout)
     assert m, r.stdout + r.stderr
     assert float(m.group(1)) <= 1.6
@@ -45,8 +53,14 @@ def test_the_unit_scores_1_6_or_lower_in_the_security_audit():
 
 def test_the_unit_asks_for_what_the_issue_asks():
     text = UNIT.read_text()
-    for line in ("Type=notify", "Restart=on-failure", "StateDirectory=insd",
-                 "RuntimeDirectory=insd", "WatchdogSec=", "DevicePolicy=closed"):  # fmt: skip
+    for line in (
+        "Type=notify",
+        "Restart=on-failure",
+        "StateDirectory=insd",
+        "RuntimeDirectory=insd",
+        "WatchdogSec=",
+        "DevicePolicy=closed",
+    ):
         assert re.search(rf"^{re.escape(line)}", text, re.M), line
 
 
@@ -80,11 +94,22 @@ def test_the_daemon_notifies_ready_status_watchdog_and_stopping(tmp_path):
         f'[recording]\ndirectory = "{tmp_path / "rec"}"\n'
         f"[web]\nport = {free_port()}\n"
     )
-    env = dict(os.environ, PYTHONPATH=str(ROOT), NOTIFY_SOCKET=path, WATCHDOG_USEC="1000000",
-               RUNTIME_DIRECTORY=str(tmp_path), STATE_DIRECTORY=str(tmp_path))  # fmt: skip
+    env = dict(
+        os.environ,
+        PYTHONPATH=str(ROOT),
+        NOTIFY_SOCKET=path,
+        WATCHDOG_USEC="1000000",
+        RUNTIME_DIRECTORY=str(tmp_path),
+        STATE_DIRECTORY=str(tmp_path),
+    )
     env.pop("WATCHDOG_PID", None)
-    p = subprocess.Popen([sys.executable, "-m", "daq.cli", "run", "--config", str(cfg)],
-                         cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    p = subprocess.Popen(
+        [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg)],
+        cwd=ROOT,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     got: list[str] = []
     ipc_seen = False
     try:
@@ -118,9 +143,14 @@ def test_the_daemon_notifies_ready_status_watchdog_and_stopping(tmp_path):
 def test_a_bad_config_exits_non_zero_naming_the_field_and_starts_nothing(tmp_path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text('[stream]\npos_rate_hz = 900\nendpont = "x"\n[source]\nkind = "serial"\n')
-    r = subprocess.run([sys.executable, "-m", "daq.cli", "run", "--config", str(cfg)],
-                       cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
-                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg)],
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2
     assert "stream.pos_rate_hz: Input should be less than or equal to 500" in r.stderr
     assert "stream.endpont: unknown key" in r.stderr
@@ -136,7 +166,7 @@ def test_the_unit_s_documentation_is_where_the_install_puts_it():
     unit = (ROOT / "systemd" / "insd.service").read_text()
     docs = re.search(r"^Documentation=(.*)$", unit, re.M).group(1).split()
     steps = (ROOT / "docs" / "daemon.md").read_text()
-    block = steps[steps.index("## Installing on the trailer's computer"):]
+    block = steps[steps.index("## Installing on the trailer's computer") :]
     block = block[block.index("```") + 3 : block.index("```", block.index("```") + 3)]
     installed = set()
     for command in block.replace("&&", "\n").splitlines():
@@ -159,8 +189,11 @@ def test_the_unit_runs_the_daemon_real_time_and_nothing_in_it_can_raise_itself()
     from daq.daemon.realtime import DEFAULT_PRIORITY
 
     text = UNIT.read_text()
-    for line in ("CPUSchedulingPolicy=fifo", f"CPUSchedulingPriority={DEFAULT_PRIORITY}",
-                 "RestrictRealtime=yes"):  # fmt: skip
+    for line in (
+        "CPUSchedulingPolicy=fifo",
+        f"CPUSchedulingPriority={DEFAULT_PRIORITY}",
+        "RestrictRealtime=yes",
+    ):
         assert re.search(rf"^{re.escape(line)}$", text, re.M), line
     assert not re.search(r"^CPUSchedulingResetOnFork=yes", text, re.M)  # threads inherit it
 
@@ -176,8 +209,9 @@ def test_the_unit_limits_open_files_and_tasks_to_what_the_service_needs():
     nofile = re.search(r"^LimitNOFILE=(\d+)$", text, re.M)
     tasks = re.search(r"^TasksMax=(\d+)$", text, re.M)
     assert nofile and tasks
-    most_nmea = next(m.le for m in NmeaConfig.model_fields["max_clients"].metadata
-                     if hasattr(m, "le"))  # fmt: skip
+    most_nmea = next(
+        m.le for m in NmeaConfig.model_fields["max_clients"].metadata if hasattr(m, "le")
+    )
     assert int(nofile.group(1)) >= most_nmea + 256
     assert int(nofile.group(1)) - FD_RESERVE >= MAX_CONNECTIONS
     assert 64 <= int(tasks.group(1)) <= 1024

@@ -51,8 +51,9 @@ def test_a_standstill_noisier_than_described_raises_the_thresholds():
     sa, sg = cfg.imu.sample_sigma(RATE)
     rng = np.random.default_rng(4)
     n = 2000
-    x = np.column_stack([np.arange(n) / RATE, rng.normal(0.0, 1.0, (n, 6))
-                         * np.array([sa] * 3 + [sg] * 3)])  # fmt: skip
+    x = np.column_stack(
+        [np.arange(n) / RATE, rng.normal(0.0, 1.0, (n, 6)) * np.array([sa] * 3 + [sg] * 3)]
+    )
     x[:, 4:7] *= [2.0, 2.0, 5.0]  # gyros 4 and 25 times their variance (white: the
     # described ones are filtered, so the accelerometers' white noise reads above 1 too)
     x[:, 1:4] *= 0.5

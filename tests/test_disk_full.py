@@ -22,8 +22,11 @@ def small_disk(tmp_path):
     """A 2 MB filesystem at ``tmp_path / "disk"``."""
     d = tmp_path / "disk"
     d.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", f"insd-test-{uuid.uuid4().hex}",
-                        str(d)], capture_output=True, text=True)  # fmt: skip
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=2m", f"insd-test-{uuid.uuid4().hex}", str(d)],
+        capture_output=True,
+        text=True,
+    )
     if r.returncode != 0:
         pytest.skip(f"cannot mount a small tmpfs here: {r.stderr.strip() or r.returncode}")
     try:
@@ -47,9 +50,14 @@ enabled = false
 
 
 def _replay(directory) -> tuple[int, dict, str]:
-    proc = subprocess.run([sys.executable, "-m", "daq.cli", "replay", str(directory), "--json"],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "daq.cli", "replay", str(directory), "--json"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
     return proc.returncode, json.loads(proc.stdout) if proc.stdout else {}, proc.stderr
 
 
@@ -64,14 +72,19 @@ def _positions_go_on(d, seconds=2.0) -> None:
 
 
 def test_the_disk_low_warns_then_recording_stops_cleanly_and_positions_go_on(
-        daemon_factory, small_disk):  # fmt: skip
+    daemon_factory, small_disk
+):
     # in real time the recording takes 21 kB a second: 2 MB less the snapshots is under
     # 1.9 MB in about 4 s, under 1.75 MB some 7 s later (the check is once a second)
     d = _daemon(daemon_factory, small_disk, warn=1.9, reserve=1.75, pace="realtime")
     low = d.pump(until=lambda t, m: t == "event" and m["kind"] == "recording", timeout=60)
     assert not low["accepted"] and low["detail"].startswith("disk low: ")
-    stop = d.pump(until=lambda t, m: t == "event" and m["kind"] == "recording"
-                  and "recording stopped" in m["detail"], timeout=60)  # fmt: skip
+    stop = d.pump(
+        until=lambda t, m: (
+            t == "event" and m["kind"] == "recording" and "recording stopped" in m["detail"]
+        ),
+        timeout=60,
+    )
     assert "under recording.reserve_free_mb (1.75 MB)" in stop["detail"]
     st = d.pump(until=lambda t, m: t == "status" and m["recording"] is None, timeout=5)
     assert "recording stopped" in st["recording_error"] and st["disk_free_mb"] < 1.75
@@ -85,7 +98,8 @@ def test_the_disk_low_warns_then_recording_stops_cleanly_and_positions_go_on(
 
 
 def test_a_write_that_finds_the_disk_full_stops_the_recording_not_the_daemon(
-        daemon_factory, small_disk):  # fmt: skip
+    daemon_factory, small_disk
+):
     d = _daemon(daemon_factory, small_disk, warn=0, reserve=0)
     stop = d.pump(until=lambda t, m: t == "event" and m["kind"] == "recording", timeout=90)
     assert not stop["accepted"] and "No space left on device" in stop["detail"], stop
@@ -99,7 +113,8 @@ def test_a_write_that_finds_the_disk_full_stops_the_recording_not_the_daemon(
 
 
 def test_a_daemon_started_on_a_full_disk_runs_and_records_again_once_space_is_back(
-        daemon_factory, small_disk):  # fmt: skip
+    daemon_factory, small_disk
+):
     filler = small_disk / "filler"
     with open(filler, "wb") as f:  # the card full to the last byte
         try:
@@ -117,8 +132,9 @@ def test_a_daemon_started_on_a_full_disk_runs_and_records_again_once_space_is_ba
     _positions_go_on(d)
     assert d.ctl.status()["recording"] is None
     filler.unlink()
-    back = d.pump(until=lambda t, m: t == "event" and m["kind"] == "recording"
-                  and m["accepted"], timeout=10)  # fmt: skip
+    back = d.pump(
+        until=lambda t, m: t == "event" and m["kind"] == "recording" and m["accepted"], timeout=10
+    )
     assert "space is back; the next survey is recorded" in back["detail"]
     assert d.ctl.request("new-survey")["ok"]
     st = d.pump(until=lambda t, m: t == "status" and m["recording"], timeout=10)

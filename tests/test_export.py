@@ -184,7 +184,8 @@ def test_thin_keeps_the_rate_and_each_segments_ends(track):
 
 @pytest.mark.parametrize("fmt", ["geojson", "gpx", "kml"])
 def test_geodetic_writers_give_the_librarys_document_of_the_whole_track(
-        fmt, track, tmp_path, monkeypatch):  # fmt: skip
+    fmt, track, tmp_path, monkeypatch
+):
     """The line's points are written a bulk at a time (here 7, so every join is
     crossed); the file is the one the library makes of the whole track at once."""
     import simplekml
@@ -200,7 +201,8 @@ def test_geodetic_writers_give_the_librarys_document_of_the_whole_track(
     elif fmt == "gpx":
         gpx = gpxpy.parse(text)  # every point rendered again by gpxpy, whole
         assert [len(s.points) for s in gpx.tracks[0].segments] == [
-            int((ok & (track.segment == k)).sum()) for k in range(3)]  # fmt: skip
+            int((ok & (track.segment == k)).sum()) for k in range(3)
+        ]
         assert text == gpx.to_xml(version="1.1")
     else:
         line = simplekml.Kml().newlinestring(coords=list(zip(lon, lat, h, strict=True)))

@@ -51,31 +51,55 @@ SEED = int(os.environ.get("INSD_FAULT_SEED", "12"))
 SCENARIO = Scenario(align=4.0, interval=6.0, stay=3.0)  # stops every 7.8 s, 3 s stays
 WINDOW = (6.0, 33.0)  # board time of the faults, s
 END = 48.0  # board time the run ends: a fault-free segment and stop after the last
-BAD_MARKS = [{"kind": "stop", "t": 1e300}, {"kind": "go", "t": -5.0}, {"kind": "go", "t": True},
-             {"kind": "stop", "t": "now"}, {"kind": "halt"}, {"kind": "go", "t": [1]}]
+BAD_MARKS = [
+    {"kind": "stop", "t": 1e300},
+    {"kind": "go", "t": -5.0},
+    {"kind": "go", "t": True},
+    {"kind": "stop", "t": "now"},
+    {"kind": "halt"},
+    {"kind": "go", "t": [1]},
+]
 # ("vanish", "press"): unplugged for 1 s from 0.3 s before the next button press, which
 # is lost with it (the toggle's stop and go would be inverted from there on)
-FAULTS = [("garbage", 48), ("bitflip", None), ("drop", 5), ("drop", 60), ("jump", 500),
-          ("restart", 1.0), ("vanish", 1.0), ("vanish", "press"), ("requests", None),
-          ("marks", None), ("disk", None), ("known-point", None)]  # fmt: skip
+FAULTS = [
+    ("garbage", 48),
+    ("bitflip", None),
+    ("drop", 5),
+    ("drop", 60),
+    ("jump", 500),
+    ("restart", 1.0),
+    ("vanish", 1.0),
+    ("vanish", "press"),
+    ("requests", None),
+    ("marks", None),
+    ("disk", None),
+    ("known-point", None),
+]
 DISK_MB, WARN_MB, RESERVE_MB = 16, 4, 2  # the recording's tmpfs and its thresholds
 FAST = 3.0  # m/s: faster than the trailer ever rolls (1.4 m/s)
-LOSES_DATA = {"drop": lambda arg: arg > 10, "jump": lambda arg: True,
-              "restart": lambda arg: True, "vanish": lambda arg: True}  # fmt: skip
+LOSES_DATA = {
+    "drop": lambda arg: arg > 10,
+    "jump": lambda arg: True,
+    "restart": lambda arg: True,
+    "vanish": lambda arg: True,
+}
 
 
 def schedule(seed: int) -> list[tuple[float, str, object]]:
     rng = np.random.default_rng(seed)
     order = rng.permutation(len(FAULTS))
     slot = (WINDOW[1] - WINDOW[0]) / len(FAULTS)
-    return [(WINDOW[0] + k * slot + float(rng.uniform(0, slot * 0.6)), *FAULTS[i])
-            for k, i in enumerate(order)]  # fmt: skip
+    return [
+        (WINDOW[0] + k * slot + float(rng.uniform(0, slot * 0.6)), *FAULTS[i])
+        for k, i in enumerate(order)
+    ]
 
 
 def offsets(board: ChaosBoard):
     """The daemon's counter offset in force at each board sample (jumps move it)."""
-    steps = sorted((e["i"], e["daemon_offset"] + int(e["arg"])) for e in board.log
-                   if e["kind"] == "jump")  # fmt: skip
+    steps = sorted(
+        (e["i"], e["daemon_offset"] + int(e["arg"])) for e in board.log if e["kind"] == "jump"
+    )
     return lambda i: next((off for j, off in reversed(steps) if i >= j), 0)
 
 
@@ -84,8 +108,18 @@ def recording_disk(tmp_path):
     """A small tmpfs for the recordings (None where mounting is not allowed)."""
     disk = tmp_path / "disk"
     disk.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={DISK_MB}m",
-                        f"insd-chaos-{uuid.uuid4().hex}", str(disk)], capture_output=True)
+    r = subprocess.run(
+        [
+            "mount",
+            "-t",
+            "tmpfs",
+            "-o",
+            f"size={DISK_MB}m",
+            f"insd-chaos-{uuid.uuid4().hex}",
+            str(disk),
+        ],
+        capture_output=True,
+    )
     if r.returncode != 0:
         yield None
         return
@@ -112,10 +146,16 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
     board = ChaosBoard(link, SCENARIO, seed=SEED)
     disk = recording_disk
     rec_root = tmp_path / "rec" if disk is None else disk / "rec"
-    d = daemon_factory(f'[source]\nkind = "serial"\nport = "{link}"\nreconnect_s = 0.2\n'
-                       "[daemon]\nreopen_backoff = [0.2, 0.5]\n"
-                       + ("" if disk is None else f'[recording]\ndirectory = "{rec_root}"\n'
-                          f"warn_free_mb = {WARN_MB}\nreserve_free_mb = {RESERVE_MB}\n"))
+    d = daemon_factory(
+        f'[source]\nkind = "serial"\nport = "{link}"\nreconnect_s = 0.2\n'
+        "[daemon]\nreopen_backoff = [0.2, 0.5]\n"
+        + (
+            ""
+            if disk is None
+            else f'[recording]\ndirectory = "{rec_root}"\n'
+            f"warn_free_mb = {WARN_MB}\nreserve_free_mb = {RESERVE_MB}\n"
+        )
+    )
     replies: list[tuple[str, dict | None]] = []
     known: list[tuple[str, dict]] = []  # (the survey's phase then, the reply)
     stop = threading.Event()
@@ -161,15 +201,16 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
 
     def wrong_point() -> None:
         """1 s into the next stay, a known point 100 m north of the estimate."""
-        at = min((i for i in stop_presses if i > board.i + 0.2 * board.rate),
-                 default=board.n) + board.rate  # fmt: skip
+        at = (
+            min((i for i in stop_presses if i > board.i + 0.2 * board.rate), default=board.n)
+            + board.rate
+        )
         while board.i < at and not stop.is_set():
             time.sleep(0.005)
         ctl = Control(d.control, timeout=5.0)
         st = ctl.status()
         x, y, z = st["position"]
-        known.append((st["phase"], ctl.request("known-point", name="WRONG",
-                                               r=[x + 100.0, y, z])))
+        known.append((st["phase"], ctl.request("known-point", name="WRONG", r=[x + 100.0, y, z])))
 
     def inject() -> None:
         for t, kind, arg in plan:
@@ -183,8 +224,9 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
             # bytes sent while the link is away, or before the daemon has it open again,
             # are lost with it: garbage and a flipped bit go to a reader (and a full disk
             # waits for the link, so that no hole of another fault is cut by it)
-            while kind in ("garbage", "bitflip", "disk") and board.up_for < 1.5 and \
-                    not stop.is_set():  # fmt: skip
+            while (
+                kind in ("garbage", "bitflip", "disk") and board.up_for < 1.5 and not stop.is_set()
+            ):
                 time.sleep(0.01)
             if stop.is_set():
                 return
@@ -207,8 +249,10 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
         assert st["device_error"] == "", st  # the port is open: now the board starts
         board.start()
         injector.start()
-        d.pump(until=lambda t, m: t == "pos" and m["t"] > END + board.daemon_offset / board.rate,
-               timeout=END + 30)  # fmt: skip
+        d.pump(
+            until=lambda t, m: t == "pos" and m["t"] > END + board.daemon_offset / board.rate,
+            timeout=END + 30,
+        )
         injector.join(5)
         status = d.ctl.status()
         assert d.terminate() < 2.0 and d.proc.returncode == 0, d.output()
@@ -220,14 +264,18 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
 
     # -- every request answered, every bad mark refused
     assert replies and all(r is not None and not r.get("accepted", r["ok"]) for _, r in replies), (
-        note, replies)  # fmt: skip
+        note,
+        replies,
+    )
     assert sum(k == "mark" for k, _ in replies) == len(BAD_MARKS)
     # the wrong known point: refused, by the gate when the survey had the trailer stopped
     ((phase_then, kp),) = known
     assert kp["ok"] and not kp["accepted"], (note, kp)
     if phase_then == "stopped":
-        assert kp["detail"].startswith("WRONG: known point refused: 100.") and \
-            "chi-square" in kp["detail"], (note, kp)  # fmt: skip
+        assert (
+            kp["detail"].startswith("WRONG: known point refused: 100.")
+            and "chi-square" in kp["detail"]
+        ), (note, kp)
     # the full disk: the recording stopped, the survey went on, a new one was recorded
     (full,) = [e for e in board.log if e["kind"] == "disk"]
     if disk is not None:
@@ -251,13 +299,17 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
     pos = d.messages("pos")
     t = np.array([m["t"] for m in pos])
     valid = np.array([m["valid"] for m in pos])
-    faults = [t_daemon(e["i"]) for e in board.log
-              if e["kind"] in LOSES_DATA and LOSES_DATA[e["kind"]](e["arg"])]  # fmt: skip
+    faults = [
+        t_daemon(e["i"])
+        for e in board.log
+        if e["kind"] in LOSES_DATA and LOSES_DATA[e["kind"]](e["arg"])
+    ]
     holes = []  # (first, last) s of the holes in the daemon's own recording
     for r in find_recordings(rec_root):
         c = np.concatenate([b.counter for b in Recording(r, warn=False).frames()])
-        holes += [(c[k] / board.rate, c[k + 1] / board.rate)
-                  for k in np.nonzero(np.diff(c) > 10)[0]]  # fmt: skip
+        holes += [
+            (c[k] / board.rate, c[k + 1] / board.rate) for k in np.nonzero(np.diff(c) > 10)[0]
+        ]
     assert len(holes) >= 3, (note, holes)  # the jump, the restart, the vanish at least
     # a fault from where it hit to the first stop after the data came back: a stop
     # pressed in a hole resolves nothing (the board's log has a fault's start only; the
@@ -271,8 +323,11 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
         nxt = min((s for s in stops if s > tb + 0.05), default=np.inf)
         hit = surveys[min(int(np.searchsorted(t, tf)), len(t) - 1)]
         bad = (t > tf + 0.1) & (t < nxt - 0.1) & valid & (surveys == hit)
-        assert not bad.any(), (note, f"valid after the fault at {tf:.2f} s, before the stop "
-                               f"at {nxt:.2f} s", [pos[k] for k in np.nonzero(bad)[0][:3]])
+        assert not bad.any(), (
+            note,
+            f"valid after the fault at {tf:.2f} s, before the stop at {nxt:.2f} s",
+            [pos[k] for k in np.nonzero(bad)[0][:3]],
+        )
 
     def phase(tt: float) -> str:
         ph = "align"
@@ -282,8 +337,14 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
         return ph
 
     near = [tm for _, tm in marks]
-    wrong = [m for m in pos if m["valid"] and m["phase"] != "align"
-             and min(abs(m["t"] - tm) for tm in near) > 0.5 and m["phase"] != phase(m["t"])]
+    wrong = [
+        m
+        for m in pos
+        if m["valid"]
+        and m["phase"] != "align"
+        and min(abs(m["t"] - tm) for tm in near) > 0.5
+        and m["phase"] != phase(m["t"])
+    ]
     assert not wrong, (note, wrong[:3])
     fast = [m for m in pos if m["valid"] and np.hypot(m["vx"], m["vy"]) > FAST]
     assert not fast, (note, fast[:3])
@@ -294,16 +355,22 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
     last = max(tb for _, tb in spans)
     if "new_i" in full:  # the new survey after the full disk aligns afresh
         last = max(last, t_daemon(full["new_i"]))
-    runs = [(tg, ts) for (kg, tg), (ks, ts) in zip(marks, marks[1:], strict=False)
-            if kg == "go" and ks == "stop" and ts > last]  # fmt: skip
+    runs = [
+        (tg, ts)
+        for (kg, tg), (ks, ts) in zip(marks, marks[1:], strict=False)
+        if kg == "go" and ks == "stop" and ts > last
+    ]
     back = next(ts for tg, ts in runs if ts - max(tg, last) > ROLL_S + 1.0)
     assert valid[t > back + 1.5].all() and (t > back + 1.5).sum() > 10, (note, back)
 
     # -- every recorded frame replays to what was published
-    streamed = {(m["survey"], m["seq"]): x for (tp, x), m in
-                zip([g for g in d.got if g[0] == "pos"], pos, strict=True)}  # fmt: skip
-    seg_streamed = {(json.loads(x)["survey"], json.loads(x)["seq"]): x
-                    for tp, x in d.got if tp == "seg"}  # fmt: skip
+    streamed = {
+        (m["survey"], m["seq"]): x
+        for (tp, x), m in zip([g for g in d.got if g[0] == "pos"], pos, strict=True)
+    }
+    seg_streamed = {
+        (json.loads(x)["survey"], json.loads(x)["seq"]): x for tp, x in d.got if tp == "seg"
+    }
     frames = 0
     last_seq = {"pos": {}, "seg": {}}  # the last message of each a survey's recording gives
     for r in find_recordings(rec_root):
@@ -317,7 +384,11 @@ def test_the_daemon_under_every_fault_at_once(daemon_factory, tmp_path, recordin
                 assert seg_streamed.pop(key) == x, (note, key)
     # not recorded: only what the survey the disk stopped published after its last record
     cut = full.get("survey") if disk is not None else None
-    unrecorded = [(tp, k) for tp, left in (("pos", streamed), ("seg", seg_streamed))
-                  for k in left if k[0] != cut or k[1] <= last_seq[tp].get(cut, -1)]
+    unrecorded = [
+        (tp, k)
+        for tp, left in (("pos", streamed), ("seg", seg_streamed))
+        for k in left
+        if k[0] != cut or k[1] <= last_seq[tp].get(cut, -1)
+    ]
     assert not unrecorded, (note, len(unrecorded), unrecorded[:3])
     assert frames > 0.7 * END * board.rate

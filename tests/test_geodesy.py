@@ -221,10 +221,14 @@ def test_ecef_to_geodetic_is_exact_against_pymap3d_s_inverse():
     assert all(np.isnan(v[0]) for v in nan)
 
 
-@pytest.mark.parametrize("origin", [
-    dict(TOKYO), dict(latitude=-33.9, longitude=-70.6, height=600.0, declination=-3.2),
-    dict(latitude=89.9, longitude=179.99, height=0.0, declination=12.0),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "origin",
+    [
+        dict(TOKYO),
+        dict(latitude=-33.9, longitude=-70.6, height=600.0, declination=-3.2),
+        dict(latitude=89.9, longitude=179.99, height=0.0, declination=12.0),
+    ],
+)
 def test_a_point_has_the_bits_it_has_in_an_array_and_those_of_pymap3d_s_plane(origin):
     """The daemon publishes point by point (GeodeticFrame.point), exports take arrays:
     the same bits, and the bits of pymap3d's enu2ecef followed by the closed form."""
@@ -235,8 +239,11 @@ def test_a_point_has_the_bits_it_has_in_an_array_and_those_of_pymap3d_s_plane(or
     xyz = rng.normal(0.0, 1.0, (3000, 3)) * 10.0 ** rng.uniform(-3, 4.5, (3000, 1))
     xyz[7] = np.nan
     enu = local_to_enu(xyz, o.declination)
-    want = ecef_to_geodetic(*pymap3d.enu2ecef(enu[:, 0], enu[:, 1], enu[:, 2], o.latitude,
-                                              o.longitude, o.height, deg=True))  # fmt: skip
+    want = ecef_to_geodetic(
+        *pymap3d.enu2ecef(
+            enu[:, 0], enu[:, 1], enu[:, 2], o.latitude, o.longitude, o.height, deg=True
+        )
+    )
     frame = geodetic_frame(o)
     points = np.array([frame.point(*r) for r in xyz.tolist()]).T
     for w, a, p in zip(want, local_to_geodetic(xyz, o), points, strict=True):

@@ -42,14 +42,20 @@ def test_gnss_config_names_a_bad_field():
     assert cfg.gnss.lever_arm == (0.3, 0.0, 1.2) and cfg.gnss.address == ("127.0.0.1", 2947)
 
 
-@pytest.mark.parametrize("gnss,nmea,fields", [
-    ({"source": "nmea", "port": "PTY"}, {"pty": "PTY"}, ("gnss.port", "nmea.pty")),
-    ({"source": "nmea", "port": "REAL"}, {"pty": "PTY"}, ("gnss.port", "nmea.pty")),
-    ({"source": "gpsd", "device": "PTY"}, {"pty": "PTY"}, ("gnss.device", "nmea.pty")),
-    ({"source": "gpsd", "device": "tcp://localhost:10110"}, {}, ("gnss.device",
-                                                                 "nmea.endpoint")),
-    ({"source": "gpsd", "gpsd": "127.0.0.1:10110"}, {}, ("gnss.gpsd", "nmea.endpoint")),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "gnss,nmea,fields",
+    [
+        ({"source": "nmea", "port": "PTY"}, {"pty": "PTY"}, ("gnss.port", "nmea.pty")),
+        ({"source": "nmea", "port": "REAL"}, {"pty": "PTY"}, ("gnss.port", "nmea.pty")),
+        ({"source": "gpsd", "device": "PTY"}, {"pty": "PTY"}, ("gnss.device", "nmea.pty")),
+        (
+            {"source": "gpsd", "device": "tcp://localhost:10110"},
+            {},
+            ("gnss.device", "nmea.endpoint"),
+        ),
+        ({"source": "gpsd", "gpsd": "127.0.0.1:10110"}, {}, ("gnss.gpsd", "nmea.endpoint")),
+    ],
+)
 def test_a_config_that_would_read_insds_own_nmea_back_is_refused(tmp_path, gnss, nmea, fields):
     pty = str(tmp_path / "insd-gps0")
     real = tmp_path / "pts-7"
@@ -80,14 +86,25 @@ def test_insds_own_devices_by_any_name_gpsd_may_give_them(tmp_path):
 
 # ------------------------------------------------------------------ gpsd's reports
 def _tpv(time="2024-06-01T01:00:01.000Z", device="/dev/ttyACM0", **kw):
-    return {"class": "TPV", "device": device, "mode": 3, "status": 3, "time": time,
-            "lat": 35.7, "lon": 139.7, "altHAE": 40.0, "eph": 15.2, "speed": 1.0,
-            "track": 90.0, "climb": 0.1, **kw}  # fmt: skip
+    return {
+        "class": "TPV",
+        "device": device,
+        "mode": 3,
+        "status": 3,
+        "time": time,
+        "lat": 35.7,
+        "lon": 139.7,
+        "altHAE": 40.0,
+        "eph": 15.2,
+        "speed": 1.0,
+        "track": 90.0,
+        "climb": 0.1,
+        **kw,
+    }
 
 
 def _gst(time="2024-06-01T01:00:01.000Z", device="/dev/ttyACM0"):
-    return {"class": "GST", "device": device, "time": time, "lat": 0.012, "lon": 0.016,
-            "alt": 0.03}  # fmt: skip
+    return {"class": "GST", "device": device, "time": time, "lat": 0.012, "lon": 0.016, "alt": 0.03}
 
 
 def test_a_tpv_waits_for_its_gst_and_takes_its_sigmas():
@@ -113,8 +130,14 @@ def test_no_fix_dead_reckoning_other_and_own_devices_give_no_fix():
     assert r.feed(_tpv(device=own), 1.0) == [] and r.stats["own"] == 1 and own in r.own_seen
     assert r.feed(_tpv(device="/dev/ttyUSB1"), 1.0) == [] and r.stats["other_device"] == 1
     assert r.feed({**_tpv(), "time": None}, 1.0) == []  # gpsd's first TPV of a device
-    r.feed({"class": "SKY", "device": "/dev/ttyACM0", "satellites": [
-        {"used": True}, {"used": True}, {"used": False}]}, 1.0)  # fmt: skip
+    r.feed(
+        {
+            "class": "SKY",
+            "device": "/dev/ttyACM0",
+            "satellites": [{"used": True}, {"used": True}, {"used": False}],
+        },
+        1.0,
+    )
     r.feed(_tpv(), 1.0)
     (f,) = r.poll(1.0)
     assert f.satellites == 2 and f.mode == 3
@@ -139,10 +162,12 @@ def _nmea(body: str) -> str:
     return f"${body}*{checksum(body)}"
 
 
-EPOCH = ["GNGGA,010001.00,3542.0000000,N,13942.0000000,E,{q},12,0.8,40.0000,M,0.0,M,,",
-         "GNRMC,010001.00,A,3542.0000000,N,13942.0000000,E,1.944,90.00,010624,,,A",
-         "GNGST,010001.00,,0.02,0.02,0.0,0.0120,0.0160,0.0300",
-         "GNVTG,90.00,T,,M,1.944,N,3.600,K,A"]  # fmt: skip
+EPOCH = [
+    "GNGGA,010001.00,3542.0000000,N,13942.0000000,E,{q},12,0.8,40.0000,M,0.0,M,,",
+    "GNRMC,010001.00,A,3542.0000000,N,13942.0000000,E,1.944,90.00,010624,,,A",
+    "GNGST,010001.00,,0.02,0.02,0.0,0.0120,0.0160,0.0300",
+    "GNVTG,90.00,T,,M,1.944,N,3.600,K,A",
+]
 
 
 def test_nmea_epochs_checksums_qualities_and_sigmas():
@@ -156,8 +181,11 @@ def test_nmea_epochs_checksums_qualities_and_sigmas():
     assert f.vn == pytest.approx(0.0, abs=1e-9) and f.ve == pytest.approx(1.0, rel=1e-3)
     assert math.isnan(f.vd) and f.arrival == 6.0
     # learned: the next epoch is whole at its VTG, without waiting
-    nxt = [f for line in [_nmea(x.format(q=4).replace("010001", "010002")) for x in EPOCH[1:]]
-           for f in ep.feed(line, 6.1)]  # fmt: skip
+    nxt = [
+        f
+        for line in [_nmea(x.format(q=4).replace("010001", "010002")) for x in EPOCH[1:]]
+        for f in ep.feed(line, 6.1)
+    ]
     assert len(nxt) == 1 and nxt[0].utc == 1717203602.0
     bad = lines[0][:-2] + ("00" if not lines[0].endswith("00") else "11")
     assert ep.feed(bad, 7.0) == [] and ep.stats["checksum"] == 1
@@ -184,8 +212,17 @@ class TakesFixes:
         return getattr(self._nav, name)
 
     def gnss_fix(self, t, r, sigma, v=None, *, sigma_vel=None, lever_arm, gate):
-        self.calls.append((t, self._nav.t_last, np.array(r), np.array(sigma),
-                           None if v is None else np.array(v), np.array(lever_arm), gate))
+        self.calls.append(
+            (
+                t,
+                self._nav.t_last,
+                np.array(r),
+                np.array(sigma),
+                None if v is None else np.array(v),
+                np.array(lever_arm),
+                gate,
+            )
+        )
         return self.verdict
 
 
@@ -197,11 +234,17 @@ def _pipeline(origin=None, verdict=None, gnss=None, recorder=None, **nav_kw):
     blk.host_time[:] = 1000.0 + np.arange(len(blk)) / 500.0  # received at once
     nav = NavConfig(**nav_kw) if origin is None else NavConfig(origin=origin, **nav_kw)
     got = []
-    p = Pipeline(nav, board.cal, "t", lambda topic, m: got.append((topic, m)),
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0}, utc_offset=1.7e9,
-                 gnss=gnss or GnssConfig(source="gpsd", latency_budget=1.0, lost_after=2.0,
-                                         lever_arm=(0.5, 0.0, 1.0)),
-                 recorder=recorder)  # fmt: skip
+    p = Pipeline(
+        nav,
+        board.cal,
+        "t",
+        lambda topic, m: got.append((topic, m)),
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        utc_offset=1.7e9,
+        gnss=gnss
+        or GnssConfig(source="gpsd", latency_budget=1.0, lost_after=2.0, lever_arm=(0.5, 0.0, 1.0)),
+        recorder=recorder,
+    )
     if verdict is not None:
         p.nav = TakesFixes(p.nav, verdict)
         p.gnss.nav, p.gnss._takes = p.nav, True
@@ -209,20 +252,30 @@ def _pipeline(origin=None, verdict=None, gnss=None, recorder=None, **nav_kw):
 
 
 def test_a_fix_is_placed_by_its_utc_on_the_samples_timebase_and_handed_over():
-    p, blk, got = _pipeline({"latitude": 35.7, "longitude": 139.7, "height": 40.0},
-                            verdict="used")
+    p, blk, got = _pipeline({"latitude": 35.7, "longitude": 139.7, "height": 40.0}, verdict="used")
     p.feed(blk[:2000])
     # a fix of the epoch of sample 1500, arriving 0.2 s later by the host's clock
     utc = 1.7e9 + 1000.0 + 1500 / 500.0
-    fix = GnssFix(utc=utc, lat=35.7001, lon=139.7, h=41.0, sigma_h=0.02, sigma_v=0.03,
-                  vn=1.0, ve=0.0, vd=0.0, arrival=1000.0 + 3.2)  # fmt: skip
+    fix = GnssFix(
+        utc=utc,
+        lat=35.7001,
+        lon=139.7,
+        h=41.0,
+        sigma_h=0.02,
+        sigma_v=0.03,
+        vn=1.0,
+        ve=0.0,
+        vd=0.0,
+        arrival=1000.0 + 3.2,
+    )
     p.gnss_fix(fix)
-    (t, t_last, r, sigma, v, arm, gate), = p.nav.calls
+    ((t, t_last, r, sigma, v, arm, gate),) = p.nav.calls
     assert t == pytest.approx(1500 / 500.0, abs=1e-9) and t <= t_last
     from daq.outputs.geodesy import Origin, geodetic_to_local
 
-    want = geodetic_to_local(35.7001, 139.7, 41.0, Origin(latitude=35.7, longitude=139.7,
-                                                          height=40.0))[0]  # fmt: skip
+    want = geodetic_to_local(
+        35.7001, 139.7, 41.0, Origin(latitude=35.7, longitude=139.7, height=40.0)
+    )[0]
     np.testing.assert_allclose(r, want, atol=1e-9)
     assert r[0] == pytest.approx(11.09, abs=0.01)  # 0.0001 deg north, X magnetic north
     np.testing.assert_allclose(sigma, [0.02 / math.sqrt(2)] * 2 + [0.03])
@@ -244,8 +297,15 @@ def test_late_fixes_are_dropped_lost_and_regained_are_events_and_the_first_fix_t
     base = 1.7e9 + 1000.0
 
     def fix(k, late=0.1):
-        return GnssFix(utc=base + k / 500.0, lat=35.71, lon=139.71, h=50.0, sigma_h=0.02,
-                       sigma_v=0.04, arrival=1000.0 + k / 500.0 + late)  # fmt: skip
+        return GnssFix(
+            utc=base + k / 500.0,
+            lat=35.71,
+            lon=139.71,
+            h=50.0,
+            sigma_h=0.02,
+            sigma_v=0.04,
+            arrival=1000.0 + k / 500.0 + late,
+        )
 
     p.gnss_fix(fix(500))
     assert p.origin.latitude == 35.71 and p.origin.longitude == 139.71  # the first fix
@@ -272,12 +332,16 @@ def test_late_fixes_are_dropped_lost_and_regained_are_events_and_the_first_fix_t
 
 
 def test_a_strategy_that_takes_no_fixes_counts_them_not_used_and_says_so_once():
-    p, blk, _ = _pipeline({"latitude": 35.7, "longitude": 139.7, "height": 40.0},
-                          strategy="stop-and-go")  # fmt: skip
+    p, blk, _ = _pipeline(
+        {"latitude": 35.7, "longitude": 139.7, "height": 40.0}, strategy="stop-and-go"
+    )
     p.feed(blk[:1000])
     for k in range(2):
-        p.gnss_fix(GnssFix(utc=1.7e9 + 1000.5 + 0.5 * k, lat=35.7, lon=139.7, h=40.0,
-                           arrival=1000.6 + 0.5 * k))  # fmt: skip
+        p.gnss_fix(
+            GnssFix(
+                utc=1.7e9 + 1000.5 + 0.5 * k, lat=35.7, lon=139.7, h=40.0, arrival=1000.6 + 0.5 * k
+            )
+        )
     st = p.gnss_status()
     assert st["fixes"] == 2 and st["not_used"] == 2 and st["used"] == 0 and not st["takes"]
     said = [x for x in p.nav.problems if "GNSS fixes are not used" in x]
@@ -290,25 +354,45 @@ def test_fixes_are_recorded_and_replayed_to_the_same_messages(tmp_path):
     from hal.button import DinButton
 
     board = FakeBoard.from_sim(scenario=Scenario(interval=10.0, seed=3))
-    cfg = parse_config({"gnss": {"source": "gpsd", "lost_after": 1.0},
-                        "source": {"kind": "fake", "interval": 10.0, "seed": 3}})
-    rec = Recorder(tmp_path / "s", {"survey": "s", "rate_hz": 500.0, "utc_offset": 1.7e9,
-                                    "seq_start": {}},
-                   {"daemon": cfg.snapshot(), "calibration": board.cal.config.model_dump(
-                       mode="json")})  # fmt: skip
+    cfg = parse_config(
+        {
+            "gnss": {"source": "gpsd", "lost_after": 1.0},
+            "source": {"kind": "fake", "interval": 10.0, "seed": 3},
+        }
+    )
+    rec = Recorder(
+        tmp_path / "s",
+        {"survey": "s", "rate_hz": 500.0, "utc_offset": 1.7e9, "seq_start": {}},
+        {"daemon": cfg.snapshot(), "calibration": board.cal.config.model_dump(mode="json")},
+    )
     got = []
-    p = Pipeline(cfg.navigation.nav_config(), board.cal, "s",
-                 lambda topic, m: got.append((topic, m.to_json())),
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0}, utc_offset=1.7e9,
-                 recorder=rec, gnss=cfg.gnss, button=DinButton(cfg.button))  # fmt: skip
+    p = Pipeline(
+        cfg.navigation.nav_config(),
+        board.cal,
+        "s",
+        lambda topic, m: got.append((topic, m.to_json())),
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        utc_offset=1.7e9,
+        recorder=rec,
+        gnss=cfg.gnss,
+        button=DinButton(cfg.button),
+    )
     blk = board.block()[:12000]
     blk.host_time[:] = 1000.0 + np.arange(len(blk)) / 500.0 + 0.003
     for a in range(0, 12000, 500):
-        p.feed(blk[a:a + 500])
+        p.feed(blk[a : a + 500])
         if a in (1000, 1500, 5000):  # fixes between reads, one of them late
             utc = 1.7e9 + 1000.0 + a / 500.0 - 0.2
-            p.gnss_fix(GnssFix(utc=utc, lat=35.7, lon=139.7001, h=40.0, sigma_h=0.03,
-                               arrival=1000.0 + a / 500.0 + (2.0 if a == 1500 else 0.1)))
+            p.gnss_fix(
+                GnssFix(
+                    utc=utc,
+                    lat=35.7,
+                    lon=139.7001,
+                    h=40.0,
+                    sigma_h=0.03,
+                    arrival=1000.0 + a / 500.0 + (2.0 if a == 1500 else 0.1),
+                )
+            )
     rec.close()
     fixes = [r.data for r in Recording(rec.dir).records if r.type == GNSS]
     assert [f["position"] for f in fixes] == [1500, 2000, 5500]
@@ -321,8 +405,9 @@ def test_fixes_are_recorded_and_replayed_to_the_same_messages(tmp_path):
 # ------------------------------------------------------------------ files of fixes
 def _sim(quality="rtk", outages=(), rate=1.0):
     sc = simulate_scenario_chunks(Scenario(interval=None))
-    return sc, simulate_fixes(sc.route, sc.profile, sc.earth, ORIGIN, -7.5, quality, rate, 3,
-                              outages=outages)  # fmt: skip
+    return sc, simulate_fixes(
+        sc.route, sc.profile, sc.earth, ORIGIN, -7.5, quality, rate, 3, outages=outages
+    )
 
 
 @pytest.mark.parametrize("quality", ["rtk-fixed", "gps"])
@@ -344,13 +429,16 @@ def test_the_simulated_receiver_errs_as_its_grade_says(quality):
 
 def test_outages_are_placed_by_distance_along_the_route_and_in_its_toml(tmp_path):
     route = tmp_path / "r.toml"
-    route.write_text("name = 'r'\n[[waypoint]]\nx = 0.0\ny = 0.0\nz = 0.0\n"
-                     "[[waypoint]]\nx = 100.0\ny = 0.0\nz = 0.0\n"
-                     "[[gnss.outage]]\nstart_m = 20.0\nlength_m = 15.0\n")  # fmt: skip
+    route.write_text(
+        "name = 'r'\n[[waypoint]]\nx = 0.0\ny = 0.0\nz = 0.0\n"
+        "[[waypoint]]\nx = 100.0\ny = 0.0\nz = 0.0\n"
+        "[[gnss.outage]]\nstart_m = 20.0\nlength_m = 15.0\n"
+    )
     sc = simulate_scenario_chunks(Scenario(route=str(route), interval=None))
     assert sc.route.gnss_outages == ((20.0, 15.0),)
-    sim = simulate_fixes(sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "rtk", 2.0, 1,
-                         outages=[(60.0, 10.0)])  # fmt: skip
+    sim = simulate_fixes(
+        sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "rtk", 2.0, 1, outages=[(60.0, 10.0)]
+    )
     off = sim.s[~sim.ok]
     assert off.min() >= 20.0 and off.max() < 70.0
     assert not ((off >= 35.0) & (off < 60.0)).any()
@@ -381,8 +469,11 @@ def test_the_three_files_of_fixes_read_into_the_same_records(tmp_path):
     from datetime import UTC, datetime
 
     for f in a:
-        seg.points.append(gpxpy.gpx.GPXTrackPoint(f.lat, f.lon, elevation=f.h,
-                                                  time=datetime.fromtimestamp(f.utc, UTC)))
+        seg.points.append(
+            gpxpy.gpx.GPXTrackPoint(
+                f.lat, f.lon, elevation=f.h, time=datetime.fromtimestamp(f.utc, UTC)
+            )
+        )
     trk.segments.append(seg)
     g.tracks.append(trk)
     (tmp_path / "f.gpx").write_text(g.to_xml())
@@ -391,23 +482,54 @@ def test_the_three_files_of_fixes_read_into_the_same_records(tmp_path):
     for x, y, z in zip(a, b, c, strict=True):
         assert x.t == pytest.approx(y.t, abs=1e-6) == pytest.approx(z.t, abs=1e-6)
         assert x.lat == pytest.approx(y.lat, abs=5e-9) and x.lat == pytest.approx(z.lat, abs=1e-7)
-        assert x.h == pytest.approx(y.h, abs=1e-4) and x.sigma_h == pytest.approx(y.sigma_h,
-                                                                                  rel=0.01)
+        assert x.h == pytest.approx(y.h, abs=1e-4) and x.sigma_h == pytest.approx(
+            y.sigma_h, rel=0.01
+        )
 
 
 def test_replay_with_fixes_and_the_live_trajectory(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     cli = [sys.executable, "-m", "daq.cli"]
-    run = subprocess.run([*cli, "simulate", "--route", "walk", "--gnss", "rtk",
-                          "--gnss-outage", "10:10", "--json", "--out", str(tmp_path / "s.csv")],
-                         env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+    run = subprocess.run(
+        [
+            *cli,
+            "simulate",
+            "--route",
+            "walk",
+            "--gnss",
+            "rtk",
+            "--gnss-outage",
+            "10:10",
+            "--json",
+            "--out",
+            str(tmp_path / "s.csv"),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr
     figures = json.loads(run.stdout)
     assert figures["gnss"]["outage_epochs"] > 3 and (tmp_path / "s.gnss.nmea").exists()
-    r = subprocess.run([*cli, "replay", str(tmp_path / "s.csv"), "--gnss",
-                        str(tmp_path / "s.gnss.csv"), "--json", "--out", str(tmp_path / "o.csv"),
-                        "--live-out", str(tmp_path / "live.csv")], env=env, capture_output=True,
-                       text=True, timeout=300)  # fmt: skip
+    r = subprocess.run(
+        [
+            *cli,
+            "replay",
+            str(tmp_path / "s.csv"),
+            "--gnss",
+            str(tmp_path / "s.gnss.csv"),
+            "--json",
+            "--out",
+            str(tmp_path / "o.csv"),
+            "--live-out",
+            str(tmp_path / "live.csv"),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["gnss"]["fixes"] == figures["gnss"]["fixes"] > 10
@@ -429,8 +551,9 @@ def test_the_simulated_receiver_on_a_pty_read_by_the_nmea_serial_reader(tmp_path
 
     sc = simulate_scenario_chunks(Scenario(route="walk", interval=None))
     utc0 = time.time() - 9.5  # the survey began 9.5 s ago: the epochs from t = 10 s on
-    sim = simulate_fixes(sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "dgps", 5.0, 1, utc0,
-                         duration=13.0)  # fmt: skip
+    sim = simulate_fixes(
+        sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "dgps", 5.0, 1, utc0, duration=13.0
+    )
     link = str(tmp_path / "gps0")
     srv = NmeaPty(sim, link, latency=0.05).start()
     rd = NmeaSerialReader(link, 115200, backoff=(0.05, 0.1)).start()

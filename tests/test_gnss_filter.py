@@ -32,8 +32,14 @@ class Track:
         return a[:, 0], np.hypot(*(a[:, 1:3] - a[:, 5:7]).T), np.hypot(*(a[:, 3:5] - a[:, 5:7]).T)
 
 
-def _survey(gnss=True, strategy=Strategy.SMOOTHER, quality="rtk-fixed", outages=((40.0, 60.0),),
-            jump=None, **nav):  # fmt: skip
+def _survey(
+    gnss=True,
+    strategy=Strategy.SMOOTHER,
+    quality="rtk-fixed",
+    outages=((40.0, 60.0),),
+    jump=None,
+    **nav,
+):
     track = Track()
     cfg = NavConfig(strategy=strategy, max_history=300.0, **nav)
     g = None
@@ -117,16 +123,21 @@ def test_the_fixes_give_the_start_where_the_origin_is_elsewhere():
     real = gf.FileFixes.aids
 
     def aids(self):
-        self.fixes = [f.with_(lon=f.lon + 5.0 / (111_320.0 * math.cos(math.radians(f.lat))))
-                      for f in self.fixes]  # fmt: skip
+        self.fixes = [
+            f.with_(lon=f.lon + 5.0 / (111_320.0 * math.cos(math.radians(f.lat))))
+            for f in self.fixes
+        ]
         return real(self)
 
     gf.FileFixes.aids = aids
     try:
         track = Track()
-        _, _, fig = stream_survey(NavConfig(), Scenario(seed=2),
-                                  gnss={"quality": "rtk-fixed", "lever_arm": ARM},
-                                  sinks=[track])  # fmt: skip
+        _, _, fig = stream_survey(
+            NavConfig(),
+            Scenario(seed=2),
+            gnss={"quality": "rtk-fixed", "lever_arm": ARM},
+            sinks=[track],
+        )
     finally:
         gf.FileFixes.aids = real
     a = np.concatenate(track.parts)
@@ -147,16 +158,24 @@ def test_a_fix_is_a_measurement_of_the_antenna_with_the_attitude_error():
     st[V0] = 1.0
     c = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # heading 90 deg
     arm = np.array([0.3, 0.0, 1.2])
-    g.set(10.0, st[R0:R0 + 3], st[V0:V0 + 3], [0.0, 0.3, 1.2], [1e-4] * 3, [1.0, 0.0, 0.0],
-          [4e-4] * 3, arm)  # fmt: skip
+    g.set(
+        10.0,
+        st[R0 : R0 + 3],
+        st[V0 : V0 + 3],
+        [0.0, 0.3, 1.2],
+        [1e-4] * 3,
+        [1.0, 0.0, 0.0],
+        [4e-4] * 3,
+        arm,
+    )
     H, z, r = np.zeros((6, NX)), np.zeros(6), np.zeros(6)
     assert g.predict(st, c, np.zeros(3), H, z, r) == 6
     np.testing.assert_allclose(z, 0.0, atol=1e-12)  # C l = (0, 0.3, 1.2)
-    np.testing.assert_allclose(H[0, DR0:DR0 + 3], [1, 0, 0])
+    np.testing.assert_allclose(H[0, DR0 : DR0 + 3], [1, 0, 0])
     cl = c @ arm
     skew = np.array([[0, -cl[2], cl[1]], [cl[2], 0, -cl[0]], [-cl[1], cl[0], 0]])
-    np.testing.assert_allclose(H[:3, PHI0:PHI0 + 3], -skew, atol=1e-12)
-    np.testing.assert_allclose(H[3:, DV0:DV0 + 3], np.eye(3))
+    np.testing.assert_allclose(H[:3, PHI0 : PHI0 + 3], -skew, atol=1e-12)
+    np.testing.assert_allclose(H[3:, DV0 : DV0 + 3], np.eye(3))
     np.testing.assert_allclose(r, [1e-4] * 3 + [4e-4] * 3)
 
 
@@ -175,9 +194,13 @@ def test_without_marks_the_fixes_carry_the_survey_in_bounded_segments():
         def segment(self, seg):
             spans.append((seg.index, seg.t[0], seg.t[-1]))
 
-    _, _, fig = stream_survey(NavConfig(segment_max_s=30.0), Scenario(interval=None, seed=2),
-                              gnss={"quality": "rtk-fixed", "lever_arm": ARM},
-                              sinks=[track, Segments()], marks=[])  # fmt: skip
+    _, _, fig = stream_survey(
+        NavConfig(segment_max_s=30.0),
+        Scenario(interval=None, seed=2),
+        gnss={"quality": "rtk-fixed", "lever_arm": ARM},
+        sinks=[track, Segments()],
+        marks=[],
+    )
     assert fatal_problem(fig["problems"]) is None
     assert any(p.startswith("go at t=9.5") and "no go marked" in p for p in fig["problems"])
     idx = sorted({i for i, _, _ in spans})
@@ -221,12 +244,17 @@ def test_a_survey_that_starts_rolling_aligns_in_motion_on_the_gnss_track():
     import re
 
     track = Track()
-    _, _, fig = stream_survey(NavConfig(heading=90.0), Scenario(interval=None, align=0.0, seed=2),
-                              gnss={"quality": "rtk-fixed", "lever_arm": ARM}, sinks=[track],
-                              marks=[])  # fmt: skip
+    _, _, fig = stream_survey(
+        NavConfig(heading=90.0),
+        Scenario(interval=None, align=0.0, seed=2),
+        gnss={"quality": "rtk-fixed", "lever_arm": ARM},
+        sinks=[track],
+        marks=[],
+    )
     (said,) = [p for p in fig["problems"] if p.startswith("alignment in motion at t=")]
-    heading, sigma = map(float, re.search(r"heading ([\d.]+) deg .*1-sigma ([\d.]+) deg",
-                                          said).groups())  # fmt: skip
+    heading, sigma = map(
+        float, re.search(r"heading ([\d.]+) deg .*1-sigma ([\d.]+) deg", said).groups()
+    )
     truth = 0.0  # the paper route starts heading north
     err = (heading - truth + 180.0) % 360.0 - 180.0
     assert abs(err) < 3 * sigma and sigma < 3.0
@@ -238,7 +266,11 @@ def test_a_survey_that_starts_rolling_aligns_in_motion_on_the_gnss_track():
 def test_alignment_in_motion_waits_for_rtk_grade_fixes():
     from ins.navigator import fatal_problem
 
-    _, _, fig = stream_survey(NavConfig(), Scenario(interval=None, align=0.0, seed=2),
-                              gnss={"quality": "gps", "lever_arm": ARM}, marks=[])
+    _, _, fig = stream_survey(
+        NavConfig(),
+        Scenario(interval=None, align=0.0, seed=2),
+        gnss={"quality": "gps", "lever_arm": ARM},
+        marks=[],
+    )
     assert any(p.startswith("alignment in motion needs RTK-grade") for p in fig["problems"])
     assert fatal_problem(fig["problems"]).startswith("no go marked")

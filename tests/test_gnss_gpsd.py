@@ -51,9 +51,12 @@ def gpsfake(tmp_path):
     def start(log: Path, cycle: float, port: int | None = None) -> int:
         port = port or free_port()
         out = open(tmp_path / f"gpsfake-{port}.log", "wb")  # noqa: SIM115
-        p = subprocess.Popen(["gpsfake", "-1", "-q", "-c", str(cycle), "-P", str(port),
-                              str(log)], stdout=out, stderr=subprocess.STDOUT,
-                             cwd=tmp_path)  # fmt: skip
+        p = subprocess.Popen(
+            ["gpsfake", "-1", "-q", "-c", str(cycle), "-P", str(port), str(log)],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            cwd=tmp_path,
+        )
         procs.append((p, out))
         return port
 
@@ -70,8 +73,19 @@ def gpsfake(tmp_path):
 
 def _receiver(quality="rtk", outages=(), utc0=1.7e9, duration=None, scenario=None):
     sc = simulate_scenario_chunks(scenario or Scenario(route="walk", interval=None))
-    return sc, simulate_fixes(sc.route, sc.profile, sc.earth, ORIGIN, 0.0, quality, 1.0, 1,
-                              utc0, duration=duration, outages=outages)  # fmt: skip
+    return sc, simulate_fixes(
+        sc.route,
+        sc.profile,
+        sc.earth,
+        ORIGIN,
+        0.0,
+        quality,
+        1.0,
+        1,
+        utc0,
+        duration=duration,
+        outages=outages,
+    )
 
 
 def _collect(port: int, want: int, timeout: float, ignore=None) -> tuple[list, GpsdClient]:
@@ -88,7 +102,8 @@ def _collect(port: int, want: int, timeout: float, ignore=None) -> tuple[list, G
 
 @pytest.mark.parametrize("quality,status", [("rtk-fixed", 3), ("gps", 1)])
 def test_gpsfake_feeds_the_simulators_log_and_the_client_gets_its_fixes(
-        tmp_path, gpsfake, quality, status):  # fmt: skip
+    tmp_path, gpsfake, quality, status
+):
     # gpsfake feeds from its start, gpsd reads once a client watches: the first 10 s
     # (the standstill at s = 0) are epochs without a fix, what is lost of them is no matter
     _, sim = _receiver(quality, outages=[(0.0, 1e-3), (5.0, 6.0)], duration=30.0)
@@ -96,8 +111,11 @@ def test_gpsfake_feeds_the_simulators_log_and_the_client_gets_its_fixes(
     write_nmea_log(log, sim)
     got, client = _collect(gpsfake(log, 0.05), int(sim.ok.sum()), 60.0)
     truth = {round(f.utc, 2): f for f in sim.fixes()}
-    assert len(got) >= sim.ok.sum() - 2, (client.stats, client.last_error,
-                                          (tmp_path / "rx.nmea").read_text()[:400])
+    assert len(got) >= sim.ok.sum() - 2, (
+        client.stats,
+        client.last_error,
+        (tmp_path / "rx.nmea").read_text()[:400],
+    )
     for f in got:
         ref = truth[round(f.utc, 2)]  # every fix is an epoch with a fix: none from an outage
         assert f.mode == 3 and f.status == status
@@ -165,11 +183,16 @@ def test_the_daemon_reads_gpsd_places_the_fixes_in_time_and_replays_them(tmp_pat
         now_t = time.time() - utc0
         # the receiver's epochs from 2 s ahead on (gpsfake starts its gpsd meanwhile),
         # the sky closed from 6 to 14 m along the route
-        full = simulate_fixes(sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "rtk", 1.0, 1,
-                              utc0, outages=[(6.0, 8.0)])  # fmt: skip
+        full = simulate_fixes(
+            sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "rtk", 1.0, 1, utc0, outages=[(6.0, 8.0)]
+        )
         keep = full.t >= now_t + 2.0
-        sim = type(full)(**{k: (v[keep] if isinstance(v, np.ndarray) and len(v) == len(keep)
-                                else v) for k, v in vars(full).items()})  # fmt: skip
+        sim = type(full)(
+            **{
+                k: (v[keep] if isinstance(v, np.ndarray) and len(v) == len(keep) else v)
+                for k, v in vars(full).items()
+            }
+        )
         log = tmp_path / "rx.nmea"
         write_nmea_log(log, sim)
         gpsfake(log, 0.25, port)  # four sentences an epoch: real time
@@ -226,11 +249,15 @@ def test_the_daemon_reads_gpsd_places_the_fixes_in_time_and_replays_them(tmp_pat
     assert all(abs(e) < (0.012 if t < 12.0 else 0.002) for t, e in errs), errs
     # replay: the same bytes out, the fixes at their stream positions
     streamed = {json.loads(x)["seq"]: x for t, x in d.got if t in ("pos",)}
+
     def no_seq(x):  # the daemon's own events (the link's) are not the survey's: seq differs
         return {k: v for k, v in json.loads(x).items() if k != "seq"}
 
-    streamed_ev = [no_seq(x) for t, x in d.got if t == "event"
-                   and json.loads(x)["kind"] == "gnss" and json.loads(x)["t"] is not None]
+    streamed_ev = [
+        no_seq(x)
+        for t, x in d.got
+        if t == "event" and json.loads(x)["kind"] == "gnss" and json.loads(x)["t"] is not None
+    ]
     replayed_ev = []
     matched = 0
     for t, x in replay_messages(rec, ("pos", "event")):
@@ -252,20 +279,28 @@ def test_gpsd_reading_insds_own_nmea_pty_gives_no_fix_and_an_event(tmp_path):
 
     port = free_port()
     link = tmp_path / "insd-gps0"
-    toml = (DAEMON.format(port=port) + f'[nmea]\nenabled = true\nendpoint = '
-            f'"tcp://127.0.0.1:{free_port()}"\npty = "{link}"\n')  # fmt: skip
+    toml = (
+        DAEMON.format(port=port) + f"[nmea]\nenabled = true\nendpoint = "
+        f'"tcp://127.0.0.1:{free_port()}"\npty = "{link}"\n'
+    )
     d = Daemon(tmp_path, toml)
     gpsd = None
     try:
         d.pump(until=lambda t, m: t == "pos" and m["t"] > 0.5)
         assert link.is_symlink()
-        gpsd = subprocess.Popen(["gpsd", "-N", "-n", "-b", "-S", str(port), str(link)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        ev = d.pump(until=lambda t, m: t == "event" and m["kind"] == "gnss"
-                    and "own NMEA" in m["detail"], timeout=30)  # fmt: skip
+        gpsd = subprocess.Popen(
+            ["gpsd", "-N", "-n", "-b", "-S", str(port), str(link)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        ev = d.pump(
+            until=lambda t, m: t == "event" and m["kind"] == "gnss" and "own NMEA" in m["detail"],
+            timeout=30,
+        )
         assert str(link) in ev["detail"] and not ev["accepted"]
-        st = d.pump(until=lambda t, m: t == "status" and m["gnss"]["receiver"]["own"] > 5,
-                    timeout=30)  # fmt: skip
+        st = d.pump(
+            until=lambda t, m: t == "status" and m["gnss"]["receiver"]["own"] > 5, timeout=30
+        )
         d.terminate()
     finally:
         if gpsd is not None:
@@ -279,13 +314,16 @@ def test_gpsd_reading_insds_own_nmea_pty_gives_no_fix_and_an_event(tmp_path):
 def test_insd_run_check_refuses_a_loop_and_says_what_it_reads(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cfg = tmp_path / "insd.toml"
-    cfg.write_text(f'[nmea]\npty = "{tmp_path}/gps0"\n[gnss]\nsource = "nmea"\n'
-                   f'port = "{tmp_path}/gps0"\n')  # fmt: skip
+    cfg.write_text(
+        f'[nmea]\npty = "{tmp_path}/gps0"\n[gnss]\nsource = "nmea"\nport = "{tmp_path}/gps0"\n'
+    )
     cmd = [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--check"]
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "gnss.port" in r.stderr and "nmea.pty" in r.stderr
-    cfg.write_text(f'[recording]\ndirectory = "{tmp_path}/rec"\n[gnss]\nsource = "gpsd"\n'
-                   'device = "/dev/ttyACM0"\nlever_arm = [0.3, 0.0, 1.2]\n')  # fmt: skip
+    cfg.write_text(
+        f'[recording]\ndirectory = "{tmp_path}/rec"\n[gnss]\nsource = "gpsd"\n'
+        'device = "/dev/ttyACM0"\nlever_arm = [0.3, 0.0, 1.2]\n'
+    )
     r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert "gnss: gpsd at 127.0.0.1:2947, device /dev/ttyACM0; lever arm 0.3 0 1.2 m" in r.stdout
@@ -298,12 +336,16 @@ def test_gpsd_reads_the_simulated_receiver_on_a_pty_in_real_time(tmp_path):
 
     sc = simulate_scenario_chunks(Scenario(route="walk", interval=None))
     utc0 = time.time() - 9.0  # the standstill's end: the fixes from t = 10 s on
-    sim = simulate_fixes(sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "rtk", 2.0, 1, utc0,
-                         duration=20.0)  # fmt: skip
+    sim = simulate_fixes(
+        sc.route, sc.profile, sc.earth, ORIGIN, 0.0, "rtk", 2.0, 1, utc0, duration=20.0
+    )
     srv = NmeaPty(sim, latency=0.08).start()
     port = free_port()
-    gpsd = subprocess.Popen(["gpsd", "-N", "-n", "-b", "-S", str(port), srv.path],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    gpsd = subprocess.Popen(
+        ["gpsd", "-N", "-n", "-b", "-S", str(port), srv.path],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         got, client = _collect(port, 8, 20.0)
     finally:

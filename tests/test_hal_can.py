@@ -106,8 +106,9 @@ def test_over_slcan_on_a_pty():
             assert b"S6" in adapter.commands  # 500 kbit/s
             # 13 kB, more than a pty holds: the host reads while the adapter writes
             sent = []
-            th = threading.Thread(target=lambda: sent.append(adapter.send(
-                encode_can(c % 4096, d, x), timeout=5.0)))  # fmt: skip
+            th = threading.Thread(
+                target=lambda: sent.append(adapter.send(encode_can(c % 4096, d, x), timeout=5.0))
+            )
             th.start()
             blk = read_n(src, 300)
             th.join(10.0)

@@ -49,8 +49,10 @@ def test_guided_accel_calibration_on_a_live_board_over_a_pty(tmp_path, monkeypat
 
     true = true_board()
     g = 9.7976
-    faces = {f: six_position_counts(true, g_local=g, hold_s=1.0, order=(f,), seed=i)
-             for i, f in enumerate(AXES)}  # fmt: skip
+    faces = {
+        f: six_position_counts(true, g_local=g, hold_s=1.0, order=(f,), seed=i)
+        for i, f in enumerate(AXES)
+    }
     shown = ["+z"]  # the face up right now
     stop = threading.Event()
     pty = PtyPair()
@@ -76,8 +78,20 @@ def test_guided_accel_calibration_on_a_live_board_over_a_pty(tmp_path, monkeypat
     th.start()
     out = tmp_path / "cal.toml"
     try:
-        rc = main(["calibrate", "accel", "--port", pty.path, "--seconds", "0.5",
-                   "--g-local", str(g), "-o", str(out)])  # fmt: skip
+        rc = main(
+            [
+                "calibrate",
+                "accel",
+                "--port",
+                pty.path,
+                "--seconds",
+                "0.5",
+                "--g-local",
+                str(g),
+                "-o",
+                str(out),
+            ]
+        )
     finally:
         stop.set()
         th.join(2.0)

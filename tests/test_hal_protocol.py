@@ -18,6 +18,7 @@ from hal.protocol_binary import BinaryDecoder, crc16_ccitt, encode_frames, frame
 
 FUZZ = settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
+
 def encode_lines_v1(counter, din, counts):
     return encode_lines(counter, din, counts, version=1)
 

@@ -32,9 +32,7 @@ def read_n(src, n, timeout=5.0):
     return FrameBlock.concat(got)
 
 
-@pytest.mark.parametrize(
-    "kind,enc", [("serial", encode_frames), ("serial-ascii", encode_lines)]
-)
+@pytest.mark.parametrize("kind,enc", [("serial", encode_frames), ("serial-ascii", encode_lines)])
 def test_frames_over_a_pty(kind, enc):
     c, d, x = frames(2000)
     with PtyPair() as pty:

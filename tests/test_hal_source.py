@@ -46,8 +46,12 @@ class Flaky(Source):
         if step == "idle":
             return FrameBlock.empty(0, self.nch)
         self.counter += 1
-        return FrameBlock(np.array([self.counter]), np.array([time.monotonic()]),
-                          np.zeros((1, 6), np.int32), np.zeros(1, np.uint16))  # fmt: skip
+        return FrameBlock(
+            np.array([self.counter]),
+            np.array([time.monotonic()]),
+            np.zeros((1, 6), np.int32),
+            np.zeros(1, np.uint16),
+        )
 
 
 def test_a_device_that_does_not_open_says_why():

@@ -20,17 +20,26 @@ def test_a_table_is_read(tmp_path):
     assert read_toml(p) == {"x": 1, "t": {"y": "z"}}
 
 
-@pytest.mark.parametrize("make, says", [
-    (lambda p: None, "a.toml: no such file"),
-    (lambda p: p.mkdir(), "a.toml: a directory, not a TOML file"),
-    (lambda p: p.write_bytes("# caf\u00e9\n".encode("latin-1")),
-     "a.toml: not UTF-8 (byte 5); TOML files are UTF-8"),
-    (lambda p: p.write_text("x = 1\ny = = 2\n"), "a.toml: line 2, column 5: not valid TOML: "
-     "Invalid value"),
-    (lambda p: p.write_text("x = [\n"), "a.toml: at the end: not valid TOML: Invalid value"),
-    (lambda p: p.write_text("x = 1\nx = 2\n"), "a.toml: line 2, column 6: not valid TOML: "
-     "Cannot overwrite a value"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "make, says",
+    [
+        (lambda p: None, "a.toml: no such file"),
+        (lambda p: p.mkdir(), "a.toml: a directory, not a TOML file"),
+        (
+            lambda p: p.write_bytes("# caf\u00e9\n".encode("latin-1")),
+            "a.toml: not UTF-8 (byte 5); TOML files are UTF-8",
+        ),
+        (
+            lambda p: p.write_text("x = 1\ny = = 2\n"),
+            "a.toml: line 2, column 5: not valid TOML: Invalid value",
+        ),
+        (lambda p: p.write_text("x = [\n"), "a.toml: at the end: not valid TOML: Invalid value"),
+        (
+            lambda p: p.write_text("x = 1\nx = 2\n"),
+            "a.toml: line 2, column 6: not valid TOML: Cannot overwrite a value",
+        ),
+    ],
+)
 def test_what_stops_a_file_is_said_after_its_path(tmp_path, make, says):
     p = tmp_path / "a.toml"
     make(p)
@@ -53,8 +62,12 @@ def test_every_reader_says_it_alike(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[imu\n")
     want = f"{bad}: line 1, column 5: not valid TOML: Expected ']' at the end of a table"
-    for read, error in ((load_config, ConfigError), (Calibration.load, TomlFileError),
-                        (load_spec, ValueError), (load_route, RouteError)):  # fmt: skip
+    for read, error in (
+        (load_config, ConfigError),
+        (Calibration.load, TomlFileError),
+        (load_spec, ValueError),
+        (load_route, RouteError),
+    ):
         with pytest.raises(error) as e:
             read(str(bad))
         assert str(e.value).startswith(want), (read, str(e.value))

@@ -156,8 +156,10 @@ def test_v2_catches_every_transposed_pair_that_v1_misses():
             for bad in adjacent_swaps(line):
                 dec = AsciiDecoder()
                 # the swapped line between good ones (so the track would take its counter)
-                good = [encode_lines([c[k] + j], [0], [[0] * 6], version=version)
-                        for j in (-3, -2, -1, 1, 2, 3)]  # fmt: skip
+                good = [
+                    encode_lines([c[k] + j], [0], [[0] * 6], version=version)
+                    for j in (-3, -2, -1, 1, 2, 3)
+                ]
                 blk = dec.feed(b"".join(good[:3]) + bad + b"".join(good[3:]))
                 tried[version] += 1
                 passed[version] += len(blk) - 6

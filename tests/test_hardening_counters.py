@@ -137,12 +137,17 @@ def test_a_restart_that_took_two_seconds_leaves_a_two_second_gap():
     t0 = 100.0
     got = []
     for k in range(0, 200, 10):  # 10 frames a read, 20 ms apart
-        got.append(dec.feed(encode_frames(c[k : k + 10], d[k : k + 10], x[k : k + 10]),
-                            t0 + (k + 9) / 500))  # fmt: skip
+        got.append(
+            dec.feed(encode_frames(c[k : k + 10], d[k : k + 10], x[k : k + 10]), t0 + (k + 9) / 500)
+        )
     t1 = t0 + 199 / 500 + 2.0  # the board was down 2 s, then counts from 0 again
     for k in range(0, 200, 10):
-        got.append(dec.feed(encode_frames(np.arange(k, k + 10), d[200 + k : 210 + k],
-                                          x[200 + k : 210 + k]), t1 + (k + 9) / 500))  # fmt: skip
+        got.append(
+            dec.feed(
+                encode_frames(np.arange(k, k + 10), d[200 + k : 210 + k], x[200 + k : 210 + k]),
+                t1 + (k + 9) / 500,
+            )
+        )
     blk = FrameBlock.concat(got)
     assert len(blk) == 400 and np.all(np.diff(blk.counter) > 0)
     jump = int(blk.counter[200] - blk.counter[199])
@@ -189,8 +194,10 @@ def test_can_a_wild_counter_is_dropped_and_a_restart_confirmed():
     msgs = encode_can(c_bad, d, x)
     dec = CanDecoder()
     blk = FrameBlock.concat(
-        [dec.feed([m[0] for m in msgs[i : i + 10]], [m[1] for m in msgs[i : i + 10]], i / 1e6)
-         for i in range(0, len(msgs), 10)]  # fmt: skip
+        [
+            dec.feed([m[0] for m in msgs[i : i + 10]], [m[1] for m in msgs[i : i + 10]], i / 1e6)
+            for i in range(0, len(msgs), 10)
+        ]
     )
     keep = np.arange(100) != 40
     assert np.array_equal(blk.counts, x[keep])

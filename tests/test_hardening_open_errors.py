@@ -46,8 +46,13 @@ def locker(path) -> subprocess.Popen:
         print("locked", flush=True)
         sys.stdin.readline()
     """
-    p = subprocess.Popen([sys.executable, "-c", textwrap.dedent(code), str(path)], cwd=HERE,
-                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)  # fmt: skip
+    p = subprocess.Popen(
+        [sys.executable, "-c", textwrap.dedent(code), str(path)],
+        cwd=HERE,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert p.stdout.readline().strip() == "locked"
     return p
 

@@ -54,10 +54,12 @@ def without(want, hit, lost):
     (a skipped frames record: their positions count the frames read)."""
     hit = -1 if hit is None else hit
     return [
-        (t, {**v, "position": v["position"] - lost}) if k > hit and isinstance(v, dict)
-        and "position" in v else (t, v)
-        for k, (t, v) in enumerate(want) if k != hit
-    ]  # fmt: skip
+        (t, {**v, "position": v["position"] - lost})
+        if k > hit and isinstance(v, dict) and "position" in v
+        else (t, v)
+        for k, (t, v) in enumerate(want)
+        if k != hit
+    ]
 
 
 def read(d, **kw):
@@ -201,8 +203,10 @@ def test_a_lost_frames_record_keeps_later_marks_at_their_frame_and_replay_runs(t
     from daq.record.recorder import EVENT, MARK
 
     cfg = DaemonConfig()
-    snap = {"daemon": cfg.model_dump(mode="json"),
-            "calibration": cfg.calibration_config().model_dump(mode="json")}  # fmt: skip
+    snap = {
+        "daemon": cfg.model_dump(mode="json"),
+        "calibration": cfg.calibration_config().model_dump(mode="json"),
+    }
     d = tmp_path / "s1"
     rec = Recorder(d, {"survey": "s1", "rate_hz": 500.0}, snap)
     for k in range(6):

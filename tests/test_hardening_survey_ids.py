@@ -31,9 +31,12 @@ HERE = str(Path(__file__).resolve().parents[1])
 def child(code: str, *args) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-c", textwrap.dedent(code), *map(str, args)],
-        cwd=HERE, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        cwd=HERE,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-    )  # fmt: skip
+    )
 
 
 def test_a_restart_in_the_same_second_or_a_clock_set_back_gets_a_new_directory(tmp_path):
@@ -122,7 +125,8 @@ def test_a_second_daemon_is_kept_off_the_recording_directory(tmp_path):
         with RecordingLock(root) as lock:  # free again: this one takes it
             assert lock.held
             assert (root / RecordingLock.NAME).read_text().strip() == str(os.getpid())
-            other = child("""
+            other = child(
+                """
                 import sys
                 from daq.record.recorder import RecordingLock, RecordingLocked
                 try:
@@ -130,7 +134,9 @@ def test_a_second_daemon_is_kept_off_the_recording_directory(tmp_path):
                 except RecordingLocked as e:
                     print(e)
                     sys.exit(3)
-            """, root)  # fmt: skip
+            """,
+                root,
+            )
             out, _ = other.communicate(timeout=30)
             assert other.returncode == 3 and f"pid {os.getpid()}" in out
         assert not lock.held

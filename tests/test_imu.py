@@ -89,8 +89,13 @@ def test_a_number_or_three_per_axis_and_the_errors_name_the_field(box):
 
 
 def test_the_filter_and_detector_figures_are_derived_once():
-    g = SensorSpec(noise_density=1e-4, bias_instability=2e-5, bias_tau=50.0,
-                   rate_random_walk=3e-6, bandwidth=40.0)  # fmt: skip
+    g = SensorSpec(
+        noise_density=1e-4,
+        bias_instability=2e-5,
+        bias_tau=50.0,
+        rate_random_walk=3e-6,
+        bandwidth=40.0,
+    )
     a = SensorSpec(noise_density=2e-3)  # no output filter: the rate's whole band
     imu = ImuSpec(accel=a, gyro=g)
     v = imu.vector()
@@ -124,7 +129,8 @@ def test_the_simulator_draws_an_instrument_from_a_description(box):
     # wander with its per-axis correlation times
     rate, n = 200.0, 200_000
     y, _ = gyro.without("bias", "scale_factor", "misalignment", "bias_gm", "bias_rw").apply(
-        np.zeros((n, 3)), rate, seed=2)
+        np.zeros((n, 3)), rate, seed=2
+    )
     assert y.std() == pytest.approx(1.2e-4 * math.sqrt(math.pi * 75.0), rel=0.05)
     assert gyro.spec().bias_tau == (90.0, 100.0, 110.0)
     wander, _ = gyro.only("bias_gm").apply(np.zeros((n, 3)), rate, seed=2)
@@ -132,8 +138,23 @@ def test_the_simulator_draws_an_instrument_from_a_description(box):
 
 
 def test_simulate_takes_a_sensor_file_and_the_navigator_is_told_its_class(box, capsys):
-    assert main(["simulate", "--route", "paper", "--interval", "30", "--gyro", str(box),
-                 "--accel", str(box), "--json"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "simulate",
+                "--route",
+                "paper",
+                "--interval",
+                "30",
+                "--gyro",
+                str(box),
+                "--accel",
+                str(box),
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["segments"] == 6 and math.isfinite(out["eps_h"])
     bad = box.with_name("bad.toml")
@@ -165,10 +186,16 @@ def test_imu_flag_on_replay_and_run_and_in_the_daemon_config(box, tmp_path, caps
     cfg.write_text('[navigation]\nimu = "imus.toml"\n')
     assert load_config(cfg).navigation.imu.name == "box-17"
     assert parse_config({"navigation": {"imu": "tactical"}}).navigation.imu == resolve_imu(
-        "tactical+tactical")
+        "tactical+tactical"
+    )
     with pytest.raises(ConfigError, match="navigation.imu.gyro.noise_density"):
-        parse_config({"navigation": {"imu": {"accel": {"noise_density": 1e-3},
-                                             "gyro": {"noise_density": "x"}}}})
+        parse_config(
+            {
+                "navigation": {
+                    "imu": {"accel": {"noise_density": 1e-3}, "gyro": {"noise_density": "x"}}
+                }
+            }
+        )
     with pytest.raises(ConfigError, match="noise: replaced by imu"):
         parse_config({"navigation": {"strategy": "smoother", "noise": 1}})
 
@@ -182,11 +209,16 @@ def test_an_old_noise_snapshot_upgrades_to_the_same_filter():
     # the dynamic error's (ImuSpec.dynamic_var): a column's scale and two misalignments
     sf, mis = noise["accel_scale"] * math.sqrt(3.0), noise["accel_misalignment"] * math.sqrt(3.0)
     dyn = (sf**2 + 2.0 * mis**2) / 3.0 * DYNAMIC_TAU
-    vec = np.concatenate([dens_a**2, dens_g**2,
-                          2.0 * np.square(noise["accel_instability"]) / noise["accel_tau"],
-                          2.0 * np.square(noise["gyro_instability"]) / noise["gyro_tau"],
-                          [1.0 / noise["accel_tau"], 1.0 / noise["gyro_tau"]],
-                          [dyn] * 3])  # fmt: skip
+    vec = np.concatenate(
+        [
+            dens_a**2,
+            dens_g**2,
+            2.0 * np.square(noise["accel_instability"]) / noise["accel_tau"],
+            2.0 * np.square(noise["gyro_instability"]) / noise["gyro_tau"],
+            [1.0 / noise["accel_tau"], 1.0 / noise["gyro_tau"]],
+            [dyn] * 3,
+        ]
+    )
     np.testing.assert_allclose(imu.vector(), vec, rtol=1e-12, atol=0)
     assert imu.residual_sigma() == (noise["accel_scale"], noise["accel_misalignment"])
     assert imu.accel.range is None  # the old navigator screened no range
@@ -197,8 +229,9 @@ def test_an_old_noise_snapshot_leaving_out_a_default_takes_the_papers():
     filters as that instrument does, to the bit."""
     old = {"navigation": {"noise": {"gyro_tau": 50.0}}}
     imu = parse_config(upgrade(old)).navigation.imu
-    paper = PAPER_IMU.model_copy(update={"gyro": PAPER_IMU.gyro.model_copy(
-        update={"bias_tau": (50.0,) * 3})})  # fmt: skip
+    paper = PAPER_IMU.model_copy(
+        update={"gyro": PAPER_IMU.gyro.model_copy(update={"bias_tau": (50.0,) * 3})}
+    )
     assert np.array_equal(imu.vector(), paper.vector())
     for a, b in zip(imu.turn_on_sigma(), paper.turn_on_sigma(), strict=True):
         assert np.array_equal(a, b)
@@ -227,6 +260,7 @@ def test_a_recording_of_insd_0_1_replays_byte_for_byte(tmp_path):
     for t, _ in msgs:
         counts[t] = counts.get(t, 0) + 1
     assert counts == expected["counts"]
+
     def close(got, want):
         if isinstance(want, float | int) and not isinstance(want, bool):
             return abs(got - want) <= 1e-3
@@ -264,8 +298,12 @@ def test_calibrate_noise_writes_the_imu_toml_and_the_plot_from_a_csv(tmp_path, c
     csv = tmp_path / "still.csv"
     write_table(csv, {c: s[:, i] for i, c in enumerate(SAMPLE_COLUMNS)})
     toml, png = tmp_path / "box.toml", tmp_path / "allan.png"
-    assert main(["calibrate", "noise", str(csv), "-o", str(toml), "--plot", str(png),
-                 "--base", "mems"]) == 0  # fmt: skip
+    assert (
+        main(
+            ["calibrate", "noise", str(csv), "-o", str(toml), "--plot", str(png), "--base", "mems"]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "ARW" in out and f"wrote {toml}" in out
     spec = load_spec(toml)  # what it writes is an IMU description the navigator takes
@@ -279,8 +317,7 @@ def test_calibrate_noise_writes_the_imu_toml_and_the_plot_from_a_csv(tmp_path, c
     assert spec.gyro.noise_density[0] == pytest.approx(0.007 * math.pi / 180 * fold, rel=0.05)
     assert spec.gyro.range == preset_spec("mems", "mems").gyro.range  # from the base
     assert png.read_bytes()[:4] == b"\x89PNG"
-    assert main(["replay", str(csv), "--imu", str(toml), "--align-seconds", "5",
-                 "--json"]) == 0  # fmt: skip
+    assert main(["replay", str(csv), "--imu", str(toml), "--align-seconds", "5", "--json"]) == 0
 
 
 def test_calibrate_noise_reads_a_recording_directory(tmp_path, capsys):
@@ -292,15 +329,26 @@ def test_calibrate_noise_reads_a_recording_directory(tmp_path, capsys):
     s = standstill(rate, minutes=4.0, seed=2)
     cal = Calibration()
     counts = cal.to_counts(s[:, 1:])
-    rec = Recorder(tmp_path / "still", {"survey": "still", "rate_hz": rate},
-                   {"daemon": {"source": {"rate_hz": rate}},
-                    "calibration": cal.config.model_dump(mode="json")},
-                   unique=False)  # fmt: skip
+    rec = Recorder(
+        tmp_path / "still",
+        {"survey": "still", "rate_hz": rate},
+        {
+            "daemon": {"source": {"rate_hz": rate}},
+            "calibration": cal.config.model_dump(mode="json"),
+        },
+        unique=False,
+    )
     n = len(s)
     for a in range(0, n, 1000):
         b = min(a + 1000, n)
-        rec.frames_block(FrameBlock(np.arange(a, b, dtype=np.int64), np.arange(a, b) / rate,
-                                    counts[a:b], np.zeros(b - a, np.uint16)))  # fmt: skip
+        rec.frames_block(
+            FrameBlock(
+                np.arange(a, b, dtype=np.int64),
+                np.arange(a, b) / rate,
+                counts[a:b],
+                np.zeros(b - a, np.uint16),
+            )
+        )
     rec.close()
     got = noisecal_load(tmp_path / "still")
     assert got.shape == s.shape and np.allclose(got[:, 0], s[:, 0])

@@ -66,8 +66,14 @@ def _source(name):
 
 def _survey(strategy, pure):
     env = dict(os.environ, PYTHONPATH=str(ROOT), INSD_PURE="1" if pure else "0")
-    proc = subprocess.run([sys.executable, "-c", _SURVEY, strategy], capture_output=True,
-                          text=True, env=env, cwd=ROOT, timeout=600)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", _SURVEY, strategy],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
@@ -92,14 +98,26 @@ def test_a_compiled_module_older_than_its_source_is_not_used(tmp_path):
         shutil.copytree(ROOT / pkg, tmp_path / pkg)
     shutil.copy(ROOT / "setup.py", tmp_path)  # a source tree
     (tmp_path / "ins" / "strapdown.py").touch()
-    code = ("import warnings; warnings.simplefilter('error'); import ins.strapdown")
+    code = "import warnings; warnings.simplefilter('error'); import ins.strapdown"
     env = dict(os.environ, PYTHONPATH=str(tmp_path))
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env=env, cwd=tmp_path, timeout=60)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=60,
+    )
     assert proc.returncode != 0 and "older than strapdown.py" in proc.stderr
     code = "import ins.strapdown as s, ins.eskf as e; print(s.__file__, e.__file__)"
-    out = subprocess.run([sys.executable, "-W", "ignore", "-c", code], capture_output=True,
-                         text=True, env=env, cwd=tmp_path, timeout=60).stdout.split()  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-W", "ignore", "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=60,
+    ).stdout.split()
     assert out[0].endswith("strapdown.py") and out[1].endswith("eskf.py")  # all, or none
 
 
@@ -112,11 +130,19 @@ def test_an_installed_package_runs_compiled_whatever_its_files_times(tmp_path):
         shutil.copytree(ROOT / pkg, site / pkg, ignore=shutil.ignore_patterns("*.c"))
     for name in kernels.MODULES:
         (site / (name.replace(".", "/") + ".py")).touch()
-    code = ("import warnings; warnings.simplefilter('error'); from ins import kernels; "
-            "print(all(kernels.compiled().values()))")
+    code = (
+        "import warnings; warnings.simplefilter('error'); from ins import kernels; "
+        "print(all(kernels.compiled().values()))"
+    )
     env = dict(os.environ, PYTHONPATH=str(site))
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          env=env, cwd=tmp_path, timeout=60)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "True"
 
@@ -133,27 +159,44 @@ s = np.zeros((2000, 7)); s[:, 0] = np.arange(2000) / 500.0; s[:, 3] = 9.8
 make_navigator(NavConfig(strategy="smoother")).process(s)
 print(sorted(m for m in ("numba", "llvmlite", "Cython") if m in sys.modules))
 """
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=ROOT, timeout=300)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
 
 
 def test_a_client_imports_neither_the_navigation_nor_numpy():
     # an app subscribing to the stream needs zmq, nothing of the daemon's
-    code = ("import sys; from daq.client import subscribe, Control; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
-            "('ins', 'hal', 'numpy', 'numba', 'pydantic', 'matplotlib')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=ROOT, timeout=60, check=True).stdout.strip()  # fmt: skip
+    code = (
+        "import sys; from daq.client import subscribe, Control; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+        "('ins', 'hal', 'numpy', 'numba', 'pydantic', 'matplotlib')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+        check=True,
+    ).stdout.strip()
     assert out == "[]"
 
 
 def test_the_daemon_imports_no_study_and_no_plotting():
-    code = ("import sys; import daq.daemon.service, daq.cli.run, daq.post.playback; "
-            "print(sorted(m for m in sys.modules if m.startswith(('daq.study', 'matplotlib'))))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=ROOT, timeout=60, check=True).stdout.strip()  # fmt: skip
+    code = (
+        "import sys; import daq.daemon.service, daq.cli.run, daq.post.playback; "
+        "print(sorted(m for m in sys.modules if m.startswith(('daq.study', 'matplotlib'))))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+        check=True,
+    ).stdout.strip()
     assert out == "[]"
 
 
@@ -204,8 +247,16 @@ def test_the_geodetic_loop_gives_its_sources_bits_and_nan_where_it_has_no_value(
     rng = np.random.default_rng(11)
     ecef = rng.normal(0.0, 1.0, (5000, 3))
     ecef *= (6.4e6 + rng.uniform(-3e3, 4e7, (5000, 1))) / np.linalg.norm(ecef, axis=1)[:, None]
-    ecef[:8] = [[0, 0, 6.36e6], [0, 0, -6.36e6], [-6.378e6, 0.0, 0.0], [-6.378e6, -1e-9, 0.0],
-                [np.nan, 0, 0], [np.inf, 0, 0], [0, 0, 0], [1e4, 2e4, -3e4]]  # fmt: skip
+    ecef[:8] = [
+        [0, 0, 6.36e6],
+        [0, 0, -6.36e6],
+        [-6.378e6, 0.0, 0.0],
+        [-6.378e6, -1e-9, 0.0],
+        [np.nan, 0, 0],
+        [np.inf, 0, 0],
+        [0, 0, 0],
+        [1e4, 2e4, -3e4],
+    ]
     xyz = rng.normal(0.0, 1.0, (5000, 3)) * 10.0 ** rng.uniform(-3, 4.5, (5000, 1))
     outs = []
     for mod in (geodetic, source):
@@ -252,7 +303,7 @@ def test_the_calibration_loop_gives_its_sources_bits_whatever_the_batch():
     # the model, by numpy's matrix product
     for k, (ch, G, h) in enumerate(zip(cal._chans, cal._G, cal._h, strict=True)):
         want = counts[:, ch].astype(np.float64) @ G.T + h
-        np.testing.assert_allclose(whole[:, 3 * k:3 * k + 3], want, rtol=1e-14, atol=1e-12)
+        np.testing.assert_allclose(whole[:, 3 * k : 3 * k + 3], want, rtol=1e-14, atol=1e-12)
 
 
 def test_the_quaternion_loops_give_their_sources_bits_and_numpys():
@@ -290,16 +341,36 @@ def _quaternions_alike(source, a, b):
             mod.quat_products(a, b[:3], p)
     assert outs[0] == outs[1]
     w, x, y, z = a.T
-    c = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                  2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                  2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)
+    c = np.stack(
+        [
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
+        ],
+        -1,
+    )
     bw, bx, by, bz = b.T
-    p = np.stack([w * bw - x * bx - y * by - z * bz, w * bx + x * bw + y * bz - z * by,
-                  w * by - x * bz + y * bw + z * bx, w * bz + x * by - y * bx + z * bw], -1)
+    p = np.stack(
+        [
+            w * bw - x * bx - y * by - z * bz,
+            w * bx + x * bw + y * bz - z * by,
+            w * by - x * bz + y * bw + z * bx,
+            w * bz + x * by - y * bx + z * bw,
+        ],
+        -1,
+    )
     assert (c.tobytes(), p.tobytes()) == outs[0]
     # ins.attitude's faces over any stack, broadcast
     assert attitude.dcm_from_quat(a.reshape(5, 100, 4)).tobytes() == c.tobytes()
     assert attitude.dcm_from_quat(a[7]).shape == (3, 3)
     assert attitude.quat_mul(a, b).tobytes() == p.tobytes()
-    assert attitude.quat_mul(a[0], b[:2]).tobytes() == p[:1].tobytes() + attitude.quat_mul(
-        a[0], b[1]).tobytes()  # fmt: skip
+    assert (
+        attitude.quat_mul(a[0], b[:2]).tobytes()
+        == p[:1].tobytes() + attitude.quat_mul(a[0], b[1]).tobytes()
+    )

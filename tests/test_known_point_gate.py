@@ -47,9 +47,12 @@ def test_a_point_100_m_off_at_a_stop_is_refused_with_its_figures_and_the_survey_
     wrong = [(t, truth + [100.0, 0.0, 0.0], 0.005)]
     r = run_survey(sim.samples, sim.marks, cfg(sim), sim.earth, known_points=wrong)
     (p,) = [p for p in r.problems if "known point refused" in p]
-    m = re.search(r"([0-9.]+) m horizontally .*its 1-sigma ([0-9.]+) m horizontally.*"
-                  r"the point's 0.005 m\): chi-square ([0-9.e+]+) over 3 degrees, beyond "
-                  r"the gate 16.27 \(known_point_gate", p)  # fmt: skip
+    m = re.search(
+        r"([0-9.]+) m horizontally .*its 1-sigma ([0-9.]+) m horizontally.*"
+        r"the point's 0.005 m\): chi-square ([0-9.e+]+) over 3 degrees, beyond "
+        r"the gate 16.27 \(known_point_gate",
+        p,
+    )
     assert m, p
     assert abs(float(m.group(1)) - 100.0) < 1.0 and float(m.group(2)) < 1.0
     assert float(m.group(3)) > 1e4
@@ -63,8 +66,9 @@ def test_without_the_gate_the_same_point_wrecks_the_survey(sim):
     """Why the gate: the blunder applied (known_point_gate = 0, no test)."""
     t, truth = at_stop(sim)
     wrong = [(t, truth + [100.0, 0.0, 0.0], 0.005)]
-    r = run_survey(sim.samples, sim.marks, cfg(sim, known_point_gate=0), sim.earth,
-                   known_points=wrong)  # fmt: skip
+    r = run_survey(
+        sim.samples, sim.marks, cfg(sim, known_point_gate=0), sim.earth, known_points=wrong
+    )
     assert r.navigator.strategy.known_points_used == 1
     assert errors(sim, r).max() > 50.0
 
@@ -80,14 +84,33 @@ def test_a_point_given_while_moving_is_tested_at_the_stop_it_waits_for(sim):
     """Given on the stop mark's own sample (before the navigator turns to stopped, as a
     CSV's point column at its stop row): tested at the stop, dropped with a problem."""
     t, truth = at_stop(sim, after=0.0)
-    r = run_survey(sim.samples, sim.marks, cfg(sim, refine_marks=False), sim.earth,
-                   known_points=[(t - 1e-6, truth + [0.0, 0.0, 20.0], 0.005)])  # fmt: skip
+    r = run_survey(
+        sim.samples,
+        sim.marks,
+        cfg(sim, refine_marks=False),
+        sim.earth,
+        known_points=[(t - 1e-6, truth + [0.0, 0.0, 20.0], 0.005)],
+    )
     assert r.navigator.strategy.known_points_used == 0
-    (m,) = [m for p in r.problems if (m := re.match(r"stop at t=([0-9.]+) s: known point "
-                                                    r"refused: .*\+19.9[0-9]* m vertically", p))]
+    (m,) = [
+        m
+        for p in r.problems
+        if (
+            m := re.match(
+                r"stop at t=([0-9.]+) s: known point "
+                r"refused: .*\+19.9[0-9]* m vertically",
+                p,
+            )
+        )
+    ]
     assert abs(float(m.group(1)) - t) < 0.01, r.problems
-    ok = run_survey(sim.samples, sim.marks, cfg(sim, refine_marks=False), sim.earth,
-                    known_points=[(t - 1e-6, truth, 0.005)])  # fmt: skip
+    ok = run_survey(
+        sim.samples,
+        sim.marks,
+        cfg(sim, refine_marks=False),
+        sim.earth,
+        known_points=[(t - 1e-6, truth, 0.005)],
+    )
     assert ok.navigator.strategy.known_points_used == 1
 
 
@@ -122,13 +145,16 @@ def test_the_daemon_refuses_a_point_100_m_off_from_the_page_and_stays_at_rest(da
     page is refused with the test (the control socket's reply), the positions of the stop
     stay where the trailer stands, a point at the estimate is then taken, and the replay
     of the recording lists the refusal among its problems."""
-    d = daemon_factory('[source]\nkind = "fake"\npace = "realtime"\ninterval = 5.0\n'
-                       'stay = 6.0\n[navigation]\nstrategy = "smoother"\n')  # fmt: skip
+    d = daemon_factory(
+        '[source]\nkind = "fake"\npace = "realtime"\ninterval = 5.0\n'
+        'stay = 6.0\n[navigation]\nstrategy = "smoother"\n'
+    )
     first = d.pump(until=lambda t, m: t == "seg" and m["index"] == 1, timeout=60)
     d.pump(until=lambda t, m: t == "pos" and m["phase"] == "stopped", timeout=5)
     x, y, z = d.ctl.status()["position"]
-    r = httpx.post(f"{d.web}/api/known-point", json={"name": "WRONG", "r": [x + 100, y, z]},
-                   timeout=10.0)  # fmt: skip
+    r = httpx.post(
+        f"{d.web}/api/known-point", json={"name": "WRONG", "r": [x + 100, y, z]}, timeout=10.0
+    )
     assert r.status_code == 200, r.text
     reply = r.json()
     assert reply["ok"] and not reply["accepted"], reply

@@ -26,9 +26,14 @@ def problems(board, late: float, strategy: str) -> list[str]:
     blk = board.block()
     blk = blk[blk.counter < 25 * board.rate_hz]
     events = []
-    p = Pipeline(NavConfig(strategy=strategy), board.cal, "s",
-                 lambda t, m: events.append(json.loads(m.to_json())) if t == "event" else None,
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0}, rate_hz=board.rate_hz)
+    p = Pipeline(
+        NavConfig(strategy=strategy),
+        board.cal,
+        "s",
+        lambda t, m: events.append(json.loads(m.to_json())) if t == "event" else None,
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        rate_hz=board.rate_hz,
+    )
     marks = [("go", board.marks[0][1] + late), board.marks[1]]
     for i in range(0, len(blk), 20):
         b = blk[i : i + 20]

@@ -69,33 +69,54 @@ def _under(mod: str, *pkgs: str) -> bool:
 
 def test_ins_is_pure_math_and_hal_knows_no_daemon():
     graph = _graph()
-    bad = [(m, d) for m, deps in graph.items() if _under(m, "ins")
-           for d in deps if not _under(d, "ins")]
-    bad += [(m, d) for m, deps in graph.items() if _under(m, "hal")
-            for d in deps if _under(d, "daq")]
+    bad = [
+        (m, d)
+        for m, deps in graph.items()
+        if _under(m, "ins")
+        for d in deps
+        if not _under(d, "ins")
+    ]
+    bad += [
+        (m, d) for m, deps in graph.items() if _under(m, "hal") for d in deps if _under(d, "daq")
+    ]
     assert bad == []
 
 
 def test_the_daemon_never_imports_post_processing_benchmarks_studies_or_the_cli():
     graph = _graph()
     forbidden = ("daq.post", "daq.bench", "daq.study", "daq.cli")
-    bad = [(m, d) for m, deps in graph.items() if _under(m, "daq.daemon")
-           for d in deps if _under(d, *forbidden)]
+    bad = [
+        (m, d)
+        for m, deps in graph.items()
+        if _under(m, "daq.daemon")
+        for d in deps
+        if _under(d, *forbidden)
+    ]
     assert bad == []
 
 
 def test_the_recording_and_the_outputs_are_libraries_below_the_daemon():
     graph = _graph()
     above = ("daq.daemon", "daq.post", "daq.bench", "daq.study", "daq.cli", "daq.web")
-    bad = [(m, d) for m, deps in graph.items() if _under(m, "daq.record", "daq.outputs")
-           for d in deps if _under(d, *above)]
+    bad = [
+        (m, d)
+        for m, deps in graph.items()
+        if _under(m, "daq.record", "daq.outputs")
+        for d in deps
+        if _under(d, *above)
+    ]
     assert bad == []
 
 
 def test_no_library_module_reaches_up_into_the_cli():
     graph = _graph()
-    bad = [(m, d) for m, deps in graph.items() if not _under(m, "daq.cli")
-           for d in deps if _under(d, "daq.cli")]
+    bad = [
+        (m, d)
+        for m, deps in graph.items()
+        if not _under(m, "daq.cli")
+        for d in deps
+        if _under(d, "daq.cli")
+    ]
     assert bad == []
 
 
@@ -110,7 +131,7 @@ def test_no_import_cycle():
         seen[m] = 1
         for d in sorted(edges[m]):
             if seen.get(d) == 1:
-                cycles.append(path[path.index(d):] + [d] if d in path else [m, d])
+                cycles.append(path[path.index(d) :] + [d] if d in path else [m, d])
             elif d not in seen:
                 walk(d, path + [d])
         seen[m] = 2
@@ -122,11 +143,19 @@ def test_no_import_cycle():
 
 
 def test_starting_the_daemon_loads_no_post_processing_benchmark_study_or_cli():
-    code = ("import sys; import daq.daemon.service, daq.daemon.fakeboard; "
-            "print(sorted(m for m in sys.modules if m.split('.')[:2] in (['daq', 'post'], "
-            "['daq', 'bench'], ['daq', 'study'], ['daq', 'cli'])))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         cwd=ROOT, timeout=60, check=True).stdout.strip()
+    code = (
+        "import sys; import daq.daemon.service, daq.daemon.fakeboard; "
+        "print(sorted(m for m in sys.modules if m.split('.')[:2] in (['daq', 'post'], "
+        "['daq', 'bench'], ['daq', 'study'], ['daq', 'cli'])))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+        check=True,
+    ).stdout.strip()
     assert out == "[]"
 
 
@@ -170,10 +199,16 @@ print(sorted(m for m in sys.modules if m == "hal.sim" or m.startswith("hal.sim."
 
 def test_a_daemon_on_a_real_board_loads_no_simulator(tmp_path):
     named = tmp_path / "mems.toml"  # an IMU given by a preset's name
-    named.write_text('[source]\nkind = "serial"\nport = "/dev/ttyUSB0"\n'
-                     '[navigation]\nimu = "mems"\n')  # fmt: skip
+    named.write_text(
+        '[source]\nkind = "serial"\nport = "/dev/ttyUSB0"\n[navigation]\nimu = "mems"\n'
+    )
     configs = ["config/insd.toml", "config/examples/can.toml", str(named)]
-    out = subprocess.run([sys.executable, "-c", _REAL_BOARD, *configs], capture_output=True,
-                         text=True, cwd=ROOT, timeout=120)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", _REAL_BOARD, *configs],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"

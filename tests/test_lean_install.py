@@ -22,22 +22,46 @@ from tests.test_web_daemon import FAKE, wait_for
 
 LEAN = ROOT / "tests" / "lean"
 LEAN_PATH = f"{LEAN}{os.pathsep}{ROOT}"
-CORE = ("numpy", "serial", "can", "cantools", "zmq", "pydantic", "pymap3d", "pynmea2", "starlette",
-        "uvicorn")  # fmt: skip
+CORE = (
+    "numpy",
+    "serial",
+    "can",
+    "cantools",
+    "zmq",
+    "pydantic",
+    "pymap3d",
+    "pynmea2",
+    "starlette",
+    "uvicorn",
+)
 
 
 def insd(*argv, lean: bool = True, cwd=None) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=LEAN_PATH if lean else str(ROOT))
-    return subprocess.run([sys.executable, "-m", "daq.cli", *map(str, argv)], cwd=cwd or ROOT,
-                          env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "daq.cli", *map(str, argv)],
+        cwd=cwd or ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_the_lean_environment_refuses_every_extra_and_nothing_the_daemon_uses():
-    code = ("import sys\nfor m in sys.argv[1:]:\n    try:\n        __import__(m)\n"
-            "    except ModuleNotFoundError:\n        print(m)")  # fmt: skip
+    code = (
+        "import sys\nfor m in sys.argv[1:]:\n    try:\n        __import__(m)\n"
+        "    except ModuleNotFoundError:\n        print(m)"
+    )
     env = dict(os.environ, PYTHONPATH=LEAN_PATH)
-    out = subprocess.run([sys.executable, "-c", code, *sorted(EXTRA), *CORE], env=env,
-                         capture_output=True, text=True, timeout=60, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", code, *sorted(EXTRA), *CORE],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    ).stdout
     assert out.split() == sorted(EXTRA)
     assert insd("--help").returncode == 0  # every command's module loads without them
 
@@ -47,8 +71,7 @@ def test_each_library_of_an_extra_is_installed_by_the_extra_its_message_names():
     extras = project["optional-dependencies"]
 
     def names(reqs):
-        return {r.split(";")[0].split("[")[0].split(">")[0].split("=")[0].strip()
-                for r in reqs}  # fmt: skip
+        return {r.split(";")[0].split("[")[0].split(">")[0].split("=")[0].strip() for r in reqs}
 
     for lib, extra in EXTRA.items():
         assert lib in names(extras[extra]), (lib, extra)
@@ -58,8 +81,9 @@ def test_each_library_of_an_extra_is_installed_by_the_extra_its_message_names():
 
 
 def test_the_lean_daemon_streams_serves_the_page_and_names_the_export_extra(daemon_factory):
-    d = daemon_factory(FAKE + '[button]\nsource = "none"\n',
-                       wrap=["env", f"PYTHONPATH={LEAN_PATH}"])
+    d = daemon_factory(
+        FAKE + '[button]\nsource = "none"\n', wrap=["env", f"PYTHONPATH={LEAN_PATH}"]
+    )
     d.pump(until=lambda t, m: t == "status" and m["device"] == "streaming")
     pos = d.pump(until=lambda t, m: t == "pos" and m["lat"] is not None)  # the fake origin
     assert pos["grid_easting"] is None
@@ -70,8 +94,9 @@ def test_the_lean_daemon_streams_serves_the_page_and_names_the_export_extra(daem
     url = f"{d.web}/api/surveys/{s['id']}/export"
     r = httpx.get(url, params={"format": "geojson"}, timeout=120.0)
     assert r.status_code == 422
-    assert r.json()["error"] == (f"{s['id']}: GeoJSON needs the 'export' extra (geojson): "
-                                 "pip install 'insd[export]'")  # fmt: skip
+    assert r.json()["error"] == (
+        f"{s['id']}: GeoJSON needs the 'export' extra (geojson): pip install 'insd[export]'"
+    )
     r = httpx.get(url, params={"format": "csv"}, timeout=120.0)  # no extra needed
     assert r.status_code == 200 and r.text.startswith("t,utc,northing,westing,elevation,lat")
     assert d.terminate() < 2.0 and d.proc.returncode == 0
@@ -82,8 +107,18 @@ def test_the_lean_daemon_streams_serves_the_page_and_names_the_export_extra(daem
 def survey(tmp_path_factory):
     """A simulated survey's CSV of samples, written by the full install."""
     path = tmp_path_factory.mktemp("lean") / "run.csv"
-    p = insd("simulate", "--strategy", "stop-and-go", "--speed", "1.5", "--interval", "50",
-             "--out", path, lean=False)  # fmt: skip
+    p = insd(
+        "simulate",
+        "--strategy",
+        "stop-and-go",
+        "--speed",
+        "1.5",
+        "--interval",
+        "50",
+        "--out",
+        path,
+        lean=False,
+    )
     assert p.returncode == 0, p.stderr
     return path
 
@@ -106,36 +141,72 @@ ON_MAP = ("--latitude", "35", "--longitude", "139")
 GRID = (*ON_MAP, "--grid", "EPSG:32654")
 
 
-@pytest.mark.parametrize("argv, message", [
-    (("export", "SURVEY", "--format", "geojson", "--out", "x.geojson"),
-     "insd export: --format geojson " + _extra("export", "geojson")),
-    (("export", "SURVEY", *ON_MAP, "--out", "x.gpx"),
-     "insd export: --format gpx " + _extra("export", "gpxpy")),
-    (("export", "SURVEY", *ON_MAP, "--out", "x.kml"),
-     "insd export: --format kml " + _extra("export", "simplekml")),
-    (("export", "SURVEY", "--out", "x.parquet"),
-     "insd export: --format parquet " + _extra("tables", "pyarrow")),
-    (("replay", "SURVEY", "--out", "x.parquet"),
-     "insd replay: --out x.parquet " + _extra("tables", "pyarrow")),
-    (("replay", "x.arrow"),
-     "insd replay: reading x.arrow (Arrow IPC) " + _extra("tables", "pyarrow")),
-    (("simulate", "--out", "x.csv"), "insd simulate: --out x.csv " + _extra("tables", "pyarrow")),
-    (("report", "SURVEY", "--out", "x"), "insd report: a report " + _extra("study", "matplotlib")),
-    (("experiment", "paper", "--out", "x"), "insd experiment: drawing the figures "
-     + _extra("study", "matplotlib") + ", or --no-figures"),
-    (("calibrate", "noise", "SURVEY", "--plot", "x.png"),
-     "insd calibrate: --plot " + _extra("noise", "matplotlib")),
-    (("replay", "SURVEY", *GRID), "insd replay: error: --grid: a projected grid "
-     + _extra("grid", "pyproj")),
-    (("run", "--check", *GRID), "insd: invalid configuration (the embedded default config):\n"
-     "  navigation.origin.grid: a projected grid " + _extra("grid", "pyproj")),
-    (("run", "--check", "--config", "grid.toml"), "insd: invalid configuration (grid.toml):\n"
-     "  navigation.origin.grid: a projected grid " + _extra("grid", "pyproj")),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (
+            ("export", "SURVEY", "--format", "geojson", "--out", "x.geojson"),
+            "insd export: --format geojson " + _extra("export", "geojson"),
+        ),
+        (
+            ("export", "SURVEY", *ON_MAP, "--out", "x.gpx"),
+            "insd export: --format gpx " + _extra("export", "gpxpy"),
+        ),
+        (
+            ("export", "SURVEY", *ON_MAP, "--out", "x.kml"),
+            "insd export: --format kml " + _extra("export", "simplekml"),
+        ),
+        (
+            ("export", "SURVEY", "--out", "x.parquet"),
+            "insd export: --format parquet " + _extra("tables", "pyarrow"),
+        ),
+        (
+            ("replay", "SURVEY", "--out", "x.parquet"),
+            "insd replay: --out x.parquet " + _extra("tables", "pyarrow"),
+        ),
+        (
+            ("replay", "x.arrow"),
+            "insd replay: reading x.arrow (Arrow IPC) " + _extra("tables", "pyarrow"),
+        ),
+        (
+            ("simulate", "--out", "x.csv"),
+            "insd simulate: --out x.csv " + _extra("tables", "pyarrow"),
+        ),
+        (
+            ("report", "SURVEY", "--out", "x"),
+            "insd report: a report " + _extra("study", "matplotlib"),
+        ),
+        (
+            ("experiment", "paper", "--out", "x"),
+            "insd experiment: drawing the figures "
+            + _extra("study", "matplotlib")
+            + ", or --no-figures",
+        ),
+        (
+            ("calibrate", "noise", "SURVEY", "--plot", "x.png"),
+            "insd calibrate: --plot " + _extra("noise", "matplotlib"),
+        ),
+        (
+            ("replay", "SURVEY", *GRID),
+            "insd replay: error: --grid: a projected grid " + _extra("grid", "pyproj"),
+        ),
+        (
+            ("run", "--check", *GRID),
+            "insd: invalid configuration (the embedded default config):\n"
+            "  navigation.origin.grid: a projected grid " + _extra("grid", "pyproj"),
+        ),
+        (
+            ("run", "--check", "--config", "grid.toml"),
+            "insd: invalid configuration (grid.toml):\n"
+            "  navigation.origin.grid: a projected grid " + _extra("grid", "pyproj"),
+        ),
+    ],
+)
 def test_what_needs_an_extra_names_it_at_once_in_one_line(argv, message, survey, tmp_path):
     (tmp_path / "x.arrow").write_bytes(b"ARROW1")
-    (tmp_path / "grid.toml").write_text('[navigation.origin]\nlatitude = 35.0\n'
-                                        'longitude = 139.0\ngrid = "EPSG:32654"\n')  # fmt: skip
+    (tmp_path / "grid.toml").write_text(
+        '[navigation.origin]\nlatitude = 35.0\nlongitude = 139.0\ngrid = "EPSG:32654"\n'
+    )
     p = insd(*(survey if a == "SURVEY" else a for a in argv), cwd=tmp_path)
     assert (p.returncode, p.stderr.rstrip("\n")) == (2, message)
     assert sorted(f.name for f in tmp_path.iterdir()) == ["grid.toml", "x.arrow"]  # nothing made

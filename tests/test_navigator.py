@@ -38,13 +38,20 @@ def stop_and_go_data(earth):
         return np.vstack([a, b[1:]])
 
     samples = motion.chain(
-        motion.rest(5.0, earth), leg(0.0), motion.rest(5.0, earth, at=(100.0, 0, 0)),
-        leg(100.0), motion.rest(2.0, earth, at=(200.0, 0, 0)),
-    )  # fmt: skip
+        motion.rest(5.0, earth),
+        leg(0.0),
+        motion.rest(5.0, earth, at=(100.0, 0, 0)),
+        leg(100.0),
+        motion.rest(2.0, earth, at=(200.0, 0, 0)),
+    )
     t = samples[:, 0]
     n0, n1 = 2501, 2501 + 10001
-    marks = [("go", t[n0]), ("stop", t[n1 - 1]), ("go", t[n1 + 2501]),
-             ("stop", t[n1 + 2501 + 10001 - 1])]  # fmt: skip
+    marks = [
+        ("go", t[n0]),
+        ("stop", t[n1 - 1]),
+        ("go", t[n1 + 2501]),
+        ("stop", t[n1 + 2501 + 10001 - 1]),
+    ]
     return samples, marks
 
 
@@ -182,9 +189,10 @@ def test_earth_rate_matters_after_a_90_degree_turn():
     rate (bias taken as the raw mean at rest) costs metres; modelling it, nothing."""
     earth = Earth()
     samples = motion.chain(
-        motion.rest(10.0, earth), motion.spin(5.0, math.pi / 2, earth),
+        motion.rest(10.0, earth),
+        motion.spin(5.0, math.pi / 2, earth),
         motion.rest(60.0, earth, yaw=math.pi / 2),
-    )  # fmt: skip
+    )
     marks = [("go", samples[5001, 0])]
     cfg = NavConfig(strategy="nonstop", gravity="normal")
     ours, _ = survey(samples, marks, cfg, earth)
@@ -246,7 +254,7 @@ def test_a_refused_relevel_says_why_truly():
         assert nav.relevel_refusal().startswith("not at rest long enough: 0.20 s")
         assert not nav.relevel()
         k_go = int(np.searchsorted(samples[:, 0], marks[0][1]))
-        nav.process(samples[100:k_go - 1])
+        nav.process(samples[100 : k_go - 1])
         assert nav.relevel_refusal() == "" and nav.relevel()  # aligning, long enough
         k = k_go + 200
         nav.process(samples[k_go - 1 : k])

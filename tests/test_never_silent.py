@@ -22,8 +22,11 @@ from tests.test_stays import leg
 
 
 def short_alignment(earth, align=0.4):
-    blocks = [motion.rest(align, earth), leg(earth, 0.0, 0.0),
-              motion.rest(2.0, earth, at=(100.0, 0, 0))]  # fmt: skip
+    blocks = [
+        motion.rest(align, earth),
+        leg(earth, 0.0, 0.0),
+        motion.rest(2.0, earth, at=(100.0, 0, 0)),
+    ]
     samples = motion.chain(*blocks)
     n = np.cumsum([b.shape[0] for b in blocks])
     t = samples[:, 0]
@@ -41,7 +44,8 @@ def test_a_too_short_alignment_fails_with_invalid_positions(strategy):
     nav.finish()
     assert nav.problems[0] == (
         f"alignment: 0.40 s of standstill (201 samples) before the go at t={marks[0][1]:.3f}"
-        " s, under align_min (1 s): positions invalid")  # fmt: skip
+        " s, under align_min (1 s): positions invalid"
+    )
     after = st.phase != Phase.ALIGN
     assert after.any() and not st.valid[after].any()
     assert all(not s.valid for s in nav.pop_segments())
@@ -73,8 +77,10 @@ def test_replay_of_a_too_short_alignment_is_exit_2_naming_the_time(tmp_path, cap
     write_samples(tmp_path / "s.csv", samples, marks)
     assert main(["replay", str(tmp_path / "s.csv"), "--json"]) == 2
     err = capsys.readouterr().err
-    assert err == ("insd replay: alignment: 0.40 s of standstill (201 samples) before the go "
-                   f"at t={marks[0][1]:.3f} s, under align_min (1 s): positions invalid\n")
+    assert err == (
+        "insd replay: alignment: 0.40 s of standstill (201 samples) before the go "
+        f"at t={marks[0][1]:.3f} s, under align_min (1 s): positions invalid\n"
+    )
     assert main(["replay", str(tmp_path / "s.csv"), "--align-min", "0.3"]) == 0
 
 
@@ -100,10 +106,14 @@ def test_auto_marks_finding_no_stop_on_moving_data_is_an_error():
     with pytest.raises(NoStopError) as e:
         run_survey(samples, "auto", NavConfig(), earth)
     msg = str(e.value)
-    assert msg.startswith("no stop found; the detector saw 14 % of 35.0 s still, its "
-                          "longest rest 5.00 s (a stop needs 1 s after 0.5 s of motion); ")
-    assert msg.endswith("against the threshold 11.7 (window 25 samples): mark the stops, or "
-                        "set navigation.detector_threshold")  # fmt: skip
+    assert msg.startswith(
+        "no stop found; the detector saw 14 % of 35.0 s still, its "
+        "longest rest 5.00 s (a stop needs 1 s after 0.5 s of motion); "
+    )
+    assert msg.endswith(
+        "against the threshold 11.7 (window 25 samples): mark the stops, or "
+        "set navigation.detector_threshold"
+    )
 
 
 def test_replay_marks_auto_without_a_stop_is_exit_2(tmp_path, capsys):
@@ -117,8 +127,11 @@ def test_refinement_never_reorders_marks():
     # stop refined to the rest would pass the go, so it stays as pressed, and the go
     # (whose motion the data shows before the stop) too
     earth = Earth()
-    blocks = [motion.rest(5.0, earth), leg(earth, 0.0, 0.0),
-              motion.rest(3.0, earth, at=(100.0, 0, 0))]  # fmt: skip
+    blocks = [
+        motion.rest(5.0, earth),
+        leg(earth, 0.0, 0.0),
+        motion.rest(3.0, earth, at=(100.0, 0, 0)),
+    ]
     samples = motion.chain(*blocks)
     n = np.cumsum([b.shape[0] for b in blocks])
     samples = vibrating(samples, n[0], n[1])
@@ -127,8 +140,10 @@ def test_refinement_never_reorders_marks():
     pressed = [("go", t[n[0]]), ("stop", t_rest - 0.5), ("go", t_rest - 0.2)]
     out, notes = refine_marks(samples, pressed, NavConfig())
     assert out[1:] == [("stop", pytest.approx(t_rest - 0.5)), ("go", pytest.approx(t_rest - 0.2))]
-    assert f"stop mark at t={t_rest - 0.5:.3f} s: refinement would reorder the marks; kept " \
-        "as marked" in notes  # fmt: skip
+    assert (
+        f"stop mark at t={t_rest - 0.5:.3f} s: refinement would reorder the marks; kept "
+        "as marked" in notes
+    )
     # alone, the same stop is refined onto the rest
     alone, _ = refine_marks(samples, pressed[:2], NavConfig())
     assert alone[1][1] == pytest.approx(t_rest, abs=0.06)
@@ -136,16 +151,20 @@ def test_refinement_never_reorders_marks():
 
 def test_json_is_strict_with_the_reasons_in_problems():
     out = strict({"end": [1.0, math.nan], "eps": math.inf, "problems": ["x"]})
-    assert out == {"end": [1.0, None], "eps": None,
-                   "problems": ["x", "end[1]: NaN, not a number: null",
-                                "eps: inf, not finite: null"]}  # fmt: skip
+    assert out == {
+        "end": [1.0, None],
+        "eps": None,
+        "problems": ["x", "end[1]: NaN, not a number: null", "eps: inf, not finite: null"],
+    }
     text = dumps({"a": np.float64("nan")})
 
     def refuse(c):
         raise AssertionError(f"{c} in strict JSON")
 
     assert json.loads(text, parse_constant=refuse) == {
-        "a": None, "problems": ["a: NaN, not a number: null"]}
+        "a": None,
+        "problems": ["a: NaN, not a number: null"],
+    }
 
 
 @pytest.mark.parametrize("value", [1e308, -1e308, 5000.0])
@@ -177,8 +196,9 @@ def test_a_survey_that_moves_and_never_has_a_go_says_so_and_replay_exits_2(tmp_p
     assert main(["replay", str(tmp_path / "drive.csv"), "--json"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("insd replay: no go marked: the data moves from t=")
-    assert "no position was navigated: mark the stops and goes, use --marks auto, or give " \
-        "GNSS" in err  # fmt: skip
+    assert (
+        "no position was navigated: mark the stops and goes, use --marks auto, or give GNSS" in err
+    )
     # standing still with no go is no problem: a box left on a table
     write_samples(tmp_path / "still.csv", motion.rest(20.0, Earth()))
     assert main(["replay", str(tmp_path / "still.csv"), "--json"]) == 0
@@ -241,8 +261,10 @@ def test_a_survey_that_ends_moving_long_after_its_go_says_so(strategy):
     go = float(samples[2500, 0])
     res = run_survey(samples, [("go", go)], NavConfig(strategy=strategy), earth)
     ends = [p for p in res.problems if p.startswith("the survey ends moving")]
-    assert ends == [f"the survey ends moving: no stop after the go at t={go:.3f} s, its last "
-                    "40.0 s were never closed by a stop (free-inertial error)"]  # fmt: skip
+    assert ends == [
+        f"the survey ends moving: no stop after the go at t={go:.3f} s, its last "
+        "40.0 s were never closed by a stop (free-inertial error)"
+    ]
     # closed by a stop: nothing to say
     samples, marks = short_alignment(earth, align=2.0)
     res = run_survey(samples, marks, NavConfig(strategy=strategy), earth)

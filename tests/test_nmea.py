@@ -36,9 +36,16 @@ from daq.outputs.nmea import (
 # 2024-07-01 03:04:05.25 UTC
 UTC0 = datetime(2024, 7, 1, 3, 4, 5, 250000, tzinfo=UTC).timestamp()
 FIX = Fix(
-    utc=UTC0, lat=35.712345678, lon=139.765432109, h=41.234, speed=1.4, course=63.5,
-    sigma_h=0.25, sigma_v=0.08, valid=True,
-)  # fmt: skip
+    utc=UTC0,
+    lat=35.712345678,
+    lon=139.765432109,
+    h=41.234,
+    speed=1.4,
+    course=63.5,
+    sigma_h=0.25,
+    sigma_v=0.08,
+    valid=True,
+)
 # six decimals of minutes: a rounding of at most 0.5e-6 / 60 deg
 ANGLE_TOL = 0.5e-6 / 60 + 1e-12
 
@@ -124,8 +131,10 @@ def test_talker_and_sentence_order_are_configurable():
     lines = sentences(FIX, "IN", ["RMC", "GGA", "GST"])
     msgs = [parse(s) for s in lines]
     assert [(m.talker, m.sentence_type) for m in msgs] == [
-        ("IN", "RMC"), ("IN", "GGA"), ("IN", "GST"),
-    ]  # fmt: skip
+        ("IN", "RMC"),
+        ("IN", "GGA"),
+        ("IN", "GST"),
+    ]
     with pytest.raises(ValueError, match="GSV"):
         sentences(FIX, "GN", ["GSV"])
 
@@ -204,11 +213,15 @@ def test_config_defaults_and_errors_name_the_field():
     assert (c.endpoint, c.rate_hz, c.talker) == ("tcp://127.0.0.1:10110", 5.0, "GN")
     assert c.sentences == ["GGA", "RMC", "VTG", "GST", "ZDA"]
     for kw, field in [
-        ({"rate_hz": 0.5}, "rate_hz"), ({"rate_hz": 11}, "rate_hz"), ({"talker": "GP"}, "talker"),
-        ({"endpoint": "udp://x:1"}, "endpoint"), ({"sentences": ["GGA", "GGA"]}, "sentences"),
-        ({"sentences": ["GSV"]}, "sentences"), ({"pty": "/nonexistent-dir/gps"}, "pty"),
+        ({"rate_hz": 0.5}, "rate_hz"),
+        ({"rate_hz": 11}, "rate_hz"),
+        ({"talker": "GP"}, "talker"),
+        ({"endpoint": "udp://x:1"}, "endpoint"),
+        ({"sentences": ["GGA", "GGA"]}, "sentences"),
+        ({"sentences": ["GSV"]}, "sentences"),
+        ({"pty": "/nonexistent-dir/gps"}, "pty"),
         ({"port": 1}, "port"),
-    ]:  # fmt: skip
+    ]:
         with pytest.raises(ValidationError) as e:
             NmeaConfig(**kw)
         assert e.value.errors()[0]["loc"][0] == field
@@ -380,8 +393,11 @@ def test_fixes_nobody_listens_to_are_counted_not_formatted():
         assert sum(feed(f, slice(i, i + 10)) for i in range(100, 200, 10)) == 10
         msgs = [parse(x) for x in _read_lines(client, 50)]
         client.close()
-    t = [datetime.combine(date(2024, 7, 1), m.timestamp).timestamp()
-         for m in msgs if m.sentence_type == "GGA"]  # fmt: skip
+    t = [
+        datetime.combine(date(2024, 7, 1), m.timestamp).timestamp()
+        for m in msgs
+        if m.sentence_type == "GGA"
+    ]
     assert len(t) == 10 and min(t) >= utc[100] - 1e-3  # only what came after it
     assert srv.stats["unheard"] == 10
 
@@ -399,16 +415,28 @@ def test_gga_says_the_receivers_quality_while_fixes_aid_and_6_in_an_outage():
     origin = Origin(latitude=35.7, longitude=139.7, height=40.0)
     n = 250  # 5 s at 50 Hz
     t = np.arange(n) / 50.0
-    st = StateBlock(t, np.zeros((n, 3)), np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1)),
-                    np.ones(n, np.int32), np.ones(n, np.uint8), np.ones(n, bool),
-                    np.zeros(n, np.uint8), np.full(n, 0.03), np.full(n, 0.05))  # fmt: skip
+    st = StateBlock(
+        t,
+        np.zeros((n, 3)),
+        np.zeros((n, 3)),
+        np.tile([1.0, 0, 0, 0], (n, 1)),
+        np.ones(n, np.int32),
+        np.ones(n, np.uint8),
+        np.ones(n, bool),
+        np.zeros(n, np.uint8),
+        np.full(n, 0.03),
+        np.full(n, 0.05),
+    )
     with NmeaServer("tcp://127.0.0.1:0") as srv:
         client = _connect(srv)
         feed = NmeaFeed(NmeaConfig(rate_hz=1), origin, srv)
-        feed.aid = SimpleNamespace(last_used=SimpleNamespace(t=1.0, status=3),
-                                   cfg=SimpleNamespace(lost_after=2.0))  # fmt: skip
+        feed.aid = SimpleNamespace(
+            last_used=SimpleNamespace(t=1.0, status=3), cfg=SimpleNamespace(lost_after=2.0)
+        )
         for i in range(0, n, 25):
-            part = StateBlock(*(getattr(st, f)[i:i + 25] for f in StateBlock.__dataclass_fields__))
+            part = StateBlock(
+                *(getattr(st, f)[i : i + 25] for f in StateBlock.__dataclass_fields__)
+            )
             feed.states(part, part.valid, UTC0 + part.t)
         msgs = [parse(x) for x in _read_lines(client, 25)]
         client.close()
@@ -439,8 +467,9 @@ def test_the_feed_turns_a_batch_of_fixed_frame_samples_into_sentences():
         for i in range(0, 100, 7):  # the loop's batches
             b = slice(i, i + 7)
             n = utc[b].size
-            sent += feed.feed(utc[b], xyz[b], vel[b], np.full(n, 0.2), np.full(n, 0.1),
-                              np.ones(n, bool))  # fmt: skip
+            sent += feed.feed(
+                utc[b], xyz[b], vel[b], np.full(n, 0.2), np.full(n, 0.1), np.ones(n, bool)
+            )
         assert sent == 10  # ticks at 0.0, 0.2, ..., 1.8 s past UTC0 - 0.25's tick
         msgs = [parse(x) for x in _read_lines(client, sent * 5)]
         client.close()
@@ -514,8 +543,13 @@ while time.monotonic() - t0 < 1.0:
     time.sleep(0.01)
 print(json.dumps({"worst": worst, "calls": calls, **srv.stats}), flush=True)
 """
-    p = subprocess.Popen([sys.executable, "-c", child], cwd=ROOT, text=True,
-                         stdin=subprocess.PIPE, stdout=subprocess.PIPE)  # fmt: skip
+    p = subprocess.Popen(
+        [sys.executable, "-c", child],
+        cwd=ROOT,
+        text=True,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+    )
     socks = []
     try:
         port = int(p.stdout.readline())

@@ -63,8 +63,9 @@ def gpsd_on(tmp_path):
         # -N foreground, -n read the device before any client asks, -b never write to it
         p = subprocess.Popen(
             ["gpsd", "-N", "-n", "-b", "-S", str(port), device],
-            stdout=log, stderr=subprocess.STDOUT,
-        )  # fmt: skip
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
         procs.append((p, log))
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline:  # until gpsd listens for clients
@@ -94,8 +95,10 @@ def test_gpsd_reads_insd_as_a_dead_reckoning_3d_fix(gpsd_on, tmp_path, via):
         gport = gpsd_on(f"tcp://127.0.0.1:{srv.port}" if via == "tcp" else link)
         pipe = subprocess.Popen(
             ["gpspipe", "-w", "-n", "40", f"127.0.0.1:{gport}"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         gate = RateGate(5.0)
         t0 = time.time()
         deadline = t0 + 25.0
@@ -109,8 +112,9 @@ def test_gpsd_reads_insd_as_a_dead_reckoning_3d_fix(gpsd_on, tmp_path, via):
                 lat, lon, h = local_to_geodetic(xyz, ORIGIN)
                 speed, course = speed_course(local_to_enu(vel, ORIGIN.declination))
                 for j, i in enumerate(picks):
-                    fix = Fix(utc[i], lat[j], lon[j], h[j], speed[j], course[j],
-                              SIGMA_H, SIGMA_V, True)  # fmt: skip
+                    fix = Fix(
+                        utc[i], lat[j], lon[j], h[j], speed[j], course[j], SIGMA_H, SIGMA_V, True
+                    )
                     fed[round(utc[i] * 100)] = (lat[j], lon[j], h[j])
                     srv.send(sentences(fix, "GN", declination=ORIGIN.declination))
             else:
@@ -154,8 +158,11 @@ def test_gpsd_reads_insd_as_a_dead_reckoning_3d_fix(gpsd_on, tmp_path, via):
         assert g["alt"] == pytest.approx(SIGMA_V, abs=1e-3)
     # a gpsd that derives TPV errors from GST reports epx/epy/epv; 3.22 does not
     for r in tpv:
-        for k, sigma in (("epx", SIGMA_H / math.sqrt(2)), ("epy", SIGMA_H / math.sqrt(2)),
-                         ("epv", SIGMA_V)):  # fmt: skip
+        for k, sigma in (
+            ("epx", SIGMA_H / math.sqrt(2)),
+            ("epy", SIGMA_H / math.sqrt(2)),
+            ("epv", SIGMA_V),
+        ):
             if k in r:
                 assert sigma * 0.9 <= r[k] <= sigma * 2.5, (k, r[k])  # 1-sigma .. 95 %
 
@@ -165,8 +172,10 @@ def test_gpsd_drops_to_no_fix_when_insd_is_not_valid(gpsd_on):
         gport = gpsd_on(f"tcp://127.0.0.1:{srv.port}")
         pipe = subprocess.Popen(
             ["gpspipe", "-w", "-n", "25", f"127.0.0.1:{gport}"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         deadline = time.time() + 20.0
         while pipe.poll() is None and time.time() < deadline:
             t = round(time.time() * 5) / 5
@@ -190,8 +199,10 @@ def test_gpsd_follows_the_daemon_on_the_fake_board(daemon_factory, gpsd_on):
     gport = gpsd_on(d.nmea)
     pipe = subprocess.Popen(
         ["gpspipe", "-w", "-n", "60", f"127.0.0.1:{gport}"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 40
     while pipe.poll() is None and time.monotonic() < deadline:
         d.pump(0.2)
@@ -232,4 +243,3 @@ def test_gpsd_follows_the_daemon_on_the_fake_board(daemon_factory, gpsd_on):
             assert g["lat"] == pytest.approx(sh[k] / math.sqrt(2), rel=0.05, abs=2e-3)
             assert g["alt"] == pytest.approx(sv[k], rel=0.05, abs=2e-3)
     d.terminate()
-

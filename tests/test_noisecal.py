@@ -20,11 +20,19 @@ HOURS = 3.0
 # 30 s on (the Allan deviation is scale-free: the same problem as a 12 h recording
 # of terms four times slower, with each corner a quarter as far from 1 s).
 TRUTH = {
-    "accel": {"noise_density": 5e-4, "bias_instability": 1e-3, "bias_tau": 2.0,
-              "rate_random_walk": 3e-4},
-    "gyro": {"noise_density": 5e-5, "bias_instability": 1e-4, "bias_tau": 2.0,
-             "rate_random_walk": 3e-5},
-}  # fmt: skip
+    "accel": {
+        "noise_density": 5e-4,
+        "bias_instability": 1e-3,
+        "bias_tau": 2.0,
+        "rate_random_walk": 3e-4,
+    },
+    "gyro": {
+        "noise_density": 5e-5,
+        "bias_instability": 1e-4,
+        "bias_tau": 2.0,
+        "rate_random_walk": 3e-5,
+    },
+}
 TAU_MIN = 0.25  # no output filter in the simulated box: its short taus are white
 
 
@@ -93,8 +101,9 @@ def test_allan_deviation_at_octaves_with_error_bars(fit):
     t = TRUTH["gyro"]
     x = 1.0 / t["bias_tau"]
     g = (2 * x - 3 + 4 * math.exp(-x) - math.exp(-2 * x)) / x**2
-    sigma = math.sqrt(t["noise_density"] ** 2 + t["bias_instability"] ** 2 * g
-                      + t["rate_random_walk"] ** 2 / 3)  # fmt: skip
+    sigma = math.sqrt(
+        t["noise_density"] ** 2 + t["bias_instability"] ** 2 * g + t["rate_random_walk"] ** 2 / 3
+    )
     assert c.adev[c.taus == 1.0][0] == pytest.approx(sigma, rel=0.03)
 
 
@@ -158,8 +167,11 @@ def test_without_the_noise_extra_the_message_says_what_to_install(still, monkeyp
     import importlib.util
 
     real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec",
-                        lambda name, *a: None if name == "allantools" else real(name, *a))
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "allantools" else real(name, *a),
+    )
     with pytest.raises(NoiseCalError, match=r"needs allantools: pip install 'insd\[noise\]'"):
         analyse(still[:10000])
 
@@ -170,8 +182,11 @@ def test_a_box_that_moved_is_refused(still):
     s[k:, 1] += G0 * math.sin(math.radians(2.0))  # tipped by 2 degrees at t = 600 s
     with pytest.raises(NoiseCalError, match=r"the box moved: .* first at t = 600 s \(ax step"):
         analyse(s)
-    with pytest.raises(NoiseCalError, match=r"longest still stretch is t = 601 to 1800 s "
-                                            r"\(20.0 min\)"):
+    with pytest.raises(
+        NoiseCalError,
+        match=r"longest still stretch is t = 601 to 1800 s "
+        r"\(20.0 min\)",
+    ):
         analyse(s)
 
 
@@ -188,8 +203,11 @@ def test_nan_samples_are_refused_naming_the_first(still):
     s = still[: int(30 * 60 * RATE)].copy()
     s[1234, 6] = np.nan
     s[2000, 1] = np.inf
-    with pytest.raises(NoiseCalError, match=r"2 of 90000 samples are NaN or infinite, "
-                                            r"the first at sample 1234 \(t = 24.68 s\) in gz"):
+    with pytest.raises(
+        NoiseCalError,
+        match=r"2 of 90000 samples are NaN or infinite, "
+        r"the first at sample 1234 \(t = 24.68 s\) in gz",
+    ):
         analyse(s)
 
 
@@ -198,8 +216,11 @@ def test_a_clock_that_jumps_is_refused(still):
     with pytest.raises(NoiseCalError, match=r"1 gaps .* after t = 100 s \(0.22 s without"):
         analyse(np.delete(s, range(5001, 5011), axis=0))
     s[3000, 0] = s[2999, 0]
-    with pytest.raises(NoiseCalError, match=r"goes back or stands still 1 times, first at "
-                                            r"sample 3000"):
+    with pytest.raises(
+        NoiseCalError,
+        match=r"goes back or stands still 1 times, first at "
+        r"sample 3000",
+    ):
         analyse(s)
 
 
@@ -236,8 +257,9 @@ def test_toml_holds_the_fitted_figures_with_their_units_and_confidence(fit):
     for sensor in ("accel", "gyro"):
         fits = fit.sensor(sensor)
         for term in noisecal.TERMS:
-            np.testing.assert_allclose(doc[sensor][term], [c.term(term).value for c in fits],
-                                       rtol=1e-5)  # fmt: skip
+            np.testing.assert_allclose(
+                doc[sensor][term], [c.term(term).value for c in fits], rtol=1e-5
+            )
         for key in noisecal.NOT_MEASURABLE:
             assert key not in doc[sensor]
     assert "left out: turn_on_bias, scale_factor, misalignment, range, resolution" in text
@@ -302,8 +324,10 @@ def test_an_undetermined_axis_takes_the_base_or_is_left_out(short):
     text = short.to_toml("short")
     doc = tomllib.loads(text)["imu"]
     assert "rate_random_walk" not in doc["accel"]
-    assert ("# rate_random_walk left out:\n#   not determined on x y z: the recording is 10.0 min, "
-            "under the 20 min this term needs; at most x ") in text
+    assert (
+        "# rate_random_walk left out:\n#   not determined on x y z: the recording is 10.0 min, "
+        "under the 20 min this term needs; at most x "
+    ) in text
     doc = tomllib.loads(short.to_toml("short", base="tactical"))["imu"]
     np.testing.assert_allclose(doc["gyro"]["bias_tau"], 300.0)
     assert doc["gyro"]["noise_density"][2] == pytest.approx(
@@ -341,15 +365,27 @@ def reader(table_reader):
 def test_csv_round_trip(reader, still, tmp_path):
     data = still[:500]
     path = tmp_path / "s.csv"
-    np.savetxt(path, data, delimiter=",", header=",".join(noisecal.SAMPLE_COLUMNS), comments="",
-               fmt="%.17g")  # fmt: skip
+    np.savetxt(
+        path,
+        data,
+        delimiter=",",
+        header=",".join(noisecal.SAMPLE_COLUMNS),
+        comments="",
+        fmt="%.17g",
+    )
     np.testing.assert_array_equal(reader(path), data)
 
 
 def test_csv_bom_extra_columns_any_order_and_empty_cells(reader, tmp_path):
-    path = _write(tmp_path / "s.csv", [["go", 1, 0, 0.1, 0.2, 9.8, 1e-3, 2e-3, 3e-3],
-                                       ["", "", 0.01, 0.1, "nan", 9.8, 1e-3, 2e-3, 3e-3]],
-                  header="mark,x_true,t,ax,ay,az,gx,gy,gz", bom=True)  # fmt: skip
+    path = _write(
+        tmp_path / "s.csv",
+        [
+            ["go", 1, 0, 0.1, 0.2, 9.8, 1e-3, 2e-3, 3e-3],
+            ["", "", 0.01, 0.1, "nan", 9.8, 1e-3, 2e-3, 3e-3],
+        ],
+        header="mark,x_true,t,ax,ay,az,gx,gy,gz",
+        bom=True,
+    )
     data = reader(path)
     np.testing.assert_array_equal(data[0], [0.0, 0.1, 0.2, 9.8, 1e-3, 2e-3, 3e-3])
     assert math.isnan(data[1, 2]) and data[1, 0] == 0.01
@@ -362,15 +398,22 @@ def test_csv_empty_cell_reads_as_nan_and_analyse_names_it(reader, tmp_path):
     assert math.isnan(data[2, 5]) and np.isfinite(np.delete(data, 2, axis=0)).all()
 
 
-@pytest.mark.parametrize("text, message", [
-    ("t,ax,ay,az,gx,gy,gz\n0,1,2,3,4,5,6\n0.02,1,2,x3,4,5,6\n",
-     r"s.csv: line 3: column 'az': 'x3' is not a number"),
-    ("t,ax,ay,az,gx,gy,gz\n0,1,2,3,4,5,6\n0.02,1,2\n",
-     r"s.csv: line 3: 3 fields, the header has 7"),
-    ("t,ax,ay,gx,gy,gz\n0,1,2,4,5,6\n", r"s.csv: line 1: missing column\(s\) az"),
-    ("", r"s.csv: empty file"),
-    ("t,ax,ay,az,gx,gy,gz\n", r"s.csv: no data rows"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            "t,ax,ay,az,gx,gy,gz\n0,1,2,3,4,5,6\n0.02,1,2,x3,4,5,6\n",
+            r"s.csv: line 3: column 'az': 'x3' is not a number",
+        ),
+        (
+            "t,ax,ay,az,gx,gy,gz\n0,1,2,3,4,5,6\n0.02,1,2\n",
+            r"s.csv: line 3: 3 fields, the header has 7",
+        ),
+        ("t,ax,ay,gx,gy,gz\n0,1,2,4,5,6\n", r"s.csv: line 1: missing column\(s\) az"),
+        ("", r"s.csv: empty file"),
+        ("t,ax,ay,az,gx,gy,gz\n", r"s.csv: no data rows"),
+    ],
+)
 def test_csv_errors_name_file_line_and_column(reader, tmp_path, text, message):
     path = tmp_path / "s.csv"
     path.write_text(text)

@@ -52,9 +52,15 @@ def survey(board, holes, strategy="stop-and-go", mode="toggle", until=80.0, batc
     blk = blk[keep]
     out = {"pos": [], "event": [], "seg": []}
     seq = {"pos": 0, "seg": 0, "event": 0, "status": 0}
-    p = Pipeline(NavConfig(strategy=strategy), Calibration.load(), "s", lambda t, m:
-                 out[t].append(json.loads(m.to_json())), seq, rate_hz=RATE,
-                 button=DinButton(ButtonConfig(mode=mode)))  # fmt: skip
+    p = Pipeline(
+        NavConfig(strategy=strategy),
+        Calibration.load(),
+        "s",
+        lambda t, m: out[t].append(json.loads(m.to_json())),
+        seq,
+        rate_hz=RATE,
+        button=DinButton(ButtonConfig(mode=mode)),
+    )
     for i in range(0, len(blk), batch):
         p.feed(blk[i : i + batch])
     return out
@@ -94,7 +100,6 @@ def check(board, out, holes, derived):
     return det
 
 
-
 @pytest.mark.parametrize("strategy", ["stop-and-go", "smoother"])
 def test_a_stop_lost_in_a_gap_is_derived_and_the_next_press_is_a_go(board, strategy):
     t_stop = board.marks[1][1]  # 20.64 s
@@ -126,8 +131,11 @@ def test_a_stop_lost_with_the_stay_ending_soon_after_the_gap(board):
 @pytest.mark.parametrize("which", ["moving", "stopped", "both presses"])
 def test_a_gap_that_loses_no_press_or_two_derives_nothing(board, which):
     t_go1, t_stop, t_go2 = (board.marks[k][1] for k in range(3))
-    holes = {"moving": [(15.0, 16.0)], "stopped": [(t_stop + 1.5, t_stop + 2.5)],
-             "both presses": [(t_stop - 0.5, t_go2 + 0.5)]}[which]  # fmt: skip
+    holes = {
+        "moving": [(15.0, 16.0)],
+        "stopped": [(t_stop + 1.5, t_stop + 2.5)],
+        "both presses": [(t_stop - 0.5, t_go2 + 0.5)],
+    }[which]
     out = survey(board, holes)
     check(board, out, holes, [])
 
@@ -142,13 +150,19 @@ def test_two_buttons_resync_too(board):
         if k == "go":
             blk.din[i : i + 100] = 2
     t_stop = board.marks[1][1]
-    keep = (blk.counter < 80 * RATE) & ~((blk.counter >= (t_stop - 0.3) * RATE)
-                                        & (blk.counter < (t_stop + 0.7) * RATE))  # fmt: skip
+    keep = (blk.counter < 80 * RATE) & ~(
+        (blk.counter >= (t_stop - 0.3) * RATE) & (blk.counter < (t_stop + 0.7) * RATE)
+    )
     blk = blk[keep]
     events = []
-    p = Pipeline(NavConfig(strategy="stop-and-go"), Calibration.load(), "s",
-                 lambda t, m: events.append(m) if isinstance(m, EventMsg) else None,
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0}, button=DinButton(cfg))  # fmt: skip
+    p = Pipeline(
+        NavConfig(strategy="stop-and-go"),
+        Calibration.load(),
+        "s",
+        lambda t, m: events.append(m) if isinstance(m, EventMsg) else None,
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        button=DinButton(cfg),
+    )
     for i in range(0, len(blk), 20):
         p.feed(blk[i : i + 20])
     ev = [(e.kind, e.source) for e in events if e.kind in ("stop", "go") and e.accepted]
@@ -171,8 +185,10 @@ vanish_keeps_sampling = true
 [navigation]
 strategy = "stop-and-go"
 """)
-    derived = d.pump(until=lambda t, m: t == "event" and m["source"] == "detector"
-                     and m["kind"] == "stop", timeout=60)  # fmt: skip
+    derived = d.pump(
+        until=lambda t, m: t == "event" and m["source"] == "detector" and m["kind"] == "stop",
+        timeout=60,
+    )
     assert derived["accepted"] and "derived after a gap" in derived["detail"]
     # the status line says so within its next two beats (one may have been made as the
     # derived stop was being applied)

@@ -40,9 +40,16 @@ def test_the_daemons_pipeline_at_200_hz():
     board = FakeBoard.from_sim(scenario=sc)
     truth = simulate_scenario(sc).truth
     got = []
-    p = Pipeline(NavConfig(), board.cal, "s", lambda t, m: got.append((t, m)),
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0}, rate_hz=200.0,
-                 pos_rate_hz=50.0, button=DinButton(ButtonConfig(source="din")))  # fmt: skip
+    p = Pipeline(
+        NavConfig(),
+        board.cal,
+        "s",
+        lambda t, m: got.append((t, m)),
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        rate_hz=200.0,
+        pos_rate_hz=50.0,
+        button=DinButton(ButtonConfig(source="din")),
+    )
     blk = board.block()
     for a in range(0, len(blk), 8):  # 40 ms reads
         p.feed(blk[a : a + 8])
@@ -64,10 +71,14 @@ def test_a_window_that_does_not_fit_the_rate_is_refused_naming_the_field():
 def test_the_daemon_config_checks_the_window_at_the_boards_rate():
     from daq.config import ConfigError, parse_config
 
-    ok = parse_config({"source": {"kind": "fake", "rate_hz": 2000.0},
-                       "navigation": {"detector_window": 0.5}})  # fmt: skip
+    ok = parse_config(
+        {"source": {"kind": "fake", "rate_hz": 2000.0}, "navigation": {"detector_window": 0.5}}
+    )
     assert ok.navigation.samples("detector_window", 2000.0) == 1000
-    with pytest.raises(ConfigError, match="navigation.detector_window: 0.5 s is 2000 samples "
-                       "at 4000 Hz, more than 1024"):  # fmt: skip
-        parse_config({"source": {"kind": "fake", "rate_hz": 4000.0},
-                      "navigation": {"detector_window": 0.5}})
+    with pytest.raises(
+        ConfigError,
+        match="navigation.detector_window: 0.5 s is 2000 samples at 4000 Hz, more than 1024",
+    ):
+        parse_config(
+            {"source": {"kind": "fake", "rate_hz": 4000.0}, "navigation": {"detector_window": 0.5}}
+        )

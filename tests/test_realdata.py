@@ -46,12 +46,16 @@ def recording():
 
 # ---------------------------------------------------------------- no network needed
 
+
 def test_a_changed_archive_is_refused(tmp_path):
     arc = tmp_path / "archives" / realdata.GAITMAP.file
     arc.parent.mkdir()
     arc.write_bytes(b"not the sdist")
-    with pytest.raises(realdata.Mismatch, match=r"sha256 .*not the pinned 0312a3fd.*"
-                       r"gaitmap==2.6.0 .*delete it"):  # fmt: skip
+    with pytest.raises(
+        realdata.Mismatch,
+        match=r"sha256 .*not the pinned 0312a3fd.*"
+        r"gaitmap==2.6.0 .*delete it",
+    ):
         realdata.fetch("gaitmap-left", tmp_path)
     with pytest.raises(realdata.Mismatch):
         realdata.convert("gaitmap-right", tmp_path)
@@ -68,11 +72,15 @@ def test_a_changed_member_is_refused(tmp_path, monkeypatch):
         t.addfile(info, io.BytesIO(data))
     (tmp_path / "archives").mkdir()
     (tmp_path / "archives" / realdata.GAITMAP.file).write_bytes(buf.getvalue())
-    fake = realdata.Archive(**{**realdata.GAITMAP.__dict__,
-                               "sha256": hashlib.sha256(buf.getvalue()).hexdigest()})  # fmt: skip
+    fake = realdata.Archive(
+        **{**realdata.GAITMAP.__dict__, "sha256": hashlib.sha256(buf.getvalue()).hexdigest()}
+    )
     monkeypatch.setitem(realdata.RECORDINGS, "gaitmap-left", fake)
-    with pytest.raises(realdata.Mismatch, match=r"imu_sample.csv: sha256 .*not the pinned "
-                       r"fdb91f0a"):  # fmt: skip
+    with pytest.raises(
+        realdata.Mismatch,
+        match=r"imu_sample.csv: sha256 .*not the pinned "
+        r"fdb91f0a",
+    ):
         realdata.convert("gaitmap-left", tmp_path)
     # one without a member the converter reads
     fake = realdata.Archive(**{**fake.__dict__, "members": {"gaitmap-2.6.0/x.csv": "0"}})
@@ -84,8 +92,11 @@ def test_no_pip_is_unavailable_with_the_reason(tmp_path):
     fake = tmp_path / "python"
     fake.write_text("#!/bin/sh\necho '/x/python: No module named pip' >&2\nexit 1\n")
     fake.chmod(0o755)
-    with pytest.raises(realdata.Unavailable, match="kitti00: pip download gtsam==4.3.0 "
-                       r"\(wheel\) failed: pip is not installed"):  # fmt: skip
+    with pytest.raises(
+        realdata.Unavailable,
+        match="kitti00: pip download gtsam==4.3.0 "
+        r"\(wheel\) failed: pip is not installed",
+    ):
         realdata.fetch("kitti00", tmp_path, python=str(fake))
     with pytest.raises(realdata.Unavailable, match="not found"):
         realdata.fetch("kitti00", tmp_path, python=str(tmp_path / "nopython"))
@@ -94,8 +105,11 @@ def test_no_pip_is_unavailable_with_the_reason(tmp_path):
 
 
 def test_an_unknown_recording_is_named(tmp_path):
-    with pytest.raises(ValueError, match=r"no recording named 'kitti01' \(there are "
-                       "gaitmap-left, gaitmap-right, kitti00, kitti00-from-stop\\)"):  # fmt: skip
+    with pytest.raises(
+        ValueError,
+        match=r"no recording named 'kitti01' \(there are "
+        "gaitmap-left, gaitmap-right, kitti00, kitti00-from-stop\\)",
+    ):
         realdata.fetch("kitti01", tmp_path)
 
 
@@ -119,6 +133,7 @@ def test_the_zupt_rule_is_gaitmaps():
 
 
 # ---------------------------------------------------------------- the recordings
+
 
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_the_foot_tables(recording, side):
@@ -202,6 +217,7 @@ def test_a_converted_table_is_reused_until_it_changes(recording):
 
 # ---------------------------------------------------------------- the study
 
+
 def test_stop_and_go_ends_within_a_metre_on_each_foot(recording):
     from daq.study.real import run_insd
 
@@ -217,14 +233,30 @@ def test_the_study_on_one_foot(recording, tmp_path, capsys):
 
     recording("gaitmap-left")
     out = tmp_path / "real"
-    assert main(["experiment", "real", "--out", str(out), "--recordings", "gaitmap-left",
-                 "--strategies", "stop-and-go,smoother,nonstop", "--no-peer",
-                 "--json"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "experiment",
+                "real",
+                "--out",
+                str(out),
+                "--recordings",
+                "gaitmap-left",
+                "--strategies",
+                "stop-and-go,smoother,nonstop",
+                "--no-peer",
+                "--json",
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert [(r["recording"], r["method"]) for r in rows] == [
-        ("gaitmap-left", "stop-and-go"), ("gaitmap-left", "smoother"),
-        ("gaitmap-left", "nonstop")]  # fmt: skip
+        ("gaitmap-left", "stop-and-go"),
+        ("gaitmap-left", "smoother"),
+        ("gaitmap-left", "nonstop"),
+    ]
     assert [r["method"] for r in summary["rows"]] == ["stop-and-go", "smoother", "nonstop"]
     for r in rows:
         assert r["rc"] in ("0", "2") and r["problems"] != ""
@@ -246,8 +278,7 @@ def test_fetch_only_names_each_table(recording, capsys):
     from daq.cli import main
 
     rec = recording("kitti00-from-stop")
-    assert main(["experiment", "real", "--fetch-only", "--recordings",
-                 "kitti00-from-stop"]) == 0  # fmt: skip
+    assert main(["experiment", "real", "--fetch-only", "--recordings", "kitti00-from-stop"]) == 0
     assert capsys.readouterr().out == f"kitti00-from-stop: {rec.table}\n"
 
 

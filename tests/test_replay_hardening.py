@@ -20,8 +20,10 @@ def recording(tmp_path):
     # (60 frames whose button goes at the second: no alignment to speak of, which
     # replay refuses unless the snapshot asks for none)
     cfg = DaemonConfig.model_validate({"navigation": {"align_min": 0.0}})
-    snap = {"daemon": cfg.model_dump(mode="json"),
-            "calibration": cfg.calibration_config().model_dump(mode="json")}  # fmt: skip
+    snap = {
+        "daemon": cfg.model_dump(mode="json"),
+        "calibration": cfg.calibration_config().model_dump(mode="json"),
+    }
     d = tmp_path / "s1"
     rec = Recorder(d, {"survey": "s1", "rate_hz": 500.0}, snap)
     for k in range(6):
@@ -83,8 +85,11 @@ def test_strict_is_for_recordings(tmp_path, capsys):
         ("meta.json", None, "meta.json: missing"),
         ("config.json", "{}", "config.json: no 'daemon' table"),
         ("config.json", '{"daemon": {}}', "config.json: no 'calibration' table"),
-        ("config.json", '{"daemon": {"stream": {"pos_rate_hz": -5}}, "calibration": {}}',
-         "config.json: stream.pos_rate_hz"),
+        (
+            "config.json",
+            '{"daemon": {"stream": {"pos_rate_hz": -5}}, "calibration": {}}',
+            "config.json: stream.pos_rate_hz",
+        ),
         ("config.json", "{", "config.json: not JSON"),
     ],
 )

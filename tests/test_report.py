@@ -223,7 +223,7 @@ def test_the_tables_have_their_header_and_the_plans_stop_numbers_never_overlap(t
     finally:
         report._label_stops = real
     assert len(track.stops) > 40 and len(placed) > 30  # most stops numbered
-    assert not any(a.overlaps(b) for i, a in enumerate(placed) for b in placed[i + 1:])
+    assert not any(a.overlaps(b) for i, a in enumerate(placed) for b in placed[i + 1 :])
     with open(paths["known_points"]) as f:  # no known point: still its header
         assert next(csvmod.reader(f))[:3] == ["name", "t_s", "known_northing_m"]
     with open(paths["stops"]) as f:

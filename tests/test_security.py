@@ -27,8 +27,15 @@ for _k in ("NOTIFY_SOCKET", "STATE_DIRECTORY", "RUNTIME_DIRECTORY", "CREDENTIALS
 
 
 def insd(*args, env=None, **kw):
-    return subprocess.run([sys.executable, "-m", "daq.cli", *args], cwd=ROOT,
-                          env=env or ENV, capture_output=True, text=True, timeout=60, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "daq.cli", *args],
+        cwd=ROOT,
+        env=env or ENV,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        **kw,
+    )
 
 
 @pytest.fixture
@@ -62,10 +69,21 @@ def test_insd_keys_writes_a_private_secret_and_prints_the_public_key(tmp_path):
 
 
 def test_loopback_and_ipc_are_local_and_the_rest_is_not():
-    local = ["tcp://127.0.0.1:5557", "tcp://localhost:1", "tcp://[::1]:1", "tcp://127.0.0.2:1",
-             "ipc:///run/insd/stream.sock"]  # fmt: skip
-    wide = ["tcp://0.0.0.0:5559", "tcp://*:1", "tcp://eth0:1", "tcp://192.168.1.20:1",
-            "tcp://[::]:1", "pgm://eth0;239.192.1.1:5555"]  # fmt: skip
+    local = [
+        "tcp://127.0.0.1:5557",
+        "tcp://localhost:1",
+        "tcp://[::1]:1",
+        "tcp://127.0.0.2:1",
+        "ipc:///run/insd/stream.sock",
+    ]
+    wide = [
+        "tcp://0.0.0.0:5559",
+        "tcp://*:1",
+        "tcp://eth0:1",
+        "tcp://192.168.1.20:1",
+        "tcp://[::]:1",
+        "pgm://eth0;239.192.1.1:5555",
+    ]
     assert all(map(is_local, local)) and not any(map(is_local, wide))
 
 
@@ -94,8 +112,9 @@ def test_a_bind_beyond_loopback_needs_curve_or_insecure_written_in(tmp_path, key
     assert r.returncode == 0, r.stderr
 
 
-@pytest.mark.parametrize("problem", ["mode", "missing", "public only", "not a key", "no clients",
-                                     "group"])
+@pytest.mark.parametrize(
+    "problem", ["mode", "missing", "public only", "not a key", "no clients", "group"]
+)
 def test_unusable_keys_are_refused_naming_the_field(tmp_path, keys, problem):
     secret = keys / "server.key_secret"
     clients = keys / "clients"
@@ -115,12 +134,20 @@ def test_unusable_keys_are_refused_naming_the_field(tmp_path, keys, problem):
         clients.mkdir()
     else:
         group = 'ipc_group = "no-such-group-insd"\n'
-    r = check(tmp_path, '[stream]\nendpoints = ["tcp://0.0.0.0:5559"]\n'
-              f'[security]\ncurve_secret = "{secret}"\ncurve_clients = "{clients}"\n' + group)
+    r = check(
+        tmp_path,
+        '[stream]\nendpoints = ["tcp://0.0.0.0:5559"]\n'
+        f'[security]\ncurve_secret = "{secret}"\ncurve_clients = "{clients}"\n' + group,
+    )
     field = {"no clients": "curve_clients", "group": "ipc_group"}.get(problem, "curve_secret")
-    says = {"mode": "chmod 600", "missing": "file not found", "public only": "no secret key",
-            "not a key": "Z85", "no clients": "no client public key",
-            "group": "no group 'no-such-group-insd'"}[problem]  # fmt: skip
+    says = {
+        "mode": "chmod 600",
+        "missing": "file not found",
+        "public only": "no secret key",
+        "not a key": "Z85",
+        "no clients": "no client public key",
+        "group": "no group 'no-such-group-insd'",
+    }[problem]
     assert r.returncode == 2, r.stderr
     line = next(ln for ln in r.stderr.splitlines() if ln.strip().startswith(f"security.{field}:"))
     assert says in line, r.stderr
@@ -131,16 +158,22 @@ class Running:
         self.plain = f"tcp://127.0.0.1:{free_port()}"
         self.wide_port, self.ctl_port = free_port(), free_port()
         cfg = tmp_path / "d.toml"
-        cfg.write_text(text.format(plain=self.plain, wide=self.wide_port, ctl=self.ctl_port)
-                       + f'\n[recording]\ndirectory = "{tmp_path / "rec"}"\n'
-                       '[source]\nkind = "fake"\n[button]\nsource = "none"\n'
-                       + ("" if "[web]" in text else f"[web]\nport = {free_port()}\n"))  # fmt: skip
+        cfg.write_text(
+            text.format(plain=self.plain, wide=self.wide_port, ctl=self.ctl_port)
+            + f'\n[recording]\ndirectory = "{tmp_path / "rec"}"\n'
+            '[source]\nkind = "fake"\n[button]\nsource = "none"\n'
+            + ("" if "[web]" in text else f"[web]\nport = {free_port()}\n")
+        )
         # appending: the daemon shares this file's offset, and output()'s seek(0) would
         # otherwise put its next line over the log's first ones
         self.log = open(tmp_path / "daemon.log", "a+")  # noqa: SIM115
-        self.proc = subprocess.Popen([sys.executable, "-m", "daq.cli", "run", "-c", str(cfg),
-                                      "--no-status-line"], cwd=ROOT, env=env or ENV,
-                                     stdout=self.log, stderr=subprocess.STDOUT)  # fmt: skip
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "daq.cli", "run", "-c", str(cfg), "--no-status-line"],
+            cwd=ROOT,
+            env=env or ENV,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+        )
         self.ctx = zmq.Context()
 
     def sub(self, endpoint, server_key=None, keypair=None, seconds=4.0) -> list:
@@ -214,22 +247,43 @@ def test_only_a_client_with_the_keys_gets_the_stream_and_control(tmp_path, keys)
         wrong = zmq.curve_keypair()[0]
         assert d.sub(wide) == [] and d.sub(wide, srv, stranger) == []
         assert d.sub(wide, wrong, tablet) == []
-        for kw in ({}, {"server_key": srv, "keypair": stranger},
-                   {"server_key": wrong, "keypair": tablet}):
+        for kw in (
+            {},
+            {"server_key": srv, "keypair": stranger},
+            {"server_key": wrong, "keypair": tablet},
+        ):
             with pytest.raises(DaemonUnreachable):
                 Control(ctl, timeout=2, context=d.ctx, **kw).mark("go")
-        assert Control(ctl, timeout=5, context=d.ctx, server_key=srv,
-                       keypair=tablet).status()["marks"] == 0  # no mark got through
+        assert (
+            Control(ctl, timeout=5, context=d.ctx, server_key=srv, keypair=tablet).status()["marks"]
+            == 0
+        )  # no mark got through
         # the loopback endpoint stays plain for the local tools
         assert d.sub(d.plain)
         # and the command line takes the keys too
         base = ["status", "-e", ctl, "--timeout", "3"]
-        r = insd(*base, "--server-key", str(keys / "server.key"), "--key",
-                 str(keys / "tablet.key_secret"))  # fmt: skip
+        r = insd(
+            *base,
+            "--server-key",
+            str(keys / "server.key"),
+            "--key",
+            str(keys / "tablet.key_secret"),
+        )
         assert r.returncode == 0 and "streaming" in r.stdout, r.stderr
         assert insd(*base).returncode == 3
-        r = insd("subscribe", "-e", wide, "-n", "1", "--timeout", "5", "--server-key",
-                 srv.decode(), "--key", str(keys / "tablet.key_secret"))  # fmt: skip
+        r = insd(
+            "subscribe",
+            "-e",
+            wide,
+            "-n",
+            "1",
+            "--timeout",
+            "5",
+            "--server-key",
+            srv.decode(),
+            "--key",
+            str(keys / "tablet.key_secret"),
+        )
         assert r.returncode == 0 and json.loads(r.stdout)["topic"], r.stderr
     finally:
         d.stop()
@@ -237,9 +291,12 @@ def test_only_a_client_with_the_keys_gets_the_stream_and_control(tmp_path, keys)
 
 @pytest.mark.timeout(300)
 def test_insecure_serves_the_network_plain_and_says_so(tmp_path):
-    d = Running(tmp_path, '[stream]\nendpoints = ["{plain}", "tcp://0.0.0.0:{wide}"]\n'
-                'ipc = false\n[control]\nendpoint = "tcp://127.0.0.1:{ctl}"\n'
-                "[security]\ninsecure = true\n")  # fmt: skip
+    d = Running(
+        tmp_path,
+        '[stream]\nendpoints = ["{plain}", "tcp://0.0.0.0:{wide}"]\n'
+        'ipc = false\n[control]\nendpoint = "tcp://127.0.0.1:{ctl}"\n'
+        "[security]\ninsecure = true\n",
+    )
     try:
         d.wait_streaming()
         assert d.sub(f"tcp://127.0.0.1:{d.wide_port}")
@@ -256,9 +313,13 @@ def test_ipc_sockets_are_0660_for_the_configured_group(tmp_path):
     run = tmp_path / "run"
     run.mkdir()
     env = dict(ENV, RUNTIME_DIRECTORY=str(run))
-    d = Running(tmp_path, '[stream]\nendpoints = ["{plain}"]\nipc = true\n'
-                f'[control]\nendpoint = "ipc://{run}/control.sock"\n'
-                f'[security]\nipc_group = "{other.gr_name}"\n', env=env)  # fmt: skip
+    d = Running(
+        tmp_path,
+        '[stream]\nendpoints = ["{plain}"]\nipc = true\n'
+        f'[control]\nendpoint = "ipc://{run}/control.sock"\n'
+        f'[security]\nipc_group = "{other.gr_name}"\n',
+        env=env,
+    )
     try:
         d.wait_streaming()
         for name in ("stream.sock", "control.sock"):
@@ -286,8 +347,12 @@ def test_with_curve_beyond_loopback_the_page_reads_the_plain_endpoint(tmp_path, 
     import httpx
 
     web = free_port()
-    d = Running(tmp_path, CURVED.replace('"tcp://0.0.0.0:{ctl}"', '"tcp://127.0.0.1:{ctl}"')
-                % (keys / "server.key_secret", keys / "clients") + f"[web]\nport = {web}\n")
+    d = Running(
+        tmp_path,
+        CURVED.replace('"tcp://0.0.0.0:{ctl}"', '"tcp://127.0.0.1:{ctl}"')
+        % (keys / "server.key_secret", keys / "clients")
+        + f"[web]\nport = {web}\n",
+    )
     try:
         d.wait_streaming()
         end = time.monotonic() + 30
@@ -333,12 +398,15 @@ def test_nmea_beyond_loopback_needs_allow_remote_or_insecure_written_in(tmp_path
     assert "beyond loopback: it has no authentication" in caplog.text
 
 
-@pytest.mark.parametrize("section, field", [
-    ('[stream]\nendpoints = ["tcp://127.0.0.1:99999"]\n', "stream.endpoints"),
-    ('[stream]\nendpoints = ["tcp://127.0.0.1:5557", "tcp://127.0.0.1"]\n', "stream.endpoints"),
-    ('[control]\nendpoint = "tcp://127.0.0.1:70000"\n', "control.endpoint"),
-    ('[control]\nendpoint = "tcp://127.0.0.1:port"\n', "control.endpoint"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "section, field",
+    [
+        ('[stream]\nendpoints = ["tcp://127.0.0.1:99999"]\n', "stream.endpoints"),
+        ('[stream]\nendpoints = ["tcp://127.0.0.1:5557", "tcp://127.0.0.1"]\n', "stream.endpoints"),
+        ('[control]\nendpoint = "tcp://127.0.0.1:70000"\n', "control.endpoint"),
+        ('[control]\nendpoint = "tcp://127.0.0.1:port"\n', "control.endpoint"),
+    ],
+)
 def test_a_port_zeromq_cannot_bind_is_refused_by_check_naming_the_field(tmp_path, section, field):
     """tcp://127.0.0.1:99999 passed --check (exit 0) and stopped the daemon at start
     (exit 1): the port is checked with the config."""
@@ -346,5 +414,11 @@ def test_a_port_zeromq_cannot_bind_is_refused_by_check_naming_the_field(tmp_path
     assert r.returncode == 2, r.stderr
     line = next(ln for ln in r.stderr.splitlines() if ln.strip().startswith(f"{field}:"))
     assert "0..65535" in line or "needs its port" in line, r.stderr
-    assert check(tmp_path, '[stream]\nendpoints = ["tcp://127.0.0.1:*", "tcp://[::1]:5557"]\n'
-                 '[control]\nendpoint = "tcp://127.0.0.1:0"\n').returncode == 0
+    assert (
+        check(
+            tmp_path,
+            '[stream]\nendpoints = ["tcp://127.0.0.1:*", "tcp://[::1]:5557"]\n'
+            '[control]\nendpoint = "tcp://127.0.0.1:0"\n',
+        ).returncode
+        == 0
+    )

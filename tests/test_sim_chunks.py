@@ -26,16 +26,26 @@ from hal.sim.signal import AR1, LowPass, ar1, lowpass
 from .test_imu import MEMS_TOML
 
 ROOT = Path(__file__).resolve().parents[1]
-SHORT = Route.from_dict({"name": "short", "waypoint": [
-    {"x": 0, "y": 0, "z": 0}, {"x": 30, "y": 0, "z": 0.5}, {"x": 45, "y": 20, "z": 1}]})
+SHORT = Route.from_dict(
+    {
+        "name": "short",
+        "waypoint": [
+            {"x": 0, "y": 0, "z": 0},
+            {"x": 30, "y": 0, "z": 0.5},
+            {"x": 45, "y": 20, "z": 1},
+        ],
+    }
+)
 
 
 def _together(chunks):
     """The chunks' arrays concatenated, and their starts."""
     cs = list(chunks)
     starts = [c.start for c in cs]
-    out = {"samples": np.concatenate([c.samples for c in cs]),
-           "vibration": np.concatenate([c.vibration for c in cs])}  # fmt: skip
+    out = {
+        "samples": np.concatenate([c.samples for c in cs]),
+        "vibration": np.concatenate([c.vibration for c in cs]),
+    }
     for k in vars(cs[0].truth):
         out[f"truth.{k}"] = np.concatenate([getattr(c.truth, k) for c in cs])
     sat = {s: sum(c.saturated[s] for c in cs) for s in ("accel", "gyro")}
@@ -45,8 +55,11 @@ def _together(chunks):
 def _assert_same_survey(kw, chunk_sizes):
     whole = simulate(**kw)
     n = len(whole.samples)
-    ref = {"samples": whole.samples, "vibration": whole.vibration,
-           **{f"truth.{k}": v for k, v in vars(whole.truth).items()}}  # fmt: skip
+    ref = {
+        "samples": whole.samples,
+        "vibration": whole.vibration,
+        **{f"truth.{k}": v for k, v in vars(whole.truth).items()},
+    }
     for chunk in chunk_sizes:
         chunk = n - 1 if chunk == "n-1" else chunk  # the last chunk one sample
         sim = simulate_chunks(**kw, chunk=chunk)
@@ -89,8 +102,9 @@ def test_the_chunks_together_are_the_whole_survey(kw):
 
 def test_an_imu_file_and_the_paper_route_in_chunks(box):
     _assert_same_survey(dict(gyro=box, accel=box, seed=4), [4097, 65536])
-    _assert_same_survey(dict(gyro=box, accel=box, seed=4, residuals="drawn", vibration=False),
-                        [65536])  # fmt: skip
+    _assert_same_survey(
+        dict(gyro=box, accel=box, seed=4, residuals="drawn", vibration=False), [65536]
+    )
 
 
 def test_saturation_counts_add_up_over_the_chunks():
@@ -131,8 +145,9 @@ def test_a_sensor_in_pieces_is_the_sensor_at_once(kind, name):
     for m in (sensor_model(name, kind), sensor_model(name, kind).without("resolution")):
         y, sat = m.apply(x, 500.0, seed=8, stream=1, vibration=v)
         st = m.stream(500.0, seed=8, stream=1)
-        got = np.concatenate([st(x[a:b], v[a:b])[0] for a, b in zip(cuts[:-1], cuts[1:],
-                                                                    strict=True)])  # fmt: skip
+        got = np.concatenate(
+            [st(x[a:b], v[a:b])[0] for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        )
         assert np.array_equal(got, y), m.name
         np.testing.assert_array_equal(st.saturated, sat)
 
@@ -188,8 +203,14 @@ print(json.dumps([o.tobytes().hex() for o in out]))
 def test_the_filters_in_pieces_compiled_and_by_python_alike():
     def run(pure):
         env = dict(os.environ, PYTHONPATH=str(ROOT), INSD_PURE="1" if pure else "0")
-        proc = subprocess.run([sys.executable, "-c", _PIECES], capture_output=True, text=True,
-                              env=env, cwd=ROOT, timeout=120)  # fmt: skip
+        proc = subprocess.run(
+            [sys.executable, "-c", _PIECES],
+            capture_output=True,
+            text=True,
+            env=env,
+            cwd=ROOT,
+            timeout=120,
+        )
         assert proc.returncode == 0, proc.stderr
         return json.loads(proc.stdout)
 

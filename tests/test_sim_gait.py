@@ -30,8 +30,15 @@ def test_the_foots_ideal_signals_integrate_back_to_its_truth():
 
 
 def test_a_foot_is_fast_in_its_swings_and_never_quite_still_at_its_stances():
-    run = simulate(route="walk", motion="foot", gyro="perfect", accel="perfect", seed=1,
-                   align=1.0, final_stay=1.0)  # fmt: skip
+    run = simulate(
+        route="walk",
+        motion="foot",
+        gyro="perfect",
+        accel="perfect",
+        seed=1,
+        align=1.0,
+        final_stay=1.0,
+    )
     tr = run.truth
     w = np.degrees(np.linalg.norm(tr.w_eb_b, axis=1))
     assert 450 < w.max() < 700 and np.linalg.norm(tr.a, axis=1).max() > 3.5 * 9.8
@@ -55,11 +62,11 @@ def test_on_a_walking_foot_the_smoother_is_no_worse_than_the_papers_method():
 
     out = {}
     for seed in (1, 2, 3):
-        sim = simulate(route="walk", motion="foot", gyro="mems", accel="mems", seed=seed,
-                       align=1.0)  # fmt: skip
+        sim = simulate(route="walk", motion="foot", gyro="mems", accel="mems", seed=seed, align=1.0)
         for strategy in ("stop-and-go", "smoother"):
-            cfg = NavConfig(strategy=strategy, imu=preset_spec("mems", "mems"), nhc=False,
-                            align_min=0.5)  # fmt: skip
+            cfg = NavConfig(
+                strategy=strategy, imu=preset_spec("mems", "mems"), nhc=False, align_min=0.5
+            )
             r = run_survey(sim.samples, list(sim.marks), cfg, sim.earth)
             d = np.linalg.norm((r.corrected - sim.truth.r)[:, :2], axis=1)
             out[seed, strategy] = (d[-1], d.max())

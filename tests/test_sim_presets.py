@@ -61,9 +61,11 @@ def test_standstill_white_noise_is_the_datasheet_density(preset, figure, unit):
 def _bias_spread(m, t):
     """1-sigma of what moves a t-second standstill mean off the turn-on bias: the
     white noise, the wander (from 0 at switch-on) and the random walk."""
-    return (m.noise_density / math.sqrt(t)
-            + m.bias_gm_sigma * math.sqrt(1 - math.exp(-2 * t / m.bias_gm_tau))
-            + m.bias_rw * math.sqrt(t))  # fmt: skip
+    return (
+        m.noise_density / math.sqrt(t)
+        + m.bias_gm_sigma * math.sqrt(1 - math.exp(-2 * t / m.bias_gm_tau))
+        + m.bias_rw * math.sqrt(t)
+    )
 
 
 @pytest.mark.parametrize("preset", ALL)
@@ -84,9 +86,15 @@ def test_mems_turn_on_bias_is_tens_of_mg_and_tenths_of_deg_per_s():
     assert np.all((np.abs(g) > 0.1 * DEG) & (np.abs(g) < 3.0 * DEG))  # BMI160 ±3 °/s
 
 
-@pytest.mark.parametrize("preset, full", [(mems_accel, 16 * G0), (mems_gyro, 2000 * DEG),
-                                          (tactical_accel, 10 * G0),
-                                          (tactical_gyro, 400 * DEG)])  # fmt: skip
+@pytest.mark.parametrize(
+    "preset, full",
+    [
+        (mems_accel, 16 * G0),
+        (mems_gyro, 2000 * DEG),
+        (tactical_accel, 10 * G0),
+        (tactical_gyro, 400 * DEG),
+    ],
+)
 def test_saturates_at_the_datasheet_range(preset, full):
     x = np.zeros((1000, 3))
     x[100:300, 0] = 1.5 * full
@@ -101,8 +109,9 @@ def test_saturates_at_the_datasheet_range(preset, full):
     np.testing.assert_allclose(y[420:450, 2], -full, atol=m.resolution)
 
 
-@pytest.mark.parametrize("preset, step", [(mems_accel, 32 * G0 / 65536),
-                                          (mems_gyro, 4000 * DEG / 65536)])  # fmt: skip
+@pytest.mark.parametrize(
+    "preset, step", [(mems_accel, 32 * G0 / 65536), (mems_gyro, 4000 * DEG / 65536)]
+)
 def test_mems_output_is_16_bit_counts(preset, step):
     y, _ = preset().apply(np.full((2000, 3), 0.3), RATE, seed=2)
     counts = y / step
@@ -110,10 +119,15 @@ def test_mems_output_is_16_bit_counts(preset, step):
     assert len(np.unique(counts[:, 0])) > 3  # the noise dithers over several counts
 
 
-@pytest.mark.parametrize("preset, figure, unit", [(mems_accel, 40.0, UG),
-                                                  (mems_gyro, 5.0, DEG_H),
-                                                  (tactical_accel, 50.0, UG),
-                                                  (tactical_gyro, 1.0, DEG_H)])  # fmt: skip
+@pytest.mark.parametrize(
+    "preset, figure, unit",
+    [
+        (mems_accel, 40.0, UG),
+        (mems_gyro, 5.0, DEG_H),
+        (tactical_accel, 50.0, UG),
+        (tactical_gyro, 1.0, DEG_H),
+    ],
+)
 def test_bias_instability_wanders_with_its_sigma(preset, figure, unit):
     m = preset().only("bias_gm")
     rate = 2.0  # the wander only: 300 correlation times cheaply

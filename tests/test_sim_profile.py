@@ -36,7 +36,7 @@ def test_stops_every_interval_and_stays_exactly():
 
 def test_nonstop_has_one_segment_at_cruise_speed():
     p = Profile(164.2, speed=1.4, interval=None)
-    (go, stop), = _pairs(p.marks)
+    ((go, stop),) = _pairs(p.marks)
     t = np.linspace(go, stop, 20001)
     e = p.evaluate(t)
     assert e.s_dot.max() == pytest.approx(1.4, abs=1e-12)
@@ -51,7 +51,8 @@ def test_ramps_are_smooth_and_consistent():
     e = p.evaluate(t)
     # derivatives integrate back (trapezoid): ṡ from s̈ and s from ṡ
     np.testing.assert_allclose(
-        np.concatenate([[0], np.cumsum((e.s_ddot[1:] + e.s_ddot[:-1]) / 2 * dt)]), e.s_dot,
+        np.concatenate([[0], np.cumsum((e.s_ddot[1:] + e.s_ddot[:-1]) / 2 * dt)]),
+        e.s_dot,
         atol=1e-6,
     )
     np.testing.assert_allclose(
@@ -68,8 +69,9 @@ def test_short_segments_lower_the_speed():
     e = p.evaluate(np.linspace(0, p.duration, 100001))
     assert e.s_dot.max() < 2.7
     assert np.max(np.abs(e.s_ddot)) <= 0.8 + 1e-12
-    np.testing.assert_allclose(p.evaluate([m[1] for m in p.marks if m[0] == "stop"]).s,
-                               [3.0, 6.0, 9.0], atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        p.evaluate([m[1] for m in p.marks if m[0] == "stop"]).s, [3.0, 6.0, 9.0], atol=1e-12
+    )
 
 
 def test_uniform_stops_divide_the_route_equally():

@@ -94,11 +94,15 @@ def test_load_route_by_path_and_name(tmp_path, paper):
 @pytest.mark.parametrize(
     "body, field",
     [
-        ('[[waypoint]]\nx = 0\ny = 0\nz = 0\n[[waypoint]]\nx = 1\ny = "a"\nz = 0\n',
-         r"waypoint\[1\]\.y"),
+        (
+            '[[waypoint]]\nx = 0\ny = 0\nz = 0\n[[waypoint]]\nx = 1\ny = "a"\nz = 0\n',
+            r"waypoint\[1\]\.y",
+        ),
         ("[[waypoint]]\nx = 0\ny = 0\nz = 0\n[[waypoint]]\nx = 1\nz = 0\n", r"waypoint\[1\]\.y"),
-        ("bend_radius = -1\n[[waypoint]]\nx=0\ny=0\nz=0\n[[waypoint]]\nx=1\ny=0\nz=0\n",
-         "bend_radius"),
+        (
+            "bend_radius = -1\n[[waypoint]]\nx=0\ny=0\nz=0\n[[waypoint]]\nx=1\ny=0\nz=0\n",
+            "bend_radius",
+        ),
         ("colour = 1\n", "colour"),
         ("name = 3\n", "name"),
         ("[[waypoint]]\nx = 0\ny = 0\nz = 0\n", "waypoint"),
@@ -110,7 +114,7 @@ def test_load_route_by_path_and_name(tmp_path, paper):
             "lower the radius",
         ),
     ],
-)  # fmt: skip
+)
 def test_bad_toml_names_the_field(tmp_path, body, field):
     p = tmp_path / "bad.toml"
     p.write_text(body)
@@ -121,9 +125,7 @@ def test_bad_toml_names_the_field(tmp_path, body, field):
 @settings(max_examples=40, deadline=None)
 @given(
     st_.lists(
-        st_.tuples(
-            st_.floats(20.0, 80.0), st_.floats(-2.5, 2.5), st_.floats(-0.08, 0.08)
-        ),
+        st_.tuples(st_.floats(20.0, 80.0), st_.floats(-2.5, 2.5), st_.floats(-0.08, 0.08)),
         min_size=1,
         max_size=5,
     ),
@@ -136,8 +138,13 @@ def test_random_routes_are_smooth_and_reach_their_end(legs, radius):
     for length, turn, grade in legs:
         heading += turn
         p = pts[-1]
-        pts.append(Waypoint(p.x + length * math.cos(heading), p.y + length * math.sin(heading),
-                            p.z + grade * length))  # fmt: skip
+        pts.append(
+            Waypoint(
+                p.x + length * math.cos(heading),
+                p.y + length * math.sin(heading),
+                p.z + grade * length,
+            )
+        )
     try:
         rt = Route(pts, bend_radius=radius, vertical_curve=8.0)
     except RouteError as exc:

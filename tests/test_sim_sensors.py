@@ -75,8 +75,9 @@ def test_quantisation_steps():
     np.testing.assert_array_equal(y, [[0.0, 0.5, -0.5]])
 
 
-@pytest.mark.parametrize("model, sigma", [(fog, 0.06 * DEG), (vibration_gyro, 0.1 * DEG),
-                                          (ja5v, 1e-4 * G0)])  # fmt: skip
+@pytest.mark.parametrize(
+    "model, sigma", [(fog, 0.06 * DEG), (vibration_gyro, 0.1 * DEG), (ja5v, 1e-4 * G0)]
+)
 def test_resolution_is_the_noise_sigma_in_band(model, sigma):
     m = model().only("noise", "bandwidth")
     y, _ = m.apply(np.zeros((200000, 3)), 500.0, seed=7)
@@ -99,8 +100,9 @@ def test_bandwidth_is_a_first_order_lowpass():
 
 
 def test_scale_factor_and_misalignment():
-    m = SensorModel(scale_factor=[0.01, 0.0, 0.0], misalignment=[[0, 0, 0], [0.002, 0, 0],
-                                                                   [0, 0, 0]])  # fmt: skip
+    m = SensorModel(
+        scale_factor=[0.01, 0.0, 0.0], misalignment=[[0, 0, 0], [0.002, 0, 0], [0, 0, 0]]
+    )
     y, _ = m.apply(np.array([[2.0, 0.0, 0.0]]), 500.0)
     np.testing.assert_allclose(y, [[2.02, 0.004, 0.0]], atol=1e-15)
 
@@ -135,8 +137,7 @@ def test_drawn_residuals_are_one_instrument_per_seed_within_the_bounds():
     assert np.all(np.abs(a.scale_factor) <= np.max(np.abs(base.scale_factor)))
     assert np.all(np.abs(a.misalignment) <= np.max(np.abs(base.misalignment)))
     assert np.all(np.diag(a.misalignment) == 0) and np.any(a.misalignment != 0)
-    assert np.array_equal(a.bias, base.bias) and np.array_equal(a.noise_density,
-                                                                base.noise_density)  # fmt: skip
+    assert np.array_equal(a.bias, base.bias) and np.array_equal(a.noise_density, base.noise_density)
     fixed = simulate(interval=20.0, seed=4, residuals="fixed")
     drawn = simulate(interval=20.0, seed=4, residuals="drawn")
     assert np.array_equal(fixed.accel.scale_factor, base.scale_factor)

@@ -22,8 +22,11 @@ def _deriv(C, v, r, w, f, om, g0, G):
     rows = ((c00, c01, c02), (c10, c11, c12), (c20, c21, c22))
     dC = []
     for ci in rows:
-        dC += [ci[1] * w[2] - ci[2] * w[1], ci[2] * w[0] - ci[0] * w[2],
-               ci[0] * w[1] - ci[1] * w[0]]  # fmt: skip
+        dC += [
+            ci[1] * w[2] - ci[2] * w[1],
+            ci[2] * w[0] - ci[0] * w[2],
+            ci[0] * w[1] - ci[1] * w[0],
+        ]
     for j in range(3):
         c0, c1, c2 = rows[0][j], rows[1][j], rows[2][j]
         dC[j] -= om[1] * c2 - om[2] * c1
@@ -31,10 +34,16 @@ def _deriv(C, v, r, w, f, om, g0, G):
         dC[6 + j] -= om[0] * c1 - om[1] * c0
     cor = (om[1] * v[2] - om[2] * v[1], om[2] * v[0] - om[0] * v[2], om[0] * v[1] - om[1] * v[0])
     dv = tuple(
-        ci[0] * f[0] + ci[1] * f[1] + ci[2] * f[2] - 2.0 * cor[i] + g0[i]
-        + G[i][0] * r[0] + G[i][1] * r[1] + G[i][2] * r[2]
+        ci[0] * f[0]
+        + ci[1] * f[1]
+        + ci[2] * f[2]
+        - 2.0 * cor[i]
+        + g0[i]
+        + G[i][0] * r[0]
+        + G[i][1] * r[1]
+        + G[i][2] * r[2]
         for i, ci in enumerate(rows)
-    )  # fmt: skip
+    )
     return dC, dv, v
 
 
@@ -54,18 +63,41 @@ def rk4_strapdown(t, w, f, C0, v0, r0, om, g0, G):
         k = 2 * i
         h = t[k + 2] - t[k]
         a1, b1, c1 = _deriv(C, v, r, w[k], f[k], om, g0, G)
-        a2, b2, c2 = _deriv(_step(C, h / 2, a1), _step(v, h / 2, b1), _step(r, h / 2, c1),
-                            w[k + 1], f[k + 1], om, g0, G)  # fmt: skip
-        a3, b3, c3 = _deriv(_step(C, h / 2, a2), _step(v, h / 2, b2), _step(r, h / 2, c2),
-                            w[k + 1], f[k + 1], om, g0, G)  # fmt: skip
-        a4, b4, c4 = _deriv(_step(C, h, a3), _step(v, h, b3), _step(r, h, c3), w[k + 2],
-                            f[k + 2], om, g0, G)  # fmt: skip
-        C = tuple(x + h / 6 * (p + 2 * q + 2 * s + u)
-                  for x, p, q, s, u in zip(C, a1, a2, a3, a4, strict=True))  # fmt: skip
-        v = tuple(x + h / 6 * (p + 2 * q + 2 * s + u)
-                  for x, p, q, s, u in zip(v, b1, b2, b3, b4, strict=True))  # fmt: skip
-        r = tuple(x + h / 6 * (p + 2 * q + 2 * s + u)
-                  for x, p, q, s, u in zip(r, c1, c2, c3, c4, strict=True))  # fmt: skip
+        a2, b2, c2 = _deriv(
+            _step(C, h / 2, a1),
+            _step(v, h / 2, b1),
+            _step(r, h / 2, c1),
+            w[k + 1],
+            f[k + 1],
+            om,
+            g0,
+            G,
+        )
+        a3, b3, c3 = _deriv(
+            _step(C, h / 2, a2),
+            _step(v, h / 2, b2),
+            _step(r, h / 2, c2),
+            w[k + 1],
+            f[k + 1],
+            om,
+            g0,
+            G,
+        )
+        a4, b4, c4 = _deriv(
+            _step(C, h, a3), _step(v, h, b3), _step(r, h, c3), w[k + 2], f[k + 2], om, g0, G
+        )
+        C = tuple(
+            x + h / 6 * (p + 2 * q + 2 * s + u)
+            for x, p, q, s, u in zip(C, a1, a2, a3, a4, strict=True)
+        )
+        v = tuple(
+            x + h / 6 * (p + 2 * q + 2 * s + u)
+            for x, p, q, s, u in zip(v, b1, b2, b3, b4, strict=True)
+        )
+        r = tuple(
+            x + h / 6 * (p + 2 * q + 2 * s + u)
+            for x, p, q, s, u in zip(r, c1, c2, c3, c4, strict=True)
+        )
         Cs.append(C)
         vs.append(v)
         rs.append(r)
@@ -74,9 +106,16 @@ def rk4_strapdown(t, w, f, C0, v0, r0, om, g0, G):
 
 def _integrate(truth, earth):
     return rk4_strapdown(
-        truth.t, truth.w_ib_b, truth.f_b, truth.C[0], truth.v[0], truth.r[0],
-        earth.omega, np.array([0.0, 0.0, -earth.gamma0]), earth.gradient,
-    )  # fmt: skip
+        truth.t,
+        truth.w_ib_b,
+        truth.f_b,
+        truth.C[0],
+        truth.v[0],
+        truth.r[0],
+        earth.omega,
+        np.array([0.0, 0.0, -earth.gamma0]),
+        earth.gradient,
+    )
 
 
 @pytest.mark.parametrize("interval", [None, 10.0])
@@ -104,9 +143,16 @@ def test_the_earth_rate_and_coriolis_matter():
     t = np.arange(int(prof.duration * 1000) // 2 * 2 + 1) / 1000.0
     truth = compute_truth(route, prof, earth, t)
     _, _, r = rk4_strapdown(
-        truth.t, truth.w_ib_b, truth.f_b, truth.C[0], truth.v[0], truth.r[0],
-        np.zeros(3), np.array([0.0, 0.0, -earth.gamma0]), earth.gradient,
-    )  # fmt: skip
+        truth.t,
+        truth.w_ib_b,
+        truth.f_b,
+        truth.C[0],
+        truth.v[0],
+        truth.r[0],
+        np.zeros(3),
+        np.array([0.0, 0.0, -earth.gamma0]),
+        earth.gradient,
+    )
     assert np.linalg.norm(r[-1] - truth.r[-1]) > 0.05
 
 
@@ -117,8 +163,9 @@ def test_at_rest_sensors_read_earth_rate_and_minus_gravity():
     assert rest.sum() > 4000
     C0 = tr.C[0]
     np.testing.assert_array_equal(run.samples[rest, 4:], tr.w_ib_b[rest])
-    np.testing.assert_allclose(tr.w_ib_b[rest], np.tile(C0.T @ e.omega, (rest.sum(), 1)),
-                               rtol=0, atol=1e-20)  # fmt: skip
+    np.testing.assert_allclose(
+        tr.w_ib_b[rest], np.tile(C0.T @ e.omega, (rest.sum(), 1)), rtol=0, atol=1e-20
+    )
     minus_g_body = -C0.T @ e.gravity(np.zeros(3))
     np.testing.assert_allclose(tr.f_b[rest], np.tile(minus_g_body, (rest.sum(), 1)), atol=1e-14)
     assert np.linalg.norm(tr.w_ib_b[0]) == pytest.approx(7.292115e-5, rel=1e-12)

@@ -36,8 +36,9 @@ def test_strategy_and_factory():
     assert "smoother" in [s.value for s in Strategy]
     assert NavConfig().strategy == "smoother"  # the default, everywhere
     assert isinstance(make_navigator(NavConfig(strategy="smoother")).strategy, FilterSmoother)
-    assert not isinstance(make_navigator(NavConfig(strategy="stop-and-go")).strategy,
-                          FilterSmoother)  # fmt: skip
+    assert not isinstance(
+        make_navigator(NavConfig(strategy="stop-and-go")).strategy, FilterSmoother
+    )
 
 
 def test_zaru_estimates_a_constant_gyro_bias_within_its_sigma():
@@ -59,10 +60,10 @@ def test_smoothed_segments_beat_the_paper_zupt(interval):
     ours, paper = [], []
     for seed in (1, 2, 3):
         sim = simulate(interval=interval, seed=seed)
-        ours.append(end_error(sim, run_survey(sim.samples, sim.marks, smoother_cfg(sim),
-                                              sim.earth))[0])  # fmt: skip
-        paper.append(end_error(sim, run_survey(sim.samples, sim.marks, PAPER,
-                                               sim.earth))[0])  # fmt: skip
+        ours.append(
+            end_error(sim, run_survey(sim.samples, sim.marks, smoother_cfg(sim), sim.earth))[0]
+        )
+        paper.append(end_error(sim, run_survey(sim.samples, sim.marks, PAPER, sim.earth))[0])
     assert np.median(ours) < 0.5 * np.median(paper), (ours, paper)
 
 
@@ -91,8 +92,7 @@ def test_batch_invariance():
     assert np.array_equal(whole.corrected, parts.corrected)
 
 
-def test_smoothing_beside_the_filter_gives_the_same_segments_and_raises_its_fault(
-        monkeypatch):  # fmt: skip
+def test_smoothing_beside_the_filter_gives_the_same_segments_and_raises_its_fault(monkeypatch):
     from ins.strategies import smoothing
 
     sim = simulate(interval=10.0, seed=5)
@@ -102,8 +102,9 @@ def test_smoothing_beside_the_filter_gives_the_same_segments_and_raises_its_faul
     cfg = smoother_cfg(sim)
     started = []
     start = smoothing._Smoothing.start
-    monkeypatch.setattr(smoothing._Smoothing, "start",
-                        lambda job: started.append(job) or start(job))  # fmt: skip
+    monkeypatch.setattr(
+        smoothing._Smoothing, "start", lambda job: started.append(job) or start(job)
+    )
     runs = {}
     for name, least in (("beside", 0), ("in turn", 10**12)):
         monkeypatch.setattr(smoothing, "BACKGROUND_MIN", least)
@@ -137,6 +138,7 @@ def test_known_point_closes_the_traverse():
     closed = run_survey(sim.samples, sim.marks, cfg, sim.earth, known_points=known)
     e_closed, _ = end_error(sim, closed)
     assert e_closed < 0.02 < e_free
+
     # the smoother spread the closure back: the whole route improved, not just its
     # end (one sample in the middle may not: its error need not correlate with the end's)
     def rms(r):
@@ -165,8 +167,7 @@ def test_history_kept_for_re_smoothing_is_bounded_and_changes_nothing_without_kn
     sim = simulate(interval=20.0, seed=3)
     cfg = smoother_cfg(sim)
     long_ = run_survey(sim.samples, sim.marks, cfg, sim.earth)
-    short = run_survey(sim.samples, sim.marks, cfg.replace(max_history=20.0),
-                       sim.earth)  # fmt: skip
+    short = run_survey(sim.samples, sim.marks, cfg.replace(max_history=20.0), sim.earth)
     assert np.array_equal(long_.corrected, short.corrected)
     # 20 s of 50 Hz epochs, plus one segment and stay, plus the quarter compaction slack
     kept = short.navigator.strategy.epochs.n
@@ -195,8 +196,16 @@ def test_the_along_track_scale_and_crab_of_the_accelerometers_are_estimated(term
     # the description says where the residual is (the simulator's own reports one bound
     # for every axis, and the filter would take the other columns' as dynamic noise)
     spec = imu_spec(sim.accel, sim.gyro)
-    spec = spec.model_copy(update={"accel": spec.accel.model_copy(update={
-        "scale_factor": tuple(np.abs(sf)), "misalignment": tuple(np.abs(mis).max(axis=1))})})
+    spec = spec.model_copy(
+        update={
+            "accel": spec.accel.model_copy(
+                update={
+                    "scale_factor": tuple(np.abs(sf)),
+                    "misalignment": tuple(np.abs(mis).max(axis=1)),
+                }
+            )
+        }
+    )
     for strategy in ("stop-and-go", "smoother"):
         cfg = NavConfig(strategy=strategy, imu=spec)
         r = run_survey(sim.samples, sim.marks, cfg, sim.earth)
@@ -206,4 +215,3 @@ def test_the_along_track_scale_and_crab_of_the_accelerometers_are_estimated(term
     expect = 1e-3 * (d if term == "scale" else np.array([-d[1], d[0], 0.0]))
     assert np.linalg.norm(err["stop-and-go"][:2] - expect[:2]) < 0.1 * np.linalg.norm(expect[:2])
     assert np.linalg.norm(err["smoother"][:2]) < 0.2 * np.linalg.norm(expect[:2]), err
-

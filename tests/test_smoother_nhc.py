@@ -66,9 +66,13 @@ def straight_run(seed):
     sim = simulate(route=route, interval=None, seed=seed, accel="perfect", gyro=gyro)
     # the filter knows the gyro noise; accelerometer terms stay the defaults (the
     # stationarity detector needs a nonzero noise level)
-    gyro = PAPER_IMU.gyro.model_copy(update={"noise_density": (dens, 1e-6, 1e-6),
-                                             "turn_on_bias": (1e-5,) * 3,
-                                             "bias_instability": (1e-7,) * 3})
+    gyro = PAPER_IMU.gyro.model_copy(
+        update={
+            "noise_density": (dens, 1e-6, 1e-6),
+            "turn_on_bias": (1e-5,) * 3,
+            "bias_instability": (1e-7,) * 3,
+        }
+    )
     imu = PAPER_IMU.model_copy(update={"gyro": gyro})
     lateral = {}
     for nhc in (False, True):

@@ -46,8 +46,9 @@ def test_refinement_undoes_a_persons_jitter_and_flags_a_false_mark():
     assert np.mean(err_after) < np.mean(err_before)
     # a stop pressed in the middle of a cruise: nothing at rest near it
     mid = 0.5 * (sim.marks[1][1] + sim.marks[2][1]) - 12.0
-    _, notes = refine_marks(sim.samples, [("go", sim.marks[0][1]), ("stop", mid)],
-                            NavConfig(imu=noise))
+    _, notes = refine_marks(
+        sim.samples, [("go", sim.marks[0][1]), ("stop", mid)], NavConfig(imu=noise)
+    )
     assert len(notes) == 1 and "stop mark" in notes[0]
 
 
@@ -63,11 +64,11 @@ def test_a_stop_whose_rest_settles_late_is_refined_from_the_whole_span():
     t = np.arange(n) / RATE
     scale = np.where(t < tm - 0.2, 20.0, np.where(t < tm + 4.0, np.sqrt(3.5), 1.0))
     samples = np.column_stack([t, rng.normal(0.0, 1.0, (n, 6)) * sd * scale[:, None]])
-    (kind, new), = refine_marks(samples, [("stop", tm)], cfg)[0]
+    ((kind, new),) = refine_marks(samples, [("stop", tm)], cfg)[0]
     assert kind == "stop" and tm + 3.9 < new < tm + 4.1, new
     stat = stationary_stat(samples, cfg)
-    settled = stat[int((tm + 4.1) * RATE):int((tm + 6.0) * RATE)]
-    between = stat[int((tm + 0.1) * RATE):int((tm + 3.9) * RATE)]
+    settled = stat[int((tm + 4.1) * RATE) : int((tm + 6.0) * RATE)]
+    between = stat[int((tm + 0.1) * RATE) : int((tm + 3.9) * RATE)]
     low = 0.4 * cfg.detector_threshold
     assert (settled < low).mean() > 0.99 and (between >= low).all()
     assert (between < cfg.detector_threshold).mean() > 0.99
@@ -91,8 +92,10 @@ def test_the_window_statistic_is_its_formula_and_a_bad_sample_spoils_only_its_wi
     x[200, 4] = np.nan
     samples = np.column_stack([np.arange(300) / RATE, x])
     win, sa, sg = 25, 1e-3, 1e-3
-    noise = ImuSpec(accel=SensorSpec(noise_density=sa / np.sqrt(np.pi * 50.0), bandwidth=50.0),
-                    gyro=SensorSpec(noise_density=sg / np.sqrt(np.pi * 20.0), bandwidth=20.0))
+    noise = ImuSpec(
+        accel=SensorSpec(noise_density=sa / np.sqrt(np.pi * 50.0), bandwidth=50.0),
+        gyro=SensorSpec(noise_density=sg / np.sqrt(np.pi * 20.0), bandwidth=20.0),
+    )
     assert np.allclose(noise.sample_sigma(RATE), (sa, sg))
     st = stationary_stat(samples, NavConfig(imu=noise, detector_window=win / RATE))
     # the formula, in numpy: per channel the squared deviations from the window mean,
@@ -103,7 +106,7 @@ def test_the_window_statistic_is_its_formula_and_a_bad_sample_spoils_only_its_wi
         dev = ((w - w.mean(axis=0)) ** 2).sum(axis=0)
         ref[i] = (dev[:3].sum() / sa**2 + dev[3:].sum() / sg**2) / (win - 1)
     spoiled = (np.arange(300) >= 200) & (np.arange(300) < 200 + win)
-    assert np.isinf(st[:win - 1]).all() and np.isinf(st[spoiled]).all()
+    assert np.isinf(st[: win - 1]).all() and np.isinf(st[spoiled]).all()
     ok = np.isfinite(ref)
     assert ok.sum() == 300 - (win - 1) - win and np.isfinite(st[ok]).all()
     np.testing.assert_allclose(st[ok], ref[ok], rtol=1e-9)

@@ -60,8 +60,12 @@ def test_read_proc_sees_a_thread_and_a_file_come():
 @pytest.mark.timeout(120)
 def test_a_short_soak_of_the_daemon_reports_json():
     """The real thing, briefly: ``insd bench soak --hours 0.003 --json`` (~11 s)."""
-    out = subprocess.run([sys.executable, "-m", "daq.cli", "bench", "soak", "--hours", "0.003",
-                          "--json"], capture_output=True, text=True, timeout=110)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "daq.cli", "bench", "soak", "--hours", "0.003", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=110,
+    )
     assert out.returncode == 0, out.stderr
     r = json.loads(out.stdout)
     assert r["exit_code"] == 0 and r["samples"] >= 10 and 9.0 < r["seconds"] < 12.0
@@ -72,8 +76,12 @@ def test_a_short_soak_of_the_daemon_reports_json():
 
 
 def test_a_soak_of_no_time_is_refused():
-    out = subprocess.run([sys.executable, "-m", "daq.cli", "bench", "soak", "--hours", "0"],
-                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "daq.cli", "bench", "soak", "--hours", "0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 1 and "hours must be more than 0" in out.stderr
 
 
@@ -82,9 +90,18 @@ def test_the_table_shows_start_end_and_drift_per_hour():
 
     s = [ProcSample(60.0 * i, 0.6 * i, 100.0 + 0.1 * i, 26, 7) for i in range(61)]
     d = summarize(s, window=5)
-    r = {"seconds": 3600.0, "samples": 61, "interval_s": 60.0, "window_samples": 5,
-         **{k: v.as_dict() for k, v in d.items()}, "pos_messages": 180000, "pos_missed": 0,
-         "surveys": 12, "frames_lost": 0, "exit_code": 0}  # fmt: skip
+    r = {
+        "seconds": 3600.0,
+        "samples": 61,
+        "interval_s": 60.0,
+        "window_samples": 5,
+        **{k: v.as_dict() for k, v in d.items()},
+        "pos_messages": 180000,
+        "pos_missed": 0,
+        "surveys": 12,
+        "frames_lost": 0,
+        "exit_code": 0,
+    }
     lines = table(r).splitlines()
     rss = next(ln for ln in lines if ln.strip().startswith("RSS MB")).split()
     assert rss[2:] == ["100.2", "105.8", "+5.60", "+6.00", "+6.00"]

@@ -103,7 +103,8 @@ def test_the_turn_statistic_is_its_formula():
         ring[i % DET_MAX] = x[i, 1:7]
     mean = x[400 - win : 400, 4:7].mean(axis=0)
     assert window_turn(ring, 400, win, ref, var_m) == pytest.approx(
-        (((mean - ref) ** 2) / var_m).sum(), rel=1e-9)  # fmt: skip
+        (((mean - ref) ** 2) / var_m).sum(), rel=1e-9
+    )
 
 
 def test_history_is_the_windows_of_the_samples_to_come():

@@ -24,10 +24,15 @@ def leg(earth, yaw, s0, length=100.0):
 def turned_at_stop(earth, stay_before=1.0, stay_after=3.0):
     """Align 5 s, 100 m north, stop; turned a quarter by hand in place over 2 s; 100 m
     along the new heading. Returns samples and the stop-and-go marks."""
-    blocks = [motion.rest(5.0, earth), leg(earth, 0.0, 0.0),
-              motion.rest(stay_before, earth), motion.spin(2.0, math.pi / 2, earth),
-              motion.rest(stay_after, earth, yaw=math.pi / 2), leg(earth, math.pi / 2, 0.0),
-              motion.rest(2.0, earth, yaw=math.pi / 2)]  # fmt: skip
+    blocks = [
+        motion.rest(5.0, earth),
+        leg(earth, 0.0, 0.0),
+        motion.rest(stay_before, earth),
+        motion.spin(2.0, math.pi / 2, earth),
+        motion.rest(stay_after, earth, yaw=math.pi / 2),
+        leg(earth, math.pi / 2, 0.0),
+        motion.rest(2.0, earth, yaw=math.pi / 2),
+    ]
     samples = motion.chain(*blocks)
     n = np.cumsum([b.shape[0] for b in blocks])
     t = samples[:, 0]
@@ -78,9 +83,13 @@ def test_without_the_turn_test_the_filter_holds_the_attitude_through_the_turn():
 def biased_stop_and_go(earth, stay):
     """Align 5 s, 100 m north, a stay of ``stay`` s, 100 m more; the FOG biases of
     the paper on the gyros, a z accelerometer bias."""
-    blocks = [motion.rest(5.0, earth), leg(earth, 0.0, 0.0),
-              motion.rest(stay, earth, at=(100.0, 0, 0)), leg(earth, 0.0, 100.0),
-              motion.rest(2.0, earth, at=(200.0, 0, 0))]  # fmt: skip
+    blocks = [
+        motion.rest(5.0, earth),
+        leg(earth, 0.0, 0.0),
+        motion.rest(stay, earth, at=(100.0, 0, 0)),
+        leg(earth, 0.0, 100.0),
+        motion.rest(2.0, earth, at=(200.0, 0, 0)),
+    ]
     samples = motion.chain(*blocks)
     samples[:, 3] += -0.002
     samples[:, 4:7] += np.radians([0.053, 0.018, 0.004])
@@ -99,8 +108,10 @@ def test_a_short_stay_keeps_the_previous_biases_and_says_so():
     # the stay's 0.3 s less the detector's first window after the stop's motion
     msgs = [p for p in nav.problems if p.startswith(f"stop at t={t_stop:.3f} s: ")]
     assert len(msgs) == 1
-    assert msgs[0].endswith(f"still before the go at t={t_go:.3f} s, under bias_window_min "
-                            "(0.5 s): the previous biases kept")  # fmt: skip
+    assert msgs[0].endswith(
+        f"still before the go at t={t_go:.3f} s, under bias_window_min "
+        "(0.5 s): the previous biases kept"
+    )
     # the alignment's biases, carried on: the gyro biases as estimated there
     assert nav.bias[BG] == pytest.approx(np.radians([0.053, 0.018, 0.004]), abs=1e-9)
 

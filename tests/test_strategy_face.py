@@ -24,8 +24,11 @@ def test_no_strategy_reaches_a_private_member_of_the_navigator():
     bad = []
     for path in sorted((ROOT / "ins" / "strategies").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
-            if (isinstance(node, ast.Attribute) and node.attr.startswith("_")
-                    and not node.attr.startswith("__")):  # fmt: skip
+            if (
+                isinstance(node, ast.Attribute)
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
                 owner = ast.unparse(node.value)
                 if owner == "nav" or owner.endswith(".nav"):
                     bad.append(f"{path.name}:{node.lineno}: {owner}.{node.attr}")
@@ -55,8 +58,9 @@ class Holding(Strategy):
         self.nav.state[V] = 0.0
 
     def run(self, rows) -> None:
-        self.seen.append((rows.i, rows.j, rows.after, rows.samples.copy(), rows.t.copy(),
-                          rows.batch))  # fmt: skip
+        self.seen.append(
+            (rows.i, rows.j, rows.after, rows.samples.copy(), rows.t.copy(), rows.batch)
+        )
         if self.nav.phase == Phase.MOVING:
             self.nav.integrate(rows)
         else:

@@ -20,8 +20,21 @@ INTERVALS = (10.0, 50.0)
 def study(tmp_path_factory):
     """One small `insd experiment paper` through the CLI (both cores)."""
     out = tmp_path_factory.mktemp("study")
-    argv = ["experiment", "paper", "--out", str(out), "--seeds", "2", "--jobs", "2",
-            "--intervals", "10,50", "--mark-errors", "0,-0.5,0.5", "--quiet"]  # fmt: skip
+    argv = [
+        "experiment",
+        "paper",
+        "--out",
+        str(out),
+        "--seeds",
+        "2",
+        "--jobs",
+        "2",
+        "--intervals",
+        "10,50",
+        "--mark-errors",
+        "0,-0.5,0.5",
+        "--quiet",
+    ]
     assert main(argv) == 0
     with open(out / "results.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -32,13 +45,23 @@ def _stats(rows):
     res = []
     for r in rows:
         c = cf.RunConfig(
-            strategy=r["strategy"], speed=float(r["speed"]),
-            interval=float(r["interval"]) if r["interval"] else None, gyro=r["gyro"],
-            accel=r["accel"], bias_correction=r["bias_correction"] == "True",
-            gravity=r["gravity"], mark_error=float(r["mark_error"]),
-        )  # fmt: skip
-        res.append({"config": c, "eps_h": float(r["eps_h"]), "eps_v": float(r["eps_v"]),
-                    "max_h": float(r["max_h"])})  # fmt: skip
+            strategy=r["strategy"],
+            speed=float(r["speed"]),
+            interval=float(r["interval"]) if r["interval"] else None,
+            gyro=r["gyro"],
+            accel=r["accel"],
+            bias_correction=r["bias_correction"] == "True",
+            gravity=r["gravity"],
+            mark_error=float(r["mark_error"]),
+        )
+        res.append(
+            {
+                "config": c,
+                "eps_h": float(r["eps_h"]),
+                "eps_v": float(r["eps_v"]),
+                "max_h": float(r["max_h"]),
+            }
+        )
     return Stats(res)
 
 
@@ -55,9 +78,13 @@ def test_outputs_have_the_expected_shape(study):
         assert f"({k})" in text
     assert "supported" in text and "90th percentile" in text
     assert "ja5v()" in text and "Assumptions" in text  # sensor models and assumptions
-    for png in ("fig5_plan_nonstop_speeds.png", "fig6_eps_h_vs_speed.png",
-                "fig7_plan_stopgo_vs_nonstop.png", "fig9_bias_budget.png",
-                "fig10_bias_correction.png"):  # fmt: skip
+    for png in (
+        "fig5_plan_nonstop_speeds.png",
+        "fig6_eps_h_vs_speed.png",
+        "fig7_plan_stopgo_vs_nonstop.png",
+        "fig9_bias_budget.png",
+        "fig10_bias_correction.png",
+    ):
         assert (out / png).stat().st_size > 10_000
 
 

@@ -38,10 +38,15 @@ def survey_from(board, start, state, strategy, until=60.0):
     blk = board.block()
     blk = blk[(blk.counter >= start * RATE) & (blk.counter < until * RATE)]
     out = {"pos": [], "event": [], "seg": []}
-    p = Pipeline(NavConfig(strategy=strategy), board.cal, "s",
-                 lambda t, m: out[t].append(json.loads(m.to_json())),
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0}, rate_hz=RATE,
-                 button=DinButton(ButtonConfig(), state))  # fmt: skip
+    p = Pipeline(
+        NavConfig(strategy=strategy),
+        board.cal,
+        "s",
+        lambda t, m: out[t].append(json.loads(m.to_json())),
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        rate_hz=RATE,
+        button=DinButton(ButtonConfig(), state),
+    )
     for i in range(0, len(blk), 20):
         p.feed(blk[i : i + 20])
     return out
@@ -49,8 +54,13 @@ def survey_from(board, start, state, strategy, until=60.0):
 
 def wrong(board, pos):
     """Valid positions in a phase the trailer was not in (aligning counts as at rest)."""
-    return [m for m in pos if m["valid"] and not near_a_mark(board.marks, m["t"])
-            and (m["phase"] == "moving") != (truth_phase(board.marks, m["t"]) == "moving")]
+    return [
+        m
+        for m in pos
+        if m["valid"]
+        and not near_a_mark(board.marks, m["t"])
+        and (m["phase"] == "moving") != (truth_phase(board.marks, m["t"]) == "moving")
+    ]
 
 
 def valid_before(pos, t):
@@ -60,12 +70,14 @@ def valid_before(pos, t):
 
 
 @pytest.mark.parametrize("strategy", ["smoother", "stop-and-go"])
-def test_a_survey_begun_on_the_move_keeps_the_toggle_and_aligns_at_the_next_stop(
-        board, strategy):  # fmt: skip
+def test_a_survey_begun_on_the_move_keeps_the_toggle_and_aligns_at_the_next_stop(board, strategy):
     t_go, t_stop, t_go2, t_stop2 = (board.marks[k][1] for k in range(4))
     out = survey_from(board, t_go + 2.0, {"stopped": False, "din": 0}, strategy)
-    marks = [(e["kind"], e["t"], e["detail"]) for e in out["event"]
-             if e["kind"] in ("stop", "go") and e["accepted"]]  # fmt: skip
+    marks = [
+        (e["kind"], e["t"], e["detail"])
+        for e in out["event"]
+        if e["kind"] in ("stop", "go") and e["accepted"]
+    ]
     rejected = [e for e in out["event"] if e["kind"] in ("stop", "go") and not e["accepted"]]
     assert not rejected, rejected
     # the board's presses mean what the crew meant: the first a stop (the standstill
@@ -142,19 +154,28 @@ def test_a_gap_while_aligning_on_the_move(board, lost):
     hole = (t_stop - 0.3, t_stop + 0.7) if lost else (t_go + 4.0, t_go + 4.5)
     keep &= ~((blk.counter >= hole[0] * RATE) & (blk.counter < hole[1] * RATE))
     out = {"pos": [], "event": [], "seg": []}
-    p = Pipeline(NavConfig(strategy="smoother"), board.cal, "s",
-                 lambda t, m: out[t].append(json.loads(m.to_json())),
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0}, rate_hz=RATE,
-                 button=DinButton(ButtonConfig(), {"stopped": False, "din": 0}))  # fmt: skip
+    p = Pipeline(
+        NavConfig(strategy="smoother"),
+        board.cal,
+        "s",
+        lambda t, m: out[t].append(json.loads(m.to_json())),
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        rate_hz=RATE,
+        button=DinButton(ButtonConfig(), {"stopped": False, "din": 0}),
+    )
     blk = blk[keep]
     for i in range(0, len(blk), 20):
         p.feed(blk[i : i + 20])
-    marks = [(e["kind"], e["source"]) for e in out["event"]
-             if e["kind"] in ("stop", "go") and e["accepted"]]  # fmt: skip
+    marks = [
+        (e["kind"], e["source"])
+        for e in out["event"]
+        if e["kind"] in ("stop", "go") and e["accepted"]
+    ]
     first = ("stop", "detector") if lost else ("stop", "din")
     assert marks[:3] == [first, ("go", "din"), ("stop", "din")], marks
-    assert not [e for e in out["event"] if e["kind"] == "problem"
-                and e["detail"].startswith("alignment")]  # fmt: skip
+    assert not [
+        e for e in out["event"] if e["kind"] == "problem" and e["detail"].startswith("alignment")
+    ]
     assert not wrong(board, out["pos"])
     # invalid from the gap to the stop after the phase was found right (the go's rolling),
     # valid once that stop's segment is out (the smoother's settle, 1 s)

@@ -30,8 +30,7 @@ def _jittered(sim):
     """Presses a few tenths of a second inside the motion: gos late, stops early (what
     the smoother's refinement moves)."""
     rng = np.random.default_rng(1)
-    return [(k, float(t + (1 if k == "go" else -1) * rng.uniform(0.2, 0.5)))
-            for k, t in sim.marks]  # fmt: skip
+    return [(k, float(t + (1 if k == "go" else -1) * rng.uniform(0.2, 0.5))) for k, t in sim.marks]
 
 
 @pytest.mark.parametrize("strategy", ["smoother"])
@@ -51,8 +50,10 @@ def test_any_chunking_gives_the_whole_survey(sim, strategy):
         # each chunk brings the marks that fall in it, as a file read block by block
         chunk_marks = [m for m in marks if sim.t[a] - 1e-9 <= m[1] < (sim.t[b] if b < n else 1e9)]
         given += len(chunk_marks)
-        steps += [(s.start, s.states.copy() if s.states else None, s.segments)
-                  for s in stream.feed(sim.samples[a:b], chunk_marks)]
+        steps += [
+            (s.start, s.states.copy() if s.states else None, s.segments)
+            for s in stream.feed(sim.samples[a:b], chunk_marks)
+        ]
     steps += [(s.start, s.states, s.segments) for s in stream.close()]
     assert given == len(marks)
     for start, st, segs in steps:
@@ -68,8 +69,9 @@ def test_any_chunking_gives_the_whole_survey(sim, strategy):
         if f == "quat":
             a, b = a[moving:], b[moving:]
         assert a.tobytes() == b.tobytes(), f
-    assert [(s.index, s.pos.tobytes()) for s in segments] == \
-        [(s.index, s.pos.tobytes()) for s in whole.segments]  # fmt: skip
+    assert [(s.index, s.pos.tobytes()) for s in segments] == [
+        (s.index, s.pos.tobytes()) for s in whole.segments
+    ]
     assert stream.marks == whole.marks and stream.problems == whole.problems
     if strategy == "smoother":
         assert stream.marks != marks  # refined: the test is not of marks left alone
@@ -111,8 +113,7 @@ def test_a_file_navigated_as_read_gives_the_same_figures_for_any_chunk(sim, tmp_
     from daq.post.trajectory import TrackFileSink
     from daq.record.tables import write_table
 
-    cols = {c: sim.samples[:, i] for i, c in enumerate(("t", "ax", "ay", "az", "gx", "gy",
-                                                        "gz"))}  # fmt: skip
+    cols = {c: sim.samples[:, i] for i, c in enumerate(("t", "ax", "ay", "az", "gx", "gy", "gz"))}
     mark = np.full(len(sim.t), "", dtype=object)
     for kind, t in _jittered(sim):
         mark[int(np.searchsorted(sim.t, t))] = kind
@@ -124,8 +125,9 @@ def test_a_file_navigated_as_read_gives_the_same_figures_for_any_chunk(sim, tmp_
     for name, rows in (("s.csv", 997), ("s.csv", 1 << 16), ("s.parquet", 1 << 16)):
         path = tmp_path / f"out{rows}.csv"
         with TrackWriter("csv", path) as w:
-            out, reader = navigate_file(tmp_path / name, NavConfig(), rows=rows,
-                                        sinks=[TrackFileSink(w)])  # fmt: skip
+            out, reader = navigate_file(
+                tmp_path / name, NavConfig(), rows=rows, sinks=[TrackFileSink(w)]
+            )
         outs.append((out, path.read_bytes()))
     # the figures whatever the chunks; the trajectory whatever the file's format (its
     # alignment's attitude depends on the chunks, as the navigator's does)
@@ -136,9 +138,10 @@ def test_a_file_navigated_as_read_gives_the_same_figures_for_any_chunk(sim, tmp_
     assert 0 < out["eps_h"] < 1.0 and out["max_h"] >= out["eps_h"]
 
 
-@pytest.mark.parametrize("strategy, mark_error, auto", [("smoother", 0.0, False),
-                                                        ("stop-and-go", 0.3, False),
-                                                        ("smoother", 0.0, True)])
+@pytest.mark.parametrize(
+    "strategy, mark_error, auto",
+    [("smoother", 0.0, False), ("stop-and-go", 0.3, False), ("smoother", 0.0, True)],
+)
 def test_a_simulation_streamed_is_the_simulation_whole(tmp_path, strategy, mark_error, auto):
     # insd simulate makes, navigates and writes a survey chunk by chunk; the studies
     # take it whole: the same figures and the same file, to the bit
@@ -150,8 +153,9 @@ def test_a_simulation_streamed_is_the_simulation_whole(tmp_path, strategy, mark_
     nav, sc = NavConfig(strategy=strategy), Scenario(seed=4, interval=20.0)
     sim, marks, result = simulate_survey(nav, sc, mark_error=mark_error, auto_marks=auto)
     write_csv(tmp_path / "whole.csv", sim, marks, result)
-    _, _, figures = stream_survey(nav, sc, mark_error=mark_error, auto_marks=auto,
-                                  out=tmp_path / "streamed.csv")  # fmt: skip
+    _, _, figures = stream_survey(
+        nav, sc, mark_error=mark_error, auto_marks=auto, out=tmp_path / "streamed.csv"
+    )
     assert json.dumps(figures) == json.dumps(summary(sim, marks, result))
     assert (tmp_path / "streamed.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
     assert figures["samples"] == len(sim.t) > 1 << 16  # more than one chunk

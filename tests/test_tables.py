@@ -40,8 +40,10 @@ def test_a_written_table_reads_back_to_the_same_bits(read, tmp_path, suffix):
     t = read(path)
     want = np.column_stack([cols[c] for c in tables.SAMPLE_COLUMNS])
     assert t.samples.tobytes() == want.tobytes()
-    assert t.truth.tobytes() == np.column_stack([cols["x_true"], cols["y_true"],
-                                                 cols["z_true"]]).tobytes()  # fmt: skip
+    assert (
+        t.truth.tobytes()
+        == np.column_stack([cols["x_true"], cols["y_true"], cols["z_true"]]).tobytes()
+    )
     assert t.marks == [("go", cols["t"][20]), ("stop", cols["t"][150])]
     assert t.notes == []
 
@@ -60,9 +62,11 @@ def test_truth_not_wanted_is_left_unread(table_reader, tmp_path, suffix):
 
 
 def test_both_readers_agree_on_nan_empty_cells_bom_and_points(tmp_path, monkeypatch):
-    text = ("\ufeff t , ax,ay,az,gx,gy,gz,mark,point\n"
-            "0,1,2,3,4,5,6,,\n0.002,nan,2,3,4,5,6, GO ,\n0.004,,2,3,4,inf,6,stop,P1\n"
-            "0.006,1e400,-0,3,4,5,6,,\n")  # fmt: skip
+    text = (
+        "\ufeff t , ax,ay,az,gx,gy,gz,mark,point\n"
+        "0,1,2,3,4,5,6,,\n0.002,nan,2,3,4,5,6, GO ,\n0.004,,2,3,4,inf,6,stop,P1\n"
+        "0.006,1e400,-0,3,4,5,6,,\n"
+    )
     path = tmp_path / "s.csv"
     path.write_text(text, encoding="utf-8")
     fast = read_samples(path)
@@ -75,15 +79,23 @@ def test_both_readers_agree_on_nan_empty_cells_bom_and_points(tmp_path, monkeypa
     assert fast.samples[3, 1] == np.inf
 
 
-@pytest.mark.parametrize("text, message", [
-    (f"{HEADER}\n0,1,2,3,4,5,6\n0.02,1,2,x3,4,5,6\n", "line 3: column 'az': 'x3' is not a number"),
-    (f"{HEADER}\n0,1,2,3,4,5,6\n0.02,1,2\n", "line 3: 3 fields, the header has 7"),
-    (f"{HEADER},mark\n0,1,2,3,4,5,6,\n0.02,1,2,3,4,5,6,halt\n",
-     "line 3: column 'mark': 'halt' is not 'stop' or 'go'"),
-    ("t,ax,ay,gx,gy,gz\n0,1,2,4,5,6\n", r"line 1: missing column\(s\) az"),
-    ("", "empty file, expected a header line"),
-    (f"{HEADER}\n", "no data rows"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            f"{HEADER}\n0,1,2,3,4,5,6\n0.02,1,2,x3,4,5,6\n",
+            "line 3: column 'az': 'x3' is not a number",
+        ),
+        (f"{HEADER}\n0,1,2,3,4,5,6\n0.02,1,2\n", "line 3: 3 fields, the header has 7"),
+        (
+            f"{HEADER},mark\n0,1,2,3,4,5,6,\n0.02,1,2,3,4,5,6,halt\n",
+            "line 3: column 'mark': 'halt' is not 'stop' or 'go'",
+        ),
+        ("t,ax,ay,gx,gy,gz\n0,1,2,4,5,6\n", r"line 1: missing column\(s\) az"),
+        ("", "empty file, expected a header line"),
+        (f"{HEADER}\n", "no data rows"),
+    ],
+)
 def test_faults_are_named_by_line_and_column(read, tmp_path, text, message):
     path = tmp_path / "s.csv"
     path.write_text(text)
@@ -135,8 +147,20 @@ def test_replay_reads_parquet_as_it_reads_csv(tmp_path, capsys):
     write_csv(tmp_path / "s.parquet", sim, marks, result)
     out = {}
     for name in ("s.csv", "s.parquet"):
-        assert main(["replay", str(tmp_path / name), "--strategy", "stop-and-go",
-                     "--json", "--out", str(tmp_path / f"{name}.arrow")]) == 0  # fmt: skip
+        assert (
+            main(
+                [
+                    "replay",
+                    str(tmp_path / name),
+                    "--strategy",
+                    "stop-and-go",
+                    "--json",
+                    "--out",
+                    str(tmp_path / f"{name}.arrow"),
+                ]
+            )
+            == 0
+        )
         out[name] = capsys.readouterr().out
     assert out["s.csv"] == out["s.parquet"]
     a = feather.read_table(tmp_path / "s.csv.arrow")  # the export's columns
@@ -163,15 +187,17 @@ def test_blocks_of_the_streamed_reader_keep_line_numbers(tmp_path, monkeypatch):
     want = np.column_stack([cols[c] for c in tables.SAMPLE_COLUMNS])
     assert t.samples.tobytes() == want.tobytes() and len(t.marks) == 2
     lines = path.read_text().splitlines()
-    lines[180] = lines[180].replace(",stop,", ",halt,", 1) if ",stop," in lines[180] else \
-        ",".join(lines[180].split(",")[:7] + ["halt"] + lines[180].split(",")[8:])  # fmt: skip
+    lines[180] = (
+        lines[180].replace(",stop,", ",halt,", 1)
+        if ",stop," in lines[180]
+        else ",".join(lines[180].split(",")[:7] + ["halt"] + lines[180].split(",")[8:])
+    )
     path.write_text("\n".join(lines) + "\n")
     with pytest.raises(TableError, match="line 181: column 'mark': 'halt'"):
         read_samples(path)
 
 
-def test_chunks_of_the_reader_join_to_the_whole_with_the_clock_across_them(tmp_path,
-                                                                          monkeypatch):  # fmt: skip
+def test_chunks_of_the_reader_join_to_the_whole_with_the_clock_across_them(tmp_path, monkeypatch):
     monkeypatch.setattr(tables, "_BLOCK", 512)
     cols = _random_columns(400)
     cols["t"] = np.r_[0:130, 115:385] / 500.0  # the clock steps back across a chunk's edge
@@ -202,8 +228,9 @@ def test_a_fault_arrow_meets_late_in_the_file_is_read_on_line_by_line(tmp_path, 
     lines[250] = ",".join(f)
     path.write_text("\n".join(lines) + "\n")
     skips, exact = [], tables._exact_parts
-    monkeypatch.setattr(tables, "_exact_parts",
-                        lambda p, skip, *a: skips.append(skip) or exact(p, skip, *a))
+    monkeypatch.setattr(
+        tables, "_exact_parts", lambda p, skip, *a: skips.append(skip) or exact(p, skip, *a)
+    )
     reader = tables.SampleReader(path, rows=40)
     samples = np.concatenate([p.samples for p in reader])
     assert 0 < skips[0] <= 249  # Arrow's blocks before the fault were kept
@@ -282,13 +309,17 @@ def test_read_ahead_hands_out_in_order_raises_in_place_and_stops_with_its_consum
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 @pytest.mark.parametrize("name", ["marks", "Mark", "x_truth"])
 def test_a_misnamed_column_insd_reads_is_an_error_naming_the_one_it_expected(
-        tmp_path, suffix, name, capsys):  # fmt: skip
+    tmp_path, suffix, name, capsys
+):
     cols = _random_columns()
     cols[name] = cols.pop("mark" if name != "x_truth" else "x_true")
     path = tmp_path / f"s{suffix}"
     write_table(path, cols)
-    with pytest.raises(TableError, match=rf"column '{name}' is not one insd reads: did you "
-                       rf"mean '{'x_true' if name == 'x_truth' else 'mark'}'\?"):  # fmt: skip
+    with pytest.raises(
+        TableError,
+        match=rf"column '{name}' is not one insd reads: did you "
+        rf"mean '{'x_true' if name == 'x_truth' else 'mark'}'\?",
+    ):
         read_samples(path)
     assert main(["replay", str(path)]) == 2  # never "0 segments" and exit 0
     assert "did you mean" in capsys.readouterr().err

@@ -48,9 +48,15 @@ def test_the_streamed_trajectory_is_the_batch_stitch_with_a_known_point():
     board = FakeBoard.from_sim(scenario=Scenario(interval=10.0, seed=5))
     blk = board.block()
     builder, batch = TrackBuilder(), Everything()
-    p = Pipeline(NavConfig(strategy="smoother"), board.cal, "t", lambda *a: None,
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0},
-                 button=DinButton(ButtonConfig(source="din")), observers=[builder, batch])
+    p = Pipeline(
+        NavConfig(strategy="smoother"),
+        board.cal,
+        "t",
+        lambda *a: None,
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        button=DinButton(ButtonConfig(source="din")),
+        observers=[builder, batch],
+    )
     stop3 = board.mark_index[5]  # the third stop
     for i in range(0, stop3 + 500, 7):  # odd reads, as live
         p.feed(blk[i : min(i + 7, stop3 + 500)])
@@ -76,9 +82,15 @@ def test_stays_are_held_and_the_rate_keeps_the_first_sample_of_each_tick():
     board = FakeBoard.from_sim(scenario=Scenario(interval=10.0, seed=5))
     blk = board.block()[:30001]
     full, thin, batch = TrackBuilder(), TrackBuilder(rate_hz=10), Everything()
-    p = Pipeline(NavConfig(strategy="stop-and-go"), board.cal, "t", lambda *a: None,
-                 {"pos": 0, "seg": 0, "event": 0, "status": 0},
-                 button=DinButton(ButtonConfig(source="din")), observers=[full, thin, batch])
+    p = Pipeline(
+        NavConfig(strategy="stop-and-go"),
+        board.cal,
+        "t",
+        lambda *a: None,
+        {"pos": 0, "seg": 0, "event": 0, "status": 0},
+        button=DinButton(ButtonConfig(source="din")),
+        observers=[full, thin, batch],
+    )
     for i in range(0, len(blk), 33):
         p.feed(blk[i : i + 33])
     a, b = full.track(), thin.track()
@@ -109,9 +121,13 @@ def recording(tmp_path_factory):
         f'[nmea]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
         "[web]\nenabled = false\n"
     )
-    subprocess.run([sys.executable, "-m", "daq.cli", "run", "--config", str(cfg),
-                    "--no-status-line"], cwd=ROOT, check=True, timeout=300,
-                   capture_output=True)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
+        cwd=ROOT,
+        check=True,
+        timeout=300,
+        capture_output=True,
+    )
     (survey,) = (d.parent for d in (tmp / "rec").glob("*/stream.rec"))
     return survey
 
@@ -148,8 +164,10 @@ def test_a_recording_and_a_csv_give_the_same_columns(recording, tmp_path):
     assert main(["replay", str(recording), "--out", str(tmp_path / "r.csv")]) == 0
     assert main(["simulate", "--seed", "3", "--out", str(tmp_path / "s.csv")]) == 0
     assert main(["replay", str(tmp_path / "s.csv"), "--out", str(tmp_path / "p.csv")]) == 0
-    assert main(["export", str(tmp_path / "s.csv"), "--out", str(tmp_path / "e.csv"),
-                 "--rate", "0"]) == 0  # fmt: skip
+    assert (
+        main(["export", str(tmp_path / "s.csv"), "--out", str(tmp_path / "e.csv"), "--rate", "0"])
+        == 0
+    )
     names = [c[0] for c in CSV_COLUMNS]
     for f in ("r.csv", "p.csv", "e.csv"):
         assert (tmp_path / f).read_text().split("\n", 1)[0].split(",") == names, f
@@ -186,16 +204,20 @@ def test_export_refuses_what_cannot_be_right(recording, tmp_path, capsys, argv, 
 
 
 def test_export_of_a_recording_with_navigation_flags_navigates_it_as_replay(
-        recording, tmp_path, capsys):  # fmt: skip
+    recording, tmp_path, capsys
+):
     flags = ["--strategy", "stop-and-go", "--no-nhc"]
     assert main(["replay", str(recording), "--out", str(tmp_path / "r.csv"), *flags]) == 0
-    assert main(["export", str(recording), "--out", str(tmp_path / "e.csv"), "--rate", "0",
-                 *flags]) == 0  # fmt: skip
+    assert (
+        main(["export", str(recording), "--out", str(tmp_path / "e.csv"), "--rate", "0", *flags])
+        == 0
+    )
     err = capsys.readouterr().err
-    assert ("insd export: navigating with nhc, strategy over the recording's config: the "
-            "positions are not the live ones") in err  # fmt: skip
-    assert main(["export", str(recording), "--out", str(tmp_path / "live.csv"), "--rate",
-                 "0"]) == 0  # fmt: skip
+    assert (
+        "insd export: navigating with nhc, strategy over the recording's config: the "
+        "positions are not the live ones"
+    ) in err
+    assert main(["export", str(recording), "--out", str(tmp_path / "live.csv"), "--rate", "0"]) == 0
     again = (tmp_path / "e.csv").read_bytes()
     assert again == (tmp_path / "r.csv").read_bytes()
     assert again != (tmp_path / "live.csv").read_bytes()
@@ -213,8 +235,23 @@ def test_export_of_a_csv_without_an_origin_says_how_to_place_it(tmp_path, capsys
     capsys.readouterr()
     assert main(["export", str(tmp_path / "s.csv"), "--out", str(tmp_path / "s.gpx")]) == 2
     assert "--latitude and --longitude" in capsys.readouterr().err
-    assert main(["export", str(tmp_path / "s.csv"), "--out", str(tmp_path / "s.gpx"),
-                 "--latitude", "35.7", "--longitude", "139.7", "--grid", "EPSG:6677"]) == 0
+    assert (
+        main(
+            [
+                "export",
+                str(tmp_path / "s.csv"),
+                "--out",
+                str(tmp_path / "s.gpx"),
+                "--latitude",
+                "35.7",
+                "--longitude",
+                "139.7",
+                "--grid",
+                "EPSG:6677",
+            ]
+        )
+        == 0
+    )
     assert main(["export", str(tmp_path / "s.csv"), "--out", str(tmp_path / "s.csv2")]) == 2
     assert "no suffix that names one" in capsys.readouterr().err
 

@@ -32,14 +32,17 @@ def test_web_is_on_by_default_on_loopback_8080_without_a_token():
     assert cfg.web.loopback and cfg.web.resolved_token() == (None, False)
 
 
-@pytest.mark.parametrize("section, message", [
-    ({"address": "192.168.1.300"}, "web.address: '192.168.1.300' is not an IP address"),
-    ({"port": 70000}, "web.port: Input should be less than or equal to 65535"),
-    ({"token": "short"}, "web.token: at least 12 characters"),
-    ({"token": "has spaces in it!"}, "web.token: at least 12 characters, only letters"),
-    ({"update_hz": 1}, "web.update_hz: Input should be greater than or equal to 5"),
-    ({"adress": "0.0.0.0"}, "web.adress: unknown key"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "section, message",
+    [
+        ({"address": "192.168.1.300"}, "web.address: '192.168.1.300' is not an IP address"),
+        ({"port": 70000}, "web.port: Input should be less than or equal to 65535"),
+        ({"token": "short"}, "web.token: at least 12 characters"),
+        ({"token": "has spaces in it!"}, "web.token: at least 12 characters, only letters"),
+        ({"update_hz": 1}, "web.update_hz: Input should be greater than or equal to 5"),
+        ({"adress": "0.0.0.0"}, "web.adress: unknown key"),
+    ],
+)
 def test_a_bad_web_section_names_the_field(section, message):
     with pytest.raises(ConfigError) as e:
         parse_config({"web": section})
@@ -53,7 +56,9 @@ def test_beyond_loopback_a_token_is_generated_unless_one_is_set():
     t2, _ = wide.resolved_token()
     assert gen1 and len(t1) >= 12 and t1 != t2
     assert WebConfig(address="0.0.0.0", token="a-token-of-ours").resolved_token() == (
-        "a-token-of-ours", False)
+        "a-token-of-ours",
+        False,
+    )
     # a token set on loopback is required too
     assert WebConfig(token="a-token-of-ours").resolved_token()[0] == "a-token-of-ours"
     assert WebConfig(address="localhost").address == "127.0.0.1"
@@ -72,8 +77,10 @@ def test_a_port_in_use_is_an_error_naming_web_port():
 
 def test_the_page_process_follows_the_stream_on_a_local_endpoint():
     assert connect_endpoint(["tcp://0.0.0.0:5557"]) == "tcp://127.0.0.1:5557"
-    assert connect_endpoint(["tcp://127.0.0.1:5557", "ipc:///run/insd/stream.sock"]) == \
-        "ipc:///run/insd/stream.sock"  # fmt: skip
+    assert (
+        connect_endpoint(["tcp://127.0.0.1:5557", "ipc:///run/insd/stream.sock"])
+        == "ipc:///run/insd/stream.sock"
+    )
     assert connect_endpoint(["tcp://[::]:5557"]) == "tcp://[::1]:5557"
 
 
@@ -81,8 +88,9 @@ def test_the_setup_carries_the_known_points_on_the_plan_and_survives_json(tmp_pa
     from daq.config import load_config
 
     cfg = load_config(ROOT / "config" / "examples" / "fake-smoother.toml")
-    s = WebSetup.from_config(cfg, "tcp://127.0.0.1:1", "tcp://127.0.0.1:2", None,
-                             cfg.known_points_table(), "9.9")  # fmt: skip
+    s = WebSetup.from_config(
+        cfg, "tcp://127.0.0.1:1", "tcp://127.0.0.1:2", None, cfg.known_points_table(), "9.9"
+    )
     assert s.known_points["BM1"] == {"north": 12.3, "west": -4.1, "up": 0.85, "sigma": 0.005}
     assert s.origin == [35.7, 139.7, 40.0] and s.true_north and s.takes_known_points
     assert WebSetup.from_dict(json.loads(json.dumps(s.to_dict()))) == s
@@ -100,8 +108,11 @@ def test_the_track_keeps_a_point_every_quarter_metre_and_on_every_change():
     for i in range(201):  # 2 m in 1 cm steps
         live.on_message("pos", pos_msg(i * 0.02, i * 0.01))
     xs = [p[2] for p in live.points]  # north = X with no declination
-    assert len(xs) == 9 and xs[0] == 0.0 and all(abs(b - a - 0.25) < 0.011
-                                                 for a, b in zip(xs, xs[1:], strict=False))
+    assert (
+        len(xs) == 9
+        and xs[0] == 0.0
+        and all(abs(b - a - 0.25) < 0.011 for a, b in zip(xs, xs[1:], strict=False))
+    )
     live.on_message("pos", pos_msg(4.1, 2.001, valid=False))  # validity changes: kept
     assert live.points[-1][4] == 0 and len(live.points) == 10
 
@@ -125,9 +136,16 @@ def test_a_corrected_segment_replaces_its_span_and_holds_the_stay_at_its_end():
     live.tick()
     for i in range(11, 14):  # the stay (segment 1, stopped)
         live.on_message("pos", pos_msg(i * 1.0, 10.0, y=0.5, phase="stopped"))
-    seg = {"survey": "S1", "index": 1, "t_go": 0.0, "t_stop": 10.0, "valid": True,
-           "t": [float(i) for i in range(11)], "pos": [[i, 0.0, 0.0] for i in range(11)],
-           "end": [10.0, 0.0, 0.0]}  # fmt: skip
+    seg = {
+        "survey": "S1",
+        "index": 1,
+        "t_go": 0.0,
+        "t_stop": 10.0,
+        "valid": True,
+        "t": [float(i) for i in range(11)],
+        "pos": [[i, 0.0, 0.0] for i in range(11)],
+        "end": [10.0, 0.0, 0.0],
+    }
     live.on_message("seg", seg)
     live.on_message("pos", pos_msg(14.0, 10.0, y=0.5, phase="stopped"))
     assert all(p[1] == 0.0 for p in live.points)  # east: the corrected line, the stay too
@@ -148,8 +166,17 @@ def test_a_new_survey_starts_a_new_track_and_sends_every_page_a_snapshot():
         live.on_message("pos", pos_msg(i, i * 1.0))
     client = live.add_client()
     client.drain()
-    live.on_message("event", {"kind": "survey-start", "survey": "S2", "t": None,
-                              "source": "daemon", "accepted": True, "detail": ""})  # fmt: skip
+    live.on_message(
+        "event",
+        {
+            "kind": "survey-start",
+            "survey": "S2",
+            "t": None,
+            "source": "daemon",
+            "accepted": True,
+            "detail": "",
+        },
+    )
     assert live.survey == "S2" and live.points == []
     first = client.queue.get_nowait().decode()
     assert first.startswith("event: snapshot") and '"survey":"S2"' in first
@@ -210,8 +237,14 @@ def served(fake, tmp_path):
 
 def test_marks_get_the_control_sockets_validation_and_replies_word_for_word(fake, served):
     twin = StubDaemon()  # the same requests straight to daq.daemon.control's handlers
-    asked = [{"kind": "go"}, {"kind": "go"}, {"kind": "sideways"}, {}, {"kind": "stop"},
-             {"kind": "stop", "t": 3.25}]  # fmt: skip
+    asked = [
+        {"kind": "go"},
+        {"kind": "go"},
+        {"kind": "sideways"},
+        {},
+        {"kind": "stop"},
+        {"kind": "stop", "t": 3.25},
+    ]
     with httpx.Client(base_url=served.url) as c:
         for body in asked:
             r = c.post("/api/mark", json=body)
@@ -221,7 +254,8 @@ def test_marks_get_the_control_sockets_validation_and_replies_word_for_word(fake
         assert c.post("/api/mark", json={"kind": "go"}).json()["accepted"]
         r = c.post("/api/known-point", json={"name": "NOPE"})
         assert r.status_code == 400 and r.json() == control.handle(
-            twin, b'{"cmd": "known-point", "name": "NOPE"}')
+            twin, b'{"cmd": "known-point", "name": "NOPE"}'
+        )
         st = c.get("/api/status")
         assert st.status_code == 200 and st.json() == {"ok": True, **fake.stub.status_dict()}
         assert c.post("/api/new-survey", json={}).json()["ok"] and fake.stub.new_survey == 1
@@ -229,8 +263,11 @@ def test_marks_get_the_control_sockets_validation_and_replies_word_for_word(fake
 
 def test_a_post_must_be_a_json_object_sent_as_json(served):
     with httpx.Client(base_url=served.url) as c:
-        r = c.post("/api/mark", content=b"kind=stop",
-                   headers={"Content-Type": "application/x-www-form-urlencoded"})
+        r = c.post(
+            "/api/mark",
+            content=b"kind=stop",
+            headers={"Content-Type": "application/x-www-form-urlencoded"},
+        )
         assert r.status_code == 415  # what a form of another site could send
         r = c.post("/api/mark", content=b"{not json", headers={"Content-Type": "application/json"})
         assert r.status_code == 400 and r.json() == {"ok": False, "error": "not JSON"}
@@ -283,8 +320,7 @@ def test_with_a_token_the_page_takes_it_once_then_a_cookie_or_a_bearer_header(fa
 
 
 def test_the_stream_becomes_the_track_and_the_live_events(fake, served):
-    with httpx.Client(base_url=served.url, timeout=10) as c, \
-            c.stream("GET", "/api/live") as r:  # fmt: skip
+    with httpx.Client(base_url=served.url, timeout=10) as c, c.stream("GET", "/api/live") as r:
         assert r.headers["content-type"].startswith("text/event-stream")
         lines = r.iter_lines()
         got: dict[str, list] = {}
@@ -295,9 +331,17 @@ def test_the_stream_becomes_the_track_and_the_live_events(fake, served):
             i += 1
             time.sleep(0.02)
             if i % 5 == 0:
-                fake.send("event", {"kind": "stop", "t": 1.0, "source": "software",
-                                    "accepted": False, "detail": "already stopped",
-                                    "survey": "S1"})  # fmt: skip
+                fake.send(
+                    "event",
+                    {
+                        "kind": "stop",
+                        "t": 1.0,
+                        "source": "software",
+                        "accepted": False,
+                        "detail": "already stopped",
+                        "survey": "S1",
+                    },
+                )
             event = None
             for line in lines:
                 if line.startswith("event: "):
@@ -336,9 +380,13 @@ def recorded(tmp_path_factory):
         f'[control]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n'
         f'[nmea]\nendpoint = "tcp://127.0.0.1:{free_port()}"\n[web]\nenabled = false\n'
     )
-    subprocess.run([sys.executable, "-m", "daq.cli", "run", "--config", str(cfg),
-                    "--no-status-line"], cwd=ROOT, check=True, timeout=300,
-                   capture_output=True)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
+        cwd=ROOT,
+        check=True,
+        timeout=300,
+        capture_output=True,
+    )
     (survey,) = [p for p in (tmp / "rec").iterdir() if p.is_dir()]  # not the lock file
     return survey
 
@@ -353,8 +401,17 @@ def test_surveys_are_listed_and_ids_cannot_leave_the_recording_directory(recorde
     shutil.copytree(recorded, outside)
     (root / "escape").symlink_to(outside)
     try:
-        for bad in ("..", "../outside", f"{recorded.name}/..", ".hidden", "a/b", "", "escape",
-                    "nope", "x" * 200):  # fmt: skip
+        for bad in (
+            "..",
+            "../outside",
+            f"{recorded.name}/..",
+            ".hidden",
+            "a/b",
+            "",
+            "escape",
+            "nope",
+            "x" * 200,
+        ):
             with pytest.raises(SurveyNotFound):
                 survey_dir(root, bad)
     finally:
@@ -362,7 +419,8 @@ def test_surveys_are_listed_and_ids_cannot_leave_the_recording_directory(recorde
 
 
 def test_a_download_is_insd_exports_file_and_a_survey_being_recorded_says_so(
-        recorded, tmp_path, fake):  # fmt: skip
+    recorded, tmp_path, fake
+):
     import geojson
 
     from daq.outputs.export import write
@@ -421,9 +479,10 @@ def test_parquet_and_arrow_download_with_their_media_types(recorded, fake, tmp_p
     try:
         track = track_from_recording(recorded, 10.0)
         with httpx.Client(base_url=s.url, timeout=120) as c:
-            for fmt, media, read in (("parquet", "application/vnd.apache.parquet", pq.read_table),
-                                     ("arrow", "application/vnd.apache.arrow.file",
-                                      feather.read_table)):  # fmt: skip
+            for fmt, media, read in (
+                ("parquet", "application/vnd.apache.parquet", pq.read_table),
+                ("arrow", "application/vnd.apache.arrow.file", feather.read_table),
+            ):
                 r = c.get(f"/api/surveys/{recorded.name}/export?format={fmt}")
                 assert r.status_code == 200, r.text
                 assert r.headers["content-type"] == media
@@ -439,7 +498,8 @@ def test_parquet_and_arrow_download_with_their_media_types(recorded, fake, tmp_p
 
 
 def test_a_damaged_or_linked_out_recording_is_listed_as_such_and_never_a_500(
-        recorded, fake, tmp_path):  # fmt: skip
+    recorded, fake, tmp_path
+):
     """The recording directory is input too: a damaged meta.json is listed as damaged
     (the others as ever), a symbolic link loop, or files that are links out of their
     survey's directory, are refused with the reason: never a 500, never a file from
@@ -475,16 +535,18 @@ def test_a_damaged_or_linked_out_recording_is_listed_as_such_and_never_a_500(
             fast = got["z-fast"]
             assert fast["damaged"] == 'meta.json: rate_hz is "fast", not a rate in Hz'
             assert fast["frames"] == meta["frames"] and fast["refused"] is None
-            for sid, why in (("linked", "is a symbolic link out of the survey's directory"),
-                             ("escape", "escape is a symbolic link out of the recording "
-                              "directory")):  # fmt: skip
+            for sid, why in (
+                ("linked", "is a symbolic link out of the survey's directory"),
+                ("escape", "escape is a symbolic link out of the recording directory"),
+            ):
                 assert why in got[sid]["refused"] and got[sid]["exports"] == {}
             for sid, status, why in (
-                    ("loopy", 403, "loopy is a loop of symbolic links"),
-                    ("linked", 403, "stream.rec is a symbolic link out of the survey's"),
-                    ("escape", 403, "a symbolic link out of the recording directory"),
-                    ("z-list", 422, "meta.json: not a JSON object"),
-                    ("nope", 404, "no survey 'nope'")):  # fmt: skip
+                ("loopy", 403, "loopy is a loop of symbolic links"),
+                ("linked", 403, "stream.rec is a symbolic link out of the survey's"),
+                ("escape", 403, "a symbolic link out of the recording directory"),
+                ("z-list", 422, "meta.json: not a JSON object"),
+                ("nope", 404, "no survey 'nope'"),
+            ):
                 r = c.get(f"/api/surveys/{sid}/export?format=csv")
                 assert r.status_code == status and why in r.json()["error"], (sid, r.text)
         assert b"Traceback" not in page.log_path.read_bytes()

@@ -47,8 +47,7 @@ def test_partial_requests_neither_take_the_page_down_nor_flood_its_log(fake, tmp
     the page at systemd's default 1024 open files (and at 128, where it does run out of
     descriptors for a moment): the crew's requests are answered at once, the server
     idles, the log stays a few lines, and every partial request is closed."""
-    page = PageProcess(setup_for(fake, token=TOKEN, address="127.0.0.1"), tmp_path,
-                       nofile=nofile)  # fmt: skip
+    page = PageProcess(setup_for(fake, token=TOKEN, address="127.0.0.1"), tmp_path, nofile=nofile)
     held = []
     try:
         for _ in range(1100):
@@ -97,8 +96,10 @@ def test_a_request_that_never_ends_its_headers_is_closed_at_the_deadline(fake, t
         assert closed_by_server(s) and took < HEADER_TIMEOUT_S + 3, took
         # and after a response, a second request that never ends is closed as well
         with socket.create_connection(("127.0.0.1", page.port), timeout=5) as k:
-            k.sendall(f"GET /api/track HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: "
-                      f"Bearer {TOKEN}\r\n\r\n".encode())  # fmt: skip
+            k.sendall(
+                f"GET /api/track HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: "
+                f"Bearer {TOKEN}\r\n\r\n".encode()
+            )
             assert k.recv(4096).startswith(b"HTTP/1.1 200")
             k.sendall(b"GET /api/track HTTP/1.1\r\n")
             t1 = time.monotonic()
@@ -169,8 +170,11 @@ def read_response(s: socket.socket, timeout: float) -> bytes:
     return got
 
 
-POST = ("POST /api/mark HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer " + TOKEN +
-        "\r\nContent-Type: application/json\r\n")  # fmt: skip
+POST = (
+    "POST /api/mark HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer "
+    + TOKEN
+    + "\r\nContent-Type: application/json\r\n"
+)
 
 
 def test_a_body_over_the_limit_is_refused_by_its_header_unread(fake, tmp_path):
@@ -242,16 +246,26 @@ def test_a_body_that_does_not_come_is_given_up(fake, tmp_path):
 # -- what a body holds ----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("body", [b"[" * 2000, b"{\"kind\": " + b"[" * 2000 + b"]" * 2000 + b"}",
-                                  b'{"kind": ' + b"[" * 50 + b'"stop"' + b"]" * 50 + b"}"])
+@pytest.mark.parametrize(
+    "body",
+    [
+        b"[" * 2000,
+        b'{"kind": ' + b"[" * 2000 + b"]" * 2000 + b"}",
+        b'{"kind": ' + b"[" * 50 + b'"stop"' + b"]" * 50 + b"}",
+    ],
+)
 def test_json_nested_deep_is_a_400_that_says_so(fake, tmp_path, body):
     """2,000 levels (within the 4096 bytes) made the parser's recursion give out: 500.
     A request is a flat object: deeper than a few levels is refused here, not passed on
     to the daemon."""
     page = PageProcess(setup_for(fake, token=TOKEN), tmp_path)
     try:
-        r = httpx.post(f"{page.url}/api/mark", content=body, timeout=5.0,
-                       headers={**BEARER, "Content-Type": "application/json"})  # fmt: skip
+        r = httpx.post(
+            f"{page.url}/api/mark",
+            content=body,
+            timeout=5.0,
+            headers={**BEARER, "Content-Type": "application/json"},
+        )
         assert r.status_code == 400, r.text
         assert "nested deeper than 8 levels" in r.json()["error"]
         ok = httpx.post(f"{page.url}/api/mark", json={"kind": "go"}, headers=BEARER, timeout=5.0)
@@ -264,8 +278,7 @@ def test_json_nested_deep_is_a_400_that_says_so(fake, tmp_path, body):
 # -- smaller ----------------------------------------------------------------------------
 
 
-def test_a_page_bound_to_another_loopback_address_answers_to_the_address_it_logs(
-        fake, tmp_path):  # fmt: skip
+def test_a_page_bound_to_another_loopback_address_answers_to_the_address_it_logs(fake, tmp_path):
     """Bound to 127.0.0.2, the page answered its own logged address with a 421."""
     from daq.web.launcher import page_url
 
@@ -274,8 +287,14 @@ def test_a_page_bound_to_another_loopback_address_answers_to_the_address_it_logs
         logged = page_url("127.0.0.2", page.port)
         r = httpx.get(logged + "api/track", timeout=5.0)
         assert r.status_code == 200 and "points" in r.json()
-        assert httpx.get(f"http://127.0.0.2:{page.port}/api/track", timeout=5.0,
-                         headers={"Host": f"localhost:{page.port}"}).status_code == 200
+        assert (
+            httpx.get(
+                f"http://127.0.0.2:{page.port}/api/track",
+                timeout=5.0,
+                headers={"Host": f"localhost:{page.port}"},
+            ).status_code
+            == 200
+        )
         wrong = httpx.get(logged + "api/track", timeout=5.0, headers={"Host": "evil.example"})
         assert wrong.status_code == 421 and "127.0.0.2" in wrong.text
     finally:
@@ -288,11 +307,15 @@ def test_a_request_with_both_content_length_and_transfer_encoding_is_refused(fak
     request after it never runs (it did: a new survey was started)."""
     page = PageProcess(setup_for(fake), tmp_path)
     try:
-        second = (b"POST /api/new-survey HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: "
-                  b"application/json\r\nContent-Length: 2\r\n\r\n{}")  # fmt: skip
-        first = (b"POST /api/mark HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json"
-                 b"\r\nContent-Length: %d\r\nTransfer-Encoding: chunked\r\n\r\n0\r\n\r\n"
-                 % (5 + len(second)))  # fmt: skip
+        second = (
+            b"POST /api/new-survey HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: "
+            b"application/json\r\nContent-Length: 2\r\n\r\n{}"
+        )
+        first = (
+            b"POST /api/mark HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json"
+            b"\r\nContent-Length: %d\r\nTransfer-Encoding: chunked\r\n\r\n0\r\n\r\n"
+            % (5 + len(second))
+        )
         with socket.create_connection(("127.0.0.1", page.port), timeout=5) as s:
             s.sendall(first + second)
             got = read_response(s, 5.0)
@@ -302,8 +325,12 @@ def test_a_request_with_both_content_length_and_transfer_encoding_is_refused(fak
         # each alone is still a request
         r = httpx.post(f"{page.url}/api/mark", json={"kind": "go"}, timeout=5.0)
         assert r.status_code == 200 and r.json()["accepted"]
-        chunked = httpx.post(f"{page.url}/api/mark", timeout=5.0, content=iter([b'{"kind": ',
-                             b'"stop"}']), headers={"Content-Type": "application/json"})
+        chunked = httpx.post(
+            f"{page.url}/api/mark",
+            timeout=5.0,
+            content=iter([b'{"kind": ', b'"stop"}']),
+            headers={"Content-Type": "application/json"},
+        )
         assert chunked.status_code == 200 and chunked.json()["accepted"], chunked.text
     finally:
         page.close()

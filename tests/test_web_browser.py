@@ -62,15 +62,24 @@ def browser(size, mobile):
 
     opts = Options()
     opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-              "--hide-scrollbars", "--no-first-run", f"--window-size={size[0]},{size[1]}"):
+    for a in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--hide-scrollbars",
+        "--no-first-run",
+        f"--window-size={size[0]},{size[1]}",
+    ):
         opts.add_argument(a)
     try:
         d = webdriver.Chrome(service=Service(DRIVER), options=opts)
     except Exception as e:  # a browser that will not start here is a skip, said so
         pytest.skip(f"Chromium would not start: {str(e).splitlines()[0]}")
-    d.execute_cdp_cmd("Emulation.setDeviceMetricsOverride", {
-        "width": size[0], "height": size[1], "deviceScaleFactor": 1, "mobile": mobile})
+    d.execute_cdp_cmd(
+        "Emulation.setDeviceMetricsOverride",
+        {"width": size[0], "height": size[1], "deviceScaleFactor": 1, "mobile": mobile},
+    )
     return d
 
 
@@ -117,23 +126,31 @@ def test_the_page_draws_the_growing_track_and_its_stop_button_stops(daemon_facto
     laptop = None
     try:
         phone.get(d.web + "/")
-        until(phone, "return document.getElementById('phase').textContent === 'ALIGNING' || "
-                     "document.getElementById('phase').textContent.startsWith('ALIGNING')")
+        until(
+            phone,
+            "return document.getElementById('phase').textContent === 'ALIGNING' || "
+            "document.getElementById('phase').textContent.startsWith('ALIGNING')",
+        )
         assert phone.find_element("id", "btn-kp").text.split() == ["Known", "point", "2", "listed"]
         # the trailer moves off: the track is drawn, in more and more pixels
         until(phone, "return document.getElementById('phase').textContent === 'MOVING'")
         until(phone, "return +document.getElementById('plan').dataset.points >= 12")
-        n1, px1 = int(phone.execute_script(
-            "return document.getElementById('plan').dataset.points")), track_pixels(phone)
+        n1, px1 = (
+            int(phone.execute_script("return document.getElementById('plan').dataset.points")),
+            track_pixels(phone),
+        )
         until(phone, "return document.querySelectorAll('#events li[data-kind=stop]').length >= 1")
         until(phone, f"return +document.getElementById('plan').dataset.points > {n1 + 10}")
-        n2, px2 = int(phone.execute_script(
-            "return document.getElementById('plan').dataset.points")), track_pixels(phone)
+        n2, px2 = (
+            int(phone.execute_script("return document.getElementById('plan').dataset.points")),
+            track_pixels(phone),
+        )
         assert px1 > 20 and px2 > px1, (px1, px2)
         assert n2 > n1
         # live: at least 5 positions a second reach the page (web.update_hz is 10)
-        phone.execute_script("window.__pos = 0; source.addEventListener('pos', "
-                             "() => window.__pos++);")
+        phone.execute_script(
+            "window.__pos = 0; source.addEventListener('pos', () => window.__pos++);"
+        )
         time.sleep(3.0)
         rate = phone.execute_script("return window.__pos") / 3.0
         assert rate >= 5.0, rate
@@ -150,49 +167,76 @@ def test_the_page_draws_the_growing_track_and_its_stop_button_stops(daemon_facto
         until(laptop, moving, 30)
         shoot(laptop, tmp_path, "field-page-laptop", docs=True)
         # at a stop the Known point button lists the configured points
-        until(phone, "return document.getElementById('phase').textContent"
-                     ".startsWith('STOPPED')", 30)
-        until(phone, "return /^STOPPED [1-9]/.test(document.getElementById('phase')"
-                     ".textContent)", 5)  # the stay's seconds count
+        until(
+            phone, "return document.getElementById('phase').textContent.startsWith('STOPPED')", 30
+        )
+        until(
+            phone, "return /^STOPPED [1-9]/.test(document.getElementById('phase').textContent)", 5
+        )  # the stay's seconds count
         until(phone, "return !document.getElementById('btn-kp').disabled", 5)
         phone.find_element("id", "btn-kp").click()
-        names = until(phone, "return document.getElementById('kp-dialog').open && "
-                             "[...document.querySelectorAll('#kp-list b')].map(b => b.textContent)"
-                             ".join(',')", 5)  # fmt: skip
+        names = until(
+            phone,
+            "return document.getElementById('kp-dialog').open && "
+            "[...document.querySelectorAll('#kp-list b')].map(b => b.textContent)"
+            ".join(',')",
+            5,
+        )
         assert names == "BM1,START", names
         shoot(phone, tmp_path, "field-page-phone-known-point")
         phone.find_element("css selector", "#kp-dialog button[value=cancel]").click()
         # Stop, pressed on the page just after the crew's go (the simulated crew presses
         # its own stop seconds later): the daemon takes it, the page shows it
-        gos = phone.execute_script("return document.querySelectorAll("
-                                   "'#events li[data-kind=go]').length")  # fmt: skip
-        until(phone, "return document.querySelectorAll('#events li[data-kind=go]').length"
-                     f" > {gos}", 30)  # fmt: skip
+        gos = phone.execute_script(
+            "return document.querySelectorAll('#events li[data-kind=go]').length"
+        )
+        until(
+            phone,
+            f"return document.querySelectorAll('#events li[data-kind=go]').length > {gos}",
+            30,
+        )
         phone.find_element("id", "btn-stop").click()
-        until(phone, "return [...document.querySelectorAll('#events li[data-kind=stop]')]"
-                     ".some(li => li.textContent.includes('page or command'))", 10)
-        until(phone, "return document.getElementById('phase').textContent"
-                     ".startsWith('STOPPED')", 10)
+        until(
+            phone,
+            "return [...document.querySelectorAll('#events li[data-kind=stop]')]"
+            ".some(li => li.textContent.includes('page or command'))",
+            10,
+        )
+        until(
+            phone, "return document.getElementById('phase').textContent.startsWith('STOPPED')", 10
+        )
         assert "Stop at" in phone.find_element("id", "toast").text
-        ev = d.pump(until=lambda t, m: t == "event" and m["kind"] == "stop"
-                    and m["source"] == "software")  # fmt: skip
+        ev = d.pump(
+            until=lambda t, m: t == "event" and m["kind"] == "stop" and m["source"] == "software"
+        )
         assert ev["accepted"]
-        until(laptop, "return [...document.querySelectorAll('#events li[data-kind=stop]')]"
-                      ".some(li => li.textContent.includes('page or command'))", 10)
+        until(
+            laptop,
+            "return [...document.querySelectorAll('#events li[data-kind=stop]')]"
+            ".some(li => li.textContent.includes('page or command'))",
+            10,
+        )
         # a second Stop while stopped: rejected, shown at once as a problem
         time.sleep(0.7)  # the button's guard against a double tap
         phone.find_element("id", "btn-stop").click()
-        banner = until(phone, "const b = document.getElementById('problem-banner'); "
-                              "return !b.hidden && b.textContent", 10)  # fmt: skip
+        banner = until(
+            phone,
+            "const b = document.getElementById('problem-banner'); "
+            "return !b.hidden && b.textContent",
+            10,
+        )
         assert "stop rejected" in banner, banner
-        assert phone.execute_script("return document.querySelector('#events li.problem')"
-                                    ".dataset.kind") == "stop"  # fmt: skip
+        assert (
+            phone.execute_script("return document.querySelector('#events li.problem').dataset.kind")
+            == "stop"
+        )
         shoot(phone, tmp_path, "field-page-phone-stopped")
         # the page fits a phone: nothing wider than the screen, big buttons
         width = phone.execute_script("return document.documentElement.scrollWidth")
         assert width <= PHONE[0], width
-        h = phone.execute_script("return document.getElementById('btn-stop')"
-                                 ".getBoundingClientRect().height")
+        h = phone.execute_script(
+            "return document.getElementById('btn-stop').getBoundingClientRect().height"
+        )
         assert h >= 60, h
         logs = [e for e in phone.get_log("browser") if e["level"] == "SEVERE"]
         assert not logs, logs
@@ -209,10 +253,18 @@ def test_the_page_lists_a_damaged_survey_as_damaged_and_offers_no_linked_out_one
     from tests.web_helpers import FakeDaemon, PageProcess, setup_for
 
     root = tmp_path / "rec"
-    meta = {"started_utc": 1.7e9, "frames": 500 * 600, "rate_hz": 500.0, "segments": 3,
-            "complete": True}  # fmt: skip
-    for name, text in (("S-good", json.dumps(meta)), ("S-list", "[1, 2]"),
-                       ("S-html", json.dumps(meta | {"marks": "<img src=x onerror=alert(1)>"}))):
+    meta = {
+        "started_utc": 1.7e9,
+        "frames": 500 * 600,
+        "rate_hz": 500.0,
+        "segments": 3,
+        "complete": True,
+    }
+    for name, text in (
+        ("S-good", json.dumps(meta)),
+        ("S-list", "[1, 2]"),
+        ("S-html", json.dumps(meta | {"marks": "<img src=x onerror=alert(1)>"})),
+    ):
         (root / name).mkdir(parents=True)
         (root / name / "stream.rec").write_bytes(b"insd")
         (root / name / "meta.json").write_text(text)
@@ -233,8 +285,10 @@ def test_the_page_lists_a_damaged_survey_as_damaged_and_offers_no_linked_out_one
         got = {sid: (links, problem) for sid, links, problem in rows}
         assert got["S-good"] == (4, "")
         assert got["S-list"] == (4, "Damaged: meta.json is not a JSON object")
-        assert got["S-linked"] == (0, "Not served: stream.rec is a symbolic link out of "
-                                      "the survey's directory")  # fmt: skip
+        assert got["S-linked"] == (
+            0,
+            "Not served: stream.rec is a symbolic link out of the survey's directory",
+        )
         assert got["S-html"][1].startswith('Damaged: meta.json: marks is "<img src=x')
         assert d.execute_script("return document.querySelectorAll('#surveys img').length") == 0
         logs = [e for e in d.get_log("browser") if e["level"] == "SEVERE"]

@@ -61,8 +61,9 @@ def test_the_page_is_served_restarted_when_it_dies_and_gone_with_the_daemon(daem
     assert os.getpriority(os.PRIO_PROCESS, pid) >= 10  # below the daemon
     os.kill(pid, signal.SIGKILL)
     d.pump(seconds=0.5)
-    assert "web page's server exited" in wait_for(lambda: d.output() if "exited" in d.output()
-                                                  else None)  # fmt: skip
+    assert "web page's server exited" in wait_for(
+        lambda: d.output() if "exited" in d.output() else None
+    )
     new = wait_for(lambda: page_pid(d.proc.pid) not in (None, pid) and page_pid(d.proc.pid))
     assert wait_for(lambda: httpx.get(f"{d.web}/api/track").json()["points"])
     d.pump(seconds=1.0)  # the daemon streamed on all along
@@ -70,17 +71,26 @@ def test_the_page_is_served_restarted_when_it_dies_and_gone_with_the_daemon(daem
     # the daemon killed outright: the page's process notices (its stdin closes) and goes
     d.proc.kill()
     d.proc.wait()
-    wait_for(lambda: not Path(f"/proc/{new}").exists() or
-             Path(f"/proc/{new}/stat").read_text().split()[2] == "Z", timeout=10)  # fmt: skip
+    wait_for(
+        lambda: (
+            not Path(f"/proc/{new}").exists()
+            or Path(f"/proc/{new}/stat").read_text().split()[2] == "Z"
+        ),
+        timeout=10,
+    )
 
 
-def test_beyond_loopback_the_token_is_logged_required_and_kept_out_of_recordings(
-        daemon_factory):  # fmt: skip
+def test_beyond_loopback_the_token_is_logged_required_and_kept_out_of_recordings(daemon_factory):
     port = free_port()
     d = daemon_factory(FAKE + f'[web]\naddress = "0.0.0.0"\nport = {port}\n')
     d.pump(until=lambda t, m: t == "status" and m["device"] == "streaming")
-    line = wait_for(lambda: re.search(r"web page on http://THIS-COMPUTER:(\d+)/\?token=(\S+) "
-                                      r"\(token generated", d.output()))  # fmt: skip
+    line = wait_for(
+        lambda: re.search(
+            r"web page on http://THIS-COMPUTER:(\d+)/\?token=(\S+) "
+            r"\(token generated",
+            d.output(),
+        )
+    )
     token = line.group(2)
     url = f"http://127.0.0.1:{port}"
     assert httpx.get(f"{url}/api/status").status_code == 401
@@ -95,8 +105,10 @@ def test_beyond_loopback_the_token_is_logged_required_and_kept_out_of_recordings
 
 # the button left to the page and the control socket; on the map, so every export format
 # can be written (GeoJSON, GPX and KML are geodetic)
-ON_MAP = FAKE + '[button]\nsource = "none"\n[navigation.origin]\nlatitude = 35.0\n' \
-    'longitude = 139.0\nheight = 40.0\ndeclination = -7.5\n'  # fmt: skip
+ON_MAP = (
+    FAKE + '[button]\nsource = "none"\n[navigation.origin]\nlatitude = 35.0\n'
+    "longitude = 139.0\nheight = 40.0\ndeclination = -7.5\n"
+)
 
 
 def post(url: str, body, **kw) -> httpx.Response:
@@ -149,8 +161,12 @@ def test_the_api_marks_lists_and_exports_as_the_control_socket_does(daemon_facto
     assert abs(lat - 35.0) < 1e-3 and abs(lon - 139.0) < 1e-3  # starts at the origin
     # a closed survey: new-survey from the page, then the old one downloads whole
     assert post(f"{d.web}/api/new-survey", {}).json()["ok"]
-    wait_for(lambda: len(httpx.get(f"{d.web}/api/surveys").json()["surveys"]) == 2 and
-             httpx.get(f"{d.web}/api/surveys").json()["surveys"][1]["complete"])  # fmt: skip
+    wait_for(
+        lambda: (
+            len(httpx.get(f"{d.web}/api/surveys").json()["surveys"]) == 2
+            and httpx.get(f"{d.web}/api/surveys").json()["surveys"][1]["complete"]
+        )
+    )
     r = httpx.get(f"{d.web}/api/surveys/{rec.name}/export?format=csv", timeout=120.0)
     assert r.status_code == 200 and "x-insd-partial" not in r.headers
     assert r.headers["content-type"].startswith("text/csv")
@@ -162,8 +178,7 @@ def test_the_api_marks_lists_and_exports_as_the_control_socket_does(daemon_facto
     # what is not there
     assert httpx.get(f"{d.web}/api/surveys/{rec.name}/export?format=shp").status_code == 400
     assert httpx.get(f"{d.web}/api/surveys/nope/export?format=csv").status_code == 404
-    assert httpx.get(f"{d.web}/api/surveys/..%2F{rec.name}/export?format=csv").status_code \
-        == 404  # fmt: skip
+    assert httpx.get(f"{d.web}/api/surveys/..%2F{rec.name}/export?format=csv").status_code == 404
     assert d.terminate() < 5.0 and d.proc.returncode == 0
 
 
@@ -175,8 +190,12 @@ def test_a_configured_token_beyond_loopback_guards_the_api_and_the_page(daemon_f
     wait_for(lambda: httpx.get(f"{url}/api/status").status_code == 401)
     assert "?token=..." in d.output() and token not in d.output()
     assert post(f"{url}/api/mark", {"kind": "go"}).status_code == 401
-    assert httpx.get(f"{url}/api/surveys", headers={"Authorization": "Bearer wrong-token-xx"}
-                     ).status_code == 401  # fmt: skip
+    assert (
+        httpx.get(
+            f"{url}/api/surveys", headers={"Authorization": "Bearer wrong-token-xx"}
+        ).status_code
+        == 401
+    )
     assert httpx.get(f"{url}/").status_code == 401
     # the address with the token once: a cookie, and the page without the token in its URL
     with httpx.Client(follow_redirects=True) as c:

@@ -34,8 +34,12 @@ class StubPipeline:
         return ok, "" if ok else f"a {kind} while {self.phase}"
 
     def relevel(self):
-        return (self.phase != "moving", "re-levelled" if self.phase != "moving" else
-                "not re-levelled: moving: re-level at rest (aligning, or stopped)")
+        return (
+            self.phase != "moving",
+            "re-levelled"
+            if self.phase != "moving"
+            else "not re-levelled: moving: re-level at rest (aligning, or stopped)",
+        )
 
     def known_point(self, name, r, sigma):
         if self.phase != "stopped":
@@ -56,8 +60,13 @@ class StubDaemon:
         return 12.5
 
     def status_dict(self):
-        return {"survey": self.survey, "device": "streaming", "sample_rate": 500.0,
-                "phase": self.pipeline.phase, "marks": 0}
+        return {
+            "survey": self.survey,
+            "device": "streaming",
+            "sample_rate": 500.0,
+            "phase": self.pipeline.phase,
+            "marks": 0,
+        }
 
     def request_new_survey(self):
         self.new_survey += 1
@@ -110,8 +119,9 @@ class Served:
         self.app = make_app(setup, follow_stream=follow_stream)
         self.live = self.app.state.live
         self.server = uvicorn.Server(uvicorn_config(self.app))  # the page's own settings
-        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [sock]},
-                                       daemon=True)  # fmt: skip
+        self.thread = threading.Thread(
+            target=self.server.run, kwargs={"sockets": [sock]}, daemon=True
+        )
         self.thread.start()
         end = time.monotonic() + 10
         while not self.server.started and time.monotonic() < end:
@@ -129,13 +139,40 @@ def setup_for(fake: FakeDaemon, **kw) -> WebSetup:
     return WebSetup(stream=fake.stream, control=fake.control, web=WebConfig(**web), **kw)
 
 
-def pos_msg(t: float, x: float, y: float = 0.0, z: float = 0.0, survey: str = "S1",
-            phase: str = "moving", segment: int = 1, valid: bool = True, seq: int = 0) -> dict:
+def pos_msg(
+    t: float,
+    x: float,
+    y: float = 0.0,
+    z: float = 0.0,
+    survey: str = "S1",
+    phase: str = "moving",
+    segment: int = 1,
+    valid: bool = True,
+    seq: int = 0,
+) -> dict:
     """A pos message as daq.payloads.PosMsg makes it (the fields the page reads)."""
-    return {"schema": "insd.pos/2", "seq": seq, "survey": survey, "t": t, "x": x, "y": y,
-            "z": z, "vx": 1.0, "vy": 0.0, "vz": 0.0, "heading": 0.0, "segment": segment,
-            "phase": phase, "valid": valid, "sigma_h": 0.05, "sigma_v": 0.01, "utc": 1e9 + t,
-            "lat": None, "lon": None, "h": None}  # fmt: skip
+    return {
+        "schema": "insd.pos/2",
+        "seq": seq,
+        "survey": survey,
+        "t": t,
+        "x": x,
+        "y": y,
+        "z": z,
+        "vx": 1.0,
+        "vy": 0.0,
+        "vz": 0.0,
+        "heading": 0.0,
+        "segment": segment,
+        "phase": phase,
+        "valid": valid,
+        "sigma_h": 0.05,
+        "sigma_v": 0.01,
+        "utc": 1e9 + t,
+        "lat": None,
+        "lon": None,
+        "h": None,
+    }
 
 
 class PageProcess:
@@ -165,10 +202,22 @@ class PageProcess:
 
         fd = self.sock.fileno()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "daq.web.server", "--setup", str(self.setup_path),
-             "--fd", str(fd)], cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
-            stdin=subprocess.PIPE, stderr=self.log, pass_fds=(fd,), preexec_fn=limit,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "daq.web.server",
+                "--setup",
+                str(self.setup_path),
+                "--fd",
+                str(fd),
+            ],
+            cwd=ROOT,
+            env=dict(os.environ, PYTHONPATH=str(ROOT)),
+            stdin=subprocess.PIPE,
+            stderr=self.log,
+            pass_fds=(fd,),
+            preexec_fn=limit,
+        )
         end = time.monotonic() + 20
         while time.monotonic() < end:
             assert self.proc.poll() is None, self.log_path.read_text()

@@ -105,14 +105,15 @@ def smoother_batches(laps: int, batch: int | None = None) -> dict:
         nav.process(samples[i : i + batch])
     total = time.process_time() - t0
     rate = (len(samples) - batch) / total
-    return {"samples_per_s": rate, "cpu_percent_at_500hz": 100.0 * RATE / rate,
-            "batch": batch}
+    return {"samples_per_s": rate, "cpu_percent_at_500hz": 100.0 * RATE / rate, "batch": batch}
 
 
 #: issue 14's targets for the files benchmark: replay's time over pandas' read of the
 #: same CSV, and replay's peak memory
-FILE_TARGETS = {"x_pandas": {Strategy.STOP_AND_GO: 2.0, Strategy.SMOOTHER: 5.0},
-                "replay_peak_rss_mb": 300}
+FILE_TARGETS = {
+    "x_pandas": {Strategy.STOP_AND_GO: 2.0, Strategy.SMOOTHER: 5.0},
+    "replay_peak_rss_mb": 300,
+}
 
 
 def bench_files(laps: int, workdir, csv: str | None = None) -> dict:
@@ -161,8 +162,10 @@ def bench_files(laps: int, workdir, csv: str | None = None) -> dict:
     except ImportError:
         pandas_read = None
     else:
+
         def pandas_read():
             return best(lambda: pd.read_csv(csv_path), 1)
+
     replay, pandas_all = {}, []
     for strategy in (Strategy.STOP_AND_GO, Strategy.SMOOTHER):
         # the best of two, each beside a read of pandas' of its own: the machine's speed
@@ -175,16 +178,22 @@ def bench_files(laps: int, workdir, csv: str | None = None) -> dict:
         wall, peak = min(r[0] for r in runs), max(r[1] for r in runs)
         pandas_all += beside
         replay[strategy] = {
-            "seconds": wall, "seconds_per_million": wall * per_m, "peak_rss_mb": peak,
+            "seconds": wall,
+            "seconds_per_million": wall * per_m,
+            "peak_rss_mb": peak,
             "pandas_seconds": min(beside) if beside else None,
             "x_pandas": wall / min(beside) if beside else None,
-        }  # fmt: skip
+        }
     if pandas_all:
         read["pandas csv"] = min(pandas_all) * per_m
-    return {"samples": n, "csv": csv_path.name if csv else None,
-            "csv_mb": csv_path.stat().st_size / 1e6,
-            "read_seconds_per_million": read, "replay": replay,
-            "targets": FILE_TARGETS}  # fmt: skip
+    return {
+        "samples": n,
+        "csv": csv_path.name if csv else None,
+        "csv_mb": csv_path.stat().st_size / 1e6,
+        "read_seconds_per_million": read,
+        "replay": replay,
+        "targets": FILE_TARGETS,
+    }
 
 
 def _peak_run(argv: list[str]) -> tuple[float, float]:
@@ -194,12 +203,15 @@ def _peak_run(argv: list[str]) -> tuple[float, float]:
 
     # the process reports its own peak, VmHWM: ru_maxrss is not it (a child's is every
     # child's, and a process's own keeps the peak of the parent it was forked from)
-    code = ("import sys; from daq.cli import main; rc = main(sys.argv[1:]); "
-            "print([l.split()[1] for l in open('/proc/self/status') "
-            "if l.startswith('VmHWM')][0], file=sys.stderr); sys.exit(rc)")  # fmt: skip
+    code = (
+        "import sys; from daq.cli import main; rc = main(sys.argv[1:]); "
+        "print([l.split()[1] for l in open('/proc/self/status') "
+        "if l.startswith('VmHWM')][0], file=sys.stderr); sys.exit(rc)"
+    )
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", code, *argv], check=True, capture_output=True,
-                       text=True)  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-c", code, *argv], check=True, capture_output=True, text=True
+    )
     return time.perf_counter() - t0, int(p.stderr.split()[-1]) / 1024  # kB on Linux
 
 
@@ -214,8 +226,18 @@ def bench_day(route: str, workdir) -> dict:
 
     path = Path(workdir) / "day.parquet"
     out = {"route": route, "targets": FILE_TARGETS, "runs": {}}
-    wall, peak = _peak_run(["simulate", "--route", route, "--strategy", Strategy.STOP_AND_GO,
-                            "--out", str(path), "--json"])  # fmt: skip
+    wall, peak = _peak_run(
+        [
+            "simulate",
+            "--route",
+            route,
+            "--strategy",
+            Strategy.STOP_AND_GO,
+            "--out",
+            str(path),
+            "--json",
+        ]
+    )
     out["runs"]["simulate --out (stop-and-go)"] = {"seconds": wall, "peak_rss_mb": peak}
     from daq.record.tables import SampleReader
 
@@ -227,8 +249,9 @@ def bench_day(route: str, workdir) -> dict:
         out["runs"][f"replay ({strategy})"] = {"seconds": wall, "peak_rss_mb": peak}
     for fmt, name in (("geojson", "GeoJSON"), ("gpx", "GPX"), ("kml", "KML")):
         place = [f"--{k}={v}" for k, v in FAKE_ORIGIN.items()]
-        wall, peak = _peak_run(["export", str(path), *place, "--out",
-                                str(Path(workdir) / f"day.{fmt}")])  # fmt: skip
+        wall, peak = _peak_run(
+            ["export", str(path), *place, "--out", str(Path(workdir) / f"day.{fmt}")]
+        )
         out["runs"][f"export {name} (smoother)"] = {"seconds": wall, "peak_rss_mb": peak}
     json.dumps(out)  # plain figures only
     return out

@@ -94,19 +94,21 @@ def check(web: str = "on", nice: int = 0, rt: int = 0, subscriber_rt: int | None
     if web not in WEB_MODES:
         raise ValueError(f"web {web!r}: one of {', '.join(WEB_MODES)}")
     if nice < 0 and os.geteuid() != 0:
-        raise ValueError(f"nice {nice}: below 0 needs root (the unit's Nice= sets it for "
-                         "the service)")  # fmt: skip
+        raise ValueError(
+            f"nice {nice}: below 0 needs root (the unit's Nice= sets it for the service)"
+        )
     sub_rt = rt if subscriber_rt is None else subscriber_rt
     for name, prio in (("rt", rt), ("subscriber rt", sub_rt)):
         if not 0 <= prio <= 99:
-            raise ValueError(f"{name} {prio}: a SCHED_FIFO priority 1 .. 99 "
-                             "(0: normal scheduling)")  # fmt: skip
+            raise ValueError(f"{name} {prio}: a SCHED_FIFO priority 1 .. 99 (0: normal scheduling)")
     if top := max(rt, sub_rt):
         try:  # permitted here? (the subscriber's thread; put back below)
             realtime.this_thread("fifo", top)
         except PermissionError as e:
-            raise ValueError(f"rt {top}: not permitted ({e.strerror}): needs root, "
-                             "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least that") from e
+            raise ValueError(
+                f"rt {top}: not permitted ({e.strerror}): needs root, "
+                "CAP_SYS_NICE or an RLIMIT_RTPRIO of at least that"
+            ) from e
         realtime.normal()
     return sub_rt
 
@@ -115,8 +117,12 @@ def run(
     seconds: float = 60.0,
     pos_rate_hz: float = 50.0,
     warmup: float = 3.0,
-    read_period_ms: float | None = None, strategy: str | None = None,
-    web: str = "on", busy: int = 0, nice: int = 0, rt: int = 0,
+    read_period_ms: float | None = None,
+    strategy: str | None = None,
+    web: str = "on",
+    busy: int = 0,
+    nice: int = 0,
+    rt: int = 0,
     subscriber_rt: int | None = None,
 ) -> dict:
     """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures.
@@ -132,8 +138,9 @@ def run(
         link = f"{tmp}/ttyFAKE"
         env = dict(os.environ, PYTHONPATH=str(ROOT))
         env.pop("NOTIFY_SOCKET", None)
-        board = subprocess.Popen([sys.executable, "-m", "daq.daemon.fakeboard", "--link", link],
-                                 cwd=ROOT, env=env)  # fmt: skip
+        board = subprocess.Popen(
+            [sys.executable, "-m", "daq.daemon.fakeboard", "--link", link], cwd=ROOT, env=env
+        )
         cfg = Path(tmp) / "bench.toml"
         cfg.write_text(
             f'calibration = "{ROOT / "hal" / "data" / "calibration.toml"}"\n'
@@ -142,7 +149,8 @@ def run(
             f'[control]\nendpoint = "{control}"\n[recording]\ndirectory = "{tmp}/rec"\n'
             f'[nmea]\nendpoint = "tcp://127.0.0.1:{_port()}"\n'
             # on the map, as the fake board's daemon is: geodetic pos and NMEA included
-            + "[navigation.origin]\n" + "".join(f"{k} = {v}\n" for k, v in FAKE_ORIGIN.items())
+            + "[navigation.origin]\n"
+            + "".join(f"{k} = {v}\n" for k, v in FAKE_ORIGIN.items())
             + ("" if read_period_ms is None else f"[daemon]\nread_period_ms = {read_period_ms}\n")
             + ("" if strategy is None else f'[navigation]\nstrategy = "{strategy}"\n')
             + ("[web]\nenabled = false\n" if web == "off" else f"[web]\nport = {web_port}\n")
@@ -152,12 +160,14 @@ def run(
             time.sleep(0.05)
         proc = subprocess.Popen(
             [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
-            cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
             preexec_fn=_preexec(nice, rt),  # before any thread, as the unit does
-        )  # fmt: skip
+        )
         page = _Page(f"http://127.0.0.1:{web_port}/api/live") if web == "page" else None
-        spin = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
-                for _ in range(busy)]  # fmt: skip
+        spin = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
         if sub_rt:  # this thread, and the ZeroMQ I/O thread the first socket starts
             realtime.this_thread("fifo", sub_rt)
         sub_sched = realtime.describe()
@@ -171,8 +181,11 @@ def run(
         stalled.connect(stream)
         try:
             return _measure(proc, sub, seconds, warmup, web, page) | {
-                "busy": busy, "rt": rt, "subscriber_rt": sub_rt,
-                "subscriber_scheduling": sub_sched}
+                "busy": busy,
+                "rt": rt,
+                "subscriber_rt": sub_rt,
+                "subscriber_scheduling": sub_sched,
+            }
         finally:
             if sub_rt:
                 realtime.normal()
@@ -269,8 +282,9 @@ class _Page:
         self._thread.join(6.0)
 
 
-def _measure(proc, sub, seconds: float, warmup: float, web: str = "off",
-             page: _Page | None = None) -> dict:  # fmt: skip
+def _measure(
+    proc, sub, seconds: float, warmup: float, web: str = "off", page: _Page | None = None
+) -> dict:
     deadline = time.monotonic() + 120
     while not sub.poll(100):  # imports, fake board start
         if proc.poll() is not None or time.monotonic() > deadline:
@@ -361,19 +375,40 @@ def main(argv=None) -> int:
     ap.add_argument("--pos-rate", type=float, default=50.0)
     ap.add_argument("--read-period-ms", type=float, default=None, help="[daemon] read_period_ms")
     ap.add_argument("--strategy", default=None, help="[navigation] strategy")
-    ap.add_argument("--web", choices=WEB_MODES, default="on",
-                    help="the live page beside it: off, its server (on), or the server "
-                         "and one page reading its live updates (page)")  # fmt: skip
+    ap.add_argument(
+        "--web",
+        choices=WEB_MODES,
+        default="on",
+        help="the live page beside it: off, its server (on), or the server "
+        "and one page reading its live updates (page)",
+    )
     ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
     ap.add_argument("--nice", type=int, default=0, help="the daemon's nice (the unit's Nice=)")
-    ap.add_argument("--rt", type=int, default=0, help="SCHED_FIFO priority of the daemon and "
-                    "the reading subscriber (the unit's CPUSchedulingPriority=; 0: normal)")
-    ap.add_argument("--subscriber-rt", type=int, default=None, help="the reading "
-                    "subscriber's SCHED_FIFO priority (default: --rt's; 0: normal)")
+    ap.add_argument(
+        "--rt",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority of the daemon and "
+        "the reading subscriber (the unit's CPUSchedulingPriority=; 0: normal)",
+    )
+    ap.add_argument(
+        "--subscriber-rt",
+        type=int,
+        default=None,
+        help="the reading subscriber's SCHED_FIFO priority (default: --rt's; 0: normal)",
+    )
     a = ap.parse_args(argv)
-    res = run(a.seconds, a.pos_rate, read_period_ms=a.read_period_ms, strategy=a.strategy,
-              web=a.web, busy=a.busy, nice=a.nice, rt=a.rt,
-              subscriber_rt=a.subscriber_rt)  # fmt: skip
+    res = run(
+        a.seconds,
+        a.pos_rate,
+        read_period_ms=a.read_period_ms,
+        strategy=a.strategy,
+        web=a.web,
+        busy=a.busy,
+        nice=a.nice,
+        rt=a.rt,
+        subscriber_rt=a.subscriber_rt,
+    )
     print(json.dumps(res, indent=2))
     return 0
 

@@ -87,9 +87,18 @@ def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0)
         spent["send"] += time.thread_time() - t0
         counts["pos"] += 1
 
-    p = Pipeline(cfg.navigation.nav_config(), board.cal, "bench", send, pub.seq, rate_hz=rate,
-                 pos_rate_hz=pos_rate_hz, button=DinButton(cfg.button), utc_offset=1.7e9,
-                 observers=[nmea])  # fmt: skip
+    p = Pipeline(
+        cfg.navigation.nav_config(),
+        board.cal,
+        "bench",
+        send,
+        pub.seq,
+        rate_hz=rate,
+        pos_rate_hz=pos_rate_hz,
+        button=DinButton(cfg.button),
+        utc_offset=1.7e9,
+        observers=[nmea],
+    )
     timed(p.nav, "process", "navigator")
     timed(p, "_publish", "publish")
     timed(nmea, "feed", "nmea")
@@ -119,7 +128,9 @@ def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0)
         ctx.term()
     us = 1e6
     return {
-        "blocks": blocks, "block_frames": block, "pos_messages": counts["pos"],
+        "blocks": blocks,
+        "block_frames": block,
+        "pos_messages": counts["pos"],
         "nmea_fixes": counts["fixes"],
         "block_us": round(total / blocks * us, 1),
         "navigator_us": round(spent["navigator"] / blocks * us, 1),
@@ -128,5 +139,6 @@ def run(seconds: float = 100.0, warmup: float = 10.0, pos_rate_hz: float = 50.0)
         "pos_message_us": round(spent["publish"] / max(1, counts["pos"]) * us, 1),
         "send_us": round(spent["send"] / max(1, counts["pos"]) * us, 1),
         "nmea_fix_us": round(spent["nmea"] / max(1, counts["fixes"]) * us, 1),
-        "wakeups_hz": wakeups_hz, "cpu_percent": round(100 * total / blocks * wakeups_hz, 2),
-    }  # fmt: skip
+        "wakeups_hz": wakeups_hz,
+        "cpu_percent": round(100 * total / blocks * wakeups_hz, 2),
+    }

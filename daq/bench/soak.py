@@ -66,8 +66,7 @@ def read_proc(pid: int) -> ProcSample:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
             rss = int(line.split()[1]) / 1024.0
-    return ProcSample(time.monotonic(), cpu, rss, len(os.listdir(f"/proc/{pid}/fd")),
-                      int(stat[17]))  # fmt: skip
+    return ProcSample(time.monotonic(), cpu, rss, len(os.listdir(f"/proc/{pid}/fd")), int(stat[17]))
 
 
 @dataclass
@@ -84,9 +83,13 @@ class Drift:
         return self.end - self.start
 
     def as_dict(self) -> dict:
-        return {"start": round(self.start, 3), "end": round(self.end, 3),
-                "change": round(self.change, 3), "per_hour": round(self.per_hour, 3),
-                "slope_per_hour": round(self.slope_per_hour, 3)}  # fmt: skip
+        return {
+            "start": round(self.start, 3),
+            "end": round(self.end, 3),
+            "change": round(self.change, 3),
+            "per_hour": round(self.per_hour, 3),
+            "slope_per_hour": round(self.slope_per_hour, 3),
+        }
 
 
 def drift(t: np.ndarray, y: np.ndarray, window: int) -> Drift:
@@ -140,8 +143,7 @@ class Stream:
         last_seq[m.get("survey")] = m["seq"]
 
 
-def run(hours: float, interval: float | None = None, warmup: float = 10.0,
-        progress=None) -> dict:  # fmt: skip
+def run(hours: float, interval: float | None = None, warmup: float = 10.0, progress=None) -> dict:
     """Soak the daemon for ``hours``; returns the report (see the module docstring)."""
     seconds = hours * 3600.0
     if not seconds > 0:
@@ -161,9 +163,12 @@ def run(hours: float, interval: float | None = None, warmup: float = 10.0,
         log = Path(tmp) / "insd.log"  # a file, not a pipe nobody reads for hours
         with open(log, "wb") as err:
             proc = subprocess.Popen(
-                [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg),
-                 "--no-status-line"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=err,
-            )  # fmt: skip
+                [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
+                cwd=ROOT,
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=err,
+            )
         ctx = zmq.Context()
         sub = ctx.socket(zmq.SUB)
         sub.setsockopt(zmq.SUBSCRIBE, b"")
@@ -182,8 +187,9 @@ def run(hours: float, interval: float | None = None, warmup: float = 10.0,
                 now = time.monotonic()
                 if now >= next_at:
                     if proc.poll() is not None:
-                        raise RuntimeError(f"the daemon exited ({proc.returncode}) during "
-                                           f"the soak: {_tail(log)}")  # fmt: skip
+                        raise RuntimeError(
+                            f"the daemon exited ({proc.returncode}) during the soak: {_tail(log)}"
+                        )
                     samples.append(read_proc(proc.pid))
                     if progress:
                         progress(samples[-1].t - samples[0].t, seconds, samples[-1])
@@ -224,38 +230,53 @@ def run(hours: float, interval: float | None = None, warmup: float = 10.0,
         "frames_lost": int(st.get("ring_overflows", 0)) + int(st.get("lost_frames", 0)),
         "exit_code": rc,
         # every reading: s since the first, RSS MB, CPU s, fds, threads
-        "readings": [[round(x.t - samples[0].t, 2), round(x.rss_mb, 2), round(x.cpu_s, 2),
-                      x.fds, x.threads] for x in samples],  # fmt: skip
+        "readings": [
+            [round(x.t - samples[0].t, 2), round(x.rss_mb, 2), round(x.cpu_s, 2), x.fds, x.threads]
+            for x in samples
+        ],
     }
 
 
 def table(r: dict) -> str:
     """The report as a small table."""
-    rows = [("RSS MB", "rss_mb", "{:.1f}", "{:+.2f}"),
-            ("CPU %", "cpu_percent", "{:.2f}", "{:+.2f}"),
-            ("fds", "fds", "{:.0f}", "{:+.1f}"),
-            ("threads", "threads", "{:.0f}", "{:+.1f}")]  # fmt: skip
-    out = [f"soak: {r['seconds']:.0f} s ({r['seconds'] / 3600:.3f} h) of insd run on the fake "
-           f"board, {r['samples']} readings every {r['interval_s']:g} s; start and end are the "
-           f"means of the first and last {r['window_samples']}",
-           "".join(f"{h:>10}" for h in ("", "start", "end", "change", "per hour", "fit /h"))]
+    rows = [
+        ("RSS MB", "rss_mb", "{:.1f}", "{:+.2f}"),
+        ("CPU %", "cpu_percent", "{:.2f}", "{:+.2f}"),
+        ("fds", "fds", "{:.0f}", "{:+.1f}"),
+        ("threads", "threads", "{:.0f}", "{:+.1f}"),
+    ]
+    out = [
+        f"soak: {r['seconds']:.0f} s ({r['seconds'] / 3600:.3f} h) of insd run on the fake "
+        f"board, {r['samples']} readings every {r['interval_s']:g} s; start and end are the "
+        f"means of the first and last {r['window_samples']}",
+        "".join(f"{h:>10}" for h in ("", "start", "end", "change", "per hour", "fit /h")),
+    ]
     for name, key, f, g in rows:
         x = r[key]
-        out.append(f"{name:>10}{f.format(x['start']):>10}{f.format(x['end']):>10}"
-                   f"{g.format(x['change']):>10}{g.format(x['per_hour']):>10}"
-                   f"{g.format(x['slope_per_hour']):>10}")  # fmt: skip
-    out.append(f"pos messages {r['pos_messages']:,} ({r['pos_missed']} missed), "
-               f"{r['surveys']} surveys, frames lost {r['frames_lost']}, "
-               f"exit code {r['exit_code']}")  # fmt: skip
+        out.append(
+            f"{name:>10}{f.format(x['start']):>10}{f.format(x['end']):>10}"
+            f"{g.format(x['change']):>10}{g.format(x['per_hour']):>10}"
+            f"{g.format(x['slope_per_hour']):>10}"
+        )
+    out.append(
+        f"pos messages {r['pos_messages']:,} ({r['pos_missed']} missed), "
+        f"{r['surveys']} surveys, frames lost {r['frames_lost']}, "
+        f"exit code {r['exit_code']}"
+    )
     return "\n".join(out)
 
 
 def main(hours: float, as_json: bool = False, interval: float | None = None) -> int:
     """``insd bench soak``: run, print the table (or JSON); 1 if the daemon failed."""
+
     def progress(done, total, s):
         if not as_json and sys.stderr.isatty():
-            print(f"\r{done:7.0f}/{total:.0f} s  RSS {s.rss_mb:6.1f} MB", end="",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                f"\r{done:7.0f}/{total:.0f} s  RSS {s.rss_mb:6.1f} MB",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
 
     try:
         r = run(hours, interval, progress=progress)

@@ -11,16 +11,28 @@ import importlib
 import os
 import sys
 
-COMMANDS = ("run", "subscribe", "control", "status", "simulate", "replay", "adjust", "export",
-            "report", "calibrate", "experiment", "bench", "keys")  # fmt: skip
+COMMANDS = (
+    "run",
+    "subscribe",
+    "control",
+    "status",
+    "simulate",
+    "replay",
+    "adjust",
+    "export",
+    "report",
+    "calibrate",
+    "experiment",
+    "bench",
+    "keys",
+)
 
 
 class _Version(argparse.Action):
     """``--version``: the installed metadata is read only when asked (35 ms of imports)."""
 
     def __init__(self, option_strings, dest=argparse.SUPPRESS, **kw):
-        super().__init__(option_strings, dest, nargs=0, help="show the version and exit",
-                         **kw)  # fmt: skip
+        super().__init__(option_strings, dest, nargs=0, help="show the version and exit", **kw)
 
     def __call__(self, parser, namespace, values, option_string=None):
         from daq import __version__
@@ -36,11 +48,22 @@ class _HelpWithDefaults(argparse.HelpFormatter):
     def _get_help_string(self, action) -> str:
         h = action.help or ""
         d = action.default
-        if (not action.option_strings or "default" in h or h == argparse.SUPPRESS
-                or d is None or d is False or d is argparse.SUPPRESS):  # fmt: skip
+        if (
+            not action.option_strings
+            or "default" in h
+            or h == argparse.SUPPRESS
+            or d is None
+            or d is False
+            or d is argparse.SUPPRESS
+        ):
             return h
-        shown = ",".join(f"{x:g}" if isinstance(x, float) else str(x) for x in d) if (
-            isinstance(d, tuple | list)) else f"{d:g}" if isinstance(d, float) else str(d)
+        shown = (
+            ",".join(f"{x:g}" if isinstance(x, float) else str(x) for x in d)
+            if (isinstance(d, tuple | list))
+            else f"{d:g}"
+            if isinstance(d, float)
+            else str(d)
+        )
         return f"{h} (default: {shown})" if h else f"default: {shown}"
 
 

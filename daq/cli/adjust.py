@@ -21,21 +21,33 @@ def register(sub) -> None:
         description="Navigate a table of samples with the smoother keeping every traverse "
         "between known points, so each closure is spread over the whole traverse; write "
         "the adjusted trajectory, the table of stops and the closure report.",
-    )  # fmt: skip
-    p.add_argument("path", help="a table of samples (CSV, .parquet, .arrow) with marks and "
-                   "a 'point' column naming the known points stood on, or a recording "
-                   "directory of one survey (its known points as the crew gave them)")  # fmt: skip
-    p.add_argument("--out", metavar="FILE", help="the adjusted trajectory, every sample, "
-                   "in the columns of `insd export --format csv`")  # fmt: skip
-    p.add_argument("--stops", metavar="FILE.csv", help="the table of stops: their adjusted "
-                   "coordinates and 1-sigma (m), the point stood on, and with truth the "
-                   "errors")  # fmt: skip
-    p.add_argument("--json", action="store_true", help="print the summary, the stops' "
-                   "figures and the closure report as JSON")  # fmt: skip
+    )
+    p.add_argument(
+        "path",
+        help="a table of samples (CSV, .parquet, .arrow) with marks and "
+        "a 'point' column naming the known points stood on, or a recording "
+        "directory of one survey (its known points as the crew gave them)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="FILE",
+        help="the adjusted trajectory, every sample, in the columns of `insd export --format csv`",
+    )
+    p.add_argument(
+        "--stops",
+        metavar="FILE.csv",
+        help="the table of stops: their adjusted "
+        "coordinates and 1-sigma (m), the point stood on, and with truth the "
+        "errors",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the summary, the stops' figures and the closure report as JSON",
+    )
     add_table_arguments(p)
     p.add_argument("--gnss", metavar="FIXES", help="fixes as for `insd replay --gnss`")
-    p.set_defaults(func=main, gnss_utc0=None, gnss_lever_arm=(0.0, 0.0, 0.0),
-                   gnss_sigma_floor=0.01)  # fmt: skip
+    p.set_defaults(func=main, gnss_utc0=None, gnss_lever_arm=(0.0, 0.0, 0.0), gnss_sigma_floor=0.01)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -50,8 +62,10 @@ def main(args: argparse.Namespace) -> int:
         require(table_format(args.out), f"--out {args.out}")
     nav, points = placed(args)
     if nav.strategy != Strategy.SMOOTHER:
-        print(f"insd adjust: the adjustment is the smoother's (not --strategy "
-              f"{nav.strategy.value})", file=sys.stderr)  # fmt: skip
+        print(
+            f"insd adjust: the adjustment is the smoother's (not --strategy {nav.strategy.value})",
+            file=sys.stderr,
+        )
         return 2
     nav = adjust_config(nav)
     gnss, notes = None, []
@@ -69,13 +83,20 @@ def main(args: argparse.Namespace) -> int:
         from daq.post.trajectory import TrackFileSink, geo_origin
 
         partial.append(f"{args.out}.partial")
-        sinks.append(TrackFileSink(TrackWriter(table_format(args.out), partial[0]),
-                                   geo_origin(nav.origin)))  # fmt: skip
+        sinks.append(
+            TrackFileSink(TrackWriter(table_format(args.out), partial[0]), geo_origin(nav.origin))
+        )
     try:
         try:
-            out, reader = navigate_file(args.path, nav, args.marks == "auto", points, sinks,
-                                        aids=gnss.aids() if gnss else (),
-                                        loops=True)  # fmt: skip
+            out, reader = navigate_file(
+                args.path,
+                nav,
+                args.marks == "auto",
+                points,
+                sinks,
+                aids=gnss.aids() if gnss else (),
+                loops=True,
+            )
         finally:
             for s in sinks[1:]:
                 s.writer.close()
@@ -101,6 +122,7 @@ def main(args: argparse.Namespace) -> int:
     out["adjustment"] = stops.summary()
     return _report(out, args.json)
 
+
 def _report(out: dict, as_json: bool) -> int:
     if as_json:
         from daq.strictjson import dumps
@@ -108,14 +130,22 @@ def _report(out: dict, as_json: bool) -> int:
         sys.stdout.write(dumps(out) + "\n")
     else:
         a = out["adjustment"]
-        print(f"{a['stops']} stops, {len(a['closures'])} known points"
-              + (f"; at the stops, horizontal error max {a['stops_max_h']:.3f} m, median "
-                 f"{a['stops_median_h']:.3f} m" if "stops_max_h" in a else ""))
+        print(
+            f"{a['stops']} stops, {len(a['closures'])} known points"
+            + (
+                f"; at the stops, horizontal error max {a['stops_max_h']:.3f} m, median "
+                f"{a['stops_median_h']:.3f} m"
+                if "stops_max_h" in a
+                else ""
+            )
+        )
         for c in a["closures"]:
-            print(f"  {c['name']}: misclosure {c['misclosure_h']:.3f} m horizontally, "
-                  f"{c['misclosure_v']:+.3f} m vertically (chi-square {c['test']:.1f}, bound "
-                  f"{c['bound']:g}); residual after {c['residual_h']:.3f} / "
-                  f"{c['residual_v']:+.3f} m")  # fmt: skip
+            print(
+                f"  {c['name']}: misclosure {c['misclosure_h']:.3f} m horizontally, "
+                f"{c['misclosure_v']:+.3f} m vertically (chi-square {c['test']:.1f}, bound "
+                f"{c['bound']:g}); residual after {c['residual_h']:.3f} / "
+                f"{c['residual_v']:+.3f} m"
+            )
     for p in out["problems"]:
         print(f"warning: {p}", file=sys.stderr)
     return 0
@@ -131,12 +161,22 @@ def _recording(args: argparse.Namespace) -> int:
 
     dirs = find_recordings(args.path)
     if len(dirs) != 1:
-        print(f"insd adjust: {args.path}: " + (f"holds {len(dirs)} surveys: name one's "
-              "directory" if dirs else "no recording (no stream.rec)"), file=sys.stderr)
+        print(
+            f"insd adjust: {args.path}: "
+            + (
+                f"holds {len(dirs)} surveys: name one's directory"
+                if dirs
+                else "no recording (no stream.rec)"
+            ),
+            file=sys.stderr,
+        )
         return 2
     if args.gnss or args.known_points:
-        print("insd adjust: a recording adjusts on the known points and fixes it recorded "
-              "(--known-points and --gnss are for a table)", file=sys.stderr)  # fmt: skip
+        print(
+            "insd adjust: a recording adjusts on the known points and fixes it recorded "
+            "(--known-points and --gnss are for a table)",
+            file=sys.stderr,
+        )
         return 2
     nav = given_fields(NavConfig, args)
     try:

@@ -32,29 +32,40 @@ from ins.earth import G0
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("calibrate", help="fit accelerometer / gyro calibration, "
-                              "measure the noise")  # fmt: skip
+    p = subparsers.add_parser(
+        "calibrate", help="fit accelerometer / gyro calibration, measure the noise"
+    )
     sub = p.add_subparsers(dest="sensor", metavar="SENSOR", required=True)
-    n = sub.add_parser("noise", help="the IMU's noise terms from a standstill (Allan "
-                       "deviation): writes the IMU TOML of docs/imu.md",
-                       description="Measure the noise of a box standing still (1 to 12 "
-                       "hours, after its warm-up): the overlapping Allan deviation of each "
-                       "channel, the white noise, bias instability and rate random walk "
-                       "fitted with their confidence, the IMU TOML and the Allan plot."
-                       )  # fmt: skip
-    n.add_argument("source", help="a CSV (t, ax, ay, az, gx, gy, gz) or a recording "
-                   "directory of insd run")  # fmt: skip
+    n = sub.add_parser(
+        "noise",
+        help="the IMU's noise terms from a standstill (Allan "
+        "deviation): writes the IMU TOML of docs/imu.md",
+        description="Measure the noise of a box standing still (1 to 12 "
+        "hours, after its warm-up): the overlapping Allan deviation of each "
+        "channel, the white noise, bias instability and rate random walk "
+        "fitted with their confidence, the IMU TOML and the Allan plot.",
+    )
+    n.add_argument(
+        "source", help="a CSV (t, ax, ay, az, gx, gy, gz) or a recording directory of insd run"
+    )
     n.add_argument("-o", "--output", metavar="FILE.toml", help="write the IMU description")
     n.add_argument("--name", help="the IMU's name in the TOML (default: the source's)")
-    n.add_argument("--base", help="the figures a standstill cannot give (turn-on bias, "
-                   "residual bounds, range, resolution, bandwidth) from this IMU TOML or "
-                   "preset, as --imu takes them (ja5v+fog, mems), or one triad's (fog: the "
-                   "gyros only) (default: left out)")  # fmt: skip
+    n.add_argument(
+        "--base",
+        help="the figures a standstill cannot give (turn-on bias, "
+        "residual bounds, range, resolution, bandwidth) from this IMU TOML or "
+        "preset, as --imu takes them (ja5v+fog, mems), or one triad's (fog: the "
+        "gyros only) (default: left out)",
+    )
     n.add_argument("--plot", metavar="FILE.png", help="draw the Allan deviation")
-    n.add_argument("--rate", type=float, help="sample rate, Hz (default: from the time "
-                   "column, which must agree with it to 1 %%)")  # fmt: skip
-    n.add_argument("--tau-min", type=float, default=1.0, help="shortest tau fitted, s "
-                   "(default: %(default)s)")  # fmt: skip
+    n.add_argument(
+        "--rate",
+        type=float,
+        help="sample rate, Hz (default: from the time column, which must agree with it to 1 %%)",
+    )
+    n.add_argument(
+        "--tau-min", type=float, default=1.0, help="shortest tau fitted, s (default: %(default)s)"
+    )
     n.set_defaults(func=noise)
     for name, hlp in (("accel", "six-position accelerometer fit"), ("gyro", "gyro bias / scale")):
         q = sub.add_parser(name, help=hlp)
@@ -67,8 +78,12 @@ def register(subparsers) -> None:
         )
         src.add_argument("--fake", action="store_true", help="a simulated board with known errors")
         q.add_argument("--baud", type=int, default=460800, help="live: the serial line's baud")
-        q.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ,
-                       help="sample rate, Hz (default: %(default)s)")
+        q.add_argument(
+            "--rate",
+            type=float,
+            default=DEFAULT_RATE_HZ,
+            help="sample rate, Hz (default: %(default)s)",
+        )
         q.add_argument(
             "--calibration", help="start from this TOML (default: the nominal calibration)"
         )
@@ -80,8 +95,9 @@ def register(subparsers) -> None:
             g.add_argument("--g-local", type=float, help="local gravity, m/s^2")
             g.add_argument("--latitude", type=float, help="degrees; local gravity from it")
         else:
-            q.add_argument("--axis", default="z", choices=["x", "y", "z"],
-                           help="the body axis turned about")
+            q.add_argument(
+                "--axis", default="z", choices=["x", "y", "z"], help="the body axis turned about"
+            )
             q.add_argument("--angle", type=float, default=360.0, help="turn, deg (right-handed)")
             q.add_argument("--bias-only", action="store_true", help="standstill bias only")
         q.set_defaults(func=run)
@@ -117,8 +133,16 @@ def _guided_accel(args, cal: Calibration):
 
     src = open_source({"kind": "serial", "port": args.port, "baud": args.baud})
     try:
-        return guided_six_position(src, cal, args.rate, args.seconds, _g_local(args), ready,
-                                   lambda text: print(f"  {text}"), _bar)  # fmt: skip
+        return guided_six_position(
+            src,
+            cal,
+            args.rate,
+            args.seconds,
+            _g_local(args),
+            ready,
+            lambda text: print(f"  {text}"),
+            _bar,
+        )
     finally:
         src.close()
 
@@ -130,12 +154,19 @@ def run(args) -> int:
             fitted, report = _guided_accel(args, cal)
         else:
             if args.fake:
-                counts, true = fake_counts(cal, args.sensor, args.rate, _g_local(args),
-                                           getattr(args, "axis", "z"),
-                                           getattr(args, "angle", 360.0))  # fmt: skip
+                counts, true = fake_counts(
+                    cal,
+                    args.sensor,
+                    args.rate,
+                    _g_local(args),
+                    getattr(args, "axis", "z"),
+                    getattr(args, "angle", 360.0),
+                )
                 rate = args.rate
-                print(f"fake board: true accel sensitivity {true.config.accel.sensitivity} "
-                      f"V/G, gyro {true.config.gyro.sensitivity} V/(deg/s)")
+                print(
+                    f"fake board: true accel sensitivity {true.config.accel.sensitivity} "
+                    f"V/G, gyro {true.config.gyro.sensitivity} V/(deg/s)"
+                )
             elif args.recording:
                 counts, rate = load_recording(args.recording)
                 rate = rate or args.rate

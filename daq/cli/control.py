@@ -13,8 +13,12 @@ from ins.knownpoints import DEFAULT_SIGMA
 def _common(p) -> None:
     from daq.cli.keys import add_curve_arguments
 
-    p.add_argument("--endpoint", "-e", default=CONTROL,
-                   help="the daemon's control socket (default: %(default)s)")
+    p.add_argument(
+        "--endpoint",
+        "-e",
+        default=CONTROL,
+        help="the daemon's control socket (default: %(default)s)",
+    )
     p.add_argument("--timeout", type=float, default=2.0, help="s to wait for the daemon")
     add_curve_arguments(p)
 
@@ -28,16 +32,20 @@ def register(sub) -> None:
     p.add_argument("action", choices=["new"])
     _common(p)
     p.set_defaults(func=lambda a: request(a, "new-survey"))
-    p = sub.add_parser("relevel", help="level roll and pitch again from the standstill, "
-                       "heading kept: while aligning, or at a stop of strategy stop-and-go "
-                       "(the smoother levels itself at every stop; the reply says why not)")
+    p = sub.add_parser(
+        "relevel",
+        help="level roll and pitch again from the standstill, "
+        "heading kept: while aligning, or at a stop of strategy stop-and-go "
+        "(the smoother levels itself at every stop; the reply says why not)",
+    )
     _common(p)
     p.set_defaults(func=lambda a: request(a, "relevel"))
     p = sub.add_parser("known-point", help="the trailer stands on a control point (smoother)")
     p.add_argument("name", help="a point of navigation.known_points, or any name with --at")
     p.add_argument("--at", metavar="N,W,UP", help="its coordinates, m (fixed frame)")
-    p.add_argument("--sigma", type=float, help="its 1-sigma, m (default: the table's, else "
-                   f"{DEFAULT_SIGMA:g})")
+    p.add_argument(
+        "--sigma", type=float, help=f"its 1-sigma, m (default: the table's, else {DEFAULT_SIGMA:g})"
+    )
     _common(p)
     p.set_defaults(func=known_point)
 

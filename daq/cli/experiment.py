@@ -46,15 +46,25 @@ def register(sub) -> None:
         "--jobs", type=_positive_int, default=2, help="worker processes (1: run in-process)"
     )
     q.add_argument(
-        "--intervals", type=_floats, default=None, metavar="M,M,...",
+        "--intervals",
+        type=_floats,
+        default=None,
+        metavar="M,M,...",
         help="stop intervals of the interval study (default 3,5,10,20,30,50)",
-    )  # fmt: skip
+    )
     q.add_argument(
-        "--mark-errors", type=_floats, default=None, metavar="S,S,...",
+        "--mark-errors",
+        type=_floats,
+        default=None,
+        metavar="S,S,...",
         help="mark timing errors of the timing study, s (default ±0.002..0.5 and 0)",
-    )  # fmt: skip
-    q.add_argument("--dask", metavar="ADDRESS", help="run on this Dask scheduler "
-                   "(tcp://HOST:8786; workers with insd installed) instead of --jobs")  # fmt: skip
+    )
+    q.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="run on this Dask scheduler "
+        "(tcp://HOST:8786; workers with insd installed) instead of --jobs",
+    )
     q.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=main)
@@ -67,15 +77,25 @@ def register(sub) -> None:
         "jittered marks with refinement, and NEES.",
     )
     r.add_argument("--seeds", type=_positive_int, default=10, help="seeds per configuration")
-    r.add_argument("--intervals", type=_floats, default=(10.0, 20.0, 30.0, 50.0),
-                   metavar="M,M,...", help="stop intervals, m")  # fmt: skip
+    r.add_argument(
+        "--intervals",
+        type=_floats,
+        default=(10.0, 20.0, 30.0, 50.0),
+        metavar="M,M,...",
+        help="stop intervals, m",
+    )
     r.add_argument("--jitter", type=float, default=0.3, help="mark jitter, +- s (uniform)")
-    r.add_argument("--residuals", choices=["fixed", "drawn", "both"], default="both",
-                   help="sensor scale-factor and misalignment residuals: the presets' "
-                   "values (one instrument), drawn per seed (instruments of the kind), "
-                   "or both")  # fmt: skip
-    r.add_argument("--jobs", type=_positive_int, default=2,
-                   help="worker processes (1: run in-process)")  # fmt: skip
+    r.add_argument(
+        "--residuals",
+        choices=["fixed", "drawn", "both"],
+        default="both",
+        help="sensor scale-factor and misalignment residuals: the presets' "
+        "values (one instrument), drawn per seed (instruments of the kind), "
+        "or both",
+    )
+    r.add_argument(
+        "--jobs", type=_positive_int, default=2, help="worker processes (1: run in-process)"
+    )
     r.add_argument("--dask", metavar="ADDRESS", help="run on this Dask scheduler instead")
     r.add_argument("--out", metavar="DIR", help="write rows.json, summary.md and eps_h.png")
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -89,11 +109,20 @@ def register(sub) -> None:
     )
     i.add_argument("--out", required=True, metavar="DIR", help="output directory")
     i.add_argument("--seeds", type=_positive_int, default=2, help="seeds per configuration")
-    i.add_argument("--intervals", type=_floats, default=(10.0, 3.0), metavar="M,M,...",
-                   help="stop intervals, m (default 10,3)")  # fmt: skip
-    i.add_argument("--instruments", default=None, metavar="NAME,...",
-                   help="only these instruments (ja5v+fog, ja5v+vibration, tactical, mems, "
-                   "perfect; or their gyro's name: fog, vibration)")
+    i.add_argument(
+        "--intervals",
+        type=_floats,
+        default=(10.0, 3.0),
+        metavar="M,M,...",
+        help="stop intervals, m (default 10,3)",
+    )
+    i.add_argument(
+        "--instruments",
+        default=None,
+        metavar="NAME,...",
+        help="only these instruments (ja5v+fog, ja5v+vibration, tactical, mems, "
+        "perfect; or their gyro's name: fog, vibration)",
+    )
     i.add_argument("--speed", type=float, default=1.0, help="cruise speed, m/s")
     i.add_argument("--stay", type=float, default=2.0, help="seconds at each stop")
     i.set_defaults(func=instruments_main)
@@ -107,8 +136,11 @@ def register(sub) -> None:
         "heading after 30 m; medians over seeds, printed as a table.",
     )
     g.add_argument("--seeds", type=_positive_int, default=3, help="seeds 1..N (default 3)")
-    g.add_argument("--out", metavar="DIR", help="write rows.json and summary.md (and the "
-                   "route of the mems runs) here")  # fmt: skip
+    g.add_argument(
+        "--out",
+        metavar="DIR",
+        help="write rows.json and summary.md (and the route of the mems runs) here",
+    )
     g.add_argument("--json", action="store_true", help="print the rows as JSON")
     g.add_argument("--quiet", action="store_true", help="no line per run")
     g.set_defaults(func=gnss_main)
@@ -122,8 +154,12 @@ def register(sub) -> None:
     )
     c.add_argument("--seeds", type=_positive_int, default=5, help="seeds per preset (1..N)")
     c.add_argument("--interval", type=float, default=10.0, help="stop interval, m")
-    c.add_argument("--instruments", default=None, metavar="NAME,...",
-                   help="only these presets, as --imu names them")
+    c.add_argument(
+        "--instruments",
+        default=None,
+        metavar="NAME,...",
+        help="only these presets, as --imu names them",
+    )
     c.add_argument("--out", metavar="DIR", help="write rows.json and consistency.md")
     c.add_argument("--json", action="store_true", help="print the summary as JSON")
     c.set_defaults(func=consistency_main)
@@ -135,12 +171,14 @@ def register(sub) -> None:
         "with fog + JA-5V and stops every 10 m, each navigated as the field does and "
         "closed on a known point at its end and adjusted as a whole: writes adjust.csv, "
         "adjust.md, rows.json and adjust.png into --out.",
-    )  # fmt: skip
+    )
     a.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    a.add_argument("--routes", default=None, metavar="NAME,...",
-                   help="only these routes (paper, r10, r36)")
-    a.add_argument("--seeds", type=_positive_int, default=None,
-                   help="seeds per route (default 5, 5, 3)")
+    a.add_argument(
+        "--routes", default=None, metavar="NAME,...", help="only these routes (paper, r10, r36)"
+    )
+    a.add_argument(
+        "--seeds", type=_positive_int, default=None, help="seeds per route (default 5, 5, 3)"
+    )
     a.add_argument("--jobs", type=_positive_int, default=1, help="local processes")
     a.add_argument("--no-figures", action="store_true", help="no adjust.png")
     a.set_defaults(func=adjust_main)
@@ -156,8 +194,10 @@ def adjust_main(args: argparse.Namespace) -> int:
     routes = args.routes.split(",") if args.routes else None
     known = [r for r, _, _ in study.ROUTES]
     if routes and set(routes) - set(known):
-        print(f"insd experiment adjust: --routes {args.routes}: of {', '.join(known)}",
-              file=sys.stderr)
+        print(
+            f"insd experiment adjust: --routes {args.routes}: of {', '.join(known)}",
+            file=sys.stderr,
+        )
         return 2
 
     def progress(i, n):
@@ -167,9 +207,11 @@ def adjust_main(args: argparse.Namespace) -> int:
     with executor(args.jobs) as pool:
         rows, notes = study.run(routes, args.seeds, pool=pool, progress=progress)
     sys.stderr.write("\n")
-    command = "insd experiment adjust --out DIR" + (f" --routes {args.routes}" if routes
-                                                    else "") + (
-        f" --seeds {args.seeds}" if args.seeds else "")  # fmt: skip
+    command = (
+        "insd experiment adjust --out DIR"
+        + (f" --routes {args.routes}" if routes else "")
+        + (f" --seeds {args.seeds}" if args.seeds else "")
+    )
     print(study.write_outputs(args.out, rows, notes, command, not args.no_figures))
     return 0
 
@@ -179,8 +221,7 @@ def _names(choices):
         names = [x.strip() for x in text.split(",") if x.strip()]
         bad = [x for x in names if x not in choices]
         if bad or not names:
-            raise argparse.ArgumentTypeError(f"{text!r}: expected names among "
-                                             f"{', '.join(choices)}")  # fmt: skip
+            raise argparse.ArgumentTypeError(f"{text!r}: expected names among {', '.join(choices)}")
         return names
 
     return parse
@@ -200,19 +241,36 @@ def _register_real(exp) -> None:
         "on the foot, gaitmap's RtsKalman: writes results.csv, results.json, summary.md and a "
         "plan view per recording (NAME.png) into --out (docs/realdata.md).",
     )
-    r.add_argument("--out", metavar="DIR", help="output directory (required unless "
-                   "--fetch-only)")  # fmt: skip
-    r.add_argument("--recordings", type=_names(list(RECORDINGS)), default=list(RECORDINGS),
-                   metavar="NAME,...", help=f"these only (default all: {', '.join(RECORDINGS)})")
-    r.add_argument("--strategies", type=_names([s.value for s in Strategy]), default=None,
-                   metavar="NAME,...", help="these strategies on every recording (default: "
-                   "each recording's, stop-and-go and smoother)")  # fmt: skip
-    r.add_argument("--peer-python", metavar="PYTHON", help="run the peer in this Python "
-                   "(one with gaitmap==2.6.0; default $INSD_PEER_PYTHON, else in-process "
-                   "where gaitmap imports, else skipped with a note)")  # fmt: skip
+    r.add_argument("--out", metavar="DIR", help="output directory (required unless --fetch-only)")
+    r.add_argument(
+        "--recordings",
+        type=_names(list(RECORDINGS)),
+        default=list(RECORDINGS),
+        metavar="NAME,...",
+        help=f"these only (default all: {', '.join(RECORDINGS)})",
+    )
+    r.add_argument(
+        "--strategies",
+        type=_names([s.value for s in Strategy]),
+        default=None,
+        metavar="NAME,...",
+        help="these strategies on every recording (default: "
+        "each recording's, stop-and-go and smoother)",
+    )
+    r.add_argument(
+        "--peer-python",
+        metavar="PYTHON",
+        help="run the peer in this Python "
+        "(one with gaitmap==2.6.0; default $INSD_PEER_PYTHON, else in-process "
+        "where gaitmap imports, else skipped with a note)",
+    )
     r.add_argument("--no-peer", action="store_true", help="do not run the peer")
-    r.add_argument("--cache", metavar="DIR", help="where the archives and converted tables "
-                   "are kept (default $INSD_DATA, else ~/.cache/insd/realdata)")  # fmt: skip
+    r.add_argument(
+        "--cache",
+        metavar="DIR",
+        help="where the archives and converted tables "
+        "are kept (default $INSD_DATA, else ~/.cache/insd/realdata)",
+    )
     r.add_argument("--fetch-only", action="store_true", help="fetch and convert, run nothing")
     r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -244,8 +302,14 @@ def real_main(args: argparse.Namespace) -> int:
         sys.stderr.flush()
 
     try:
-        study = real.run_study(args.recordings, args.strategies, not args.no_peer,
-                               args.peer_python, args.cache, progress)  # fmt: skip
+        study = real.run_study(
+            args.recordings,
+            args.strategies,
+            not args.no_peer,
+            args.peer_python,
+            args.cache,
+            progress,
+        )
     except realdata.Mismatch as e:
         print(f"\ninsd experiment real: {e}", file=sys.stderr)
         return 2
@@ -292,13 +356,17 @@ def instruments_main(args: argparse.Namespace) -> int:
     rows = study.run(args.seeds, args.intervals, survey, progress, only)
     if not rows:
         names = ", ".join(study.imu_name(a, g) for _, a, g in study.INSTRUMENTS)
-        print(f"insd experiment instruments: --instruments {args.instruments}: none of "
-              f"{names}", file=sys.stderr)  # fmt: skip
+        print(
+            f"insd experiment instruments: --instruments {args.instruments}: none of {names}",
+            file=sys.stderr,
+        )
         return 2
     sys.stderr.write("\n")
     iv = ",".join(f"{x:g}" for x in args.intervals)
-    command = (f"insd experiment instruments --out DIR --seeds {args.seeds} --intervals {iv} "
-               f"--speed {args.speed:g} --stay {args.stay:g}")  # fmt: skip
+    command = (
+        f"insd experiment instruments --out DIR --seeds {args.seeds} --intervals {iv} "
+        f"--speed {args.speed:g} --stay {args.stay:g}"
+    )
     if args.instruments:
         command += f" --instruments {args.instruments}"
     print(study.write_outputs(args.out, rows, command, survey))
@@ -312,8 +380,11 @@ def consistency_main(args: argparse.Namespace) -> int:
     only = [x.strip() for x in args.instruments.split(",")] if args.instruments else None
     known = [imu_name(a, g) for _, a, g in INSTRUMENTS]
     if only and not set(only) <= set(known):
-        print(f"insd experiment consistency: --instruments {args.instruments}: expected "
-              f"names among {', '.join(known)}", file=sys.stderr)  # fmt: skip
+        print(
+            f"insd experiment consistency: --instruments {args.instruments}: expected "
+            f"names among {', '.join(known)}",
+            file=sys.stderr,
+        )
         return 2
 
     def progress(i, n):
@@ -392,8 +463,9 @@ def smoother_main(args: argparse.Namespace) -> int:
         sys.stderr.flush()
 
     sets = ("fixed", "drawn") if args.residuals == "both" else (args.residuals,)
-    rows = run_study(args.seeds, intervals, args.jitter, progress, residuals=sets,
-                     jobs=args.jobs, dask=args.dask)  # fmt: skip
+    rows = run_study(
+        args.seeds, intervals, args.jitter, progress, residuals=sets, jobs=args.jobs, dask=args.dask
+    )
     sys.stderr.write("\n")
     s = summarize(rows)
     if args.out:

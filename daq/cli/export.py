@@ -36,10 +36,17 @@ def _rate(text: str) -> float:
 
 def add_source_arguments(p: argparse.ArgumentParser) -> None:
     """SOURCE and what navigating a file of samples needs (``export``, ``report``)."""
-    p.add_argument("source", help="a recording directory of `insd run`, or a table of samples "
-                   "(CSV, .parquet, .arrow)")  # fmt: skip
-    p.add_argument("--rate", type=_rate, default=DEFAULT_RATE_HZ, metavar="HZ",
-                   help=f"samples a second kept (default: {DEFAULT_RATE_HZ:g}; 0: every one)")
+    p.add_argument(
+        "source",
+        help="a recording directory of `insd run`, or a table of samples (CSV, .parquet, .arrow)",
+    )
+    p.add_argument(
+        "--rate",
+        type=_rate,
+        default=DEFAULT_RATE_HZ,
+        metavar="HZ",
+        help=f"samples a second kept (default: {DEFAULT_RATE_HZ:g}; 0: every one)",
+    )
     add_table_arguments(p)
 
 
@@ -73,8 +80,7 @@ def load_track(args: argparse.Namespace, command: str):
         if not os.path.exists(src):
             raise OptionError(f"{src}: no such file or directory")
         nav, points = placed(args)
-        return track_from_file(src, nav, args.marks == "auto", points, rate,
-                               name=Path(src).name)  # fmt: skip
+        return track_from_file(src, nav, args.marks == "auto", points, rate, name=Path(src).name)
     except (TableError, MarkError, ValueError) as e:
         if isinstance(e, OptionError):
             raise
@@ -98,8 +104,11 @@ def _recording_track(args, src: str, rate):
     place = given.pop("origin", {})
     if given:
         # as insd replay: navigated again with them over the recording's config
-        print(f"insd export: navigating with {', '.join(sorted(given))} over the recording's "
-              "config: the positions are not the live ones", file=sys.stderr)  # fmt: skip
+        print(
+            f"insd export: navigating with {', '.join(sorted(given))} over the recording's "
+            "config: the positions are not the live ones",
+            file=sys.stderr,
+        )
     try:
         track = track_from_recording(dirs[0], rate, given)
     except ReplayMismatch as e:
@@ -109,8 +118,11 @@ def _recording_track(args, src: str, rate):
     if place:
         from daq.outputs.geodesy import Origin
 
-        recorded = track.origin.model_dump(include=track.origin.model_fields_set) \
-            if track.origin is not None else {}  # fmt: skip
+        recorded = (
+            track.origin.model_dump(include=track.origin.model_fields_set)
+            if track.origin is not None
+            else {}
+        )
         try:
             origin = Origin.model_validate(recorded | place)
         except ValidationError as e:
@@ -127,8 +139,10 @@ def main(args: argparse.Namespace) -> int:
         by_suffix = {v: k for k, v in SUFFIX.items()} | {".json": "geojson"}
         fmt = by_suffix.get(Path(args.out).suffix.lower())
         if fmt is None:
-            raise OptionError(f"--format: not given, and {args.out!r} has no suffix that names "
-                              f"one ({', '.join(SUFFIX.values())})")  # fmt: skip
+            raise OptionError(
+                f"--format: not given, and {args.out!r} has no suffix that names "
+                f"one ({', '.join(SUFFIX.values())})"
+            )
     require(fmt, f"--format {fmt}")  # before the navigation: MissingExtra, exit 2
     track = load_track(args, "export")
     try:
@@ -142,6 +156,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     for p in track.meta.get("problems", []):
         print(f"warning: {p}", file=sys.stderr)
-    print(f"{path}: {fmt}, {len(track)} samples, {len(track.stops)} stops, "
-          f"{len(track.known_points)} known points")  # fmt: skip
+    print(
+        f"{path}: {fmt}, {len(track)} samples, {len(track.stops)} stops, "
+        f"{len(track.known_points)} known points"
+    )
     return 0

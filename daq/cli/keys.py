@@ -36,25 +36,38 @@ def run(args) -> int:
         return 2
     print(key)
     if args.client:
-        print(f"{pub}: the client's public key: copy it into the daemon's "
-              "[security] curve_clients directory", file=sys.stderr)
+        print(
+            f"{pub}: the client's public key: copy it into the daemon's "
+            "[security] curve_clients directory",
+            file=sys.stderr,
+        )
         print(f"{sec}: the client's keypair (mode 0600): its --key", file=sys.stderr)
     else:
-        print(f"{pub}: the daemon's public key: give it to the clients (--server-key)",
-              file=sys.stderr)
-        print(f"{sec}: the daemon's keypair (mode 0600): [security] curve_secret, readable "
-              "by the daemon's user only (systemd: LoadCredential=, docs/daemon.md)",
-              file=sys.stderr)
+        print(
+            f"{pub}: the daemon's public key: give it to the clients (--server-key)",
+            file=sys.stderr,
+        )
+        print(
+            f"{sec}: the daemon's keypair (mode 0600): [security] curve_secret, readable "
+            "by the daemon's user only (systemd: LoadCredential=, docs/daemon.md)",
+            file=sys.stderr,
+        )
     return 0
 
 
 def add_curve_arguments(p) -> None:
     """``--server-key`` and ``--key`` for a command that connects to the daemon."""
-    p.add_argument("--server-key", metavar="FILE|KEY",
-                   help="the daemon's public key (its .key file, or the 40 characters) for an "
-                   "endpoint beyond loopback (CURVE)")  # fmt: skip
-    p.add_argument("--key", metavar="FILE.key_secret",
-                   help="this client's keypair, when the daemon lists its clients")
+    p.add_argument(
+        "--server-key",
+        metavar="FILE|KEY",
+        help="the daemon's public key (its .key file, or the 40 characters) for an "
+        "endpoint beyond loopback (CURVE)",
+    )
+    p.add_argument(
+        "--key",
+        metavar="FILE.key_secret",
+        help="this client's keypair, when the daemon lists its clients",
+    )
 
 
 def curve_kwargs(args) -> dict:
@@ -66,8 +79,9 @@ def curve_kwargs(args) -> dict:
     try:
         if getattr(args, "server_key", None):
             v = args.server_key
-            out["server_key"] = v.encode() if len(v) == 40 and not Path(v).exists() else (
-                load_public(v))  # fmt: skip
+            out["server_key"] = (
+                v.encode() if len(v) == 40 and not Path(v).exists() else (load_public(v))
+            )
         if getattr(args, "key", None):
             if "server_key" not in out:
                 raise KeyFileError("--key needs --server-key (the daemon's public key)")

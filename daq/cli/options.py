@@ -69,8 +69,15 @@ def _shown(value) -> str:
     return "none" if value is None else str(value)
 
 
-def add_model_arguments(parser, model: type[BaseModel], skip=(), title: str | None = None,
-                        flatten=(), _prefix: str = "", _group=None):  # fmt: skip
+def add_model_arguments(
+    parser,
+    model: type[BaseModel],
+    skip=(),
+    title: str | None = None,
+    flatten=(),
+    _prefix: str = "",
+    _group=None,
+):
     """One flag per field of ``model`` (not ``skip``); a nested model's fields only if
     it is in ``flatten``, as flags of their own names (``--latitude`` for
     ``origin.latitude``)."""
@@ -85,8 +92,11 @@ def add_model_arguments(parser, model: type[BaseModel], skip=(), title: str | No
             continue
         default = field.get_default(call_default_factory=True)
         text = field.description or ""
-        kw = {"dest": _prefix + name, "default": argparse.SUPPRESS,
-              "help": f"{text} (default: {_shown(default)})".replace("%", "%%")}  # fmt: skip
+        kw = {
+            "dest": _prefix + name,
+            "default": argparse.SUPPRESS,
+            "help": f"{text} (default: {_shown(default)})".replace("%", "%%"),
+        }
         flag = "--" + name.replace("_", "-")
         if base is bool:
             g.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
@@ -129,25 +139,37 @@ def add_nav_arguments(p: argparse.ArgumentParser, triads: bool = False) -> None:
     ``--gyro`` and ``--accel`` too, each triad's description on its own (``simulate``
     has flags of those names for the sensors it simulates)."""
     add_model_arguments(p, NavConfig, title="navigation", flatten=("origin",))
-    p.add_argument("--imu", metavar="FILE.toml|PRESET", type=_imu, dest="imu",
-                   default=argparse.SUPPRESS, help="the IMU description (docs/imu.md): an "
-                   "IMU TOML file, a preset (mems, tactical, perfect) or accel+gyro presets "
-                   "(ja5v+fog, the default)")  # fmt: skip
+    p.add_argument(
+        "--imu",
+        metavar="FILE.toml|PRESET",
+        type=_imu,
+        dest="imu",
+        default=argparse.SUPPRESS,
+        help="the IMU description (docs/imu.md): an "
+        "IMU TOML file, a preset (mems, tactical, perfect) or accel+gyro presets "
+        "(ja5v+fog, the default)",
+    )
     if not triads:
         return
     from ins.imupresets import PRESETS
 
     for kind, what in (("gyro", "gyros"), ("accel", "accelerometers")):
-        p.add_argument(f"--{kind}", metavar="PRESET|FILE.toml", type=_triad(kind),
-                       dest=f"{kind}_triad", default=argparse.SUPPRESS,
-                       help=f"the {what}' description alone, over --imu's (or the default's): "
-                       f"a preset ({', '.join(sorted(PRESETS[kind]))}) or an IMU TOML file "
-                       f"(its [imu.{kind}])")  # fmt: skip
+        p.add_argument(
+            f"--{kind}",
+            metavar="PRESET|FILE.toml",
+            type=_triad(kind),
+            dest=f"{kind}_triad",
+            default=argparse.SUPPRESS,
+            help=f"the {what}' description alone, over --imu's (or the default's): "
+            f"a preset ({', '.join(sorted(PRESETS[kind]))}) or an IMU TOML file "
+            f"(its [imu.{kind}])",
+        )
 
 
 def _triad(kind: str):
     """An argparse ``type``: (the name, the ``kind`` triad's SensorSpec) of a preset or
     an IMU TOML file; the presets listed when it is neither."""
+
     def check(text: str):
         from hal.imufile import is_spec_file, load_spec
         from ins.imupresets import PRESETS
@@ -159,9 +181,9 @@ def _triad(kind: str):
                 return text, PRESETS[kind][text].spec
         except (OSError, ValueError) as e:
             raise argparse.ArgumentTypeError(str(e)) from None
-        raise argparse.ArgumentTypeError(f"{text!r} is not a preset: "
-                                         f"{', '.join(sorted(PRESETS[kind]))}, or an IMU "
-                                         ".toml file")  # fmt: skip
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a preset: {', '.join(sorted(PRESETS[kind]))}, or an IMU .toml file"
+        )
 
     check.__name__ = kind
     return check
@@ -171,8 +193,9 @@ def imu_over(args: argparse.Namespace):
     """What ``--gyro`` / ``--accel`` make of an IMU description: a function of the
     description they go over (``--imu``'s when given, else the config's or the default)
     giving the combined one, named "accel+gyro"; None without either flag."""
-    triads = {k: getattr(args, f"{k}_triad") for k in ("accel", "gyro")
-              if hasattr(args, f"{k}_triad")}  # fmt: skip
+    triads = {
+        k: getattr(args, f"{k}_triad") for k in ("accel", "gyro") if hasattr(args, f"{k}_triad")
+    }
     if not triads:
         return None
     from ins.imu import ImuSpec

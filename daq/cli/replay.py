@@ -45,10 +45,19 @@ def placed(args: argparse.Namespace):
     try:
         if nav.origin.point is not None:
             if points is None:
-                raise ConfigError(f"--point: {nav.origin.point!r} names a known point: give "
-                                  "--known-points FILE.toml")  # fmt: skip
-            nav = nav.replace(origin=place_origin(Origin.model_validate(
-                nav.origin.model_dump(include=nav.origin.model_fields_set)), points, "--point"))
+                raise ConfigError(
+                    f"--point: {nav.origin.point!r} names a known point: give "
+                    "--known-points FILE.toml"
+                )
+            nav = nav.replace(
+                origin=place_origin(
+                    Origin.model_validate(
+                        nav.origin.model_dump(include=nav.origin.model_fields_set)
+                    ),
+                    points,
+                    "--point",
+                )
+            )
         if points:
             points = localize_points(points, nav.origin, "--known-points")
     except ConfigError as e:
@@ -62,35 +71,69 @@ def register(sub) -> None:
         help="navigate a CSV of samples, or replay a recording directory",
         description="Process external data (CSV) or replay a recording made by `insd run`.",
     )
-    p.add_argument("path", help="a table of samples (CSV, .parquet, .arrow), or a recording "
-                   "directory")  # fmt: skip
-    p.add_argument("--out", metavar="FILE", help="write the trajectory, every sample, "
-                   "in the columns of `insd export --format csv` (docs/outputs.md); Parquet "
-                   "or Arrow IPC by the suffix (.parquet, .arrow)")  # fmt: skip
-    p.add_argument("--live-out", metavar="FILE", help="write the trajectory as the daemon "
-                   "publishes it live (every sample's state as it came, before any "
-                   "smoothing), in --out's columns: the real-time and post-processed "
-                   "figures on one file")  # fmt: skip
-    p.add_argument("--json", action="store_true", help="print the summary as JSON: one "
-                   "object on one line, a table's and a recording's alike (a line a survey "
-                   "of a directory), each with samples, segments, end_estimate and problems "
-                   "(docs/outputs.md)")  # fmt: skip
-    p.add_argument("--strict", action="store_true",
-                   help="a recording: exit 2 on a damaged record rather than skip it with "
-                   "a warning (a cut-off tail is no damage)")  # fmt: skip
+    p.add_argument(
+        "path", help="a table of samples (CSV, .parquet, .arrow), or a recording directory"
+    )
+    p.add_argument(
+        "--out",
+        metavar="FILE",
+        help="write the trajectory, every sample, "
+        "in the columns of `insd export --format csv` (docs/outputs.md); Parquet "
+        "or Arrow IPC by the suffix (.parquet, .arrow)",
+    )
+    p.add_argument(
+        "--live-out",
+        metavar="FILE",
+        help="write the trajectory as the daemon "
+        "publishes it live (every sample's state as it came, before any "
+        "smoothing), in --out's columns: the real-time and post-processed "
+        "figures on one file",
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the summary as JSON: one "
+        "object on one line, a table's and a recording's alike (a line a survey "
+        "of a directory), each with samples, segments, end_estimate and problems "
+        "(docs/outputs.md)",
+    )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="a recording: exit 2 on a damaged record rather than skip it with "
+        "a warning (a cut-off tail is no damage)",
+    )
     add_table_arguments(p)
     g = p.add_argument_group("GNSS (a table of samples; a recording has its own fixes)")
-    g.add_argument("--gnss", metavar="FIXES", help="fixes: a CSV (t on the IMU file's "
-                   "timebase, or utc; lat, lon deg WGS84, h m ellipsoidal; optional "
-                   "sigma_h, sigma_v, vn, ve, vd), an NMEA log or a GPX track; without an "
-                   "origin the first fix is it")  # fmt: skip
-    g.add_argument("--gnss-utc0", metavar="UTC", type=_utc, help="the UTC of the IMU file's "
-                   "t = 0 (Unix s or ISO 8601), for fixes given by UTC only")  # fmt: skip
-    g.add_argument("--gnss-lever-arm", metavar=("X", "Y", "Z"), nargs=3, type=float,
-                   default=(0.0, 0.0, 0.0), help="the antenna in the body frame, m (x "
-                   "forward, y left, z up; default 0 0 0)")  # fmt: skip
-    g.add_argument("--gnss-sigma-floor", metavar="M", type=float, default=0.01,
-                   help="the least 1-sigma a fix is taken at, m (default 0.01)")
+    g.add_argument(
+        "--gnss",
+        metavar="FIXES",
+        help="fixes: a CSV (t on the IMU file's "
+        "timebase, or utc; lat, lon deg WGS84, h m ellipsoidal; optional "
+        "sigma_h, sigma_v, vn, ve, vd), an NMEA log or a GPX track; without an "
+        "origin the first fix is it",
+    )
+    g.add_argument(
+        "--gnss-utc0",
+        metavar="UTC",
+        type=_utc,
+        help="the UTC of the IMU file's t = 0 (Unix s or ISO 8601), for fixes given by UTC only",
+    )
+    g.add_argument(
+        "--gnss-lever-arm",
+        metavar=("X", "Y", "Z"),
+        nargs=3,
+        type=float,
+        default=(0.0, 0.0, 0.0),
+        help="the antenna in the body frame, m (x forward, y left, z up; default 0 0 0)",
+    )
+    g.add_argument(
+        "--gnss-sigma-floor",
+        metavar="M",
+        type=float,
+        default=0.01,
+        help="the least 1-sigma a fix is taken at, m (default 0.01)",
+    )
     p.set_defaults(func=main)
 
 
@@ -114,11 +157,14 @@ def _gnss(args, nav):
         raise ValueError(f"{args.gnss}: no fix in it")
     if not nav.origin.geodetic:
         f = fixes[0]
-        origin = nav.origin.model_copy(update={
-            "latitude": f.lat, "longitude": f.lon, "height": f.h if f.h == f.h else 0.0})
+        origin = nav.origin.model_copy(
+            update={"latitude": f.lat, "longitude": f.lon, "height": f.h if f.h == f.h else 0.0}
+        )
         nav = nav.replace(origin=origin)
-        notes.append(f"origin: the first fix, {f.lat:.9f} {f.lon:.9f} h {origin.height:.3f} m "
-                     f"(t={f.t:.3f} s)")  # fmt: skip
+        notes.append(
+            f"origin: the first fix, {f.lat:.9f} {f.lon:.9f} h {origin.height:.3f} m "
+            f"(t={f.t:.3f} s)"
+        )
     cfg = GnssConfig(lever_arm=tuple(args.gnss_lever_arm), sigma_floor=args.gnss_sigma_floor)
     return FileFixes(fixes, cfg, nav.origin), nav, notes
 
@@ -126,11 +172,18 @@ def _gnss(args, nav):
 def add_table_arguments(p: argparse.ArgumentParser) -> None:
     """What navigating a table of samples takes (``replay``, ``export``, ``report``):
     where its stops come from, the control points, the navigation flags."""
-    p.add_argument("--marks", choices=("file", "auto"), default="file",
-                   help="stops from the table's mark column, or found in the data")
-    p.add_argument("--known-points", metavar="FILE.toml", type=_known_points_file,
-                   help="control points; the table's 'point' column names the one a stop "
-                   "stands on")  # fmt: skip
+    p.add_argument(
+        "--marks",
+        choices=("file", "auto"),
+        default="file",
+        help="stops from the table's mark column, or found in the data",
+    )
+    p.add_argument(
+        "--known-points",
+        metavar="FILE.toml",
+        type=_known_points_file,
+        help="control points; the table's 'point' column names the one a stop stands on",
+    )
     add_nav_arguments(p, triads=True)
 
 
@@ -142,8 +195,11 @@ def main(args: argparse.Namespace) -> int:
             require(table_format(path), f"{flag} {path}")
     if os.path.isdir(args.path):
         if args.gnss:
-            print("insd replay: --gnss is for a table of samples: a recording replays the "
-                  "fixes it recorded", file=sys.stderr)  # fmt: skip
+            print(
+                "insd replay: --gnss is for a table of samples: a recording replays the "
+                "fixes it recorded",
+                file=sys.stderr,
+            )
             return 2
         return replay_recordings(args)
     if args.strict:
@@ -174,8 +230,9 @@ def main(args: argparse.Namespace) -> int:
     partial = [a for a, _ in outs]
     try:
         try:
-            out, reader = navigate_file(args.path, nav, auto, points, sinks,
-                                        aids=gnss.aids() if gnss else ())  # fmt: skip
+            out, reader = navigate_file(
+                args.path, nav, auto, points, sinks, aids=gnss.aids() if gnss else ()
+            )
         finally:
             for s in sinks:
                 s.writer.close()
@@ -205,14 +262,18 @@ def main(args: argparse.Namespace) -> int:
         sys.stdout.write(dumps(out) + "\n")
     else:
         e = out["end_estimate"]
-        line = (f"{out['samples']} samples, {out['segments']} segments, end at "
-                f"N {e[0]:.3f} W {e[1]:.3f} Z {e[2]:.3f} m")  # fmt: skip
+        line = (
+            f"{out['samples']} samples, {out['segments']} segments, end at "
+            f"N {e[0]:.3f} W {e[1]:.3f} Z {e[2]:.3f} m"
+        )
         if "eps_h" in out:
             line += f", eps_h {out['eps_h']:.3f} m, eps_v {out['eps_v']:.3f} m"
         if "gnss" in out:
             g = out["gnss"]
-            line += (f"; GNSS {g['fixes']} fixes, {g['used']} used, {g['gated']} gated, "
-                     f"{g['not_used']} not used by this strategy")  # fmt: skip
+            line += (
+                f"; GNSS {g['fixes']} fixes, {g['used']} used, {g['gated']} gated, "
+                f"{g['not_used']} not used by this strategy"
+            )
         print(line)
     for p in out["problems"]:
         print(f"warning: {p}", file=sys.stderr)
@@ -243,13 +304,19 @@ def replay_recordings(args: argparse.Namespace) -> int:
     out, live = args.out, args.live_out
     if (out or live) and len(dirs) > 1:
         names = ", ".join(d.name for d in dirs[:3]) + (", ..." if len(dirs) > 3 else "")
-        print(f"insd replay: {path} holds {len(dirs)} surveys; --out writes one: name its "
-              f"directory ({names})", file=sys.stderr)  # fmt: skip
+        print(
+            f"insd replay: {path} holds {len(dirs)} surveys; --out writes one: name its "
+            f"directory ({names})",
+            file=sys.stderr,
+        )
         return 2
     nav = nav_fields(args)
     if nav:
-        print(f"insd replay: navigating with {', '.join(sorted(nav))} over the recording's "
-              "config: the messages are not the live ones", file=sys.stderr)  # fmt: skip
+        print(
+            f"insd replay: navigating with {', '.join(sorted(nav))} over the recording's "
+            "config: the messages are not the live ones",
+            file=sys.stderr,
+        )
     results = []
     strict = args.strict
     for d in dirs:
@@ -287,8 +354,10 @@ def replay_recordings(args: argparse.Namespace) -> int:
     else:
         for r in results:
             e = r["end"] or {}
-            print(f"{r['recording']}: {r['pos_messages']} positions, {r['segments']} segments, "
-                  f"{r['marks']} marks ({r['marks_rejected']} rejected); end N "
-                  f"{e.get('northing', 0):.3f} W {e.get('westing', 0):.3f} "
-                  f"Z {e.get('elevation', 0):.3f} m")  # fmt: skip
+            print(
+                f"{r['recording']}: {r['pos_messages']} positions, {r['segments']} segments, "
+                f"{r['marks']} marks ({r['marks_rejected']} rejected); end N "
+                f"{e.get('northing', 0):.3f} W {e.get('westing', 0):.3f} "
+                f"Z {e.get('elevation', 0):.3f} m"
+            )
     return 0

@@ -20,12 +20,15 @@ def register(sub) -> None:
     p.add_argument("--recordings", metavar="DIR", help="override [recording] directory")
     p.add_argument("--laps", type=int, help="fake board: stop after this many laps")
     p.add_argument("--fast", action="store_true", help="fake board: faster than real time")
-    p.add_argument("--fake-button", choices=("din", "gpio", "off"),
-                   help="fake board: how it presses stop and go itself (off: only `insd "
-                   "mark` and the page do, and the trailer keeps its own timetable, "
-                   "source.align, interval and stay: by default it leaves at 10 s and stops "
-                   "every 10 m for 5 s; a first go pressed late is reported as a problem; "
-                   "default: din, the board's input)")  # fmt: skip
+    p.add_argument(
+        "--fake-button",
+        choices=("din", "gpio", "off"),
+        help="fake board: how it presses stop and go itself (off: only `insd "
+        "mark` and the page do, and the trailer keeps its own timetable, "
+        "source.align, interval and stay: by default it leaves at 10 s and stops "
+        "every 10 m for 5 s; a first go pressed late is reported as a problem; "
+        "default: din, the board's input)",
+    )
     p.add_argument("--no-status-line", action="store_true", help="plain logs even on a tty")
     p.add_argument("-v", "--verbose", action="store_true", help="log at debug level")
     from daq.cli.options import add_nav_arguments
@@ -72,16 +75,25 @@ def run(args) -> int:
 def checked(cfg) -> list[str]:
     """What ``--check`` looked at, one line a part, as the daemon will use it."""
     src, nav = cfg.source, cfg.navigation
-    where = {"fake": lambda: f"the simulated trailer over {src.transport}, {src.pace}, "
-                              f"button {src.button}",
-             "serial": lambda: f"{src.port}", "serial-ascii": lambda: f"{src.port}",
-             "can": lambda: f"{src.interface} {src.channel}",
-             }.get(src.kind, lambda: "")()  # fmt: skip
-    cal = cfg.calibration if isinstance(cfg.calibration, str) else \
-        getattr(src, "calibration", None) or "the nominal calibration"  # fmt: skip
+    where = {
+        "fake": lambda: (
+            f"the simulated trailer over {src.transport}, {src.pace}, button {src.button}"
+        ),
+        "serial": lambda: f"{src.port}",
+        "serial-ascii": lambda: f"{src.port}",
+        "can": lambda: f"{src.interface} {src.channel}",
+    }.get(src.kind, lambda: "")()
+    cal = (
+        cfg.calibration
+        if isinstance(cfg.calibration, str)
+        else getattr(src, "calibration", None) or "the nominal calibration"
+    )
     origin = nav.origin
-    place = (f"lat {origin.latitude:g}, lon {origin.longitude:g}, h {origin.height:g} m"
-             if origin.geodetic else f"latitude {origin.latitude:g} (no longitude: local only)")
+    place = (
+        f"lat {origin.latitude:g}, lon {origin.longitude:g}, h {origin.height:g} m"
+        if origin.geodetic
+        else f"latitude {origin.latitude:g} (no longitude: local only)"
+    )
     imu = getattr(nav, "imu", None) or getattr(nav, "noise", None)
     lines = [
         f"source: {src.kind} {where}, {src.rate_hz:g} Hz, calibration {cal}",
@@ -101,12 +113,17 @@ def checked(cfg) -> list[str]:
 def _gnss_line(g) -> str:
     if g.source == "none":
         return "gnss: off"
-    where = f"gpsd at {g.gpsd}" + (f", device {g.device}" if g.device else ", any device "
-                                   "but insd's own") if g.source == "gpsd" else \
-        f"NMEA on {g.port} at {g.baud} baud"  # fmt: skip
+    where = (
+        f"gpsd at {g.gpsd}"
+        + (f", device {g.device}" if g.device else ", any device but insd's own")
+        if g.source == "gpsd"
+        else f"NMEA on {g.port} at {g.baud} baud"
+    )
     x, y, z = g.lever_arm
-    return (f"gnss: {where}; lever arm {x:g} {y:g} {z:g} m, sigma floor {g.sigma_floor:g} m, "
-            f"latency budget {g.latency_budget:g} s")  # fmt: skip
+    return (
+        f"gnss: {where}; lever arm {x:g} {y:g} {z:g} m, sigma floor {g.sigma_floor:g} m, "
+        f"latency budget {g.latency_budget:g} s"
+    )
 
 
 def _overrides(cfg, args):
@@ -121,8 +138,9 @@ def _overrides(cfg, args):
         data["recording"]["directory"] = args.recordings
     if args.laps or args.fast or args.fake_button:
         if cfg.source.kind != "fake":
-            raise ConfigError("--laps/--fast/--fake-button: only for the fake board "
-                              "(source.kind = 'fake')")  # fmt: skip
+            raise ConfigError(
+                "--laps/--fast/--fake-button: only for the fake board (source.kind = 'fake')"
+            )
         if args.fake_button:
             data["source"]["button"] = args.fake_button
         if args.laps:

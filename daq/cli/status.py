@@ -10,8 +10,12 @@ from daq.client import CONTROL
 
 def register(sub) -> None:
     p = sub.add_parser("status", help="show the running daemon's status")
-    p.add_argument("--endpoint", "-e", default=CONTROL,
-                   help="the daemon's control socket (default: %(default)s)")
+    p.add_argument(
+        "--endpoint",
+        "-e",
+        default=CONTROL,
+        help="the daemon's control socket (default: %(default)s)",
+    )
     p.add_argument("--timeout", type=float, default=2.0, help="s to wait for the daemon")
     p.add_argument("--json", action="store_true", help="print the status as JSON")
     from daq.cli.keys import add_curve_arguments
@@ -77,5 +81,7 @@ def gnss_line(g: dict) -> str:
         if g.get("lost"):
             head += ", LOST"
     dropped = g.get("dropped_late", 0) + g.get("dropped_ahead", 0) + g.get("dropped_early", 0)
-    return (f"{head}; fixes {g.get('fixes', 0)}: used {g.get('used', 0)}, dropped {dropped}, "
-            f"gated {g.get('gated', 0)}, not used {g.get('not_used', 0)}")  # fmt: skip
+    return (
+        f"{head}; fixes {g.get('fixes', 0)}: used {g.get('used', 0)}, dropped {dropped}, "
+        f"gated {g.get('gated', 0)}, not used {g.get('not_used', 0)}"
+    )

@@ -99,10 +99,18 @@ def known_point(d, req: dict) -> dict:
         if sigma is None:
             sigma = kp.sigma
     sigma = DEFAULT_SIGMA if sigma is None else sigma
-    if not (isinstance(r, list | tuple) and len(r) == 3 and all(map(_is_number, r))
-            and max(map(abs, r)) <= 1e7 and _is_number(sigma) and sigma > 0):  # fmt: skip
-        return _error("known-point: r must be 3 numbers (north, west, up, m, within 10,000 "
-                      "km) and sigma a number > 0 (m)")  # fmt: skip
+    if not (
+        isinstance(r, list | tuple)
+        and len(r) == 3
+        and all(map(_is_number, r))
+        and max(map(abs, r)) <= 1e7
+        and _is_number(sigma)
+        and sigma > 0
+    ):
+        return _error(
+            "known-point: r must be 3 numbers (north, west, up, m, within 10,000 "
+            "km) and sigma a number > 0 (m)"
+        )
     ok, detail = d.pipeline.known_point(name, [float(v) for v in r], float(sigma))
     return {"ok": True, "accepted": ok, "detail": detail, "survey": d.survey}
 

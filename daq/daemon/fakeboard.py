@@ -23,8 +23,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ascii", action="store_true", help="the $IMU line protocol")
     a = ap.parse_args(argv)
     board = FakeBoard.from_sim()
-    pty = board.serve_pty("ascii" if a.ascii else "binary", "fast" if a.fast else "realtime",
-                          link=a.link)  # fmt: skip
+    pty = board.serve_pty(
+        "ascii" if a.ascii else "binary", "fast" if a.fast else "realtime", link=a.link
+    )
     signal.signal(signal.SIGTERM, lambda *_: board.stop.set())
     try:
         while not board.stop.wait(0.2) and board.sent < len(board.counter):

@@ -64,9 +64,17 @@ class GnssAiding(Protocol):
     "ignored" (this strategy takes no fixes: the paper's stop-and-go) or "late"
     (older than the history the filter keeps). It must not keep the arrays."""
 
-    def gnss_fix(self, t: float, r: np.ndarray, sigma: np.ndarray, v: np.ndarray | None = None,
-                 *, sigma_vel: np.ndarray | None = None, lever_arm: np.ndarray,
-                 gate: float) -> str: ...  # fmt: skip
+    def gnss_fix(
+        self,
+        t: float,
+        r: np.ndarray,
+        sigma: np.ndarray,
+        v: np.ndarray | None = None,
+        *,
+        sigma_vel: np.ndarray | None = None,
+        lever_arm: np.ndarray,
+        gate: float,
+    ) -> str: ...
 
 
 class GnssBridge:
@@ -74,8 +82,9 @@ class GnssBridge:
     event; ``set_origin(lat, lon, h)`` makes the first fix the survey's origin (called
     at most once, only when ``origin`` is None)."""
 
-    def __init__(self, cfg: GnssConfig, nav, rate_hz: float, origin=None, event=None,
-                 set_origin=None):  # fmt: skip
+    def __init__(
+        self, cfg: GnssConfig, nav, rate_hz: float, origin=None, event=None, set_origin=None
+    ):
         self.cfg = cfg
         self.nav = nav
         self.rate = float(rate_hz)
@@ -84,8 +93,16 @@ class GnssBridge:
         self._set_origin = set_origin
         self.lever_arm = np.array(cfg.lever_arm, float)
         self._pending: deque = deque()  # (t, fix, args) waiting for the samples
-        self.counts = {"fixes": 0, "used": 0, "gated": 0, "not_used": 0, "late": 0,
-                       "dropped_late": 0, "dropped_ahead": 0, "dropped_early": 0}  # fmt: skip
+        self.counts = {
+            "fixes": 0,
+            "used": 0,
+            "gated": 0,
+            "not_used": 0,
+            "late": 0,
+            "dropped_late": 0,
+            "dropped_ahead": 0,
+            "dropped_early": 0,
+        }
         self.last: GnssFix | None = None  # the latest fix placed (not dropped)
         self.last_used: GnssFix | None = None  # the latest fix the navigator took
         self.last_verdict = ""
@@ -123,20 +140,27 @@ class GnssBridge:
             age = fix.arrival + utc_offset - fix.utc
             budget = self.cfg.latency_budget
             if age > budget:
-                return self._drop("dropped_late", fix, f"{age:.3f} s old when it arrived "
-                                  f"(gnss.latency_budget {budget:g} s)")  # fmt: skip
+                return self._drop(
+                    "dropped_late",
+                    fix,
+                    f"{age:.3f} s old when it arrived (gnss.latency_budget {budget:g} s)",
+                )
             if age < -budget:
-                return self._drop("dropped_ahead", fix, f"{-age:.3f} s ahead of the host's "
-                                  "clock: the host needs its time from GNSS (chrony with "
-                                  "gpsd) or the receiver's is wrong")  # fmt: skip
+                return self._drop(
+                    "dropped_ahead",
+                    fix,
+                    f"{-age:.3f} s ahead of the host's "
+                    "clock: the host needs its time from GNSS (chrony with "
+                    "gpsd) or the receiver's is wrong",
+                )
         self._drop_reason = ""
         if self.origin is None and self._set_origin is not None:
-            self.origin = self._set_origin(fix.lat, fix.lon, fix.h if math.isfinite(fix.h)
-                                           else 0.0)  # fmt: skip
+            self.origin = self._set_origin(fix.lat, fix.lon, fix.h if math.isfinite(fix.h) else 0.0)
         if self.lost:
             self.lost = False
-            self._event(f"GNSS regained after {fix.t - self._last_t:.1f} s: {self._quality(fix)}",
-                        fix.t)  # fmt: skip
+            self._event(
+                f"GNSS regained after {fix.t - self._last_t:.1f} s: {self._quality(fix)}", fix.t
+            )
         elif self.last is None:
             self._event(f"first fix: {self._quality(fix)}", fix.t)
         self.last, self._last_t = fix, fix.t
@@ -152,29 +176,35 @@ class GnssBridge:
         """After each read: fixes due, and GNSS lost once ``lost_after`` s of samples
         have passed without one."""
         self.release(t_last)
-        if (not self.lost and self.last is not None
-                and t_last - self._last_t > self.cfg.lost_after):  # fmt: skip
+        if not self.lost and self.last is not None and t_last - self._last_t > self.cfg.lost_after:
             self.lost = True  # at the moment it became so, whatever the read's length
-            self._event(f"GNSS lost: no fix for {self.cfg.lost_after:g} s (the last at "
-                        f"t={self._last_t:.3f} s)", self._last_t + self.cfg.lost_after,
-                        accepted=False)  # fmt: skip
+            self._event(
+                f"GNSS lost: no fix for {self.cfg.lost_after:g} s (the last at "
+                f"t={self._last_t:.3f} s)",
+                self._last_t + self.cfg.lost_after,
+                accepted=False,
+            )
 
     # ------------------------------------------------------------------ internals
     def _drop(self, what: str, fix: GnssFix, why: str) -> None:
         self.counts[what] += 1
         if what != self._drop_reason:  # one event for a run of drops of one kind
             self._drop_reason = what
-            self._event(f"fix dropped: {why}", fix.t if math.isfinite(fix.t) else None,
-                        accepted=False)  # fmt: skip
+            self._event(
+                f"fix dropped: {why}", fix.t if math.isfinite(fix.t) else None, accepted=False
+            )
 
     @staticmethod
     def _quality(fix: GnssFix) -> str:
         sats = f", {fix.satellites} satellites" if fix.satellites >= 0 else ""
-        return (f"{fix.quality} {fix.mode}-D{sats}, sigma {fix.sigma_h:.3f} m h "
-                f"{fix.sigma_v:.3f} m v ({fix.device or 'file'})")  # fmt: skip
+        return (
+            f"{fix.quality} {fix.mode}-D{sats}, sigma {fix.sigma_h:.3f} m h "
+            f"{fix.sigma_v:.3f} m v ({fix.device or 'file'})"
+        )
 
-    def local(self, fix: GnssFix) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
-                                           np.ndarray | None]:  # fmt: skip
+    def local(
+        self, fix: GnssFix
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """The fix in the origin's fixed frame: (r, sigma, v, sigma_vel), see
         :class:`GnssAiding`."""
         from daq.outputs.geodesy import enu_to_local, geodetic_to_local
@@ -200,8 +230,9 @@ class GnssBridge:
             self.last_verdict = "not used"
             return
         r, sigma, v, sv = self.local(fix)
-        verdict = self.nav.gnss_fix(fix.t, r, sigma, v, sigma_vel=sv, lever_arm=self.lever_arm,
-                                    gate=self.cfg.gate_chi2)  # fmt: skip
+        verdict = self.nav.gnss_fix(
+            fix.t, r, sigma, v, sigma_vel=sv, lever_arm=self.lever_arm, gate=self.cfg.gate_chi2
+        )
         if verdict not in VERDICTS:
             verdict = "used" if verdict is True else "gated" if verdict is False else "ignored"
         if self.verdicts is not None:
@@ -215,20 +246,35 @@ class GnssBridge:
         if verdict == "used":
             self.last_used = fix
         if verdict == "gated":
-            self._event(f"fix at t={fix.t:.3f} s gated (innovation beyond chi-square "
-                        f"{self.cfg.gate_chi2:g}): {self._quality(fix)}", fix.t,
-                        accepted=False)  # fmt: skip
+            self._event(
+                f"fix at t={fix.t:.3f} s gated (innovation beyond chi-square "
+                f"{self.cfg.gate_chi2:g}): {self._quality(fix)}",
+                fix.t,
+                accepted=False,
+            )
 
     def status(self, utc_now: float | None = None) -> dict:
         """The counters and the latest fix's quality (``age``: s from its UTC to
         ``utc_now``)."""
         f = self.last
-        out = {**self.counts, "pending": len(self._pending), "lost": self.lost,
-               "verdict": self.last_verdict, "takes": self._takes}  # fmt: skip
+        out = {
+            **self.counts,
+            "pending": len(self._pending),
+            "lost": self.lost,
+            "verdict": self.last_verdict,
+            "takes": self._takes,
+        }
         if f is not None:
-            out.update(mode=f.mode, status=f.status, quality=f.quality,
-                       satellites=f.satellites, sigma_h=f.floored(self.cfg.sigma_floor).sigma_h,
-                       sigma_v=f.floored(self.cfg.sigma_floor).sigma_v, t=f.t, utc=f.utc,
-                       device=f.device,
-                       age=None if utc_now is None else utc_now - f.utc)  # fmt: skip
+            out.update(
+                mode=f.mode,
+                status=f.status,
+                quality=f.quality,
+                satellites=f.satellites,
+                sigma_h=f.floored(self.cfg.sigma_floor).sigma_h,
+                sigma_v=f.floored(self.cfg.sigma_floor).sigma_v,
+                t=f.t,
+                utc=f.utc,
+                device=f.device,
+                age=None if utc_now is None else utc_now - f.utc,
+            )
         return out

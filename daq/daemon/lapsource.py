@@ -50,5 +50,6 @@ class LapSource(DelegatingSource):
     def take_resets(self) -> list:
         """The lap's board restarts, on the continuous counter."""
         off = self.lap * self.lap_samples
-        return [r._replace(counter=r.counter + off, last=r.last + off)
-                for r in super().take_resets()]  # fmt: skip
+        return [
+            r._replace(counter=r.counter + off, last=r.last + off) for r in super().take_resets()
+        ]

@@ -89,9 +89,17 @@ class NmeaServer:
         self._clients: list[_Client] = []
         self._pty = None
         self.stats = {
-            "clients": 0, "accepted": 0, "refused": 0, "dropped": 0, "closed": 0,
-            "batches": 0, "bytes": 0, "pty_flushed": 0, "unheard": 0, "accept_failed": 0,
-        }  # fmt: skip
+            "clients": 0,
+            "accepted": 0,
+            "refused": 0,
+            "dropped": 0,
+            "closed": 0,
+            "batches": 0,
+            "bytes": 0,
+            "pty_flushed": 0,
+            "unheard": 0,
+            "accept_failed": 0,
+        }
 
     @classmethod
     def from_config(cls, cfg: NmeaConfig) -> NmeaServer:
@@ -119,8 +127,11 @@ class NmeaServer:
         from daq.security import is_local
 
         if not is_local(self.endpoint):  # the config allowed it (nmea.allow_remote)
-            log.warning("NMEA on %s, beyond loopback: it has no authentication, anyone who "
-                        "reaches the port reads the positions", self.endpoint)  # fmt: skip
+            log.warning(
+                "NMEA on %s, beyond loopback: it has no authentication, anyone who "
+                "reaches the port reads the positions",
+                self.endpoint,
+            )
         if self.pty_link:
             try:
                 from hal.pty import PtyPair
@@ -359,9 +370,18 @@ class NmeaFeed:
         q = np.full(picks.size, 6) if quality is None else np.asarray(quality)[picks]
         lines = []
         for j in range(picks.size):
-            fix = Fix(float(utc[j]), float(lat[j]), float(lon[j]), float(h[j]),
-                      float(speed[j]), float(course[j]), float(sh[j]), float(sv[j]),
-                      bool(ok[j]), int(q[j]))  # fmt: skip
+            fix = Fix(
+                float(utc[j]),
+                float(lat[j]),
+                float(lon[j]),
+                float(h[j]),
+                float(speed[j]),
+                float(course[j]),
+                float(sh[j]),
+                float(sv[j]),
+                bool(ok[j]),
+                int(q[j]),
+            )
             lines += sentences(fix, self.cfg.talker, self.cfg.sentences, self.origin.declination)
         self.server.send(lines)
         return int(picks.size)

@@ -93,7 +93,7 @@ class PhaseCheck:
         stat = stationary_stat(both, self.config, self.rate_hz)[k:]
         known = np.isfinite(stat)  # the window is full (and holds no bad sample)
         still = stat < self.threshold
-        self._tail = both[-(self.win - 1):].copy() if self.win > 1 else both[:0]
+        self._tail = both[-(self.win - 1) :].copy() if self.win > 1 else both[:0]
         t = samples[:, 0]
         for i in range(n):
             ti, s, ph = float(t[i]), bool(still[i]), int(phase[i])

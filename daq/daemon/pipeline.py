@@ -115,8 +115,14 @@ class Pipeline:
         self.marks = 0
         self.marks_rejected = 0
         self.segments = 0
-        self.state = {"t": None, "pos": [0.0, 0.0, 0.0], "phase": "align", "segment": 0,
-                      "valid": True, "sigma_h": math.nan}  # fmt: skip
+        self.state = {
+            "t": None,
+            "pos": [0.0, 0.0, 0.0],
+            "phase": "align",
+            "segment": 0,
+            "valid": True,
+            "sigma_h": math.nan,
+        }
         self._samples = np.empty((1024, 7))
         self._gap_t: float | None = None  # a device loss: invalid until the next stop
         self._problems = 0  # navigator problems published so far
@@ -130,8 +136,14 @@ class Pipeline:
         from daq.daemon.gnss import GnssBridge
         from hal.gnss.config import GnssConfig
 
-        self.gnss = GnssBridge(gnss or GnssConfig(), self.nav, rate_hz, self.origin,
-                               self._gnss_event, self._origin_from_fix)  # fmt: skip
+        self.gnss = GnssBridge(
+            gnss or GnssConfig(),
+            self.nav,
+            rate_hz,
+            self.origin,
+            self._gnss_event,
+            self._origin_from_fix,
+        )
         for o in self.observers:
             if hasattr(o, "aid"):  # the NMEA output says what aids the position
                 o.aid = self.gnss
@@ -154,10 +166,16 @@ class Pipeline:
         # sample, so a wild time can never wait forever in front of every later mark
         ahead = None if source == "din" else MARK_AHEAD_S
         nav = self.nav
-        if (kind == Mark.STOP and nav.phase == Phase.ALIGN and nav.expected_mark == Mark.GO
-                and not nav.pending_marks()):  # fmt: skip
-            detail = detail or ("while aligning: the alignment's standstill starts again "
-                                "here (the data before it moved, or was no standstill)")
+        if (
+            kind == Mark.STOP
+            and nav.phase == Phase.ALIGN
+            and nav.expected_mark == Mark.GO
+            and not nav.pending_marks()
+        ):
+            detail = detail or (
+                "while aligning: the alignment's standstill starts again "
+                "here (the data before it moved, or was no standstill)"
+            )
         try:
             self.nav.mark(kind, t, ahead=ahead)
         except MarkError as e:
@@ -174,13 +192,28 @@ class Pipeline:
         that found no epoch at rest) goes out as a ``problem`` event."""
         problems = self.nav.problems
         while self._problems < len(problems):
-            self._event("problem", self.state["t"], "daemon", accepted=False,
-                        detail=problems[self._problems])  # fmt: skip
+            self._event(
+                "problem",
+                self.state["t"],
+                "daemon",
+                accepted=False,
+                detail=problems[self._problems],
+            )
             self._problems += 1
 
     def _event(self, kind: str, t, source: str, accepted: bool = True, detail: str = "") -> None:
-        self.emit("event", EventMsg(seq=self._next("event"), survey=self.survey, kind=kind, t=t,
-                                    source=source, accepted=accepted, detail=detail))  # fmt: skip
+        self.emit(
+            "event",
+            EventMsg(
+                seq=self._next("event"),
+                survey=self.survey,
+                kind=kind,
+                t=t,
+                source=source,
+                accepted=accepted,
+                detail=detail,
+            ),
+        )
 
     def relevel(self) -> tuple[bool, str]:
         """Re-level the attitude from the standstill so far (aligning or stopped; heading
@@ -217,10 +250,15 @@ class Pipeline:
                 off = math.hypot(x - px, y - py)
                 for o in self.observers:
                     o.known_point(name, t, (x, y, z))
-                ok, detail = True, (f"{name}: N {x:.3f} W {y:.3f} Z {z:.3f} m +- {sigma:g} m, "
-                                    f"{off:.3f} m horizontally and {z - pz:+.3f} m vertically "
-                                    f"from the estimate (its 1-sigma {self.state['sigma_h']:.3f} "
-                                    f"m horizontally)")  # fmt: skip
+                ok, detail = (
+                    True,
+                    (
+                        f"{name}: N {x:.3f} W {y:.3f} Z {z:.3f} m +- {sigma:g} m, "
+                        f"{off:.3f} m horizontally and {z - pz:+.3f} m vertically "
+                        f"from the estimate (its 1-sigma {self.state['sigma_h']:.3f} "
+                        f"m horizontally)"
+                    ),
+                )
         self._event("known-point", t, "software", accepted=ok, detail=detail)
         self._report_problems()
         return ok, detail
@@ -271,12 +309,19 @@ class Pipeline:
         latitude (gravity, the Earth's rate: set it near the survey's)."""
         from daq.outputs.geodesy import Origin, geodetic_frame
 
-        self.origin = Origin(latitude=lat, longitude=lon, height=h,
-                             declination=self.nav_config.origin.declination)  # fmt: skip
+        self.origin = Origin(
+            latitude=lat, longitude=lon, height=h, declination=self.nav_config.origin.declination
+        )
         self._geo = geodetic_frame(self.origin)
-        self._event("gnss", self.state["t"], "gnss", detail=(
-            f"origin from the first fix: {lat:.9f} {lon:.9f} h {h:.3f} m (no "
-            "navigation.origin longitude configured)"))  # fmt: skip
+        self._event(
+            "gnss",
+            self.state["t"],
+            "gnss",
+            detail=(
+                f"origin from the first fix: {lat:.9f} {lon:.9f} h {h:.3f} m (no "
+                "navigation.origin longitude configured)"
+            ),
+        )
         return self.origin
 
     # ------------------------------------------------------------------ frames
@@ -334,19 +379,32 @@ class Pipeline:
             return
         if v.kind == "agree":
             self._clear_after = v.t
-            self._event("phase-check", v.t, "detector", detail=(
-                f"the data agrees with the survey again (rolling since t={v.since:.3f} s "
-                "while moving): positions valid from the next stop"))  # fmt: skip
+            self._event(
+                "phase-check",
+                v.t,
+                "detector",
+                detail=(
+                    f"the data agrees with the survey again (rolling since t={v.since:.3f} s "
+                    "while moving): positions valid from the next stop"
+                ),
+            )
         else:
             was = "stopped" if v.kind == "go" else "moving"
             seen = "rolling" if v.kind == "go" else "at rest"
-            self._mark(v.kind, v.t_mark, "detector", detail=(
-                f"derived after a gap: the data shows the trailer {seen} since t={v.since:.3f} "
-                f"s while the survey had it {was} (a press lost in the gap?); the button's "
-                f"next press is a {'stop' if v.kind == 'go' else 'go'}"))  # fmt: skip
+            self._mark(
+                v.kind,
+                v.t_mark,
+                "detector",
+                detail=(
+                    f"derived after a gap: the data shows the trailer {seen} since t={v.since:.3f} "
+                    f"s while the survey had it {was} (a press lost in the gap?); the button's "
+                    f"next press is a {'stop' if v.kind == 'go' else 'go'}"
+                ),
+            )
         if self.button is not None:  # the toggle's state is the survey's again
-            self.button.logic.stopped = (self.nav.expected_mark == Mark.GO
-                                         and not self.nav.aligning_on_the_move)
+            self.button.logic.stopped = (
+                self.nav.expected_mark == Mark.GO and not self.nav.aligning_on_the_move
+            )
 
     def _overlay(self, st, segs) -> np.ndarray:
         """Validity with a gap: False until the first stop after it that comes once the
@@ -377,9 +435,13 @@ class Pipeline:
                 after = int(c[int(np.argmax(np.diff(c) > 1)) + 1])
             hole = (lost + 1) / self.rate
             long = hole > self.nav_config.max_gap
-            self._event("gap", after / self.rate, "daemon",
-                        detail=f"{lost} samples missing before this one" + (
-                            "; invalid until the next stop" if long else ""))  # fmt: skip
+            self._event(
+                "gap",
+                after / self.rate,
+                "daemon",
+                detail=f"{lost} samples missing before this one"
+                + ("; invalid until the next stop" if long else ""),
+            )
             if long:  # the trailer may have moved, a press may be lost: as a device loss
                 self._invalidate((after - lost - 1) / self.rate)
 
@@ -402,9 +464,14 @@ class Pipeline:
     def _publish(self, blk: FrameBlock, st, valid: np.ndarray, utc: np.ndarray) -> None:
         idx = np.flatnonzero(blk.counter % self.step == 0)
         last = len(blk) - 1
-        self.state = {"t": float(st.t[last]), "pos": st.pos[last].tolist(),
-                      "phase": PHASE_NAMES[int(st.phase[last])], "segment": int(st.segment[last]),
-                      "valid": bool(valid[last]), "sigma_h": float(st.sigma_h[last])}  # fmt: skip
+        self.state = {
+            "t": float(st.t[last]),
+            "pos": st.pos[last].tolist(),
+            "phase": PHASE_NAMES[int(st.phase[last])],
+            "segment": int(st.segment[last]),
+            "valid": bool(valid[last]),
+            "sigma_h": float(st.sigma_h[last]),
+        }
         if idx.size == 0:
             return
         # the published samples' fields at once (a few numpy calls a block, not a few per
@@ -413,27 +480,71 @@ class Pipeline:
         pos = st.pos[idx].tolist()
         lat, lon, h, ge, gn = self._geodetic(pos)
         cols = zip(
-            pos, st.vel[idx].tolist(), st.quat[idx].tolist(), st.t[idx].tolist(),
-            blk.counter[idx].tolist(), blk.host_time[idx].tolist(), utc[idx].tolist(),
-            st.phase[idx].tolist(), st.segment[idx].tolist(), valid[idx].tolist(),
-            st.flags[idx].tolist(), st.sigma_h[idx].tolist(), st.sigma_v[idx].tolist(),
-            lat, lon, h, ge, gn, strict=True,
-        )  # fmt: skip
+            pos,
+            st.vel[idx].tolist(),
+            st.quat[idx].tolist(),
+            st.t[idx].tolist(),
+            blk.counter[idx].tolist(),
+            blk.host_time[idx].tolist(),
+            utc[idx].tolist(),
+            st.phase[idx].tolist(),
+            st.segment[idx].tolist(),
+            valid[idx].tolist(),
+            st.flags[idx].tolist(),
+            st.sigma_h[idx].tolist(),
+            st.sigma_v[idx].tolist(),
+            lat,
+            lon,
+            h,
+            ge,
+            gn,
+            strict=True,
+        )
         msgs = []
-        for ((x, y, z), (vx, vy, vz), q, t, counter, ht, u, ph, segment, ok, flags, sh, sv,
-             la, lo, hh, e, n) in cols:  # fmt: skip
+        for (x, y, z), (
+            vx,
+            vy,
+            vz,
+        ), q, t, counter, ht, u, ph, segment, ok, flags, sh, sv, la, lo, hh, e, n in cols:
             roll, pitch, yaw = euler_deg(*q)
-            msgs.append(Fields({
-                "schema": POS_SCHEMA, "seq": self._next("pos"), "survey": self.survey,
-                "t": t, "counter": counter, "host_time": ht, "utc": u,
-                "x": x, "y": y, "z": z, "northing": x, "westing": y, "easting": -y,
-                "elevation": z, "lat": la, "lon": lo, "h": hh, "grid_easting": e,
-                "grid_northing": n, "vx": vx, "vy": vy, "vz": vz, "roll": roll,
-                "pitch": pitch, "heading": (-yaw) % 360.0, "segment": segment,
-                "phase": PHASE_NAMES[ph], "moving": ph == Phase.MOVING, "valid": ok,
-                "flags": flags, "sigma_h": sh if sh == sh else None,
-                "sigma_v": sv if sv == sv else None,
-            }))  # fmt: skip
+            msgs.append(
+                Fields(
+                    {
+                        "schema": POS_SCHEMA,
+                        "seq": self._next("pos"),
+                        "survey": self.survey,
+                        "t": t,
+                        "counter": counter,
+                        "host_time": ht,
+                        "utc": u,
+                        "x": x,
+                        "y": y,
+                        "z": z,
+                        "northing": x,
+                        "westing": y,
+                        "easting": -y,
+                        "elevation": z,
+                        "lat": la,
+                        "lon": lo,
+                        "h": hh,
+                        "grid_easting": e,
+                        "grid_northing": n,
+                        "vx": vx,
+                        "vy": vy,
+                        "vz": vz,
+                        "roll": roll,
+                        "pitch": pitch,
+                        "heading": (-yaw) % 360.0,
+                        "segment": segment,
+                        "phase": PHASE_NAMES[ph],
+                        "moving": ph == Phase.MOVING,
+                        "valid": ok,
+                        "flags": flags,
+                        "sigma_h": sh if sh == sh else None,
+                        "sigma_v": sv if sv == sv else None,
+                    }
+                )
+            )
         for m in msgs:
             self.emit("pos", m)
 
@@ -443,10 +554,17 @@ class Pipeline:
             o.segment(seg)
         k = self.step
         msg = SegMsg(
-            seq=self._next("seg"), survey=self.survey, index=int(seg.index),
-            t_go=float(seg.t_go), t_stop=float(seg.t_stop), v_drift=seg.v_drift.tolist(),
-            bias=np.asarray(seg.bias).tolist(), valid=bool(seg.valid), decimation=k,
-            t=seg.t[::k].tolist(), pos=seg.pos[::k].tolist(),
+            seq=self._next("seg"),
+            survey=self.survey,
+            index=int(seg.index),
+            t_go=float(seg.t_go),
+            t_stop=float(seg.t_stop),
+            v_drift=seg.v_drift.tolist(),
+            bias=np.asarray(seg.bias).tolist(),
+            valid=bool(seg.valid),
+            decimation=k,
+            t=seg.t[::k].tolist(),
+            pos=seg.pos[::k].tolist(),
             end=seg.pos[-1].tolist() if len(seg.pos) else [0.0, 0.0, 0.0],
-        )  # fmt: skip
+        )
         self.emit("seg", msg)

@@ -20,8 +20,13 @@ POLICIES = {"fifo": os.SCHED_FIFO, "rr": os.SCHED_RR}
 #: the priority with no ``[daemon] priority`` (1..99): above every normal task, below the
 #: kernel's threaded interrupt handlers (50) and its per-CPU watchdog threads (99)
 DEFAULT_PRIORITY = 10
-_NAMES = {os.SCHED_OTHER: "other", os.SCHED_FIFO: "fifo", os.SCHED_RR: "rr",
-          os.SCHED_BATCH: "batch", os.SCHED_IDLE: "idle"}  # fmt: skip
+_NAMES = {
+    os.SCHED_OTHER: "other",
+    os.SCHED_FIFO: "fifo",
+    os.SCHED_RR: "rr",
+    os.SCHED_BATCH: "batch",
+    os.SCHED_IDLE: "idle",
+}
 
 
 def describe(pid: int = 0) -> str:

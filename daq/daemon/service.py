@@ -78,9 +78,11 @@ class Daemon:
         if status_line is None:
             mode = cfg.daemon.status_line
             status_line = mode == "on" or (
-                mode == "auto" and sys.stderr.isatty() and not self.notifier.enabled
+                mode == "auto"
+                and sys.stderr.isatty()
+                and not self.notifier.enabled
                 and "INVOCATION_ID" not in os.environ
-            )  # fmt: skip
+            )
         self.status_line = status_line
         self._stop = False
         self.started = time.monotonic()
@@ -125,12 +127,19 @@ class Daemon:
         button = DinButton(self.cfg.button, self._button_state) if din else None
         if self.cfg.recording.enabled:
             meta = {
-                "survey": sid, "insd": VERSION, "started_utc": time.time(),
-                "utc_offset": utc_offset, "rate_hz": self.rate, "nch": self.cfg.source.nch,
-                "seq_start": dict(seq), "lap": lap, "lap_samples": self.lap_samples,
-                "first_counter": first_counter, "source": self.cfg.source.kind,
+                "survey": sid,
+                "insd": VERSION,
+                "started_utc": time.time(),
+                "utc_offset": utc_offset,
+                "rate_hz": self.rate,
+                "nch": self.cfg.source.nch,
+                "seq_start": dict(seq),
+                "lap": lap,
+                "lap_samples": self.lap_samples,
+                "first_counter": first_counter,
+                "source": self.cfg.source.kind,
                 "complete": False,
-            }  # fmt: skip
+            }
             if button is not None and self._button_state is not None:
                 meta["button"] = button.state()
             snapshot = {
@@ -155,11 +164,19 @@ class Daemon:
         self.surveys.append(sid)
         self.recorder = rec
         self.pipeline = Pipeline(
-            self.cfg.navigation.nav_config(), self.calibration, sid, self.pub.send, seq,
-            rate_hz=self.rate, pos_rate_hz=self.cfg.stream.pos_rate_hz, button=button,
-            utc_offset=utc_offset, recorder=rec, observers=[self.nmea] if self.nmea else [],
+            self.cfg.navigation.nav_config(),
+            self.calibration,
+            sid,
+            self.pub.send,
+            seq,
+            rate_hz=self.rate,
+            pos_rate_hz=self.cfg.stream.pos_rate_hz,
+            button=button,
+            utc_offset=utc_offset,
+            recorder=rec,
+            observers=[self.nmea] if self.nmea else [],
             gnss=self.cfg.gnss,
-        )  # fmt: skip
+        )
         self._event("survey-start", detail=str(rec.dir) if rec else "not recorded")
         log.info("survey %s started%s", sid, f", recording to {rec.dir}" if rec else "")
         if self.recording_error:
@@ -185,8 +202,10 @@ class Daemon:
         self.disk_free_mb = free = free_mb(root)
         reserve = self.cfg.recording.reserve_free_mb
         if free is not None and free < reserve:
-            return (f"not recorded: {free:.1f} MB free on {root}, under "
-                    f"recording.reserve_free_mb ({reserve:g} MB)")  # fmt: skip
+            return (
+                f"not recorded: {free:.1f} MB free on {root}, under "
+                f"recording.reserve_free_mb ({reserve:g} MB)"
+            )
         return ""
 
     def _watch_disk(self) -> None:
@@ -200,33 +219,55 @@ class Daemon:
         self.disk_free_mb = free = free_mb(root)
         rec = self.recorder
         if rec is not None and rec.error:
-            self._stop_recording(f"recording stopped: {rec.error} ({rec.dir}); what was "
-                                 "written before stays replayable", close=False)  # fmt: skip
+            self._stop_recording(
+                f"recording stopped: {rec.error} ({rec.dir}); what was "
+                "written before stays replayable",
+                close=False,
+            )
         elif rec is not None and free is not None and free < rc.reserve_free_mb:
-            self._stop_recording(f"recording stopped: {free:.1f} MB free, under "
-                                 f"recording.reserve_free_mb ({rc.reserve_free_mb:g} MB); "
-                                 f"{rec.dir} is closed and replayable", close=True)  # fmt: skip
+            self._stop_recording(
+                f"recording stopped: {free:.1f} MB free, under "
+                f"recording.reserve_free_mb ({rc.reserve_free_mb:g} MB); "
+                f"{rec.dir} is closed and replayable",
+                close=True,
+            )
         if free is None:
             return
         if free < rc.warn_free_mb and not self._disk_low:
             self._disk_low = True
-            self._event("recording", accepted=False, detail=(
-                f"disk low: {free:.0f} MB free on {root} (recording.warn_free_mb "
-                f"{rc.warn_free_mb:g} MB); recording stops under {rc.reserve_free_mb:g} MB"))
+            self._event(
+                "recording",
+                accepted=False,
+                detail=(
+                    f"disk low: {free:.0f} MB free on {root} (recording.warn_free_mb "
+                    f"{rc.warn_free_mb:g} MB); recording stops under {rc.reserve_free_mb:g} MB"
+                ),
+            )
         elif free >= rc.warn_free_mb and self._disk_low:
             self._disk_low = False
             back = self.recorder is None and self.recording_error
-            self._event("recording", detail=f"{free:.0f} MB free on {root}" + (
-                ": space is back; the next survey is recorded (insd survey new starts "
-                "one now)" if back else ""))  # fmt: skip
+            self._event(
+                "recording",
+                detail=f"{free:.0f} MB free on {root}"
+                + (
+                    ": space is back; the next survey is recorded (insd survey new starts one now)"
+                    if back
+                    else ""
+                ),
+            )
 
     def _stop_recording(self, why: str, close: bool) -> None:
         rec, p = self.recorder, self.pipeline
         log.error("survey %s: %s", self.survey, why)
         self._event("recording", accepted=False, detail=why)  # into the recording, if it can
         if close and p is not None:
-            rec.close(stopped=why, marks=p.marks, marks_rejected=p.marks_rejected,
-                      segments=p.segments, gaps=p.gaps)  # fmt: skip
+            rec.close(
+                stopped=why,
+                marks=p.marks,
+                marks_rejected=p.marks_rejected,
+                segments=p.segments,
+                gaps=p.gaps,
+            )
         self.recorder = None
         if p is not None:
             p.recorder = None
@@ -238,17 +279,29 @@ class Daemon:
             return
         self._event("survey-end", detail=f"{p.position} samples, {p.segments} segments")
         if self.recorder is not None:
-            self.recorder.close(marks=p.marks, marks_rejected=p.marks_rejected,
-                                segments=p.segments, gaps=p.gaps)  # fmt: skip
-            log.info("survey %s closed: %d samples, %d segments, %d marks", self.survey,
-                     p.position, p.segments, p.marks)  # fmt: skip
+            self.recorder.close(
+                marks=p.marks, marks_rejected=p.marks_rejected, segments=p.segments, gaps=p.gaps
+            )
+            log.info(
+                "survey %s closed: %d samples, %d segments, %d marks",
+                self.survey,
+                p.position,
+                p.segments,
+                p.marks,
+            )
         if p.button is not None:
             self._button_state = p.button.state()
         self.pipeline = None
         self.recorder = None
 
-    def _event(self, kind: str, t: float | None = None, source: str = "daemon",
-               accepted: bool = True, detail: str = "") -> None:  # fmt: skip
+    def _event(
+        self,
+        kind: str,
+        t: float | None = None,
+        source: str = "daemon",
+        accepted: bool = True,
+        detail: str = "",
+    ) -> None:
         seq = self.pub.next_seq("event")
         self.pub.send(
             "event",
@@ -307,8 +360,10 @@ class Daemon:
     def _board_restart(self, r) -> None:
         """A confirmed board restart (hal.health.CounterReset): an event, and the downtime a
         gap: positions invalid until the next stop (the trailer may have moved meanwhile)."""
-        detail = (f"board restarted: its counter went from {r.last} back to {r.raw}; "
-                  f"{r.gap} samples ({r.gap / self.rate:.2f} s) down, kept as a gap")  # fmt: skip
+        detail = (
+            f"board restarted: its counter went from {r.last} back to {r.raw}; "
+            f"{r.gap} samples ({r.gap / self.rate:.2f} s) down, kept as a gap"
+        )
         log.warning("%s", detail)
         self._event("board-restart", r.counter / self.rate, detail=detail)
         if self.pipeline is not None:
@@ -359,23 +414,35 @@ class Daemon:
         p = self.pipeline
         st = p.state if p else {"phase": "-", "segment": 0, "valid": True, "pos": [0.0] * 3}
         return {
-            "survey": self.survey, "uptime": time.monotonic() - self.started,
-            "device": self.device, "sample_rate": self._rate_measured,
-            "frames": h.get("frames", 0), "crc_errors": h.get("crc_errors", 0),
-            "invalid_bytes": h.get("invalid_bytes", 0), "gaps": h.get("counter_gaps", 0),
-            "lost_frames": h.get("lost_frames", 0), "reconnects": h.get("reconnects", 0),
-            "ring_fill": self.ring.fill, "ring_overflows": self.ring.overflows,
-            "pub_drops": self.pub.drops, "phase": st["phase"], "segment": st["segment"],
-            "valid": st["valid"], "position": st["pos"],
-            "marks": p.marks if p else 0, "marks_rejected": p.marks_rejected if p else 0,
+            "survey": self.survey,
+            "uptime": time.monotonic() - self.started,
+            "device": self.device,
+            "sample_rate": self._rate_measured,
+            "frames": h.get("frames", 0),
+            "crc_errors": h.get("crc_errors", 0),
+            "invalid_bytes": h.get("invalid_bytes", 0),
+            "gaps": h.get("counter_gaps", 0),
+            "lost_frames": h.get("lost_frames", 0),
+            "reconnects": h.get("reconnects", 0),
+            "ring_fill": self.ring.fill,
+            "ring_overflows": self.ring.overflows,
+            "pub_drops": self.pub.drops,
+            "phase": st["phase"],
+            "segment": st["segment"],
+            "valid": st["valid"],
+            "position": st["pos"],
+            "marks": p.marks if p else 0,
+            "marks_rejected": p.marks_rejected if p else 0,
             "recording": str(self.recorder.dir) if self.recorder else None,
-            "recording_error": self.recording_error, "disk_free_mb": self.disk_free_mb,
+            "recording_error": self.recording_error,
+            "disk_free_mb": self.disk_free_mb,
             "unconfirmed_frames": h.get("unconfirmed_frames", 0),
             "din_mismatch": h.get("din_mismatch", 0),
             "counter_resets": h.get("counter_resets", 0),
             "reset_gap_frames": h.get("reset_gap_frames", 0),
-            "device_error": self.device_error(), "gnss": self.gnss_status(),
-        }  # fmt: skip
+            "device_error": self.device_error(),
+            "gnss": self.gnss_status(),
+        }
 
     def device_error(self) -> str:
         """Why the device is not delivering ("" while it is): the source's latest failed
@@ -402,10 +469,12 @@ class Daemon:
         self.pub.send("status", StatusMsg(seq=seq, **d))
         x, y, z = d["position"]
         err = d["device_error"]
-        text = (f"{d['phase']:>7} seg {d['segment']:>3}  N {x:9.3f}  W {y:9.3f}  Z {z:7.3f}"
-                f"{'' if d['valid'] else ' INVALID'}  {d['sample_rate']:5.0f} Hz  "
-                f"{d['device']}{': ' + err if err else ''}  "
-                f"drops {d['ring_overflows'] + d['lost_frames']}")  # fmt: skip
+        text = (
+            f"{d['phase']:>7} seg {d['segment']:>3}  N {x:9.3f}  W {y:9.3f}  Z {z:7.3f}"
+            f"{'' if d['valid'] else ' INVALID'}  {d['sample_rate']:5.0f} Hz  "
+            f"{d['device']}{': ' + err if err else ''}  "
+            f"drops {d['ring_overflows'] + d['lost_frames']}"
+        )
         self.notifier.status(text)
         if self.status_line:
             sys.stderr.write("\r\x1b[K" + text)
@@ -439,8 +508,9 @@ class Daemon:
                     log.error("recording.directory: cannot use %s: %s", root, e.strerror or e)
                     return 2
                 # a full card: the positions first; the lock is taken when space is back
-                log.error("recording.directory: %s: %s: running without recording",
-                          root, e.strerror)  # fmt: skip
+                log.error(
+                    "recording.directory: %s: %s: running without recording", root, e.strerror
+                )
         try:
             return self._run()
         finally:
@@ -454,12 +524,17 @@ class Daemon:
 
         slow = [m for m, ok in kernels.compiled().items() if not ok]
         if slow:
-            log.warning("the navigation loops run uncompiled (%s): correct but slow, the "
-                        "smoother cannot keep up with 500 Hz; reinstall with a C compiler "
-                        "at hand", ", ".join(slow))  # fmt: skip
+            log.warning(
+                "the navigation loops run uncompiled (%s): correct but slow, the "
+                "smoother cannot keep up with 500 Hz; reinstall with a C compiler "
+                "at hand",
+                ", ".join(slow),
+            )
         if cfg.nmea.enabled is None and not cfg.nmea_active:
-            log.warning("no NMEA: the start point has no longitude (set [navigation.origin] "
-                        "latitude and longitude, or [nmea] enabled = false)")  # fmt: skip
+            log.warning(
+                "no NMEA: the start point has no longitude (set [navigation.origin] "
+                "latitude and longitude, or [nmea] enabled = false)"
+            )
         if cfg.nmea_active:
             from daq.daemon.nmeaserver import NmeaError, NmeaFeed, NmeaServer
 
@@ -521,11 +596,15 @@ class Daemon:
         pull = self.ctx.socket(zmq.PULL)
         pull.bind("inproc://ring")
         self.acq = Acquisition(
-            self.source, self.ring, self.ctx, cfg.daemon.reopen_backoff, cfg.daemon.read_frames,
+            self.source,
+            self.ring,
+            self.ctx,
+            cfg.daemon.reopen_backoff,
+            cfg.daemon.read_frames,
             read_period=cfg.daemon.read_period_ms / 1000,
             publish_step=max(1, int(round(self.rate / cfg.stream.pos_rate_hz))),
             batch=cfg.daemon.batch_ms / 1000,
-        )  # fmt: skip
+        )
         old = {s: signal.signal(s, self.request_stop) for s in (signal.SIGTERM, signal.SIGINT)}
         if self.web is not None:
             from daq.web.launcher import connect_endpoint
@@ -537,12 +616,20 @@ class Daemon:
         poller = zmq.Poller()
         poller.register(rep, zmq.POLLIN)
         poller.register(pull, zmq.POLLIN)
-        log.info("insd %s: stream on %s, control on %s", VERSION, ", ".join(self.pub.endpoints),
-                 cfg.control.endpoint)  # fmt: skip
+        log.info(
+            "insd %s: stream on %s, control on %s",
+            VERSION,
+            ", ".join(self.pub.endpoints),
+            cfg.control.endpoint,
+        )
         if self.nmea is not None:
             srv = self.nmea.server
-            log.info("NMEA %s on tcp://%s:%d%s", "+".join(cfg.nmea.sentences), *srv.address,
-                     f" and {srv.pty_path}" if srv.pty_path else "")  # fmt: skip
+            log.info(
+                "NMEA %s on tcp://%s:%d%s",
+                "+".join(cfg.nmea.sentences),
+                *srv.address,
+                f" and {srv.pty_path}" if srv.pty_path else "",
+            )
         # the start-up's objects (modules, config, sockets: about 47,000) out of the
         # collector's sight: a full collection over them held the loop 25 ms mid-survey;
         # later ones see only what came after (the garbage collected first, not frozen)
@@ -654,12 +741,18 @@ class Daemon:
             try:
                 realtime.apply(d.scheduling, prio)
             except PermissionError as e:
-                log.warning("daemon.scheduling: cannot run %s at priority %d (%s): needs "
-                            "CAP_SYS_NICE or an RLIMIT_RTPRIO of %d (LimitRTPRIO=), and "
-                            "not RestrictRealtime=yes; under systemd set CPUSchedulingPolicy= "
-                            "and CPUSchedulingPriority= in the unit instead. Running at %s: "
-                            "the latency suffers when the machine is busy", d.scheduling,
-                            prio, e.strerror or e, prio, realtime.describe())  # fmt: skip
+                log.warning(
+                    "daemon.scheduling: cannot run %s at priority %d (%s): needs "
+                    "CAP_SYS_NICE or an RLIMIT_RTPRIO of %d (LimitRTPRIO=), and "
+                    "not RestrictRealtime=yes; under systemd set CPUSchedulingPolicy= "
+                    "and CPUSchedulingPriority= in the unit instead. Running at %s: "
+                    "the latency suffers when the machine is busy",
+                    d.scheduling,
+                    prio,
+                    e.strerror or e,
+                    prio,
+                    realtime.describe(),
+                )
                 return
         where = "as started" if d.scheduling == "inherit" else "daemon.scheduling"
         if realtime.is_realtime():
@@ -671,22 +764,29 @@ class Daemon:
         insecure) and the authenticator that lets in only the listed clients."""
         sec, cfg = self.cfg.security, self.cfg
         self._auth = None
-        wide = [e for e in [*cfg.stream.endpoints, cfg.control.endpoint]
-                if not security.is_local(e)]  # fmt: skip
+        wide = [
+            e for e in [*cfg.stream.endpoints, cfg.control.endpoint] if not security.is_local(e)
+        ]
         if not wide:
             return None, None
         if sec.insecure:
-            log.warning("serving %s WITHOUT CURVE (security.insecure = true): anyone who "
-                        "reaches it can read the stream%s", ", ".join(wide),
-                        " and send marks" if cfg.control.endpoint in wide else "")  # fmt: skip
+            log.warning(
+                "serving %s WITHOUT CURVE (security.insecure = true): anyone who "
+                "reaches it can read the stream%s",
+                ", ".join(wide),
+                " and send marks" if cfg.control.endpoint in wide else "",
+            )
             return None, None
         keys = security.load_keypair(sec.secret_path())
         auth = None
         if sec.curve_clients:
             auth = security.start_authenticator(self.ctx, sec.curve_clients)
-        log.info("CURVE on %s (%s); the daemon's public key: %s", ", ".join(wide),
-                 f"clients of {sec.curve_clients}" if auth else "any client with the key",
-                 keys[0].decode())  # fmt: skip
+        log.info(
+            "CURVE on %s (%s); the daemon's public key: %s",
+            ", ".join(wide),
+            f"clients of {sec.curve_clients}" if auth else "any client with the key",
+            keys[0].decode(),
+        )
         return keys, auth
 
     # ------------------------------------------------------------------ gpio
@@ -717,8 +817,12 @@ class Daemon:
             own = OwnDevices(srv.pty_path, srv.address)
         self.gnss = open_gnss(cfg.gnss, own, cfg.daemon.reopen_backoff)
         where = cfg.gnss.gpsd if cfg.gnss.source == "gpsd" else cfg.gnss.port
-        log.info("GNSS from %s %s%s", cfg.gnss.source, where,
-                 f", device {cfg.gnss.device}" if cfg.gnss.device else "")  # fmt: skip
+        log.info(
+            "GNSS from %s %s%s",
+            cfg.gnss.source,
+            where,
+            f", device {cfg.gnss.device}" if cfg.gnss.device else "",
+        )
 
     def _apply_gnss(self) -> None:
         """The fixes that came since the last loop, to the survey at this position; the
@@ -732,15 +836,22 @@ class Daemon:
         # retry: the state flips between connecting and lost while gpsd is away
         up = "up" if g.state == "connected" else "down" if g.last_error else ""
         if up and up != self._gnss_state:
-            self._event("gnss", source="gnss", accepted=up == "up",
-                        detail="source connected" if up == "up" else f"source lost: "
-                        f"{g.last_error} (retrying)")  # fmt: skip
+            self._event(
+                "gnss",
+                source="gnss",
+                accepted=up == "up",
+                detail="source connected"
+                if up == "up"
+                else f"source lost: {g.last_error} (retrying)",
+            )
             self._gnss_state = up
         own = getattr(getattr(g, "reports", None), "own_seen", None)
         if own and not self._gnss_own:
             self._gnss_own = True
-            detail = (f"gpsd reads insd's own NMEA ({', '.join(sorted(own))}): its reports "
-                      "are ignored (never fixes)")  # fmt: skip
+            detail = (
+                f"gpsd reads insd's own NMEA ({', '.join(sorted(own))}): its reports "
+                "are ignored (never fixes)"
+            )
             log.warning("gnss: %s", detail)
             self._event("gnss", source="gnss", accepted=False, detail=detail)
 
@@ -758,8 +869,13 @@ class Daemon:
             out.update({k: last[k] for k in ("mode", "satellites") if k in last})
             if last.get("status") is not None:
                 out["status"] = last["status"]
-        return {"source": self.cfg.gnss.source, "state": g.state, "error": g.last_error,
-                "receiver": dict(g.stats), **out}  # fmt: skip
+        return {
+            "source": self.cfg.gnss.source,
+            "state": g.state,
+            "error": g.last_error,
+            "receiver": dict(g.stats),
+            **out,
+        }
 
     def _apply_gpio(self) -> None:
         while not self._gpio_marks.empty() and self.pipeline is not None:

@@ -41,13 +41,29 @@ from daq.outputs.geodesy import Origin, geodetic_to_grid, local_to_geodetic
 from ins.marks import PHASE_NAMES
 
 FORMATS = ("geojson", "gpx", "kml", "csv", "parquet", "arrow")
-SUFFIX = {"geojson": ".geojson", "gpx": ".gpx", "kml": ".kml", "csv": ".csv",
-          "parquet": ".parquet", "arrow": ".arrow"}  # fmt: skip
+SUFFIX = {
+    "geojson": ".geojson",
+    "gpx": ".gpx",
+    "kml": ".kml",
+    "csv": ".csv",
+    "parquet": ".parquet",
+    "arrow": ".arrow",
+}
 #: the library each format is written with (the extras that install them: daq.extras)
-LIBRARY = {"geojson": "geojson", "gpx": "gpxpy", "kml": "simplekml", "parquet": "pyarrow",
-           "arrow": "pyarrow"}  # fmt: skip
-_NAMES = {"geojson": "GeoJSON", "gpx": "GPX", "kml": "KML", "parquet": "Parquet",
-          "arrow": "Arrow IPC"}  # fmt: skip
+LIBRARY = {
+    "geojson": "geojson",
+    "gpx": "gpxpy",
+    "kml": "simplekml",
+    "parquet": "pyarrow",
+    "arrow": "pyarrow",
+}
+_NAMES = {
+    "geojson": "GeoJSON",
+    "gpx": "GPX",
+    "kml": "KML",
+    "parquet": "Parquet",
+    "arrow": "Arrow IPC",
+}
 
 #: The CSV's columns: name, unit and meaning (docs/outputs.md carries the same table).
 CSV_COLUMNS = (
@@ -74,12 +90,28 @@ CSV_COLUMNS = (
     ("phase", "", "align | moving | stopped"),
 )
 _CSV_FORMAT = {
-    "t": "%.6f", "utc": "%.4f", "northing": "%.4f", "westing": "%.4f", "elevation": "%.4f",
-    "lat": "%.9f", "lon": "%.9f", "h": "%.4f", "sigma_h": "%.4f", "sigma_v": "%.4f",
-    "segment": "%d", "valid": "%d", "grid_easting": "%.4f", "grid_northing": "%.4f",
-    "vx": "%.4f", "vy": "%.4f", "vz": "%.4f", "roll": "%.4f", "pitch": "%.4f",
-    "heading": "%.4f", "phase": "%s",
-}  # fmt: skip
+    "t": "%.6f",
+    "utc": "%.4f",
+    "northing": "%.4f",
+    "westing": "%.4f",
+    "elevation": "%.4f",
+    "lat": "%.9f",
+    "lon": "%.9f",
+    "h": "%.4f",
+    "sigma_h": "%.4f",
+    "sigma_v": "%.4f",
+    "segment": "%d",
+    "valid": "%d",
+    "grid_easting": "%.4f",
+    "grid_northing": "%.4f",
+    "vx": "%.4f",
+    "vy": "%.4f",
+    "vz": "%.4f",
+    "roll": "%.4f",
+    "pitch": "%.4f",
+    "heading": "%.4f",
+    "phase": "%s",
+}
 #: GeoJSON coordinates: nine decimals of a degree is 0.1 mm (the library's default, six,
 #: would be 11 cm)
 GEOJSON_PRECISION = 9
@@ -148,7 +180,7 @@ class Track:
         self.known_points = [
             (str(name), float(t), np.asarray(k, float).reshape(3), np.asarray(e, float).reshape(3))
             for name, t, k, e in self.known_points
-        ]  # fmt: skip
+        ]
         if self.origin is not None and not isinstance(self.origin, Origin):
             self.origin = Origin(**self.origin)
 
@@ -182,11 +214,21 @@ class Track:
         if len(self):
             keep[-1] = True
         return Track(
-            self.t[keep], self.xyz[keep], self.utc[keep], self.sigma_h[keep],
-            self.sigma_v[keep], self.segment[keep], self.valid[keep], self.vel[keep],
-            self.att[keep], self.phase[keep], list(self.stops), list(self.known_points),
-            self.origin, dict(self.meta),
-        )  # fmt: skip
+            self.t[keep],
+            self.xyz[keep],
+            self.utc[keep],
+            self.sigma_h[keep],
+            self.sigma_v[keep],
+            self.segment[keep],
+            self.valid[keep],
+            self.vel[keep],
+            self.att[keep],
+            self.phase[keep],
+            list(self.stops),
+            list(self.known_points),
+            self.origin,
+            dict(self.meta),
+        )
 
     def residuals(self) -> list[dict]:
         """Each known point's closure: estimated - known, m, in Σ(XYZ), with its
@@ -194,11 +236,19 @@ class Track:
         out = []
         for name, t, known, est in self.known_points:
             d = est - known
-            out.append({
-                "name": name, "t": t, "known": known, "estimated": est,
-                "d_north": float(d[0]), "d_west": float(d[1]), "d_up": float(d[2]),
-                "horizontal": float(math.hypot(d[0], d[1])), "vertical": float(abs(d[2])),
-            })  # fmt: skip
+            out.append(
+                {
+                    "name": name,
+                    "t": t,
+                    "known": known,
+                    "estimated": est,
+                    "d_north": float(d[0]),
+                    "d_west": float(d[1]),
+                    "d_up": float(d[2]),
+                    "horizontal": float(math.hypot(d[0], d[1])),
+                    "vertical": float(abs(d[2])),
+                }
+            )
         return out
 
 
@@ -214,15 +264,28 @@ def columns(track: Track) -> dict[str, np.ndarray]:
             bad = ~np.isfinite(lat)
             e, nn = np.where(bad, np.nan, e), np.where(bad, np.nan, nn)
     return {
-        "t": track.t, "utc": track.utc, "northing": track.xyz[:, 0],
-        "westing": track.xyz[:, 1], "elevation": track.xyz[:, 2], "lat": lat, "lon": lon,
-        "h": h, "sigma_h": track.sigma_h, "sigma_v": track.sigma_v,
-        "segment": track.segment, "valid": track.valid.astype(np.int64),
-        "grid_easting": e, "grid_northing": nn,
-        "vx": track.vel[:, 0], "vy": track.vel[:, 1], "vz": track.vel[:, 2],
-        "roll": track.att[:, 0], "pitch": track.att[:, 1], "heading": _heading(track.att[:, 2]),
+        "t": track.t,
+        "utc": track.utc,
+        "northing": track.xyz[:, 0],
+        "westing": track.xyz[:, 1],
+        "elevation": track.xyz[:, 2],
+        "lat": lat,
+        "lon": lon,
+        "h": h,
+        "sigma_h": track.sigma_h,
+        "sigma_v": track.sigma_v,
+        "segment": track.segment,
+        "valid": track.valid.astype(np.int64),
+        "grid_easting": e,
+        "grid_northing": nn,
+        "vx": track.vel[:, 0],
+        "vy": track.vel[:, 1],
+        "vz": track.vel[:, 2],
+        "roll": track.att[:, 0],
+        "pitch": track.att[:, 1],
+        "heading": _heading(track.att[:, 2]),
         "phase": _PHASE_LABELS[np.minimum(track.phase, 3)],
-    }  # fmt: skip
+    }
 
 
 def _heading(h: np.ndarray) -> np.ndarray:
@@ -324,27 +387,36 @@ def _summary(track: Track) -> dict:
         "utc_end": _iso(float(track.utc[-1])) if len(track) else None,
         "horizontal_length_m": float(horizontal_distance(p)[-1]) if p.shape[0] else 0.0,
         "sigma_h_max_m": _finite_or_none(np.nanmax(track.sigma_h))
-        if np.isfinite(track.sigma_h).any() else None,
+        if np.isfinite(track.sigma_h).any()
+        else None,
         "sigma_v_max_m": _finite_or_none(np.nanmax(track.sigma_v))
-        if np.isfinite(track.sigma_v).any() else None,
-    }  # fmt: skip
+        if np.isfinite(track.sigma_v).any()
+        else None,
+    }
 
 
 def _known_point_properties(track: Track, r: dict) -> dict:
     lat, lon, h = _point_geodetic(track, r["estimated"])
     return {
-        "kind": "known_point", "name": r["name"], "t": r["t"],
+        "kind": "known_point",
+        "name": r["name"],
+        "t": r["t"],
         "utc": _iso(float(track.utc_at(r["t"])[0])),
-        "known_northing": float(r["known"][0]), "known_westing": float(r["known"][1]),
+        "known_northing": float(r["known"][0]),
+        "known_westing": float(r["known"][1]),
         "known_elevation": float(r["known"][2]),
         "estimated_northing": float(r["estimated"][0]),
         "estimated_westing": float(r["estimated"][1]),
         "estimated_elevation": float(r["estimated"][2]),
-        "estimated_lat": lat, "estimated_lon": lon, "estimated_h": h,
-        "residual_north_m": r["d_north"], "residual_west_m": r["d_west"],
-        "residual_up_m": r["d_up"], "residual_horizontal_m": r["horizontal"],
+        "estimated_lat": lat,
+        "estimated_lon": lon,
+        "estimated_h": h,
+        "residual_north_m": r["d_north"],
+        "residual_west_m": r["d_west"],
+        "residual_up_m": r["d_up"],
+        "residual_horizontal_m": r["horizontal"],
         "residual_vertical_m": r["vertical"],
-    }  # fmt: skip
+    }
 
 
 # -- writers ---------------------------------------------------------------------------
@@ -395,26 +467,38 @@ def _geojson(track: Track, path: Path) -> None:
     # the line's coordinates are spliced in (below): the first "coordinates" of the
     # text, its geometry coming before any property
     features = [
-        geojson.Feature(geometry=geojson.LineString([], precision=GEOJSON_PRECISION),
-                        properties=props)
-    ]  # fmt: skip
+        geojson.Feature(
+            geometry=geojson.LineString([], precision=GEOJSON_PRECISION), properties=props
+        )
+    ]
     for k, (seg, t, p) in enumerate(track.stops):
         la, lo, hh = _point_geodetic(track, p)
         sh, sv = _sigma_at(track, t)
-        features.append(geojson.Feature(
-            geometry=geojson.Point((lo, la, hh), precision=GEOJSON_PRECISION),
-            properties={
-                "kind": "stop", "index": k, "segment": seg, "t": t,
-                "utc": _iso(float(track.utc_at(t)[0])), "northing": float(p[0]),
-                "westing": float(p[1]), "elevation": float(p[2]), "sigma_h": sh, "sigma_v": sv,
-            },
-        ))  # fmt: skip
+        features.append(
+            geojson.Feature(
+                geometry=geojson.Point((lo, la, hh), precision=GEOJSON_PRECISION),
+                properties={
+                    "kind": "stop",
+                    "index": k,
+                    "segment": seg,
+                    "t": t,
+                    "utc": _iso(float(track.utc_at(t)[0])),
+                    "northing": float(p[0]),
+                    "westing": float(p[1]),
+                    "elevation": float(p[2]),
+                    "sigma_h": sh,
+                    "sigma_v": sv,
+                },
+            )
+        )
     for r in track.residuals():
         la, lo, hh = _point_geodetic(track, r["known"])
-        features.append(geojson.Feature(
-            geometry=geojson.Point((lo, la, hh), precision=GEOJSON_PRECISION),
-            properties=_known_point_properties(track, r),
-        ))  # fmt: skip
+        features.append(
+            geojson.Feature(
+                geometry=geojson.Point((lo, la, hh), precision=GEOJSON_PRECISION),
+                properties=_known_point_properties(track, r),
+            )
+        )
     text = geojson.dumps(geojson.FeatureCollection(features), default=str, allow_nan=False)
 
     def coordinates(m):
@@ -422,8 +506,10 @@ def _geojson(track: Track, path: Path) -> None:
         sep = ""
         for lat, lon, h, _ in _usable_geodetic(track):
             # RFC 7946: lon, lat, height; rounded as the library rounds (Python's round)
-            c = [[round(x, GEOJSON_PRECISION) for x in p]
-                 for p in np.column_stack([lon, lat, h]).tolist()]  # fmt: skip
+            c = [
+                [round(x, GEOJSON_PRECISION) for x in p]
+                for p in np.column_stack([lon, lat, h]).tolist()
+            ]
             yield sep + json.dumps(c, allow_nan=False)[1:-1]
             sep = ", "
         yield "]"
@@ -453,27 +539,44 @@ def _gpx(track: Track, path: Path) -> None:
         trk.segments.append(gs)
     for k, (seg, t, p) in enumerate(track.stops):
         la, lo, hh = _point_geodetic(track, p)
-        doc.waypoints.append(g.GPXWaypoint(
-            latitude=la, longitude=lo, elevation=hh, time=_dt(float(track.utc_at(t)[0])),
-            name=f"stop {k + 1}", type="stop",
-            description=f"end of segment {seg}; N {p[0]:.3f} W {p[1]:.3f} Z {p[2]:.3f} m",
-        ))  # fmt: skip
+        doc.waypoints.append(
+            g.GPXWaypoint(
+                latitude=la,
+                longitude=lo,
+                elevation=hh,
+                time=_dt(float(track.utc_at(t)[0])),
+                name=f"stop {k + 1}",
+                type="stop",
+                description=f"end of segment {seg}; N {p[0]:.3f} W {p[1]:.3f} Z {p[2]:.3f} m",
+            )
+        )
     for r in track.residuals():
         la, lo, hh = _point_geodetic(track, r["known"])
-        doc.waypoints.append(g.GPXWaypoint(
-            latitude=la, longitude=lo, elevation=hh, time=_dt(float(track.utc_at(r["t"])[0])),
-            name=r["name"], type="known point", description=_residual_text(r),
-        ))  # fmt: skip
+        doc.waypoints.append(
+            g.GPXWaypoint(
+                latitude=la,
+                longitude=lo,
+                elevation=hh,
+                time=_dt(float(track.utc_at(r["t"])[0])),
+                name=r["name"],
+                type="known point",
+                description=_residual_text(r),
+            )
+        )
 
     def points(m):
         indent, seg = m.group(1), segments[int(m.group(2))]
         for lat, lon, h, i in _usable_geodetic(track, track.segment == seg):
             utc = track.utc[i].tolist()
             yield "".join(
-                gpx_fields_to_xml(g.GPXTrackPoint(latitude=a, longitude=b, elevation=c,
-                                                  time=_dt(u)), "trkpt", "1.1", indent=indent)
+                gpx_fields_to_xml(
+                    g.GPXTrackPoint(latitude=a, longitude=b, elevation=c, time=_dt(u)),
+                    "trkpt",
+                    "1.1",
+                    indent=indent,
+                )
                 for a, b, c, u in zip(lat.tolist(), lon.tolist(), h.tolist(), utc, strict=True)
-            )  # fmt: skip
+            )
 
     pattern = rf"\n( *)<trkpt [^>]*>\s*<name>{_MARK}(\d+)</name>\s*</trkpt>"
     _write_spliced(path, doc.to_xml(version="1.1"), pattern, points)
@@ -524,8 +627,10 @@ def _kml(track: Track, path: Path) -> None:
         sep = ""
         for lat, lon, h, _ in _usable_geodetic(track):
             # the library's text of a coordinate: "{lon},{lat},{h}", space-separated
-            yield sep + " ".join(f"{a},{b},{c}" for a, b, c in
-                                 zip(lon.tolist(), lat.tolist(), h.tolist(), strict=True))
+            yield sep + " ".join(
+                f"{a},{b},{c}"
+                for a, b, c in zip(lon.tolist(), lat.tolist(), h.tolist(), strict=True)
+            )
             sep = " "
 
     _write_spliced(path, kml.kml(), r"999\.0,999\.0,999\.0", coordinates, count=1)
@@ -545,8 +650,9 @@ class TrackWriter:
         from daq.record.tables import TableWriter
 
         if format not in TABULAR:
-            raise ExportError(f"format: {format!r} is not written piece by piece "
-                              f"({', '.join(TABULAR)} are)")  # fmt: skip
+            raise ExportError(
+                f"format: {format!r} is not written piece by piece ({', '.join(TABULAR)} are)"
+            )
         self.format = format
         csv_ = format == "csv"
         self._table = TableWriter(path, format, _CSV_FORMAT if csv_ else None, blank_nan=csv_)
@@ -606,11 +712,17 @@ def read_csv(path, origin: Origin | None = None) -> Track:
         phase = np.array([code.get(r[j], 255) for r in body], np.uint8)
 
     return Track(
-        t=col("t"), utc=col("utc"),
+        t=col("t"),
+        utc=col("utc"),
         xyz=np.column_stack([col("northing"), col("westing"), col("elevation")])
-        if body else np.zeros((0, 3)),
-        sigma_h=col("sigma_h"), sigma_v=col("sigma_v"),
-        segment=col("segment").astype(np.int64), valid=col("valid").astype(bool),
-        vel=triple("vx", "vy", "vz"), att=triple("roll", "pitch", "heading"), phase=phase,
+        if body
+        else np.zeros((0, 3)),
+        sigma_h=col("sigma_h"),
+        sigma_v=col("sigma_v"),
+        segment=col("segment").astype(np.int64),
+        valid=col("valid").astype(bool),
+        vel=triple("vx", "vy", "vz"),
+        att=triple("roll", "pitch", "heading"),
+        phase=phase,
         origin=origin,
-    )  # fmt: skip
+    )

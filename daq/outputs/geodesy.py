@@ -171,8 +171,7 @@ class GeodeticFrame:
     loop, so they give the same bits, and the bits of pymap3d's ``enu2ecef`` followed by
     :func:`ecef_to_geodetic` (tests/test_geodesy.py)."""
 
-    def __init__(self, latitude: float, longitude: float, height: float,
-                 declination: float = 0.0):  # fmt: skip
+    def __init__(self, latitude: float, longitude: float, height: float, declination: float = 0.0):
         import pymap3d
 
         from ins.geodetic import TangentPlane
@@ -181,9 +180,14 @@ class GeodeticFrame:
         lat0, lon0 = np.radians(latitude), np.radians(longitude)  # as pymap3d's enu2uvw
         ecef0 = pymap3d.geodetic2ecef(latitude, longitude, height, deg=True)
         self._plane = TangentPlane(
-            math.sin(d), math.cos(d), float(np.cos(lat0)), float(np.sin(lat0)),
-            float(np.cos(lon0)), float(np.sin(lon0)), *(float(v) for v in ecef0),
-        )  # fmt: skip
+            math.sin(d),
+            math.cos(d),
+            float(np.cos(lat0)),
+            float(np.sin(lat0)),
+            float(np.cos(lon0)),
+            float(np.sin(lon0)),
+            *(float(v) for v in ecef0),
+        )
 
     def arrays(self, xyz) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(n,3) or (3,) positions (m) -> (lat deg, lon deg, h m), each (n,)."""
@@ -221,10 +225,14 @@ def geodetic_to_local(lat, lon, h, origin: Origin) -> np.ndarray:
     import pymap3d
 
     e, n, u = pymap3d.geodetic2enu(
-        np.atleast_1d(np.asarray(lat, float)), np.atleast_1d(np.asarray(lon, float)),
-        np.atleast_1d(np.asarray(h, float)), origin.latitude, origin.longitude, origin.height,
+        np.atleast_1d(np.asarray(lat, float)),
+        np.atleast_1d(np.asarray(lon, float)),
+        np.atleast_1d(np.asarray(h, float)),
+        origin.latitude,
+        origin.longitude,
+        origin.height,
         deg=True,
-    )  # fmt: skip
+    )
     return enu_to_local(np.column_stack([e, n, u]), origin.declination)
 
 

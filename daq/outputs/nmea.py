@@ -151,8 +151,7 @@ def gga(fix: Fix, talker: str = "GN") -> str:
     t = _centiseconds(fix.utc)
     ok = _valid(fix)
     alt = [_num(fix.h, 3), "M", "0.0", "M"] if ok and _finite(fix.h) else ["", "M", "", "M"]
-    fields = [_hhmmss(t), *_position(fix), str(fix.quality) if ok else "0", "00", "", *alt,
-              "", ""]  # fmt: skip
+    fields = [_hhmmss(t), *_position(fix), str(fix.quality) if ok else "0", "00", "", *alt, "", ""]
     return _sentence(talker, "GGA", fields)
 
 
@@ -165,11 +164,15 @@ def rmc(fix: Fix, talker: str = "GN", declination: float | None = None) -> str:
     if declination is not None and _finite(declination):
         var = [f"{abs(declination):.1f}", "E" if declination >= 0 else "W"]
     fields = [
-        _hhmmss(t), "A" if ok else "V", *_position(fix),
+        _hhmmss(t),
+        "A" if ok else "V",
+        *_position(fix),
         _num(fix.speed * KNOTS_PER_MPS, 3) if ok else "",
         _num(fix.course % 360.0, 2) if ok else "",
-        "" if t is None else f"{t:%d%m%y}", *var, _mode(fix) if ok else "N",
-    ]  # fmt: skip
+        "" if t is None else f"{t:%d%m%y}",
+        *var,
+        _mode(fix) if ok else "N",
+    ]
     return _sentence(talker, "RMC", fields)
 
 
@@ -183,10 +186,16 @@ def vtg(fix: Fix, talker: str = "GN", declination: float | None = None) -> str:
         mag = (course - declination) % 360.0
     speed = fix.speed if ok else math.nan
     fields = [
-        _num(course, 2), "T", _num(mag, 2), "M",
-        _num(speed * KNOTS_PER_MPS, 3), "N", _num(speed * 3.6, 3), "K",
+        _num(course, 2),
+        "T",
+        _num(mag, 2),
+        "M",
+        _num(speed * KNOTS_PER_MPS, 3),
+        "N",
+        _num(speed * 3.6, 3),
+        "K",
         _mode(fix) if ok else "N",
-    ]  # fmt: skip
+    ]
     return _sentence(talker, "VTG", fields)
 
 
@@ -198,9 +207,15 @@ def gst(fix: Fix, talker: str = "GN") -> str:
     axis = fix.sigma_h / math.sqrt(2.0) if ok else math.nan
     v = fix.sigma_v if ok else math.nan
     fields = [
-        _hhmmss(t), "", _num(axis, 3), _num(axis, 3), "0.0" if _finite(axis) else "",
-        _num(axis, 3), _num(axis, 3), _num(v, 3),
-    ]  # fmt: skip
+        _hhmmss(t),
+        "",
+        _num(axis, 3),
+        _num(axis, 3),
+        "0.0" if _finite(axis) else "",
+        _num(axis, 3),
+        _num(axis, 3),
+        _num(v, 3),
+    ]
     return _sentence(talker, "GST", fields)
 
 
@@ -304,12 +319,16 @@ class NmeaConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     enabled: bool | None = Field(
-        None, description="serve NMEA 0183: true, false, or unset: on once the start point "
-        "has a longitude")  # fmt: skip
+        None,
+        description="serve NMEA 0183: true, false, or unset: on once the start point "
+        "has a longitude",
+    )
     endpoint: str = Field(DEFAULT_ENDPOINT, description="TCP listen address, tcp://HOST:PORT")
     allow_remote: bool = Field(
-        False, description="serve an endpoint beyond loopback: NMEA has no authentication "
-        "and no encryption, anyone who reaches the port reads the positions")  # fmt: skip
+        False,
+        description="serve an endpoint beyond loopback: NMEA has no authentication "
+        "and no encryption, anyone who reaches the port reads the positions",
+    )
     rate_hz: float = Field(5.0, ge=1.0, le=10.0, description="fixes per second, 1..10")
     talker: Literal["GN", "IN"] = Field("GN", description="talker id of every sentence")
     sentences: list[Literal["GGA", "RMC", "VTG", "GST", "ZDA"]] = Field(
@@ -339,5 +358,3 @@ class NmeaConfig(BaseModel):
         if v is not None and not os.path.isdir(os.path.dirname(os.path.abspath(v))):
             raise ValueError(f"the directory of {v!r} does not exist")
         return v
-
-

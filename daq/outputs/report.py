@@ -96,11 +96,19 @@ def tables(track: Track) -> dict[str, list[dict]]:
         e, n = plan_axes(p, dec)
         sh, sv = _sigma_at(track, t)
         row = {
-            "stop": k + 1, "segment": seg, "t_s": t, "utc": _utc_text(track.utc_at(t)[0]),
-            "northing_m": p[0], "westing_m": p[1], "elevation_m": p[2],
-            "east_true_m": float(e[0]), "north_true_m": float(n[0]),
-            "distance_m": _distance_at(track, t, idx, dist), "sigma_h_m": sh, "sigma_v_m": sv,
-        }  # fmt: skip
+            "stop": k + 1,
+            "segment": seg,
+            "t_s": t,
+            "utc": _utc_text(track.utc_at(t)[0]),
+            "northing_m": p[0],
+            "westing_m": p[1],
+            "elevation_m": p[2],
+            "east_true_m": float(e[0]),
+            "north_true_m": float(n[0]),
+            "distance_m": _distance_at(track, t, idx, dist),
+            "sigma_h_m": sh,
+            "sigma_v_m": sv,
+        }
         if track.origin is not None:
             lat, lon, h = local_to_geodetic(p, track.origin)
             row.update(lat_deg=float(lat[0]), lon_deg=float(lon[0]), h_m=float(h[0]))
@@ -111,29 +119,39 @@ def tables(track: Track) -> dict[str, list[dict]]:
     known = []
     for r in track.residuals():
         sh, sv = _sigma_at(track, r["t"])
-        known.append({
-            "name": r["name"], "t_s": r["t"],
-            "known_northing_m": float(r["known"][0]), "known_westing_m": float(r["known"][1]),
-            "known_elevation_m": float(r["known"][2]),
-            "est_northing_m": float(r["estimated"][0]),
-            "est_westing_m": float(r["estimated"][1]),
-            "est_elevation_m": float(r["estimated"][2]),
-            "d_north_m": r["d_north"], "d_west_m": r["d_west"], "d_up_m": r["d_up"],
-            "horizontal_m": r["horizontal"], "vertical_m": r["vertical"],
-            "sigma_h_m": sh, "sigma_v_m": sv,
-            "horizontal_over_sigma": r["horizontal"] / sh if sh > 0 else math.nan,
-        })  # fmt: skip
+        known.append(
+            {
+                "name": r["name"],
+                "t_s": r["t"],
+                "known_northing_m": float(r["known"][0]),
+                "known_westing_m": float(r["known"][1]),
+                "known_elevation_m": float(r["known"][2]),
+                "est_northing_m": float(r["estimated"][0]),
+                "est_westing_m": float(r["estimated"][1]),
+                "est_elevation_m": float(r["estimated"][2]),
+                "d_north_m": r["d_north"],
+                "d_west_m": r["d_west"],
+                "d_up_m": r["d_up"],
+                "horizontal_m": r["horizontal"],
+                "vertical_m": r["vertical"],
+                "sigma_h_m": sh,
+                "sigma_v_m": sv,
+                "horizontal_over_sigma": r["horizontal"] / sh if sh > 0 else math.nan,
+            }
+        )
     closures = []
     if known:
         hz = np.array([r["horizontal_m"] for r in known])
         vt = np.array([r["vertical_m"] for r in known])
-        closures.append({
-            "known_points": len(known),
-            "rms_horizontal_m": float(np.sqrt(np.mean(hz**2))),
-            "max_horizontal_m": float(hz.max()),
-            "rms_vertical_m": float(np.sqrt(np.mean(vt**2))),
-            "max_vertical_m": float(vt.max()),
-        })  # fmt: skip
+        closures.append(
+            {
+                "known_points": len(known),
+                "rms_horizontal_m": float(np.sqrt(np.mean(hz**2))),
+                "max_horizontal_m": float(hz.max()),
+                "rms_vertical_m": float(np.sqrt(np.mean(vt**2))),
+                "max_vertical_m": float(vt.max()),
+            }
+        )
     return {"stops": stops, "known_points": known, "closures": closures}
 
 
@@ -142,8 +160,12 @@ def summary(track: Track) -> list[tuple[str, str]]:
     idx, dist = _distance(track)
     out = [("samples", f"{len(track)} ({int(track.usable().sum())} valid)")]
     if len(track):
-        out.append(("board time", f"{track.t[0]:.3f} .. {track.t[-1]:.3f} s "
-                    f"({track.t[-1] - track.t[0]:.1f} s)"))  # fmt: skip
+        out.append(
+            (
+                "board time",
+                f"{track.t[0]:.3f} .. {track.t[-1]:.3f} s ({track.t[-1] - track.t[0]:.1f} s)",
+            )
+        )
         if np.isfinite(track.utc).any():
             u = track.utc[np.isfinite(track.utc)]
             out.append(("UTC", f"{_utc_text(u[0])} .. {_utc_text(u[-1])}"))
@@ -152,15 +174,24 @@ def summary(track: Track) -> list[tuple[str, str]]:
     if idx.size:
         end = track.xyz[idx[-1]]
         out.append(("horizontal length", f"{dist[-1]:.3f} m"))
-        out.append(("end point", f"N {end[0]:.3f}  W {end[1]:.3f}  Z {end[2]:.3f} m "
-                    "(fixed frame: magnetic north, west, up)"))  # fmt: skip
+        out.append(
+            (
+                "end point",
+                f"N {end[0]:.3f}  W {end[1]:.3f}  Z {end[2]:.3f} m "
+                "(fixed frame: magnetic north, west, up)",
+            )
+        )
         z = track.xyz[idx, 2]
         lo, hi = (round(float(v), 3) + 0.0 for v in (z.min(), z.max()))  # no "-0.000"
         out.append(("elevation range", f"{lo:.3f} .. {hi:.3f} m"))
     o = track.origin
     if o is not None:
-        out.append(("origin", f"{o.latitude:.9f}, {o.longitude:.9f} (WGS84), "
-                    f"h {o.height:.3f} m ellipsoidal"))  # fmt: skip
+        out.append(
+            (
+                "origin",
+                f"{o.latitude:.9f}, {o.longitude:.9f} (WGS84), h {o.height:.3f} m ellipsoidal",
+            )
+        )
         out.append(("declination", f"{o.declination:+.2f} deg (east positive)"))
         if o.grid:
             out.append(("grid", f"{o.grid} ({grid_name(o)})"))
@@ -242,17 +273,23 @@ def plan_figure(track: Track):
     e, n = plan_axes(track.xyz, dec)
     extent = max(np.ptp(e[ok]) if ok.any() else 0.0, np.ptp(n[ok]) if ok.any() else 0.0)
     sh = np.where(np.isfinite(track.sigma_h), track.sigma_h, np.nan)
-    factor = _exaggeration(float(np.nanmax(sh[ok])) if np.isfinite(sh[ok]).any() else 0.0,
-                           extent)  # fmt: skip
+    factor = _exaggeration(float(np.nanmax(sh[ok])) if np.isfinite(sh[ok]).any() else 0.0, extent)
     band_drawn = False
     for seg in np.unique(track.segment[ok]):
         m = ok & (track.segment == seg) & np.isfinite(sh)
         if m.sum() >= 2:
             poly = _offset_band(e[m], n[m], sh[m] * factor)
             if poly is not None:
-                ax.add_patch(Polygon(poly, closed=True, facecolor=BAND, edgecolor="none",
-                                     alpha=0.6, label=None if band_drawn else
-                                     _band_label("horizontal", factor)))  # fmt: skip
+                ax.add_patch(
+                    Polygon(
+                        poly,
+                        closed=True,
+                        facecolor=BAND,
+                        edgecolor="none",
+                        alpha=0.6,
+                        label=None if band_drawn else _band_label("horizontal", factor),
+                    )
+                )
                 band_drawn = True
     # the line, broken where samples are invalid
     ee, nn_ = np.where(ok, e, np.nan), np.where(ok, n, np.nan)
@@ -270,8 +307,15 @@ def plan_figure(track: Track):
         ax.plot(ke, kn, "^", ms=11, mfc="none", mec=KNOWN, mew=2, label="known point (mark)")
         ax.plot(pe, pn, "x", ms=9, color=ESTIMATE, mew=2, label="known point (estimated)")
         for (name, *_), x, y in zip(track.known_points, ke, kn, strict=True):
-            ax.annotate(name, (x, y), textcoords="offset points", xytext=(8, -14),
-                        fontsize=10, color=KNOWN, weight="bold")  # fmt: skip
+            ax.annotate(
+                name,
+                (x, y),
+                textcoords="offset points",
+                xytext=(8, -14),
+                fontsize=10,
+                color=KNOWN,
+                weight="bold",
+            )
     ax.set_aspect("equal", adjustable="datalim")
     north = "true north" if true else "magnetic north (no declination given)"
     ax.set_xlabel("east of the start point (m)" if true else "magnetic east (m)")
@@ -299,11 +343,19 @@ def _label_stops(fig, ax, x, y) -> None:
         for dx, dy in ((6, 5), (6, -14), (-6, 5), (-6, -14)):
             x0 = a + dx * pt if dx > 0 else a + dx * pt - w
             box = (x0, b + dy * pt, x0 + w, b + dy * pt + h)
-            if not any(box[0] < t[2] and t[0] < box[2] and box[1] < t[3] and t[1] < box[3]
-                       for t in taken):  # fmt: skip
+            if not any(
+                box[0] < t[2] and t[0] < box[2] and box[1] < t[3] and t[1] < box[3] for t in taken
+            ):
                 taken.append(box)
-                ax.annotate(text, (x[k], y[k]), textcoords="offset points", xytext=(dx, dy),
-                            ha="left" if dx > 0 else "right", fontsize=9, color=STOP)
+                ax.annotate(
+                    text,
+                    (x[k], y[k]),
+                    textcoords="offset points",
+                    xytext=(dx, dy),
+                    ha="left" if dx > 0 else "right",
+                    fontsize=9,
+                    color=STOP,
+                )
                 break
 
 
@@ -317,22 +369,52 @@ def profile_figure(track: Track):
     sv_max = float(np.nanmax(sv)) if np.isfinite(sv).any() else 0.0
     factor = _exaggeration(sv_max, max(span, 1.0))
     if np.isfinite(sv).any():
-        ax.fill_between(dist, z - sv * factor, z + sv * factor, color=BAND, alpha=0.6,
-                        lw=0, label=_band_label("vertical", factor))  # fmt: skip
+        ax.fill_between(
+            dist,
+            z - sv * factor,
+            z + sv * factor,
+            color=BAND,
+            alpha=0.6,
+            lw=0,
+            label=_band_label("vertical", factor),
+        )
     ax.plot(dist, z, color=LINE, lw=1.6, label="surveyed elevation")
     if track.stops:
         d = [_distance_at(track, t, idx, dist) for _, t, _ in track.stops]
         ax.plot(d, [p[2] for _, _, p in track.stops], "s", ms=7, color=STOP, label="stops")
     if track.known_points:
         d = [_distance_at(track, t, idx, dist) for _, t, _, _ in track.known_points]
-        ax.plot(d, [k[2] for *_, k, _ in track.known_points], "^", ms=11, mfc="none",
-                mec=KNOWN, mew=2, label="known point (mark)")  # fmt: skip
-        ax.plot(d, [p[2] for *_, p in track.known_points], "x", ms=9, color=ESTIMATE,
-                mew=2, label="known point (estimated)")  # fmt: skip
-        for (name, *_), x, (*_, k, _) in zip(track.known_points, d, track.known_points,
-                                             strict=True):  # fmt: skip
-            ax.annotate(name, (x, k[2]), textcoords="offset points", xytext=(8, 8),
-                        fontsize=10, color=KNOWN, weight="bold")  # fmt: skip
+        ax.plot(
+            d,
+            [k[2] for *_, k, _ in track.known_points],
+            "^",
+            ms=11,
+            mfc="none",
+            mec=KNOWN,
+            mew=2,
+            label="known point (mark)",
+        )
+        ax.plot(
+            d,
+            [p[2] for *_, p in track.known_points],
+            "x",
+            ms=9,
+            color=ESTIMATE,
+            mew=2,
+            label="known point (estimated)",
+        )
+        for (name, *_), x, (*_, k, _) in zip(
+            track.known_points, d, track.known_points, strict=True
+        ):
+            ax.annotate(
+                name,
+                (x, k[2]),
+                textcoords="offset points",
+                xytext=(8, 8),
+                fontsize=10,
+                color=KNOWN,
+                weight="bold",
+            )
     ax.set_xlabel("horizontal distance along the line (m)")
     ax.set_ylabel("elevation above the start point (m)")
     ax.set_title("Elevation profile")
@@ -347,12 +429,23 @@ def uncertainty_figure(track: Track):
     idx, dist = _distance(track)
     if idx.size:
         ax.plot(dist, track.sigma_h[idx] * 100, color=LINE, lw=1.6, label="sigma_h (horizontal)")
-        ax.plot(dist, track.sigma_v[idx] * 100, color=ESTIMATE, lw=1.6, ls="--",
-                label="sigma_v (vertical)")  # fmt: skip
+        ax.plot(
+            dist,
+            track.sigma_v[idx] * 100,
+            color=ESTIMATE,
+            lw=1.6,
+            ls="--",
+            label="sigma_v (vertical)",
+        )
     if track.stops:
         for k, (_, t, _) in enumerate(track.stops):
-            ax.axvline(_distance_at(track, t, idx, dist), color="#999999", lw=0.8, ls=":",
-                       label="stops" if k == 0 else None)  # fmt: skip
+            ax.axvline(
+                _distance_at(track, t, idx, dist),
+                color="#999999",
+                lw=0.8,
+                ls=":",
+                label="stops" if k == 0 else None,
+            )
     ax.set_xlabel("horizontal distance along the line (m)")
     ax.set_ylabel("1-sigma uncertainty (cm)")
     ax.set_title("Uncertainty along the line (the navigator's own estimate)")
@@ -370,26 +463,42 @@ FIGURES = {"plan": plan_figure, "profile": profile_figure, "uncertainty": uncert
 
 _COLUMNS = {
     "stops": [
-        ("stop", "stop", "{}"), ("segment", "segment", "{}"), ("t_s", "t (s)", "{:.3f}"),
-        ("utc", "UTC", "{}"), ("northing_m", "N (m)", "{:.3f}"),
-        ("westing_m", "W (m)", "{:.3f}"), ("elevation_m", "Z (m)", "{:.3f}"),
-        ("east_true_m", "east true (m)", "{:.3f}"), ("north_true_m", "north true (m)", "{:.3f}"),
+        ("stop", "stop", "{}"),
+        ("segment", "segment", "{}"),
+        ("t_s", "t (s)", "{:.3f}"),
+        ("utc", "UTC", "{}"),
+        ("northing_m", "N (m)", "{:.3f}"),
+        ("westing_m", "W (m)", "{:.3f}"),
+        ("elevation_m", "Z (m)", "{:.3f}"),
+        ("east_true_m", "east true (m)", "{:.3f}"),
+        ("north_true_m", "north true (m)", "{:.3f}"),
         ("distance_m", "distance (m)", "{:.2f}"),
-        ("sigma_h_m", "sigma_h (m)", "{:.3f}"), ("sigma_v_m", "sigma_v (m)", "{:.3f}"),
+        ("sigma_h_m", "sigma_h (m)", "{:.3f}"),
+        ("sigma_v_m", "sigma_v (m)", "{:.3f}"),
     ],
     "stops_on_earth": [
-        ("stop", "stop no.", "{}"), ("lat_deg", "lat (deg)", "{:.9f}"),
-        ("lon_deg", "lon (deg)", "{:.9f}"), ("h_m", "h ellipsoidal (m)", "{:.3f}"),
-        ("grid_easting", "grid easting", "{:.3f}"), ("grid_northing", "grid northing", "{:.3f}"),
+        ("stop", "stop no.", "{}"),
+        ("lat_deg", "lat (deg)", "{:.9f}"),
+        ("lon_deg", "lon (deg)", "{:.9f}"),
+        ("h_m", "h ellipsoidal (m)", "{:.3f}"),
+        ("grid_easting", "grid easting", "{:.3f}"),
+        ("grid_northing", "grid northing", "{:.3f}"),
     ],
     "known_points": [
-        ("name", "point", "{}"), ("t_s", "t (s)", "{:.3f}"),
-        ("known_northing_m", "known N (m)", "{:.3f}"), ("known_westing_m", "known W (m)", "{:.3f}"),
-        ("known_elevation_m", "known Z (m)", "{:.3f}"), ("est_northing_m", "est. N (m)", "{:.3f}"),
-        ("est_westing_m", "est. W (m)", "{:.3f}"), ("est_elevation_m", "est. Z (m)", "{:.3f}"),
-        ("d_north_m", "dN (m)", "{:+.3f}"), ("d_west_m", "dW (m)", "{:+.3f}"),
-        ("d_up_m", "dZ (m)", "{:+.3f}"), ("horizontal_m", "horizontal (m)", "{:.3f}"),
-        ("vertical_m", "vertical (m)", "{:.3f}"), ("sigma_h_m", "sigma_h (m)", "{:.3f}"),
+        ("name", "point", "{}"),
+        ("t_s", "t (s)", "{:.3f}"),
+        ("known_northing_m", "known N (m)", "{:.3f}"),
+        ("known_westing_m", "known W (m)", "{:.3f}"),
+        ("known_elevation_m", "known Z (m)", "{:.3f}"),
+        ("est_northing_m", "est. N (m)", "{:.3f}"),
+        ("est_westing_m", "est. W (m)", "{:.3f}"),
+        ("est_elevation_m", "est. Z (m)", "{:.3f}"),
+        ("d_north_m", "dN (m)", "{:+.3f}"),
+        ("d_west_m", "dW (m)", "{:+.3f}"),
+        ("d_up_m", "dZ (m)", "{:+.3f}"),
+        ("horizontal_m", "horizontal (m)", "{:.3f}"),
+        ("vertical_m", "vertical (m)", "{:.3f}"),
+        ("sigma_h_m", "sigma_h (m)", "{:.3f}"),
         ("horizontal_over_sigma", "horizontal / sigma_h", "{:.2f}"),
     ],
     "closures": [
@@ -399,7 +508,7 @@ _COLUMNS = {
         ("rms_vertical_m", "RMS vertical (m)", "{:.3f}"),
         ("max_vertical_m", "max vertical (m)", "{:.3f}"),
     ],
-}  # fmt: skip
+}
 
 _CSS = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Helvetica, Arial, sans-serif;
@@ -427,10 +536,11 @@ def _table(rows: list[dict], cols) -> str:
     cols = [c for c in cols if any(c[0] in r for r in rows)]
     head = "".join(f"<th>{html.escape(label)}</th>" for _, label, _ in cols)
     body = "".join(
-        "<tr>" + "".join(f"<td>{html.escape(_fmt(r.get(k), spec))}</td>" for k, _, spec in cols)
+        "<tr>"
+        + "".join(f"<td>{html.escape(_fmt(r.get(k), spec))}</td>" for k, _, spec in cols)
         + "</tr>"
         for r in rows
-    )  # fmt: skip
+    )
     table = f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
     return f'<div class="t">{table}</div>'
 
@@ -439,8 +549,9 @@ def _earth_table(track: Track, stops: list[dict]) -> str:
     if track.origin is None or not stops:
         return ""
     grid = f" and {html.escape(track.origin.grid)}" if track.origin.grid else ""
-    return (f'<p class="note">The stops in WGS84{grid}:</p>'
-            + _table(stops, _COLUMNS["stops_on_earth"]))  # fmt: skip
+    return f'<p class="note">The stops in WGS84{grid}:</p>' + _table(
+        stops, _COLUMNS["stops_on_earth"]
+    )
 
 
 def _pairs(pairs: list[tuple[str, str]]) -> str:
@@ -474,10 +585,13 @@ def write_report(track: Track, out_dir, title: str | None = None) -> dict[str, P
     out.mkdir(parents=True, exist_ok=True)
     title = title or str(track.meta.get("survey", "insd survey report"))
     paths = {
-        "plan": out / "plan.png", "profile": out / "profile.png",
-        "uncertainty": out / "uncertainty.png", "stops": out / "stops.csv",
-        "known_points": out / "known_points.csv", "html": out / "report.html",
-    }  # fmt: skip
+        "plan": out / "plan.png",
+        "profile": out / "profile.png",
+        "uncertainty": out / "uncertainty.png",
+        "stops": out / "stops.csv",
+        "known_points": out / "known_points.csv",
+        "html": out / "report.html",
+    }
     png = {name: _save(make(track), paths[name]) for name, make in FIGURES.items()}
     tab = tables(track)
     _write_csv(tab["stops"], _COLUMNS["stops"] + _COLUMNS["stops_on_earth"][1:], paths["stops"])

@@ -76,9 +76,16 @@ class StopsSink:
                 self._close()
                 cur = None
             if cur is None:
-                cur = self._cur = {"segment": int(seg[k]), "t_stop": float(t[k]), "n": 0,
-                                   "pos": np.zeros(3), "sh": 0.0, "sv": 0.0,
-                                   "truth": np.zeros(3), "has_truth": truth is not None}
+                cur = self._cur = {
+                    "segment": int(seg[k]),
+                    "t_stop": float(t[k]),
+                    "n": 0,
+                    "pos": np.zeros(3),
+                    "sh": 0.0,
+                    "sv": 0.0,
+                    "truth": np.zeros(3),
+                    "has_truth": truth is not None,
+                }
             cur["t_go"] = float(t[j - 1])
             cur["n"] += int(j - k)
             cur["pos"] += done.pos[k:j].sum(axis=0)
@@ -93,8 +100,16 @@ class StopsSink:
         while self._pending and self._pending[0][1] <= t[-1]:
             name, tp = self._pending.pop(0)
             i = min(int(np.searchsorted(t, tp)), n - 1)
-            self._closure(name, tp, st.pos[i], st.sigma_h[i], st.sigma_v[i], done.pos[i],
-                          done.sigma_h[i], done.sigma_v[i])  # fmt: skip
+            self._closure(
+                name,
+                tp,
+                st.pos[i],
+                st.sigma_h[i],
+                st.sigma_v[i],
+                done.pos[i],
+                done.sigma_h[i],
+                done.sigma_v[i],
+            )
 
     def close(self) -> None:
         self._close()
@@ -104,15 +119,26 @@ class StopsSink:
         if cur is None or not cur["n"]:
             return
         m = cur["n"]
-        row = {"stop": len(self.stops) + 1, "t_stop": cur["t_stop"], "t_go": cur["t_go"],
-               "northing": cur["pos"][0] / m, "westing": cur["pos"][1] / m,
-               "elevation": cur["pos"][2] / m, "sigma_h": cur["sh"] / m,
-               "sigma_v": cur["sv"] / m, "point": ""}  # fmt: skip
+        row = {
+            "stop": len(self.stops) + 1,
+            "t_stop": cur["t_stop"],
+            "t_go": cur["t_go"],
+            "northing": cur["pos"][0] / m,
+            "westing": cur["pos"][1] / m,
+            "elevation": cur["pos"][2] / m,
+            "sigma_h": cur["sh"] / m,
+            "sigma_v": cur["sv"] / m,
+            "point": "",
+        }
         if cur["has_truth"]:
             tr = cur["truth"] / m
-            row |= {"x_true": tr[0], "y_true": tr[1], "z_true": tr[2],
-                    "err_h": math.hypot(row["northing"] - tr[0], row["westing"] - tr[1]),
-                    "err_v": abs(row["elevation"] - tr[2])}  # fmt: skip
+            row |= {
+                "x_true": tr[0],
+                "y_true": tr[1],
+                "z_true": tr[2],
+                "err_h": math.hypot(row["northing"] - tr[0], row["westing"] - tr[1]),
+                "err_v": abs(row["elevation"] - tr[2]),
+            }
         self.stops.append(row)
         for c in self.closures:
             self._link(c, row)
@@ -127,9 +153,17 @@ class StopsSink:
     def _closure(self, name, tp, live, lsh, lsv, adj, ash, asv) -> None:
         same = parse_same(name)
         if same is not None:  # its stop's final coordinates are known at the end
-            self.loops.append({"name": name, "stop_same": same.stop, "t": float(tp),
-                               "_live": np.array(live, float), "_adj": np.array(adj, float),
-                               "sigma_h_before": float(lsh), "sigma_v_before": float(lsv)})
+            self.loops.append(
+                {
+                    "name": name,
+                    "stop_same": same.stop,
+                    "t": float(tp),
+                    "_live": np.array(live, float),
+                    "_adj": np.array(adj, float),
+                    "sigma_h_before": float(lsh),
+                    "sigma_v_before": float(lsv),
+                }
+            )
             return
         p = self.known_points.get(name)
         if p is None:
@@ -139,17 +173,28 @@ class StopsSink:
         dv = float(live[2] - r[2])
         # sigma_h is the root of the two horizontal variances: 2 dh^2 / (sh^2 + 2 sp^2)
         # is chi-square of 2 degrees, the vertical's of 1
-        test = (2.0 * dh * dh / (lsh * lsh + 2.0 * sp * sp) + dv * dv / (lsv * lsv + sp * sp)
-                if np.isfinite(lsh) and np.isfinite(lsv) else math.nan)  # fmt: skip
-        self.closures.append({
-            "name": name, "t": float(tp), "sigma": sp,
-            "misclosure_h": dh, "misclosure_v": dv,
-            "sigma_h_before": float(lsh), "sigma_v_before": float(lsv),
-            "test": test, "bound": CLOSURE_BOUND,
-            "residual_h": math.hypot(adj[0] - r[0], adj[1] - r[1]),
-            "residual_v": float(adj[2] - r[2]),
-            "sigma_h_after": float(ash), "sigma_v_after": float(asv),
-        })  # fmt: skip
+        test = (
+            2.0 * dh * dh / (lsh * lsh + 2.0 * sp * sp) + dv * dv / (lsv * lsv + sp * sp)
+            if np.isfinite(lsh) and np.isfinite(lsv)
+            else math.nan
+        )
+        self.closures.append(
+            {
+                "name": name,
+                "t": float(tp),
+                "sigma": sp,
+                "misclosure_h": dh,
+                "misclosure_v": dv,
+                "sigma_h_before": float(lsh),
+                "sigma_v_before": float(lsv),
+                "test": test,
+                "bound": CLOSURE_BOUND,
+                "residual_h": math.hypot(adj[0] - r[0], adj[1] - r[1]),
+                "residual_v": float(adj[2] - r[2]),
+                "sigma_h_after": float(ash),
+                "sigma_v_after": float(asv),
+            }
+        )
         for row in self.stops:
             self._link(self.closures[-1], row)
 
@@ -163,27 +208,35 @@ class StopsSink:
         s = self.stops[n - 1]
         r = np.array([s["northing"], s["westing"], s["elevation"]])
         live, adj = c["_live"], c["_adj"]
-        return out | {"misclosure_h": math.hypot(*(live[:2] - r[:2])),
-                      "misclosure_v": float(live[2] - r[2]),
-                      "residual_h": math.hypot(*(adj[:2] - r[:2])),
-                      "residual_v": float(adj[2] - r[2])}  # fmt: skip
+        return out | {
+            "misclosure_h": math.hypot(*(live[:2] - r[:2])),
+            "misclosure_v": float(live[2] - r[2]),
+            "residual_h": math.hypot(*(adj[:2] - r[:2])),
+            "residual_v": float(adj[2] - r[2]),
+        }
 
     # ------------------------------------------------------------------ results
     def problems(self) -> list[str]:
         """A closure beyond its bound: a blunder, said."""
-        return [f"known point {c['name']} at t={c['t']:.3f} s: misclosure "
-                f"{c['misclosure_h']:.3f} m horizontally, {c['misclosure_v']:+.3f} m "
-                f"vertically against the survey's 1-sigma {c['sigma_h_before']:.3f} / "
-                f"{c['sigma_v_before']:.3f} m and the point's {c['sigma']:.3f} m: "
-                f"chi-square {c['test']:.1f} beyond {c['bound']:g} (3 degrees, 99.9 %): a "
-                "blunder? (a wrong point or coordinates, a mistaken mark)"
-                for c in self.closures if c["test"] > c["bound"]]  # fmt: skip
+        return [
+            f"known point {c['name']} at t={c['t']:.3f} s: misclosure "
+            f"{c['misclosure_h']:.3f} m horizontally, {c['misclosure_v']:+.3f} m "
+            f"vertically against the survey's 1-sigma {c['sigma_h_before']:.3f} / "
+            f"{c['sigma_v_before']:.3f} m and the point's {c['sigma']:.3f} m: "
+            f"chi-square {c['test']:.1f} beyond {c['bound']:g} (3 degrees, 99.9 %): a "
+            "blunder? (a wrong point or coordinates, a mistaken mark)"
+            for c in self.closures
+            if c["test"] > c["bound"]
+        ]
 
     def summary(self) -> dict:
         """The stops' figures (with truth: their largest and median horizontal error and
         normalised errors squared, expectation 2 and 1) and the closures."""
-        out: dict = {"stops": len(self.stops), "closures": self.closures,
-                     "loops": [self._loop(c) for c in self.loops]}
+        out: dict = {
+            "stops": len(self.stops),
+            "closures": self.closures,
+            "loops": [self._loop(c) for c in self.loops],
+        }
         with_truth = [s for s in self.stops if "err_h" in s]
         if with_truth:
             eh = np.array([s["err_h"] for s in with_truth])
@@ -191,17 +244,32 @@ class StopsSink:
             sh = np.array([s["sigma_h"] for s in with_truth])
             sv = np.array([s["sigma_v"] for s in with_truth])
             ok = (sh > 0) & (sv > 0) & np.isfinite(sh) & np.isfinite(sv)
-            out |= {"stops_max_h": float(eh.max()), "stops_median_h": float(np.median(eh)),
-                    "stops_max_v": float(ev.max()),
-                    "stops_nees_h": float(np.mean(2 * eh[ok] ** 2 / sh[ok] ** 2))
-                    if ok.any() else None,
-                    "stops_nees_v": float(np.mean(ev[ok] ** 2 / sv[ok] ** 2))
-                    if ok.any() else None}  # fmt: skip
+            out |= {
+                "stops_max_h": float(eh.max()),
+                "stops_median_h": float(np.median(eh)),
+                "stops_max_v": float(ev.max()),
+                "stops_nees_h": float(np.mean(2 * eh[ok] ** 2 / sh[ok] ** 2)) if ok.any() else None,
+                "stops_nees_v": float(np.mean(ev[ok] ** 2 / sv[ok] ** 2)) if ok.any() else None,
+            }
         return out
 
 
-STOP_COLUMNS = ("stop", "t_stop", "t_go", "northing", "westing", "elevation", "sigma_h",
-                "sigma_v", "point", "x_true", "y_true", "z_true", "err_h", "err_v")  # fmt: skip
+STOP_COLUMNS = (
+    "stop",
+    "t_stop",
+    "t_go",
+    "northing",
+    "westing",
+    "elevation",
+    "sigma_h",
+    "sigma_v",
+    "point",
+    "x_true",
+    "y_true",
+    "z_true",
+    "err_h",
+    "err_v",
+)
 
 
 def write_stops(path, stops: list[dict]) -> None:
@@ -242,9 +310,14 @@ def adjust_recording(path, navigation: dict | None = None, strict: bool = False)
     sink.points([(k[0], k[1]) for k in track.known_points])
     n = min(len(track.t), len(lt.t))
     if n:
-        states = SimpleNamespace(t=track.t[:n], pos=lt.xyz[:n], sigma_h=lt.sigma_h[:n],
-                                 sigma_v=lt.sigma_v[:n], phase=track.phase[:n],
-                                 segment=track.segment[:n])  # fmt: skip
+        states = SimpleNamespace(
+            t=track.t[:n],
+            pos=lt.xyz[:n],
+            sigma_h=lt.sigma_h[:n],
+            sigma_v=lt.sigma_v[:n],
+            phase=track.phase[:n],
+            segment=track.segment[:n],
+        )
         sink.rows(_Piece(states, track.xyz[:n], track.sigma_h[:n], track.sigma_v[:n]), None)
     sink.close()
     return out, track, sink

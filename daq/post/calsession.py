@@ -41,8 +41,14 @@ def load_recording(path: str) -> tuple[np.ndarray, float | None]:
     return blk.counts, None
 
 
-def fake_counts(cal: Calibration, sensor: str, rate: float, g_local: float, axis: str = "z",
-                angle: float = 360.0) -> tuple[np.ndarray, Calibration]:
+def fake_counts(
+    cal: Calibration,
+    sensor: str,
+    rate: float,
+    g_local: float,
+    axis: str = "z",
+    angle: float = 360.0,
+) -> tuple[np.ndarray, Calibration]:
     """(counts, the board's true calibration) of a simulated board's session with known
     errors (``sensor`` accel: six positions; gyro: a turn of ``angle`` deg about ``axis``),
     through a pty and the real decoder."""
@@ -94,8 +100,9 @@ def collect(src, seconds: float, rate: float, progress=None) -> np.ndarray:
     return FrameBlock.concat(got).counts
 
 
-def guided_six_position(src, cal: Calibration, rate: float, seconds: float, g_local: float,
-                        ready, say, progress=None):
+def guided_six_position(
+    src, cal: Calibration, rate: float, seconds: float, g_local: float, ready, say, progress=None
+):
     """The six-position accelerometer session on an open live source: for each face of
     ``hal.config.AXES`` in turn, ``ready(face)`` (the caller names it and waits for the
     board to rest), ``seconds`` of counts collected (``progress(fraction)``), and the face

@@ -78,8 +78,9 @@ def read_fixes_csv(path) -> list[GnssFix]:
         missing = [c for c in ("lat", "lon") if c not in col]
         if missing or not ({"t", "utc"} & col.keys()):
             need = missing + ([] if {"t", "utc"} & col.keys() else ["t or utc"])
-            raise GnssFileError(f"{path}: line 1: the header lacks {', '.join(need)} "
-                                f"(has {', '.join(head)})")  # fmt: skip
+            raise GnssFileError(
+                f"{path}: line 1: the header lacks {', '.join(need)} (has {', '.join(head)})"
+            )
 
         def num(row, name):
             i = col.get(name)
@@ -92,8 +93,9 @@ def read_fixes_csv(path) -> list[GnssFix]:
                 continue
             try:
                 t = num(row, "t")
-                utc = parse_utc(row[col["utc"]]) if "utc" in col and row[col["utc"]].strip() \
-                    else NAN  # fmt: skip
+                utc = (
+                    parse_utc(row[col["utc"]]) if "utc" in col and row[col["utc"]].strip() else NAN
+                )
                 lat, lon, h = num(row, "lat"), num(row, "lon"), num(row, "h")
                 status = _status(row[col["quality"]]) if "quality" in col else 1
                 sats = num(row, "satellites")
@@ -103,13 +105,25 @@ def read_fixes_csv(path) -> list[GnssFix]:
                     raise ValueError("needs t or utc")
             except (ValueError, IndexError) as e:
                 raise GnssFileError(f"{path}: line {line}: {e}") from None
-            out.append(GnssFix(
-                utc=utc, lat=lat, lon=lon, h=h, sigma_h=num(row, "sigma_h"),
-                sigma_v=num(row, "sigma_v"), vn=num(row, "vn"), ve=num(row, "ve"),
-                vd=num(row, "vd"), mode=3 if math.isfinite(h) else 2, status=status,
-                satellites=int(sats) if math.isfinite(sats) else -1, device=str(path),
-                sigma_from="file" if "sigma_h" in col else "", t=t,
-            ))  # fmt: skip
+            out.append(
+                GnssFix(
+                    utc=utc,
+                    lat=lat,
+                    lon=lon,
+                    h=h,
+                    sigma_h=num(row, "sigma_h"),
+                    sigma_v=num(row, "sigma_v"),
+                    vn=num(row, "vn"),
+                    ve=num(row, "ve"),
+                    vd=num(row, "vd"),
+                    mode=3 if math.isfinite(h) else 2,
+                    status=status,
+                    satellites=int(sats) if math.isfinite(sats) else -1,
+                    device=str(path),
+                    sigma_from="file" if "sigma_h" in col else "",
+                    t=t,
+                )
+            )
     return out
 
 
@@ -138,11 +152,20 @@ def read_fixes_gpx(path) -> list[GnssFix]:
         h = float(p.elevation) if p.elevation is not None else NAN
         hdop = p.horizontal_dilution
         sh = hdop * UERE.get(status, 3.0) if hdop is not None else NAN
-        out.append(GnssFix(utc=t.timestamp(), lat=float(p.latitude), lon=float(p.longitude),
-                           h=h, sigma_h=sh, mode=mode if math.isfinite(h) else 2,
-                           status=status, device=str(path),
-                           satellites=int(p.satellites) if p.satellites is not None else -1,
-                           sigma_from="hdop" if math.isfinite(sh) else ""))  # fmt: skip
+        out.append(
+            GnssFix(
+                utc=t.timestamp(),
+                lat=float(p.latitude),
+                lon=float(p.longitude),
+                h=h,
+                sigma_h=sh,
+                mode=mode if math.isfinite(h) else 2,
+                status=status,
+                device=str(path),
+                satellites=int(p.satellites) if p.satellites is not None else -1,
+                sigma_from="hdop" if math.isfinite(sh) else "",
+            )
+        )
     return out
 
 
@@ -182,14 +205,18 @@ def read_fixes(path, utc0: float | None = None) -> tuple[list[GnssFix], list[str
         raise GnssFileError(f"{p}: {e.strerror or e}") from None
     real = [f for f in fixes if is_real(f.mode, f.status)]
     if len(real) < len(fixes):
-        notes.append(f"{p}: {len(fixes) - len(real)} fixes of no measured position "
-                     "(dead reckoning, time or simulated status) left out")  # fmt: skip
+        notes.append(
+            f"{p}: {len(fixes) - len(real)} fixes of no measured position "
+            "(dead reckoning, time or simulated status) left out"
+        )
     out = []
     for f in real:
         if not math.isfinite(f.t):
             if utc0 is None:
-                raise GnssFileError(f"{p}: its fixes have UTC only: give --gnss-utc0 (the UTC "
-                                    "of the IMU file's t = 0)")  # fmt: skip
+                raise GnssFileError(
+                    f"{p}: its fixes have UTC only: give --gnss-utc0 (the UTC "
+                    "of the IMU file's t = 0)"
+                )
             f = f.with_(t=f.utc - utc0)
         out.append(f)
     if out and not any(math.isfinite(f.sigma_h) for f in out):

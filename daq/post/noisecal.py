@@ -74,8 +74,13 @@ WINDOW_S, MOVE_SIGMAS, STD_RATIO = 1.0, 8.0, 3.0
 
 TERMS = ("noise_density", "bias_instability", "bias_tau", "rate_random_walk")
 NOT_MEASURABLE = (
-    "turn_on_bias", "scale_factor", "misalignment", "range", "resolution", "bandwidth",
-)  # fmt: skip
+    "turn_on_bias",
+    "scale_factor",
+    "misalignment",
+    "range",
+    "resolution",
+    "bandwidth",
+)
 SENSOR_NAMES = {"accel": "accelerometers", "gyro": "gyros"}
 
 
@@ -229,8 +234,10 @@ class NoiseFit:
             )
             if len(given) < 2:
                 other = SENSOR_NAMES["gyro" if given == ["accel"] else "accel"]
-                out.append(f"# the {other}' figures are left out (the base has none): add them "
-                           "from the datasheet.")  # fmt: skip
+                out.append(
+                    f"# the {other}' figures are left out (the base has none): add them "
+                    "from the datasheet."
+                )
         else:
             out.append(
                 f"# Not measurable from a standstill and left out: {', '.join(NOT_MEASURABLE)};"
@@ -437,8 +444,10 @@ def _allan_fit(name, y, rate, tau_min) -> _Stage:
     for i, (a, e) in enumerate(zip(adev, edf, strict=True)):
         lo[i], hi[i] = ci.confidence_interval(a, e)
     tf = taus[fitted]
-    profile = [_fit_fixed_t(tf, adev[fitted], edf[fitted], t, p)
-               for t in np.geomspace(tf[0], tf[-1], PROFILE_POINTS)]  # fmt: skip
+    profile = [
+        _fit_fixed_t(tf, adev[fitted], edf[fitted], t, p)
+        for t in np.geomspace(tf[0], tf[-1], PROFILE_POINTS)
+    ]
     profile.append(_fit_fixed_t(tf, adev[fitted], edf[fitted], p[2], p))
     return _Stage(name, taus, adev, lo, hi, edf, fitted, p, jac, chi2, profile)
 
@@ -448,17 +457,44 @@ def _finish(st: _Stage, boot, short, min_bias_seconds, duration) -> ChannelFit:
     f = st.fitted
     if st.p is None:
         flat = Term(None, reason="the channel does not vary (a constant or a dead sensor)")
-        return ChannelFit(st.name, sensor, st.taus, st.adev, st.lo, st.hi, st.edf, f,
-                          flat, flat, flat, flat, (0.0, 0.0, 1.0, 0.0), None, None,
-                          math.nan)  # fmt: skip
+        return ChannelFit(
+            st.name,
+            sensor,
+            st.taus,
+            st.adev,
+            st.lo,
+            st.hi,
+            st.edf,
+            f,
+            flat,
+            flat,
+            flat,
+            flat,
+            (0.0, 0.0, 1.0, 0.0),
+            None,
+            None,
+            math.nan,
+        )
     terms = _judge(st, boot, short, min_bias_seconds, duration)
     tf = st.taus[f]
     sig = np.sqrt(_model_var(st.p, tf))
     k = int(np.argmin(sig))
     floor, floor_tau = (float(sig[k]), float(tf[k])) if 0 < k < len(tf) - 1 else (None, None)
-    return ChannelFit(st.name, sensor, st.taus, st.adev, st.lo, st.hi, st.edf, f, *terms,
-                      params=tuple(float(v) for v in st.p), floor=floor, floor_tau=floor_tau,
-                      chi2=st.chi2)  # fmt: skip
+    return ChannelFit(
+        st.name,
+        sensor,
+        st.taus,
+        st.adev,
+        st.lo,
+        st.hi,
+        st.edf,
+        f,
+        *terms,
+        params=tuple(float(v) for v in st.p),
+        floor=floor,
+        floor_tau=floor_tau,
+        chi2=st.chi2,
+    )
 
 
 def _model_var(p, tau):
@@ -499,17 +535,32 @@ def _fit(tau, adev, edf, start=None, grid=True):
         return (w / v)[:, None] * np.column_stack([a, b, -0.5 * d, c])
 
     starts = [
-        np.log([adev[0] * math.sqrt(tau[0]), np.min(adev) / GM_PEAK * 0.5, t0,
-                adev[-1] * math.sqrt(3.0 / tau[-1]) * 0.5])
+        np.log(
+            [
+                adev[0] * math.sqrt(tau[0]),
+                np.min(adev) / GM_PEAK * 0.5,
+                t0,
+                adev[-1] * math.sqrt(3.0 / tau[-1]) * 0.5,
+            ]
+        )
         for t0 in (np.geomspace(tau[0], tau[-1], 8) if grid else ())
-    ]  # fmt: skip
+    ]
     if start is not None:
         starts.append(np.log(start))
     best = None
     for x0 in starts:
         x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
-        r = least_squares(resid, x0, jac=jac, bounds=(lower, upper), method="trf", x_scale=1.0,
-                          ftol=1e-6, xtol=1e-6, gtol=1e-6)
+        r = least_squares(
+            resid,
+            x0,
+            jac=jac,
+            bounds=(lower, upper),
+            method="trf",
+            x_scale=1.0,
+            ftol=1e-6,
+            xtol=1e-6,
+            gtol=1e-6,
+        )
         if best is None or r.cost < best.cost:
             best = r
     dof = max(1, len(tau) - 4)
@@ -542,10 +593,12 @@ def _fit_fixed_t(tau, adev, edf, t, start) -> tuple[float, np.ndarray]:
         a, b, c = n * n / tau, q * q * g, k * k * tau / 3.0
         return (w / (a + b + c))[:, None] * np.column_stack([a, b, c])
 
-    x0 = np.clip(np.log(np.maximum(np.asarray(start)[[0, 1, 3]], 1e-300)), lower + 1e-9,
-                 upper - 1e-9)  # fmt: skip
-    r = least_squares(resid, x0, jac=jac, bounds=(lower, upper), method="trf",
-                      ftol=1e-6, xtol=1e-6, gtol=1e-6)  # fmt: skip
+    x0 = np.clip(
+        np.log(np.maximum(np.asarray(start)[[0, 1, 3]], 1e-300)), lower + 1e-9, upper - 1e-9
+    )
+    r = least_squares(
+        resid, x0, jac=jac, bounds=(lower, upper), method="trf", ftol=1e-6, xtol=1e-6, gtol=1e-6
+    )
     n, q, k = np.exp(r.x)
     return 2.0 * float(r.cost), np.array([n, q, t, k])
 
@@ -581,8 +634,9 @@ def _bootstrap(stages: list[_Stage], duration: float) -> list[np.ndarray | None]
     edf = {}
     for st in live:
         alpha = _alphas(np.log(tau), np.log(_model_var(st.p, tau)))
-        edf[st.name] = np.array([_edf(int(a), int(j), n + 1)
-                                 for a, j in zip(alpha, m, strict=True)])  # fmt: skip
+        edf[st.name] = np.array(
+            [_edf(int(a), int(j), n + 1) for a, j in zip(alpha, m, strict=True)]
+        )
     out = {st.name: np.empty((BOOT_REPLICAS, 5)) for st in live}
     # drawn from a seed of this recording's Allan deviations: the same recording gives
     # the same figures, two recordings independent ones
@@ -658,8 +712,9 @@ def _judge(st: _Stage, boot, short, min_bias_seconds, duration):
     # correlation time within the fitted taus)
     from allantools import ci
 
-    hi = np.array([ci.confidence_interval(a, e, ci=BOUND_CI)[1]
-                   for a, e in zip(adev, edf, strict=True)])  # fmt: skip
+    hi = np.array(
+        [ci.confidence_interval(a, e, ci=BOUND_CI)[1] for a, e in zip(adev, edf, strict=True)]
+    )
     grid = np.geomspace(tau[0], tau[-1], 60)
     gm_bound = max(float(np.min(hi / np.sqrt(_gm(tau / tc)))) for tc in grid)
     bounds = {
@@ -680,14 +735,20 @@ def _judge(st: _Stage, boot, short, min_bias_seconds, duration):
         at = float(tau[int(np.argmax(s))])
         reason = ""
         if name != "noise_density" and short:
-            reason = (f"the recording is {duration / 60:.1f} min, under the "
-                      f"{min_bias_seconds / 60:.0f} min this term needs")  # fmt: skip
+            reason = (
+                f"the recording is {duration / 60:.1f} min, under the "
+                f"{min_bias_seconds / 60:.0f} min this term needs"
+            )
         elif s.max() < DOMINANT:
-            reason = (f"no {slope[name]} in the data: it never carries half the Allan "
-                      f"variance between {span}")  # fmt: skip
+            reason = (
+                f"no {slope[name]} in the data: it never carries half the Allan "
+                f"variance between {span}"
+            )
         elif not rel[name] <= MAX_REL_SIGMA:
-            reason = (f"{slope[name]} too weak to measure: ±{_pct(rel[name])} (1 sigma) "
-                      f"from the Allan deviation between {span}")  # fmt: skip
+            reason = (
+                f"{slope[name]} too weak to measure: ±{_pct(rel[name])} (1 sigma) "
+                f"from the Allan deviation between {span}"
+            )
         elif name == "bias_instability" and (t <= tau[0] * 1.01 or t >= tau[-1] / 1.01):
             reason = f"its correlation time runs to the edge of the fitted taus ({span})"
         if reason:
@@ -700,9 +761,14 @@ def _judge(st: _Stage, boot, short, min_bias_seconds, duration):
     if not b.determined:
         tau_term = Term(None, reason="the bias instability is not determined: " + b.reason)
     elif not sd[2] <= MAX_REL_SIGMA_TAU:
-        tau_term = Term(None, reason=(
-            f"not pinned down (±{_pct(sd[2])}, 1 sigma): the hump is not separated from the "
-            f"slopes beside it between {span}"), tau=GM_PEAK_X * float(t))  # fmt: skip
+        tau_term = Term(
+            None,
+            reason=(
+                f"not pinned down (±{_pct(sd[2])}, 1 sigma): the hump is not separated from the "
+                f"slopes beside it between {span}"
+            ),
+            tau=GM_PEAK_X * float(t),
+        )
     else:
         tau_term = Term(float(t), float(sd[2]), tau=GM_PEAK_X * float(t))
     return (out["noise_density"], out["bias_instability"], tau_term, out["rate_random_walk"])
@@ -820,11 +886,19 @@ def _check_still(data: np.ndarray, rate: float) -> None:
 # --- the IMU TOML -------------------------------------------------------------------
 
 _LABEL = {
-    "accel": {"noise_density": "VRW", "bias_instability": "B", "bias_tau": "tau",
-              "rate_random_walk": "K"},
-    "gyro": {"noise_density": "ARW", "bias_instability": "B", "bias_tau": "tau",
-             "rate_random_walk": "RRW"},
-}  # fmt: skip
+    "accel": {
+        "noise_density": "VRW",
+        "bias_instability": "B",
+        "bias_tau": "tau",
+        "rate_random_walk": "K",
+    },
+    "gyro": {
+        "noise_density": "ARW",
+        "bias_instability": "B",
+        "bias_tau": "tau",
+        "rate_random_walk": "RRW",
+    },
+}
 
 
 def _datasheet(sensor: str, term: str, value: float) -> tuple[float, str]:
@@ -876,8 +950,11 @@ def _undetermined(sensor, term, terms) -> list[str]:
     out = []
     for reason, axes in reasons.items():
         line = f"{' '.join(a for a, _ in axes)}: {reason}"
-        bounds = [f"{a} {_sig(_datasheet(sensor, term, t.upper)[0])}"
-                  for a, t in axes if t.upper is not None]  # fmt: skip
+        bounds = [
+            f"{a} {_sig(_datasheet(sensor, term, t.upper)[0])}"
+            for a, t in axes
+            if t.upper is not None
+        ]
         if bounds:
             unit = _datasheet(sensor, term, 1.0)[1]
             line += f"; at most {', '.join(bounds)} {unit} ({100 * BOUND_CI:.0f} % bound)"
@@ -893,8 +970,11 @@ def _toml_term(sensor, term, fits, base, origin) -> list[str]:
     base3 = None if base_v is None else np.broadcast_to(np.asarray(base_v, dtype=float), (3,))
     missing = [f"#   not determined on {r}" for r in _undetermined(sensor, term, terms)]
     if missing and base3 is None:
-        measured = ", ".join(f"{a} {_num(t.value)} ±{_pct(t.rel_sigma)}"
-                             for a, t in zip(axes, terms, strict=True) if t.determined)  # fmt: skip
+        measured = ", ".join(
+            f"{a} {_num(t.value)} ±{_pct(t.rel_sigma)}"
+            for a, t in zip(axes, terms, strict=True)
+            if t.determined
+        )
         head = f"# {term} left out" + (f" (measured {measured})" if measured else "") + ":"
         return [head, *missing]
     vals = [t.value if t.determined else float(base3[i]) for i, t in enumerate(terms)]
@@ -952,8 +1032,10 @@ def _base_tables(base) -> dict:
         out["gyro"] = _preset_table(GYRO_PRESETS[text]())
     if not out:
         known = sorted(set(ACCEL_PRESETS) | set(GYRO_PRESETS))
-        raise NoiseCalError(f"unknown base {text!r}: neither a TOML file, a preset {known} "
-                            "nor a pair ACCEL+GYRO of them (ja5v+fog)")  # fmt: skip
+        raise NoiseCalError(
+            f"unknown base {text!r}: neither a TOML file, a preset {known} "
+            "nor a pair ACCEL+GYRO of them (ja5v+fog)"
+        )
     return out
 
 
@@ -1009,21 +1091,37 @@ def plot(fit: NoiseFit, path) -> Path:
             for mask, face in ((f, colour), (~f, "white")):
                 if mask.any():
                     ax.errorbar(
-                        c.taus[mask], c.adev[mask] * s,
+                        c.taus[mask],
+                        c.adev[mask] * s,
                         yerr=[(c.adev - c.adev_lo)[mask] * s, (c.adev_hi - c.adev)[mask] * s],
-                        fmt="o", ms=4.5, color=colour, mfc=face, ecolor=colour, elinewidth=1,
-                        capsize=2, zorder=3,
-                    )  # fmt: skip
+                        fmt="o",
+                        ms=4.5,
+                        color=colour,
+                        mfc=face,
+                        ecolor=colour,
+                        elinewidth=1,
+                        capsize=2,
+                        zorder=3,
+                    )
             tau = np.geomspace(c.taus[f][0], c.taus[-1], 200)
             ax.plot(tau, c.model(tau) * s, color=colour, lw=1.8, zorder=2)
             tau = np.geomspace(c.taus[0], c.taus[-1], 200)
-            for part, term in (("white", "noise_density"), ("gm", "bias_instability"),
-                               ("rrw", "rate_random_walk")):  # fmt: skip
+            for part, term in (
+                ("white", "noise_density"),
+                ("gm", "bias_instability"),
+                ("rrw", "rate_random_walk"),
+            ):
                 if c.term(term).determined:
-                    ax.plot(tau, c.model(tau, part) * s, color=colour, lw=1.1,
-                            ls=_STYLES[part], alpha=0.9, zorder=1)  # fmt: skip
-            handles.append(Line2D([], [], color=colour, marker="o", lw=1.8,
-                                  label=_axis_label(c)))  # fmt: skip
+                    ax.plot(
+                        tau,
+                        c.model(tau, part) * s,
+                        color=colour,
+                        lw=1.1,
+                        ls=_STYLES[part],
+                        alpha=0.9,
+                        zorder=1,
+                    )
+            handles.append(Line2D([], [], color=colour, marker="o", lw=1.8, label=_axis_label(c)))
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("averaging time τ, s")
@@ -1035,21 +1133,36 @@ def plot(fit: NoiseFit, path) -> Path:
         hi = max(np.max(c.adev_hi) for c in fit.sensor(sensor)) * s
         ax.set_ylim(lo / 2.5, hi * 2.5)
         # legends below the panels: the curves fill every corner of a long record
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13),
-                  fontsize=9, title="axis: fitted terms (n/d: not determined)",
-                  title_fontsize=9, frameon=False)  # fmt: skip
+        ax.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.13),
+            fontsize=9,
+            title="axis: fitted terms (n/d: not determined)",
+            title_fontsize=9,
+            frameon=False,
+        )
     k = "dimgray"
     styles = [
         Line2D([], [], color=k, marker="o", ls="none", label="measured, 1σ bars"),
-        Line2D([], [], color=k, marker="o", mfc="white", ls="none",
-               label=f"measured below τ = {fit.tau_min:g} s, not fitted"),
+        Line2D(
+            [],
+            [],
+            color=k,
+            marker="o",
+            mfc="white",
+            ls="none",
+            label=f"measured below τ = {fit.tau_min:g} s, not fitted",
+        ),
         Line2D([], [], color=k, lw=1.8, label="fitted model"),
         Line2D([], [], color=k, lw=1.1, ls=_STYLES["white"], label="white noise N/√τ (slope −½)"),
-        Line2D([], [], color=k, lw=1.1, ls=_STYLES["gm"],
-               label="bias instability (Gauss-Markov hump)"),
-        Line2D([], [], color=k, lw=1.1, ls=_STYLES["rrw"],
-               label="rate random walk K√(τ/3) (slope +½)"),
-    ]  # fmt: skip
+        Line2D(
+            [], [], color=k, lw=1.1, ls=_STYLES["gm"], label="bias instability (Gauss-Markov hump)"
+        ),
+        Line2D(
+            [], [], color=k, lw=1.1, ls=_STYLES["rrw"], label="rate random walk K√(τ/3) (slope +½)"
+        ),
+    ]
     fig.legend(handles=styles, loc="outside lower center", ncols=3, fontsize=9, frameon=False)
     fig.suptitle(
         f"Allan deviation of a {fit.duration_s / 3600:.2f} h standstill at {fit.rate_hz:.6g} Hz",

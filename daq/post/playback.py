@@ -53,8 +53,9 @@ class ReplaySetup:
     run: dict  # survey, rate_hz, utc_offset, seq, button: checked, with their defaults
 
 
-def replay_setup(path: str | Path | Recording, strict: bool = False,
-                 navigation: dict | None = None) -> ReplaySetup:  # fmt: skip
+def replay_setup(
+    path: str | Path | Recording, strict: bool = False, navigation: dict | None = None
+) -> ReplaySetup:
     """The setup of a recording (a survey directory, or one opened as a
     :class:`Recording`); RecordingError naming the file and the key when its
     ``config.json`` or ``meta.json`` lacks one or has a wrong one. ``navigation``:
@@ -74,7 +75,8 @@ def replay_setup(path: str | Path | Recording, strict: bool = False,
     if navigation:
         try:
             cfg = DaemonConfig.model_validate(
-                with_navigation(cfg.model_dump(mode="json"), navigation))
+                with_navigation(cfg.model_dump(mode="json"), navigation)
+            )
         except ValidationError as e:
             raise ValueError(format_errors(e).splitlines()[0]) from None
     survey = rec.meta.get("survey")
@@ -87,31 +89,50 @@ def replay_setup(path: str | Path | Recording, strict: bool = False,
         raise RecordingError(f"{meta}: rate_hz {rate!r} is not a rate in Hz")
     if not _number(utc_offset):
         raise RecordingError(f"{meta}: utc_offset {utc_offset!r} is not a number of s")
-    if not (isinstance(seq_start, dict) and all(
-            isinstance(v, int) and not isinstance(v, bool) and v >= 0
-            for v in seq_start.values())):  # fmt: skip
+    if not (
+        isinstance(seq_start, dict)
+        and all(
+            isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in seq_start.values()
+        )
+    ):
         raise RecordingError(f"{meta}: seq_start {seq_start!r} is not a table of counts")
     seq = {"pos": 0, "seg": 0, "event": 0, "status": 0} | {
-        k: v for k, v in seq_start.items() if k in ("pos", "seg", "event", "status")}
+        k: v for k, v in seq_start.items() if k in ("pos", "seg", "event", "status")
+    }
     # the board button's state the survey began with (a survey after another carries on
     # the toggle's; none recorded: the config's initial)
     button = rec.meta.get("button")
     if button is not None and not (
-            isinstance(button, dict) and isinstance(button.get("stopped"), bool)
-            and (button.get("din") is None or (isinstance(button["din"], int)
-                                               and not isinstance(button["din"], bool)))):
-        raise RecordingError(f"{meta}: button {button!r} is not a button's state "
-                             '({"stopped": true|false, "din": bits or null})')  # fmt: skip
-    run = {"survey": survey, "rate_hz": float(rate), "utc_offset": float(utc_offset),
-           "seq": seq, "button": button}  # fmt: skip
+        isinstance(button, dict)
+        and isinstance(button.get("stopped"), bool)
+        and (
+            button.get("din") is None
+            or (isinstance(button["din"], int) and not isinstance(button["din"], bool))
+        )
+    ):
+        raise RecordingError(
+            f"{meta}: button {button!r} is not a button's state "
+            '({"stopped": true|false, "din": bits or null})'
+        )
+    run = {
+        "survey": survey,
+        "rate_hz": float(rate),
+        "utc_offset": float(utc_offset),
+        "seq": seq,
+        "button": button,
+    }
     return ReplaySetup(rec, cfg, cal, rec.meta, run)
 
 
 def replay_messages(
-    path: str | Path | Recording, topics=("pos", "seg", "event"), observers=(),
-    setup: ReplaySetup | None = None, strict: bool = False, navigation: dict | None = None,
+    path: str | Path | Recording,
+    topics=("pos", "seg", "event"),
+    observers=(),
+    setup: ReplaySetup | None = None,
+    strict: bool = False,
+    navigation: dict | None = None,
     gnss_verdicts: list | None = None,
-) -> Iterator[tuple[str, bytes]]:  # fmt: skip
+) -> Iterator[tuple[str, bytes]]:
     """``(topic, JSON bytes)`` of every message the survey's pipeline produces (``path``
     a survey directory, or one opened as a :class:`Recording`); ``observers`` see its
     states and segments as the daemon's did (``daq.daemon.pipeline``); ``strict``: damaged
@@ -130,10 +151,18 @@ def replay_messages(
 
     button = DinButton(cfg.button, run["button"]) if cfg.button.source == "din" else None
     p = Pipeline(
-        cfg.navigation.nav_config(), cal, run["survey"], emit, run["seq"],
-        rate_hz=run["rate_hz"], pos_rate_hz=cfg.stream.pos_rate_hz, button=button,
-        utc_offset=run["utc_offset"], observers=observers, gnss=cfg.gnss,
-    )  # fmt: skip
+        cfg.navigation.nav_config(),
+        cal,
+        run["survey"],
+        emit,
+        run["seq"],
+        rate_hz=run["rate_hz"],
+        pos_rate_hz=cfg.stream.pos_rate_hz,
+        button=button,
+        utc_offset=run["utc_offset"],
+        observers=observers,
+        gnss=cfg.gnss,
+    )
     if gnss_verdicts is not None:
         p.gnss.verdicts = gnss_verdicts
     for r in rec.records:
@@ -151,15 +180,18 @@ def replay_messages(
             try:
                 name, at, sigma = str(r.data["name"]), list(r.data["r"]), float(r.data["sigma"])
             except (KeyError, TypeError, ValueError):
-                raise ReplayMismatch(f"known-point record at position {p.position}: needs "
-                                     f"name, r and sigma ({r.data})") from None  # fmt: skip
+                raise ReplayMismatch(
+                    f"known-point record at position {p.position}: needs "
+                    f"name, r and sigma ({r.data})"
+                ) from None
             p.known_point(name, at, sigma)
         elif r.type == EVENT and r.data.get("kind") == "device-gap":
             p.device_gap(r.data.get("detail", ""))
         elif r.type == GNSS:
             if r.data["position"] != p.position:
-                raise ReplayMismatch(f"GNSS fix at position {r.data['position']} but "
-                                     f"{p.position} frames replayed")  # fmt: skip
+                raise ReplayMismatch(
+                    f"GNSS fix at position {r.data['position']} but {p.position} frames replayed"
+                )
             try:
                 fix = GnssFix.from_json(r.data)
             except (TypeError, ValueError) as e:
@@ -182,9 +214,13 @@ def find_recordings(path: str | Path) -> list[Path]:
     return sorted(d.parent for d in p.glob("*/stream.rec"))
 
 
-def summarize(path: str | Path, observers=(), strict: bool = False,
-              setup: ReplaySetup | None = None,
-              navigation: dict | None = None) -> dict:  # fmt: skip
+def summarize(
+    path: str | Path,
+    observers=(),
+    strict: bool = False,
+    setup: ReplaySetup | None = None,
+    navigation: dict | None = None,
+) -> dict:
     """Replay one survey (``navigation``: see ``replay_messages``); its figures (what
     ``insd replay DIR --json`` prints): those of a table's replay too (``samples``,
     ``segments``, ``end_estimate``: the last segment's corrected end, m, else the last
@@ -207,17 +243,22 @@ def summarize(path: str | Path, observers=(), strict: bool = False,
         # the keys every `insd replay --json` has, a table's too (daq.post.postprocess)
         "samples": sum(len(r.frames) for r in rec.records if r.type == FRAMES),
         "segments": len(segs),
-        "end_estimate": closure if closure is not None or last is None
+        "end_estimate": closure
+        if closure is not None or last is None
         else [last["x"], last["y"], last["z"]],
         "warnings": [str(x.message) for x in w],
         "pos_messages": len(pos),
         "marks": sum(1 for e in ev if e["kind"] in ("stop", "go") and e["accepted"]),
         "marks_rejected": sum(1 for e in ev if e["kind"] in ("stop", "go") and not e["accepted"]),
         "problems": [e.get("detail", "") for e in ev if e["kind"] == "problem"],
-        "end": None if last is None else {k: last[k] for k in
-                                          ("t", "northing", "westing", "elevation", "valid")},
+        "end": None
+        if last is None
+        else {k: last[k] for k in ("t", "northing", "westing", "elevation", "valid")},
         "closure_m": closure,
-        "skipped_records": rec.skipped_records, "skipped_bytes": rec.skipped_bytes,
-        "lost_frames": rec.lost_frames, "truncated": rec.truncated,
-        "_pos": pos, "_setup": setup,
-    }  # fmt: skip
+        "skipped_records": rec.skipped_records,
+        "skipped_bytes": rec.skipped_bytes,
+        "lost_frames": rec.lost_frames,
+        "truncated": rec.truncated,
+        "_pos": pos,
+        "_setup": setup,
+    }

@@ -47,8 +47,7 @@ def known_point_updates(points, table: dict | None) -> list:
     if missing and table is None:
         raise ValueError("the CSV names known points: give --known-points FILE.toml")
     if missing:
-        raise ValueError(f"no known point named {', '.join(sorted(missing))} in the known "
-                         "points")  # fmt: skip
+        raise ValueError(f"no known point named {', '.join(sorted(missing))} in the known points")
     return out
 
 
@@ -86,11 +85,20 @@ class SummarySink:
             if k >= n:
                 break
             self._at[self._next_mark] = (
-                float(t[k]), done.pos[k].copy(), None if truth is None else truth[k].copy(),
-                float(done.sigma_h[k]), float(done.sigma_v[k]))  # fmt: skip
+                float(t[k]),
+                done.pos[k].copy(),
+                None if truth is None else truth[k].copy(),
+                float(done.sigma_h[k]),
+                float(done.sigma_v[k]),
+            )
             self._next_mark += 1
-        self._last = (float(t[-1]), done.pos[-1].copy(), None if truth is None else truth[-1],
-                      float(done.sigma_h[-1]), float(done.sigma_v[-1]))  # fmt: skip
+        self._last = (
+            float(t[-1]),
+            done.pos[-1].copy(),
+            None if truth is None else truth[-1],
+            float(done.sigma_h[-1]),
+            float(done.sigma_v[-1]),
+        )
         if truth is not None:
             self._truth = True
             ok = np.isfinite(truth).all(axis=1)
@@ -127,19 +135,30 @@ class SummarySink:
             out["eps_h"] = metrics.eps_h(end[1], end[2])
             out["eps_v"] = metrics.eps_v(end[1], end[2])
             out["max_h"] = float(np.max(self._max_h)) if self._max_h else 0.0
-            for what, eps, sig in (("horizontal", out["eps_h"], out["sigma_h"]),
-                                   ("vertical", out["eps_v"], out["sigma_v"])):  # fmt: skip
+            for what, eps, sig in (
+                ("horizontal", out["eps_h"], out["sigma_h"]),
+                ("vertical", out["eps_v"], out["sigma_v"]),
+            ):
                 if sig is not None and np.isfinite(sig) and sig > 0 and eps > 3.0 * sig:
-                    problems.append(f"end point: its {what} error against the truth, "
-                                    f"{eps:.3f} m, is {eps / sig:.1f} times its 1-sigma "
-                                    f"({sig:.3f} m): beyond 3 sigma")  # fmt: skip
+                    problems.append(
+                        f"end point: its {what} error against the truth, "
+                        f"{eps:.3f} m, is {eps / sig:.1f} times its 1-sigma "
+                        f"({sig:.3f} m): beyond 3 sigma"
+                    )
         return out
 
 
-def navigate_file(path, cfg: NavConfig, auto_marks: bool = False,
-                  known_points: dict | None = None, sinks=(), rows: int = 1 << 16,
-                  truth: bool = True, aids=(),
-                  loops: bool = False) -> tuple[dict, SampleReader]:  # fmt: skip
+def navigate_file(
+    path,
+    cfg: NavConfig,
+    auto_marks: bool = False,
+    known_points: dict | None = None,
+    sinks=(),
+    rows: int = 1 << 16,
+    truth: bool = True,
+    aids=(),
+    loops: bool = False,
+) -> tuple[dict, SampleReader]:
     """Navigate the table at ``path`` as it is read (:func:`navigate_chunks` of a
     ``daq.record.tables.SampleReader``); returns the summary and the reader (its ``notes``).
     ``truth``: False when no sink wants a simulated file's truth (not read then, and
@@ -151,10 +170,18 @@ def navigate_file(path, cfg: NavConfig, auto_marks: bool = False,
     return out, reader
 
 
-def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | None = None,
-                    sinks=(), summary: SummarySink | None = None, earth=None,
-                    rate_hz: float | None = None, aids=(),
-                    loops: bool = False) -> tuple[dict, SurveyStream]:  # fmt: skip
+def navigate_chunks(
+    chunks,
+    cfg: NavConfig,
+    marks=None,
+    known_points: dict | None = None,
+    sinks=(),
+    summary: SummarySink | None = None,
+    earth=None,
+    rate_hz: float | None = None,
+    aids=(),
+    loops: bool = False,
+) -> tuple[dict, SurveyStream]:
     """Navigate a survey given as successive ``daq.record.tables.SampleTable`` chunks, handing
     each final piece to the ``sinks`` (``rows(done: ins.stitch.Stitched, truth (n, 3) or
     None)``, and ``segment(seg)``, ``points(points)``, ``close()`` where they have them):
@@ -173,8 +200,9 @@ def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | Non
     # coordinates given: a point in the file is refused below) a sample is final as soon
     # as the next segment is corrected; a loop closure ("same:N" in the point column)
     # and GNSS fixes after an outage close it as a known point does
-    closes = ((kind.takes_known_points and (known_points is not None or loops))
-              or (bool(aids) and kind.takes_gnss))  # fmt: skip
+    closes = (kind.takes_known_points and (known_points is not None or loops)) or (
+        bool(aids) and kind.takes_gnss
+    )
     horizon = cfg.max_history + HORIZON_MARGIN if closes else None
     stitcher = Stitcher(horizon, corrects=kind.corrects)
     if summary is None:
@@ -205,8 +233,10 @@ def navigate_chunks(chunks, cfg: NavConfig, marks=None, known_points: dict | Non
         known = known_point_updates(chunk.points, known_points) if chunk.points else []
         if not closes and any(isinstance(k[1], SameAs) for k in known):
             # its closure would move samples already handed out
-            raise ValueError("the table closes loops (same:N in its point column): adjust "
-                             "it with insd adjust, or give --known-points")  # fmt: skip
+            raise ValueError(
+                "the table closes loops (same:N in its point column): adjust "
+                "it with insd adjust, or give --known-points"
+            )
         if known and not kind.takes_known_points:
             raise ValueError(f"known points need --strategy smoother (not {cfg.strategy.value})")
         carried.put(({"truth": chunk.truth} if chunk.truth is not None else {}) | chunk.extra)
@@ -258,8 +288,7 @@ class _Carried:
             return None
         i = start - self._start
         self._done = i + m
-        return {k: b.view()[i : i + m].reshape((m, *self._shape[k]))
-                for k, b in self._bufs.items()}  # fmt: skip
+        return {k: b.view()[i : i + m].reshape((m, *self._shape[k])) for k, b in self._bufs.items()}
 
 
 def auto_file_marks(path, cfg: NavConfig, rows: int = 1 << 16) -> list:

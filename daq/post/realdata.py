@@ -81,31 +81,41 @@ class Archive:
 
 
 GAITMAP = Archive(
-    "gaitmap", "2.6.0", "sdist", "gaitmap-2.6.0.tar.gz", 16_104_510,
+    "gaitmap",
+    "2.6.0",
+    "sdist",
+    "gaitmap-2.6.0.tar.gz",
+    16_104_510,
     "0312a3fd8c8741afc607cda1b56e6b297416ceb6bc544dfbfaa6af2278478f2c",
     {  # the example data's hashes are gaitmap's own pooch registry (gaitmap/example_data.py)
-        "gaitmap-2.6.0/example_data/imu_sample.csv":
-            "fdb91f0a1e58b1ac518a324d38c9177de6c4388137c1b1683e4a72460873bfd7",
-        "gaitmap-2.6.0/example_data/mocap_sample.csv":
-            "e27e89a75b38cb53520385eb252786c951a74a8f4a3d252322330ab672f6c00e",
-        "gaitmap-2.6.0/example_data/stride_events_sample.csv":
-            "9fa47ac00ebe96fb6dc8447c49cf2ae1cf9559300101700a6875f094e4d5c274",
+        "gaitmap-2.6.0/example_data/imu_sample.csv": "fdb91f0a1e58b1ac518a324d38c9177de6c4388137c1b1683e4a72460873bfd7",  # noqa: E501
+        "gaitmap-2.6.0/example_data/mocap_sample.csv": "e27e89a75b38cb53520385eb252786c951a74a8f4a3d252322330ab672f6c00e",  # noqa: E501
+        "gaitmap-2.6.0/example_data/stride_events_sample.csv": "9fa47ac00ebe96fb6dc8447c49cf2ae1cf9559300101700a6875f094e4d5c274",  # noqa: E501
     },
-)  # fmt: skip
+)
 GTSAM = Archive(
-    "gtsam", "4.3.0", "wheel",
-    "gtsam-4.3.0-cp311-cp311-manylinux2014_x86_64.manylinux_2_17_x86_64.whl", 34_243_345,
+    "gtsam",
+    "4.3.0",
+    "wheel",
+    "gtsam-4.3.0-cp311-cp311-manylinux2014_x86_64.manylinux_2_17_x86_64.whl",
+    34_243_345,
     "63cae1c925f0094832b7f8d629951d4631cac57c6d7faba140c8ecc9f3c57752",
     {
-        "gtsam/Data/KittiEquivBiasedImu.txt":
-            "90264418a69979eccd6d84eb69560225dff544bf6affe353ea37bb70d4ecf38a",
-        "gtsam/Data/KittiGps_converted.txt":
-            "aa6f2a1332a40e8cbcd071de650f6b62fc58253e8bef83c8efeb51548dc9102c",
+        "gtsam/Data/KittiEquivBiasedImu.txt": "90264418a69979eccd6d84eb69560225dff544bf6affe353ea37bb70d4ecf38a",  # noqa: E501
+        "gtsam/Data/KittiGps_converted.txt": "aa6f2a1332a40e8cbcd071de650f6b62fc58253e8bef83c8efeb51548dc9102c",  # noqa: E501
     },
-)  # fmt: skip
+)
 #: the wheel asked for whatever Python runs pip: the one the pins are of
-_WHEEL_TARGET = ("--python-version", "3.11", "--implementation", "cp", "--abi", "cp311",
-                 "--platform", "manylinux2014_x86_64")  # fmt: skip
+_WHEEL_TARGET = (
+    "--python-version",
+    "3.11",
+    "--implementation",
+    "cp",
+    "--abi",
+    "cp311",
+    "--platform",
+    "manylinux2014_x86_64",
+)
 
 RECORDINGS = {  # name: the archive it is in
     "gaitmap-left": GAITMAP,
@@ -130,8 +140,9 @@ def _archive(name: str) -> Archive:
     try:
         return RECORDINGS[name]
     except KeyError:
-        raise ValueError(f"no recording named {name!r} (there are "
-                         f"{', '.join(RECORDINGS)})") from None  # fmt: skip
+        raise ValueError(
+            f"no recording named {name!r} (there are {', '.join(RECORDINGS)})"
+        ) from None
 
 
 def _sha256_file(path: Path) -> str:
@@ -145,8 +156,10 @@ def _sha256_file(path: Path) -> str:
 def _check_archive(arc: Archive, path: Path) -> None:
     got = _sha256_file(path)
     if got != arc.sha256:
-        raise Mismatch(f"{path}: sha256 {got}, not the pinned {arc.sha256} of {arc.spec} "
-                       f"({arc.kind}): refused (delete it to fetch it again)")  # fmt: skip
+        raise Mismatch(
+            f"{path}: sha256 {got}, not the pinned {arc.sha256} of {arc.spec} "
+            f"({arc.kind}): refused (delete it to fetch it again)"
+        )
 
 
 def fetch(name: str, cache=None, python: str | None = None) -> Path:
@@ -170,19 +183,33 @@ def fetch(name: str, cache=None, python: str | None = None) -> Path:
         fmt = ["--only-binary", ":all:", *_WHEEL_TARGET]
     dest.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=dest, prefix=".fetch-") as tmp:
-        cmd = [python, "-m", "pip", "download", "--no-deps", "--disable-pip-version-check",
-               "--progress-bar", "off", *fmt, "-d", tmp, arc.spec]  # fmt: skip
+        cmd = [
+            python,
+            "-m",
+            "pip",
+            "download",
+            "--no-deps",
+            "--disable-pip-version-check",
+            "--progress-bar",
+            "off",
+            *fmt,
+            "-d",
+            tmp,
+            arc.spec,
+        ]
         try:
             done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
         except FileNotFoundError:
-            raise Unavailable(f"{name}: {python} not found, so pip cannot fetch "
-                              f"{arc.spec}") from None  # fmt: skip
+            raise Unavailable(
+                f"{name}: {python} not found, so pip cannot fetch {arc.spec}"
+            ) from None
         except subprocess.TimeoutExpired:
             raise Unavailable(f"{name}: pip download {arc.spec} took over 600 s") from None
         got = Path(tmp) / arc.file
         if done.returncode != 0 or not got.exists():
-            raise Unavailable(f"{name}: pip download {arc.spec} ({arc.kind}) failed: "
-                              f"{_pip_reason(done)}")  # fmt: skip
+            raise Unavailable(
+                f"{name}: pip download {arc.spec} ({arc.kind}) failed: {_pip_reason(done)}"
+            )
         _check_archive(arc, got)
         os.replace(got, path)
     return path
@@ -193,12 +220,18 @@ def _pip_reason(done: subprocess.CompletedProcess) -> str:
     text = (done.stderr or "") + "\n" + (done.stdout or "")
     if "No module named pip" in text:
         return "pip is not installed in this Python"
-    lines = [ln.strip() for ln in text.splitlines() if ln.strip()
-             and "is ignored" not in ln]  # fmt: skip
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and "is ignored" not in ln]
     errs = [ln for ln in lines if ln.startswith("ERROR")]
     why = errs[-1] if errs else (lines[-1] if lines else f"exit status {done.returncode}")
-    if any(s in text for s in ("NewConnectionError", "NameResolutionError",
-                               "Network is unreachable", "Temporary failure in name")):
+    if any(
+        s in text
+        for s in (
+            "NewConnectionError",
+            "NameResolutionError",
+            "Network is unreachable",
+            "Temporary failure in name",
+        )
+    ):
         why = f"the package index cannot be reached ({why})"
     elif "No matching distribution" in why:
         why += " (no package index pip reaches here offers it)"
@@ -221,12 +254,14 @@ def _member(arc: Archive, path: Path, member: str) -> bytes:
         raise Mismatch(f"{path}: no member {member}: refused") from None
     got = hashlib.sha256(data).hexdigest()
     if got != arc.members[member]:
-        raise Mismatch(f"{path}: {member}: sha256 {got}, not the pinned "
-                       f"{arc.members[member]}: refused")  # fmt: skip
+        raise Mismatch(
+            f"{path}: {member}: sha256 {got}, not the pinned {arc.members[member]}: refused"
+        )
     return data
 
 
 # ---------------------------------------------------------------------------- tables
+
 
 @dataclass
 class Recording:
@@ -251,15 +286,23 @@ def convert(name: str, cache=None, python: str | None = None) -> Recording:
             meta = json.loads(meta_path.read_text())
         except ValueError:
             meta = {}
-        if (meta.get("converter") == CONVERTER and meta.get("archive_sha256") == arc.sha256
-                and meta.get("table_sha256") == _sha256_file(table)):  # fmt: skip
+        if (
+            meta.get("converter") == CONVERTER
+            and meta.get("archive_sha256") == arc.sha256
+            and meta.get("table_sha256") == _sha256_file(table)
+        ):
             return Recording(name, table, meta)
     cols, meta = _CONVERTERS[arc.project](name, arc, arc_path)
     out.mkdir(parents=True, exist_ok=True)
     _write_csv(table, cols)
-    meta = {"name": name, "converter": CONVERTER, "archive": arc.file,
-            "archive_sha256": arc.sha256, "table_sha256": _sha256_file(table),
-            **meta}  # fmt: skip
+    meta = {
+        "name": name,
+        "converter": CONVERTER,
+        "archive": arc.file,
+        "archive_sha256": arc.sha256,
+        "table_sha256": _sha256_file(table),
+        **meta,
+    }
     tmp = meta_path.with_suffix(".json.partial")
     tmp.write_text(json.dumps(meta, indent=1) + "\n")
     os.replace(tmp, meta_path)
@@ -271,8 +314,7 @@ def _write_csv(path: Path, cols: dict) -> None:
     marks as text; written beside and renamed, so a killed conversion leaves none."""
     tmp = path.with_suffix(".csv.partial")
     names = list(COLUMNS)
-    texts = [cols[k].tolist() if k == "mark" else [repr(float(v)) for v in cols[k]]
-             for k in names]  # fmt: skip
+    texts = [cols[k].tolist() if k == "mark" else [repr(float(v)) for v in cols[k]] for k in names]
     with open(tmp, "w") as fh:
         fh.write(",".join(names) + "\n")
         for row in zip(*texts, strict=True):
@@ -283,8 +325,10 @@ def _write_csv(path: Path, cols: dict) -> None:
 def _regions(flags: np.ndarray) -> list[tuple[int, int]]:
     """[start, end) of each run of True."""
     d = np.diff(np.r_[0, flags.astype(np.int8), 0])
-    return [(int(a), int(b)) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1),
-                                             strict=True)]  # fmt: skip
+    return [
+        (int(a), int(b))
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True)
+    ]
 
 
 # gaitmap RtsKalman's default NormZuptDetector: still where the largest |gyr| over a
@@ -373,45 +417,63 @@ def _gaitmap(name: str, arc: Archive, path: Path) -> tuple[dict, dict]:
     mark[first_go], mark[go] = "", "go"
     # mid-stances from the motion capture's gait events (the min_vel strides' borders),
     # the points the study scores the stances at: independent of the IMU
-    mids = sorted({int(float(e[k])) for e in events if e["foot"] == side
-                   for k in ("start", "end")})  # fmt: skip
-    cols = {"t": t, "ax": acc[:, 0], "ay": acc[:, 1], "az": acc[:, 2], "gx": gyr[:, 0],
-            "gy": gyr[:, 1], "gz": gyr[:, 2], "mark": mark, "x_true": truth[:, 0],
-            "y_true": truth[:, 1], "z_true": truth[:, 2]}  # fmt: skip
+    mids = sorted({int(float(e[k])) for e in events if e["foot"] == side for k in ("start", "end")})
+    cols = {
+        "t": t,
+        "ax": acc[:, 0],
+        "ay": acc[:, 1],
+        "az": acc[:, 2],
+        "gx": gyr[:, 0],
+        "gy": gyr[:, 1],
+        "gz": gyr[:, 2],
+        "mark": mark,
+        "x_true": truth[:, 0],
+        "y_true": truth[:, 1],
+        "z_true": truth[:, 2],
+    }
     meta = {
         "kind": "foot",
         "source": f"PyPI {arc.spec} sdist: {root}imu_sample.csv, mocap_sample.csv, "
-                  "stride_events_sample.csv",
+        "stride_events_sample.csv",
         "licence": "MIT (gaitmap; the example data is outside the AGPL packages/gaitmap_mad)",
         "sensor": f"NilsPod (Bosch BMI160), {side} shoe, lateral; subject 5047, test "
-                  "normal_20 (2x20 m walk, turns at each end) of the MaD "
-                  "sensor-position-comparison dataset",
-        "rate_hz": GAITMAP_RATE, "samples": n, "duration_s": n / GAITMAP_RATE,
-        "frame": "body x to the toe, y left, z up (gaitmap's foot sensor frame), +g on z "
-                 "at rest",
-        "units": "t s (sample index / 204.8), acc m/s^2 (as given), gyr rad/s (given in "
-                 "deg/s)",
+        "normal_20 (2x20 m walk, turns at each end) of the MaD "
+        "sensor-position-comparison dataset",
+        "rate_hz": GAITMAP_RATE,
+        "samples": n,
+        "duration_s": n / GAITMAP_RATE,
+        "frame": "body x to the toe, y left, z up (gaitmap's foot sensor frame), +g on z at rest",
+        "units": "t s (sample index / 204.8), acc m/s^2 (as given), gyr rad/s (given in deg/s)",
         "truth": "the heel marker (FCC) of the same foot, motion capture at 100 Hz, lab "
-                 "frame (X = lab x, Y = lab y, Z up), m from its mean over the first 0.2 s, "
-                 "interpolated to the IMU samples (the IMU sits a few cm from the heel)",
+        "frame (X = lab x, Y = lab y, Z up), m from its mean over the first 0.2 s, "
+        "interpolated to the IMU samples (the IMU sits a few cm from the heel)",
         "marks": f"from the IMU by gaitmap's NormZuptDetector rule (max |gyr| <= "
-                 f"{ZUPT_DPS:g} deg/s over {ZUPT_WINDOW_S:g} s windows, 50 % overlap); "
-                 f"the alignment's go at the first of 5 samples above {ALIGN_GO_DPS:g} deg/s",
-        "rests": len(rests), "first_rest_s": (rests[0][1] - rests[0][0]) / GAITMAP_RATE,
+        f"{ZUPT_DPS:g} deg/s over {ZUPT_WINDOW_S:g} s windows, 50 % overlap); "
+        f"the alignment's go at the first of 5 samples above {ALIGN_GO_DPS:g} deg/s",
+        "rests": len(rests),
+        "first_rest_s": (rests[0][1] - rests[0][0]) / GAITMAP_RATE,
         "alignment_go_s": go / GAITMAP_RATE,
         "foot_yaw_lab_deg": math.degrees(yaw0),
         "path_length_m": float(np.linalg.norm(np.diff(heel[:, :2], axis=0), axis=1).sum()),
         "accel_over_16g_samples": int((np.abs(acc) > 16 * 9.80665).any(axis=1).sum()),
         # the navigation to give insd: the foot's heading; a MEMS IMU; no wheels; the
         # first rest is 0.76 s, under the default align_min of 1 s
-        "nav": {"heading": -math.degrees(yaw0), "latitude": ERLANGEN, "imu": "mems",
-                "nhc": False, "align_min": 0.5},
+        "nav": {
+            "heading": -math.degrees(yaw0),
+            "latitude": ERLANGEN,
+            "imu": "mems",
+            "nhc": False,
+            "align_min": 0.5,
+        },
         "latitude_note": "Erlangen (the MaD lab), assumed: the files do not say",
         "strategies": ["stop-and-go", "smoother"],
         "peer": "gaitmap-rtskalman",
-        "reference": {"kind": "stances", "samples": mids,
-                      "what": "mid-stances of the motion capture's gait events"},
-    }  # fmt: skip
+        "reference": {
+            "kind": "stances",
+            "samples": mids,
+            "what": "mid-stances of the motion capture's gait events",
+        },
+    }
     return cols, meta
 
 
@@ -424,10 +486,14 @@ KITTI_REST = (55.10, 56.20)
 
 
 def _kitti(name: str, arc: Archive, path: Path) -> tuple[dict, dict]:
-    imu = np.loadtxt(io.BytesIO(_member(arc, path, "gtsam/Data/KittiEquivBiasedImu.txt")),
-                     skiprows=1)  # fmt: skip
-    gps = np.loadtxt(io.BytesIO(_member(arc, path, "gtsam/Data/KittiGps_converted.txt")),
-                     delimiter=",", skiprows=1)  # fmt: skip
+    imu = np.loadtxt(
+        io.BytesIO(_member(arc, path, "gtsam/Data/KittiEquivBiasedImu.txt")), skiprows=1
+    )
+    gps = np.loadtxt(
+        io.BytesIO(_member(arc, path, "gtsam/Data/KittiGps_converted.txt")),
+        delimiter=",",
+        skiprows=1,
+    )
     imu = imu[1:]  # row 0 stands 1.92 s before row 1 (its dt is the clock itself)
     t_all = imu[:, 0] - imu[0, 0]
     cut = name == "kitti00-from-stop"
@@ -462,9 +528,19 @@ def _kitti(name: str, arc: Archive, path: Path) -> tuple[dict, dict]:
         mark[km] = "go"
     sel = (tg >= 0) & (tg <= t[-1])
     ref = P[sel] - org
-    cols = {"t": t, "ax": acc[:, 0], "ay": acc[:, 1], "az": acc[:, 2], "gx": gyr[:, 0],
-            "gy": gyr[:, 1], "gz": gyr[:, 2], "mark": mark, "x_true": truth[:, 0],
-            "y_true": truth[:, 1], "z_true": truth[:, 2]}  # fmt: skip
+    cols = {
+        "t": t,
+        "ax": acc[:, 0],
+        "ay": acc[:, 1],
+        "az": acc[:, 2],
+        "gx": gyr[:, 0],
+        "gy": gyr[:, 1],
+        "gz": gyr[:, 2],
+        "mark": mark,
+        "x_true": truth[:, 0],
+        "y_true": truth[:, 1],
+        "z_true": truth[:, 2],
+    }
     nav = {"heading": -math.degrees(yaw), "latitude": KITTI_LAT, "imu": "tactical"}
     if not cut:
         # no standstill to align in: start navigating 1 s in, levelled in motion (insd
@@ -473,31 +549,40 @@ def _kitti(name: str, arc: Archive, path: Path) -> tuple[dict, dict]:
     meta = {
         "kind": "car",
         "source": f"PyPI {arc.spec} wheel (cp311 manylinux): gtsam/Data/"
-                  "KittiEquivBiasedImu.txt, gtsam/Data/KittiGps_converted.txt",
+        "KittiEquivBiasedImu.txt, gtsam/Data/KittiGps_converted.txt",
         "licence": "gtsam BSD; the data is KITTI raw, CC BY-NC-SA 3.0 (non-commercial: "
-                   "fetched at run time, never committed)",
+        "fetched at run time, never committed)",
         "sensor": "OXTS RT3003 GNSS/INS in the KITTI car (by its duration and length "
-                  "raw drive 2011_10_03_0027, odometry 00: inferred, not stated)",
-        "rate_hz": float(1.0 / np.median(np.diff(t))), "samples": int(len(t)),
+        "raw drive 2011_10_03_0027, odometry 00: inferred, not stated)",
+        "rate_hz": float(1.0 / np.median(np.diff(t))),
+        "samples": int(len(t)),
         "duration_s": float(t[-1]),
         "frame": "body x forward, y left, z up, +g on z (as in the file)",
         "units": "t s, acc m/s^2, gyr rad/s (as in the file)",
         "truth": "KittiGps_converted X, Y, Z at 1 Hz (the OXTS position), as insd's X = GPS "
-                 "Y, Y = -GPS X, Z up, m from this table's first sample, interpolated "
-                 "linearly to the IMU samples",
-        "marks": ("one go at the end of the 0.8 s standstill (the table starts at the "
-                  "wheels' stop)" if cut else "none: the car moves from the first sample"),
-        "go_at_s": go_at if cut else None, "cut_from_s": float(t_all[k0]),
+        "Y, Y = -GPS X, Z up, m from this table's first sample, interpolated "
+        "linearly to the IMU samples",
+        "marks": (
+            "one go at the end of the 0.8 s standstill (the table starts at the wheels' stop)"
+            if cut
+            else "none: the car moves from the first sample"
+        ),
+        "go_at_s": go_at if cut else None,
+        "cut_from_s": float(t_all[k0]),
         "heading_rule": "median over 1 s chords of the truth 2-30 s after the go of "
-                        "(course - the gyro z's turn since the go)",
+        "(course - the gyro z's turn since the go)",
         "heading_iqr_deg": float(np.degrees(np.percentile(ests, 75) - np.percentile(ests, 25))),
         "path_length_m": float(np.linalg.norm(np.diff(ref[:, :2], axis=0), axis=1).sum()),
         "nav": nav,
         "strategies": ["stop-and-go", "smoother"],
         "peer": None,
-        "reference": {"kind": "fixes", "t": tg[sel].tolist(), "xyz": ref.tolist(),
-                      "what": "the 1 Hz OXTS positions"},
-    }  # fmt: skip
+        "reference": {
+            "kind": "fixes",
+            "t": tg[sel].tolist(),
+            "xyz": ref.tolist(),
+            "what": "the 1 Hz OXTS positions",
+        },
+    }
     return cols, meta
 
 

@@ -40,12 +40,20 @@ def sensors(nav: NavConfig, scenario: Scenario) -> tuple[dict, object]:
     a, _, g = spec.name.partition("+")
     if a in ACCEL_PRESETS and g in GYRO_PRESETS and spec == preset_spec(a, g):
         return {"accel": a, "gyro": g}, spec  # the presets by name: the same run as theirs
-    return {"accel": SensorModel.from_spec(spec.accel, scenario.seed, 0, name=spec.name),
-            "gyro": SensorModel.from_spec(spec.gyro, scenario.seed, 1, name=spec.name)}, spec
+    return {
+        "accel": SensorModel.from_spec(spec.accel, scenario.seed, 0, name=spec.name),
+        "gyro": SensorModel.from_spec(spec.gyro, scenario.seed, 1, name=spec.name),
+    }, spec
 
 
-def simulate_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
-                    auto_marks: bool = False, **overrides):  # fmt: skip
+def simulate_survey(
+    nav: NavConfig,
+    scenario: Scenario | None = None,
+    *,
+    mark_error: float = 0.0,
+    auto_marks: bool = False,
+    **overrides,
+):
     """Simulate ``scenario`` (``overrides``: richer values, e.g. SensorModels) and navigate
     it with ``nav``: (sim, the marks used, the survey's result).
 
@@ -56,8 +64,7 @@ def simulate_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_er
     """
     scenario = scenario or Scenario()
     if overrides:  # the caller's own sensors (a study's drawn instruments)
-        imu = imu_spec(overrides.get("accel", scenario.accel),
-                       overrides.get("gyro", scenario.gyro))  # fmt: skip
+        imu = imu_spec(overrides.get("accel", scenario.accel), overrides.get("gyro", scenario.gyro))
     else:
         overrides, imu = sensors(nav, scenario)
     sim = simulate_scenario(scenario, earth=nav.earth(), **overrides)
@@ -101,20 +108,28 @@ class SimSummarySink(SummarySink):
     def result(self, nav, problems, segments) -> dict:
         base = super().result(nav, problems, segments)
         return {
-            "eps_h": base["eps_h"], "eps_v": base["eps_v"], "max_h": base["max_h"],
+            "eps_h": base["eps_h"],
+            "eps_v": base["eps_v"],
+            "max_h": base["max_h"],
             "max_h_realtime": float(np.max(self._max_rt)) if self._max_rt else 0.0,
-            "distance_m": self.route_length, "horizontal_m": self._walked,
-            "duration_s": base["duration_s"], "samples": base["samples"],
-            "segments": base["segments"], "end_estimate": base["end_estimate"],
+            "distance_m": self.route_length,
+            "horizontal_m": self._walked,
+            "duration_s": base["duration_s"],
+            "samples": base["samples"],
+            "segments": base["segments"],
+            "end_estimate": base["end_estimate"],
             "end_true": [float(v) for v in self.end[2]],
-            "sigma_h": base["sigma_h"], "sigma_v": base["sigma_v"],
+            "sigma_h": base["sigma_h"],
+            "sigma_v": base["sigma_v"],
             # the end point's normalised errors squared, expectation 1 each (sigma_h^2 is
             # the sum of the two horizontal variances)
             "nees_h": base["eps_h"] ** 2 / base["sigma_h"] ** 2 if base["sigma_h"] else None,
             "nees_v": base["eps_v"] ** 2 / base["sigma_v"] ** 2 if base["sigma_v"] else None,
-            "consistency": base["consistency"], "rejected": base["rejected"],
-            "gaps": base["gaps"], "problems": base["problems"],
-        }  # fmt: skip
+            "consistency": base["consistency"],
+            "rejected": base["rejected"],
+            "gaps": base["gaps"],
+            "problems": base["problems"],
+        }
 
 
 def summary(sim, marks, result) -> dict:
@@ -125,8 +140,7 @@ def summary(sim, marks, result) -> dict:
     st = result.states
     sink = SimSummarySink(sim.marks, sim.route.length)
     sink.rows(Stitched(0, st, result.corrected, result.sigma_h, result.sigma_v, {}), sim.truth.r)
-    return sink.result(result.navigator, result.problems,
-                       len({s.index for s in result.segments}))  # fmt: skip
+    return sink.result(result.navigator, result.problems, len({s.index for s in result.segments}))
 
 
 def gnss_origin(nav: NavConfig) -> tuple[float, float, float]:
@@ -141,24 +155,50 @@ def gnss_origin(nav: NavConfig) -> tuple[float, float, float]:
     return (o.latitude, FAKE_ORIGIN["longitude"], FAKE_ORIGIN["height"])
 
 
-def simulate_gnss(nav: NavConfig, sim, quality: str, rate_hz: float = 1.0,
-                  utc0: float | None = None, lever_arm=(0.0, 0.0, 0.0), outages=(),
-                  seed: int | None = None):  # fmt: skip
+def simulate_gnss(
+    nav: NavConfig,
+    sim,
+    quality: str,
+    rate_hz: float = 1.0,
+    utc0: float | None = None,
+    lever_arm=(0.0, 0.0, 0.0),
+    outages=(),
+    seed: int | None = None,
+):
     """The simulated receiver's epochs over ``sim`` (``hal.sim.SimChunks``)
     (``hal.sim.gnss.simulate_fixes``), at the navigation's origin and declination."""
     from hal.sim.gnss import DEFAULT_UTC0, simulate_fixes
 
-    return simulate_fixes(sim.route, sim.profile, sim.earth, gnss_origin(nav),
-                          nav.origin.declination, quality, rate_hz,
-                          sim.seed if seed is None else seed,
-                          DEFAULT_UTC0 if utc0 is None else utc0, lever_arm,
-                          duration=sim.duration, outages=outages)  # fmt: skip
+    return simulate_fixes(
+        sim.route,
+        sim.profile,
+        sim.earth,
+        gnss_origin(nav),
+        nav.origin.declination,
+        quality,
+        rate_hz,
+        sim.seed if seed is None else seed,
+        DEFAULT_UTC0 if utc0 is None else utc0,
+        lever_arm,
+        duration=sim.duration,
+        outages=outages,
+    )
 
 
-def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_error: float = 0.0,
-                  auto_marks: bool = False, out=None, gnss=None, sinks=(),
-                  probes=(), marks=None, known_ends: bool = False,
-                  stops: bool = False):  # fmt: skip
+def stream_survey(
+    nav: NavConfig,
+    scenario: Scenario | None = None,
+    *,
+    mark_error: float = 0.0,
+    auto_marks: bool = False,
+    out=None,
+    gnss=None,
+    sinks=(),
+    probes=(),
+    marks=None,
+    known_ends: bool = False,
+    stops: bool = False,
+):
     """``simulate_survey`` and ``summary`` in bounded memory, for a survey of any length:
     the simulator makes it chunk by chunk (``hal.sim.simulate_scenario_chunks``), the
     navigator takes each chunk as it comes (``daq.post.postprocess.navigate_chunks``), and
@@ -213,9 +253,15 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
     def chunks():
         # the navigator in run_survey's batches, so that a survey streamed is the survey
         # processed whole (simulate_survey) to the bit
-        yield from rechunk((SampleTable(c.samples, [], c.truth.r, points(c),
-                                        extra={"raw": c.samples, "q": c.truth.q})
-                            for c in sim), BATCH)  # fmt: skip
+        yield from rechunk(
+            (
+                SampleTable(
+                    c.samples, [], c.truth.r, points(c), extra={"raw": c.samples, "q": c.truth.q}
+                )
+                for c in sim
+            ),
+            BATCH,
+        )
 
     sinks = list(sinks)
     if known_ends or stops:
@@ -234,20 +280,36 @@ def stream_survey(nav: NavConfig, scenario: Scenario | None = None, *, mark_erro
         epochs = simulate_gnss(nav, sim, **g)
         lat, lon, h = gnss_origin(nav)
         origin = nav.origin.model_copy(update={"latitude": lat, "longitude": lon, "height": h})
-        fixes = FileFixes(epochs.fixes(), GnssConfig(lever_arm=tuple(g.get("lever_arm",
-                                                                            (0, 0, 0)))),
-                          origin, sim.rate)  # fmt: skip
+        fixes = FileFixes(
+            epochs.fixes(),
+            GnssConfig(lever_arm=tuple(g.get("lever_arm", (0, 0, 0)))),
+            origin,
+            sim.rate,
+        )
         aids += fixes.aids()
     summary_ = SimSummarySink(sim.marks, sim.route.length)
-    figures, _ = navigate_chunks(chunks(), nav, marks, known, sinks=sinks, summary=summary_,
-                                 earth=sim.earth, rate_hz=sim.rate, aids=aids)  # fmt: skip
+    figures, _ = navigate_chunks(
+        chunks(),
+        nav,
+        marks,
+        known,
+        sinks=sinks,
+        summary=summary_,
+        earth=sim.earth,
+        rate_hz=sim.rate,
+        aids=aids,
+    )
     if known_ends or stops:
         figures["adjustment"] = adjusted.summary()
         figures["_stops"] = adjusted.stops
         figures["problems"] = adjusted.problems() + figures["problems"]
     if fixes is not None:
-        figures["gnss"] = {"quality": epochs.quality, "epochs": len(epochs),
-                           "outage_epochs": int((~epochs.ok).sum()), **fixes.counts}
+        figures["gnss"] = {
+            "quality": epochs.quality,
+            "epochs": len(epochs),
+            "outage_epochs": int((~epochs.ok).sum()),
+            **fixes.counts,
+        }
         figures["_gnss"] = epochs
     marks = [(str(k), t) for k, t in marks]
     return sim, marks, figures
@@ -308,6 +370,10 @@ def write_csv(path, sim, marks, result) -> None:
 
     st = result.states
     sink = _CsvSink(path, marks)
-    sink.rows(Stitched(0, st, result.corrected, st.sigma_h, st.sigma_v,
-                       {"raw": sim.samples, "q": sim.truth.q}), sim.truth.r)  # fmt: skip
+    sink.rows(
+        Stitched(
+            0, st, result.corrected, st.sigma_h, st.sigma_v, {"raw": sim.samples, "q": sim.truth.q}
+        ),
+        sim.truth.r,
+    )
     sink.close()

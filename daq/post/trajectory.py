@@ -32,11 +32,17 @@ from ins.buffers import enlarged
 from ins.marks import Phase
 
 _FIELDS = {  # name: (columns, dtype)
-    "t": (1, np.float64), "utc": (1, np.float64), "pos": (3, np.float64),
-    "vel": (3, np.float64), "att": (3, np.float64), "sigma_h": (1, np.float64),
-    "sigma_v": (1, np.float64), "segment": (1, np.int64), "valid": (1, np.bool_),
+    "t": (1, np.float64),
+    "utc": (1, np.float64),
+    "pos": (3, np.float64),
+    "vel": (3, np.float64),
+    "att": (3, np.float64),
+    "sigma_h": (1, np.float64),
+    "sigma_v": (1, np.float64),
+    "segment": (1, np.int64),
+    "valid": (1, np.bool_),
     "phase": (1, np.uint8),
-}  # fmt: skip
+}
 
 
 class TrackBuilder:
@@ -124,11 +130,17 @@ class TrackBuilder:
         if self._held is not None:  # the stay after the latest stop: held at its end
             pos[np.asarray(st.segment[idx]) == self._held[0]] = self._held[1]
         return {
-            "t": st.t[idx], "utc": np.asarray(utc, float)[idx], "pos": pos,
-            "vel": st.vel[idx], "att": att, "sigma_h": st.sigma_h[idx],
-            "sigma_v": st.sigma_v[idx], "segment": st.segment[idx],
-            "valid": np.asarray(valid, bool)[idx], "phase": st.phase[idx],
-        }  # fmt: skip
+            "t": st.t[idx],
+            "utc": np.asarray(utc, float)[idx],
+            "pos": pos,
+            "vel": st.vel[idx],
+            "att": att,
+            "sigma_h": st.sigma_h[idx],
+            "sigma_v": st.sigma_v[idx],
+            "segment": st.segment[idx],
+            "valid": np.asarray(valid, bool)[idx],
+            "phase": st.phase[idx],
+        }
 
     def _append(self, rows: dict) -> None:
         m = len(rows["t"])
@@ -156,12 +168,21 @@ class TrackBuilder:
             k = min(int(np.searchsorted(t, tk - 1e-9)), n - 1)
             known.append((name, tk, r, pos[k] if n else np.full(3, np.nan)))
         return Track(
-            t=t, xyz=pos, utc=a["utc"][:n], sigma_h=a["sigma_h"][:n],
-            sigma_v=a["sigma_v"][:n], segment=a["segment"][:n],
-            valid=a["valid"][:n], vel=a["vel"][:n], att=a["att"][:n],
-            phase=a["phase"][:n], stops=stops, known_points=known, origin=origin,
+            t=t,
+            xyz=pos,
+            utc=a["utc"][:n],
+            sigma_h=a["sigma_h"][:n],
+            sigma_v=a["sigma_v"][:n],
+            segment=a["segment"][:n],
+            valid=a["valid"][:n],
+            vel=a["vel"][:n],
+            att=a["att"][:n],
+            phase=a["phase"][:n],
+            stops=stops,
+            known_points=known,
+            origin=origin,
             meta=dict(meta or {}),
-        )  # fmt: skip
+        )
 
 
 def attitude_deg(quat: np.ndarray) -> np.ndarray:
@@ -171,8 +192,9 @@ def attitude_deg(quat: np.ndarray) -> np.ndarray:
     from ins.attitude import euler_from_quat
 
     eul = euler_from_quat(quat)
-    return np.column_stack([eul[:, 0] * RAD2DEG, eul[:, 1] * RAD2DEG,
-                            (-eul[:, 2] * RAD2DEG) % 360.0])  # fmt: skip
+    return np.column_stack(
+        [eul[:, 0] * RAD2DEG, eul[:, 1] * RAD2DEG, (-eul[:, 2] * RAD2DEG) % 360.0]
+    )
 
 
 def track_piece(done, origin: Origin | None = None) -> Track:
@@ -180,9 +202,19 @@ def track_piece(done, origin: Origin | None = None) -> Track:
     corrected positions and 1-sigma, UTC unknown (a file of samples has board time
     only)."""
     st = done.states
-    return Track(t=st.t, xyz=done.pos, utc=np.full(len(st), np.nan), sigma_h=done.sigma_h,
-                 sigma_v=done.sigma_v, segment=st.segment, valid=st.valid, vel=st.vel,
-                 att=attitude_deg(st.quat), phase=st.phase, origin=origin)  # fmt: skip
+    return Track(
+        t=st.t,
+        xyz=done.pos,
+        utc=np.full(len(st), np.nan),
+        sigma_h=done.sigma_h,
+        sigma_v=done.sigma_v,
+        segment=st.segment,
+        valid=st.valid,
+        vel=st.vel,
+        att=attitude_deg(st.quat),
+        phase=st.phase,
+        origin=origin,
+    )
 
 
 def geo_origin(origin) -> Origin | None:
@@ -209,14 +241,18 @@ def recording_meta(setup, path) -> dict:
     """What a recording says about its survey's instrument and settings."""
     meta = setup.meta
     return {
-        "survey": meta.get("survey"), "source": meta.get("source"),
-        "rate_hz": meta.get("rate_hz"), "insd": meta.get("insd"),
-        "recording": Path(path).name, **_nav_meta(setup.config.navigation),
-    }  # fmt: skip
+        "survey": meta.get("survey"),
+        "source": meta.get("source"),
+        "rate_hz": meta.get("rate_hz"),
+        "insd": meta.get("insd"),
+        "recording": Path(path).name,
+        **_nav_meta(setup.config.navigation),
+    }
 
 
-def track_from_recording(path, rate_hz: float | None = None,
-                         navigation: dict | None = None) -> Track:  # fmt: skip
+def track_from_recording(
+    path, rate_hz: float | None = None, navigation: dict | None = None
+) -> Track:
     """The trajectory of one recorded survey (a directory of ``insd run``): the daemon's
     pipeline replayed exactly, observed by a :class:`TrackBuilder`; with ``navigation``
     (fields of ``[navigation]``) over the recording's, navigated again as ``insd replay``
@@ -233,8 +269,7 @@ def track_from_recording(path, rate_hz: float | None = None,
 def recording_track(builder: TrackBuilder, setup, path) -> Track:
     """The track a builder collected from a recording's replay, placed on the Earth and
     labelled as the recording says."""
-    return builder.track(geo_origin(setup.config.navigation.origin),
-                         recording_meta(setup, path))  # fmt: skip
+    return builder.track(geo_origin(setup.config.navigation.origin), recording_meta(setup, path))
 
 
 class TrackFileSink:
@@ -259,8 +294,18 @@ class TrackBuilderSink:
         from ins.results import StateBlock
 
         st = done.states
-        corrected = StateBlock(st.t, done.pos, st.vel, st.quat, st.segment, st.phase, st.valid,
-                               st.flags, done.sigma_h, done.sigma_v)  # fmt: skip
+        corrected = StateBlock(
+            st.t,
+            done.pos,
+            st.vel,
+            st.quat,
+            st.segment,
+            st.phase,
+            st.valid,
+            st.flags,
+            done.sigma_h,
+            done.sigma_v,
+        )
         self.builder.states(corrected, st.valid, np.full(len(st), np.nan))
 
     def segment(self, seg) -> None:
@@ -271,8 +316,14 @@ class TrackBuilderSink:
             self.builder.known_point(name, tk, self.known_points[name].r)
 
 
-def track_from_file(path, nav, auto_marks: bool = False, known_points=None,
-                    rate_hz: float | None = None, name: str = "") -> Track:  # fmt: skip
+def track_from_file(
+    path,
+    nav,
+    auto_marks: bool = False,
+    known_points=None,
+    rate_hz: float | None = None,
+    name: str = "",
+) -> Track:
     """The trajectory of a table of samples (``daq.record.tables``) navigated with ``nav``
     (``ins.config.NavConfig``) as ``insd replay FILE`` does, streamed: what is kept is
     the track at ``rate_hz`` (about 170 bytes a kept sample). UTC is unknown (NaN): a
@@ -313,7 +364,18 @@ class LiveTrackFileSink(TrackFileSink):
 
     def rows(self, done, truth) -> None:
         st = done.states
-        self.writer.write(Track(t=st.t, xyz=st.pos, utc=np.full(len(st), np.nan),
-                                sigma_h=st.sigma_h, sigma_v=st.sigma_v, segment=st.segment,
-                                valid=st.valid, vel=st.vel, att=attitude_deg(st.quat),
-                                phase=st.phase, origin=self.origin))  # fmt: skip
+        self.writer.write(
+            Track(
+                t=st.t,
+                xyz=st.pos,
+                utc=np.full(len(st), np.nan),
+                sigma_h=st.sigma_h,
+                sigma_v=st.sigma_v,
+                segment=st.segment,
+                valid=st.valid,
+                vel=st.vel,
+                att=attitude_deg(st.quat),
+                phase=st.phase,
+                origin=self.origin,
+            )
+        )

@@ -349,8 +349,9 @@ class Recorder:
         self._want_sync.set()
         self._syncer.join(1.0)
         self._close_quietly()
-        self.meta.update({"ended_utc": time.time(), "frames": self.frames,
-                          "complete": not stopped, **totals})  # fmt: skip
+        self.meta.update(
+            {"ended_utc": time.time(), "frames": self.frames, "complete": not stopped, **totals}
+        )
         if stopped:
             self.meta["stopped"] = stopped
         try:
@@ -466,8 +467,10 @@ class Scan:
         more = f" and {len(self.skipped) - 10} more" if len(self.skipped) > 10 else ""
         head = " (the file header)" if self.skipped[0][0] == 0 else ""
         lost = f", {self.lost_frames} frames with them" if self.lost_frames else ""
-        return (f"skipped {recs} corrupt record{'s' if recs != 1 else ''}{head}, "
-                f"{sum(b for _, b, _ in self.skipped)} bytes, at {where}{more}{lost}")  # fmt: skip
+        return (
+            f"skipped {recs} corrupt record{'s' if recs != 1 else ''}{head}, "
+            f"{sum(b for _, b, _ in self.skipped)} bytes, at {where}{more}{lost}"
+        )
 
 
 def _reposition(records: list[Record], damaged: set[int]) -> int:

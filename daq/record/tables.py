@@ -64,6 +64,7 @@ class SampleTable:
 
     def split(self, k: int) -> tuple[SampleTable, SampleTable]:
         """Rows ``:k`` and ``k:``, each with its marks, truth and points."""
+
         def cut(items, rows):
             a = [(x, r) for x, r in zip(items, rows, strict=True) if r < k]
             b = [(x, r - k) for x, r in zip(items, rows, strict=True) if r >= k]
@@ -72,10 +73,28 @@ class SampleTable:
         ma, mra, mb, mrb = cut(self.marks, self.mark_rows)
         pa, pra, pb, prb = cut(self.points, self.point_rows)
         tr, ex = self.truth, self.extra
-        return (SampleTable(self.samples[:k], ma, None if tr is None else tr[:k], pa, [], mra, pra,
-                            {n: v[:k] for n, v in ex.items()}),
-                SampleTable(self.samples[k:], mb, None if tr is None else tr[k:], pb, [], mrb,
-                            prb, {n: v[k:] for n, v in ex.items()}))  # fmt: skip
+        return (
+            SampleTable(
+                self.samples[:k],
+                ma,
+                None if tr is None else tr[:k],
+                pa,
+                [],
+                mra,
+                pra,
+                {n: v[:k] for n, v in ex.items()},
+            ),
+            SampleTable(
+                self.samples[k:],
+                mb,
+                None if tr is None else tr[k:],
+                pb,
+                [],
+                mrb,
+                prb,
+                {n: v[k:] for n, v in ex.items()},
+            ),
+        )
 
 
 def read_samples(path) -> SampleTable:
@@ -222,15 +241,16 @@ def _join(parts: list[SampleTable]) -> SampleTable:
         return parts[0]
     truth = np.concatenate([p.truth for p in parts]) if parts[0].truth is not None else None
     offsets = np.cumsum([0] + [len(p.samples) for p in parts[:-1]])
-    return SampleTable(np.concatenate([p.samples for p in parts]),
-                       [m for p in parts for m in p.marks], truth,
-                       [q for p in parts for q in p.points], [],
-                       [r + int(o) for p, o in zip(parts, offsets, strict=True)
-                        for r in p.mark_rows],
-                       [r + int(o) for p, o in zip(parts, offsets, strict=True)
-                        for r in p.point_rows],
-                       {k: np.concatenate([p.extra[k] for p in parts])
-                        for k in parts[0].extra})  # fmt: skip
+    return SampleTable(
+        np.concatenate([p.samples for p in parts]),
+        [m for p in parts for m in p.marks],
+        truth,
+        [q for p in parts for q in p.points],
+        [],
+        [r + int(o) for p, o in zip(parts, offsets, strict=True) for r in p.mark_rows],
+        [r + int(o) for p, o in zip(parts, offsets, strict=True) for r in p.point_rows],
+        {k: np.concatenate([p.extra[k] for p in parts]) for k in parts[0].extra},
+    )
 
 
 # --- the fast reader ----------------------------------------------------------------
@@ -273,8 +293,10 @@ def _check_columns(path, header) -> None:
             continue
         near = difflib.get_close_matches(c.lower(), COLUMNS, n=1, cutoff=0.75)
         if near and near[0] not in header:
-            raise TableError(f"{path}: line 1: column {c!r} is not one insd reads: did you mean "
-                             f"{near[0]!r}? (insd reads {', '.join(COLUMNS)})")  # fmt: skip
+            raise TableError(
+                f"{path}: line 1: column {c!r} is not one insd reads: did you mean "
+                f"{near[0]!r}? (insd reads {', '.join(COLUMNS)})"
+            )
 
 
 def _numbers(header, truth: bool) -> list[str]:
@@ -297,14 +319,17 @@ def _arrow_parts(path: Path, header: list[str], truth: bool = True) -> Iterator[
     numbers = _numbers(header, truth)
     texts = [c for c in ("mark", "point") if c in header]
     # blocks of 1 MB, streamed: what is held is a range's text, not the file's
-    read = pacsv.ReadOptions(column_names=header, encoding="utf8", block_size=_BLOCK,
-                             use_threads=False)  # fmt: skip
+    read = pacsv.ReadOptions(
+        column_names=header, encoding="utf8", block_size=_BLOCK, use_threads=False
+    )
     parse = pacsv.ParseOptions(ignore_empty_lines=False)  # so that row i is line i + 2
     conv = pacsv.ConvertOptions(
         include_columns=numbers + texts,
         column_types={c: pa.float64() for c in numbers} | {c: pa.string() for c in texts},
-        null_values=[""], strings_can_be_null=False, quoted_strings_can_be_null=False,
-    )  # fmt: skip
+        null_values=[""],
+        strings_can_be_null=False,
+        quoted_strings_can_be_null=False,
+    )
 
     def batches(span: tuple[int, int]) -> list:
         # a range of whole lines, parsed on its own: with no newlines in values (Arrow's
@@ -384,8 +409,7 @@ def _columnar_parts(path: Path, format: str, truth: bool = True) -> Iterator[Sam
         if format == "parquet":  # only the columns read
             # one thread: Arrow's pool threads each keep a heap of their own (10 MB more
             # at the peak of a day's replay, which decoding on them saves 1 to 2 s of)
-            batches = f.iter_batches(batch_size=_CHUNK, columns=numbers + texts,
-                                     use_threads=False)
+            batches = f.iter_batches(batch_size=_CHUNK, columns=numbers + texts, use_threads=False)
         else:
             batches = (f.get_batch(i) for i in range(f.num_record_batches))
         row = 0
@@ -396,8 +420,7 @@ def _columnar_parts(path: Path, format: str, truth: bool = True) -> Iterator[Sam
         raise TableError(f"{path}: not a readable {format} file ({e})") from None
 
 
-def _from_arrow(path, table, numbers, texts, first_row: int | None,
-                row0: int = 0) -> SampleTable:  # fmt: skip
+def _from_arrow(path, table, numbers, texts, first_row: int | None, row0: int = 0) -> SampleTable:
     """The columns of an Arrow table or batch; ``first_row``: the CSV row of its first
     row (line numbers are row + 2), None for a columnar file (rows are rows, the
     first ``row0``)."""
@@ -444,8 +467,9 @@ def _texts(col) -> list[tuple[int, str]]:
         if not (pa.types.is_string(a.type) or pa.types.is_large_string(a.type)):
             a = a.cast(pa.string())
         width = np.int64 if pa.types.is_large_string(a.type) else np.int32
-        offsets = np.frombuffer(a.buffers()[1], width, count=len(a) + 1, offset=a.offset *
-                                np.dtype(width).itemsize)  # fmt: skip
+        offsets = np.frombuffer(
+            a.buffers()[1], width, count=len(a) + 1, offset=a.offset * np.dtype(width).itemsize
+        )
         for i in np.flatnonzero(np.diff(offsets) > 0):
             text = a[int(i)].as_py()
             if text:
@@ -464,8 +488,9 @@ def _float64(col) -> np.ndarray:
     parts = []
     for a in chunks:
         if a.type != pa.float64():
-            parts.append(np.asarray(a.cast(pa.float64()).to_numpy(zero_copy_only=False),
-                                    np.float64))  # fmt: skip
+            parts.append(
+                np.asarray(a.cast(pa.float64()).to_numpy(zero_copy_only=False), np.float64)
+            )
             continue
         valid, data = a.buffers()
         v = np.frombuffer(data, np.float64, count=len(a), offset=a.offset * 8)
@@ -481,8 +506,9 @@ def _float64(col) -> np.ndarray:
 # --- the exact reader: line by line, naming what is wrong ---------------------------
 
 
-def _exact_parts(path: Path, skip: int = 0, rows_per_part: int = _CHUNK,
-                 truth: bool = True) -> Iterator[SampleTable]:  # fmt: skip
+def _exact_parts(
+    path: Path, skip: int = 0, rows_per_part: int = _CHUNK, truth: bool = True
+) -> Iterator[SampleTable]:
     """The CSV line by line, from data record ``skip`` on, in parts of
     ``rows_per_part`` samples."""
     with open(path, newline="", encoding="utf-8-sig") as fh:
@@ -497,15 +523,21 @@ def _exact_parts(path: Path, skip: int = 0, rows_per_part: int = _CHUNK,
         idx = [header.index(c) for c in SAMPLE_COLUMNS]
         mark_i = header.index("mark") if "mark" in header else None
         point_i = header.index("point") if "point" in header else None
-        truth_i = [header.index(c) for c in TRUTH_COLUMNS] if len(_numbers(header, truth)) > 7 \
-            else None  # fmt: skip
+        truth_i = (
+            [header.index(c) for c in TRUTH_COLUMNS] if len(_numbers(header, truth)) > 7 else None
+        )
 
         def part(rows, truth, marks, points):
             samples = np.array(rows, dtype=np.float64).reshape(-1, 7)
-            return SampleTable(samples, [m for m, _ in marks],
-                               np.array(truth).reshape(-1, 3) if truth_i else None,
-                               [q for q, _ in points], [], [r for _, r in marks],
-                               [r for _, r in points])  # fmt: skip
+            return SampleTable(
+                samples,
+                [m for m, _ in marks],
+                np.array(truth).reshape(-1, 3) if truth_i else None,
+                [q for q, _ in points],
+                [],
+                [r for _, r in marks],
+                [r for _, r in points],
+            )
 
         rows, truth, marks, points = [], [], [], []
         line = 1
@@ -526,8 +558,10 @@ def _exact_parts(path: Path, skip: int = 0, rows_per_part: int = _CHUNK,
                     kind = rec[mark_i].strip().lower()
                     if kind:
                         if kind not in MARK_KINDS:
-                            raise TableError(f"{path}: line {line}: column 'mark': {kind!r} "
-                                             "is not 'stop' or 'go'")  # fmt: skip
+                            raise TableError(
+                                f"{path}: line {line}: column 'mark': {kind!r} "
+                                "is not 'stop' or 'go'"
+                            )
                         marks.append(((kind, rows[-1][0]), len(rows) - 1))
                 if point_i is not None and rec[point_i].strip():
                     points.append(((rec[point_i].strip(), rows[-1][0]), len(rows) - 1))
@@ -583,16 +617,18 @@ class _ClockWatch:
             return []
         i, t, before = self.first
         where = f"line {i + self.first_line}" if self.first_line is not None else f"row {i}"
-        return [f"the time column steps back or repeats {self.back} time(s), first at {where} "
-                f"(t {t:.6g} s after {before:.6g} s): the {self.behind} sample(s) "
-                "not later than one before them are dropped"]  # fmt: skip
+        return [
+            f"the time column steps back or repeats {self.back} time(s), first at {where} "
+            f"(t {t:.6g} s after {before:.6g} s): the {self.behind} sample(s) "
+            "not later than one before them are dropped"
+        ]
 
 
 # --- writing ------------------------------------------------------------------------
 
 
 def table_format(path) -> str:
-    """"csv", "parquet" or "arrow", by the suffix of ``path`` (CSV unless it says one of
+    """ "csv", "parquet" or "arrow", by the suffix of ``path`` (CSV unless it says one of
     the others)."""
     suffix = Path(path).suffix.lower()
     return "parquet" if suffix in PARQUET else "arrow" if suffix in ARROW else "csv"
@@ -614,8 +650,9 @@ class TableWriter:
     inf as such. ``formats`` {name: printf format} and ``blank_nan`` (a float cell that
     is not finite left empty) make it numpy's text instead (the export's decimals)."""
 
-    def __init__(self, path, format: str | None = None, formats: dict | None = None,
-                 blank_nan: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self, path, format: str | None = None, formats: dict | None = None, blank_nan: bool = False
+    ) -> None:
         self.path = Path(path)
         self.format = format or table_format(self.path)
         self.formats = formats or {}
@@ -659,8 +696,9 @@ class TableWriter:
                 if self.blank_nan and c.dtype.kind == "f":
                     cell = np.where(np.isfinite(c), cell, "")
                 text.append(cell)
-            self._fh.write("".join(",".join(row) + "\n"
-                                   for row in zip(*text, strict=True)).encode())  # fmt: skip
+            self._fh.write(
+                "".join(",".join(row) + "\n" for row in zip(*text, strict=True)).encode()
+            )
         self.rows += n
 
     def _write_arrow_text(self, names, cols) -> None:
@@ -670,11 +708,11 @@ class TableWriter:
         import pyarrow as pa
         import pyarrow.csv as pacsv
 
-        arrays = [pa.array(c.astype(str)) if c.dtype.kind in "OUS" else pa.array(c)
-                  for c in cols]  # fmt: skip
+        arrays = [pa.array(c.astype(str)) if c.dtype.kind in "OUS" else pa.array(c) for c in cols]
         table = pa.Table.from_arrays(arrays, names=names)
-        pacsv.write_csv(table, self._fh,
-                        pacsv.WriteOptions(include_header=False, quoting_style="none"))  # fmt: skip
+        pacsv.write_csv(
+            table, self._fh, pacsv.WriteOptions(include_header=False, quoting_style="none")
+        )
 
     def _write_batch(self, columns: dict[str, np.ndarray]) -> None:
         import pyarrow as pa

@@ -54,10 +54,11 @@ def run_paper(
     studies_of = configs_mod.unique(studies)
     sg = stop_strategies()
     tracked = {
-        c for c, names in studies_of.items()
+        c
+        for c, names in studies_of.items()
         if any(n in TRACKED_STUDIES for n in names)
         or (c.strategy in sg and c.interval == 10.0 and c.mark_error == 0.0)
-    }  # fmt: skip
+    }
     results = run_all(list(studies_of), range(1, seeds + 1), jobs, tracked, progress, dask)
     stats = Stats(results)
     tracks = {r["config"]: r["track"] for r in results if "track" in r}
@@ -79,8 +80,13 @@ def run_paper(
             notes.append(f"No figures: {e}.")
     wall = time.monotonic() - t0
     meta = {
-        "command": command, "runs": len(results), "configs": len(studies_of), "seeds": seeds,
-        "jobs": f"Dask at {dask}" if dask else jobs, "wall": wall, "figures": made,
-    }  # fmt: skip
+        "command": command,
+        "runs": len(results),
+        "configs": len(studies_of),
+        "seeds": seeds,
+        "jobs": f"Dask at {dask}" if dask else jobs,
+        "wall": wall,
+        "figures": made,
+    }
     write_summary(out / "summary.md", stats, studies, bud, meta, notes)
     return {"results": results, "stats": stats, "studies": studies, "wall": wall, "figures": made}

@@ -20,10 +20,24 @@ import time
 import numpy as np
 
 #: (label, route as ``--route`` names it, seeds by default)
-ROUTES = (("paper", "paper", 5), ("r10", "shared/routes/r10.toml", 5),
-          ("r36", "shared/routes/r36.toml", 3))  # fmt: skip
-COLUMNS = ("route", "seed", "closed", "stops", "stops_max_h_m", "stops_median_h_m",
-           "stops_max_v_m", "nees_h", "nees_v", "misclosure_h_m", "seconds")  # fmt: skip
+ROUTES = (
+    ("paper", "paper", 5),
+    ("r10", "shared/routes/r10.toml", 5),
+    ("r36", "shared/routes/r36.toml", 3),
+)
+COLUMNS = (
+    "route",
+    "seed",
+    "closed",
+    "stops",
+    "stops_max_h_m",
+    "stops_median_h_m",
+    "stops_max_v_m",
+    "nees_h",
+    "nees_v",
+    "misclosure_h_m",
+    "seconds",
+)
 
 
 def one(route: str, label: str, seed: int, closed: bool, interval: float) -> dict:
@@ -34,17 +48,30 @@ def one(route: str, label: str, seed: int, closed: bool, interval: float) -> dic
     from ins.config import NavConfig
 
     t0 = time.perf_counter()
-    _, _, out = stream_survey(NavConfig(), Scenario(route=route, seed=seed, interval=interval),
-                              known_ends=closed, stops=True)  # fmt: skip
+    _, _, out = stream_survey(
+        NavConfig(),
+        Scenario(route=route, seed=seed, interval=interval),
+        known_ends=closed,
+        stops=True,
+    )
     a, stops = out["adjustment"], out["_stops"]
     c = a["closures"][0] if a["closures"] else {}
-    return {"route": label, "seed": seed, "closed": closed, "stops": a["stops"],
-            "stops_max_h_m": a.get("stops_max_h"), "stops_median_h_m": a.get("stops_median_h"),
-            "stops_max_v_m": a.get("stops_max_v"), "nees_h": a.get("stops_nees_h"),
-            "nees_v": a.get("stops_nees_v"), "misclosure_h_m": c.get("misclosure_h"),
-            "seconds": time.perf_counter() - t0, "problems": len(out["problems"]),
-            "_err_h": [s["err_h"] for s in stops],
-            "_along": [math.hypot(s["x_true"], s["y_true"]) for s in stops]}  # fmt: skip
+    return {
+        "route": label,
+        "seed": seed,
+        "closed": closed,
+        "stops": a["stops"],
+        "stops_max_h_m": a.get("stops_max_h"),
+        "stops_median_h_m": a.get("stops_median_h"),
+        "stops_max_v_m": a.get("stops_max_v"),
+        "nees_h": a.get("stops_nees_h"),
+        "nees_v": a.get("stops_nees_v"),
+        "misclosure_h_m": c.get("misclosure_h"),
+        "seconds": time.perf_counter() - t0,
+        "problems": len(out["problems"]),
+        "_err_h": [s["err_h"] for s in stops],
+        "_along": [math.hypot(s["x_true"], s["y_true"]) for s in stops],
+    }
 
 
 def resolve(route: str) -> str:
@@ -60,8 +87,9 @@ def resolve(route: str) -> str:
     raise FileNotFoundError(f"{route}: not found beside the checkout")
 
 
-def run(routes=None, seeds: int | None = None, interval: float = 10.0, pool=None,
-        progress=None) -> tuple[list[dict], list[str]]:  # fmt: skip
+def run(
+    routes=None, seeds: int | None = None, interval: float = 10.0, pool=None, progress=None
+) -> tuple[list[dict], list[str]]:
     """Every route (labels of ``ROUTES``, default all), seed and closed/open: the rows
     and the notes (a route that cannot be had)."""
     jobs, notes = [], []
@@ -104,13 +132,27 @@ def table(rows: list[dict]) -> list[dict]:
                 v = [r[k] for r in sub if r[k] is not None]
                 return float(np.median(v)) if v else None
 
-            out.append({"route": label, "adjusted": "closed on its end" if closed else
-                        "segments smoothed (the field's)", "seeds": len(sub),
-                        "stops": sub[0]["stops"],
-                        **{f"{k}_median": med(k) for k in ("stops_max_h_m", "stops_median_h_m",
-                                                           "nees_h", "nees_v", "seconds")},
-                        "misclosure_h_m_median": med("misclosure_h_m") if closed else None,
-                        })  # fmt: skip
+            out.append(
+                {
+                    "route": label,
+                    "adjusted": "closed on its end"
+                    if closed
+                    else "segments smoothed (the field's)",
+                    "seeds": len(sub),
+                    "stops": sub[0]["stops"],
+                    **{
+                        f"{k}_median": med(k)
+                        for k in (
+                            "stops_max_h_m",
+                            "stops_median_h_m",
+                            "nees_h",
+                            "nees_v",
+                            "seconds",
+                        )
+                    },
+                    "misclosure_h_m_median": med("misclosure_h_m") if closed else None,
+                }
+            )
     return out
 
 
@@ -118,17 +160,25 @@ def markdown(tab: list[dict], command: str) -> str:
     def f(v, d=3):
         return "–" if v is None else f"{v:.{d}f}"
 
-    lines = ["| route | trajectory | seeds | stops | largest error at a stop (m) | median "
-             "error at the stops (m) | NEES_h (2) | NEES_v (1) | end misclosure (m) | s |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    lines = [
+        "| route | trajectory | seeds | stops | largest error at a stop (m) | median "
+        "error at the stops (m) | NEES_h (2) | NEES_v (1) | end misclosure (m) | s |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for t in tab:
-        lines.append(f"| {t['route']} | {t['adjusted']} | {t['seeds']} | {t['stops']} | "
-                     f"{f(t['stops_max_h_m_median'])} | {f(t['stops_median_h_m_median'])} | "
-                     f"{f(t['nees_h_median'], 2)} | {f(t['nees_v_median'], 2)} | "
-                     f"{f(t['misclosure_h_m_median'])} | {f(t['seconds_median'], 1)} |")
-    lines += ["", "Medians over seeds; fog + JA-5V, 1.4 m/s, stops every 10 m, the smoother; "
-              "errors at each stay's mean position against the truth's.", "",
-              f"Made by `{command}`."]  # fmt: skip
+        lines.append(
+            f"| {t['route']} | {t['adjusted']} | {t['seeds']} | {t['stops']} | "
+            f"{f(t['stops_max_h_m_median'])} | {f(t['stops_median_h_m_median'])} | "
+            f"{f(t['nees_h_median'], 2)} | {f(t['nees_v_median'], 2)} | "
+            f"{f(t['misclosure_h_m_median'])} | {f(t['seconds_median'], 1)} |"
+        )
+    lines += [
+        "",
+        "Medians over seeds; fog + JA-5V, 1.4 m/s, stops every 10 m, the smoother; "
+        "errors at each stay's mean position against the truth's.",
+        "",
+        f"Made by `{command}`.",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -144,10 +194,18 @@ def figure(rows: list[dict], path: str) -> None:
     labels = [r for r, _, _ in ROUTES if any(x["route"] == r for x in rows)]
     fig, axes = plt.subplots(len(labels), 1, figsize=(8.0, 3.0 * len(labels)), squeeze=False)
     for ax, label in zip(axes[:, 0], labels, strict=True):
-        for closed, style, name in ((False, "o-", "segments smoothed at each stop"),
-                                    (True, "s-", "closed on the end point, adjusted whole")):
-            r = next((x for x in rows if x["route"] == label and x["seed"] == 1
-                      and x["closed"] == closed), None)  # fmt: skip
+        for closed, style, name in (
+            (False, "o-", "segments smoothed at each stop"),
+            (True, "s-", "closed on the end point, adjusted whole"),
+        ):
+            r = next(
+                (
+                    x
+                    for x in rows
+                    if x["route"] == label and x["seed"] == 1 and x["closed"] == closed
+                ),
+                None,
+            )
             if r is not None:
                 ax.plot(r["_along"], r["_err_h"], style, ms=3, lw=1, label=name)
         ax.set_title(f"{label} route, seed 1", fontsize=10)
@@ -160,8 +218,9 @@ def figure(rows: list[dict], path: str) -> None:
     plt.close(fig)
 
 
-def write_outputs(out_dir: str, rows: list[dict], notes: list[str], command: str,
-                  figures: bool = True) -> str:  # fmt: skip
+def write_outputs(
+    out_dir: str, rows: list[dict], notes: list[str], command: str, figures: bool = True
+) -> str:
     """rows.json (with each stop's error), adjust.csv, adjust.md (returned), adjust.png."""
     os.makedirs(out_dir, exist_ok=True)
     with open(os.path.join(out_dir, "rows.json"), "w") as fh:

@@ -43,9 +43,13 @@ def simulated(triad: str) -> dict:
 
     accel, gyro = _models(triad)
     sim = simulate(
-        interval=None, align=ALIGN_S + SPAN_S + 1.0, gyro=gyro, accel=accel, seed=1,
+        interval=None,
+        align=ALIGN_S + SPAN_S + 1.0,
+        gyro=gyro,
+        accel=accel,
+        seed=1,
         vibration=False,
-    )  # fmt: skip
+    )
     keep = sim.t <= ALIGN_S + SPAN_S + 1e-9
     nav = NavConfig(strategy=Strategy.NONSTOP, bias_correction=False, gravity="normal")
     res = run_survey(sim.samples[keep], [("go", ALIGN_S)], nav, sim.earth)

@@ -41,9 +41,14 @@ def run(seeds: int = 5, interval: float = 10.0, instruments=None, progress=None)
     for i, (name, seed) in enumerate(jobs):
         nav = NavConfig(imu=resolve_imu(name))
         _, _, out = stream_survey(nav, Scenario(seed=seed, interval=interval))
-        rows.append({"imu": name, "seed": seed, "interval": interval,
-                     **{k: out[k] for k in ("eps_h", "eps_v", "sigma_h", "sigma_v",
-                                            "nees_h", "nees_v")}})  # fmt: skip
+        rows.append(
+            {
+                "imu": name,
+                "seed": seed,
+                "interval": interval,
+                **{k: out[k] for k in ("eps_h", "eps_v", "sigma_h", "sigma_v", "nees_h", "nees_v")},
+            }
+        )
         if progress:
             progress(i + 1, len(jobs))
     return rows
@@ -70,8 +75,9 @@ def summarize(rows: list[dict]) -> list[dict]:
             s[f"{k}_within"] = bool(v) and BAND[0] <= s[f"{k}_mean"] / EXPECTED <= BAND[1]
         s["eps_v_median"] = statistics.median(r["eps_v"] for r in mine)
         s["sigma_v_median"] = statistics.median(r["sigma_v"] for r in mine)
-        s["command"] = (f"insd simulate --imu {name} --seed 1..{len(mine)} --interval "
-                        f"{s['interval']:g} --json")  # fmt: skip
+        s["command"] = (
+            f"insd simulate --imu {name} --seed 1..{len(mine)} --interval {s['interval']:g} --json"
+        )
         out.append(s)
     return out
 
@@ -87,15 +93,24 @@ def report(summary: list[dict], command: str) -> str:
     ]
     for s in summary:
         ok = ", ".join("yes" if s[f"{k}_within"] else "no" for k in ("nees_h", "nees_v"))
-        lines.append(f"| {s['imu']} | {s['seeds']} | {s['nees_h_median']:.3g} | "
-                     f"{s['nees_h_mean']:.3g} | {s['nees_v_median']:.3g} | "
-                     f"{s['nees_v_mean']:.3g} | {s['eps_v_median']:.3g} | "
-                     f"{s['sigma_v_median']:.3g} | {ok} |")  # fmt: skip
-    lines += ["", f"Expectation 1 each (nees_v's median 0.45); the mean of {n} honest "
-              f"nees_v falls within {lo:.2f}-{hi:.2f} (95 %).", "",
-              f"Each row: insd simulate --imu NAME --seed S --interval "
-              f"{summary[0]['interval'] if summary else 10:g} --json, S = 1..{n}.", "",
-              "Made by", "", f"    {command}"]  # fmt: skip
+        lines.append(
+            f"| {s['imu']} | {s['seeds']} | {s['nees_h_median']:.3g} | "
+            f"{s['nees_h_mean']:.3g} | {s['nees_v_median']:.3g} | "
+            f"{s['nees_v_mean']:.3g} | {s['eps_v_median']:.3g} | "
+            f"{s['sigma_v_median']:.3g} | {ok} |"
+        )
+    lines += [
+        "",
+        f"Expectation 1 each (nees_v's median 0.45); the mean of {n} honest "
+        f"nees_v falls within {lo:.2f}-{hi:.2f} (95 %).",
+        "",
+        f"Each row: insd simulate --imu NAME --seed S --interval "
+        f"{summary[0]['interval'] if summary else 10:g} --json, S = 1..{n}.",
+        "",
+        "Made by",
+        "",
+        f"    {command}",
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -142,8 +142,16 @@ def fig_interval(plt, stats, path, intervals=INTERVALS):
                 continue
             med = [stats.median(c) for c in cs]
             p90 = [stats.p90(c) for c in cs]
-            ax.plot(intervals, med, ls, marker=mk, fillstyle=fill, markersize=6, color=col,
-                    label=f"{s}, {g} (median)")  # fmt: skip
+            ax.plot(
+                intervals,
+                med,
+                ls,
+                marker=mk,
+                fillstyle=fill,
+                markersize=6,
+                color=col,
+                label=f"{s}, {g} (median)",
+            )
             ax.fill_between(intervals, med, p90, color=col, alpha=0.12)
     for g, col in zip(GYROS, ("tab:blue", "tab:red"), strict=True):
         c = nonstop(1.4, gyro=g)
@@ -156,8 +164,9 @@ def fig_interval(plt, stats, path, intervals=INTERVALS):
     ax.xaxis.set_minor_formatter(plt.NullFormatter())
     ax.set_xlabel("stop interval (m)")
     ax.set_ylabel("horizontal discrepancy ε_h (m)")
-    ax.set_title("ε_h against stop interval, 1.4 m/s (band: median to 90th percentile)",
-                 fontsize=10)  # fmt: skip
+    ax.set_title(
+        "ε_h against stop interval, 1.4 m/s (band: median to 90th percentile)", fontsize=10
+    )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, handlelength=4)
     fig.tight_layout()
@@ -197,8 +206,14 @@ def fig9(plt, budget, path):
             ax.plot(t, np.degrees(sim["ang"][:, i]), color=cols[i], lw=2, label=f"navigator, {nm}")
         if model["ang"] is not None:
             for i, a in enumerate("xyz"):
-                ax.plot(t, np.degrees(model["ang"][:, i]), color=cols[i], ls="--", lw=1,
-                        label=f"ω t, {a} bias")  # fmt: skip
+                ax.plot(
+                    t,
+                    np.degrees(model["ang"][:, i]),
+                    color=cols[i],
+                    ls="--",
+                    lw=1,
+                    label=f"ω t, {a} bias",
+                )
         ax.set_xlabel("elapsed time (s)")
         ax.set_ylabel("angle error (°)")
         ax.set_title(f"angle error, only the {name[triad]}", fontsize=10)
@@ -206,8 +221,9 @@ def fig9(plt, budget, path):
         ax.legend(fontsize=7)
     fig.suptitle(
         "Fig. 9: error from the table-4 biases alone, at rest: the paper's open-loop curves "
-        "(dashed) and the simulator + navigator (solid)", fontsize=11,
-    )  # fmt: skip
+        "(dashed) and the simulator + navigator (solid)",
+        fontsize=11,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -229,11 +245,18 @@ def fig10(plt, tracks, path, gyro="fog"):
     _plan(a, off["est"], color="tab:blue", lw=1.2, ls="--", label="without bias correction")
     _plan_axes(a, f"(a) plan, stop-and-go 10 m, {GYRO_NAMES[gyro]}")
     a.legend(fontsize=8)
-    b.plot(horizontal_distance(on["true"]), on["true"][:, 2], color="black", lw=4,
-           label="true route")  # fmt: skip
+    b.plot(
+        horizontal_distance(on["true"]), on["true"][:, 2], color="black", lw=4, label="true route"
+    )
     for tr, col, ls, lab in ((on, "tab:red", "-", "with"), (off, "tab:blue", "--", "without")):
-        b.plot(horizontal_distance(tr["est"]), tr["est"][:, 2], color=col, ls=ls, lw=1.2,
-               label=f"{lab} bias correction")  # fmt: skip
+        b.plot(
+            horizontal_distance(tr["est"]),
+            tr["est"][:, 2],
+            color=col,
+            ls=ls,
+            lw=1.2,
+            label=f"{lab} bias correction",
+        )
     b.set_xlabel("horizontal distance along the trajectory (m)")
     b.set_ylabel("elevation Z (m)")
     b.set_title("(b) elevation against horizontal distance", fontsize=10)
@@ -284,9 +307,16 @@ def write_figures(out: Path, stats, tracks, budget, studies) -> list[str]:
     save("fig5_plan_nonstop_speeds.png", fig5, tracks)
     save("fig6_eps_h_vs_speed.png", fig6, stats)
     save("fig7_plan_stopgo_vs_nonstop.png", fig7, tracks)
-    save("fig7b_eps_h_vs_interval.png", lambda p, s, path: fig_interval(
-        p, s, path, sorted({c.interval for c in studies.get("interval", []) if c.interval})
-        or INTERVALS), stats)  # fmt: skip
+    save(
+        "fig7b_eps_h_vs_interval.png",
+        lambda p, s, path: fig_interval(
+            p,
+            s,
+            path,
+            sorted({c.interval for c in studies.get("interval", []) if c.interval}) or INTERVALS,
+        ),
+        stats,
+    )
     if budget:
         save("fig9_bias_budget.png", fig9, budget)
     save("fig10_bias_correction.png", fig10, tracks)

@@ -74,8 +74,7 @@ class _Track:
     def rows(self, done, truth) -> None:
         st = done.states
         s = slice(0, len(st), self.step)
-        self.parts.append(np.column_stack([st.t[s], st.pos[s, :2], done.pos[s, :2],
-                                           truth[s, :2]]))  # fmt: skip
+        self.parts.append(np.column_stack([st.t[s], st.pos[s, :2], done.pos[s, :2], truth[s, :2]]))
 
     def view(self) -> np.ndarray:
         return np.concatenate(self.parts) if self.parts else np.zeros((0, 7))
@@ -91,25 +90,42 @@ def _probe(out: dict):
     return look
 
 
-def run_case(imu: str, interval: float | None, quality: str | None, outage_m: float,
-             seed: int, route: str = "paper", heading: float = 0.0,
-             heading_sigma: float | None = None) -> dict:  # fmt: skip
+def run_case(
+    imu: str,
+    interval: float | None,
+    quality: str | None,
+    outage_m: float,
+    seed: int,
+    route: str = "paper",
+    heading: float = 0.0,
+    heading_sigma: float | None = None,
+) -> dict:
     """One survey: the largest horizontal error in the outage, live and smoothed (m), the
     end's, and the heading's 1-sigma and error (deg) after ``HEADING_AT_M`` m."""
     from daq.post.simulation import stream_survey
     from hal.scenario import Scenario
     from ins.config import NavConfig
 
-    sc = Scenario(route=route, speed=SPEED, interval=interval, seed=seed,
-                  gyro="fog" if imu == "fog" else imu, accel="ja5v" if imu == "fog" else imu)
+    sc = Scenario(
+        route=route,
+        speed=SPEED,
+        interval=interval,
+        seed=seed,
+        gyro="fog" if imu == "fog" else imu,
+        accel="ja5v" if imu == "fog" else imu,
+    )
     nav = {"max_history": MAX_HISTORY, "heading": heading}
     if heading_sigma is not None:
         nav["heading_sigma"] = heading_sigma
     cfg = NavConfig(**nav)
     gnss = None
     if quality is not None:
-        gnss = {"quality": quality, "rate_hz": 1.0, "lever_arm": LEVER_ARM,
-                "outages": [(OUTAGE_START_M, outage_m)]}  # fmt: skip
+        gnss = {
+            "quality": quality,
+            "rate_hz": 1.0,
+            "lever_arm": LEVER_ARM,
+            "outages": [(OUTAGE_START_M, outage_m)],
+        }
     track = _Track()
     probe: dict = {}
     # the heading probe: the first sample at HEADING_AT_M m along the route (the
@@ -127,14 +143,22 @@ def run_case(imu: str, interval: float | None, quality: str | None, outage_m: fl
     err_final = np.hypot(a[:, 3] - a[:, 5], a[:, 4] - a[:, 6])
     yaw_true = _true_yaw(sc, probe.get("t", t30))
     dyaw = math.degrees(math.remainder(probe.get("yaw", math.nan) - yaw_true, math.tau))
-    return {"imu": imu, "interval": interval, "quality": quality, "outage_m": outage_m,
-            "seed": seed, "outage_s": t1 - t0,
-            "live_max": float(err_live[inside].max()) if inside.any() else math.nan,
-            "final_max": float(err_final[inside].max()) if inside.any() else math.nan,
-            "end": float(err_final[-1]), "used": (fig.get("gnss") or {}).get("used", 0),
-            "gated": (fig.get("gnss") or {}).get("gated", 0),
-            "heading_sigma": math.degrees(probe.get("sigma", math.nan)),
-            "heading_error": dyaw, "problems": fig.get("problems", [])}  # fmt: skip
+    return {
+        "imu": imu,
+        "interval": interval,
+        "quality": quality,
+        "outage_m": outage_m,
+        "seed": seed,
+        "outage_s": t1 - t0,
+        "live_max": float(err_live[inside].max()) if inside.any() else math.nan,
+        "final_max": float(err_final[inside].max()) if inside.any() else math.nan,
+        "end": float(err_final[-1]),
+        "used": (fig.get("gnss") or {}).get("used", 0),
+        "gated": (fig.get("gnss") or {}).get("gated", 0),
+        "heading_sigma": math.degrees(probe.get("sigma", math.nan)),
+        "heading_error": dyaw,
+        "problems": fig.get("problems", []),
+    }
 
 
 def _time_at(sc, s_m: float) -> float:
@@ -174,14 +198,38 @@ def run_gnss(seeds: int = 3, out=None, progress: bool = True) -> dict:
     for q in ("rtk-fixed", "gps"):
         cases.append(("fog", dict(imu="fog", interval=10.0, quality=q, outage_m=FOG_OUTAGE_M)))
     for sec in MEMS_OUTAGES_S:
-        cases.append(("mems", dict(imu="mems", interval=None, quality="rtk-fixed",
-                                   outage_m=sec * SPEED, route=str(route))))  # fmt: skip
-    cases.append(("mems-unaided", dict(imu="mems", interval=None, quality=None,
-                                       outage_m=60.0 * SPEED, route=str(route))))  # fmt: skip
-    cases.append(("unaided", dict(imu="fog", interval=10.0, quality=None,
-                                  outage_m=FOG_OUTAGE_M)))  # fmt: skip
-    cases.append(("off3", dict(imu="fog", interval=10.0, quality="rtk-fixed",
-                               outage_m=FOG_OUTAGE_M, heading=3.0, heading_sigma=5.0)))
+        cases.append(
+            (
+                "mems",
+                dict(
+                    imu="mems",
+                    interval=None,
+                    quality="rtk-fixed",
+                    outage_m=sec * SPEED,
+                    route=str(route),
+                ),
+            )
+        )
+    cases.append(
+        (
+            "mems-unaided",
+            dict(imu="mems", interval=None, quality=None, outage_m=60.0 * SPEED, route=str(route)),
+        )
+    )
+    cases.append(("unaided", dict(imu="fog", interval=10.0, quality=None, outage_m=FOG_OUTAGE_M)))
+    cases.append(
+        (
+            "off3",
+            dict(
+                imu="fog",
+                interval=10.0,
+                quality="rtk-fixed",
+                outage_m=FOG_OUTAGE_M,
+                heading=3.0,
+                heading_sigma=5.0,
+            ),
+        )
+    )
     rows = []
     t_start = time.monotonic()
     for name, kw in cases:
@@ -190,9 +238,12 @@ def run_gnss(seeds: int = 3, out=None, progress: bool = True) -> dict:
             r["case"] = name
             rows.append(r)
             if progress:
-                print(f"  {name} {r['quality']} {r['outage_s']:.0f} s seed {seed}: live "
-                      f"{r['live_max']:.3f} m, smoothed {r['final_max']:.3f} m "
-                      f"({time.monotonic() - t_start:.0f} s)", flush=True)  # fmt: skip
+                print(
+                    f"  {name} {r['quality']} {r['outage_s']:.0f} s seed {seed}: live "
+                    f"{r['live_max']:.3f} m, smoothed {r['final_max']:.3f} m "
+                    f"({time.monotonic() - t_start:.0f} s)",
+                    flush=True,
+                )
     return {"rows": rows, "seeds": seeds, "table": summary(rows, seeds)}
 
 
@@ -207,30 +258,51 @@ def summary(rows: list[dict], seeds: int) -> str:
     def sel(case, **kw):
         return [r for r in rows if r["case"] == case and all(r[k] == v for k, v in kw.items())]
 
-    out = [f"GNSS outage study: trailer at {SPEED} m/s, fixes at 1 Hz, lever arm "
-           f"{LEVER_ARM} m; medians over seeds 1-{seeds}", "",
-           "fog + JA-5V, a stop every 10 m, one outage of 100 m of travel:", "",
-           "| fixes | outage s | max h error live m | max h error smoothed m | end m |",
-           "|---|---|---|---|---|"]  # fmt: skip
+    out = [
+        f"GNSS outage study: trailer at {SPEED} m/s, fixes at 1 Hz, lever arm "
+        f"{LEVER_ARM} m; medians over seeds 1-{seeds}",
+        "",
+        "fog + JA-5V, a stop every 10 m, one outage of 100 m of travel:",
+        "",
+        "| fixes | outage s | max h error live m | max h error smoothed m | end m |",
+        "|---|---|---|---|---|",
+    ]
     for q in ("rtk-fixed", "gps"):
         s = sel("fog", quality=q)
-        out.append(f"| {q} | {_med(s, 'outage_s'):.0f} | {_med(s, 'live_max'):.3f} | "
-                   f"{_med(s, 'final_max'):.3f} | {_med(s, 'end'):.3f} |")
-    out += ["", "mems preset, no stop, RTK fixes, against the outage's length:", "",
-            "| outage s | outage m | max h error live m | max h error smoothed m |",
-            "|---|---|---|---|"]  # fmt: skip
+        out.append(
+            f"| {q} | {_med(s, 'outage_s'):.0f} | {_med(s, 'live_max'):.3f} | "
+            f"{_med(s, 'final_max'):.3f} | {_med(s, 'end'):.3f} |"
+        )
+    out += [
+        "",
+        "mems preset, no stop, RTK fixes, against the outage's length:",
+        "",
+        "| outage s | outage m | max h error live m | max h error smoothed m |",
+        "|---|---|---|---|",
+    ]
     for sec in MEMS_OUTAGES_S:
         s = sel("mems", outage_m=sec * SPEED)
-        out.append(f"| {sec:.0f} | {sec * SPEED:.0f} | {_med(s, 'live_max'):.3f} | "
-                   f"{_med(s, 'final_max'):.3f} |")
+        out.append(
+            f"| {sec:.0f} | {sec * SPEED:.0f} | {_med(s, 'live_max'):.3f} | "
+            f"{_med(s, 'final_max'):.3f} |"
+        )
     s = sel("mems-unaided")
-    out.append(f"| (no GNSS at all, the 60 s stretch) | {60 * SPEED:.0f} | "
-               f"{_med(s, 'live_max'):.3f} | {_med(s, 'final_max'):.3f} |")
-    out += ["", f"heading after the first {HEADING_AT_M:.0f} m (fog, stops every 10 m):", "",
-            "| | 1-sigma deg | abs error deg |", "|---|---|---|"]  # fmt: skip
-    for case, label in (("unaided", "unaided (the hand alignment's 0.05 deg prior)"),
-                        ("fog", "RTK fixes, the same prior"),
-                        ("off3", "RTK fixes, started 3 deg off with a 5 deg prior")):  # fmt: skip
+    out.append(
+        f"| (no GNSS at all, the 60 s stretch) | {60 * SPEED:.0f} | "
+        f"{_med(s, 'live_max'):.3f} | {_med(s, 'final_max'):.3f} |"
+    )
+    out += [
+        "",
+        f"heading after the first {HEADING_AT_M:.0f} m (fog, stops every 10 m):",
+        "",
+        "| | 1-sigma deg | abs error deg |",
+        "|---|---|---|",
+    ]
+    for case, label in (
+        ("unaided", "unaided (the hand alignment's 0.05 deg prior)"),
+        ("fog", "RTK fixes, the same prior"),
+        ("off3", "RTK fixes, started 3 deg off with a 5 deg prior"),
+    ):
         s = sel(case, quality="rtk-fixed") if case == "fog" else sel(case)
         err = statistics.median(abs(r["heading_error"]) for r in s) if s else math.nan
         out.append(f"| {label} | {_med(s, 'heading_sigma'):.4f} | {err:.4f} |")

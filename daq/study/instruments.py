@@ -45,8 +45,9 @@ def imu_name(accel: str, gyro: str) -> str:
     return accel if accel == gyro else f"{accel}+{gyro}"
 
 
-def run(seeds: int = 2, intervals=(10.0, 3.0), survey=None, progress=None,
-        instruments=None) -> list[dict]:  # fmt: skip
+def run(
+    seeds: int = 2, intervals=(10.0, 3.0), survey=None, progress=None, instruments=None
+) -> list[dict]:
     """One row per instrument (``instruments``: labels, preset pairs ``ACCEL+GYRO`` as
     ``--imu`` names them, or gyro presets of ``INSTRUMENTS``; default all), method,
     interval and seed."""
@@ -55,10 +56,15 @@ def run(seeds: int = 2, intervals=(10.0, 3.0), survey=None, progress=None,
 
     survey = survey or HANDCART
     rows = []
-    chosen = [i for i in INSTRUMENTS if instruments is None or i[0] in instruments
-              or imu_name(i[1], i[2]) in instruments or i[2] in instruments]  # fmt: skip
-    jobs = [(iv, inst, s) for iv in intervals for inst in chosen
-            for s in range(1, seeds + 1)]  # fmt: skip
+    chosen = [
+        i
+        for i in INSTRUMENTS
+        if instruments is None
+        or i[0] in instruments
+        or imu_name(i[1], i[2]) in instruments
+        or i[2] in instruments
+    ]
+    jobs = [(iv, inst, s) for iv in intervals for inst in chosen for s in range(1, seeds + 1)]
     for n, (iv, (label, acc, gyr), seed) in enumerate(jobs):
         sim = simulate(interval=iv, seed=seed, accel=acc, gyro=gyr, **survey)
         spec = preset_spec(acc, gyr)
@@ -69,10 +75,18 @@ def run(seeds: int = 2, intervals=(10.0, 3.0), survey=None, progress=None,
             r = run_survey(sim.samples, list(sim.marks), cfg, sim.earth)
             k = r.end_index(sim.marks)
             est, true = r.corrected[k], sim.truth.r[k]
-            rows.append({"instrument": label, "method": method, "interval": iv, "seed": seed,
-                         "eps_h": metrics.eps_h(est, true), "eps_v": metrics.eps_v(est, true),
-                         "seconds": time.perf_counter() - t0,
-                         "problems": len(r.problems)})  # fmt: skip
+            rows.append(
+                {
+                    "instrument": label,
+                    "method": method,
+                    "interval": iv,
+                    "seed": seed,
+                    "eps_h": metrics.eps_h(est, true),
+                    "eps_v": metrics.eps_v(est, true),
+                    "seconds": time.perf_counter() - t0,
+                    "problems": len(r.problems),
+                }
+            )
         if progress:
             progress(n + 1, len(jobs))
     return rows
@@ -88,10 +102,17 @@ def table(rows) -> list[dict]:
             keys.append(key)
     for iv, inst, meth in keys:
         sel = [r for r in rows if (r["interval"], r["instrument"], r["method"]) == (iv, inst, meth)]
-        out.append({"interval_m": iv, "instrument": inst, "method": meth, "seeds": len(sel),
-                    "eps_h_median_m": float(np.median([r["eps_h"] for r in sel])),
-                    "eps_v_median_m": float(np.median([r["eps_v"] for r in sel])),
-                    "eps_h_max_m": float(np.max([r["eps_h"] for r in sel]))})  # fmt: skip
+        out.append(
+            {
+                "interval_m": iv,
+                "instrument": inst,
+                "method": meth,
+                "seeds": len(sel),
+                "eps_h_median_m": float(np.median([r["eps_h"] for r in sel])),
+                "eps_v_median_m": float(np.median([r["eps_v"] for r in sel])),
+                "eps_h_max_m": float(np.max([r["eps_h"] for r in sel])),
+            }
+        )
     return out
 
 
@@ -110,14 +131,23 @@ def markdown(tab, command: str = "") -> str:
     for iv in sorted({t["interval_m"] for t in tab}, reverse=True):
         sub = [t for t in tab if t["interval_m"] == iv]
         seeds = sub[0]["seeds"]
-        lines += [f"### Stops every {iv:g} m: median eps_h over {seeds} seeds (m)", "",
-                  "| instrument | " + " | ".join(methods) + " |",
-                  "|---|" + "---:|" * len(methods)]  # fmt: skip
+        lines += [
+            f"### Stops every {iv:g} m: median eps_h over {seeds} seeds (m)",
+            "",
+            "| instrument | " + " | ".join(methods) + " |",
+            "|---|" + "---:|" * len(methods),
+        ]
         for inst in [i for i, *_ in INSTRUMENTS if any(t["instrument"] == i for t in sub)]:
             cells = []
             for m in methods:
-                v = next((t["eps_h_median_m"] for t in sub
-                          if t["instrument"] == inst and t["method"] == m), math.nan)  # fmt: skip
+                v = next(
+                    (
+                        t["eps_h_median_m"]
+                        for t in sub
+                        if t["instrument"] == inst and t["method"] == m
+                    ),
+                    math.nan,
+                )
                 cells.append(f"{v:.3g}")
             lines.append(f"| {inst} | " + " | ".join(cells) + " |")
         lines.append("")
@@ -144,24 +174,50 @@ def figure(tab, path: str, survey=None) -> None:
     width = 0.8 / len(methods)
     for ax, iv in zip(axes[:, 0], ivs, strict=True):
         for j, m in enumerate(methods):
-            v = [next((t["eps_h_median_m"] for t in tab if t["interval_m"] == iv
-                       and t["instrument"] == i and t["method"] == m), math.nan)
-                 for i in insts]  # fmt: skip
+            v = [
+                next(
+                    (
+                        t["eps_h_median_m"]
+                        for t in tab
+                        if t["interval_m"] == iv and t["instrument"] == i and t["method"] == m
+                    ),
+                    math.nan,
+                )
+                for i in insts
+            ]
             x = np.arange(len(insts)) + (j - (len(methods) - 1) / 2) * width
-            ax.bar(x, np.maximum(v, 1e-4), width, label=m, color=f"C{j}",
-                   hatch=hatches[j], edgecolor="black", linewidth=0.4)  # fmt: skip
+            ax.bar(
+                x,
+                np.maximum(v, 1e-4),
+                width,
+                label=m,
+                color=f"C{j}",
+                hatch=hatches[j],
+                edgecolor="black",
+                linewidth=0.4,
+            )
         ax.set_yscale("log")
         ax.set_xticks(np.arange(len(insts)), insts)
         ax.set_xlabel("IMU preset (accelerometers+gyros, or one name for both)")
         ax.set_ylabel("median horizontal end error\neps_h (m, log scale)")
         seeds = next(t["seeds"] for t in tab if t["interval_m"] == iv)
-        ax.set_title(f"Stops every {iv:g} m, {survey['stay']:g} s stays, "
-                     f"{survey['speed']:g} m/s, {survey['route']} route "
-                     f"(median of {seeds} seeds)", fontsize=10)  # fmt: skip
+        ax.set_title(
+            f"Stops every {iv:g} m, {survey['stay']:g} s stays, "
+            f"{survey['speed']:g} m/s, {survey['route']} route "
+            f"(median of {seeds} seeds)",
+            fontsize=10,
+        )
         ax.grid(True, axis="y", which="major", alpha=0.4)
     handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, fontsize=8, ncol=len(methods), loc="upper center",
-               title="method", bbox_to_anchor=(0.5, 1.0))  # fmt: skip
+    fig.legend(
+        handles,
+        labels,
+        fontsize=8,
+        ncol=len(methods),
+        loc="upper center",
+        title="method",
+        bbox_to_anchor=(0.5, 1.0),
+    )
     fig.tight_layout(rect=(0, 0, 1, 1 - 0.5 / (3.6 * len(ivs))))  # room for the legend
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -32,13 +32,15 @@ def recovery(rate: float, hours: float, terms, tau_min: float, seeds) -> dict:
     for seed in seeds:
         acc, _ = model.apply(np.zeros((n, 3)), rate, seed=seed, stream=0)
         gyr, _ = model.apply(np.zeros((n, 3)), rate, seed=seed, stream=1)
-        fit = noisecal.analyse(np.column_stack([np.arange(n) / rate, acc, gyr]),
-                               tau_min=tau_min)  # fmt: skip
+        fit = noisecal.analyse(np.column_stack([np.arange(n) / rate, acc, gyr]), tau_min=tau_min)
         for c in fit.channels:
             for name, value in truth.items():
                 term = c.term(name)
-                out[name].append((term.value / value - 1, term.rel_sigma) if term.determined
-                                 else (math.nan, math.nan))  # fmt: skip
+                out[name].append(
+                    (term.value / value - 1, term.rel_sigma)
+                    if term.determined
+                    else (math.nan, math.nan)
+                )
     return out
 
 
@@ -71,8 +73,10 @@ def main(argv=None) -> int:
     terms = [float(x) for x in a.terms.split(",")]
     t0 = time.perf_counter()
     rows = recovery(a.rate, a.hours, terms, a.tau_min, range(a.seeds))
-    print(f"{a.seeds} seeds x 6 channels, {a.hours:g} h at {a.rate:g} Hz, N q T K = "
-          f"{a.terms}, tau_min {a.tau_min:g} s ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    print(
+        f"{a.seeds} seeds x 6 channels, {a.hours:g} h at {a.rate:g} Hz, N q T K = "
+        f"{a.terms}, tau_min {a.tau_min:g} s ({time.perf_counter() - t0:.0f} s)"
+    )
     print(report(rows))
     return 0
 

@@ -45,14 +45,18 @@ def run(table: str, heading_deg: float, rate_hz: float) -> dict:
     from scipy.spatial.transform import Rotation
 
     df = pd.read_csv(table, usecols=["t", "ax", "ay", "az", "gx", "gy", "gz"])
-    data = pd.DataFrame({
-        "acc_x": df["ax"], "acc_y": df["ay"], "acc_z": df["az"],
-        "gyr_x": np.degrees(df["gx"]), "gyr_y": np.degrees(df["gy"]),
-        "gyr_z": np.degrees(df["gz"]),
-    })  # fmt: skip
+    data = pd.DataFrame(
+        {
+            "acc_x": df["ax"],
+            "acc_y": df["ay"],
+            "acc_z": df["az"],
+            "gyr_x": np.degrees(df["gx"]),
+            "gyr_y": np.degrees(df["gy"]),
+            "gyr_z": np.degrees(df["gz"]),
+        }
+    )
     region = pd.DataFrame([[0, len(data)]], columns=["start", "end"]).rename_axis("gs_id")
-    traj = RegionLevelTrajectory(trajectory_method=RtsKalman(), ori_method=None,
-                                 pos_method=None)  # fmt: skip
+    traj = RegionLevelTrajectory(trajectory_method=RtsKalman(), ori_method=None, pos_method=None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         traj.estimate(data=data, regions_of_interest=region, sampling_rate_hz=rate_hz)
@@ -64,8 +68,12 @@ def run(table: str, heading_deg: float, rate_hz: float) -> dict:
     c, s = np.cos(yaw), np.sin(yaw)
     xy = pos[:, :2] @ np.array([[c, -s], [s, c]]).T
     zupts = traj.trajectory_method.zupt_detector.clone().detect(data, sampling_rate_hz=rate_hz)
-    return {"t": df["t"].to_numpy(), "pos": np.column_stack([xy, pos[:, 2]]),
-            "zupts": int(len(zupts.zupts_)), "gaitmap": gaitmap.__version__}  # fmt: skip
+    return {
+        "t": df["t"].to_numpy(),
+        "pos": np.column_stack([xy, pos[:, 2]]),
+        "zupts": int(len(zupts.zupts_)),
+        "gaitmap": gaitmap.__version__,
+    }
 
 
 def main(argv=None) -> int:
@@ -77,8 +85,14 @@ def main(argv=None) -> int:
     done = []
     for job in jobs:
         r = run(job["table"], float(job["heading"]), float(job["rate"]))
-        np.savetxt(job["out"], np.column_stack([r["t"], r["pos"]]), delimiter=",",
-                   header="t,x,y,z", comments="", fmt="%.9g")  # fmt: skip
+        np.savetxt(
+            job["out"],
+            np.column_stack([r["t"], r["pos"]]),
+            delimiter=",",
+            header="t,x,y,z",
+            comments="",
+            fmt="%.9g",
+        )
         done.append({"zupts": r["zupts"], "gaitmap": r["gaitmap"], "rows": len(r["t"])})
     json.dump(done, sys.stdout)
     print()

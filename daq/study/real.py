@@ -45,11 +45,27 @@ from ins.navigator import fatal_problem
 
 PEER = "gaitmap RtsKalman"
 COLUMNS = (
-    "recording", "method", "imu", "rc", "status", "problems", "end_h_m", "end_v_m",
-    "stance_h_median_m", "stance_h_max_m", "yaw_fit_deg", "ref_h_median_m", "ref_h_max_m",
-    "max_h_m", "sigma_h_m", "sigma_v_m", "end_h_over_sigma_h", "end_v_over_sigma_v",
-    "samples", "seconds",
-)  # fmt: skip
+    "recording",
+    "method",
+    "imu",
+    "rc",
+    "status",
+    "problems",
+    "end_h_m",
+    "end_v_m",
+    "stance_h_median_m",
+    "stance_h_max_m",
+    "yaw_fit_deg",
+    "ref_h_median_m",
+    "ref_h_max_m",
+    "max_h_m",
+    "sigma_h_m",
+    "sigma_v_m",
+    "end_h_over_sigma_h",
+    "end_v_over_sigma_v",
+    "samples",
+    "seconds",
+)
 
 
 @dataclass
@@ -77,13 +93,15 @@ class _Collector:
         p["pos"].append(np.array(done.pos, float))
         p["sh"].append(np.array(done.sigma_h, float))
         p["sv"].append(np.array(done.sigma_v, float))
-        p["truth"].append(np.full((len(done), 3), np.nan) if truth is None
-                          else np.array(truth, float))  # fmt: skip
+        p["truth"].append(
+            np.full((len(done), 3), np.nan) if truth is None else np.array(truth, float)
+        )
 
     def arrays(self) -> dict:
         empty = {"pos": (0, 3), "truth": (0, 3)}
-        return {k: np.concatenate(v) if v else np.empty(empty.get(k, 0))
-                for k, v in self.parts.items()}  # fmt: skip
+        return {
+            k: np.concatenate(v) if v else np.empty(empty.get(k, 0)) for k, v in self.parts.items()
+        }
 
 
 def nav_config(meta: dict, strategy: str) -> NavConfig:
@@ -91,8 +109,11 @@ def nav_config(meta: dict, strategy: str) -> NavConfig:
     from hal.imufile import resolve_imu
 
     nav = dict(meta["nav"])
-    fields = {"strategy": Strategy(strategy), "imu": resolve_imu(nav.pop("imu")),
-              "origin": {"latitude": nav.pop("latitude")}}  # fmt: skip
+    fields = {
+        "strategy": Strategy(strategy),
+        "imu": resolve_imu(nav.pop("imu")),
+        "origin": {"latitude": nav.pop("latitude")},
+    }
     return NavConfig(**fields, **nav)
 
 
@@ -142,12 +163,17 @@ def score(meta: dict, t, pos, truth, sigma_h=np.nan, sigma_v=np.nan) -> dict:
         e, h = e[good], h[good]
         if len(e):
             a, b = e[:5], h[:5]
-            yaw = math.atan2(float((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum()),
-                             float((a * b).sum()))  # fmt: skip
+            yaw = math.atan2(
+                float((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum()), float((a * b).sum())
+            )
             c, s = math.cos(yaw), math.sin(yaw)
             err = np.hypot(*(e @ np.array([[c, -s], [s, c]]).T - h).T)
-            out |= {"stance_h_median_m": float(np.median(err)), "stance_h_max_m": float(err.max()),
-                    "yaw_fit_deg": math.degrees(yaw), "_series": (t[k[good]], err)}  # fmt: skip
+            out |= {
+                "stance_h_median_m": float(np.median(err)),
+                "stance_h_max_m": float(err.max()),
+                "yaw_fit_deg": math.degrees(yaw),
+                "_series": (t[k[good]], err),
+            }
         d = pos[-1] - truth[-1]
     else:
         tr, xyz = np.asarray(ref["t"]), np.asarray(ref["xyz"])
@@ -156,8 +182,11 @@ def score(meta: dict, t, pos, truth, sigma_h=np.nan, sigma_v=np.nan) -> dict:
         est = np.column_stack([np.interp(tr, t, pos[:, j]) for j in range(3)])
         err = np.hypot(*(est[:, :2] - xyz[:, :2]).T)
         if np.isfinite(err).any():
-            out |= {"ref_h_median_m": float(np.nanmedian(err)),
-                    "ref_h_max_m": float(np.nanmax(err)), "_series": (tr, err)}  # fmt: skip
+            out |= {
+                "ref_h_median_m": float(np.nanmedian(err)),
+                "ref_h_max_m": float(np.nanmax(err)),
+                "_series": (tr, err),
+            }
         d = est[-1] - xyz[-1]
     out["end_h_m"], out["end_v_m"] = float(math.hypot(d[0], d[1])), float(abs(d[2]))
     sigma_h, sigma_v = float(sigma_h), float(sigma_v)
@@ -169,6 +198,7 @@ def score(meta: dict, t, pos, truth, sigma_h=np.nan, sigma_v=np.nan) -> dict:
 
 
 # ---------------------------------------------------------------------------- the peer
+
 
 def peer_python(given: str | None = None) -> str | None:
     """The Python the peer runs in: ``given``, else ``$INSD_PEER_PYTHON``, else None
@@ -185,17 +215,25 @@ def run_peer(recs: list[realdata.Recording], python: str | None = None) -> tuple
         return [], ""
     python = peer_python(python)
     with tempfile.TemporaryDirectory(prefix="insd-peer-") as tmp:
-        jobs = [{"table": str(r.table), "out": os.path.join(tmp, f"{r.name}.csv"),
-                 "heading": r.meta["nav"]["heading"], "rate": r.meta["rate_hz"]}
-                for r in recs]  # fmt: skip
+        jobs = [
+            {
+                "table": str(r.table),
+                "out": os.path.join(tmp, f"{r.name}.csv"),
+                "heading": r.meta["nav"]["heading"],
+                "rate": r.meta["rate_hz"],
+            }
+            for r in recs
+        ]
         t0 = time.perf_counter()
         if python is None:
             try:
                 import gaitmap  # noqa: F401
             except ImportError as e:
-                return [], (f"peer ({PEER}) skipped: gaitmap does not import here ({e}); "
-                            "give --peer-python or $INSD_PEER_PYTHON, a Python with "
-                            f"gaitmap=={peer_gaitmap.VERSION}")  # fmt: skip
+                return [], (
+                    f"peer ({PEER}) skipped: gaitmap does not import here ({e}); "
+                    "give --peer-python or $INSD_PEER_PYTHON, a Python with "
+                    f"gaitmap=={peer_gaitmap.VERSION}"
+                )
             try:
                 results = [peer_gaitmap.run(j["table"], j["heading"], j["rate"]) for j in jobs]
             except Exception as e:  # the peer's own failure: a note, not the study's
@@ -208,8 +246,12 @@ def run_peer(recs: list[realdata.Recording], python: str | None = None) -> tuple
                 json.dump(jobs, fh)
             try:
                 # isolated (-I): the script's folder, insd's modules, is not on its path
-                done = subprocess.run([python, "-I", peer_gaitmap.__file__, spec],
-                                      capture_output=True, text=True, timeout=900)  # fmt: skip
+                done = subprocess.run(
+                    [python, "-I", peer_gaitmap.__file__, spec],
+                    capture_output=True,
+                    text=True,
+                    timeout=900,
+                )
             except (OSError, subprocess.TimeoutExpired) as e:
                 return [], f"peer ({PEER}) skipped: {python}: {e}"
             rc = done.returncode
@@ -226,9 +268,16 @@ def run_peer(recs: list[realdata.Recording], python: str | None = None) -> tuple
         runs = []
         for rec, (t, pos, zupts) in zip(recs, tracks, strict=True):
             truth = _table_truth(rec.table)
-            row = {"recording": rec.name, "method": PEER, "imu": "-", "rc": rc,
-                   "status": f"ok ({zupts} ZUPT regions)", "problems": 0,
-                   "samples": len(t), "seconds": seconds}  # fmt: skip
+            row = {
+                "recording": rec.name,
+                "method": PEER,
+                "imu": "-",
+                "rc": rc,
+                "status": f"ok ({zupts} ZUPT regions)",
+                "problems": 0,
+                "samples": len(t),
+                "seconds": seconds,
+            }
             row |= score(rec.meta, t, pos, truth)
             runs.append(Run(row, t, pos, series=row.pop("_series")))
     return runs, how
@@ -242,8 +291,10 @@ def _table_truth(path) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- the study
 
-def run_study(names, strategies=None, peer: bool = True, python: str | None = None,
-              cache=None, progress=None) -> dict:
+
+def run_study(
+    names, strategies=None, peer: bool = True, python: str | None = None, cache=None, progress=None
+) -> dict:
     """Every recording of ``names`` (fetched and converted; one that cannot be had is
     noted and left out), each with ``strategies`` (default: its meta's) and the peer where
     it applies. Returns {"runs": {name: [Run]}, "recordings": {name: Recording},
@@ -280,8 +331,7 @@ def rows(study: dict) -> list[dict]:
     def cell(v):
         return None if isinstance(v, float) and not math.isfinite(v) else v
 
-    return [{k: cell(r.row.get(k)) for k in COLUMNS} for rs in study["runs"].values()
-            for r in rs]  # fmt: skip
+    return [{k: cell(r.row.get(k)) for k in COLUMNS} for rs in study["runs"].values() for r in rs]
 
 
 def write_csv(path, table: list[dict]) -> None:
@@ -289,8 +339,12 @@ def write_csv(path, table: list[dict]) -> None:
         w = csv.DictWriter(f, fieldnames=list(COLUMNS))
         w.writeheader()
         for r in table:
-            w.writerow({k: ("" if v is None else f"{v:.6g}" if isinstance(v, float) else v)
-                        for k, v in r.items()})  # fmt: skip
+            w.writerow(
+                {
+                    k: ("" if v is None else f"{v:.6g}" if isinstance(v, float) else v)
+                    for k, v in r.items()
+                }
+            )
 
 
 def _cell(v, digits: int = 3) -> str:
@@ -309,28 +363,45 @@ def markdown(study: dict, command: str = "") -> str:
     lines = ["# insd on real recordings with truth", ""]
     for name, rec in study["recordings"].items():
         m = rec.meta
-        nav = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
-                        for k, v in m["nav"].items())  # fmt: skip
-        lines += [f"## {name}", "",
-                  f"- sensor: {m['sensor']}",
-                  f"- source: {m['source']} (archive sha256 {m['archive_sha256'][:12]}…)",
-                  f"- licence: {m['licence']}",
-                  f"- data: {m['samples']} samples at {m['rate_hz']:.4g} Hz, "
-                  f"{m['duration_s']:.1f} s, truth path {m['path_length_m']:.1f} m; "
-                  f"marks: {m['marks']}",
-                  f"- truth: {m['truth']}",
-                  f"- scored at: {m['reference']['what']}",
-                  f"- navigated with: {nav}", ""]  # fmt: skip
+        nav = ", ".join(
+            f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in m["nav"].items()
+        )
+        lines += [
+            f"## {name}",
+            "",
+            f"- sensor: {m['sensor']}",
+            f"- source: {m['source']} (archive sha256 {m['archive_sha256'][:12]}…)",
+            f"- licence: {m['licence']}",
+            f"- data: {m['samples']} samples at {m['rate_hz']:.4g} Hz, "
+            f"{m['duration_s']:.1f} s, truth path {m['path_length_m']:.1f} m; "
+            f"marks: {m['marks']}",
+            f"- truth: {m['truth']}",
+            f"- scored at: {m['reference']['what']}",
+            f"- navigated with: {nav}",
+            "",
+        ]
         foot = m["reference"]["kind"] == "stances"
         head = ["method", "rc", "problems", "end_h", "end_v"]
-        head += ["stance_h median", "stance_h max", "yaw fit °"] if foot else \
-            ["ref_h median", "ref_h max"]  # fmt: skip
+        head += (
+            ["stance_h median", "stance_h max", "yaw fit °"]
+            if foot
+            else ["ref_h median", "ref_h max"]
+        )
         head += ["max_h", "sigma_h", "sigma_v", "end_h/sigma_h", "end_v/sigma_v", "s"]
         keys = ["method", "rc", "problems", "end_h_m", "end_v_m"]
-        keys += ["stance_h_median_m", "stance_h_max_m", "yaw_fit_deg"] if foot else \
-            ["ref_h_median_m", "ref_h_max_m"]  # fmt: skip
-        keys += ["max_h_m", "sigma_h_m", "sigma_v_m", "end_h_over_sigma_h",
-                 "end_v_over_sigma_v", "seconds"]  # fmt: skip
+        keys += (
+            ["stance_h_median_m", "stance_h_max_m", "yaw_fit_deg"]
+            if foot
+            else ["ref_h_median_m", "ref_h_max_m"]
+        )
+        keys += [
+            "max_h_m",
+            "sigma_h_m",
+            "sigma_v_m",
+            "end_h_over_sigma_h",
+            "end_v_over_sigma_v",
+            "seconds",
+        ]
         lines += ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
         statuses = []
         for r in study["runs"][name]:
@@ -339,11 +410,14 @@ def markdown(study: dict, command: str = "") -> str:
                 statuses.append(f"- {r.row['method']}: {r.row.get('status')}")
         lines += [""] + statuses + ([""] if statuses else [])
         lines += [f"![{name}]({name}.png)", ""]
-    lines += ["Errors in m (end_h/end_v: the foot's last sample, the car's last 1 Hz fix; "
-              "stance_h: the mid-stances, yaw-fitted on the first 5; ref_h: the 1 Hz fixes; "
-              "max_h: every sample, raw); sigma: the 1-sigma the strategy reports at the "
-              "last sample; rc: insd replay's exit status (2: positions invalid, not "
-              "scored); s: the run's seconds.", ""]  # fmt: skip
+    lines += [
+        "Errors in m (end_h/end_v: the foot's last sample, the car's last 1 Hz fix; "
+        "stance_h: the mid-stances, yaw-fitted on the first 5; ref_h: the 1 Hz fixes; "
+        "max_h: every sample, raw); sigma: the 1-sigma the strategy reports at the "
+        "last sample; rc: insd replay's exit status (2: positions invalid, not "
+        "scored); s: the run's seconds.",
+        "",
+    ]
     if study["peer"]:
         lines += [f"Peer: {study['peer']}.", ""]
     for n in study["notes"]:
@@ -356,8 +430,12 @@ def markdown(study: dict, command: str = "") -> str:
 
 
 #: a colour and a line style per method, the same in every figure
-_STYLE = {"stop-and-go": ("C0", "-"), "smoother": ("C1", "--"), "nonstop": ("C2", ":"),
-          PEER: ("C3", "-.")}  # fmt: skip
+_STYLE = {
+    "stop-and-go": ("C0", "-"),
+    "smoother": ("C1", "--"),
+    "nonstop": ("C2", ":"),
+    PEER: ("C3", "-."),
+}
 
 
 def figure(study: dict, name: str, path) -> None:
@@ -392,11 +470,20 @@ def figure(study: dict, name: str, path) -> None:
     hi = np.array([np.nanmax(u), np.nanmax(v)])
     pad = max(0.12 * float((hi - lo).max()), 1.0)
     lo, hi = lo - pad, hi + pad
-    fig, (ax, ex) = plt.subplots(2, 1, figsize=(11.0, 8.0) if foot else (9.0, 12.0),
-                                 gridspec_kw={"height_ratios": (1.0, 0.8) if foot
-                                              else (2.2, 1.0)})  # fmt: skip
-    ax.plot(u, v, color="black", lw=3.5, alpha=0.3,
-            label=f"truth ({'heel marker, motion capture' if foot else 'OXTS position, 1 Hz'})")
+    fig, (ax, ex) = plt.subplots(
+        2,
+        1,
+        figsize=(11.0, 8.0) if foot else (9.0, 12.0),
+        gridspec_kw={"height_ratios": (1.0, 0.8) if foot else (2.2, 1.0)},
+    )
+    ax.plot(
+        u,
+        v,
+        color="black",
+        lw=3.5,
+        alpha=0.3,
+        label=f"truth ({'heel marker, motion capture' if foot else 'OXTS position, 1 Hz'})",
+    )
     extra = 0
     for r in study["runs"][name]:
         if r.pos is None:
@@ -408,20 +495,35 @@ def figure(study: dict, name: str, path) -> None:
         e, n = plane(r.pos, yaw)
         inside = (e >= lo[0]) & (e <= hi[0]) & (n >= lo[1]) & (n <= hi[1])
         if foot and yaw is not None:
-            label = (f"{meth}: stances median {_cell(r.row.get('stance_h_median_m'))} m, end "
-                     f"{_cell(r.row.get('end_h_m'))} m, turned {yaw:+.1f}°")  # fmt: skip
+            label = (
+                f"{meth}: stances median {_cell(r.row.get('stance_h_median_m'))} m, end "
+                f"{_cell(r.row.get('end_h_m'))} m, turned {yaw:+.1f}°"
+            )
         else:
-            label = (f"{meth}: fixes median {_cell(r.row.get('ref_h_median_m'))} m, end "
-                     f"{_cell(r.row.get('end_h_m'))} m")  # fmt: skip
+            label = (
+                f"{meth}: fixes median {_cell(r.row.get('ref_h_median_m'))} m, end "
+                f"{_cell(r.row.get('end_h_m'))} m"
+            )
         if not inside.all():
             label += " (leaves the plot)"
         ax.plot(e, n, ls, color=colour, lw=1.5, label=label)
         ax.plot(e[-1:], n[-1:], "o", color=colour, ms=5)
         if r.series is not None:
-            ex.plot(r.series[0], r.series[1], ls, color=colour, lw=1.5,
-                    marker="o" if foot else None, ms=3, label=meth)  # fmt: skip
-    failed = [f"{r.row['method']} (exit status {r.row['rc']})" for r in study["runs"][name]
-              if r.pos is None]  # fmt: skip
+            ex.plot(
+                r.series[0],
+                r.series[1],
+                ls,
+                color=colour,
+                lw=1.5,
+                marker="o" if foot else None,
+                ms=3,
+                label=meth,
+            )
+    failed = [
+        f"{r.row['method']} (exit status {r.row['rc']})"
+        for r in study["runs"][name]
+        if r.pos is None
+    ]
     ax.plot([0], [0], "k^", ms=8, label="start")
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
@@ -432,25 +534,28 @@ def figure(study: dict, name: str, path) -> None:
     else:
         ax.set_xlabel("east, -Y (m)")
         ax.set_ylabel("north, X (m)")
-    title = (f"{name}: plan view ({m['duration_s']:.0f} s, {m['path_length_m']:.0f} m; "
-             f"insd with the {m['nav']['imu']} preset)")  # fmt: skip
+    title = (
+        f"{name}: plan view ({m['duration_s']:.0f} s, {m['path_length_m']:.0f} m; "
+        f"insd with the {m['nav']['imu']} preset)"
+    )
     if foot:
-        title += "\neach trajectory turned about the start by its yaw fitted on the first 5 " \
-            "mid-stances"  # fmt: skip
+        title += (
+            "\neach trajectory turned about the start by its yaw fitted on the first 5 mid-stances"
+        )
     if failed:
         title += "\nno trajectory: " + ", ".join(failed)
     ax.set_title(title, fontsize=11)
     ax.grid(True, alpha=0.4)
     if foot:
-        ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=2,
-                  framealpha=0.9)  # fmt: skip
+        ax.legend(
+            fontsize=9, loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=2, framealpha=0.9
+        )
     else:
         ax.legend(fontsize=9, loc="best", framealpha=0.9)
     ex.set_yscale("log")
     ex.set_xlabel("time (s)")
     ex.set_ylabel("horizontal error (m, log scale)")
-    ex.set_title("at the mid-stances (yaw-fitted)" if foot else "at the 1 Hz fixes",
-                 fontsize=10)  # fmt: skip
+    ex.set_title("at the mid-stances (yaw-fitted)" if foot else "at the 1 Hz fixes", fontsize=10)
     ex.grid(True, which="both", alpha=0.3)
     if ex.has_data():
         ex.legend(fontsize=9, loc="best")
@@ -468,12 +573,27 @@ def write_outputs(out_dir, study: dict, command: str = "", figures: bool = True)
     write_csv(out / "results.csv", table)
     summary = {
         "rows": table,
-        "recordings": {n: {k: r.meta.get(k) for k in ("source", "licence", "sensor", "rate_hz",
-                                                       "samples", "duration_s", "nav", "truth")}
-                       for n, r in study["recordings"].items()},
-        "peer": study["peer"], "notes": study["notes"], "command": command,
+        "recordings": {
+            n: {
+                k: r.meta.get(k)
+                for k in (
+                    "source",
+                    "licence",
+                    "sensor",
+                    "rate_hz",
+                    "samples",
+                    "duration_s",
+                    "nav",
+                    "truth",
+                )
+            }
+            for n, r in study["recordings"].items()
+        },
+        "peer": study["peer"],
+        "notes": study["notes"],
+        "command": command,
         "figures": [],
-    }  # fmt: skip
+    }
     if figures:
         for name in study["recordings"]:
             figure(study, name, out / f"{name}.png")

@@ -44,10 +44,14 @@ def run_one(config: RunConfig, seed: int, track: bool = False) -> dict:
     from daq.post.simulation import simulate_survey, summary
 
     sim, marks, result = simulate_survey(
-        nav_config(config), speed=config.speed, interval=config.interval,
-        gyro=config.gyro, accel=accel_variant(config.accel), seed=seed,
+        nav_config(config),
+        speed=config.speed,
+        interval=config.interval,
+        gyro=config.gyro,
+        accel=accel_variant(config.accel),
+        seed=seed,
         mark_error=config.mark_error,
-    )  # fmt: skip
+    )
     s = summary(sim, marks, result)
     k = result.end_index(sim.marks)
     out = {

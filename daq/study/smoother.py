@@ -32,15 +32,23 @@ INTERVALS = (10.0, 20.0, 30.0, 50.0)
 RESIDUALS = ("fixed", "drawn")
 RESIDUAL_TITLES = {
     "fixed": "Sensor residuals fixed (one instrument: the presets' scale factors and "
-             "misalignments; seeds redraw noise and wander)",
+    "misalignments; seeds redraw noise and wander)",
     "drawn": "Sensor residuals drawn per seed within their bounds (a Monte Carlo over "
-             "instruments of the kind)",
-}  # fmt: skip
+    "instruments of the kind)",
+}
 
 
-def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
-            refine: bool = True, speed: float = 1.4, gyro: str = "fog",
-            nhc: bool | None = None, residuals: str = "fixed") -> dict:  # fmt: skip
+def one_run(
+    interval: float,
+    seed: int,
+    strategy: str,
+    jitter: float = 0.0,
+    refine: bool = True,
+    speed: float = 1.4,
+    gyro: str = "fog",
+    nhc: bool | None = None,
+    residuals: str = "fixed",
+) -> dict:
     from hal.sim import simulate
     from hal.sim.sensors import imu_spec
 
@@ -49,26 +57,34 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
     if jitter:
         rng = np.random.default_rng([seed, 77])
         t_end = sim.samples[-1, 0]
-        marks = [(k, float(min(max(t + rng.uniform(-jitter, jitter), 0.0), t_end)))
-                 for k, t in marks]  # fmt: skip
+        marks = [
+            (k, float(min(max(t + rng.uniform(-jitter, jitter), 0.0), t_end))) for k, t in marks
+        ]
     kw = {} if nhc is None else {"nhc": nhc}
-    cfg = NavConfig(strategy=strategy, imu=imu_spec("ja5v", gyro),
-                    refine_marks=refine, **kw)  # fmt: skip
+    cfg = NavConfig(strategy=strategy, imu=imu_spec("ja5v", gyro), refine_marks=refine, **kw)
     t0 = time.perf_counter()
     r = run_survey(sim.samples, marks, cfg, sim.earth)
     elapsed = time.perf_counter() - t0
     k = r.end_index(sim.marks)
     est, true = r.corrected[k], sim.truth.r[k]
     out = {
-        "interval": interval, "seed": seed, "strategy": strategy, "jitter": jitter,
-        "eps_h": metrics.eps_h(est, true), "eps_v": metrics.eps_v(est, true),
-        "samples": len(sim.samples), "seconds": elapsed, "nees_h": math.nan,
-        "sigma_h": math.nan, "nhc": cfg.nhc if strategy == Strategy.SMOOTHER else None,
+        "interval": interval,
+        "seed": seed,
+        "strategy": strategy,
+        "jitter": jitter,
+        "eps_h": metrics.eps_h(est, true),
+        "eps_v": metrics.eps_v(est, true),
+        "samples": len(sim.samples),
+        "seconds": elapsed,
+        "nees_h": math.nan,
+        "sigma_h": math.nan,
+        "nhc": cfg.nhc if strategy == Strategy.SMOOTHER else None,
         "residuals": residuals,
-    }  # fmt: skip
+    }
     if strategy == Strategy.SMOOTHER:
-        seg = next((s for s in reversed(r.segments)
-                    if s.t[0] <= sim.samples[k, 0] <= s.t[-1]), None)  # fmt: skip
+        seg = next(
+            (s for s in reversed(r.segments) if s.t[0] <= sim.samples[k, 0] <= s.t[-1]), None
+        )
         if seg is not None and seg.cov is not None:
             j = int(np.searchsorted(seg.t, sim.samples[k, 0] - 1e-9))
             c = seg.cov[j, :2, :2]
@@ -78,27 +94,40 @@ def one_run(interval: float, seed: int, strategy: str, jitter: float = 0.0,
     return out
 
 
-def run_study(seeds: int = 10, intervals=INTERVALS, jitter: float = 0.3, progress=None,
-              residuals=RESIDUALS, jobs: int = 1, dask: str | None = None):  # fmt: skip
+def run_study(
+    seeds: int = 10,
+    intervals=INTERVALS,
+    jitter: float = 0.3,
+    progress=None,
+    residuals=RESIDUALS,
+    jobs: int = 1,
+    dask: str | None = None,
+):
     """Rows, for each sensor-residual set (``hal.sim.simulate(residuals=)``): the
     paper's stop-and-go and the smoother at every interval and the smoother with
     jittered marks at 10 m; with the fixed residuals also the smoother with the
     non-holonomic constraint off and on."""
     tasks = []
     for res in residuals:
-        variants = ((Strategy.STOP_AND_GO, None), (Strategy.SMOOTHER, False),
-                    (Strategy.SMOOTHER, True))
+        variants = (
+            (Strategy.STOP_AND_GO, None),
+            (Strategy.SMOOTHER, False),
+            (Strategy.SMOOTHER, True),
+        )
         if res != "fixed":
             variants = ((Strategy.STOP_AND_GO, None), (Strategy.SMOOTHER, None))
-        tasks += [(iv, s, st, 0.0, nhc, res) for iv in intervals for st, nhc in variants
-                  for s in range(1, seeds + 1)]  # fmt: skip
+        tasks += [
+            (iv, s, st, 0.0, nhc, res)
+            for iv in intervals
+            for st, nhc in variants
+            for s in range(1, seeds + 1)
+        ]
         tasks += [(10.0, s, Strategy.SMOOTHER, jitter, None, res) for s in range(1, seeds + 1)]
     from concurrent.futures import as_completed
 
     from .pool import executor
 
-    runs = [((iv, s, st, jt), {"nhc": nhc, "residuals": res})
-            for iv, s, st, jt, nhc, res in tasks]  # fmt: skip
+    runs = [((iv, s, st, jt), {"nhc": nhc, "residuals": res}) for iv, s, st, jt, nhc, res in tasks]
     rows = [None] * len(runs)
     with executor(jobs, dask) as pool:
         if pool is None:
@@ -118,8 +147,7 @@ def run_study(seeds: int = 10, intervals=INTERVALS, jitter: float = 0.3, progres
 def summarize(rows) -> dict:
     """``{residual set: summary}`` for each set in ``rows`` (see ``summarize_set``)."""
     sets = [r for r in RESIDUALS if any(x.get("residuals", "fixed") == r for x in rows)]
-    return {r: summarize_set([x for x in rows if x.get("residuals", "fixed") == r])
-            for r in sets}  # fmt: skip
+    return {r: summarize_set([x for x in rows if x.get("residuals", "fixed") == r]) for r in sets}
 
 
 def summarize_set(rows) -> dict:
@@ -129,9 +157,14 @@ def summarize_set(rows) -> dict:
     default_nhc = NavConfig().nhc
 
     def pick(strategy, interval=None, jitter=0.0, nhc=None):
-        return [r for r in rows if r["strategy"] == strategy and r["jitter"] == jitter
-                and (interval is None or r["interval"] == interval)
-                and (nhc is None or r.get("nhc", False) == nhc)]  # fmt: skip
+        return [
+            r
+            for r in rows
+            if r["strategy"] == strategy
+            and r["jitter"] == jitter
+            and (interval is None or r["interval"] == interval)
+            and (nhc is None or r.get("nhc", False) == nhc)
+        ]
 
     def med(strategy, interval, jitter=0.0, key="eps_h", nhc=None):
         v = [r[key] for r in pick(strategy, interval, jitter, nhc)]
@@ -142,18 +175,28 @@ def summarize_set(rows) -> dict:
         return float(np.nanmean(v)) if v else math.nan
 
     intervals = sorted({r["interval"] for r in rows if r["jitter"] == 0.0})
-    table = {iv: {"paper": med(Strategy.STOP_AND_GO, iv),
-                  Strategy.SMOOTHER: med(Strategy.SMOOTHER, iv, nhc=default_nhc),
-                  "smoother_nhc_off": med(Strategy.SMOOTHER, iv, nhc=False),
-                  "smoother_nhc_on": med(Strategy.SMOOTHER, iv, nhc=True),
-                  "paper_v": med(Strategy.STOP_AND_GO, iv, key="eps_v"),
-                  "smoother_v": med(Strategy.SMOOTHER, iv, key="eps_v", nhc=default_nhc),
-                  "nees_nhc_off": nees(False, iv), "nees_nhc_on": nees(True, iv),
-                  } for iv in intervals}  # fmt: skip
+    table = {
+        iv: {
+            "paper": med(Strategy.STOP_AND_GO, iv),
+            Strategy.SMOOTHER: med(Strategy.SMOOTHER, iv, nhc=default_nhc),
+            "smoother_nhc_off": med(Strategy.SMOOTHER, iv, nhc=False),
+            "smoother_nhc_on": med(Strategy.SMOOTHER, iv, nhc=True),
+            "paper_v": med(Strategy.STOP_AND_GO, iv, key="eps_v"),
+            "smoother_v": med(Strategy.SMOOTHER, iv, key="eps_v", nhc=default_nhc),
+            "nees_nhc_off": nees(False, iv),
+            "nees_nhc_on": nees(True, iv),
+        }
+        for iv in intervals
+    }
     jit = [r for r in rows if r["jitter"] > 0]
-    s = {"table": table, "default_nhc": default_nhc, "nees_h_mean": nees(default_nhc),
-         "nees_h_mean_nhc_off": nees(False), "nees_h_mean_nhc_on": nees(True),
-         "nees_h_expected": 2.0}  # fmt: skip
+    s = {
+        "table": table,
+        "default_nhc": default_nhc,
+        "nees_h_mean": nees(default_nhc),
+        "nees_h_mean_nhc_off": nees(False),
+        "nees_h_mean_nhc_on": nees(True),
+        "nees_h_expected": 2.0,
+    }
     if 10.0 in table:
         p10 = table[10.0]["paper"]
         s10 = table[10.0][Strategy.SMOOTHER]
@@ -171,8 +214,9 @@ def summarize_set(rows) -> dict:
     for v, flag in (("nhc_off", False), ("nhc_on", True)):
         sm = pick(Strategy.SMOOTHER, nhc=flag)
         if sm:
-            s[f"smoother_samples_per_s_{v}"] = (sum(r["samples"] for r in sm)
-                                                / sum(r["seconds"] for r in sm))  # fmt: skip
+            s[f"smoother_samples_per_s_{v}"] = sum(r["samples"] for r in sm) / sum(
+                r["seconds"] for r in sm
+            )
     return s
 
 
@@ -185,34 +229,55 @@ def report(s: dict) -> str:
 
 
 def report_set(s: dict) -> str:
-    lines = ["| stop interval (m) | paper eps_h (m) | smoother eps_h (m) | paper eps_v (m) "
-             "| smoother eps_v (m) |", "|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| stop interval (m) | paper eps_h (m) | smoother eps_h (m) | paper eps_v (m) "
+        "| smoother eps_v (m) |",
+        "|---|---|---|---|---|",
+    ]
     for iv, row in s["table"].items():
-        lines.append(f"| {iv:g} | {row['paper']:.3f} | {row['smoother']:.3f} | "
-                     f"{row['paper_v']:.3f} | {row['smoother_v']:.3f} |")  # fmt: skip
-    both = all(not (math.isnan(r["smoother_nhc_off"]) or math.isnan(r["smoother_nhc_on"]))
-               for r in s["table"].values())  # fmt: skip
+        lines.append(
+            f"| {iv:g} | {row['paper']:.3f} | {row['smoother']:.3f} | "
+            f"{row['paper_v']:.3f} | {row['smoother_v']:.3f} |"
+        )
+    both = all(
+        not (math.isnan(r["smoother_nhc_off"]) or math.isnan(r["smoother_nhc_on"]))
+        for r in s["table"].values()
+    )
     if both:
-        lines += ["", "Non-holonomic constraint (default: "
-                  f"{'on' if s.get('default_nhc') else 'off'}):", "",
-                  "| stop interval (m) | eps_h NHC off (m) | eps_h NHC on (m) | NEES_h off "
-                  "| NEES_h on |", "|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            f"Non-holonomic constraint (default: {'on' if s.get('default_nhc') else 'off'}):",
+            "",
+            "| stop interval (m) | eps_h NHC off (m) | eps_h NHC on (m) | NEES_h off | NEES_h on |",
+            "|---|---|---|---|---|",
+        ]
         for iv, row in s["table"].items():
-            lines.append(f"| {iv:g} | {row['smoother_nhc_off']:.3f} | "
-                         f"{row['smoother_nhc_on']:.3f} | {row['nees_nhc_off']:.2f} | "
-                         f"{row['nees_nhc_on']:.2f} |")  # fmt: skip
+            lines.append(
+                f"| {iv:g} | {row['smoother_nhc_off']:.3f} | "
+                f"{row['smoother_nhc_on']:.3f} | {row['nees_nhc_off']:.2f} | "
+                f"{row['nees_nhc_on']:.2f} |"
+            )
     else:
         lines += ["", "| stop interval (m) | NEES_h (expected 2) |", "|---|---|"]
         key = "nees_nhc_on" if s.get("default_nhc") else "nees_nhc_off"
         for iv, row in s["table"].items():
             lines.append(f"| {iv:g} | {row[key]:.2f} |")
     lines.append("")
-    for key in ("ratio_paper10_smoother10", "ratio_paper10_smoother10_nhc_off",
-                "ratio_paper10_smoother10_nhc_on", "smoother50_over_paper10",
-                "smoother50_over_paper10_nhc_off", "smoother50_over_paper10_nhc_on",
-                "smoother10_jittered", "jitter_over_exact", "nees_h_mean",
-                "nees_h_mean_nhc_off", "nees_h_mean_nhc_on", "smoother_samples_per_s_nhc_off",
-                "smoother_samples_per_s_nhc_on"):  # fmt: skip
+    for key in (
+        "ratio_paper10_smoother10",
+        "ratio_paper10_smoother10_nhc_off",
+        "ratio_paper10_smoother10_nhc_on",
+        "smoother50_over_paper10",
+        "smoother50_over_paper10_nhc_off",
+        "smoother50_over_paper10_nhc_on",
+        "smoother10_jittered",
+        "jitter_over_exact",
+        "nees_h_mean",
+        "nees_h_mean_nhc_off",
+        "nees_h_mean_nhc_on",
+        "smoother_samples_per_s_nhc_off",
+        "smoother_samples_per_s_nhc_on",
+    ):
         if key in s and not math.isnan(s[key]):
             lines.append(f"- {key}: {s[key]:.3f}")
     return "\n".join(lines)
@@ -231,13 +296,28 @@ def figure(s: dict, path: str) -> None:
         iv = list(one["table"])
         tag = f" ({res})"
         ls = style.get(res, ":")
-        ax.plot(iv, [one["table"][i]["paper"] for i in iv], "o" + ls, color="C0",
-                label="paper (stop-and-go ZUPT)" + tag)  # fmt: skip
-        ax.plot(iv, [one["table"][i][Strategy.SMOOTHER] for i in iv], "^" + ls, color="C2",
-                label="ESKF + RTS smoother" + tag)  # fmt: skip
+        ax.plot(
+            iv,
+            [one["table"][i]["paper"] for i in iv],
+            "o" + ls,
+            color="C0",
+            label="paper (stop-and-go ZUPT)" + tag,
+        )
+        ax.plot(
+            iv,
+            [one["table"][i][Strategy.SMOOTHER] for i in iv],
+            "^" + ls,
+            color="C2",
+            label="ESKF + RTS smoother" + tag,
+        )
         if res == "fixed" and not math.isnan(one["table"][iv[0]]["smoother_nhc_off"]):
-            ax.plot(iv, [one["table"][i]["smoother_nhc_off"] for i in iv], "s" + ls,
-                    color="C1", label="smoother, NHC off" + tag)  # fmt: skip
+            ax.plot(
+                iv,
+                [one["table"][i]["smoother_nhc_off"] for i in iv],
+                "s" + ls,
+                color="C1",
+                label="smoother, NHC off" + tag,
+            )
     ax.set_yscale("log")
     ax.set_xlabel("stop interval (m)")
     ax.set_ylabel("median eps_h (m)")

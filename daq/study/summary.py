@@ -33,11 +33,14 @@ def write_results_csv(path, results, studies_of) -> None:
             c: RunConfig = r["config"]
             row = c.row()
             row.update(
-                studies="+".join(studies_of[c]), seed=r["seed"], eps_h=f"{r['eps_h']:.6g}",
-                eps_v=f"{r['eps_v']:.6g}", max_h=f"{r['max_h']:.6g}",
+                studies="+".join(studies_of[c]),
+                seed=r["seed"],
+                eps_h=f"{r['eps_h']:.6g}",
+                eps_v=f"{r['eps_v']:.6g}",
+                max_h=f"{r['max_h']:.6g}",
                 segments=r["segments"],
                 duration=f"{r['duration']:.3f}",
-            )  # fmt: skip
+            )
             w.writerow([row[k] for k in CSV_COLUMNS])
 
 
@@ -117,16 +120,22 @@ def conclusions(stats: Stats, intervals=INTERVALS) -> list[tuple[str, bool | Non
         ten = stopgo(10.0, sg, gyro=g)
         rows.append(
             f"{g}: nonstop 1.4 m/s median eps_h {fmt(m(ns))} m; stop-and-go "
-            + ", ".join(f"{d:g} m {fmt(m(stopgo(d, sg, gyro=g)))}" for d in intervals
-                        if ok(stopgo(d, sg, gyro=g)))
+            + ", ".join(
+                f"{d:g} m {fmt(m(stopgo(d, sg, gyro=g)))}"
+                for d in intervals
+                if ok(stopgo(d, sg, gyro=g))
+            )
             + " m"
             + (f" (10 m is {m(ns) / m(ten):.0f}x better)" if ok(ten) else "")
             + (f"; not better at {', '.join(f'{d:g}' for d in worse)} m" if worse else "")
-        )  # fmt: skip
-    out.append((
-        "(1) The stop-and-go strategy makes the survey more accurate than the nonstop one.",
-        verdict, "; ".join(rows),
-    ))  # fmt: skip
+        )
+    out.append(
+        (
+            "(1) The stop-and-go strategy makes the survey more accurate than the nonstop one.",
+            verdict,
+            "; ".join(rows),
+        )
+    )
 
     # (2) faster is better (nonstop)
     rows, verdict = [], True
@@ -139,46 +148,60 @@ def conclusions(stats: Stats, intervals=INTERVALS) -> list[tuple[str, bool | Non
         mono = med[0] > med[1] > med[2]
         verdict = verdict and mono
         rows.append(
-            f"{g}: median eps_h " + " > ".join(f"{fmt(x)} m ({v:g} m/s)" for x, v in
-                                               zip(med, SPEEDS.values(), strict=True))
+            f"{g}: median eps_h "
+            + " > ".join(
+                f"{fmt(x)} m ({v:g} m/s)" for x, v in zip(med, SPEEDS.values(), strict=True)
+            )
             + ("" if mono else " (not monotone)")
-        )  # fmt: skip
-    out.append((
-        "(2) The accuracy increases as the speed of the equipment increases (nonstop).",
-        verdict, "; ".join(rows),
-    ))  # fmt: skip
+        )
+    out.append(
+        (
+            "(2) The accuracy increases as the speed of the equipment increases (nonstop).",
+            verdict,
+            "; ".join(rows),
+        )
+    )
 
     # (3) gyros dominate: vibration/fog ratio of median eps_h, >= 2 everywhere
     pairs = [
         (f"nonstop {v:g} m/s", nonstop(v, gyro="fog"), nonstop(v, gyro="vibration"))
         for v in SPEEDS.values()
     ]
-    pairs += [(f"stop-and-go {d:g} m", stopgo(d, sg, gyro="fog"), stopgo(d, sg, gyro="vibration"))
-              for d in intervals]  # fmt: skip
+    pairs += [
+        (f"stop-and-go {d:g} m", stopgo(d, sg, gyro="fog"), stopgo(d, sg, gyro="vibration"))
+        for d in intervals
+    ]
     pairs = [p for p in pairs if ok(p[1], p[2])]
     ratios = [(name, m(b) / m(a)) for name, a, b in pairs]
     verdict = bool(ratios) and all(r >= 2.0 for _, r in ratios) if ratios else None
-    out.append((
-        "(3) The accuracy is strongly influenced by the performance of the gyros.",
-        verdict,
-        "median eps_h vibration / FOG (criterion: >= 2 everywhere): "
-        + ", ".join(f"{n} {r:.1f}x" for n, r in ratios),
-    ))  # fmt: skip
+    out.append(
+        (
+            "(3) The accuracy is strongly influenced by the performance of the gyros.",
+            verdict,
+            "median eps_h vibration / FOG (criterion: >= 2 everywhere): "
+            + ", ".join(f"{n} {r:.1f}x" for n, r in ratios),
+        )
+    )
 
     # (4) stop-and-go helps even with vibration gyros
     ns, ten = nonstop(1.4, gyro="vibration"), stopgo(10.0, sg, gyro="vibration")
     if ok(ns, ten):
         rest = [d for d in intervals if ok(stopgo(d, sg, gyro="vibration"))]
         worse = [d for d in rest if m(stopgo(d, sg, gyro="vibration")) >= m(ns)]
-        out.append((
-            "(4) The accuracy is improved by the stop-and-go strategy even with "
-            "low-performance gyros.",
-            m(ten) < m(ns),
-            f"vibration gyros: nonstop 1.4 m/s median eps_h {fmt(m(ns))} m, stop-and-go 10 m "
-            f"{fmt(m(ten))} m ({m(ns) / m(ten):.0f}x better); stop-and-go is "
-            + ("better at every interval" if not worse else
-               f"not better at {', '.join(f'{d:g}' for d in worse)} m"),
-        ))  # fmt: skip
+        out.append(
+            (
+                "(4) The accuracy is improved by the stop-and-go strategy even with "
+                "low-performance gyros.",
+                m(ten) < m(ns),
+                f"vibration gyros: nonstop 1.4 m/s median eps_h {fmt(m(ns))} m, stop-and-go 10 m "
+                f"{fmt(m(ten))} m ({m(ns) / m(ten):.0f}x better); stop-and-go is "
+                + (
+                    "better at every interval"
+                    if not worse
+                    else f"not better at {', '.join(f'{d:g}' for d in worse)} m"
+                ),
+            )
+        )
     else:
         out.append(("(4) ...", None, "runs missing"))
 
@@ -202,13 +225,15 @@ def conclusions(stats: Stats, intervals=INTERVALS) -> list[tuple[str, bool | Non
             f"stop-and-go, and bias correction with stop-and-go is the best of the four"
             + ("" if best else " (NOT)")
         )
-    out.append((
-        "(5) The bias correction is quite effective, especially together with stop-and-go.",
-        verdict,
-        "; ".join(rows) + ". Criterion: eps_h median improves >= 2x with stop-and-go and "
-        "improves with nonstop, and stop-and-go with the correction is the most accurate. "
-        "'Especially' read as the best result, not as the larger ratio (see the note).",
-    ))  # fmt: skip
+    out.append(
+        (
+            "(5) The bias correction is quite effective, especially together with stop-and-go.",
+            verdict,
+            "; ".join(rows) + ". Criterion: eps_h median improves >= 2x with stop-and-go and "
+            "improves with nonstop, and stop-and-go with the correction is the most accurate. "
+            "'Especially' read as the best result, not as the larger ratio (see the note).",
+        )
+    )
     return out
 
 
@@ -297,8 +322,11 @@ def assumptions() -> list[str]:
     from ins import imupresets as presets
 
     out = ["### Sensor models (from the presets in `ins/imupresets.py`)", ""]
-    for name, p in (("ja5v", presets.JA5V), ("fog", presets.FOG),
-                    ("vibration_gyro", presets.VIBRATION_GYRO)):  # fmt: skip
+    for name, p in (
+        ("ja5v", presets.JA5V),
+        ("fog", presets.FOG),
+        ("vibration_gyro", presets.VIBRATION_GYRO),
+    ):
         out.append(f"- **{name}()**: {_doc(p.about)}")
     note = _doc(presets).split('About "resolution":')[-1].strip()
     out.append(f"- **About 'resolution'** (module note): {note}")

@@ -105,9 +105,12 @@ class Guard:
             host = headers.get("host", "")
             name = host.rsplit(":", 1)[0] if not host.endswith("]") else host
             if self.loopback and name not in self.hosts:
-                resp = Response(f"insd: this page answers to {', '.join(self.hosts)} only, "
-                                f"not {host!r}\n", status_code=421, media_type="text/plain",
-                                headers=CLOSE)  # fmt: skip
+                resp = Response(
+                    f"insd: this page answers to {', '.join(self.hosts)} only, not {host!r}\n",
+                    status_code=421,
+                    media_type="text/plain",
+                    headers=CLOSE,
+                )
                 return await resp(scope, receive, send)
             return await self.app(scope, receive, send)
         query = parse_qsl(scope.get("query_string", b"").decode("latin-1"))
@@ -115,25 +118,32 @@ class Guard:
         if self._ok(given):
             if scope["method"] == "GET" and not scope["path"].startswith("/api/"):
                 rest = urlencode([(k, v) for k, v in query if k != "token"])
-                resp = Response(status_code=303, headers={
-                    "Location": scope["path"] + (f"?{rest}" if rest else ""),
-                    "Set-Cookie": f"{COOKIE}={self.token}; Path=/; HttpOnly; SameSite=Lax; "
-                                  f"Max-Age={COOKIE_AGE_S}",
-                    "Cache-Control": "no-store",
-                })  # fmt: skip
+                resp = Response(
+                    status_code=303,
+                    headers={
+                        "Location": scope["path"] + (f"?{rest}" if rest else ""),
+                        "Set-Cookie": f"{COOKIE}={self.token}; Path=/; HttpOnly; SameSite=Lax; "
+                        f"Max-Age={COOKIE_AGE_S}",
+                        "Cache-Control": "no-store",
+                    },
+                )
                 return await resp(scope, receive, send)
             return await self.app(scope, receive, send)
         auth = headers.get("authorization", "")
         if auth.lower().startswith("bearer ") and self._ok(auth[7:].strip()):
             return await self.app(scope, receive, send)
-        cookies = dict(c.strip().split("=", 1) for c in headers.get("cookie", "").split(";")
-                       if "=" in c)  # fmt: skip
+        cookies = dict(
+            c.strip().split("=", 1) for c in headers.get("cookie", "").split(";") if "=" in c
+        )
         if self._ok(cookies.get(COOKIE)):
             return await self.app(scope, receive, send)
         if scope["path"].startswith("/api/"):
-            resp = _error(401, "this page needs its token: ?token=TOKEN once, or the header "
-                          "Authorization: Bearer TOKEN (the daemon logs it at start)",
-                          CLOSE)  # fmt: skip
+            resp = _error(
+                401,
+                "this page needs its token: ?token=TOKEN once, or the header "
+                "Authorization: Bearer TOKEN (the daemon logs it at start)",
+                CLOSE,
+            )
         else:
             resp = Response(_NEEDS_TOKEN, status_code=401, media_type="text/html", headers=CLOSE)
         return await resp(scope, receive, send)
@@ -194,14 +204,18 @@ def make_app(setup: WebSetup, follow_stream: bool = True) -> Starlette:
                     if len(raw) > MAX_BODY:
                         return too_big
         except TimeoutError:
-            return _error(408, f"the request's body did not come within {BODY_TIMEOUT_S:g} s",
-                          CLOSE)  # fmt: skip
+            return _error(
+                408, f"the request's body did not come within {BODY_TIMEOUT_S:g} s", CLOSE
+            )
         except ClientDisconnect:
             return Response(status_code=400)  # nobody to read it
         if not raw.strip():
             return {}
-        too_deep = _error(400, f"JSON nested deeper than {MAX_DEPTH} levels: a request is a "
-                          'flat object, e.g. {"kind": "stop"}')  # fmt: skip
+        too_deep = _error(
+            400,
+            f"JSON nested deeper than {MAX_DEPTH} levels: a request is a "
+            'flat object, e.g. {"kind": "stop"}',
+        )
         try:
             req = json.loads(raw)
         except ValueError:
@@ -234,10 +248,14 @@ def make_app(setup: WebSetup, follow_stream: bool = True) -> Starlette:
         return JSONResponse({k: snap[k] for k in ("survey", "points", "stops", "pos")})
 
     async def survey_list(request: Request) -> Response:
-        return JSONResponse({"ok": True, "recording": live.survey or None,
-                             "directory": setup.recordings is not None,
-                             "surveys": surveys.list_surveys(setup.recordings,
-                                                             live.survey)})  # fmt: skip
+        return JSONResponse(
+            {
+                "ok": True,
+                "recording": live.survey or None,
+                "directory": setup.recordings is not None,
+                "surveys": surveys.list_surveys(setup.recordings, live.survey),
+            }
+        )
 
     async def survey_export(request: Request) -> Response:
         sid = request.path_params["sid"]
@@ -257,8 +275,10 @@ def make_app(setup: WebSetup, follow_stream: bool = True) -> Starlette:
                 return _error(422, str(e))
         headers = {"Content-Disposition": f'attachment; filename="{ex.filename}"'}
         if ex.partial:
-            headers["X-Insd-Partial"] = "the survey is still being recorded (or was not " \
-                                        "closed): this is what is recorded so far"  # fmt: skip
+            headers["X-Insd-Partial"] = (
+                "the survey is still being recorded (or was not "
+                "closed): this is what is recorded so far"
+            )
         return Response(ex.data, media_type=ex.media_type, headers=headers)
 
     async def live_events(request: Request) -> Response:
@@ -280,8 +300,9 @@ def make_app(setup: WebSetup, follow_stream: bool = True) -> Starlette:
             finally:
                 live.remove_client(client)
 
-        return StreamingResponse(stream(), media_type="text/event-stream",
-                                 headers={"Cache-Control": "no-cache"})  # fmt: skip
+        return StreamingResponse(
+            stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"}
+        )
 
     routes = [
         Route("/", index),
@@ -298,6 +319,7 @@ def make_app(setup: WebSetup, follow_stream: bool = True) -> Starlette:
     ]
     app = Starlette(routes=routes, lifespan=lifespan)
     app.state.live = live
-    app.add_middleware(Guard, token=setup.token, loopback=setup.web.loopback,
-                       address=setup.web.address)  # fmt: skip
+    app.add_middleware(
+        Guard, token=setup.token, loopback=setup.web.loopback, address=setup.web.address
+    )
     return app

@@ -29,14 +29,16 @@ class WebConfig(BaseModel):
 
     enabled: bool = Field(True, description="serve the live page and its JSON API")
     address: str = Field(
-        "127.0.0.1", description="IP address to listen on: 127.0.0.1 this computer only, "
+        "127.0.0.1",
+        description="IP address to listen on: 127.0.0.1 this computer only, "
         "0.0.0.0 every interface (the trailer's Wi-Fi; a token is then required)",
-    )  # fmt: skip
+    )
     port: int = Field(8080, ge=0, le=65535, description="TCP port (0: any free one, logged)")
     token: str | None = Field(
-        None, description=f"the page's token ({MIN_TOKEN}+ letters, digits, . _ ~ -); "
+        None,
+        description=f"the page's token ({MIN_TOKEN}+ letters, digits, . _ ~ -); "
         "None: generated at each start when bound beyond loopback",
-    )  # fmt: skip
+    )
     update_hz: float = Field(10.0, ge=5.0, le=25.0, description="live updates a second")
     max_clients: int = Field(16, ge=1, le=256, description="pages open at once")
 
@@ -48,8 +50,9 @@ class WebConfig(BaseModel):
         try:
             return str(ipaddress.ip_address(v.strip("[]")))
         except ValueError:
-            raise ValueError(f"{v!r} is not an IP address (127.0.0.1, 0.0.0.0, ::, or one "
-                             "of this computer's)") from None  # fmt: skip
+            raise ValueError(
+                f"{v!r} is not an IP address (127.0.0.1, 0.0.0.0, ::, or one of this computer's)"
+            ) from None
 
     @field_validator("token")
     @classmethod
@@ -57,8 +60,10 @@ class WebConfig(BaseModel):
         if v is None:
             return v
         if len(v) < MIN_TOKEN or not TOKEN_CHARS.fullmatch(v):
-            raise ValueError(f"at least {MIN_TOKEN} characters, only letters, digits and "
-                             ". _ ~ - (it goes into a URL)")  # fmt: skip
+            raise ValueError(
+                f"at least {MIN_TOKEN} characters, only letters, digits and "
+                ". _ ~ - (it goes into a URL)"
+            )
         return v
 
     @property
@@ -106,8 +111,15 @@ class WebSetup:
         return self.web.token
 
     @classmethod
-    def from_config(cls, cfg, stream: str, control: str, token: str | None,
-                    known_points: dict | None = None, version: str = "") -> WebSetup:  # fmt: skip
+    def from_config(
+        cls,
+        cfg,
+        stream: str,
+        control: str,
+        token: str | None,
+        known_points: dict | None = None,
+        version: str = "",
+    ) -> WebSetup:
         """From a ``daq.config.DaemonConfig``, the token in force and the table of its
         known points (``ins.knownpoints.KnownPoint`` by name, placed in the fixed frame)."""
         from ins.strategies import strategy_class
@@ -120,16 +132,20 @@ class WebSetup:
                 points[name] = {"north": n, "west": w, "up": u, "sigma": float(p.sigma)}
         strategy = cfg.navigation.strategy
         return cls(
-            stream=stream, control=control, web=cfg.web.model_copy(update={"token": token}),
+            stream=stream,
+            control=control,
+            web=cfg.web.model_copy(update={"token": token}),
             recordings=str(cfg.recording.root()) if cfg.recording.enabled else None,
             declination=float(origin.declination),
             true_north=bool(origin.geodetic or "declination" in origin.model_fields_set),
-            origin=[origin.latitude, origin.longitude, origin.height] if origin.geodetic
-            else None, known_points=points, strategy=str(strategy.value),
+            origin=[origin.latitude, origin.longitude, origin.height] if origin.geodetic else None,
+            known_points=points,
+            strategy=str(strategy.value),
             takes_known_points=strategy_class(strategy).takes_known_points,
-            source=str(getattr(cfg.source, "kind", "")), rate_hz=float(cfg.source.rate_hz),
+            source=str(getattr(cfg.source, "kind", "")),
+            rate_hz=float(cfg.source.rate_hz),
             version=version,
-        )  # fmt: skip
+        )
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -118,7 +118,8 @@ class LimitedH11Protocol(H11Protocol):
         reg = self.registry
         self._peer = self.client[0] if self.client else ""
         if reg.open > reg.limits.max_connections and not reg.evict_oldest(
-                reg.waiting, "connections"):  # fmt: skip
+            reg.waiting, "connections"
+        ):
             self.drop("refused")
             return
         self._wait()

@@ -46,10 +46,13 @@ def connect_endpoint(endpoints: list[str]) -> str:
         if e.startswith("ipc://"):
             return e
     e = endpoints[0]
-    for wild, local in (("tcp://0.0.0.0:", "tcp://127.0.0.1:"), ("tcp://[::]:", "tcp://[::1]:"),
-                        ("tcp://*:", "tcp://127.0.0.1:")):  # fmt: skip
+    for wild, local in (
+        ("tcp://0.0.0.0:", "tcp://127.0.0.1:"),
+        ("tcp://[::]:", "tcp://[::1]:"),
+        ("tcp://*:", "tcp://127.0.0.1:"),
+    ):
         if e.startswith(wild):
-            return local + e[len(wild):]
+            return local + e[len(wild) :]
     return e
 
 
@@ -64,17 +67,17 @@ def bind_socket(cfg: WebConfig) -> socket.socket:
     except OSError as e:
         sock.close()
         if e.errno == errno.EADDRINUSE:
-            raise WebError(f"web.port: {cfg.address}:{cfg.port} is in use (another insd, or "
-                           "another server: choose another port, or [web] enabled = false)"
-                           ) from None  # fmt: skip
+            raise WebError(
+                f"web.port: {cfg.address}:{cfg.port} is in use (another insd, or "
+                "another server: choose another port, or [web] enabled = false)"
+            ) from None
         if e.errno in (errno.EADDRNOTAVAIL, errno.EAFNOSUPPORT):
-            raise WebError(f"web.address: {cfg.address} is not an address of this computer"
-                           ) from None  # fmt: skip
+            raise WebError(
+                f"web.address: {cfg.address} is not an address of this computer"
+            ) from None
         if e.errno == errno.EACCES:
-            raise WebError(f"web.port: {cfg.port} needs privileges (use 1024 or above)"
-                           ) from None  # fmt: skip
-        raise WebError(f"web: cannot listen on {cfg.address}:{cfg.port}: {e.strerror}"
-                       ) from None  # fmt: skip
+            raise WebError(f"web.port: {cfg.port} needs privileges (use 1024 or above)") from None
+        raise WebError(f"web: cannot listen on {cfg.address}:{cfg.port}: {e.strerror}") from None
     return sock
 
 
@@ -115,9 +118,14 @@ class WebLauncher:
 
     def start(self, stream: str, control: str) -> None:
         """Write the setup and start the process (the socket bound already)."""
-        setup = WebSetup.from_config(self.cfg, stream=stream, control=control,
-                                     token=self.token, known_points=self.known_points,
-                                     version=self.version)  # fmt: skip
+        setup = WebSetup.from_config(
+            self.cfg,
+            stream=stream,
+            control=control,
+            token=self.token,
+            known_points=self.known_points,
+            version=self.version,
+        )
         run_dir = os.environ.get("RUNTIME_DIRECTORY", "").split(":")[0] or None
         fd, path = tempfile.mkstemp(prefix="insd-web-", suffix=".json", dir=run_dir)
         with os.fdopen(fd, "w") as f:  # mkstemp: mode 0600
@@ -125,11 +133,15 @@ class WebLauncher:
         self._setup_path = path
         self._spawn()
         if self.generated:
-            log.info("web page on %s (token generated for this run: set [web] token to keep "
-                     "one)", self.url)  # fmt: skip
+            log.info(
+                "web page on %s (token generated for this run: set [web] token to keep one)",
+                self.url,
+            )
         elif self.token:
-            log.info("web page on %s?token=... (the token of [web] token)",
-                     page_url(self.web.address, self.port))  # fmt: skip
+            log.info(
+                "web page on %s?token=... (the token of [web] token)",
+                page_url(self.web.address, self.port),
+            )
         else:
             log.info("web page on %s", self.url)
 
@@ -141,15 +153,30 @@ class WebLauncher:
         self._restart_at = None
         try:
             self.proc = subprocess.Popen(
-                [sys.executable, "-m", "daq.web.server", "--setup", self._setup_path,
-                 "--fd", str(fd), "--nice", str(NICE)],
-                stdin=subprocess.PIPE, pass_fds=(fd,), start_new_session=True, close_fds=True,
+                [
+                    sys.executable,
+                    "-m",
+                    "daq.web.server",
+                    "--setup",
+                    self._setup_path,
+                    "--fd",
+                    str(fd),
+                    "--nice",
+                    str(NICE),
+                ],
+                stdin=subprocess.PIPE,
+                pass_fds=(fd,),
+                start_new_session=True,
+                close_fds=True,
                 # a real-time daemon's child would inherit its policy: the page is not
                 preexec_fn=realtime.child_preexec(),
-            )  # fmt: skip
+            )
         except OSError as e:  # the survey goes on without its page
-            log.error("cannot start the web page's server: %s; trying again in %.0f s",
-                      e.strerror or e, self._delay)  # fmt: skip
+            log.error(
+                "cannot start the web page's server: %s; trying again in %.0f s",
+                e.strerror or e,
+                self._delay,
+            )
             self._restart_at = self._started_at + self._delay
             self._delay = min(BACKOFF[1], 2 * self._delay)
 
@@ -168,8 +195,9 @@ class WebLauncher:
             return
         if now - self._started_at > 60.0:
             self._delay = BACKOFF[0]
-        log.warning("the web page's server exited (status %s); restarting in %.0f s", code,
-                    self._delay)  # fmt: skip
+        log.warning(
+            "the web page's server exited (status %s); restarting in %.0f s", code, self._delay
+        )
         self._restart_at = now + self._delay
         self._delay = min(BACKOFF[1], 2 * self._delay)
 

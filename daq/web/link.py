@@ -73,8 +73,9 @@ class ControlLink:
         try:
             await sock.send(json.dumps(req).encode())
             if not await sock.poll(int(self.timeout * 1000)):
-                raise DaemonUnreachable(f"the daemon did not answer in {self.timeout:g} s "
-                                        f"({self.endpoint})")  # fmt: skip
+                raise DaemonUnreachable(
+                    f"the daemon did not answer in {self.timeout:g} s ({self.endpoint})"
+                )
             return json.loads(await sock.recv())
         finally:
             sock.close(0)

@@ -146,14 +146,27 @@ class Live:
         if phase != self._phase:
             self._phase, self._phase_t0 = phase, t
         self.pos = {
-            "survey": self.survey, "t": _r(t, 2), "utc": m.get("utc"), "e": _r(e), "n": _r(n),
-            "u": _r(u), "x": _r(m["x"]), "y": _r(m["y"]), "z": _r(m["z"]),
-            "sigma_h": _r(m.get("sigma_h")), "sigma_v": _r(m.get("sigma_v")), "phase": phase,
-            "phase_s": _r(t - self._phase_t0, 1), "segment": seg, "valid": valid,
+            "survey": self.survey,
+            "t": _r(t, 2),
+            "utc": m.get("utc"),
+            "e": _r(e),
+            "n": _r(n),
+            "u": _r(u),
+            "x": _r(m["x"]),
+            "y": _r(m["y"]),
+            "z": _r(m["z"]),
+            "sigma_h": _r(m.get("sigma_h")),
+            "sigma_v": _r(m.get("sigma_v")),
+            "phase": phase,
+            "phase_s": _r(t - self._phase_t0, 1),
+            "segment": seg,
+            "valid": valid,
             "heading": None if m.get("heading") is None else _r(m["heading"], 1) % 360.0,
             "speed": _r(math.hypot(m.get("vx", 0.0), m.get("vy", 0.0)), 2),
-            "lat": m.get("lat"), "lon": m.get("lon"), "h": _r(m.get("h")),
-        }  # fmt: skip
+            "lat": m.get("lat"),
+            "lon": m.get("lon"),
+            "h": _r(m.get("h")),
+        }
         self._pos_dirty = True
         if self._held is not None and seg == self._held[0]:
             e, n, u = self._held[1]  # the stay after a stop: at its corrected end
@@ -164,8 +177,12 @@ class Live:
             q = self.points[-1]
             if p[0] <= q[0]:
                 return
-            if (p[4] == q[4] and p[5] == q[5] and math.hypot(p[1] - q[1], p[2] - q[2]) < KEEP_M
-                    and abs(p[3] - q[3]) < KEEP_UP_M):  # fmt: skip
+            if (
+                p[4] == q[4]
+                and p[5] == q[5]
+                and math.hypot(p[1] - q[1], p[2] - q[2]) < KEEP_M
+                and abs(p[3] - q[3]) < KEEP_UP_M
+            ):
                 return
         self.points.append(p)
         self._ts.append(p[0])
@@ -202,10 +219,14 @@ class Live:
 
     def _on_event(self, m: dict) -> None:
         ev = {
-            "kind": m.get("kind", ""), "t": _r(m.get("t"), 2), "source": m.get("source", ""),
-            "accepted": bool(m.get("accepted", True)), "detail": m.get("detail", ""),
-            "survey": m.get("survey", ""), "at": time.time(),
-        }  # fmt: skip
+            "kind": m.get("kind", ""),
+            "t": _r(m.get("t"), 2),
+            "source": m.get("source", ""),
+            "accepted": bool(m.get("accepted", True)),
+            "detail": m.get("detail", ""),
+            "survey": m.get("survey", ""),
+            "at": time.time(),
+        }
         ev["problem"] = is_problem(ev)
         self.events.append(ev)
         if ev["kind"] == "survey-start" and ev["survey"] != self.survey:
@@ -226,8 +247,14 @@ class Live:
             self.link = "silent"
             self.broadcast("link", {"state": "silent"})
         if self._replace_from is not None or self._new_from < len(self.points):
-            self.broadcast("track", {"survey": self.survey, "from_t": self._replace_from,
-                                     "points": self.points[self._new_from:]})  # fmt: skip
+            self.broadcast(
+                "track",
+                {
+                    "survey": self.survey,
+                    "from_t": self._replace_from,
+                    "points": self.points[self._new_from :],
+                },
+            )
             self._replace_from = None
             self._new_from = len(self.points)
         if self._pos_dirty and self.pos is not None:
@@ -244,16 +271,26 @@ class Live:
         """Everything a page draws, at once."""
         s = self.setup
         return {
-            "survey": self.survey, "points": self.points, "stops": self._stops(),
-            "pos": self.pos, "status": self._status() if self.status else None,
-            "link": self.link, "events": list(self.events),
+            "survey": self.survey,
+            "points": self.points,
+            "stops": self._stops(),
+            "pos": self.pos,
+            "status": self._status() if self.status else None,
+            "link": self.link,
+            "events": list(self.events),
             "setup": {
-                "true_north": s.true_north, "declination": s.declination, "origin": s.origin,
-                "known_points": self._known_points(), "strategy": s.strategy,
-                "takes_known_points": s.takes_known_points, "source": s.source,
-                "rate_hz": s.rate_hz, "version": s.version, "update_hz": s.web.update_hz,
+                "true_north": s.true_north,
+                "declination": s.declination,
+                "origin": s.origin,
+                "known_points": self._known_points(),
+                "strategy": s.strategy,
+                "takes_known_points": s.takes_known_points,
+                "source": s.source,
+                "rate_hz": s.rate_hz,
+                "version": s.version,
+                "update_hz": s.web.update_hz,
             },
-        }  # fmt: skip
+        }
 
     def _known_points(self) -> list[dict]:
         out = []

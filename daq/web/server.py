@@ -49,8 +49,10 @@ class RateLimit(logging.Filter):
                 self._seen.clear()
             self._seen[key] = [now, 1, 0]
             if left_out:
-                record.msg = f"{msg} [and {left_out} more like it in the last " \
-                             f"{self.window_s:.0f} s, not logged]"  # fmt: skip
+                record.msg = (
+                    f"{msg} [and {left_out} more like it in the last "
+                    f"{self.window_s:.0f} s, not logged]"
+                )
             return True
         if seen[1] < self.burst:
             seen[1] += 1
@@ -78,12 +80,20 @@ def uvicorn_config(app, limits=None):
     from daq.web.connections import BACKLOG, MAX_HEADER_BYTES, Limits, protocol_class
 
     return uvicorn.Config(
-        app, log_level="warning", access_log=False, lifespan="on", loop="asyncio",
-        http=protocol_class(limits or Limits.for_open_files()), ws="none",
-        timeout_graceful_shutdown=1, timeout_keep_alive=5, backlog=BACKLOG,
-        h11_max_incomplete_event_size=MAX_HEADER_BYTES, server_header=False,
+        app,
+        log_level="warning",
+        access_log=False,
+        lifespan="on",
+        loop="asyncio",
+        http=protocol_class(limits or Limits.for_open_files()),
+        ws="none",
+        timeout_graceful_shutdown=1,
+        timeout_keep_alive=5,
+        backlog=BACKLOG,
+        h11_max_incomplete_event_size=MAX_HEADER_BYTES,
+        server_header=False,
         proxy_headers=False,
-    )  # fmt: skip
+    )
 
 
 def _server(setup: WebSetup, sock: socket.socket):
@@ -100,6 +110,7 @@ def serve(setup: WebSetup, sock: socket.socket, watch_stdin: bool = False) -> in
     """Serve the page on the listening ``sock`` until told to stop."""
     server, socks = _server(setup, sock)
     if watch_stdin:
+
         def watch():
             try:
                 while sys.stdin.buffer.read(4096):
@@ -119,8 +130,9 @@ def main(argv=None) -> int:
     ap.add_argument("--fd", type=int, required=True, help="the listening socket's descriptor")
     ap.add_argument("--nice", type=int, default=0, help="lower the priority this much")
     a = ap.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s",
-                        stream=sys.stderr)  # fmt: skip
+    logging.basicConfig(
+        level=logging.WARNING, format="%(levelname)s %(message)s", stream=sys.stderr
+    )
     if a.nice:
         try:
             os.nice(a.nice)

@@ -44,10 +44,14 @@ SURVEY_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,127}")
 EXPORT_RATE_HZ = 10.0
 EXPORT_TIMEOUT_S = 900.0
 #: each of FORMATS's media type (IANA's; Arrow's is its file format, not the stream)
-MEDIA = {"geojson": "application/geo+json", "gpx": "application/gpx+xml",
-         "kml": "application/vnd.google-earth.kml+xml", "csv": "text/csv",
-         "parquet": "application/vnd.apache.parquet",
-         "arrow": "application/vnd.apache.arrow.file"}  # fmt: skip
+MEDIA = {
+    "geojson": "application/geo+json",
+    "gpx": "application/gpx+xml",
+    "kml": "application/vnd.google-earth.kml+xml",
+    "csv": "text/csv",
+    "parquet": "application/vnd.apache.parquet",
+    "arrow": "application/vnd.apache.arrow.file",
+}
 
 
 class SurveyNotFound(LookupError):
@@ -126,11 +130,14 @@ def _number(v) -> bool:
 
 #: the fields of meta.json the list shows: how each is checked, and what it must be
 META_FIELDS = {
-    "started_utc": (_number, "a time (Unix s)"), "ended_utc": (_number, "a time (Unix s)"),
+    "started_utc": (_number, "a time (Unix s)"),
+    "ended_utc": (_number, "a time (Unix s)"),
     "rate_hz": (lambda v: _number(v) and v > 0, "a rate in Hz"),
-    "frames": (_count, "a count"), "segments": (_count, "a count"), "marks": (_count, "a count"),
+    "frames": (_count, "a count"),
+    "segments": (_count, "a count"),
+    "marks": (_count, "a count"),
     "complete": (lambda v: isinstance(v, bool), "true or false"),
-}  # fmt: skip
+}
 
 
 def read_meta(d: Path) -> tuple[dict, str | None]:
@@ -182,15 +189,25 @@ def list_surveys(root: str | Path | None, live: str | None = None) -> list[dict]
         m, damaged = read_meta(d)
         rate = float(m.get("rate_hz", DEFAULT_RATE_HZ))
         frames = m.get("frames")
-        out.append({
-            "id": d.name, "started_utc": m.get("started_utc"), "ended_utc": m.get("ended_utc"),
-            "frames": frames, "duration_s": round(frames / rate, 1) if frames else None,
-            "segments": m.get("segments"), "marks": m.get("marks"), "bytes": size,
-            "complete": bool(m.get("complete")), "recording": d.name == live,
-            "damaged": damaged, "refused": refused,
-            "exports": {} if refused else {f: f"/api/surveys/{d.name}/export?format={f}"
-                                           for f in PAGE_FORMATS},
-        })  # fmt: skip
+        out.append(
+            {
+                "id": d.name,
+                "started_utc": m.get("started_utc"),
+                "ended_utc": m.get("ended_utc"),
+                "frames": frames,
+                "duration_s": round(frames / rate, 1) if frames else None,
+                "segments": m.get("segments"),
+                "marks": m.get("marks"),
+                "bytes": size,
+                "complete": bool(m.get("complete")),
+                "recording": d.name == live,
+                "damaged": damaged,
+                "refused": refused,
+                "exports": {}
+                if refused
+                else {f: f"/api/surveys/{d.name}/export?format={f}" for f in PAGE_FORMATS},
+            }
+        )
     return out
 
 
@@ -209,8 +226,9 @@ _cache: dict[tuple, Export] = {}
 _CACHE_ENTRIES = 4
 
 
-async def export(root: str | Path, sid: str, fmt: str, live: str | None = None,
-                 timeout: float = EXPORT_TIMEOUT_S) -> Export:  # fmt: skip
+async def export(
+    root: str | Path, sid: str, fmt: str, live: str | None = None, timeout: float = EXPORT_TIMEOUT_S
+) -> Export:
     """Survey ``sid`` in format ``fmt`` (a child process; see module doc). Raises
     SurveyNotFound, ValueError (an unknown format) or ExportFailed."""
     if fmt not in FORMATS or fmt not in MEDIA:  # all that is needed of it, before a replay
@@ -225,9 +243,15 @@ async def export(root: str | Path, sid: str, fmt: str, live: str | None = None,
     with tempfile.TemporaryDirectory(prefix="insd-export-") as tmp:
         out = Path(tmp) / f"{sid}{SUFFIX[fmt]}"
         proc = await asyncio.create_subprocess_exec(
-            sys.executable, "-m", "daq.web.surveys", str(d), fmt, str(out),
-            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
-        )  # fmt: skip
+            sys.executable,
+            "-m",
+            "daq.web.surveys",
+            str(d),
+            fmt,
+            str(out),
+            stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.PIPE,
+        )
         try:
             stdout, stderr = await asyncio.wait_for(proc.communicate(), timeout)
         except (TimeoutError, asyncio.CancelledError):
@@ -259,9 +283,13 @@ def export_job(directory: str, fmt: str, out: str) -> dict:
         warnings.simplefilter("always", RecordingWarning)
         track = track_from_recording(directory, EXPORT_RATE_HZ)
     write(track, fmt, out)
-    return {"samples": len(track), "stops": len(track.stops),
-            "known_points": len(track.known_points), "seconds": round(time.monotonic() - t0, 2),
-            "warnings": [str(w.message) for w in caught]}  # fmt: skip
+    return {
+        "samples": len(track),
+        "stops": len(track.stops),
+        "known_points": len(track.known_points),
+        "seconds": round(time.monotonic() - t0, 2),
+        "warnings": [str(w.message) for w in caught],
+    }
 
 
 def main(argv: list[str]) -> int:

@@ -16,8 +16,11 @@ from hal.gnss.fix import GnssFix
 __all__ = ["GnssConfig", "GnssFix", "open_gnss"]
 
 
-def open_gnss(cfg: GnssConfig, ignore: Callable[[str], bool] | None = None,
-              backoff: tuple[float, float] = (0.5, 8.0)):  # fmt: skip
+def open_gnss(
+    cfg: GnssConfig,
+    ignore: Callable[[str], bool] | None = None,
+    backoff: tuple[float, float] = (0.5, 8.0),
+):
     """The running source of ``cfg`` (a :class:`hal.gnss.gpsd.GnssThread`), or None for
     ``source = "none"``. ``ignore(device)``: True for insd's own NMEA device;
     ``backoff``: the first and longest wait before reconnecting, s."""

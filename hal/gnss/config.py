@@ -40,27 +40,42 @@ class GnssConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     source: Literal["none", "gpsd", "nmea"] = Field(
-        "none", description="none, gpsd (its JSON socket) or nmea (a receiver on a serial "
-        "port, read by insd)")  # fmt: skip
+        "none",
+        description="none, gpsd (its JSON socket) or nmea (a receiver on a serial "
+        "port, read by insd)",
+    )
     gpsd: str = Field(DEFAULT_GPSD, description="gpsd's address, HOST:PORT")
     device: str | None = Field(
-        None, description="source gpsd: the receiver whose reports are used (gpsd's TPV "
-        "'device', e.g. /dev/ttyACM0); none: any receiver gpsd has except insd's own NMEA")
+        None,
+        description="source gpsd: the receiver whose reports are used (gpsd's TPV "
+        "'device', e.g. /dev/ttyACM0); none: any receiver gpsd has except insd's own NMEA",
+    )
     port: str | None = Field(None, description="source nmea: the receiver's serial port")
     baud: int = Field(9600, ge=1200, le=4_000_000, description="source nmea: line rate")
     lever_arm: tuple[float, float, float] = Field(
-        (0.0, 0.0, 0.0), description="the antenna's phase centre from the IMU in the body "
-        "frame, m (x forward, y left, z up)")  # fmt: skip
-    sigma_floor: float = Field(0.01, gt=0, le=100.0,
-                               description="m: the least 1-sigma a fix is taken at")
+        (0.0, 0.0, 0.0),
+        description="the antenna's phase centre from the IMU in the body "
+        "frame, m (x forward, y left, z up)",
+    )
+    sigma_floor: float = Field(
+        0.01, gt=0, le=100.0, description="m: the least 1-sigma a fix is taken at"
+    )
     latency_budget: float = Field(
-        1.0, gt=0, le=60.0, description="s: a fix older than this when it arrives (its UTC "
-        "against the host's) is dropped and counted; as far ahead means the clocks disagree")
+        1.0,
+        gt=0,
+        le=60.0,
+        description="s: a fix older than this when it arrives (its UTC "
+        "against the host's) is dropped and counted; as far ahead means the clocks disagree",
+    )
     gate_chi2: float = Field(
-        16.27, gt=0, description="the filter's innovation gate on a position update, "
-        "chi-square with 3 degrees of freedom (16.27: p = 0.001)")  # fmt: skip
-    lost_after: float = Field(3.0, gt=0, le=600.0,
-                              description="s of board time without a fix used: GNSS lost")
+        16.27,
+        gt=0,
+        description="the filter's innovation gate on a position update, "
+        "chi-square with 3 degrees of freedom (16.27: p = 0.001)",
+    )
+    lost_after: float = Field(
+        3.0, gt=0, le=600.0, description="s of board time without a fix used: GNSS lost"
+    )
 
     @field_validator("gpsd")
     @classmethod
@@ -105,8 +120,11 @@ def same_tcp(a: tuple[str, int], b: tuple[str, int]) -> bool:
     if pa != pb:
         return False
     ha, hb = ha.lower().strip("[]"), hb.lower().strip("[]")
-    return ha == hb or (ha in _LOOPBACK or ha.startswith("127.")) and (
-        hb in _LOOPBACK or hb.startswith("127."))  # fmt: skip
+    return (
+        ha == hb
+        or (ha in _LOOPBACK or ha.startswith("127."))
+        and (hb in _LOOPBACK or hb.startswith("127."))
+    )
 
 
 def device_endpoint(device: str) -> tuple[str, int] | None:
@@ -133,7 +151,12 @@ class OwnDevices:
         hit = self._cache.get(device)
         if hit is None:
             ep = device_endpoint(device)
-            hit = (ep is not None and self.endpoint is not None and same_tcp(ep, self.endpoint)
-                   or ep is None and same_path(device, self.pty))  # fmt: skip
+            hit = (
+                ep is not None
+                and self.endpoint is not None
+                and same_tcp(ep, self.endpoint)
+                or ep is None
+                and same_path(device, self.pty)
+            )
             self._cache[device] = hit
         return hit

@@ -24,8 +24,18 @@ from dataclasses import asdict, dataclass, fields, replace
 NAN = math.nan
 
 #: gpsd's TPV ``status`` (3.22), which the NMEA reader uses too
-STATUS = {0: "unknown", 1: "gps", 2: "dgps", 3: "rtk-fixed", 4: "rtk-float",
-          5: "dead-reckoning", 6: "gnss+dr", 7: "time", 8: "simulated", 9: "p(y)"}  # fmt: skip
+STATUS = {
+    0: "unknown",
+    1: "gps",
+    2: "dgps",
+    3: "rtk-fixed",
+    4: "rtk-float",
+    5: "dead-reckoning",
+    6: "gnss+dr",
+    7: "time",
+    8: "simulated",
+    9: "p(y)",
+}
 #: statuses that are no measured position: dead reckoning (a receiver's own, or insd's
 #: sentences read back: GGA quality 6 is gpsd's status 5), a timing receiver's surveyed
 #: position, a receiver's simulator mode
@@ -82,17 +92,22 @@ class GnssFix:
             sh, how = floor, "floor"
         if not math.isfinite(sv) and math.isfinite(self.h):
             sv = 2.0 * sh
-        return replace(self, sigma_h=max(sh, floor),
-                       sigma_v=max(sv, floor) if math.isfinite(sv) else NAN,
-                       sigma_from=how)  # fmt: skip
+        return replace(
+            self,
+            sigma_h=max(sh, floor),
+            sigma_v=max(sv, floor) if math.isfinite(sv) else NAN,
+            sigma_from=how,
+        )
 
     def with_(self, **kw) -> GnssFix:
         return replace(self, **kw)
 
     # -- the recording's JSON: NaN as null -------------------------------------------
     def to_json(self) -> dict:
-        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                for k, v in asdict(self).items()}  # fmt: skip
+        return {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in asdict(self).items()
+        }
 
     @classmethod
     def from_json(cls, d: dict) -> GnssFix:

@@ -67,8 +67,9 @@ def tpv_fix(tpv: dict, gst: dict | None = None, satellites: int = -1) -> GnssFix
     mode, status = tpv.get("mode"), tpv.get("status")
     utc = parse_time(tpv.get("time"))
     lat, lon = _num(tpv, "lat"), _num(tpv, "lon")
-    if not (is_real(mode, status) and math.isfinite(utc) and math.isfinite(lat)
-            and math.isfinite(lon)):  # fmt: skip
+    if not (
+        is_real(mode, status) and math.isfinite(utc) and math.isfinite(lat) and math.isfinite(lon)
+    ):
         return None
     h = NAN
     if mode == 3:
@@ -90,16 +91,26 @@ def tpv_fix(tpv: dict, gst: dict | None = None, satellites: int = -1) -> GnssFix
             sh, sv, sigma_from = math.hypot(slat, slon), _num(gst, "alt"), "gst"
     if not math.isfinite(sh):
         epx, epy = _num(tpv, "epx"), _num(tpv, "epy")
-        sh = math.hypot(epx, epy) if math.isfinite(epx) and math.isfinite(epy) else \
-            _num(tpv, "eph")  # fmt: skip
+        sh = math.hypot(epx, epy) if math.isfinite(epx) and math.isfinite(epy) else _num(tpv, "eph")
         sv = _num(tpv, "epv")
         sigma_from = "eph" if math.isfinite(sh) else ""
     return GnssFix(
-        utc=utc, lat=lat, lon=lon, h=h, sigma_h=sh, sigma_v=sv if mode == 3 else NAN,
-        vn=vn, ve=ve, vd=vd, sigma_vel=_num(tpv, "eps"), mode=int(mode),
-        status=int(status) if isinstance(status, int) else 1, satellites=satellites,
-        device=str(tpv.get("device", "")), sigma_from=sigma_from,
-    )  # fmt: skip
+        utc=utc,
+        lat=lat,
+        lon=lon,
+        h=h,
+        sigma_h=sh,
+        sigma_v=sv if mode == 3 else NAN,
+        vn=vn,
+        ve=ve,
+        vd=vd,
+        sigma_vel=_num(tpv, "eps"),
+        mode=int(mode),
+        status=int(status) if isinstance(status, int) else 1,
+        satellites=satellites,
+        device=str(tpv.get("device", "")),
+        sigma_from=sigma_from,
+    )
 
 
 class GpsdReports:
@@ -112,8 +123,12 @@ class GpsdReports:
     ``stats``; ``last`` is the latest TPV's quality (mode, status, satellites, device,
     at), fix or not, for the status."""
 
-    def __init__(self, device: str | None = None, ignore: Callable[[str], bool] | None = None,
-                 gst_wait: float = GST_WAIT):  # fmt: skip
+    def __init__(
+        self,
+        device: str | None = None,
+        ignore: Callable[[str], bool] | None = None,
+        gst_wait: float = GST_WAIT,
+    ):
         self.device = device
         self.ignore = ignore or (lambda d: False)
         self.gst_wait = gst_wait
@@ -126,8 +141,16 @@ class GpsdReports:
         self.devices: list[str] = []  # gpsd's devices (DEVICES), as last reported
         self.own_seen: set[str] = set()  # insd's own devices that gpsd reads
         self.last: dict = {}
-        self.stats = {"reports": 0, "tpv": 0, "fixes": 0, "no_fix": 0, "dead_reckoning": 0,
-                      "own": 0, "other_device": 0, "bad": 0}  # fmt: skip
+        self.stats = {
+            "reports": 0,
+            "tpv": 0,
+            "fixes": 0,
+            "no_fix": 0,
+            "dead_reckoning": 0,
+            "own": 0,
+            "other_device": 0,
+            "bad": 0,
+        }
 
     def _wanted(self, dev: str) -> bool:
         if self.ignore(dev):
@@ -145,8 +168,9 @@ class GpsdReports:
         dev = str(r.get("device", ""))
         out: list[GnssFix] = []
         if cls == "DEVICES":
-            self.devices = [str(d.get("path", "")) for d in r.get("devices", [])
-                            if isinstance(d, dict)]  # fmt: skip
+            self.devices = [
+                str(d.get("path", "")) for d in r.get("devices", []) if isinstance(d, dict)
+            ]
             for d in self.devices:
                 if self.ignore(d):
                     self.own_seen.add(d)
@@ -154,8 +178,13 @@ class GpsdReports:
             self.stats["tpv"] += 1
             if not self._wanted(dev):
                 return out
-            self.last = {"mode": r.get("mode", 0), "status": r.get("status"),
-                         "satellites": self._sats.get(dev, -1), "device": dev, "at": now}
+            self.last = {
+                "mode": r.get("mode", 0),
+                "status": r.get("status"),
+                "satellites": self._sats.get(dev, -1),
+                "device": dev,
+                "at": now,
+            }
             if r.get("mode") not in (2, 3):
                 self.stats["no_fix"] += 1
                 return out
@@ -190,8 +219,11 @@ class GpsdReports:
             n = r.get("uSat")
             if not isinstance(n, int):
                 sats = r.get("satellites")
-                n = sum(1 for s in sats if isinstance(s, dict) and s.get("used")) \
-                    if isinstance(sats, list) else None  # fmt: skip
+                n = (
+                    sum(1 for s in sats if isinstance(s, dict) and s.get("used"))
+                    if isinstance(sats, list)
+                    else None
+                )
             if isinstance(n, int):
                 self._sats[dev] = n
         return out
@@ -291,9 +323,14 @@ class GpsdClient(GnssThread):
 
     name = "gpsd"
 
-    def __init__(self, host: str, port: int, device: str | None = None,
-                 ignore: Callable[[str], bool] | None = None,
-                 backoff: tuple[float, float] = (0.5, 8.0)):  # fmt: skip
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        device: str | None = None,
+        ignore: Callable[[str], bool] | None = None,
+        backoff: tuple[float, float] = (0.5, 8.0),
+    ):
         super().__init__(backoff)
         self.host, self.port, self.device = host, int(port), device
         self.reports = GpsdReports(device, ignore)

@@ -67,8 +67,16 @@ class NmeaEpochs:
         self._date: date | None = None
         self._last_t = None  # the time of day of the last fix given (midnight)
         self.last: dict = {}
-        self.stats = {"sentences": 0, "checksum": 0, "bad": 0, "other": 0, "fixes": 0,
-                      "no_fix": 0, "dead_reckoning": 0, "undated": 0}  # fmt: skip
+        self.stats = {
+            "sentences": 0,
+            "checksum": 0,
+            "bad": 0,
+            "other": 0,
+            "fixes": 0,
+            "no_fix": 0,
+            "dead_reckoning": 0,
+            "undated": 0,
+        }
 
     def feed(self, line: str, now: float) -> list[GnssFix]:
         line = line.strip()
@@ -141,8 +149,10 @@ class NmeaEpochs:
         elif self._date is None and self.host_utc is not None:
             # no date yet (GGA alone): the host's, the one that puts the fix nearest now
             now = datetime.fromtimestamp(self.host_utc(), UTC)
-            best = min((now.date() + timedelta(days=k) for k in (-1, 0, 1)),
-                       key=lambda dd: abs((datetime.combine(dd, tod) - now).total_seconds()))
+            best = min(
+                (now.date() + timedelta(days=k) for k in (-1, 0, 1)),
+                key=lambda dd: abs((datetime.combine(dd, tod) - now).total_seconds()),
+            )
             self._date = best
         if self._date is None:
             return NAN
@@ -158,8 +168,9 @@ class NmeaEpochs:
             return None
         if tod.tzinfo is None:
             tod = tod.replace(tzinfo=UTC)
-        faa = (getattr(rmc, "mode_indicator", "") if rmc is not None else "") or \
-            (getattr(vtg, "faa_mode", "") if vtg is not None else "")  # fmt: skip
+        faa = (getattr(rmc, "mode_indicator", "") if rmc is not None else "") or (
+            getattr(vtg, "faa_mode", "") if vtg is not None else ""
+        )
         status, mode = 1, 2
         sats, hdop, h = -1, NAN, NAN
         if gga is not None:
@@ -185,8 +196,7 @@ class NmeaEpochs:
             self.stats["no_fix"] += 1
             return None
         lat, lon = _f(src.latitude), _f(src.longitude)
-        if not (math.isfinite(lat) and math.isfinite(lon)) or (
-                not src.lat and not src.lon):  # fmt: skip
+        if not (math.isfinite(lat) and math.isfinite(lon)) or (not src.lat and not src.lon):
             return self._none("no_fix", 1, sats)
         utc = self._utc(ep, tod)
         if not math.isfinite(utc):
@@ -211,17 +221,38 @@ class NmeaEpochs:
             vn, ve = speed * math.cos(c), speed * math.sin(c)
             if not math.isfinite(course) and speed > 0:
                 vn = ve = NAN  # a speed without a direction
-        self.last = {"mode": mode, "status": status, "satellites": sats,
-                     "device": self.device, "at": time.monotonic()}  # fmt: skip
-        return GnssFix(utc=utc, lat=lat, lon=lon, h=h if mode == 3 else NAN, sigma_h=sh,
-                       sigma_v=sv if mode == 3 else NAN, vn=vn, ve=ve, mode=mode,
-                       status=status, satellites=sats, device=self.device,
-                       sigma_from=how)  # fmt: skip
+        self.last = {
+            "mode": mode,
+            "status": status,
+            "satellites": sats,
+            "device": self.device,
+            "at": time.monotonic(),
+        }
+        return GnssFix(
+            utc=utc,
+            lat=lat,
+            lon=lon,
+            h=h if mode == 3 else NAN,
+            sigma_h=sh,
+            sigma_v=sv if mode == 3 else NAN,
+            vn=vn,
+            ve=ve,
+            mode=mode,
+            status=status,
+            satellites=sats,
+            device=self.device,
+            sigma_from=how,
+        )
 
     def _none(self, why: str, mode: int, sats: int, status=None) -> None:
         self.stats[why] += 1
-        self.last = {"mode": mode if why != "no_fix" else 1, "status": status,
-                     "satellites": sats, "device": self.device, "at": time.monotonic()}
+        self.last = {
+            "mode": mode if why != "no_fix" else 1,
+            "status": status,
+            "satellites": sats,
+            "device": self.device,
+            "at": time.monotonic(),
+        }
         return None
 
 

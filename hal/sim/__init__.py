@@ -146,9 +146,18 @@ class SimChunks:
     the latest iteration.
     """
 
-    def __init__(self, route: Route, profile: Profile, earth: Earth, accel: SensorModel,
-                 gyro: SensorModel, vibration: Vibration | None, seed: int | None,
-                 rate: float, chunk: int = CHUNK) -> None:  # fmt: skip
+    def __init__(
+        self,
+        route: Route,
+        profile: Profile,
+        earth: Earth,
+        accel: SensorModel,
+        gyro: SensorModel,
+        vibration: Vibration | None,
+        seed: int | None,
+        rate: float,
+        chunk: int = CHUNK,
+    ) -> None:
         if isinstance(chunk, bool) or not isinstance(chunk, int | np.integer) or chunk < 1:
             raise ValueError(f"chunk: a number of samples >= 1, not {chunk!r}")
         self.route, self.profile, self.earth = route, profile, earth
@@ -190,10 +199,17 @@ class SimChunks:
                 vib = np.column_stack([vib_f, vib_w])
             f, sat_a = acc(truth.f_b, vib_f)
             w, sat_g = gyr(truth.w_ib_b, vib_w)
-            self.saturated = {"accel": self.saturated["accel"] + sat_a,
-                              "gyro": self.saturated["gyro"] + sat_g}  # fmt: skip
-            yield SimChunk(start=i, samples=np.column_stack([t, f, w]), truth=truth,
-                           vibration=vib, saturated={"accel": sat_a, "gyro": sat_g})  # fmt: skip
+            self.saturated = {
+                "accel": self.saturated["accel"] + sat_a,
+                "gyro": self.saturated["gyro"] + sat_g,
+            }
+            yield SimChunk(
+                start=i,
+                samples=np.column_stack([t, f, w]),
+                truth=truth,
+                vibration=vib,
+                saturated={"accel": sat_a, "gyro": sat_g},
+            )
 
     def run(self) -> SimRun:
         """The whole survey: the chunks written into arrays of its length."""
@@ -202,8 +218,9 @@ class SimChunks:
         for c in self:
             j = slice(c.start, c.start + len(c))
             if truth is None:
-                truth = {k: np.empty((self.n, *v.shape[1:]), v.dtype)
-                         for k, v in vars(c.truth).items()}  # fmt: skip
+                truth = {
+                    k: np.empty((self.n, *v.shape[1:]), v.dtype) for k, v in vars(c.truth).items()
+                }
             for k, v in vars(c.truth).items():
                 truth[k][j] = v
             samples[j], vib[j] = c.samples, c.vibration
@@ -273,9 +290,15 @@ def simulate_chunks(
         vibration = False  # a foot's stance is its own (the gait's rock and sway)
     elif motion == "cart":
         prof = Profile(
-            rt.length, speed=speed, interval=interval, stay=stay, align=align,
-            final_stay=final_stay, a_peak=a_peak, uniform=uniform,
-        )  # fmt: skip
+            rt.length,
+            speed=speed,
+            interval=interval,
+            stay=stay,
+            align=align,
+            final_stay=final_stay,
+            a_peak=a_peak,
+            uniform=uniform,
+        )
     else:
         raise ValueError(f"motion: 'cart' or 'foot', not {motion!r}")
     if vibration is True:
@@ -310,10 +333,23 @@ def simulate(
     """Simulate one survey of ``route`` at once: ``simulate_chunks`` (the keywords
     are its) put together, the same bits."""
     return simulate_chunks(
-        route, motion=motion, speed=speed, interval=interval, stay=stay, gyro=gyro, accel=accel,
-        seed=seed, rate=rate, earth=earth, align=align, final_stay=final_stay,
-        vibration=vibration, a_peak=a_peak, uniform=uniform, residuals=residuals,
-    ).run()  # fmt: skip
+        route,
+        motion=motion,
+        speed=speed,
+        interval=interval,
+        stay=stay,
+        gyro=gyro,
+        accel=accel,
+        seed=seed,
+        rate=rate,
+        earth=earth,
+        align=align,
+        final_stay=final_stay,
+        vibration=vibration,
+        a_peak=a_peak,
+        uniform=uniform,
+        residuals=residuals,
+    ).run()
 
 
 def _keywords(scenario: Scenario, overrides: dict) -> dict:
@@ -327,7 +363,8 @@ def simulate_scenario(scenario: Scenario, earth: Earth | None = None, **override
     return simulate(earth=earth, **_keywords(scenario, overrides))
 
 
-def simulate_scenario_chunks(scenario: Scenario, earth: Earth | None = None,
-                             chunk: int = CHUNK, **overrides) -> SimChunks:  # fmt: skip
+def simulate_scenario_chunks(
+    scenario: Scenario, earth: Earth | None = None, chunk: int = CHUNK, **overrides
+) -> SimChunks:
     """``simulate_chunks`` of a ``Scenario`` (``overrides`` take its richer values)."""
     return simulate_chunks(earth=earth, chunk=chunk, **_keywords(scenario, overrides))

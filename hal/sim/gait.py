@@ -74,8 +74,9 @@ class FootProfile:
     the end. The face ``hal.sim`` takes of a profile: ``duration``, ``marks``,
     ``truth(route, earth, t)``."""
 
-    def __init__(self, length: float, gait: Gait | None = None, align: float = 10.0,
-                 final_stay: float = 10.0) -> None:  # fmt: skip
+    def __init__(
+        self, length: float, gait: Gait | None = None, align: float = 10.0, final_stay: float = 10.0
+    ) -> None:
         self.gait = g = gait or Gait()
         self.length = float(length)
         self.steps = int(math.floor(self.length / g.stride + 1e-9))
@@ -107,8 +108,7 @@ class FootProfile:
         since = t - self.t0[np.maximum(k, 0)]
         swinging = (k >= 0) & (since < g.swing)
         tau = np.where(swinging, since / g.swing, 0.0)
-        u = np.where((k >= 0) & ~swinging & (k < self.steps - 1),
-                     (since - g.swing) / g.stance, 0.0)  # fmt: skip
+        u = np.where((k >= 0) & ~swinging & (k < self.steps - 1), (since - g.swing) / g.stance, 0.0)
         return k, swinging, np.clip(tau, 0.0, 1.0), np.clip(u, 0.0, 1.0)
 
     def truth(self, route: Route, earth: Earth, t) -> Truth:
@@ -170,9 +170,21 @@ class FootProfile:
         w_ib_b = w_eb_b + np.einsum("nji,j->ni", C, omega)
         f_f = a + 2.0 * np.cross(omega, v) - earth.gravity(r)
         f_b = np.einsum("nji,nj->ni", C, f_f)
-        return Truth(t=t, s=s, speed=np.linalg.norm(v, axis=1), r=r, v=v, a=a,
-                     q=quat_from_euler(roll, theta, psi), euler=np.column_stack([roll, theta, psi]),
-                     C=C, w_eb_b=w_eb_b, w_ib_b=w_ib_b, f_b=f_b, moving=swinging)  # fmt: skip
+        return Truth(
+            t=t,
+            s=s,
+            speed=np.linalg.norm(v, axis=1),
+            r=r,
+            v=v,
+            a=a,
+            q=quat_from_euler(roll, theta, psi),
+            euler=np.column_stack([roll, theta, psi]),
+            C=C,
+            w_eb_b=w_eb_b,
+            w_ib_b=w_ib_b,
+            f_b=f_b,
+            moving=swinging,
+        )
 
     def _sway(self, t, u, stance):
         """The stance's sway: position, velocity, acceleration (n, 3), an envelope
@@ -191,5 +203,8 @@ class FootProfile:
         e1 = 4 * c * su**3 * cu
         e2 = 4 * c**2 * (3 * su**2 * cu**2 - su**4)
         m = stance.astype(float)[:, None]
-        return (m * e[:, None] * x, m * (e1[:, None] * x + e[:, None] * x1),
-                m * (e2[:, None] * x + 2 * e1[:, None] * x1 + e[:, None] * x2))
+        return (
+            m * e[:, None] * x,
+            m * (e1[:, None] * x + e[:, None] * x1),
+            m * (e2[:, None] * x + 2 * e1[:, None] * x1 + e[:, None] * x2),
+        )

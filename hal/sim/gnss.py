@@ -108,13 +108,27 @@ class SimFixes:
     def fixes(self, device: str = "sim") -> list[GnssFix]:
         """The epochs with a fix, as records (``t`` set)."""
         _, status = QUALITIES[self.quality]
-        return [GnssFix(utc=float(self.utc[k]), lat=float(self.lat[k]), lon=float(self.lon[k]),
-                        h=float(self.h[k]), sigma_h=self.sigma_h, sigma_v=self.sigma_v,
-                        vn=float(self.v_ned[k, 0]), ve=float(self.v_ned[k, 1]),
-                        vd=float(self.v_ned[k, 2]), sigma_vel=GRADES[self.quality].vel,
-                        mode=3, status=status, satellites=self.satellites, device=device,
-                        sigma_from="gst", t=float(self.t[k]))
-                for k in np.flatnonzero(self.ok)]  # fmt: skip
+        return [
+            GnssFix(
+                utc=float(self.utc[k]),
+                lat=float(self.lat[k]),
+                lon=float(self.lon[k]),
+                h=float(self.h[k]),
+                sigma_h=self.sigma_h,
+                sigma_v=self.sigma_v,
+                vn=float(self.v_ned[k, 0]),
+                ve=float(self.v_ned[k, 1]),
+                vd=float(self.v_ned[k, 2]),
+                sigma_vel=GRADES[self.quality].vel,
+                mode=3,
+                status=status,
+                satellites=self.satellites,
+                device=device,
+                sigma_from="gst",
+                t=float(self.t[k]),
+            )
+            for k in np.flatnonzero(self.ok)
+        ]
 
 
 def _truth(route, profile, earth, t):
@@ -126,11 +140,20 @@ def _truth(route, profile, earth, t):
     return compute_truth(route, profile, earth, t)
 
 
-def simulate_fixes(route, profile, earth, origin: tuple[float, float, float],
-                   declination: float = 0.0, quality: str = "rtk-fixed", rate_hz: float = 1.0,
-                   seed: int | None = 1, utc0: float = DEFAULT_UTC0,
-                   lever_arm: Sequence[float] = (0.0, 0.0, 0.0), duration: float | None = None,
-                   outages: Sequence[tuple[float, float]] = ()) -> SimFixes:  # fmt: skip
+def simulate_fixes(
+    route,
+    profile,
+    earth,
+    origin: tuple[float, float, float],
+    declination: float = 0.0,
+    quality: str = "rtk-fixed",
+    rate_hz: float = 1.0,
+    seed: int | None = 1,
+    utc0: float = DEFAULT_UTC0,
+    lever_arm: Sequence[float] = (0.0, 0.0, 0.0),
+    duration: float | None = None,
+    outages: Sequence[tuple[float, float]] = (),
+) -> SimFixes:
     """The receiver's epochs over a simulated survey (``route``, ``profile``, ``earth``
     of ``hal.sim.SimChunks``), ``origin`` (lat deg, lon deg, h m) the start point on the
     Earth, ``declination`` (deg east) of the fixed frame's magnetic north; the receiver
@@ -171,8 +194,7 @@ def simulate_fixes(route, profile, earth, origin: tuple[float, float, float],
     sd, cd = math.sin(d), math.cos(d)
 
     def enu(p):
-        return np.column_stack([p[:, 0] * sd - p[:, 1] * cd, p[:, 0] * cd + p[:, 1] * sd,
-                                p[:, 2]])  # fmt: skip
+        return np.column_stack([p[:, 0] * sd - p[:, 1] * cd, p[:, 0] * cd + p[:, 1] * sd, p[:, 2]])
 
     e = enu(meas)
     lat, lon, h = pymap3d.enu2geodetic(e[:, 0], e[:, 1], e[:, 2], *origin, deg=True)
@@ -183,8 +205,22 @@ def simulate_fixes(route, profile, earth, origin: tuple[float, float, float],
         ok &= ~((tr.s >= a) & (tr.s < a + length))
     # the vertical: twice a horizontal axis's 1-sigma (sigma_h / sqrt 2)
     sigma_v = math.sqrt(2.0) * g.sigma_h
-    return SimFixes(quality, t, utc, ok, np.asarray(lat), np.asarray(lon), np.asarray(h),
-                    v_ned, g.sigma_h, sigma_v, ant, tr.s, g.satellites, g.hdop)  # fmt: skip
+    return SimFixes(
+        quality,
+        t,
+        utc,
+        ok,
+        np.asarray(lat),
+        np.asarray(lon),
+        np.asarray(h),
+        v_ned,
+        g.sigma_h,
+        sigma_v,
+        ant,
+        tr.s,
+        g.satellites,
+        g.hdop,
+    )
 
 
 # ---------------------------------------------------------------------------- NMEA
@@ -217,10 +253,12 @@ def epoch_sentences(sim: SimFixes, k: int, talker: str = "GN") -> list[str]:
     gga_q, _ = QUALITIES[sim.quality]
     faa = _FAA[sim.quality]
     if not sim.ok[k]:  # four sentences too, so a log paced by sentences keeps time
-        return [_sentence(f"{talker}GGA,{hms},,,,,0,00,,,M,,M,,"),
-                _sentence(f"{talker}RMC,{hms},V,,,,,,,{date},,,N"),
-                _sentence(f"{talker}GSA,A,1,,,,,,,,,,,,,,,"),
-                _sentence(f"{talker}VTG,,T,,M,,N,,K,N")]  # fmt: skip
+        return [
+            _sentence(f"{talker}GGA,{hms},,,,,0,00,,,M,,M,,"),
+            _sentence(f"{talker}RMC,{hms},V,,,,,,,{date},,,N"),
+            _sentence(f"{talker}GSA,A,1,,,,,,,,,,,,,,,"),
+            _sentence(f"{talker}VTG,,T,,M,,N,,K,N"),
+        ]
     lat, ns = _angle(float(sim.lat[k]), 2, "NS")
     lon, ew = _angle(float(sim.lon[k]), 3, "EW")
     vn, ve = float(sim.v_ned[k, 0]), float(sim.v_ned[k, 1])
@@ -229,15 +267,21 @@ def epoch_sentences(sim: SimFixes, k: int, talker: str = "GN") -> list[str]:
     axis = sim.sigma_h / math.sqrt(2.0)
     dgps = ",1.0,0000" if gga_q in (2, 4, 5) else ",,"
     return [
-        _sentence(f"{talker}GGA,{hms},{lat},{ns},{lon},{ew},{gga_q},{sim.satellites:02d},"
-                  f"{sim.hdop:.1f},{float(sim.h[k]):.4f},M,0.0,M{dgps}"),
-        _sentence(f"{talker}RMC,{hms},A,{lat},{ns},{lon},{ew},{speed * KNOTS_PER_MPS:.3f},"
-                  f"{course:.2f},{date},,,{faa}"),
-        _sentence(f"{talker}GST,{hms},,{axis:.4f},{axis:.4f},0.0,{axis:.4f},{axis:.4f},"
-                  f"{sim.sigma_v:.4f}"),
-        _sentence(f"{talker}VTG,{course:.2f},T,,M,{speed * KNOTS_PER_MPS:.3f},N,"
-                  f"{speed * 3.6:.3f},K,{faa}"),
-    ]  # fmt: skip
+        _sentence(
+            f"{talker}GGA,{hms},{lat},{ns},{lon},{ew},{gga_q},{sim.satellites:02d},"
+            f"{sim.hdop:.1f},{float(sim.h[k]):.4f},M,0.0,M{dgps}"
+        ),
+        _sentence(
+            f"{talker}RMC,{hms},A,{lat},{ns},{lon},{ew},{speed * KNOTS_PER_MPS:.3f},"
+            f"{course:.2f},{date},,,{faa}"
+        ),
+        _sentence(
+            f"{talker}GST,{hms},,{axis:.4f},{axis:.4f},0.0,{axis:.4f},{axis:.4f},{sim.sigma_v:.4f}"
+        ),
+        _sentence(
+            f"{talker}VTG,{course:.2f},T,,M,{speed * KNOTS_PER_MPS:.3f},N,{speed * 3.6:.3f},K,{faa}"
+        ),
+    ]
 
 
 def nmea_epochs(sim: SimFixes, talker: str = "GN") -> Iterator[tuple[float, list[str]]]:
@@ -265,13 +309,16 @@ def write_fixes_csv(path, sim: SimFixes) -> int:
     truth (x_true, y_true, z_true); returns the fixes written."""
     rows = sim.fixes()
     with open(path, "w") as f:
-        f.write("t,utc,lat,lon,h,sigma_h,sigma_v,vn,ve,vd,quality,satellites,"
-                "x_true,y_true,z_true\n")  # fmt: skip
+        f.write(
+            "t,utc,lat,lon,h,sigma_h,sigma_v,vn,ve,vd,quality,satellites,x_true,y_true,z_true\n"
+        )
         for k, fx in zip(np.flatnonzero(sim.ok), rows, strict=True):
             x, y, z = (float(c) for c in sim.antenna[k])
-            f.write(f"{fx.t!r},{fx.utc!r},{fx.lat!r},{fx.lon!r},{fx.h!r},{fx.sigma_h!r},"
-                    f"{fx.sigma_v!r},{fx.vn!r},{fx.ve!r},{fx.vd!r},{sim.quality},"
-                    f"{fx.satellites},{x!r},{y!r},{z!r}\n")  # fmt: skip
+            f.write(
+                f"{fx.t!r},{fx.utc!r},{fx.lat!r},{fx.lon!r},{fx.h!r},{fx.sigma_h!r},"
+                f"{fx.sigma_v!r},{fx.vn!r},{fx.ve!r},{fx.vd!r},{sim.quality},"
+                f"{fx.satellites},{x!r},{y!r},{z!r}\n"
+            )
     return len(rows)
 
 
@@ -281,8 +328,14 @@ class NmeaPty:
     pty behind ``link`` (``hal.pty.PtyPair``). Epochs already past at the start are
     skipped. ``start()``, ``stop()``; ``written`` epochs so far."""
 
-    def __init__(self, sim: SimFixes, link: str | None = None, latency: float = 0.05,
-                 talker: str = "GN", clock=time.time):  # fmt: skip
+    def __init__(
+        self,
+        sim: SimFixes,
+        link: str | None = None,
+        latency: float = 0.05,
+        talker: str = "GN",
+        clock=time.time,
+    ):
         from hal.pty import PtyPair
 
         self.sim, self.latency, self.talker, self.clock = sim, float(latency), talker, clock

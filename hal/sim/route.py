@@ -413,8 +413,13 @@ class Route:
                     ),
                 )
             )
-        return cls(wps, bend_radius=bend, vertical_curve=vcurve, name=name,
-                   gnss_outages=_outages(data.get("gnss", {}), source))  # fmt: skip
+        return cls(
+            wps,
+            bend_radius=bend,
+            vertical_curve=vcurve,
+            name=name,
+            gnss_outages=_outages(data.get("gnss", {}), source),
+        )
 
 
 def _outages(gnss, source: str) -> list[tuple[float, float]]:

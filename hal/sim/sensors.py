@@ -49,9 +49,16 @@ from .signal import AR1, LowPass
 # Term keys for the per-term random streams (stable: changing them changes runs).
 _STREAM = {"noise": 1, "bias_gm": 2, "bias_rw": 3, "residuals": 4, "turn_on": 5}
 TERMS = (
-    "bias", "bias_rw", "bias_gm", "noise", "scale_factor", "misalignment",
-    "bandwidth", "resolution", "range",
-)  # fmt: skip
+    "bias",
+    "bias_rw",
+    "bias_gm",
+    "noise",
+    "scale_factor",
+    "misalignment",
+    "bandwidth",
+    "resolution",
+    "range",
+)
 
 
 def _vec3(v) -> np.ndarray:
@@ -101,8 +108,7 @@ class SensorModel:
         tau = np.asarray(self.bias_gm_tau, dtype=float)
         if tau.ndim:
             tau = _vec3(tau)
-            object.__setattr__(self, "bias_gm_tau", float(tau[0]) if np.all(tau == tau[0])
-                               else tau)  # fmt: skip
+            object.__setattr__(self, "bias_gm_tau", float(tau[0]) if np.all(tau == tau[0]) else tau)
         if not np.all(tau > 0):
             raise ValueError(f"sensor {self.name}: bias_gm_tau must be > 0")
 
@@ -125,17 +131,20 @@ class SensorModel:
         )
 
     @classmethod
-    def from_spec(cls, spec: SensorSpec, seed=0, stream: int = 0,
-                  name: str = "custom") -> SensorModel:  # fmt: skip
+    def from_spec(
+        cls, spec: SensorSpec, seed=0, stream: int = 0, name: str = "custom"
+    ) -> SensorModel:
         """One instrument of the class ``spec`` describes, keyed by ``seed`` and
         ``stream``: its constant bias drawn normal with the turn-on 1-sigma, its
         scale-factor and misalignment residuals uniform within their bounds; the
         noise, wander, range, resolution and bandwidth as described."""
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream,
-                                                           _STREAM["turn_on"])))  # fmt: skip
+        rng = np.random.default_rng(
+            np.random.SeedSequence(seed, spawn_key=(stream, _STREAM["turn_on"]))
+        )
         bias = rng.standard_normal(3) * np.asarray(spec.turn_on_bias)
-        base = cls._unit(spec, name, bias, max(spec.scale_factor),
-                         np.full((3, 3), max(spec.misalignment)))  # fmt: skip
+        base = cls._unit(
+            spec, name, bias, max(spec.scale_factor), np.full((3, 3), max(spec.misalignment))
+        )
         return replace(base.drawn(seed, stream), name=name)
 
     @classmethod
@@ -143,21 +152,26 @@ class SensorModel:
         """The instrument of a preset (``ins.imupresets``): its description's noise,
         wander, range, resolution and bandwidth, and the unit's own constant bias,
         scale-factor and misalignment residuals."""
-        return cls._unit(preset.spec, preset.name, preset.bias, preset.scale_factor,
-                         preset.misalignment)  # fmt: skip
+        return cls._unit(
+            preset.spec, preset.name, preset.bias, preset.scale_factor, preset.misalignment
+        )
 
     @classmethod
-    def _unit(cls, spec: SensorSpec, name: str, bias, scale_factor,
-              misalignment) -> SensorModel:  # fmt: skip
+    def _unit(cls, spec: SensorSpec, name: str, bias, scale_factor, misalignment) -> SensorModel:
         """A unit of the class ``spec`` with these constant errors."""
         return cls(
-            name=name, bias=bias, bias_rw=spec.rate_random_walk,
-            bias_gm_sigma=spec.bias_instability, bias_gm_tau=spec.tau(),
-            noise_density=spec.noise_density, scale_factor=scale_factor,
-            misalignment=misalignment, bandwidth=spec.bandwidth,
+            name=name,
+            bias=bias,
+            bias_rw=spec.rate_random_walk,
+            bias_gm_sigma=spec.bias_instability,
+            bias_gm_tau=spec.tau(),
+            noise_density=spec.noise_density,
+            scale_factor=scale_factor,
+            misalignment=misalignment,
+            bandwidth=spec.bandwidth,
             resolution=None if spec.resolution is None else min(spec.resolution),
             range=None if spec.range is None else min(spec.range),
-        )  # fmt: skip
+        )
 
     def without(self, *terms: str) -> SensorModel:
         """A copy with the named error terms (see ``TERMS``) switched off."""
@@ -226,8 +240,9 @@ class SensorStream:
     concatenated are the whole signal's output bit for bit, for any piece lengths.
     ``saturated`` (3,) counts the clipped samples of all pieces so far."""
 
-    def __init__(self, model: SensorModel, rate: float, seed: int | None = 0,
-                 stream: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self, model: SensorModel, rate: float, seed: int | None = 0, stream: int = 0
+    ) -> None:
         self.model = m = model
         self.dt = dt = 1.0 / rate
 
@@ -273,8 +288,9 @@ class SensorStream:
         self.first = True  # the next sample is the survey's first
         self.saturated = np.zeros(3, dtype=np.int64)
 
-    def __call__(self, x: np.ndarray, vibration: np.ndarray | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    def __call__(
+        self, x: np.ndarray, vibration: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Output (n,3) for the next n samples of the ideal signal ``x`` (n,3), plus
         the platform's ``vibration`` (n,3) or None, and this piece's saturated
         samples per axis (3,)."""
@@ -388,8 +404,7 @@ class VibrationStream:
     filter's history before the first sample is drawn too: the road is stationary
     from the start."""
 
-    def __init__(self, vib: Vibration, rate: float, seed: int | None = 0,
-                 stream: int = 2) -> None:  # fmt: skip
+    def __init__(self, vib: Vibration, rate: float, seed: int | None = 0, stream: int = 2) -> None:
         self.vib = vib
         taps = 1 << max(4, math.ceil(math.log2(VIBRATION_FIR_S * rate)))
         f = np.fft.rfftfreq(taps, 1.0 / rate)
@@ -407,8 +422,9 @@ class VibrationStream:
 
     def _next_block(self) -> np.ndarray:
         """The next size - taps + 1 samples of the band (unit variance, six channels)."""
-        x = np.concatenate([self._history, self._rng.standard_normal((self._size - self._taps
-                                                                      + 1, 6))])  # fmt: skip
+        x = np.concatenate(
+            [self._history, self._rng.standard_normal((self._size - self._taps + 1, 6))]
+        )
         self._history = x[len(x) - self._taps + 1 :].copy()
         y = np.fft.irfft(np.fft.rfft(x, axis=0) * self._H, self._size, axis=0)
         return y[self._taps - 1 :]
@@ -481,9 +497,12 @@ def perfect(name: str = "perfect") -> SensorModel:
 
 ACCEL_PRESETS = {"ja5v": ja5v, "mems": mems_accel, "tactical": tactical_accel, "perfect": perfect}
 GYRO_PRESETS = {
-    "fog": fog, "vibration": vibration_gyro, "mems": mems_gyro, "tactical": tactical_gyro,
+    "fog": fog,
+    "vibration": vibration_gyro,
+    "mems": mems_gyro,
+    "tactical": tactical_gyro,
     "perfect": perfect,
-}  # fmt: skip
+}
 
 
 PRESETS = {"accel": ACCEL_PRESETS, "gyro": GYRO_PRESETS}
@@ -512,19 +531,20 @@ def sensor_model(model, kind: str, seed=0) -> SensorModel:
     if is_spec_file(model):
         spec = load_spec(model)
         stream = 0 if kind == "accel" else 1  # hal.sim's ACCEL_STREAM, GYRO_STREAM
-        return SensorModel.from_spec(getattr(spec, kind), seed, stream,
-                                     name=f"{Path(model).stem}")  # fmt: skip
+        return SensorModel.from_spec(getattr(spec, kind), seed, stream, name=f"{Path(model).stem}")
     presets = PRESETS[kind]
     try:
         return presets[str(model)]()
     except KeyError:
-        raise ValueError(f"unknown {_WHAT[kind]} preset {model!r} (have: "
-                         f"{sorted(presets)})") from None  # fmt: skip
+        raise ValueError(
+            f"unknown {_WHAT[kind]} preset {model!r} (have: {sorted(presets)})"
+        ) from None
 
 
 def imu_spec(accel, gyro, name: str | None = None) -> ImuSpec:
     """The description of two triads, each a SensorModel, a preset name or an IMU
     file (what the navigator is told when it navigates a simulated survey)."""
+
     def one(m, kind):
         if is_spec_file(m):
             return getattr(load_spec(m), kind)

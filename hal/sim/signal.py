@@ -18,9 +18,14 @@ except ImportError:  # not built and no Cython: the same code runs uncompiled
     from ins import cyshim as cython
 
 
-def _lowpass_into(x: cython.double[:, :], a: cython.double, c: cython.double,
-                  y: cython.double[:, :], last: cython.double[:, :],
-                  start: cython.int) -> cython.int:  # fmt: skip
+def _lowpass_into(
+    x: cython.double[:, :],
+    a: cython.double,
+    c: cython.double,
+    y: cython.double[:, :],
+    last: cython.double[:, :],
+    start: cython.int,
+) -> cython.int:
     """y from x; ``last`` (2, m) holds x_{-1}, y_{-1} and is set to the last sample's;
     ``start`` 1: the first sample starts the filter (y_0 = x_0), 0: it continues."""
     n: cython.Py_ssize_t = x.shape[0]
@@ -63,8 +68,13 @@ def lowpass(x: np.ndarray, a: float, c: float) -> np.ndarray:
     return LowPass(a, c, x.shape[1])(x)
 
 
-def _ar1_into(w: cython.double[:, :], phi: cython.double, b: cython.double[:, :],
-              last: cython.double[:], start: cython.int) -> cython.int:  # fmt: skip
+def _ar1_into(
+    w: cython.double[:, :],
+    phi: cython.double,
+    b: cython.double[:, :],
+    last: cython.double[:],
+    start: cython.int,
+) -> cython.int:
     """b from w; ``last`` (m,) holds b_{-1} and is set to the last sample's;
     ``start`` 1: b_0 = w_0, 0: b_0 = phi b_{-1} + w_0."""
     acc: cython.double

@@ -77,9 +77,7 @@ def compute_truth(route: Route, profile: Profile, earth: Earth, t: np.ndarray) -
     roll = np.zeros_like(t)
     euler = np.column_stack([roll, g.pitch, g.heading])
     C = dcm_from_euler(roll, g.pitch, g.heading)
-    w_eb_b = np.column_stack(
-        [psi_dot * np.sin(g.pitch), -theta_dot, psi_dot * np.cos(g.pitch)]
-    )
+    w_eb_b = np.column_stack([psi_dot * np.sin(g.pitch), -theta_dot, psi_dot * np.cos(g.pitch)])
     omega = earth.omega
     w_ib_b = w_eb_b + np.einsum("nji,j->ni", C, omega)
     f_f = a + 2.0 * np.cross(omega, v) - earth.gravity(g.r)

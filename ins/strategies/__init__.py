@@ -26,9 +26,16 @@ def strategy_class(name) -> type[Strategy]:
     try:
         return STRATEGIES[StrategyName(name)]
     except ValueError:
-        raise ValueError(f"strategy {name!r} is not one of "
-                         f"{', '.join(s.value for s in StrategyName)}") from None
+        raise ValueError(
+            f"strategy {name!r} is not one of {', '.join(s.value for s in StrategyName)}"
+        ) from None
 
 
-__all__ = ["STRATEGIES", "FilterSmoother", "FreeInertial", "PaperZupt", "Strategy",
-           "strategy_class"]
+__all__ = [
+    "STRATEGIES",
+    "FilterSmoother",
+    "FreeInertial",
+    "PaperZupt",
+    "Strategy",
+    "strategy_class",
+]

@@ -88,11 +88,29 @@ class Rows:
     - ``after``: how many samples of the batch come after these.
     """
 
-    __slots__ = ("_flags", "_ok", "_ok8", "_out", "_sig", "_t", "_valid", "batch", "clean",
-                 "i", "j")  # fmt: skip
+    __slots__ = (
+        "_flags",
+        "_ok",
+        "_ok8",
+        "_out",
+        "_sig",
+        "_t",
+        "_valid",
+        "batch",
+        "clean",
+        "i",
+        "j",
+    )
 
-    def __init__(self, out: np.ndarray, flags: np.ndarray, ok: np.ndarray, t: np.ndarray,
-                 sig: np.ndarray, valid: np.ndarray) -> None:  # fmt: skip
+    def __init__(
+        self,
+        out: np.ndarray,
+        flags: np.ndarray,
+        ok: np.ndarray,
+        t: np.ndarray,
+        sig: np.ndarray,
+        valid: np.ndarray,
+    ) -> None:
         self._out, self._flags, self._ok, self._t = out, flags, ok, t
         self._ok8 = ok.view(np.uint8)
         self._sig, self._valid = sig, valid
@@ -198,21 +216,26 @@ class Strategy:
     def known_point(self, r, sigma) -> None:
         """The platform stands on a point of coordinates ``r`` (m, fixed frame), 1-sigma
         ``sigma`` (m): a position update, for a strategy that ``takes_known_points``."""
-        raise ValueError(f"known points are position updates of strategy "
-                         f"'{StrategyName.SMOOTHER}' (strategy is '{self.name}')")  # fmt: skip
+        raise ValueError(
+            f"known points are position updates of strategy "
+            f"'{StrategyName.SMOOTHER}' (strategy is '{self.name}')"
+        )
 
     def same_as(self, stop: int) -> None:
         """A loop closure: the platform stands where it stood at stop ``stop``: a
         position update, for a strategy that ``takes_known_points``."""
-        raise ValueError(f"loop closures are position updates of strategy "
-                         f"'{StrategyName.SMOOTHER}' (strategy is '{self.name}')")  # fmt: skip
+        raise ValueError(
+            f"loop closures are position updates of strategy "
+            f"'{StrategyName.SMOOTHER}' (strategy is '{self.name}')"
+        )
 
     def gnss_fix(self, t, r, sigma, v=None, *, sigma_vel=None, lever_arm, gate) -> str:
         """A GNSS fix of the antenna (``ins.navigator.Navigator.gnss_fix``): this
         strategy takes none. Said once (a note in ``problems``); returns "ignored"."""
         self.nav.problems.append(
             f"GNSS fixes are not used by strategy '{self.name}' (its positions are the "
-            f"inertial ones); strategy '{StrategyName.SMOOTHER}' takes them")  # fmt: skip
+            f"inertial ones); strategy '{StrategyName.SMOOTHER}' takes them"
+        )
         return "ignored"
 
     # ---------------------------------------------------------------- the end

@@ -76,8 +76,12 @@ class PaperZupt(Strategy):
         if not self._rate:
             nav = self.nav
             span = float(rest[-1, ST] - rest[0, ST]) if rest.shape[0] > 1 else 0.0
-            self._rate = nav.rate_hz or ((rest.shape[0] - 1) / span if span > 0 else 0.0) \
-                or nav.sample_rate() or DEFAULT_RATE_HZ
+            self._rate = (
+                nav.rate_hz
+                or ((rest.shape[0] - 1) / span if span > 0 else 0.0)
+                or nav.sample_rate()
+                or DEFAULT_RATE_HZ
+            )
             self._align_s = span
             if nav.config.detector_turns:
                 # the threshold of the description and the standstill measured
@@ -129,7 +133,8 @@ class PaperZupt(Strategy):
                 nav.problems.append(
                     f"stop at t={self._t_stop:.3f} s: {seconds:.2f} s still before the go at "
                     f"t={t_go:.3f} s, under bias_window_min ({cfg.bias_window_min:g} s): the "
-                    "previous biases kept")  # fmt: skip
+                    "previous biases kept"
+                )
             else:
                 nav.bias = rest_biases(window, nav.state[Q], nav.earth, nav.state[R])
         self.begin(rest, t_go)
@@ -141,9 +146,19 @@ class PaperZupt(Strategy):
         seg = self._seg_out.view()
         if seg.shape[0]:
             pos, vel, v_n = correct_segment(seg[:, O_T], seg[:, O_R], seg[:, O_V])
-            self.segments.append(Segment(nav.segment, nav.t_go, float(seg[-1, O_T]),
-                                         seg[:, O_T].copy(), pos, vel, v_n, nav.bias.copy(),
-                                         nav.valid))  # fmt: skip
+            self.segments.append(
+                Segment(
+                    nav.segment,
+                    nav.t_go,
+                    float(seg[-1, O_T]),
+                    seg[:, O_T].copy(),
+                    pos,
+                    vel,
+                    v_n,
+                    nav.bias.copy(),
+                    nav.valid,
+                )
+            )
             nav.state[R] = pos[-1]
         nav.state[V] = 0.0
         self._seg_out.clear()
@@ -204,8 +219,9 @@ class PaperZupt(Strategy):
         held = rows.copy()
         held[still.view(np.bool_), SW] = rest_rate
         out = np.empty((held.shape[0], OUT_COLS))
-        strapdown.integrate(st, nav.params, nav.bias, held, out,
-                            np.zeros(held.shape[0], np.uint8), math.inf)  # fmt: skip
+        strapdown.integrate(
+            st, nav.params, nav.bias, held, out, np.zeros(held.shape[0], np.uint8), math.inf
+        )
         nav.state[Q] = st[Q]
         return out[:, O_Q]
 
@@ -250,4 +266,3 @@ class PaperZupt(Strategy):
 
     def go_behind(self, t: float) -> None:
         self.nav.late_go(t)
-

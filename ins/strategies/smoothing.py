@@ -104,8 +104,7 @@ class Epochs:
 
     def _grow(self, cap: int) -> None:
         """Room for ``cap`` epochs (``ins.buffers.enlarged``: in place where it can)."""
-        for name, width in (("tr", eskf.TRC), ("pf", eskf.NP), ("dx", NX), ("t", 0),
-                            ("upd", 0)):  # fmt: skip
+        for name, width in (("tr", eskf.TRC), ("pf", eskf.NP), ("dx", NX), ("t", 0), ("upd", 0)):
             a = self.__dict__.pop(name, None)
             if a is None:
                 a = np.empty((cap, width) if width else cap)
@@ -197,8 +196,7 @@ class FilterSmoother(Strategy):
         m = measurements
         self._zupt = m.Zupt(cfg.zupt_sigma, cfg.zupt_lever)
         self._nhc = m.Nhc(cfg.nhc_sigma) if cfg.nhc else None
-        return [self._zupt, m.Zaru(), self._known] + ([self._nhc] if cfg.nhc else []) + [
-            self._gnss]  # fmt: skip
+        return [self._zupt, m.Zaru(), self._known] + ([self._nhc] if cfg.nhc else []) + [self._gnss]
 
     def consistency(self) -> dict | None:
         """The zero-velocity updates' NIS over the survey so far: per row (about 1
@@ -206,11 +204,14 @@ class FilterSmoother(Strategy):
         the dynamic error's variance now in units of the IMU description's."""
         nis, rows, bad = self._nis
         nhc = self._nhc
-        return {"nis_per_row": nis / rows if rows else None, "rows": rows,
-                "stays_beyond": bad, "stays": self._stays,
-                "dynamic_scale": float(self._cfgv[eskf.C_DYN]) or 1.0,
-                "nhc_nis_per_row": nhc.nis / nhc.nrows if nhc is not None and nhc.nrows
-                else None}  # fmt: skip
+        return {
+            "nis_per_row": nis / rows if rows else None,
+            "rows": rows,
+            "stays_beyond": bad,
+            "stays": self._stays,
+            "dynamic_scale": float(self._cfgv[eskf.C_DYN]) or 1.0,
+            "nhc_nis_per_row": nhc.nis / nhc.nrows if nhc is not None and nhc.nrows else None,
+        }
 
     @property
     def known_points_used(self) -> int:
@@ -250,13 +251,15 @@ class FilterSmoother(Strategy):
         if chi2 <= gate:
             return None
         sig = f"{s[0]:g}" if np.all(s == s[0]) else "/".join(f"{v:g}" for v in s)
-        return (f"known point refused: {math.hypot(d[0], d[1]):.3f} m horizontally and "
-                f"{-d[2]:+.3f} m vertically from the estimate (its 1-sigma "
-                f"{math.sqrt(max(pr[0, 0] + pr[1, 1], 0.0)):.3f} m horizontally, "
-                f"{math.sqrt(max(pr[2, 2], 0.0)):.3f} m vertically; the point's {sig} m): "
-                f"chi-square {chi2:.4g} over 3 degrees, beyond the gate {gate:g} "
-                f"(known_point_gate; 16.27 is 99.9 %): a blunder (a wrong name, a typo?), "
-                "not applied")  # fmt: skip
+        return (
+            f"known point refused: {math.hypot(d[0], d[1]):.3f} m horizontally and "
+            f"{-d[2]:+.3f} m vertically from the estimate (its 1-sigma "
+            f"{math.sqrt(max(pr[0, 0] + pr[1, 1], 0.0)):.3f} m horizontally, "
+            f"{math.sqrt(max(pr[2, 2], 0.0)):.3f} m vertically; the point's {sig} m): "
+            f"chi-square {chi2:.4g} over 3 degrees, beyond the gate {gate:g} "
+            f"(known_point_gate; 16.27 is 99.9 %): a blunder (a wrong name, a typo?), "
+            "not applied"
+        )
 
     def same_as(self, stop: int) -> None:
         """A loop closure as a position update: stop ``stop``'s coordinates as smoothed
@@ -268,9 +271,11 @@ class FilterSmoother(Strategy):
         got = self._stop_at.get(int(stop))
         if got is None:
             made = sorted(self._stop_at)
-            raise ValueError(f"same as stop {stop}: no such stop yet (stops "
-                             f"{made[0]}..{made[-1]})" if made else
-                             f"same as stop {stop}: no stop yet")  # fmt: skip
+            raise ValueError(
+                f"same as stop {stop}: no such stop yet (stops {made[0]}..{made[-1]})"
+                if made
+                else f"same as stop {stop}: no stop yet"
+            )
         self._known.set(*got)
 
     def _remember(self, segments: list) -> None:
@@ -341,10 +346,12 @@ class FilterSmoother(Strategy):
             inn[var > 0] = z[:npos]
             var = var + inn * inn
             if not self._astray:
-                self._note(f"GNSS fix at t={t:.3f} s: {GATE_RUN} fixes in a row beyond the "
-                           f"gate (NIS {nis_p:.1f} > {gate:g}): the filter had gone astray; "
-                           "the fixes taken with their innovations as their spread until "
-                           "one passes the gate")  # fmt: skip
+                self._note(
+                    f"GNSS fix at t={t:.3f} s: {GATE_RUN} fixes in a row beyond the "
+                    f"gate (NIS {nis_p:.1f} > {gate:g}): the filter had gone astray; "
+                    "the fixes taken with their innovations as their spread until "
+                    "one passes the gate"
+                )
             self._astray = True
         else:
             self._astray = False
@@ -395,7 +402,8 @@ class FilterSmoother(Strategy):
                     f"alignment in motion needs RTK-grade fixes (sigma_h <= "
                     f"{MOTION_ALIGN_SIGMA:g} m; these {sh:.3f} m): without a standstill "
                     "the gyros' turn-on biases outgrow poorer fixes; the survey waits for "
-                    "a standstill or a go")  # fmt: skip
+                    "a standstill or a go"
+                )
             self._align_sh = sh
             return "used"
         if self._align_fix is not None:
@@ -404,8 +412,7 @@ class FilterSmoother(Strategy):
             ok = np.isfinite(d) & (v0 > 0)
             if float(np.sum(d[ok] ** 2 / (v0[ok] * (1 + 1 / n)))) > gate:
                 return "gated"
-            self._align_fix = (s + np.where(np.isfinite(r), r, 0.0), n + 1,
-                               np.fmin(v0, var))  # fmt: skip
+            self._align_fix = (s + np.where(np.isfinite(r), r, 0.0), n + 1, np.fmin(v0, var))
         else:
             self._align_fix = (np.where(np.isfinite(r), r, 0.0), 1, var)
         self._place_start(arm)
@@ -434,11 +441,15 @@ class FilterSmoother(Strategy):
         speed = np.array([math.hypot(x[1][0], x[1][1]) for x in moving])
         one = math.sqrt(2.0) * sv / speed  # each course's 1-sigma, rad
         dev = np.abs(np.remainder(course - course[0] + math.pi, 2 * math.pi) - math.pi)
-        k = int(np.argmax(dev > 3.0 * one[0] + TRACK_FLOOR)) if np.any(
-            dev > 3.0 * one[0] + TRACK_FLOOR) else len(moving)  # the straight stretch
+        k = (
+            int(np.argmax(dev > 3.0 * one[0] + TRACK_FLOOR))
+            if np.any(dev > 3.0 * one[0] + TRACK_FLOOR)
+            else len(moving)
+        )  # the straight stretch
         u = np.array([[x[1][0], x[1][1]] for x in moving[:k]]).sum(axis=0)
-        sigma = math.hypot(math.sqrt(2.0) * sv / (float(speed[:k].mean()) * math.sqrt(k)),
-                           TRACK_FLOOR)  # fmt: skip
+        sigma = math.hypot(
+            math.sqrt(2.0) * sv / (float(speed[:k].mean()) * math.sqrt(k)), TRACK_FLOOR
+        )
         if sigma > TRACK_SIGMA_MAX:
             return None
         self._align_track = (t, v, sv)
@@ -491,13 +502,27 @@ class FilterSmoother(Strategy):
             self._stat = np.zeros(max(n, 2 * self._stat.shape[0]), np.uint8)
             self._eid = np.zeros(self._stat.shape[0])
         self._left = rows.after  # the batch's samples after these
-        self._filter(rows.samples, rows.out, rows.flags, rows.sig, self._stat[:n],
-                     self._eid[:n], rows.valid, cuts=True)  # fmt: skip
+        self._filter(
+            rows.samples,
+            rows.out,
+            rows.flags,
+            rows.sig,
+            self._stat[:n],
+            self._eid[:n],
+            rows.valid,
+            cuts=True,
+        )
 
     def rerun(self, samples: np.ndarray) -> None:
         n = samples.shape[0]
-        self._filter(samples, np.empty((n, strapdown.OUT_COLS)), np.zeros(n, np.uint8),
-                     np.empty((n, 2)), np.zeros(n, np.uint8), np.zeros(n))  # fmt: skip
+        self._filter(
+            samples,
+            np.empty((n, strapdown.OUT_COLS)),
+            np.zeros(n, np.uint8),
+            np.empty((n, 2)),
+            np.zeros(n, np.uint8),
+            np.zeros(n),
+        )
 
     def _filter(self, samples, out, flags, sig, stat, eid, valid=None, cuts=False) -> None:
         nav = self.nav
@@ -511,12 +536,31 @@ class FilterSmoother(Strategy):
             ep.reserve((n - k) // m + 2)
             e0 = ep.n
             used, ne, nflag = eskf.run(
-                nav.state, nav.params, nav.bias, self._kx, self.P, self._acc, self._nv,
-                self._cfgv, self._det, samples[k:], phase_ok,
-                out[k:], flags[k:], sig[k:], stat[k:], eid[k:], nav.config.max_gap,
-                ep.tr[e0:], ep.pf[e0:], ep.dx[e0:], ep.t[e0:], ep.upd[e0:],
-                self.measurements, self._ws,
-            )  # fmt: skip
+                nav.state,
+                nav.params,
+                nav.bias,
+                self._kx,
+                self.P,
+                self._acc,
+                self._nv,
+                self._cfgv,
+                self._det,
+                samples[k:],
+                phase_ok,
+                out[k:],
+                flags[k:],
+                sig[k:],
+                stat[k:],
+                eid[k:],
+                nav.config.max_gap,
+                ep.tr[e0:],
+                ep.pf[e0:],
+                ep.dx[e0:],
+                ep.t[e0:],
+                ep.upd[e0:],
+                self.measurements,
+                self._ws,
+            )
             ep.n += ne
             if ne and np.any(ep.upd[e0 : e0 + ne] > 1.5):
                 self._known_in_window = True
@@ -541,8 +585,12 @@ class FilterSmoother(Strategy):
                 # and published, the samples from here on the next segment
                 cfgv[eskf.C_BREAK_GNSS] = 0.0
                 self._cut_armed = False
-                self._smooth(nav.segment, nav.t_go, float(ep.t[ep.n - 1]),
-                             background=n - k + self._left >= BACKGROUND_MIN)
+                self._smooth(
+                    nav.segment,
+                    nav.t_go,
+                    float(ep.t[ep.n - 1]),
+                    background=n - k + self._left >= BACKGROUND_MIN,
+                )
                 nav.cut(k)
 
     # ------------------------------------------------------------------ phases
@@ -560,8 +608,9 @@ class FilterSmoother(Strategy):
         if self._known.drop():
             # given too late in the stay for an epoch at rest: it must not land on the
             # next stop, which is another point
-            self.nav.problems.append(f"known point dropped: no epoch at rest after it (go "
-                                     f"at t={t_go:.3f} s)")  # fmt: skip
+            self.nav.problems.append(
+                f"known point dropped: no epoch at rest after it (go at t={t_go:.3f} s)"
+            )
         self._acc[eskf.A_SETTLE] = -1.0
 
     def stop(self, t_stop: float) -> None:
@@ -603,9 +652,9 @@ class FilterSmoother(Strategy):
         scale = rest_scale(rest, cfg, rate)
         gamma = threshold(cfg, rate, scale)
         turn = turn_ratio(cfg, gamma) * (1.0 if scale is None else float(np.mean(scale[3:])))
-        self._cfgv[[eskf.C_M, eskf.C_GAMMA, eskf.C_WIN, eskf.C_SA, eskf.C_SG, eskf.C_TWIN,
-                    eskf.C_TURNS]] = (m, gamma, win, sa, sg, win / rate / turn,
-                                      float(cfg.detector_turns))  # fmt: skip
+        self._cfgv[
+            [eskf.C_M, eskf.C_GAMMA, eskf.C_WIN, eskf.C_SA, eskf.C_SG, eskf.C_TWIN, eskf.C_TURNS]
+        ] = (m, gamma, win, sa, sg, win / rate / turn, float(cfg.detector_turns))
         # the accelerometers' range (inf: none given, nothing is clipped)
         rng = imu.accel.range
         self._cfgv[eskf.C_RANGE_A] = math.inf if rng is None else float(np.min(rng))
@@ -614,15 +663,21 @@ class FilterSmoother(Strategy):
         # the detector of the settings above (the filter gives the turn test's reference
         # and variance per sample, from its estimates)
         cv = self._cfgv
-        self._det = Detector(int(cv[eskf.C_WIN]), cv[eskf.C_SA], cv[eskf.C_SG],
-                                  cv[eskf.C_GAMMA])  # fmt: skip
+        self._det = Detector(int(cv[eskf.C_WIN]), cv[eskf.C_SA], cv[eskf.C_SG], cv[eskf.C_GAMMA])
         self._settle_epochs = max(1, int(math.ceil(cfg.settle * measured / m)))
         nav.state[V] = 0.0
         nav.state[PRIMED] = 0.0
         nav.state[T] = rest[-1, ST] if rest.shape[0] else -math.inf
-        self.P = initial_covariance(nav.state[Q], imu, nav.earth.gamma0, max(span, 0.1),
-                                    cfg.heading_sigma, cfg.zupt_sigma, cfg.gravity,
-                                    body_x=cfg.nhc)  # fmt: skip
+        self.P = initial_covariance(
+            nav.state[Q],
+            imu,
+            nav.earth.gamma0,
+            max(span, 0.1),
+            cfg.heading_sigma,
+            cfg.zupt_sigma,
+            cfg.gravity,
+            body_x=cfg.nhc,
+        )
         if nav.motion_align is not None:
             self._start_in_motion(span)
         if self._align_fix is not None:
@@ -691,7 +746,8 @@ class FilterSmoother(Strategy):
                     "throughout the stay; its zero-velocity updates are weighted by the "
                     f"rate measured (lever {nav.config.zupt_lever:g} m), with no zero-rate "
                     "update and the attitude not held (said once; the survey's end counts "
-                    "such stays)")  # fmt: skip
+                    "such stays)"
+                )
         n, nis = z.nrows, z.nis
         z.reset()
         self._nis[0] += nis
@@ -710,8 +766,13 @@ class FilterSmoother(Strategy):
             f"stop at t={self._t_stop:.3f} s: its zero-velocity updates are beyond the "
             f"filter's spread (NIS {nis:.1f} over {n} rows, at most {chi2_bound(n):.1f} "
             f"expected at 99.9 %): the segment's covariance inflated {k:.3g}x (its 1-sigma "
-            f"{math.sqrt(k):.3g}x)" + (f"; the dynamic error's variance now "
-            f"{dyn:.3g}x the IMU description's" if grown else ""))  # fmt: skip
+            f"{math.sqrt(k):.3g}x)"
+            + (
+                f"; the dynamic error's variance now {dyn:.3g}x the IMU description's"
+                if grown
+                else ""
+            )
+        )
         return k
 
     def finish(self) -> None:
@@ -732,12 +793,14 @@ class FilterSmoother(Strategy):
                 f"times their predicted variance over {nhc.nrows} rows (about 1 when it "
                 "holds): the platform slides, or turns about a point far from the IMU; "
                 "the positions' sigma is understated: raise navigation.nhc_sigma, or "
-                "--no-nhc")  # fmt: skip
+                "--no-nhc"
+            )
         if self._unstill > 1:
             nav.problems.append(
                 f"{self._unstill} of {self._stays} stays: the detector saw the platform "
                 "move throughout; their zero-velocity updates weighted by the rate "
-                "measured, no zero-rate update, the attitude not held")  # fmt: skip
+                "measured, no zero-rate update, the attitude not held"
+            )
 
     def _smooth(self, index: int, t_go: float, t_stop: float, background: bool = False) -> None:
         """Smooth back from the last closed epoch and publish the segments of the
@@ -868,8 +931,9 @@ def chi2_bound(k: int, z: float = 3.090232) -> float:
     return k * (1.0 - h + z * math.sqrt(h)) ** 3
 
 
-def initial_covariance(q, imu, g, t_align, heading_sigma_deg, zupt_sigma, gravity,
-                       body_x: bool = True):  # fmt: skip
+def initial_covariance(
+    q, imu, g, t_align, heading_sigma_deg, zupt_sigma, gravity, body_x: bool = True
+):
     """Error covariance (NX x NX) at the end of the alignment.
 
     Leveling makes the bias-corrected specific force exactly vertical, so a
@@ -938,8 +1002,9 @@ class _Smoothing(threading.Thread):
         tr, pf, dx, et, rows, noise = self.inputs
         try:
             rts(tr, pf, dx, 0, tr.shape[0] - 1, self.es, self.ps, noise)
-            correct_samples(rows, self.eid, 0, self.es, dx, self.ps, et, self.pos, self.vel,
-                            self.cov)  # fmt: skip
+            correct_samples(
+                rows, self.eid, 0, self.es, dx, self.ps, et, self.pos, self.vel, self.cov
+            )
         except BaseException as e:  # noqa: BLE001 - raised by result, on the caller's thread
             self._error = e
 
@@ -958,10 +1023,20 @@ class _Smoothing(threading.Thread):
             sl = slice(p0, p1)
             k_stop = min(p0 + int(np.searchsorted(rows[sl, H_T], ts - EPS_T)), p1 - 1)
             c = cov[sl] * scale if scale != 1.0 else cov[sl].copy()
-            out.append(Segment(
-                idx, tg, ts, rows[sl, H_T].copy(), pos[sl].copy(), vel[sl].copy(),
-                rows[k_stop, H_V] - vel[k_stop], self.bias.copy(), ok,
-                np.sqrt(np.maximum(c[:, 0, 0] + c[:, 1, 1], 0.0)),
-                np.sqrt(np.maximum(c[:, 2, 2], 0.0)), c,
-            ))  # fmt: skip
+            out.append(
+                Segment(
+                    idx,
+                    tg,
+                    ts,
+                    rows[sl, H_T].copy(),
+                    pos[sl].copy(),
+                    vel[sl].copy(),
+                    rows[k_stop, H_V] - vel[k_stop],
+                    self.bias.copy(),
+                    ok,
+                    np.sqrt(np.maximum(c[:, 0, 0] + c[:, 1, 1], 0.0)),
+                    np.sqrt(np.maximum(c[:, 2, 2], 0.0)),
+                    c,
+                )
+            )
         return out

@@ -6,10 +6,23 @@ processes the daemon starts (the page's server, its exports)."""
 import sys
 
 #: every extra's libraries (daq.extras.EXTRA), the libraries they bring, the test tools
-BLOCKED = frozenset({
-    "pyarrow", "pyproj", "geojson", "gpxpy", "simplekml", "matplotlib", "allantools", "scipy",
-    "distributed", "dask", "pandas", "selenium", "httpx",
-})  # fmt: skip
+BLOCKED = frozenset(
+    {
+        "pyarrow",
+        "pyproj",
+        "geojson",
+        "gpxpy",
+        "simplekml",
+        "matplotlib",
+        "allantools",
+        "scipy",
+        "distributed",
+        "dask",
+        "pandas",
+        "selenium",
+        "httpx",
+    }
+)
 
 
 class _NotInstalled:
