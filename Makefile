@@ -34,6 +34,7 @@ run: $(BIN)/.built
 
 test: $(BIN)/.built
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check --quiet .
 	$(BIN)/python -m pytest
 
 bench: $(BIN)/.built
