@@ -51,6 +51,18 @@ import numpy as np
 CONVERTER = 1
 
 
+def _columns(t, acc, gyr, mark, truth) -> dict:
+    """An insd table's columns (README): time s, specific force m/s^2 and rate rad/s in
+    the body frame, the marks, the truth m."""
+    return {
+        "t": t,
+        **{f"a{a}": acc[:, i] for i, a in enumerate("xyz")},
+        **{f"g{a}": gyr[:, i] for i, a in enumerate("xyz")},
+        "mark": mark,
+        **{f"{a}_true": truth[:, i] for i, a in enumerate("xyz")},
+    }
+
+
 class RealDataError(RuntimeError):
     """A recording that cannot be used (base of the two below)."""
 
@@ -418,19 +430,7 @@ def _gaitmap(name: str, arc: Archive, path: Path) -> tuple[dict, dict]:
     # mid-stances from the motion capture's gait events (the min_vel strides' borders),
     # the points the study scores the stances at: independent of the IMU
     mids = sorted({int(float(e[k])) for e in events if e["foot"] == side for k in ("start", "end")})
-    cols = {
-        "t": t,
-        "ax": acc[:, 0],
-        "ay": acc[:, 1],
-        "az": acc[:, 2],
-        "gx": gyr[:, 0],
-        "gy": gyr[:, 1],
-        "gz": gyr[:, 2],
-        "mark": mark,
-        "x_true": truth[:, 0],
-        "y_true": truth[:, 1],
-        "z_true": truth[:, 2],
-    }
+    cols = _columns(t, acc, gyr, mark, truth)
     meta = {
         "kind": "foot",
         "source": f"PyPI {arc.spec} sdist: {root}imu_sample.csv, mocap_sample.csv, "
@@ -528,19 +528,7 @@ def _kitti(name: str, arc: Archive, path: Path) -> tuple[dict, dict]:
         mark[km] = "go"
     sel = (tg >= 0) & (tg <= t[-1])
     ref = P[sel] - org
-    cols = {
-        "t": t,
-        "ax": acc[:, 0],
-        "ay": acc[:, 1],
-        "az": acc[:, 2],
-        "gx": gyr[:, 0],
-        "gy": gyr[:, 1],
-        "gz": gyr[:, 2],
-        "mark": mark,
-        "x_true": truth[:, 0],
-        "y_true": truth[:, 1],
-        "z_true": truth[:, 2],
-    }
+    cols = _columns(t, acc, gyr, mark, truth)
     nav = {"heading": -math.degrees(yaw), "latitude": KITTI_LAT, "imu": "tactical"}
     if not cut:
         # no standstill to align in: start navigating 1 s in, levelled in motion (insd
