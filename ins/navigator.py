@@ -569,11 +569,12 @@ class Navigator:
         (``smoother``); ValueError otherwise."""
         self.strategy.known_point(r, sigma)
 
-    def same_as(self, stop: int) -> None:
+    def same_as(self, stop: int) -> tuple[np.ndarray, np.ndarray]:
         """A loop closure: the platform stands where it stood at stop ``stop`` (the stay
-        after segment ``stop``); ValueError for a strategy that takes no position
+        after segment ``stop``): the stop's coordinates and 1-sigma per axis taken for
+        it ((3,) m each, fixed frame); ValueError for a strategy that takes no position
         updates, or a stop not yet made."""
-        self.strategy.same_as(stop)
+        return self.strategy.same_as(stop)
 
     def gnss_fix(
         self, t: float, r, sigma, v=None, *, sigma_vel=None, lever_arm, gate: float

@@ -242,11 +242,11 @@ class SurveyStream:
         """A known point (or a loop closure, ``r`` a SameAs) to the navigator; one refused
         as a blunder is among its problems (``ins.knownpoints.KnownPointRefused``) and the
         survey goes on without it."""
-        if isinstance(r, SameAs):  # a loop closure: the coordinates of a stop of its own
-            self.navigator.same_as(r.stop)
-            return
         try:
-            self.navigator.known_point(r, sigma)
+            if isinstance(r, SameAs):  # a loop closure: the coordinates of a stop of its own
+                self.navigator.same_as(r.stop)
+            else:
+                self.navigator.known_point(r, sigma)
         except KnownPointRefused:
             pass
 

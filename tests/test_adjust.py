@@ -246,3 +246,16 @@ def test_a_loop_closure_to_no_stop_is_an_error_naming_it(tmp_path, capsys, name,
     _, path = _loop_table(tmp_path, name)
     assert main(["adjust", str(path)]) == 2
     assert says in capsys.readouterr().err
+
+
+def test_a_loop_closure_to_the_wrong_stop_is_refused_as_a_blunder(tmp_path, capsys):
+    """Stop 8 is across the square, 30 m and more from where the survey ends: taken, it
+    would pull the traverse there; the filter's test refuses it and says why."""
+    _, path = _loop_table(tmp_path, "same:8")
+    assert main(["adjust", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (why,) = [p for p in out["problems"] if p.startswith("loop closure (same as stop 8)")]
+    assert "refused" in why and "a wrong stop number?" in why and "chi-square" in why
+    (loop,) = out["adjustment"]["loops"]
+    assert loop["misclosure_h"] > 20 and loop["residual_h"] > 20  # nothing was applied
+    assert out["adjustment"]["stops_max_h"] < 0.5

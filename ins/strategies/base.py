@@ -221,9 +221,10 @@ class Strategy:
             f"'{StrategyName.SMOOTHER}' (strategy is '{self.name}')"
         )
 
-    def same_as(self, stop: int) -> None:
+    def same_as(self, stop: int) -> tuple[np.ndarray, np.ndarray]:
         """A loop closure: the platform stands where it stood at stop ``stop``: a
-        position update, for a strategy that ``takes_known_points``."""
+        position update, for a strategy that ``takes_known_points``; returns the stop's
+        coordinates and 1-sigma per axis taken for it ((3,) m each, fixed frame)."""
         raise ValueError(
             f"loop closures are position updates of strategy "
             f"'{StrategyName.SMOOTHER}' (strategy is '{self.name}')"

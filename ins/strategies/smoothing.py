@@ -234,10 +234,11 @@ class FilterSmoother(Strategy):
         self._known.set(r, sigma)
         self._known_untested = None if tested else (r, s)
 
-    def _blunder(self, r: np.ndarray, s: np.ndarray) -> str | None:
+    def _blunder(self, r: np.ndarray, s: np.ndarray, what: str = "known point") -> str | None:
         """Why the point ``r`` (m) of 1-sigma ``s`` (3,) m is a blunder, or None: the
         innovation (estimate - point) against the filter's position covariance plus the
-        point's, chi-square with 3 degrees, beyond ``known_point_gate`` (0: no test)."""
+        point's, chi-square with 3 degrees, beyond ``known_point_gate`` (0: no test).
+        ``what`` names it in the message."""
         gate = self.nav.config.known_point_gate
         if not gate or self.nav.phase == Phase.ALIGN:  # no filter yet: the start is the origin
             return None
@@ -250,23 +251,25 @@ class FilterSmoother(Strategy):
             chi2 = math.inf
         if chi2 <= gate:
             return None
-        sig = f"{s[0]:g}" if np.all(s == s[0]) else "/".join(f"{v:g}" for v in s)
+        sig = f"{s[0]:g}" if np.all(s == s[0]) else "/".join(f"{v:.3g}" for v in s)
+        blunder = "a wrong name, a typo" if what == "known point" else "a wrong stop number"
         return (
-            f"known point refused: {math.hypot(d[0], d[1]):.3f} m horizontally and "
+            f"{what} refused: {math.hypot(d[0], d[1]):.3f} m horizontally and "
             f"{-d[2]:+.3f} m vertically from the estimate (its 1-sigma "
             f"{math.sqrt(max(pr[0, 0] + pr[1, 1], 0.0)):.3f} m horizontally, "
             f"{math.sqrt(max(pr[2, 2], 0.0)):.3f} m vertically; the point's {sig} m): "
             f"chi-square {chi2:.4g} over 3 degrees, beyond the gate {gate:g} "
-            f"(known_point_gate; 16.27 is 99.9 %): a blunder (a wrong name, a typo?), "
-            "not applied"
+            f"(known_point_gate; 16.27 is 99.9 %): a blunder ({blunder}?), not applied"
         )
 
-    def same_as(self, stop: int) -> None:
+    def same_as(self, stop: int) -> tuple[np.ndarray, np.ndarray]:
         """A loop closure as a position update: stop ``stop``'s coordinates as smoothed
-        so far, with their 1-sigma per axis. Their error's correlation with the
-        present one (the drift they share up to that stop) is not modelled: the
-        closure is taken as a control point surveyed by the first occupation, as a
-        traverse closed on a point it set out."""
+        so far, with their 1-sigma per axis (both returned, (3,) m, fixed frame). Their
+        error's correlation with the present one (the drift they share up to that stop)
+        is not modelled: the closure is taken as a control point surveyed by the first
+        occupation, as a traverse closed on a point it set out. Stopped, it is tested as
+        a known point is (``known_point_gate``; the shared drift left out makes the test
+        lenient): beyond it, KnownPointRefused and a problem, nothing applied."""
         self._collect()
         got = self._stop_at.get(int(stop))
         if got is None:
@@ -276,7 +279,13 @@ class FilterSmoother(Strategy):
                 if made
                 else f"same as stop {stop}: no stop yet"
             )
+        if self.nav.phase == Phase.STOPPED:
+            why = self._blunder(got[0], got[1], f"loop closure (same as stop {stop})")
+            if why is not None:
+                self.nav.problems.append(why)
+                raise KnownPointRefused(why)
         self._known.set(*got)
+        return got[0].copy(), got[1].copy()
 
     def _remember(self, segments: list) -> None:
         """Segments made: published, and each stop's smoothed position and 1-sigma per
