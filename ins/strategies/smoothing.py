@@ -571,8 +571,10 @@ class FilterSmoother(Strategy):
                 self._ws,
             )
             ep.n += ne
+            known_now = False
             if ne and np.any(ep.upd[e0 : e0 + ne] > 1.5):
                 self._known_in_window = True
+                known_now = bool(np.any(ep.upd[e0 : e0 + ne] == eskf.UPD_KNOWN))
             rows = out[k : k + used]
             h = np.empty((used, HIST_COLS))
             h[:, H_T] = rows[:, O_T]
@@ -583,6 +585,8 @@ class FilterSmoother(Strategy):
             if valid is not None:
                 nav.account(flags[k : k + used], nflag, valid[k : k + used])
             k += used
+            if known_now and self._stay_done and nav.phase == Phase.STOPPED:
+                self._smooth_known()
             acc = self._acc
             if acc[eskf.A_SETTLE] >= 0 and acc[eskf.A_NSTAY] >= acc[eskf.A_SETTLE]:
                 acc[eskf.A_SETTLE] = -1.0
@@ -734,6 +738,19 @@ class FilterSmoother(Strategy):
         self._stay_done = True
         self._scale = self._stay_consistency()
         self._smooth(nav.segment, nav.t_go, self._t_stop, background)
+        self._scale = 1.0
+
+    def _smooth_known(self) -> None:
+        """A known point (or a loop closure) taken after the stay was smoothed: the
+        traverse back to the previous one smoothed again now, the stay's window reaching
+        to this epoch, so that the crew sees the adjusted stops before the go (else they
+        would be published at the next stop only, or never at a survey's last)."""
+        nav = self.nav
+        w = self._windows[-1] if self._windows else None
+        if w is not None and w[2] == nav.segment and w[1] == self._smooth_end:
+            self._windows.pop()  # this stay's window, made again longer
+            self._smooth_end, self._scale = w[0], w[6]
+        self._smooth(nav.segment, nav.t_go, self._t_stop)
         self._scale = 1.0
 
     def _stay_consistency(self) -> float:
