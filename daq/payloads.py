@@ -120,7 +120,7 @@ class EventMsg(_Msg):
     survey: str
     kind: str = Field(
         description="stop | go | survey-start | survey-end | gap | overflow | device "
-        "| board-restart | relevel | known-point | problem | recording | gnss"
+        "| board-restart | relevel | known-point | same-as | problem | recording | gnss"
     )
     t: float | None = Field(None, description="board time of the event, s")
     source: str = Field("daemon", description="din (board input) | gpio | software | daemon | gnss")

@@ -438,6 +438,118 @@ known_points = "{tmp_path / "points.toml"}"
     assert "BM1" in (tmp_path / "stops.csv").read_text()
 
 
+LOOP_ROUTE = """name = "lollipop"
+bend_radius = 1.0
+vertical_curve = 1.0
+[[waypoint]]
+x = 0.0
+y = 0.0
+z = 0.0
+[[waypoint]]
+x = 10.0
+y = 0.0
+z = 0.0
+[[waypoint]]
+x = 10.0
+y = 6.0
+z = 0.0
+[[waypoint]]
+x = 4.0
+y = 6.0
+z = 0.0
+[[waypoint]]
+x = 4.0
+y = 0.0
+z = 0.0
+"""
+
+
+def test_a_loop_closure_marked_at_a_stop_pulls_the_traverse_to_it_and_replays(
+    daemon_factory, tmp_path
+):
+    """`insd mark same N` on the daemon: the fake trailer's route ends where its first stop
+    was (4 m along its first leg). A loop closure on a far stop is refused as a blunder,
+    one on no stop yet or while moving is refused with the reason; on stop 1 at the end
+    it is taken, the segments since are republished pulled to it, the recording replays
+    to the same bytes and `insd adjust` reports the loop's misclosure and residual."""
+    from daq.cli import main
+
+    assert main(["mark", "same"]) == 2  # which stop: said before any request
+    assert main(["mark", "go", "3"]) == 2
+    route = tmp_path / "lollipop.toml"
+    route.write_text(LOOP_ROUTE)
+    d = daemon_factory(
+        f"""
+[source]
+kind = "fake"
+pace = "realtime"
+route = "{route}"
+interval = 4.0
+stay = 4.0
+final_stay = 30.0
+[navigation]
+strategy = "smoother"
+"""
+    )
+    first = d.pump(until=lambda t, m: t == "seg" and m["index"] == 1, timeout=60)
+    assert not d.ctl.request("same-as", stop="1")["ok"]  # malformed: said, nothing done
+    ahead = d.ctl.request("same-as", stop=5)
+    assert ahead["ok"] and not ahead["accepted"] and "no such stop yet" in ahead["detail"]
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "moving", timeout=10)
+    moving = d.ctl.request("same-as", stop=1)
+    assert moving["ok"] and not moving["accepted"] and "moving" in moving["detail"]
+    d.pump(until=lambda t, m: t == "seg" and m["index"] == 3, timeout=40)
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "stopped", timeout=5)
+    far = d.ctl.request("same-as", stop=1)  # stop 3 is 8 m from stop 1
+    assert far["ok"] and not far["accepted"] and "a wrong stop number?" in far["detail"], far
+    # the end of the route: back on stop 1's place
+    d.pump(until=lambda t, m: t == "seg" and m["index"] == 7, timeout=60)
+    d.pump(until=lambda t, m: t == "pos" and m["phase"] == "stopped", timeout=10)
+    time.sleep(1.0)
+    r = subprocess.run(
+        [sys.executable, "-m", "daq.cli", "mark", "same", "1", "-e", d.control],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    loop = json.loads(r.stdout)
+    assert r.returncode == 0 and loop["accepted"] and "same place as stop 1" in loop["detail"]
+    # republished while the trailer still stands there, the last stop's segment too
+    last = d.pump(until=lambda t, m: t == "seg" and m["index"] == 7 and m["seq"] > 6, timeout=10)
+    assert d.terminate() < 2.0 and d.proc.returncode == 0, d.output()
+    # the segments of the last max_history (60 s) republished once, in order, the last
+    # one pulled towards stop 1's place (the estimate about a centimetre off it before)
+    segs = [m for m in d.messages("seg") if m["survey"] == first["survey"]]
+    again = [m["index"] for m in segs[7:]]
+    assert [m["index"] for m in segs[:7]] == [1, 2, 3, 4, 5, 6, 7]
+    assert again == list(range(again[0], 8)) and again[0] < 7
+    assert segs[-1]["seq"] == last["seq"]
+    s1, s7 = np.array(segs[0]["end"][:2]), np.array(segs[6]["end"][:2])
+    assert np.linalg.norm(np.array(last["end"][:2]) - s1) < 0.5 * np.linalg.norm(s7 - s1)
+    events = [m for m in d.messages("event") if m["kind"] == "same-as"]
+    assert [e["accepted"] for e in events] == [False, False, False, True]
+    (rec_dir,) = [p for p in find_recordings(d.rec) if p.name == first["survey"]]
+    streamed = {
+        json.loads(x)["seq"]: x
+        for t, x in d.got
+        if t == "seg" and json.loads(x)["survey"] == rec_dir.name
+    }
+    replayed = {json.loads(x)["seq"]: x for t, x in replay_messages(rec_dir, ("seg",))}
+    assert set(streamed) <= set(replayed)
+    assert all(replayed[k] == x for k, x in streamed.items())
+    out = subprocess.run(
+        [sys.executable, "-m", "daq.cli", "adjust", str(rec_dir), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    adjusted = json.loads(out.stdout)["adjustment"]
+    (lp,) = adjusted["loops"]
+    assert lp["stop_same"] == 1 and lp["residual_h"] < lp["misclosure_h"], lp
+
+
 def test_the_daemon_on_a_can_board_through_an_slcan_adapter(daemon_factory):
     """The fake board's CAN layout through an SLCAN adapter on a pty, python-can's
     slcan interface in the daemon: positions stream, the board's button marks the go,

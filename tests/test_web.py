@@ -251,6 +251,11 @@ def test_marks_get_the_control_sockets_validation_and_replies_word_for_word(fake
             want = control.handle(twin, json.dumps({**body, "cmd": "mark"}).encode())
             assert r.json() == want
             assert r.status_code == (200 if want["ok"] else 400)
+        for body in ({"stop": 1}, {"stop": "1"}, {}):
+            r = c.post("/api/same-as", json=body)
+            want = control.handle(twin, json.dumps({**body, "cmd": "same-as"}).encode())
+            assert r.json() == want and r.status_code == (200 if want["ok"] else 400)
+        assert "the number of an earlier stop" in want["error"]
         assert c.post("/api/mark", json={"kind": "go"}).json()["accepted"]
         r = c.post("/api/known-point", json={"name": "NOPE"})
         assert r.status_code == 400 and r.json() == control.handle(

@@ -183,6 +183,14 @@ def test_the_page_draws_the_growing_track_and_its_stop_button_stops(daemon_facto
             5,
         )
         assert names == "BM1,START", names
+        # a loop closure offers the earlier stops, nearest first, not the one stood on
+        same = phone.execute_script(
+            "return [...document.querySelectorAll('#same-list button')]"
+            ".map(b => [b.querySelector('b').textContent, b.querySelector('span').textContent])"
+        )
+        assert same and "m from here" in same[0][1] and "stopped at" in same[0][1], same
+        here = phone.execute_script("return S.pos.segment")
+        assert 0 < len(same) < here and f"Stop {here}" not in [b for b, _ in same], (here, same)
         shoot(phone, tmp_path, "field-page-phone-known-point")
         phone.find_element("css selector", "#kp-dialog button[value=cancel]").click()
         # Stop, pressed on the page just after the crew's go (the simulated crew presses

@@ -46,6 +46,11 @@ class StubPipeline:
             return False, f"the trailer is {self.phase}: send it while stopped on it"
         return True, f"{name}: N {r[0]:.3f} W {r[1]:.3f} Z {r[2]:.3f} m"
 
+    def same_as(self, stop):
+        if self.phase != "stopped":
+            return False, f"the trailer is {self.phase}: send it while stopped"
+        return True, f"same place as stop {stop}"
+
 
 class StubDaemon:
     """Enough of daq.daemon.service.Daemon for daq.daemon.control's handlers."""

@@ -1,5 +1,5 @@
-"""``insd mark stop|go``, ``insd survey new``, ``insd relevel``, ``insd known-point NAME``:
-requests to the daemon."""
+"""``insd mark stop|go``, ``insd mark same N``, ``insd survey new``, ``insd relevel``,
+``insd known-point NAME``: requests to the daemon."""
 
 from __future__ import annotations
 
@@ -24,10 +24,15 @@ def _common(p) -> None:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("mark", help="mark a stop or a go now (software button)")
-    p.add_argument("kind", choices=["stop", "go"])
+    p = sub.add_parser(
+        "mark",
+        help="mark a stop or a go now (software button), or `same N`: the trailer "
+        "stands where it stood at stop N (a loop closure, smoother)",
+    )
+    p.add_argument("kind", choices=["stop", "go", "same"])
+    p.add_argument("stop", nargs="?", type=int, help="with `same`: the earlier stop's number")
     _common(p)
-    p.set_defaults(func=lambda a: request(a, "mark", kind=a.kind))
+    p.set_defaults(func=mark)
     p = sub.add_parser("survey", help="control the survey: `insd survey new` starts a new one")
     p.add_argument("action", choices=["new"])
     _common(p)
@@ -63,6 +68,18 @@ def request(args, cmd: str, **kw) -> int:
     if not reply.get("ok"):
         return 1
     return 0 if reply.get("accepted", True) else 1
+
+
+def mark(args) -> int:
+    if args.kind == "same":
+        if args.stop is None or args.stop < 1:
+            print("insd mark same N: give the earlier stop's number (1, 2, ...)", file=sys.stderr)
+            return 2
+        return request(args, "same-as", stop=args.stop)
+    if args.stop is not None:
+        print(f"insd mark {args.kind}: takes no stop number", file=sys.stderr)
+        return 2
+    return request(args, "mark", kind=args.kind)
 
 
 def known_point(args) -> int:

@@ -115,12 +115,26 @@ def known_point(d, req: dict) -> dict:
     return {"ok": True, "accepted": ok, "detail": detail, "survey": d.survey}
 
 
+def same_as(d, req: dict) -> dict:
+    """``{"cmd": "same-as", "stop": N}``: a loop closure, the trailer stands where it
+    stood at stop N (1, 2, ...), its coordinates not known."""
+    stop = req.get("stop")
+    if not (isinstance(stop, int) and not isinstance(stop, bool) and 1 <= stop <= 10**9):
+        shown = repr(stop) if len(repr(stop)) <= 40 else repr(stop)[:40] + "..."
+        return _error(f"same-as: stop {shown}: the number of an earlier stop (1, 2, ...)")
+    if d.pipeline is None:
+        return _error("no survey running")
+    ok, detail = d.pipeline.same_as(stop)
+    return {"ok": True, "accepted": ok, "detail": detail, "survey": d.survey}
+
+
 HANDLERS: dict[str, Handler] = {
     "status": status,
     "mark": mark,
     "new-survey": new_survey,
     "relevel": relevel,
     "known-point": known_point,
+    "same-as": same_as,
 }
 
 

@@ -343,7 +343,7 @@ class NmeaFeed:
     def segment(self, seg) -> None:
         pass
 
-    def known_point(self, name, t, r) -> None:
+    def known_point(self, name, t, r, sigma=None) -> None:
         pass
 
     def feed(self, utc, xyz, vel, sigma_h, sigma_v, valid, quality=None) -> int:

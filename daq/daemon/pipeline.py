@@ -21,9 +21,9 @@ sample timebase by this clock fit, dropped when too old, the first one the origi
 the Earth when none is configured); the survey's GNSS state is ``gnss_status()``.
 
 Observers (``observers``: objects with ``states(st, valid, utc)``, ``segment(seg)``
-and ``known_point(name, t, r)``) see every block of states with its validity and
-UTC, every segment and every accepted known point: the NMEA output and the export's
-trajectory builder are two.
+and ``known_point(name, t, r, sigma)``) see every block of states with its validity
+and UTC, every segment and every accepted known point (a loop closure as ``same:N``):
+the NMEA output and the export's trajectory builder are two.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from hal.calibration import Calibration
 from hal.clocksync import ClockSync
 from hal.frames import DEFAULT_RATE_HZ, FrameBlock
 from ins.config import NavConfig
+from ins.knownpoints import SAME_PREFIX
 from ins.marks import PHASE_NAMES, Mark, MarkError, Phase
 from ins.navigator import make_navigator
 
@@ -249,7 +250,7 @@ class Pipeline:
                 px, py, pz = self.state["pos"]
                 off = math.hypot(x - px, y - py)
                 for o in self.observers:
-                    o.known_point(name, t, (x, y, z))
+                    o.known_point(name, t, (x, y, z), float(sigma))
                 ok, detail = (
                     True,
                     (
@@ -260,6 +261,44 @@ class Pipeline:
                     ),
                 )
         self._event("known-point", t, "software", accepted=ok, detail=detail)
+        self._report_problems()
+        return ok, detail
+
+    def same_as(self, stop: int) -> tuple[bool, str]:
+        """A loop closure: the trailer stands where it stood at stop ``stop`` (1, 2, ...:
+        the stay after segment ``stop``), its coordinates not known. A position update
+        of the smoother at this stop on that stop's coordinates as smoothed so far, and
+        the segments since republished, as a known point is; only while stopped.
+        Recorded at its stream position, accepted or not, so replay and ``insd adjust``
+        do the same (the observers see it as the known point ``same:N``)."""
+        t = self.state["t"]
+        if self.recorder is not None:
+            self.recorder.event(kind="same-as", stop=int(stop))
+        name = f"{SAME_PREFIX}{int(stop)}"
+        if not self.nav.strategy.takes_known_points:
+            ok, detail = False, f"needs strategy 'smoother' (not '{self.nav_config.strategy}')"
+        elif self.state["phase"] != "stopped":
+            ok, detail = False, f"the trailer is {self.state['phase']}: send it while stopped"
+        else:
+            try:
+                r, sig = self.nav.same_as(int(stop))
+            except ValueError as e:  # no such stop yet, or refused as a blunder
+                ok, detail = False, str(e)
+            else:
+                px, py, pz = self.state["pos"]
+                sh = math.hypot(sig[0], sig[1])
+                for o in self.observers:
+                    o.known_point(name, t, tuple(float(v) for v in r), sh)
+                ok, detail = (
+                    True,
+                    (
+                        f"same place as stop {int(stop)}: N {r[0]:.3f} W {r[1]:.3f} Z "
+                        f"{r[2]:.3f} m +- {sh:.3f} m horizontally, "
+                        f"{math.hypot(r[0] - px, r[1] - py):.3f} m horizontally and "
+                        f"{r[2] - pz:+.3f} m vertically from the estimate"
+                    ),
+                )
+        self._event("same-as", t, "software", accepted=ok, detail=detail)
         self._report_problems()
         return ok, detail
 

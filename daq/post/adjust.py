@@ -293,19 +293,24 @@ def adjust_recording(path, navigation: dict | None = None, strict: bool = False)
     """A recording of ``insd run`` (one survey's directory) replayed with the whole
     traverse kept (``navigation``: more fields of ``[navigation]``): (the replay's
     summary, the adjusted track, the :class:`StopsSink` of its stops and closures). The
-    recording keeps a known point's coordinates, not its sigma: ``DEFAULT_SIGMA``."""
+    recording keeps each known point's coordinates and sigma as the crew gave them, and
+    each loop closure (``same:N``) as the stop it named."""
     from types import SimpleNamespace
 
     from daq.post.playback import summarize
     from daq.post.trajectory import LiveTrackBuilder, TrackBuilder, recording_track
-    from ins.knownpoints import DEFAULT_SIGMA, KnownPoint
+    from ins.knownpoints import KnownPoint
 
     builder, live = TrackBuilder(), LiveTrackBuilder()
     nav = {**(navigation or {}), "max_history": WHOLE_TRAVERSE}
     out = summarize(path, [builder, live], strict, navigation=nav)
     track = recording_track(builder, out["_setup"], path)
     lt = live.track()
-    points = {k[0]: KnownPoint(k[0], k[2], DEFAULT_SIGMA) for k in track.known_points}
+    points = {
+        k[0]: KnownPoint(k[0], k[2], s)
+        for k, s in zip(track.known_points, builder.known_sigma, strict=True)
+        if parse_same(k[0]) is None
+    }
     sink = StopsSink(points)
     sink.points([(k[0], k[1]) for k in track.known_points])
     n = min(len(track.t), len(lt.t))

@@ -185,6 +185,13 @@ def replay_messages(
                     f"name, r and sigma ({r.data})"
                 ) from None
             p.known_point(name, at, sigma)
+        elif r.type == EVENT and r.data.get("kind") == "same-as":
+            stop = r.data.get("stop")
+            if not (isinstance(stop, int) and not isinstance(stop, bool)):
+                raise ReplayMismatch(
+                    f"same-as record at position {p.position}: needs the stop ({r.data})"
+                )
+            p.same_as(stop)
         elif r.type == EVENT and r.data.get("kind") == "device-gap":
             p.device_gap(r.data.get("detail", ""))
         elif r.type == GNSS:

@@ -29,6 +29,7 @@ import numpy as np
 from daq.outputs.export import Track
 from daq.outputs.geodesy import Origin
 from ins.buffers import enlarged
+from ins.knownpoints import DEFAULT_SIGMA
 from ins.marks import Phase
 
 _FIELDS = {  # name: (columns, dtype)
@@ -62,6 +63,7 @@ class TrackBuilder:
         self.stops: dict[int, tuple[float, np.ndarray]] = {}  # index -> (t_stop, end)
         self._held: tuple[int, np.ndarray] | None = None  # (segment, end) of the latest stop
         self.known_points: list[tuple[str, float, np.ndarray]] = []
+        self.known_sigma: list[float] = []  # m, each known point's 1-sigma as given
 
     def _grow(self, cap: int) -> None:
         """Room for ``cap`` rows (``ins.buffers.enlarged``: in place where it can)."""
@@ -120,8 +122,12 @@ class TrackBuilder:
         moved."""
         self.stops[int(index)] = (float(t_stop), np.array(end, float))
 
-    def known_point(self, name: str, t: float, r) -> None:
+    def known_point(self, name: str, t: float, r, sigma: float = DEFAULT_SIGMA) -> None:
+        """A known point stood on at ``t`` (s): its name, coordinates ``r`` (m, fixed
+        frame) and 1-sigma ``sigma`` (m); a loop closure as ``same:N`` with the earlier
+        stop's coordinates."""
         self.known_points.append((str(name), float(t), np.asarray(r, float).reshape(3)))
+        self.known_sigma.append(float(sigma))
 
     # -- internals ----------------------------------------------------------------------
     def _rows(self, st, valid, utc, idx) -> dict:
@@ -313,7 +319,8 @@ class TrackBuilderSink:
 
     def points(self, points) -> None:
         for name, tk in points:
-            self.builder.known_point(name, tk, self.known_points[name].r)
+            p = self.known_points[name]
+            self.builder.known_point(name, tk, p.r, p.sigma)
 
 
 def track_from_file(

@@ -10,6 +10,7 @@
 ``GET /api/status``                the daemon's status (the control socket's ``status``)
 ``POST /api/mark``                 ``{"kind": "stop"|"go"}``: the control socket's ``mark``
 ``POST /api/known-point``          ``{"name": "BM1"}``: its ``known-point``
+``POST /api/same-as``              ``{"stop": 3}``: its ``same-as`` (a loop closure)
 ``POST /api/relevel``              its ``relevel``
 ``POST /api/new-survey``           its ``new-survey``
 ``GET /api/surveys``               the recorded surveys (``daq.web.surveys``)
@@ -311,6 +312,7 @@ def make_app(setup: WebSetup, follow_stream: bool = True) -> Starlette:
         Route("/api/status", status),
         Route("/api/mark", commander("mark"), methods=["POST"]),
         Route("/api/known-point", commander("known-point"), methods=["POST"]),
+        Route("/api/same-as", commander("same-as"), methods=["POST"]),
         Route("/api/relevel", commander("relevel"), methods=["POST"]),
         Route("/api/new-survey", commander("new-survey"), methods=["POST"]),
         Route("/api/surveys", survey_list),

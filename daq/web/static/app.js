@@ -14,7 +14,7 @@ const COLORS = {
 };
 const PHASES = { align: "ALIGNING", moving: "MOVING", stopped: "STOPPED" };
 // the events in the crew's words (daq.payloads EventMsg kinds and sources)
-const KINDS = { "survey-start": "survey started", "survey-end": "survey closed", "known-point": "known point",
+const KINDS = { "survey-start": "survey started", "survey-end": "survey closed", "known-point": "known point", "same-as": "loop closure",
   relevel: "re-level", device: "device", gap: "gap", overflow: "overflow", problem: "problem" };
 const SOURCES = { din: "button", gpio: "button", software: "page or command" };
 
@@ -245,6 +245,30 @@ press($("btn-kp"), async () => {
     };
     li.appendChild(b);
     list.appendChild(li);
+  }
+  // loop closures: the earlier stops nearest to here (stopped, this stay is stop p.segment)
+  const same = $("same-list");
+  same.textContent = "";
+  const p = S.pos;
+  const near = S.stops.filter((s) => !(p && p.phase === "stopped" && s[0] >= p.segment))
+    .map((s) => [s, p ? Math.hypot(s[2] - p.e, s[3] - p.n) : NaN])
+    .sort((a, b) => a[1] - b[1]).slice(0, 6);
+  if (!near.length) same.innerHTML = '<li class="muted">no earlier stop yet</li>';
+  for (const [s, d] of near) {
+    const li = document.createElement("li");
+    const b = document.createElement("button");
+    b.type = "button";
+    b.innerHTML = "<b></b><span></span>";
+    b.querySelector("b").textContent = `Stop ${s[0]}`;
+    b.querySelector("span").textContent = `${Number.isFinite(d) ? `${fmt(d, 2)} m from here \u00b7 ` : ""}stopped at ${fmt(s[1], 0)} s`;
+    b.onclick = async () => {
+      $("kp-dialog").close();
+      const r = await api("/api/same-as", { stop: s[0] });
+      if (!r.ok) toast(`Same as stop ${s[0]}: ${r.error}`, false);
+      else toast(r.detail, r.accepted);
+    };
+    li.appendChild(b);
+    same.appendChild(li);
   }
   $("kp-dialog").showModal();
 });
