@@ -6,7 +6,7 @@ import argparse
 import os
 import sys
 
-from daq.cli.replay import _discard, _gnss, add_table_arguments, placed
+from daq.cli.replay import add_table_arguments, discard, gnss_navigation, placed
 from daq.record.tables import TableError, table_format
 from ins.config import Strategy
 from ins.marks import MarkError
@@ -71,7 +71,7 @@ def main(args: argparse.Namespace) -> int:
     gnss, notes = None, []
     if args.gnss:
         try:
-            gnss, nav, notes = _gnss(args, nav)
+            gnss, nav, notes = gnss_navigation(args, nav)
         except (OSError, ValueError) as exc:
             print(f"insd adjust: {exc}", file=sys.stderr)
             return 2
@@ -101,12 +101,12 @@ def main(args: argparse.Namespace) -> int:
             for s in sinks[1:]:
                 s.writer.close()
     except (OSError, TableError, MarkError, ValueError) as exc:
-        _discard(partial)
+        discard(partial)
         print(f"insd adjust: {exc}", file=sys.stderr)
         return 2
     fatal = fatal_problem(out["problems"])
     if fatal:
-        _discard(partial)
+        discard(partial)
         print(f"insd adjust: {fatal}", file=sys.stderr)
         return 2
     try:
@@ -115,7 +115,7 @@ def main(args: argparse.Namespace) -> int:
         if args.stops:
             write_stops(args.stops, stops.stops)
     except OSError as exc:
-        _discard(partial)
+        discard(partial)
         print(f"insd adjust: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     out["problems"] = notes + reader.notes + stops.problems() + out["problems"]

@@ -146,7 +146,7 @@ def _utc(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r}: Unix s or ISO 8601 UTC") from None
 
 
-def _gnss(args, nav):
+def gnss_navigation(args, nav):
     """--gnss: the fixes (``daq.post.gnssfile``) and the navigation, its origin the first
     fix when none is given (so the Earth model's latitude is the survey's too)."""
     from daq.post.gnssfile import FileFixes, read_fixes
@@ -210,7 +210,7 @@ def main(args: argparse.Namespace) -> int:
     gnss, notes = None, []
     if args.gnss:
         try:
-            gnss, nav, notes = _gnss(args, nav)
+            gnss, nav, notes = gnss_navigation(args, nav)
         except (OSError, ValueError) as exc:
             print(f"insd replay: {exc}", file=sys.stderr)
             return 2
@@ -237,7 +237,7 @@ def main(args: argparse.Namespace) -> int:
             for s in sinks:
                 s.writer.close()
     except (OSError, TableError, MarkError, ValueError) as exc:
-        _discard(partial)
+        discard(partial)
         print(f"insd replay: {exc}", file=sys.stderr)
         return 2
     if gnss is not None:
@@ -245,14 +245,14 @@ def main(args: argparse.Namespace) -> int:
     fatal = fatal_problem(out["problems"])
     if fatal:
         # positions from too short a standstill, or none at all: an error, not a survey
-        _discard(partial)
+        discard(partial)
         print(f"insd replay: {fatal}", file=sys.stderr)
         return 2
     for side, path in outs:
         try:
             os.replace(side, path)
         except OSError as exc:
-            _discard(partial)
+            discard(partial)
             print(f"insd replay: {path}: {exc.strerror or exc}", file=sys.stderr)
             return 2
     out["problems"] = notes + reader.notes + out["problems"]
@@ -280,7 +280,9 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-def _discard(paths) -> None:
+def discard(paths) -> None:
+    """Remove the output files ``paths`` (a path or several) of a run that failed: a
+    partial output is never left to pass for a whole one."""
     for path in [paths] if isinstance(paths, str) else paths or ():
         try:
             os.unlink(path)
