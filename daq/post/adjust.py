@@ -25,15 +25,16 @@ import math
 
 import numpy as np
 
-from ins.config import NavConfig
+from ins.config import KNOWN_POINT_GATE, NavConfig
 from ins.knownpoints import parse_same
 from ins.marks import Phase
 
 #: s of history the adjustment keeps: the whole traverse back to the previous known point
 WHOLE_TRAVERSE = 1e9
 
-#: chi-square, 3 degrees, 99.9 %: a misclosure's test beyond it is a blunder
-CLOSURE_BOUND = 16.27
+#: chi-square, 3 degrees, 99.9 %: a misclosure's test beyond it is a blunder (the
+#: filter's own gate on a known point's innovation, ``navigation.known_point_gate``)
+CLOSURE_BOUND = KNOWN_POINT_GATE
 
 
 def adjust_config(nav: NavConfig) -> NavConfig:
