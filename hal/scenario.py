@@ -49,6 +49,13 @@ class Scenario(BaseModel):
         description="the sensors' scale-factor and misalignment residuals: the "
         "presets' values (one instrument) or drawn per seed within their bounds",
     )
+    warm_up: float = Field(
+        0.0,
+        ge=0,
+        le=100.0,
+        description="kelvin the sensors warm by after switch-on at the survey's start "
+        "(first order over 600 s; each bias drifts by its preset's tempco; 0: warmed up)",
+    )
 
     @field_validator("gyro", "accel")
     @classmethod

@@ -43,7 +43,11 @@ class Preset:
     """One instrument of a class: the class's description and the unit's own constant
     errors, per axis x, y, z (``bias`` in the triad's unit q, ``scale_factor`` as
     fractions, ``misalignment`` (3, 3) rad, off-diagonal: row i is axis i's sensitivity
-    to the other axes); ``about``: where the figures come from."""
+    to the other axes; a gyro's ``g_sensitivity`` (3, 3) rad/s per m/s^2, row i its
+    axis i's rate per unit of specific force on each body axis; ``tempco`` (3,) q per
+    kelvin, the bias's change with the sensor's temperature); ``about``: where the
+    figures come from. The simulator's IMU description has neither of the last two: the
+    navigator is not told of them, as a datasheet's typical values seldom reach one."""
 
     name: str
     spec: SensorSpec
@@ -51,6 +55,8 @@ class Preset:
     scale_factor: Vec3 = (0.0, 0.0, 0.0)
     misalignment: tuple[Vec3, Vec3, Vec3] = ((0.0,) * 3,) * 3
     about: str = field(default="", repr=False, compare=False)
+    g_sensitivity: tuple[Vec3, Vec3, Vec3] = ((0.0,) * 3,) * 3
+    tempco: Vec3 = (0.0, 0.0, 0.0)
 
 
 def _preset(
@@ -59,6 +65,8 @@ def _preset(
     bias=(0.0,) * 3,
     scale_factor=(0.0,) * 3,
     misalignment=((0.0,) * 3,) * 3,
+    g_sensitivity=((0.0,) * 3,) * 3,
+    tempco=(0.0,) * 3,
     **spec,
 ) -> Preset:
     """A preset of the unit's errors and the class's other figures (``SensorSpec``'s
@@ -75,7 +83,10 @@ def _preset(
         misalignment=max(abs(m) for row in misalignment for m in row),
         **spec,
     )
-    return Preset(name, spec, bias, scale_factor, misalignment, about)
+    g = tuple(tuple(float(v) for v in row) for row in g_sensitivity)
+    return Preset(
+        name, spec, bias, scale_factor, misalignment, about, g, tuple(float(v) for v in tempco)
+    )
 
 
 def _adc_step(full_range: float) -> float:
@@ -186,6 +197,9 @@ chips' filters at a 200 Hz output data rate; scale-factor residual ≤1% and
 misalignment (with cross-axis sensitivity) ≤10 mrad, the order of the chips'
 sensitivity and cross-axis tolerances, since a consumer chip is seldom
 calibrated.
+Simulated only (the navigator's description has no such term): the zero-g
+offset's temperature drift, ±1 mg/K (BMI160, typical), the unit's 0.6-1.0 mg/K
+per axis, which the simulator applies with ``--warm-up K``.
 """,
     bias=(0.25, -0.35, 0.30),
     rate_random_walk=1.0 * UG,
@@ -197,6 +211,7 @@ calibrated.
     bandwidth=80.0,
     resolution=_count(16.0 * G0),
     range=16.0 * G0,
+    tempco=(0.6e-3 * G0, -1.0e-3 * G0, 0.8e-3 * G0),
 )
 
 MEMS_GYRO = _preset(
@@ -215,6 +230,11 @@ few °/h at the Allan minimum) as a Gauss-Markov wander over 100 s; rate random
 walk 5 °/h/√h; output low-pass first order at 75 Hz, the order of both chips'
 filters at a 200 Hz output data rate; misalignment with cross-axis sensitivity
 ≤10 mrad.
+Simulated only (the navigator's description has no such terms): the rate's
+sensitivity to acceleration, 0.1 °/s/g (BMI160, typical, all three axes), the
+unit's 0.02-0.1 °/s/g per element; the zero-rate offset's temperature drift,
+±0.05 °/s/K (BMI160, typical), the unit's 0.03-0.05 °/s/K per axis, applied with
+``--warm-up K``.
 """,
     bias=(0.5 * DEG, -0.8 * DEG, 0.3 * DEG),
     rate_random_walk=5.0 * DEG_H / 60.0,
@@ -226,6 +246,11 @@ filters at a 200 Hz output data rate; misalignment with cross-axis sensitivity
     bandwidth=75.0,
     resolution=_count(2000.0 * DEG),
     range=2000.0 * DEG,
+    g_sensitivity=tuple(
+        tuple(v * DEG / G0 for v in row)
+        for row in ((0.06, -0.03, 0.1), (0.04, 0.08, -0.05), (-0.02, 0.05, 0.07))
+    ),
+    tempco=(0.03 * DEG, -0.05 * DEG, 0.04 * DEG),
 )
 
 TACTICAL_ACCEL = _preset(

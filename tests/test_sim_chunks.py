@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -140,13 +141,15 @@ def test_a_sensor_in_pieces_is_the_sensor_at_once(kind, name):
     rng = np.random.default_rng(3)
     x = rng.standard_normal((6000, 3)) * (3.0 if kind == "accel" else 0.3)
     v = rng.standard_normal((6000, 3)) * 0.1
+    f = rng.standard_normal((6000, 3)) * 3.0  # the specific force on a g-sensitive gyro
     cuts = [0, 1, 2, 3, 500, 501, 4097, 5999, 6000]  # lone samples go through BLAS apart
-    # unquantised too: the ADC's step would hide a last-bit difference
-    for m in (sensor_model(name, kind), sensor_model(name, kind).without("resolution")):
-        y, sat = m.apply(x, 500.0, seed=8, stream=1, vibration=v)
+    # unquantised too: the ADC's step would hide a last-bit difference; and warming up
+    base = sensor_model(name, kind)
+    for m in (base, base.without("resolution"), replace(base, warm_up=5.0, warm_up_tau=3.0)):
+        y, sat = m.apply(x, 500.0, seed=8, stream=1, vibration=v, force=f)
         st = m.stream(500.0, seed=8, stream=1)
         got = np.concatenate(
-            [st(x[a:b], v[a:b])[0] for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+            [st(x[a:b], v[a:b], f[a:b])[0] for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
         )
         assert np.array_equal(got, y), m.name
         np.testing.assert_array_equal(st.saturated, sat)

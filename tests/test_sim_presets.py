@@ -141,5 +141,7 @@ def test_a_survey_simulates_with_the_new_presets():
     assert run.gyro.name == run.accel.name == "mems"
     still = run.truth.speed == 0.0
     err = run.samples[still, 4:7] - run.truth.w_ib_b[still]
-    # the gyro's turn-on bias shows at the standstills, beyond the Earth rate
-    np.testing.assert_allclose(err.mean(axis=0), mems_gyro().bias, atol=0.05 * DEG)
+    # the gyro's turn-on bias shows at the standstills, beyond the Earth rate, with
+    # gravity's share through its g-sensitivity
+    g = mems_gyro().g_sensitivity @ run.truth.f_b[still].mean(axis=0)
+    np.testing.assert_allclose(err.mean(axis=0), mems_gyro().bias + g, atol=0.05 * DEG)

@@ -1,12 +1,22 @@
 """Sensor models: reproducibility, the individual error terms, vibration."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from hal.sim import simulate
-from hal.sim.sensors import DEG, SensorModel, Vibration, fog, ja5v, vibration_gyro
+from hal.sim.sensors import (
+    DEG,
+    SensorModel,
+    Vibration,
+    fog,
+    ja5v,
+    mems_accel,
+    mems_gyro,
+    vibration_gyro,
+)
 from ins.earth import G0
 
 
@@ -105,6 +115,34 @@ def test_scale_factor_and_misalignment():
     )
     y, _ = m.apply(np.array([[2.0, 0.0, 0.0]]), 500.0)
     np.testing.assert_allclose(y, [[2.02, 0.004, 0.0]], atol=1e-15)
+
+
+def test_a_g_sensitive_gyro_reads_the_specific_force_it_feels():
+    """The BMI160's 0.1 deg/s/g: at rest under gravity a steady rate error (what its
+    turn-on bias absorbs), under a foot's 4 g a transient one the bias does not."""
+    m = mems_gyro().only("g_sensitivity")
+    g = np.asarray(m.g_sensitivity)
+    assert 0 < np.abs(g).max() <= 0.1 * DEG / G0 + 1e-18
+    f = np.array([[0.0, 0.0, G0], [4 * G0, 0.0, G0]])
+    y, _ = m.apply(np.zeros((2, 3)), 500.0, force=f)
+    np.testing.assert_allclose(y, f @ g.T, rtol=1e-12)
+    assert not fog().stream(500.0).needs_force  # a FOG's g-sensitivity is not modelled
+    # the simulator gives it the specific force: standing, gravity's share on the rates
+    kw = dict(route="paper", accel=mems_accel(), seed=2, vibration=False, align=2.0)
+    on = simulate(gyro=mems_gyro(), **kw)
+    off = simulate(gyro=mems_gyro().without("g_sensitivity"), **kw)
+    rest = slice(10, 900)
+    d = (on.samples[rest, 4:7] - off.samples[rest, 4:7]).mean(axis=0)
+    np.testing.assert_allclose(d, g @ on.truth.f_b[rest].mean(axis=0), atol=2e-5)
+
+
+def test_a_sensor_warming_up_drifts_by_its_tempco_first_order():
+    m = replace(mems_accel().only("thermal"), warm_up=3.0)
+    assert m.warm_up_tau == 600.0 and np.abs(m.tempco).max() == pytest.approx(1e-3 * G0)
+    t = np.array([0.0, 600.0, 6000.0])
+    y, _ = m.apply(np.zeros((30001, 3)), 5.0)  # 5 Hz: 6000 s
+    np.testing.assert_allclose(y[(t * 5).astype(int)], np.outer(1 - np.exp(-t / 600), m.tempco) * 3)
+    assert not np.any(mems_accel().only("thermal").apply(np.zeros((10, 3)), 5.0)[0])  # warmed
 
 
 def test_switching_a_term_off_keeps_the_others_realisation():

@@ -13,7 +13,7 @@ origin at the start; body x forward, y left, z up; SI inside.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -198,7 +198,10 @@ class SimChunks:
                 vib_f, vib_w = road(truth.speed)
                 vib = np.column_stack([vib_f, vib_w])
             f, sat_a = acc(truth.f_b, vib_f)
-            w, sat_g = gyr(truth.w_ib_b, vib_w)
+            force = None
+            if gyr.needs_force:  # the specific force on the gyros: the accelerometers' input
+                force = truth.f_b if vib_f is None else truth.f_b + vib_f
+            w, sat_g = gyr(truth.w_ib_b, vib_w, force)
             self.saturated = {
                 "accel": self.saturated["accel"] + sat_a,
                 "gyro": self.saturated["gyro"] + sat_g,
@@ -260,6 +263,7 @@ def simulate_chunks(
     a_peak: float = _D["a_peak"],
     uniform: bool = False,
     residuals: str = _D["residuals"],
+    warm_up: float = _D["warm_up"],
     chunk: int = CHUNK,
 ) -> SimChunks:
     """A survey of ``route`` (name, TOML path or Route) to be made ``chunk`` samples
@@ -279,7 +283,8 @@ def simulate_chunks(
     ``rate`` Hz sample rate; ``seed`` keys every random draw; ``residuals``
     "fixed" (the models' scale-factor and misalignment values as given: one
     instrument, surveyed again and again) or "drawn" (drawn per seed within their
-    bounds, ``SensorModel.drawn``: a Monte Carlo over instruments of the kind).
+    bounds, ``SensorModel.drawn``: a Monte Carlo over instruments of the kind);
+    ``warm_up`` K the sensors warm by after switch-on (``SensorModel.warm_up``).
     """
     if residuals not in ("fixed", "drawn"):
         raise ValueError(f"residuals: 'fixed' or 'drawn', not {residuals!r}")
@@ -309,6 +314,8 @@ def simulate_chunks(
     am, gm = accel_model(accel, who), gyro_model(gyro, who)
     if residuals == "drawn":
         am, gm = am.drawn(seed, ACCEL_STREAM), gm.drawn(seed, GYRO_STREAM)
+    if warm_up:
+        am, gm = replace(am, warm_up=float(warm_up)), replace(gm, warm_up=float(warm_up))
     return SimChunks(rt, prof, earth, am, gm, vibration or None, seed, rate, chunk)
 
 
@@ -329,6 +336,7 @@ def simulate(
     a_peak: float = _D["a_peak"],
     uniform: bool = False,
     residuals: str = _D["residuals"],
+    warm_up: float = _D["warm_up"],
 ) -> SimRun:
     """Simulate one survey of ``route`` at once: ``simulate_chunks`` (the keywords
     are its) put together, the same bits."""
@@ -349,6 +357,7 @@ def simulate(
         a_peak=a_peak,
         uniform=uniform,
         residuals=residuals,
+        warm_up=warm_up,
     ).run()
 
 

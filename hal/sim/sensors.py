@@ -3,9 +3,15 @@
 A triad's output, from the ideal signal x (n,3) (specific force m/s² or body rate
 rad/s, body axes) and the platform's vibration v (n,3, same units):
 
-    u = (I + diag(scale_factor) + misalignment) (x + v)
+    u = (I + diag(scale_factor) + misalignment) (x + v) + g_sensitivity f
     y = lowpass_bandwidth(u + white noise) + bias + bias_gm(t) + bias_rw(t)
+        + tempco warm_up (1 - exp(-t / warm_up_tau))
     y = quantise(clip(y, ±range), resolution)
+
+with f (n,3) the specific force the triad feels (a gyro's g-sensitivity; zero for an
+accelerometer) and the last bias term the drift of a sensor that warms by
+``warm_up`` kelvin after it is switched on at t = 0 (zero by default: a unit warmed
+up before the survey).
 
 The white noise enters ahead of the sensor's output filter (continuous white
 noise through the first-order filter, sampled exactly), so its spectrum is
@@ -58,6 +64,8 @@ TERMS = (
     "bandwidth",
     "resolution",
     "range",
+    "g_sensitivity",
+    "thermal",
 )
 
 
@@ -80,7 +88,10 @@ class SensorModel:
     ``scale_factor`` (3,) fractional error. ``misalignment`` (3,3) rad, small,
     off-diagonal: row i is axis i's sensitivity to the other axes. ``bandwidth`` Hz
     or None: first-order -3 dB frequency. ``resolution`` q or None: quantisation
-    step. ``range`` q or None: saturation at ±range.
+    step. ``range`` q or None: saturation at ±range. ``g_sensitivity`` (3,3) q per
+    m/s², a gyro's: row i is axis i's output per unit of specific force on each body
+    axis. ``tempco`` (3,) q/K: the bias's temperature coefficient, and ``warm_up`` K,
+    ``warm_up_tau`` s: the sensor warms by ``warm_up`` after switch-on, first order.
     """
 
     name: str = "custom"
@@ -94,9 +105,25 @@ class SensorModel:
     bandwidth: float | None = None
     resolution: float | None = None
     range: float | None = None
+    g_sensitivity: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
+    tempco: np.ndarray = field(default_factory=lambda: _vec3(0.0))
+    warm_up: float = 0.0
+    warm_up_tau: float = 600.0
 
     def __post_init__(self) -> None:
-        for name in ("bias", "bias_rw", "bias_gm_sigma", "noise_density", "scale_factor"):
+        g = np.array(self.g_sensitivity, dtype=float).reshape(3, 3)
+        g.flags.writeable = False
+        object.__setattr__(self, "g_sensitivity", g)
+        if not (self.warm_up_tau > 0 and math.isfinite(self.warm_up)):
+            raise ValueError(f"sensor {self.name}: warm_up finite and warm_up_tau > 0")
+        for name in (
+            "bias",
+            "bias_rw",
+            "bias_gm_sigma",
+            "noise_density",
+            "scale_factor",
+            "tempco",
+        ):
             object.__setattr__(self, name, _vec3(getattr(self, name)))
         m = np.array(self.misalignment, dtype=float).reshape(3, 3)
         np.fill_diagonal(m, 0.0)  # the diagonal is the scale factor's
@@ -152,9 +179,10 @@ class SensorModel:
         """The instrument of a preset (``ins.imupresets``): its description's noise,
         wander, range, resolution and bandwidth, and the unit's own constant bias,
         scale-factor and misalignment residuals."""
-        return cls._unit(
+        unit = cls._unit(
             preset.spec, preset.name, preset.bias, preset.scale_factor, preset.misalignment
         )
+        return replace(unit, g_sensitivity=preset.g_sensitivity, tempco=preset.tempco)
 
     @classmethod
     def _unit(cls, spec: SensorSpec, name: str, bias, scale_factor, misalignment) -> SensorModel:
@@ -181,8 +209,10 @@ class SensorModel:
                 raise ValueError(f"unknown sensor error term {t!r} (known: {TERMS})")
             if t == "bias_gm":
                 off["bias_gm_sigma"] = 0.0
-            elif t == "misalignment":
+            elif t in ("misalignment", "g_sensitivity"):
                 off[t] = np.zeros((3, 3))
+            elif t == "thermal":
+                off["warm_up"] = 0.0
             elif t in ("bandwidth", "resolution", "range"):
                 off[t] = None
             elif t == "noise":
@@ -219,12 +249,14 @@ class SensorModel:
         seed: int | None = 0,
         stream: int = 0,
         vibration: np.ndarray | None = None,
+        force: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Sensor output (n,3) from the ideal signal ``x`` (n,3) sampled at ``rate``
         Hz, and the number of saturated samples per axis (3,). ``stream`` keys this
-        sensor's random draws apart from other sensors of the same ``seed``. The
-        whole signal at once: ``stream()`` takes it piece by piece."""
-        return self.stream(rate, seed, stream)(x, vibration)
+        sensor's random draws apart from other sensors of the same ``seed``; ``force``
+        (n,3) m/s² the specific force on a g-sensitive triad. The whole signal at
+        once: ``stream()`` takes it piece by piece."""
+        return self.stream(rate, seed, stream)(x, vibration, force)
 
     def stream(self, rate: float, seed: int | None = 0, stream: int = 0) -> SensorStream:
         """This triad's output over successive pieces of its input (``SensorStream``):
@@ -285,15 +317,24 @@ class SensorStream:
             self._rw = rng("bias_rw")
             self._rw_k = m.bias_rw * math.sqrt(dt)
             self._rw_last = np.zeros(3)  # the walk at the last sample
+        self._g = m.g_sensitivity.T if np.any(m.g_sensitivity) else None
+        self._warm = m.tempco * m.warm_up if m.warm_up and np.any(m.tempco) else None
+        self._i = 0  # samples so far
         self.first = True  # the next sample is the survey's first
         self.saturated = np.zeros(3, dtype=np.int64)
 
+    @property
+    def needs_force(self) -> bool:
+        """Whether the output depends on the specific force (a g-sensitive gyro)."""
+        return self._g is not None
+
     def __call__(
-        self, x: np.ndarray, vibration: np.ndarray | None = None
+        self, x: np.ndarray, vibration: np.ndarray | None = None, force: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Output (n,3) for the next n samples of the ideal signal ``x`` (n,3), plus
         the platform's ``vibration`` (n,3) or None, and this piece's saturated
-        samples per axis (3,)."""
+        samples per axis (3,). ``force`` (n,3) m/s²: the specific force on the triad,
+        for a g-sensitive one (``needs_force``; None: the term left out)."""
         x = np.asarray(x, dtype=float)
         n, m = len(x), self.model
         first = self.first and n > 0
@@ -302,6 +343,8 @@ class SensorStream:
             # numpy takes one row as a vector-matrix product (another BLAS routine,
             # other roundings): a lone sample goes through as two rows
             u = u @ self._mix if n != 1 else (np.vstack([u, u]) @ self._mix)[:1]
+        if self._g is not None and force is not None:
+            u = u + np.asarray(force, dtype=float) @ self._g
         if self._lowpass is not None:
             u = self._lowpass(u)
         y = u + self._bias if self._bias is not None else u.copy()
@@ -335,6 +378,10 @@ class SensorStream:
             if n:
                 self._rw_last = walk[-1].copy()
             y += walk
+        if self._warm is not None:
+            t = (self._i + np.arange(n)) * self.dt
+            y += np.outer(-np.expm1(-t / m.warm_up_tau), self._warm)
+        self._i += n
         saturated = np.zeros(3, dtype=np.int64)
         if m.range is not None:
             saturated = np.count_nonzero(np.abs(y) > m.range, axis=0)
