@@ -166,7 +166,7 @@ def test_the_adjustment_study_tabulates_open_and_closed(tmp_path, capsys):
     open_, closed = (next(r for r in rows if r["closed"] == c) for c in (False, True))
     assert closed["stops_max_h_m"] < 0.5 * open_["stops_max_h_m"]
     assert "| paper | closed on its end | 1 | 17 |" in md
-    assert (tmp_path / "adjust.csv").read_text().startswith("route,seed,closed,stops,")
+    assert (tmp_path / "adjust.csv").read_text().startswith("route,seed,closed,by,stops,")
     assert main(["experiment", "adjust", "--out", str(tmp_path), "--routes", "nowhere"]) == 2
 
 
@@ -259,3 +259,18 @@ def test_a_loop_closure_to_the_wrong_stop_is_refused_as_a_blunder(tmp_path, caps
     (loop,) = out["adjustment"]["loops"]
     assert loop["misclosure_h"] > 20 and loop["residual_h"] > 20  # nothing was applied
     assert out["adjustment"]["stops_max_h"] < 0.5
+
+
+def test_the_gtsam_peer_adjusts_the_same_survey_and_insd_is_ahead():
+    """GTSAM's factor graph (IMU preintegration, zero-velocity and zero-rate at the
+    stays, the end's known point) on the very samples, marks and IMU description insd
+    adjusted: scored at the same 17 stops of the paper's route (seed 1)."""
+    pytest.importorskip("gtsam", reason="gtsam is not installed (pip install gtsam==4.3.0)")
+    from daq.study.adjust import one
+
+    ours, peer = one("paper", "paper", 1, True, 10.0, peer="")
+    assert peer["by"].startswith("gtsam") and peer["stops"] == ours["stops"] == 17
+    # seed 1: insd 0.050 m at its worst stop, GTSAM 0.056 m
+    assert 0.02 < peer["stops_max_h_m"] < 0.15
+    assert ours["stops_max_h_m"] <= peer["stops_max_h_m"]
+    assert len(peer["_err_h"]) == 17 and max(peer["_err_h"]) == peer["stops_max_h_m"]

@@ -181,6 +181,13 @@ def register(sub) -> None:
     )
     a.add_argument("--jobs", type=_positive_int, default=1, help="local processes")
     a.add_argument("--no-figures", action="store_true", help="no adjust.png")
+    a.add_argument(
+        "--peer-python",
+        metavar="PYTHON",
+        default=None,
+        help="adjust each closed survey by GTSAM too (daq/study/peer_gtsam.py), in this "
+        "Python (one with gtsam==4.3.0; 'self' for this one)",
+    )
     a.set_defaults(func=adjust_main)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -204,13 +211,22 @@ def adjust_main(args: argparse.Namespace) -> int:
         sys.stderr.write(f"\r{i}/{n} surveys")
         sys.stderr.flush()
 
+    peer = args.peer_python
+    if peer == "self":
+        peer = ""
+        try:
+            import gtsam  # noqa: F401
+        except ImportError as e:
+            print(f"insd experiment adjust: --peer-python self: {e}", file=sys.stderr)
+            return 2
     with executor(args.jobs) as pool:
-        rows, notes = study.run(routes, args.seeds, pool=pool, progress=progress)
+        rows, notes = study.run(routes, args.seeds, pool=pool, progress=progress, peer=peer)
     sys.stderr.write("\n")
     command = (
         "insd experiment adjust --out DIR"
         + (f" --routes {args.routes}" if routes else "")
         + (f" --seeds {args.seeds}" if args.seeds else "")
+        + (" --peer-python PYTHON" if peer is not None else "")
     )
     print(study.write_outputs(args.out, rows, notes, command, not args.no_figures))
     return 0

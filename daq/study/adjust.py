@@ -7,6 +7,10 @@ Scored per run at every stop of the final trajectory (the stay's mean position a
 the truth's): the largest and the median horizontal error, and the stops' normalised
 errors squared (expectation 2 horizontally, 1 vertically); the end point's misclosure
 before adjustment. Medians over seeds.
+
+With a peer (``peer``: a Python where gtsam imports, or "" for this one), each closed
+survey is also adjusted by GTSAM (``daq.study.peer_gtsam``) on the same samples, marks,
+known points and IMU description, scored at the same stops.
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ import csv
 import json
 import math
 import os
+import subprocess
+import tempfile
 import time
 
 import numpy as np
@@ -29,6 +35,7 @@ COLUMNS = (
     "route",
     "seed",
     "closed",
+    "by",
     "stops",
     "stops_max_h_m",
     "stops_median_h_m",
@@ -40,26 +47,42 @@ COLUMNS = (
 )
 
 
-def one(route: str, label: str, seed: int, closed: bool, interval: float) -> dict:
+def one(
+    route: str, label: str, seed: int, closed: bool, interval: float, peer: str | None = None
+) -> list[dict]:
     """One survey of ``route`` (a name or a TOML path), adjusted on its end (``closed``)
-    or not; its row, with the stops' errors in ``_err_h`` and their distance along."""
+    or not: its row, with the stops' errors in ``_err_h`` and their distance along; and
+    closed with a ``peer``, the peer's row of the same survey."""
     from daq.post.simulation import stream_survey
     from hal.sim import Scenario
     from ins.config import NavConfig
 
-    t0 = time.perf_counter()
-    _, _, out = stream_survey(
-        NavConfig(),
-        Scenario(route=route, seed=seed, interval=interval),
-        known_ends=closed,
-        stops=True,
-    )
-    a, stops = out["adjustment"], out["_stops"]
-    c = a["closures"][0] if a["closures"] else {}
+    nav = NavConfig()
+    with tempfile.TemporaryDirectory(prefix="insd-adjust-") as tmp:
+        table = os.path.join(tmp, "survey.csv") if closed and peer is not None else None
+        t0 = time.perf_counter()
+        _, _, out = stream_survey(
+            nav,
+            Scenario(route=route, seed=seed, interval=interval),
+            known_ends=closed,
+            stops=True,
+            out=table,
+        )
+        seconds = time.perf_counter() - t0
+        a, stops = out["adjustment"], out["_stops"]
+        c = a["closures"][0] if a["closures"] else {}
+        rows = [_row(label, seed, closed, a, c, stops, seconds, len(out["problems"]))]
+        if table is not None:
+            rows.append(_peer_row(label, seed, nav, out, c, stops, table, peer))
+    return rows
+
+
+def _row(label, seed, closed, a, c, stops, seconds, problems, by="insd") -> dict:
     return {
         "route": label,
         "seed": seed,
         "closed": closed,
+        "by": by,
         "stops": a["stops"],
         "stops_max_h_m": a.get("stops_max_h"),
         "stops_median_h_m": a.get("stops_median_h"),
@@ -67,11 +90,92 @@ def one(route: str, label: str, seed: int, closed: bool, interval: float) -> dic
         "nees_h": a.get("stops_nees_h"),
         "nees_v": a.get("stops_nees_v"),
         "misclosure_h_m": c.get("misclosure_h"),
-        "seconds": time.perf_counter() - t0,
-        "problems": len(out["problems"]),
+        "seconds": seconds,
+        "problems": problems,
         "_err_h": [s["err_h"] for s in stops],
         "_along": [math.hypot(s["x_true"], s["y_true"]) for s in stops],
     }
+
+
+def _peer_row(label, seed, nav, out, closure, stops, table, python) -> dict:
+    """GTSAM on the survey's table: the same known points (the start's origin, the end's
+    point), heading and IMU description insd had; scored at insd's stops (the peer's
+    stays matched by their stop's time)."""
+    from daq.study import peer_gtsam
+
+    spec = nav.imu
+    a, g = spec.accel, spec.gyro
+
+    def walk(s):  # the bias instability as a random walk over its time, with the rrw
+        tau = np.asarray(s.tau(), float) if s.bias_tau is not None else np.inf
+        w = np.square(s.bias_instability) * 2.0 / tau + np.square(s.rate_random_walk)
+        return float(np.sqrt(np.max(w)))
+
+    job = {
+        "table": table,
+        "latitude": nav.origin.latitude,
+        "heading": nav.heading,
+        "heading_sigma": nav.heading_sigma,
+        "known": [[closure["t"], *out["end_true"], closure["sigma"]]] if closure else [],
+        "imu": {
+            "accel_noise": float(np.max(a.noise_density)),
+            "gyro_noise": float(np.max(g.noise_density)),
+            "accel_walk": walk(a),
+            "gyro_walk": walk(g),
+            "accel_bias": float(np.max(spec.turn_on_sigma()[0])),
+            "gyro_bias": float(np.max(spec.turn_on_sigma()[1])),
+        },
+        "keyframe_s": PEER_KEYFRAME_S,
+    }
+    if python:
+        spec_path = os.path.join(os.path.dirname(table), "job.json")
+        with open(spec_path, "w") as fh:
+            json.dump(job, fh)
+        r = subprocess.run(
+            [python, "-I", peer_gtsam.__file__, spec_path],
+            capture_output=True,
+            text=True,
+            timeout=3600,
+        )
+        if r.returncode:
+            raise RuntimeError(f"the GTSAM peer failed in {python}: {r.stderr.strip()[-300:]}")
+        got = json.loads(r.stdout)
+    else:
+        got = peer_gtsam.run(job)
+    # the peer's stays are the marks'; insd's stops may start a little off them (the
+    # marks refined on the data): matched by the nearest stop within a second
+    t_peer = np.array([s[0] for s in got["stops"]])
+    scored = []
+    for s in stops:
+        j = int(np.argmin(np.abs(t_peer - s["t_stop"]))) if len(t_peer) else -1
+        if j >= 0 and abs(t_peer[j] - s["t_stop"]) < 1.0:
+            e = np.array(got["stops"][j][2:5])
+            tr = np.array([s["x_true"], s["y_true"], s["z_true"]])
+            scored.append((math.hypot(*(e[:2] - tr[:2])), abs(e[2] - tr[2]), s))
+    err_h = [x[0] for x in scored]
+    row = _row(
+        label,
+        seed,
+        True,
+        {
+            "stops": len(scored),
+            "stops_max_h": max(err_h) if err_h else None,
+            "stops_median_h": float(np.median(err_h)) if err_h else None,
+            "stops_max_v": max(x[1] for x in scored) if scored else None,
+        },
+        {},
+        [x[2] for x in scored],
+        got["seconds"],
+        0,
+        by=f"gtsam {got['gtsam']}",
+    )
+    row["_err_h"] = err_h
+    row["peak_rss_mb"] = got["peak_rss_mb"]
+    return row
+
+
+#: s between the peer's keyframes (its preintegrated IMU factors)
+PEER_KEYFRAME_S = 0.2
 
 
 def resolve(route: str) -> str:
@@ -88,10 +192,16 @@ def resolve(route: str) -> str:
 
 
 def run(
-    routes=None, seeds: int | None = None, interval: float = 10.0, pool=None, progress=None
+    routes=None,
+    seeds: int | None = None,
+    interval: float = 10.0,
+    pool=None,
+    progress=None,
+    peer: str | None = None,
 ) -> tuple[list[dict], list[str]]:
     """Every route (labels of ``ROUTES``, default all), seed and closed/open: the rows
-    and the notes (a route that cannot be had)."""
+    and the notes (a route that cannot be had); ``peer`` (a Python, "" for this one):
+    GTSAM on each closed survey too."""
     jobs, notes = [], []
     for label, route, n in ROUTES:
         if routes is not None and label not in routes:
@@ -103,17 +213,17 @@ def run(
             continue
         for seed in range(1, (seeds or n) + 1):
             for closed in (False, True):
-                jobs.append((path, label, seed, closed, interval))
+                jobs.append((path, label, seed, closed, interval, peer if closed else None))
     rows = []
     if pool is None:
         for i, j in enumerate(jobs):
-            rows.append(one(*j))
+            rows += one(*j)
             if progress:
                 progress(i + 1, len(jobs))
     else:
         futures = [pool.submit(one, *j) for j in jobs]
         for i, f in enumerate(futures):
-            rows.append(f.result())
+            rows += f.result()
             if progress:
                 progress(i + 1, len(jobs))
     return rows, notes
@@ -122,9 +232,12 @@ def run(
 def table(rows: list[dict]) -> list[dict]:
     """Per route and open/closed: the medians over seeds."""
     out = []
+    peers = sorted({r["by"] for r in rows if r["by"] != "insd"})
     for label, _, _ in ROUTES:
-        for closed in (False, True):
-            sub = [r for r in rows if r["route"] == label and r["closed"] == closed]
+        for closed, by in ((False, "insd"), (True, "insd"), *((True, p) for p in peers)):
+            sub = [
+                r for r in rows if r["route"] == label and r["closed"] == closed and r["by"] == by
+            ]
             if not sub:
                 continue
 
@@ -135,9 +248,13 @@ def table(rows: list[dict]) -> list[dict]:
             out.append(
                 {
                     "route": label,
-                    "adjusted": "closed on its end"
-                    if closed
-                    else "segments smoothed (the field's)",
+                    "adjusted": (
+                        "closed on its end"
+                        if closed and by == "insd"
+                        else f"closed on its end, {by} (peer)"
+                        if closed
+                        else "segments smoothed (the field's)"
+                    ),
                     "seeds": len(sub),
                     "stops": sub[0]["stops"],
                     **{
@@ -151,6 +268,7 @@ def table(rows: list[dict]) -> list[dict]:
                         )
                     },
                     "misclosure_h_m_median": med("misclosure_h_m") if closed else None,
+                    "peak_rss_mb_median": med("peak_rss_mb") if by != "insd" else None,
                 }
             )
     return out
@@ -172,6 +290,18 @@ def markdown(tab: list[dict], command: str) -> str:
             f"{f(t['nees_h_median'], 2)} | {f(t['nees_v_median'], 2)} | "
             f"{f(t['misclosure_h_m_median'])} | {f(t['seconds_median'], 1)} |"
         )
+    if any(t["peak_rss_mb_median"] is not None for t in tab):
+        lines += [
+            "",
+            "The peer's seconds are its own process's (reading the table, building the graph, "
+            "solving), insd's the whole simulated survey's; the peer's peak memory (MB): "
+            + ", ".join(
+                f"{t['route']} {t['peak_rss_mb_median']:.0f}"
+                for t in tab
+                if t["peak_rss_mb_median"] is not None
+            )
+            + ".",
+        ]
     lines += [
         "",
         "Medians over seeds; fog + JA-5V, 1.4 m/s, stops every 10 m, the smoother; "
@@ -194,15 +324,20 @@ def figure(rows: list[dict], path: str) -> None:
     labels = [r for r, _, _ in ROUTES if any(x["route"] == r for x in rows)]
     fig, axes = plt.subplots(len(labels), 1, figsize=(8.0, 3.0 * len(labels)), squeeze=False)
     for ax, label in zip(axes[:, 0], labels, strict=True):
-        for closed, style, name in (
-            (False, "o-", "segments smoothed at each stop"),
-            (True, "s-", "closed on the end point, adjusted whole"),
+        peers = sorted({x["by"] for x in rows if x["by"] != "insd"})
+        for closed, by, style, name in (
+            (False, "insd", "o-", "segments smoothed at each stop"),
+            (True, "insd", "s-", "closed on the end point, adjusted whole"),
+            *((True, p, "^--", f"the same by {p} (peer)") for p in peers),
         ):
             r = next(
                 (
                     x
                     for x in rows
-                    if x["route"] == label and x["seed"] == 1 and x["closed"] == closed
+                    if x["route"] == label
+                    and x["seed"] == 1
+                    and x["closed"] == closed
+                    and x["by"] == by
                 ),
                 None,
             )
