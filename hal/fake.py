@@ -71,6 +71,7 @@ class FakeBoard:
         self.stop = threading.Event()
         self.go = threading.Event()  # set = sending (see ``start``)
         self.sent = 0  # frames handed to the transport
+        self.started: float | None = None  # CLOCK_MONOTONIC when frame 0 was due (paced)
 
     @classmethod
     def from_sim(cls, calibration: Calibration | None = None, scenario=None, **board_kw):
@@ -137,7 +138,7 @@ class FakeBoard:
             if self.stop.is_set():
                 return
         n = len(self.counter)
-        start = time.monotonic()
+        start = self.started = time.monotonic()
         f = self.faults
         vanish_i = int(f.vanish_at * self.rate_hz) if f.vanish_at is not None else None
         a = 0

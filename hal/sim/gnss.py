@@ -326,7 +326,8 @@ class NmeaPty:
     """The receiver on a pseudo-terminal, as a USB receiver is to gpsd: each epoch's
     sentences written ``latency`` s after its UTC by the host's clock (a thread), to the
     pty behind ``link`` (``hal.pty.PtyPair``). Epochs already past at the start are
-    skipped. ``start()``, ``stop()``; ``written`` epochs so far."""
+    skipped. ``pty``: a pair opened before (the port there before the epochs are known;
+    ``link`` then unused). ``start()``, ``stop()``; ``written`` epochs so far."""
 
     def __init__(
         self,
@@ -335,11 +336,12 @@ class NmeaPty:
         latency: float = 0.05,
         talker: str = "GN",
         clock=time.time,
+        pty=None,
     ):
         from hal.pty import PtyPair
 
         self.sim, self.latency, self.talker, self.clock = sim, float(latency), talker, clock
-        self.pty = PtyPair(link)
+        self.pty = pty if pty is not None else PtyPair(link)
         self.written = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="gnss-pty", daemon=True)
