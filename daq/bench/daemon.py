@@ -40,12 +40,25 @@ page open) or ``page`` (the server and one page's live updates read all along, a
 client as a browser's EventSource is). With the server on, ``web_cpu_percent`` and
 ``web_peak_rss_mb`` are its process's, and with a page ``page_updates_hz`` the
 positions a second it got.
+
+``gnss`` attaches the same survey's GNSS receiver (``hal.sim.gnss``: RTK fixes of the
+trailer's antenna at ``gnss_rate`` Hz, their UTC the host's at the fake board's first
+frame plus the board time, the fake board's process serving them as NMEA on a second
+pty): ``off``; ``nmea``, the daemon's ``[gnss] source = "nmea"`` reading that pty; or
+``gpsd``, a real ``gpsd -N`` reading it and the daemon its JSON socket (``gpsd`` must be
+installed; its own CPU and memory reported apart, as the page's server's are). The
+figures' ``gnss`` then has the daemon's counts at the end (``fixes`` received,
+``used``, ``gated``, ``dropped``, ``not_used``, ``late``, ``pending``; ``fixes_in_window``
+those received while measured), the ``gnss`` events seen (``events``: first fix, lost,
+regained, gated) and the source's ``state``: fixes from the receiver of the survey
+itself are used, not gated.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -87,12 +100,25 @@ def _peak_rss_mb(pid: int) -> float:
     return float("nan")
 
 
-def check(web: str = "on", nice: int = 0, rt: int = 0, subscriber_rt: int | None = None) -> int:
+def check(
+    web: str = "on",
+    nice: int = 0,
+    rt: int = 0,
+    subscriber_rt: int | None = None,
+    gnss: str = "off",
+    gnss_rate: float = 1.0,
+) -> int:
     """:func:`run`'s options checked before anything starts (ValueError naming the one
-    that cannot be; a priority this process may not take, too); returns the
-    subscriber's priority (0: normal)."""
+    that cannot be; a priority this process may not take, a gpsd not installed, too);
+    returns the subscriber's priority (0: normal)."""
     if web not in WEB_MODES:
         raise ValueError(f"web {web!r}: one of {', '.join(WEB_MODES)}")
+    if gnss not in GNSS_MODES:
+        raise ValueError(f"gnss {gnss!r}: one of {', '.join(GNSS_MODES)}")
+    if gnss != "off" and not 1.0 <= gnss_rate <= 10.0:
+        raise ValueError(f"gnss rate {gnss_rate:g}: a receiver gives 1 to 10 fixes a second")
+    if gnss == "gpsd" and shutil.which("gpsd") is None:
+        raise ValueError("gnss gpsd: gpsd is not installed (Debian: apt-get install gpsd)")
     if nice < 0 and os.geteuid() != 0:
         raise ValueError(
             f"nice {nice}: below 0 needs root (the unit's Nice= sets it for the service)"
@@ -124,22 +150,28 @@ def run(
     nice: int = 0,
     rt: int = 0,
     subscriber_rt: int | None = None,
+    gnss: str = "off",
+    gnss_rate: float = 1.0,
 ) -> dict:
     """Measure the daemon for ``seconds`` (after ``warmup``); returns the figures.
     ``web``: ``off``, ``on`` or ``page`` (module doc); ``busy``: processes spinning a
     core each all the while, at nice 0 (a loaded board); ``nice``: the daemon's own
     (the unit's ``Nice=``; below 0 needs root); ``rt``: 1..99, the daemon and the
     reading subscriber at SCHED_FIFO of that priority (module doc; 0: normal);
-    ``subscriber_rt``: the reading subscriber's own (None: ``rt``'s; 0: normal)."""
-    sub_rt = check(web, nice, rt, subscriber_rt)
+    ``subscriber_rt``: the reading subscriber's own (None: ``rt``'s; 0: normal);
+    ``gnss``: ``off``, ``nmea`` or ``gpsd``, the survey's receiver at ``gnss_rate`` Hz
+    (module doc)."""
+    sub_rt = check(web, nice, rt, subscriber_rt, gnss, gnss_rate)
     stream, control = f"tcp://127.0.0.1:{_port()}", f"tcp://127.0.0.1:{_port()}"
     web_port = _port()
     with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
         link = f"{tmp}/ttyFAKE"
         env = dict(os.environ, PYTHONPATH=str(ROOT))
         env.pop("NOTIFY_SOCKET", None)
+        rx_link, gpsd_port = f"{tmp}/ttyGNSS", _port()
+        rx = [] if gnss == "off" else ["--gnss-link", rx_link, "--gnss-rate", f"{gnss_rate:g}"]
         board = subprocess.Popen(
-            [sys.executable, "-m", "daq.daemon.fakeboard", "--link", link], cwd=ROOT, env=env
+            [sys.executable, "-m", "daq.daemon.fakeboard", "--link", link, *rx], cwd=ROOT, env=env
         )
         cfg = Path(tmp) / "bench.toml"
         cfg.write_text(
@@ -154,10 +186,17 @@ def run(
             + ("" if read_period_ms is None else f"[daemon]\nread_period_ms = {read_period_ms}\n")
             + ("" if strategy is None else f'[navigation]\nstrategy = "{strategy}"\n')
             + ("[web]\nenabled = false\n" if web == "off" else f"[web]\nport = {web_port}\n")
+            + _gnss_section(gnss, rx_link, gpsd_port)
         )
         t_wait = time.monotonic() + 60
         while not os.path.exists(link) and time.monotonic() < t_wait:
             time.sleep(0.05)
+        try:
+            gpsd = _start_gpsd(rx_link, gpsd_port) if gnss == "gpsd" else None
+        except RuntimeError:
+            board.kill()
+            board.wait()
+            raise
         proc = subprocess.Popen(
             [sys.executable, "-m", "daq.cli", "run", "--config", str(cfg), "--no-status-line"],
             cwd=ROOT,
@@ -180,7 +219,7 @@ def run(
         stalled.setsockopt(zmq.SUBSCRIBE, b"")
         stalled.connect(stream)
         try:
-            return _measure(proc, sub, seconds, warmup, web, page) | {
+            return _measure(proc, sub, seconds, warmup, web, page, gnss, gpsd) | {
                 "busy": busy,
                 "rt": rt,
                 "subscriber_rt": sub_rt,
@@ -194,7 +233,7 @@ def run(
                 p.wait()
             if page is not None:
                 page.stop()
-            for p in (proc, board):
+            for p in (proc, board, *([gpsd] if gpsd is not None else [])):
                 p.send_signal(signal.SIGTERM)
                 try:
                     p.wait(5)
@@ -207,6 +246,40 @@ def run(
 
 
 WEB_MODES = ("off", "on", "page")
+GNSS_MODES = ("off", "nmea", "gpsd")
+
+
+def _gnss_section(gnss: str, rx_link: str, gpsd_port: int) -> str:
+    """The daemon's ``[gnss]`` for ``gnss`` (the receiver's pty at ``rx_link``, or gpsd
+    on ``gpsd_port`` reading it); the antenna where the fake board's receiver has it."""
+    from daq.daemon.fakeboard import LEVER_ARM
+
+    if gnss == "off":
+        return ""
+    arm = f"lever_arm = [{', '.join(f'{x:g}' for x in LEVER_ARM)}]\n"
+    if gnss == "nmea":  # a pty has no line rate; 10 Hz of NMEA needs more than 9600 baud
+        return f'[gnss]\nsource = "nmea"\nport = "{rx_link}"\nbaud = 115200\n{arm}'
+    return f'[gnss]\nsource = "gpsd"\ngpsd = "127.0.0.1:{gpsd_port}"\n{arm}'
+
+
+def _start_gpsd(device: str, port: int) -> subprocess.Popen:
+    """``gpsd -N -n -b -S port device`` (foreground, polling without a client,
+    read-only: the receiver's pty as a USB receiver's tty), its port accepting."""
+    p = subprocess.Popen(
+        ["gpsd", "-N", "-n", "-b", "-S", str(port), device],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and p.poll() is None:
+        try:
+            socket.create_connection(("127.0.0.1", port), 0.2).close()
+            return p
+        except OSError:
+            time.sleep(0.1)
+    p.kill()
+    p.wait()
+    raise RuntimeError(f"gpsd did not start on port {port} (reading {device})")
 
 
 def _preexec(nice: int, rt: int):
@@ -283,7 +356,14 @@ class _Page:
 
 
 def _measure(
-    proc, sub, seconds: float, warmup: float, web: str = "off", page: _Page | None = None
+    proc,
+    sub,
+    seconds: float,
+    warmup: float,
+    web: str = "off",
+    page: _Page | None = None,
+    gnss: str = "off",
+    gpsd: subprocess.Popen | None = None,
 ) -> dict:
     deadline = time.monotonic() + 120
     while not sub.poll(100):  # imports, fake board start
@@ -295,14 +375,25 @@ def _measure(
         time.sleep(0.1)
     if page is not None and not page.connected.wait(max(1.0, deadline - time.monotonic())):
         raise RuntimeError("the page's live updates did not start")
+    events = []  # the gnss events' details, from the start (the first fix comes early)
+
+    def event(data: bytes) -> None:
+        ev = json.loads(data)
+        if ev.get("kind") == "gnss":
+            events.append(ev.get("detail", ""))
+
     t_warm = time.monotonic() + warmup
     while time.monotonic() < t_warm:
         if sub.poll(50):
-            sub.recv_multipart()
+            topic, data = sub.recv_multipart()
+            if topic == b"event":
+                event(data)
     cpu0, t0 = _cpu_seconds(proc.pid), time.monotonic()
     wcpu0 = _cpu_seconds(wpid) if wpid else 0.0
+    gcpu0 = _cpu_seconds(gpsd.pid) if gpsd is not None else 0.0
     pos0 = page.pos if page is not None else 0
     lat, seqs, status, board = [], [], None, []
+    status0 = None  # the first status measured
     end = t0 + seconds
     last_pos = t0
     while (now := time.monotonic()) < end:
@@ -324,6 +415,9 @@ def _measure(
             st = json.loads(data)
             if status is None or st.get("sample_rate", 0.0) > 0.0:  # not the idle tail's
                 status = st
+                status0 = status0 or st
+        elif topic == b"event":
+            event(data)
     cpu = _cpu_seconds(proc.pid) - cpu0
     wall = time.monotonic() - t0
     rss = _peak_rss_mb(proc.pid)
@@ -333,6 +427,8 @@ def _measure(
     wcpu = _cpu_seconds(wpid) - wcpu0 if wpid else None
     wrss = _peak_rss_mb(wpid) if wpid else None
     pos_page = (page.pos - pos0) if page is not None else None
+    gcpu = _cpu_seconds(gpsd.pid) - gcpu0 if gpsd is not None else None
+    grss = _peak_rss_mb(gpsd.pid) if gpsd is not None else None
     lat_ms = np.asarray(lat) * 1e3
     seq = np.asarray(seqs)
     b = np.asarray(board)
@@ -363,7 +459,39 @@ def _measure(
         "web_cpu_percent": round(100 * wcpu / wall, 2) if wcpu is not None else None,
         "web_peak_rss_mb": round(wrss, 1) if wrss is not None else None,
         "page_updates_hz": round(pos_page / wall, 1) if pos_page is not None else None,
+        "gnss": None if gnss == "off" else _gnss_figures(gnss, s, status0 or {}, events),
+        "gpsd_cpu_percent": round(100 * gcpu / wall, 2) if gcpu is not None else None,
+        "gpsd_peak_rss_mb": round(grss, 1) if grss is not None else None,
         "targets": TARGETS,
+    }
+
+
+def _gnss_figures(gnss: str, status: dict, status0: dict, events: list[str]) -> dict:
+    """The daemon's GNSS counts at the end (its last status), the fixes received while
+    measured, and the ``gnss`` events seen (their first words counted)."""
+    g, g0 = status.get("gnss") or {}, status0.get("gnss") or {}
+    dropped = sum(int(g.get(k, 0)) for k in ("dropped_late", "dropped_ahead", "dropped_early"))
+    kinds: dict[str, int] = {}
+    for e in events:
+        k = next(
+            (w for w in ("first fix", "GNSS lost", "GNSS regained", "gated", "dropped") if w in e),
+            e.split(":")[0],
+        )
+        kinds[k] = kinds.get(k, 0) + 1
+    return {
+        "source": gnss,
+        "state": g.get("state"),
+        "quality": g.get("quality"),
+        "fixes": g.get("fixes"),
+        "fixes_in_window": int(g.get("fixes", 0)) - int(g0.get("fixes", 0)),
+        "used": g.get("used"),
+        "gated": g.get("gated"),
+        "dropped": dropped,
+        "not_used": g.get("not_used"),
+        "late": g.get("late"),
+        "pending": g.get("pending"),
+        "lost": g.get("lost"),
+        "events": kinds,
     }
 
 
@@ -383,6 +511,14 @@ def main(argv=None) -> int:
         "and one page reading its live updates (page)",
     )
     ap.add_argument("--busy", type=int, default=0, help="processes spinning a core each")
+    ap.add_argument(
+        "--gnss",
+        choices=GNSS_MODES,
+        default="off",
+        help="the survey's GNSS receiver: off, its NMEA read by the daemon (nmea), "
+        "or through a gpsd (gpsd)",
+    )
+    ap.add_argument("--gnss-rate", type=float, default=1.0, help="fixes a second (1 .. 10)")
     ap.add_argument("--nice", type=int, default=0, help="the daemon's nice (the unit's Nice=)")
     ap.add_argument(
         "--rt",
@@ -408,6 +544,8 @@ def main(argv=None) -> int:
         nice=a.nice,
         rt=a.rt,
         subscriber_rt=a.subscriber_rt,
+        gnss=a.gnss,
+        gnss_rate=a.gnss_rate,
     )
     print(json.dumps(res, indent=2))
     return 0

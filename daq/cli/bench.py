@@ -72,6 +72,21 @@ def register(sub) -> None:
         "the default), or the server and one page open (page)",
     )
     p.add_argument(
+        "--gnss",
+        choices=("off", "nmea", "gpsd"),
+        default="off",
+        help="daemon: the survey's simulated GNSS receiver beside it, its NMEA on a "
+        "pty read by the daemon (nmea) or by a gpsd the daemon reads (gpsd; gpsd "
+        "installed); default: off",
+    )
+    p.add_argument(
+        "--gnss-rate",
+        type=float,
+        default=1.0,
+        metavar="HZ",
+        help="daemon: the receiver's fixes a second, 1 .. 10 (default: 1)",
+    )
+    p.add_argument(
         "--busy",
         type=int,
         default=0,
@@ -114,7 +129,9 @@ def main(args: argparse.Namespace) -> int:
         from daq.cli.options import OptionError
 
         try:
-            bench_daemon.check(args.web, args.nice, args.rt, args.subscriber_rt)
+            bench_daemon.check(
+                args.web, args.nice, args.rt, args.subscriber_rt, args.gnss, args.gnss_rate
+            )
         except ValueError as e:
             raise OptionError(str(e)) from None
     if "soak" in args.what:  # hours of the daemon: RSS and CPU drift (daq.bench.soak)
@@ -152,6 +169,8 @@ def main(args: argparse.Namespace) -> int:
             nice=args.nice,
             rt=args.rt,
             subscriber_rt=args.subscriber_rt,
+            gnss=args.gnss,
+            gnss_rate=args.gnss_rate,
         )
     if args.json:
         json.dump(report, sys.stdout, indent=1)
@@ -292,6 +311,19 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
             add("live page's server peak memory", d["web_peak_rss_mb"], "MB", "", "{:.0f}")
         if d.get("page_updates_hz") is not None:
             add("page updates", d["page_updates_hz"], "per s", "target >= 5", "{:.1f}")
+        if g := d.get("gnss"):
+            add(
+                "GNSS fixes received",
+                g["fixes"],
+                "fixes",
+                f"{g['source']}, {g['quality'] or 'no fix'}; {g['fixes_in_window']} while measured",
+                "{:d}",
+            )
+            for key in ("used", "gated", "dropped"):
+                add(f"GNSS fixes {key}", g[key], "fixes", "", "{:d}")
+        if d.get("gpsd_cpu_percent") is not None:
+            add("gpsd CPU", d["gpsd_cpu_percent"], "% of a core", "", "{:.1f}")
+            add("gpsd peak memory", d["gpsd_peak_rss_mb"], "MB", "", "{:.0f}")
     return out
 
 
