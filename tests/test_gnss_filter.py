@@ -274,3 +274,90 @@ def test_alignment_in_motion_waits_for_rtk_grade_fixes():
     )
     assert any(p.startswith("alignment in motion needs RTK-grade") for p in fig["problems"])
     assert fatal_problem(fig["problems"]).startswith("no go marked")
+
+
+def _rolling_through(outage_m: float, bounded: bool, monkeypatch):
+    """The trailer rolling through the paper route with no stop, RTK at 1 Hz, an outage
+    ``outage_m`` long 30 m in; max_history 15 s, segment_max_s 10 s. Returns the
+    final positions, the segments as published (index, first t, last t), the span of
+    history the smoother held (s) at each second, and the outage's (start, end) s."""
+    from ins.strategies.smoothing import FilterSmoother
+
+    if not bounded:  # the smoother as it was: the outage's history all held
+        monkeypatch.setattr(FilterSmoother, "_outage_cut_from", lambda self: math.inf)
+    track, spans, held = Track(), [], []
+
+    class Segments:
+        def rows(self, done, truth):
+            pass
+
+        def segment(self, seg):
+            spans.append((seg.index, seg.t[0], seg.t[-1]))
+
+    def look(nav):
+        ep = nav.strategy.epochs
+        if ep.n:
+            held.append((nav.t_last, ep.t[ep.n - 1] - ep.t[0]))
+
+    _, _, fig = stream_survey(
+        NavConfig(max_history=15.0, segment_max_s=10.0),
+        Scenario(interval=None, seed=2),
+        gnss={"quality": "rtk-fixed", "lever_arm": ARM, "outages": [(30.0, outage_m)]},
+        sinks=[track, Segments()],
+        probes=[(t, look) for t in np.arange(12.0, 135.0, 1.0)],
+    )
+    monkeypatch.undo()
+    ep = fig["_gnss"]
+    out = ep.t[~ep.ok]
+    assert fig["gnss"]["gated"] == 0 and fig["gnss"]["used"] > 40
+    return np.concatenate(track.parts), spans, np.array(held), (out[0], out[-1] + 1.0)
+
+
+def test_a_long_outage_without_stops_holds_a_bounded_history(monkeypatch):
+    """71 s without fixes or stops: once the history held spans max_history +
+    segment_max_s (25 s), a segment ends every segment_max_s (10 s) in the outage, so the
+    smoother holds at most about max_history + 2 segment_max_s plus the first such
+    segment (not the outage); when fixes return the re-smoothing republishes the
+    segments ending within max_history of the last end in the outage, the earlier ones
+    keeping the smoothing they had."""
+    a, spans, held, (t0, t1) = _rolling_through(100.0, True, monkeypatch)
+    b, spans_b, held_b, _ = _rolling_through(100.0, False, monkeypatch)
+    assert t1 - t0 > 70.0
+    inside = (held[:, 0] > t0) & (held[:, 0] < t1 + 10.0)
+    assert held_b[inside, 1].max() > t1 - t0  # as it was: the whole outage held
+    # the epochs are compacted once an eighth of them is droppable
+    assert held[inside, 1].max() <= (2 * 15.0 + 2 * 10.0) * 8 / 7 + 1.0
+    # segments ending in the outage (not at a fix: there is none), the first 25 s after
+    # the last before it, then every 10 s
+    ends = sorted({round(e, 2) for _, _, e in spans if t0 + 1.0 < e < t1 - 1.0})
+    before = max(e for _, _, e in spans if e < t0)
+    assert len(ends) == 5 and 25.0 <= ends[0] - before <= 25.1, (before, ends)
+    assert np.all(np.abs(np.diff(ends) - 10.0) < 0.05), ends
+    assert not [e for _, _, e in spans_b if t0 + 1.0 < e < t1 - 1.0]
+    # the return's re-smoothing republishes the segments ending within max_history of
+    # the last end in the outage, whole; the earlier ones keep their own smoothing
+    seen, again = set(), []
+    for i, s, e in spans:
+        if i in seen:
+            again.append((round(s, 2), round(e, 2)))
+        seen.add(i)
+    assert again and again[0][1] > ends[-1] - 15.0 and again[0][0] <= ends[-1] - 15.0
+    assert min(s for s, _ in again) > t0
+    # the same fixes, the same filter: the live states are the same bits; where the
+    # re-smoothing reached, the smoothed track is near the unbounded one's; before, the
+    # price: smoothed without the fixes after the outage (1.5 m against 0.1 m here)
+    assert np.array_equal(a[:, :3], b[:, :3])
+
+    def err(x, lo, hi):
+        k = (x[:, 0] > lo) & (x[:, 0] < hi)
+        return np.hypot(*(x[k, 3:5] - x[k, 5:7]).T).max()
+
+    assert abs(err(a, again[0][0], t1) - err(b, again[0][0], t1)) < 0.2
+    assert err(a, t0, again[0][0]) > 5 * err(b, t0, again[0][0])
+    assert err(a, t1, 135.0) == pytest.approx(err(b, t1, 135.0), abs=0.02)
+
+
+def test_an_outage_shorter_than_max_history_is_smoothed_as_before(monkeypatch):
+    a, spans, _, _ = _rolling_through(12.0, True, monkeypatch)
+    b, spans_b, _, _ = _rolling_through(12.0, False, monkeypatch)
+    assert spans == spans_b and np.array_equal(a, b)

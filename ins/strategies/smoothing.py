@@ -535,6 +535,14 @@ class FilterSmoother(Strategy):
             ep = self.epochs
             ep.reserve((n - k) // m + 2)
             e0 = ep.n
+            j, outage = n, False
+            if cuts and self._t_fix_prev > -math.inf:  # a long outage ends a segment
+                t_cut = self._outage_cut_from()
+                if samples[k, 0] >= t_cut:  # due: to the open epoch's close
+                    outage = True
+                    j = k + max(1, m - int(self._acc[eskf.A_COUNT]))
+                elif samples[n - 1, 0] >= t_cut:  # due in this run: up to it first
+                    j = k + int(np.searchsorted(samples[k:, 0], t_cut))
             used, ne, nflag = eskf.run(
                 nav.state,
                 nav.params,
@@ -545,7 +553,7 @@ class FilterSmoother(Strategy):
                 self._nv,
                 self._cfgv,
                 self._det,
-                samples[k:],
+                samples[k:j],
                 phase_ok,
                 out[k:],
                 flags[k:],
@@ -592,6 +600,39 @@ class FilterSmoother(Strategy):
                     background=n - k + self._left >= BACKGROUND_MIN,
                 )
                 nav.cut(k)
+            elif outage and ne and self._acc[eskf.A_COUNT] == 0.0:
+                # a long outage without stops ends a segment too: the history held
+                # stays bounded (``_outage_cut_from``)
+                self._smooth(
+                    nav.segment,
+                    nav.t_go,
+                    float(ep.t[ep.n - 1]),
+                    background=n - k + self._left >= BACKGROUND_MIN,
+                    outage=True,
+                )
+                nav.cut(k)
+
+    def _outage_cut_from(self) -> float:
+        """The sample time (s) from which a segment of an outage without stops (fixes
+        taken before, none for ``segment_max_s``, the platform moving) ends at the open
+        epoch's close (inf: none): once the history held (from the re-smoothing's
+        anchor on) spans ``max_history + segment_max_s``, every ``segment_max_s``, as
+        with fixes. So it holds at most about ``max_history + 2 segment_max_s`` (the
+        first such segment's length more, until it is ``max_history`` behind), and an
+        outage shorter than ``max_history`` is smoothed as it was (one segment to the
+        first fix after it, re-smoothed back to the last fix before it)."""
+        nav = self.nav
+        ep = self.epochs
+        i = self._smooth_end - ep.offset
+        if nav.phase != Phase.MOVING or i >= ep.n:
+            return math.inf
+        cfg = nav.config
+        held = float(ep.t[min(self._anchor, self._smooth_end) - ep.offset])
+        return max(
+            self._t_fix_prev + cfg.segment_max_s,
+            float(ep.t[i]) + cfg.segment_max_s,
+            held + cfg.max_history + cfg.segment_max_s,
+        )
 
     # ------------------------------------------------------------------ phases
     def begin(self, rest: np.ndarray, t_go: float) -> None:
@@ -802,10 +843,20 @@ class FilterSmoother(Strategy):
                 "measured, no zero-rate update, the attitude not held"
             )
 
-    def _smooth(self, index: int, t_go: float, t_stop: float, background: bool = False) -> None:
+    def _smooth(
+        self,
+        index: int,
+        t_go: float,
+        t_stop: float,
+        background: bool = False,
+        outage: bool = False,
+    ) -> None:
         """Smooth back from the last closed epoch and publish the segments of the
         windows it covers; ``background``: on a thread of its own (``_Smoothing``), the
-        filter going on meanwhile, the segments published at the next ``pop_segments``."""
+        filter going on meanwhile, the segments published at the next ``pop_segments``;
+        ``outage``: a segment ended in an outage (``_outage_cut_from``), no fix at its
+        end to anchor a later re-smoothing: the windows ending within ``max_history``
+        are kept whole, for the re-smoothing when fixes return."""
         self._collect()  # the stay before's segments first: they are published in order
         nav = self.nav
         ep = self.epochs
@@ -840,14 +891,18 @@ class FilterSmoother(Strategy):
             self._remember(job.result())
         self._windows.append((a, b, index, t_go, t_stop, nav.valid, self._scale))
         self._smooth_end = b
-        if self._known_in_window:
+        if self._known_in_window and not outage:
             self._anchor = b
             self._known_in_window = False
             self._windows = []
         else:
+            self._known_in_window = False
             # keep at most max_history seconds for a later re-smoothing
             t_keep = ep.t[ep.n - 1] - nav.config.max_history
             k = int(np.searchsorted(ep.t[: ep.n], t_keep))
+            if outage:  # from the start of the first window ending after it
+                o = ep.offset
+                k = next((w[0] for w in self._windows if ep.t[w[1] - o] > t_keep), b) - o
             if k > 0 and ep.offset + k > self._anchor:
                 self._anchor = ep.offset + k
                 self._windows = [w for w in self._windows if w[0] >= self._anchor]
