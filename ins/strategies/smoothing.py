@@ -29,7 +29,10 @@ Rauch-Tung-Striebel smoother over each segment at each stop.
   the smoother, what a known point's is: the segments since the last fix before an
   outage are smoothed again and republished when fixes return. While aligning, the fixes
   give the start position. Where fixes come and no stop does, a segment ends at the
-  first fix ``segment_max_s`` after the last smoothing (memory stays bounded).
+  first fix ``segment_max_s`` after the last smoothing (memory stays bounded); in an
+  outage without stops, once the history held spans ``max_history + segment_max_s``,
+  every ``segment_max_s`` without a fix, and the re-smoothing when fixes return reaches
+  back over the segments ending within ``max_history`` of the last such end.
 - Real-time states carry the filter's 1-sigma (``sigma_h``, ``sigma_v``).
 - In a long batch (a file's chunk), on more than one core, a stay's smoothing runs on a
   thread of its own while the filter goes on (the compiled smoother lets the GIL go),
