@@ -26,13 +26,16 @@ LEVER_ARM = (0.3, 0.0, 1.2)  # the antenna from the IMU, body frame, m (as the s
 
 def receiver(board, scenario, rate_hz: float, quality: str, lever_arm, pty):
     """The survey's receiver on ``pty`` (``hal.sim.gnss.NmeaPty``), its UTC of board
-    time 0 the host's at ``board``'s first frame (``board.started``), started."""
+    time 0 the host's at ``board``'s first frame (``board.started``), started; None if
+    the board is stopped before it starts."""
     from daq.config import FAKE_ORIGIN
     from hal.sim import simulate_scenario_chunks
     from hal.sim.gnss import NmeaPty, simulate_fixes
 
     while board.started is None and not board.stop.wait(0.001):
         pass
+    if board.started is None:
+        return None
     utc0 = board.started + (time.time() - time.monotonic())
     sc = simulate_scenario_chunks(scenario)
     origin = tuple(FAKE_ORIGIN[k] for k in ("latitude", "longitude", "height"))
