@@ -14,20 +14,23 @@ from daq.cli.bench import rows
 
 
 @pytest.mark.timeout(300)
-@pytest.mark.parametrize(("gnss", "rate"), [("nmea", 5.0), ("gpsd", 1.0)])
+@pytest.mark.parametrize(("gnss", "rate"), [("nmea", 5.0), ("gpsd", 2.0)])
 def test_the_bench_with_gnss_runs_and_the_daemon_uses_the_surveys_fixes(gnss, rate):
     if gnss == "gpsd" and shutil.which("gpsd") is None:
         pytest.skip("gpsd not installed (Debian: apt-get install gpsd)")
-    r = bench_daemon.run(seconds=6.0, warmup=1.0, web="off", gnss=gnss, gnss_rate=rate)
+    r = bench_daemon.run(seconds=8.0, warmup=1.0, web="off", gnss=gnss, gnss_rate=rate)
     g = r["gnss"]
     assert r["pos_messages"] > 100 and r["drops"] == 0
     assert g["source"] == gnss and g["state"] == "connected" and g["quality"] == "rtk-fixed"
-    # every fix the receiver wrote while measured reached the daemon (the first ones
-    # may be out before the daemon opened the port: not counted)
-    assert g["fixes_in_window"] >= rate * (r["seconds"] - 2.0)
-    assert g["used"] >= g["fixes_in_window"] and g["gated"] == 0 and g["dropped"] == 0
-    assert g["used"] + g["pending"] + g["late"] == g["fixes"] and g["not_used"] == 0
-    assert g["events"].get("first fix") == 1 and "gated" not in g["events"], g["events"]
+    # the fixes the receiver wrote while measured reached the daemon (counted between
+    # the first and the last status of the window, a second or so inside each end; a
+    # loaded machine's late status may take one more), all used
+    assert g["fixes_in_window"] >= rate * (r["seconds"] - 4.0), g
+    assert g["used"] >= g["fixes_in_window"] and g["gated"] == 0 and g["dropped"] == 0, g
+    assert g["used"] + g["pending"] + g["late"] == g["fixes"] and g["not_used"] == 0, g
+    # no gnss event of trouble (the first fix's may be out before the subscriber joins)
+    assert not {"gated", "dropped", "GNSS lost"} & set(g["events"]), g["events"]
+    assert g["events"].get("first fix", 1) == 1, g["events"]
     assert (r["gpsd_cpu_percent"] is not None) == (gnss == "gpsd")
     table = {row[0]: row for row in rows({"daemon": r})}
     assert table["GNSS fixes used"][1] == f"{g['used']:d}"
