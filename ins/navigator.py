@@ -33,7 +33,7 @@ import numpy as np
 from . import strapdown
 from .alignment import gravity_from_rest, level, rest_biases
 from .attitude import euler_from_quat, level_from_specific_force, quat_from_euler, quat_mul
-from .buffers import RowBuffer
+from .buffers import MEMORY, RowBuffer, Store
 from .config import Gravity, NavConfig
 from .earth import G0, Earth
 from .knownpoints import DEFAULT_SIGMA
@@ -76,8 +76,10 @@ class Navigator:
         config: NavConfig | None = None,
         earth: Earth | None = None,
         rate_hz: float | None = None,
+        store: Store = MEMORY,
     ) -> None:
         self.config = cfg = config or NavConfig()
+        self.store = store  # where the strategy keeps what grows with a traverse
         # the samples' nominal rate (Hz) when the source knows it; None: from the data
         self.rate_hz = rate_hz
         self.earth = earth or cfg.earth()
@@ -716,8 +718,12 @@ class Navigator:
 
 
 def make_navigator(
-    config: NavConfig | None = None, earth: Earth | None = None, rate_hz: float | None = None
+    config: NavConfig | None = None,
+    earth: Earth | None = None,
+    rate_hz: float | None = None,
+    store: Store = MEMORY,
 ) -> Navigator:
     """The navigator for ``config`` (its strategy from ``config.strategy``); ``rate_hz``
-    the samples' nominal rate where the source knows it (else measured from them)."""
-    return Navigator(config, earth, rate_hz)
+    the samples' nominal rate where the source knows it (else measured from them);
+    ``store``: where the smoother's records lie (``ins.buffers.Store``)."""
+    return Navigator(config, earth, rate_hz, store)

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .buffers import enlarged, shift_front
-from .marks import EPS_T
+from .buffers import MEMORY, Store, shift_front
+from .marks import EPS_T, Phase
 from .results import Segment, StateBlock
 
 _STATE_FIELDS = tuple(StateBlock.__dataclass_fields__)
@@ -45,11 +45,15 @@ class Stitched:
 
 class Stitcher:
     """See the module docstring. ``corrects``: False for a strategy that never corrects
-    (its samples are final as they come)."""
+    (its samples are final as they come); ``store``: where the rows held lie
+    (``ins.buffers.Store``: a whole traverse held for its closure may lie in files)."""
 
-    def __init__(self, horizon: float | None = None, corrects: bool = True) -> None:
+    def __init__(
+        self, horizon: float | None = None, corrects: bool = True, store: Store = MEMORY
+    ) -> None:
         self.horizon = horizon
         self.corrects = corrects
+        self.store = store
         self._cols: dict[str, np.ndarray] = {}
         self._n = 0
         self.start = 0  # survey index of the first row held
@@ -73,7 +77,7 @@ class Stitcher:
             rows["x_" + k] = v
         if not self._cols:
             self._cols = {
-                k: np.empty((max(m, 4096), *np.shape(v)[1:]), np.asarray(v).dtype)
+                k: self.store.empty((max(m, 4096), *np.shape(v)[1:]), np.asarray(v).dtype)
                 for k, v in rows.items()
             }
         elif self._n + m > len(self._cols["t"]):
@@ -81,7 +85,7 @@ class Stitcher:
             # is held stays close to what the horizon and a batch need
             cap = max(len(self._cols["t"]) * 5 // 4, self._n + m)
             for k in list(self._cols):
-                self._cols[k] = enlarged(self._cols.pop(k), cap, self._n)
+                self._cols[k] = self.store.enlarged(self._cols.pop(k), cap, self._n)
         lo = self._n
         for k, v in rows.items():
             self._cols[k][lo : lo + m] = v
@@ -116,12 +120,15 @@ class Stitcher:
         if seg.sigma_v is not None:
             c["corr_sigma_v"][a:b] = seg.sigma_v[: b - a]
         end = np.array(seg.pos[-1], float)
-        later = np.flatnonzero(c["segment"][b:n] > seg.index)
-        stop = b + int(later[0]) if later.size else n
+        # the first sample of a later segment (the numbers do not decrease: a search, not
+        # a scan of every sample held, which a traverse held whole made quadratic)
+        stop = b + int(np.searchsorted(c["segment"][b:n], seg.index, "right"))
+        later = stop < n
         c["corr_pos"][b:stop] = end
-        if not later.size and (self._held is None or seg.index >= self._held[0]):
+        if not later and (self._held is None or seg.index >= self._held[0]):
             self._held = (int(seg.index), end)
         self._done = max(self._done, int(seg.index))
+        self.store.release()
 
     # ------------------------------------------------------------------ out
     def take(self, final: bool = False) -> Stitched | None:
@@ -146,9 +153,40 @@ class Stitcher:
             shift_front(a, f, n)
         self._n = rest
         start, self.start = self.start, self.start + f
-        st = StateBlock(*(out[k] for k in _STATE_FIELDS))
-        extra = {k[2:]: v for k, v in out.items() if k.startswith("x_")}
-        return Stitched(start, st, out["corr_pos"], out["corr_sigma_h"], out["corr_sigma_v"], extra)
+        return _stitched(start, out)
+
+    def drain(self, piece: int = 1 << 18):
+        """``take(final=True)`` in pieces of about ``piece`` samples, in order (a
+        traverse held whole for its closure is not copied out at once), each cut at a
+        sample in motion: a stay is in one piece, and what a sink sums over it (a stop's
+        mean) is summed as over the whole."""
+        n = self._n
+        if n <= piece:
+            done = self.take(final=True)
+            if done is not None:
+                yield done
+            return
+        c, i = self._cols, 0
+        while i < n:
+            j = min(i + piece, n)
+            while j < n:  # on to the next sample in motion
+                moving = np.flatnonzero(c["phase"][j : j + piece] == Phase.MOVING)
+                if moving.size:
+                    j += int(moving[0])
+                    break
+                j = min(j + piece, n)
+            yield _stitched(self.start + i, {k: a[i:j].copy() for k, a in c.items()})
+            self.store.release()
+            i = j
+        self._n = 0
+        self.start += n
+
+
+def _stitched(start: int, out: dict) -> Stitched:
+    """The columns ``out`` (copies) of the samples from ``start`` on as a :class:`Stitched`."""
+    st = StateBlock(*(out[k] for k in _STATE_FIELDS))
+    extra = {k[2:]: v for k, v in out.items() if k.startswith("x_")}
+    return Stitched(start, st, out["corr_pos"], out["corr_sigma_h"], out["corr_sigma_v"], extra)
 
 
 def stitch(states: StateBlock, segments: list[Segment]) -> np.ndarray:

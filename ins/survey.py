@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .buffers import RowBuffer
+from .buffers import MEMORY, RowBuffer, Store
 from .config import DEFAULT_RATE_HZ, NavConfig
 from .knownpoints import KnownPointRefused, SameAs
 from .marks import EPS_T, Mark, MarkError, check_marks
@@ -78,7 +78,8 @@ class SurveyStream:
     ``aids`` [(t, call)]: calls made with the navigator once the samples up to ``t``
     (s) are in and before the next one (a GNSS fix handed over at its time, with no
     latency; ``daq.post.gnssfile``), sorted by t; those after the last sample are
-    never made (``aids_left`` counts them).
+    never made (``aids_left`` counts them). ``store``: the navigator's (its smoother's
+    records, ``ins.buffers.Store``).
     """
 
     def __init__(
@@ -89,9 +90,10 @@ class SurveyStream:
         marks=(),
         known_points=(),
         aids=(),
+        store: Store = MEMORY,
     ) -> None:
         self.config = config = config or NavConfig()
-        self.navigator = nav = make_navigator(config, earth, rate_hz)
+        self.navigator = nav = make_navigator(config, earth, rate_hz, store)
         self.refines = bool(nav.strategy.refines_marks and config.refine_marks)
         self.marks: list = []  # the marks given to the navigator (refined)
         self.notes: list[str] = []  # the refinement's, the first NOTES_LISTED
