@@ -157,17 +157,28 @@ def rts(
     a: cython.Py_ssize_t,
     b: cython.Py_ssize_t,
     es: cython.double[:, :],
-    ps: cython.double[:, :, :],
+    pr: cython.double[:, :, :],
     noise: cython.double[:],
+    carry: cython.double[:, :] = None,
+    carried: cython.bint = False,
 ) -> cython.int:
     """Smooth epochs a..b (inclusive; b the last filtered one): writes the smoothed
-    errors ``es`` (b-a+1, nx) and covariances ``ps`` (b-a+1, nx, nx). Phi_{k+1},
-    Q_{k+1} and the predicted covariance P-_{k+1} are rebuilt from the recorded
-    transition inputs ``tr`` and P+_k (``pf``, packed) by the filter's own
+    errors ``es`` (b-a+1, nx) and the position block of the smoothed covariances ``pr``
+    (b-a+1, 3, 3) (what the samples take; the whole covariance of an epoch is needed only
+    for the epoch before it, and is kept for that alone: 72 bytes an epoch, not 2.6 kB).
+    A pass in pieces, from the last back (the same bits as in one): ``carry`` (nx, nx)
+    gets epoch a's smoothed covariance, for the piece before; ``carried``: b is not the
+    last filtered epoch, its smoothed error is already in ``es[b-a]`` and its smoothed
+    covariance in ``carry`` (the piece after this one's, at its first epoch).
+    Phi_{k+1}, Q_{k+1} and the predicted covariance P-_{k+1} are rebuilt from the
+    recorded transition inputs ``tr`` and P+_k (``pf``, packed) by the filter's own
     ``transition`` and ``propagate``, so they are the filter's, bit for bit."""
     nx = dx.shape[1]
     nb = b - a
     work = np.empty((11, nx, nx))
+    pair = np.empty((2, nx, nx))
+    ps1: cython.double[:, ::1] = pair[0]  # the smoothed covariance of epoch k + 1
+    ps0: cython.double[:, ::1] = pair[1]  # and of epoch k
     pk: cython.double[:, ::1] = work[0]
     pp: cython.double[:, ::1] = work[1]
     phi: cython.double[:, ::1] = work[2]
@@ -185,12 +196,19 @@ def rts(
     yv: cython.double[:] = vec[1]
     s: cython.double
     v: cython.double
+    keep: cython.bint = carry is not None
     # no Python object below: the GIL is let go, so a thread of its own smooths while
     # the filter goes on (ins.strategies.smoothing)
     with cython.nogil:
-        for j in range(nx):
-            es[nb, j] = 0.0
-        unpack_sym(pf[b], ps[nb])
+        if not carried:
+            for j in range(nx):
+                es[nb, j] = 0.0
+            unpack_sym(pf[b], ps1)
+        else:
+            for i in range(nx):
+                for j in range(nx):
+                    ps1[i, j] = carry[i, j]
+        _position_block(ps1, pr, nb)
         for k in range(b - 1, a - 1, -1):
             kk = k - a
             unpack_sym(pf[k], pk)
@@ -211,14 +229,36 @@ def rts(
                 es[kk, i] = s
             for i in range(nx):
                 for j in range(nx):
-                    dp[i, j] = ps[kk + 1, i, j] - pp[i, j]
+                    dp[i, j] = ps1[i, j] - pp[i, j]
             mm(am, dp, tmp)
             mm(tmp, at, dp)  # (A dP) A^T, A^T being at
             for i in range(nx):
                 for j in range(i, nx):
                     v = pk[i, j] + 0.5 * (dp[i, j] + dp[j, i])
-                    ps[kk, i, j] = v
-                    ps[kk, j, i] = v
+                    ps0[i, j] = v
+                    ps0[j, i] = v
+            _position_block(ps0, pr, kk)
+            for i in range(nx):
+                for j in range(nx):
+                    ps1[i, j] = ps0[i, j]
+        if keep:
+            for i in range(nx):
+                for j in range(nx):
+                    carry[i, j] = ps1[i, j]
+    return 0
+
+
+@cython.nogil
+@cython.cfunc
+@cython.inline
+@cython.exceptval(check=False)
+def _position_block(
+    p: cython.double[:, ::1], pr: cython.double[:, :, :], k: cython.Py_ssize_t
+) -> cython.int:
+    """pr[k] = the position block of the covariance ``p``."""
+    for i in range(3):
+        for j in range(3):
+            pr[k, i, j] = p[_DR0 + i, _DR0 + j]
     return 0
 
 
@@ -228,7 +268,7 @@ def correct_samples(
     a: cython.Py_ssize_t,
     es: cython.double[:, :],
     dx: cython.double[:, :],
-    ps: cython.double[:, :, :],
+    pr: cython.double[:, :, :],
     et: cython.double[:],
     pos: cython.double[:, :],
     vel: cython.double[:, :],
@@ -237,7 +277,8 @@ def correct_samples(
     """Smoothed positions and velocities of the filter's history rows (m, HIST_COLS:
     ``ins.state`` H_T, H_R, H_V) whose intervals are the epochs ``eid`` (in a+1..b,
     epoch times ``et``): the nominal minus the smoothed error blended across the
-    interval, and the blended position covariance (m, 3, 3)."""
+    interval, and the blended position covariance (m, 3, 3; ``pr``: the epochs' position
+    blocks, as ``rts`` gives them)."""
     with cython.nogil:
         for s in range(rows.shape[0]):
             e: cython.Py_ssize_t = cython.cast(cython.Py_ssize_t, eid[s])
@@ -254,7 +295,5 @@ def correct_samples(
                 hi = es[k1, _DV0 + j] + dx[e, _DV0 + j]
                 vel[s, j] = rows[s, _H_V0 + j] - (lo + u * (hi - lo))
                 for i in range(3):
-                    cov[s, i, j] = (1.0 - u) * ps[k0, _DR0 + i, _DR0 + j] + u * ps[
-                        k1, _DR0 + i, _DR0 + j
-                    ]
+                    cov[s, i, j] = (1.0 - u) * pr[k0, i, j] + u * pr[k1, i, j]
     return 0

@@ -48,7 +48,7 @@ import numpy as np
 
 from .. import eskf, measurements, strapdown
 from ..attitude import dcm_from_quat
-from ..buffers import RowBuffer, enlarged, shift_front
+from ..buffers import MEMORY, RowBuffer, Store, shift_front
 from ..config import Gravity
 from ..config import Strategy as StrategyName
 from ..detector import Detector
@@ -88,6 +88,7 @@ from ..stationarity import rest_scale, threshold, turn_ratio
 from .base import Rows, Strategy
 
 BACKGROUND_MIN = 5000  # samples of the batch still to filter for a background smoothing
+RTS_PIECE = 1 << 14  # epochs of a backward pass at a time (a long one, in pieces)
 # a thread only gains where the smoothing lets the GIL go (compiled) and has a core to go to
 THREADS = COMPILED and len(os.sched_getaffinity(0)) > 1
 
@@ -95,11 +96,12 @@ THREADS = COMPILED and len(os.sched_getaffinity(0)) > 1
 class Epochs:
     """Growable per-epoch records of the filter (global epoch index - offset): the
     transition inputs ``tr``, the packed covariance ``pf``, the correction ``dx``, the
-    time ``t`` and the update kind ``upd``."""
+    time ``t`` and the update kind ``upd`` (1.8 kB an epoch), in ``store``."""
 
-    def __init__(self, cap: int = 1024) -> None:
+    def __init__(self, cap: int = 1024, store: Store = MEMORY) -> None:
         self.offset = 0
         self.n = 0
+        self.store = store
         self._grow(cap)
 
     def _grow(self, cap: int) -> None:
@@ -107,8 +109,8 @@ class Epochs:
         for name, width in (("tr", eskf.TRC), ("pf", eskf.NP), ("dx", NX), ("t", 0), ("upd", 0)):
             a = self.__dict__.pop(name, None)
             if a is None:
-                a = np.empty((cap, width) if width else cap)
-            setattr(self, name, enlarged(a, cap, self.n))
+                a = self.store.empty((cap, width) if width else cap)
+            setattr(self, name, self.store.enlarged(a, cap, self.n))
 
     def reserve(self, extra: int) -> None:
         if self.n + extra > self.tr.shape[0]:
@@ -165,8 +167,9 @@ class FilterSmoother(Strategy):
         self._det = None  # the filter's stationarity detector, set at the first go
         self._kx = np.zeros(3)
         self._ws = eskf.Workspace(nav.state)
-        self._hist = RowBuffer(HIST_COLS)
-        self.epochs = Epochs()
+        self.store = getattr(nav, "store", MEMORY)  # where the records lie (ins.buffers)
+        self._hist = RowBuffer(HIST_COLS, store=self.store)
+        self.epochs = Epochs(store=self.store)
         self._smooth_end = 0  # global epoch up to which segments are published
         self._anchor = 0  # epoch of the last known point (or the start)
         self._known_in_window = False
@@ -281,10 +284,12 @@ class FilterSmoother(Strategy):
     def _remember(self, segments: list) -> None:
         """Segments made: published, and each stop's smoothed position and 1-sigma per
         axis (m, fixed frame) kept for loop closures (40 bytes a stop)."""
-        for seg in segments:
+        for i, seg in enumerate(segments):
             if len(seg.t) and seg.cov is not None:
                 sig = np.sqrt(np.maximum(np.diagonal(seg.cov[-1]), 1e-12))
                 self._stop_at[int(seg.index)] = (np.array(seg.pos[-1], float), sig)
+            if i % 32 == 31:  # a row read of a segment in a file maps a block of it in
+                self.store.release()
         self.segments += segments
 
     # ------------------------------------------------------------------ GNSS
@@ -829,8 +834,8 @@ class FilterSmoother(Strategy):
         beside = background and THREADS
         later = beside or self.lazy_smoothing
         if later:
-            inputs = [x.copy() for x in inputs]
-        job = _Smoothing(*inputs, lo, windows, nav.bias.copy())
+            inputs = [self.store.copy(x) for x in inputs]
+        job = _Smoothing(*inputs, lo, windows, nav.bias.copy(), self.store)
         if later:  # on a thread of its own now, or at the next pop_segments (lazy_smoothing)
             self._job = job
             if beside:
@@ -986,25 +991,60 @@ class _Smoothing(threading.Thread):
     ``result`` waits for it and gives the segments (or raises what it raised). Its
     arrays are made, and its segments cut, on the caller's thread: the thread of its
     own allocates nothing large (a thread's allocations would go to a heap arena of its
-    own, which keeps what it frees)."""
+    own, which keeps what it frees). Each window's samples are corrected into its
+    segment's own arrays (in ``store``), only the epochs' position covariance kept."""
 
-    def __init__(self, tr, pf, dx, et, rows, noise, lo, windows, bias) -> None:
+    def __init__(self, tr, pf, dx, et, rows, noise, lo, windows, bias, store=MEMORY) -> None:
         super().__init__(name="insd-smoother", daemon=True)
         self.inputs = (tr, pf, dx, et, rows, noise)
-        self.lo, self.windows, self.bias = lo, windows, bias
-        m, n = tr.shape[0], rows.shape[0]
-        self.es, self.ps = np.empty((m, NX)), np.empty((m, NX, NX))
-        self.pos, self.vel, self.cov = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3, 3))
-        self.eid = rows[:, H_EID] - lo  # epochs relative to the copies' first, lo
+        self.lo, self.windows, self.bias, self.store = lo, windows, bias, store
+        m = tr.shape[0]
+        self.es, self.pr = store.empty((m, NX)), store.empty((m, 3, 3))
+        self.carry = np.empty((NX, NX))  # a pass in pieces: the covariance between them
+        # each window's rows p0:p1 of ``rows``, and its samples' epochs (relative to the
+        # copies' first, lo), positions, velocities and position covariances, times and
+        # 1-sigma (the last three filled by result)
+        cuts = []
+        for i, w in enumerate(windows):
+            p0 = int(np.searchsorted(rows[:, H_EID], w[0] + 0.5))
+            p1 = int(np.searchsorted(rows[:, H_EID], w[1] + 0.5))
+            cuts.append((p0, p1) if p1 > p0 else None)
+            if i % 64 == 63:  # the searches' pages of a long history
+                store.release()
+        k = [c[1] - c[0] for c in cuts if c is not None]
+        arrays = iter(
+            zip(
+                *(
+                    store.pieces(k, tail)
+                    for tail in ((), (3,), (3,), (3, 3), (), (), ())  # eid pos vel cov t sh sv
+                ),
+                strict=True,
+            )
+        )
+        self.spans = [None if c is None else (*c, *next(arrays)) for c in cuts]
         self._error: BaseException | None = None
 
     def run(self) -> None:
         tr, pf, dx, et, rows, noise = self.inputs
+        es, pr, store = self.es, self.pr, self.store
         try:
-            rts(tr, pf, dx, 0, tr.shape[0] - 1, self.es, self.ps, noise)
-            correct_samples(
-                rows, self.eid, 0, self.es, dx, self.ps, et, self.pos, self.vel, self.cov
-            )
+            b = tr.shape[0] - 1
+            if b <= RTS_PIECE:
+                rts(tr, pf, dx, 0, b, es, pr, noise)
+            else:  # in pieces from the last back, what was read let go of between them
+                carry = self.carry
+                a = max(b - RTS_PIECE, 0)
+                rts(tr, pf, dx, a, b, es[a : b + 1], pr[a : b + 1], noise, carry, False)
+                while a > 0:
+                    b, a = a, max(a - RTS_PIECE, 0)
+                    store.release()
+                    rts(tr, pf, dx, a, b, es[a : b + 1], pr[a : b + 1], noise, carry, True)
+            for span in self.spans:
+                if span is not None:
+                    p0, p1, eid, pos, vel, cov = span[:6]
+                    np.subtract(rows[p0:p1, H_EID], self.lo, out=eid)
+                    correct_samples(rows[p0:p1], eid, 0, es, dx, pr, et, pos, vel, cov)
+                    store.release()
         except BaseException as e:  # noqa: BLE001 - raised by result, on the caller's thread
             self._error = e
 
@@ -1013,30 +1053,35 @@ class _Smoothing(threading.Thread):
             self.join()
         if self._error is not None:
             raise self._error
-        rows, pos, vel, cov = self.inputs[4], self.pos, self.vel, self.cov
+        rows, store = self.inputs[4], self.store
         out = []
-        for wa, wb, idx, tg, ts, ok, scale in self.windows:
-            p0 = int(np.searchsorted(rows[:, H_EID], wa + 0.5))
-            p1 = int(np.searchsorted(rows[:, H_EID], wb + 0.5))
-            if p1 <= p0:
+        for (_, _, idx, tg, ts, ok, scale), span in zip(self.windows, self.spans, strict=True):
+            if span is None:
                 continue
-            sl = slice(p0, p1)
-            k_stop = min(p0 + int(np.searchsorted(rows[sl, H_T], ts - EPS_T)), p1 - 1)
-            c = cov[sl] * scale if scale != 1.0 else cov[sl].copy()
+            p0, p1, _, pos, vel, c, t, sh, sv = span
+            k_stop = min(int(np.searchsorted(rows[p0:p1, H_T], ts - EPS_T)), p1 - p0 - 1)
+            if scale != 1.0:
+                np.multiply(c, scale, out=c)
+            t[:] = rows[p0:p1, H_T]
+            np.sqrt(np.maximum(c[:, 0, 0] + c[:, 1, 1], 0.0), out=sh)
+            np.sqrt(np.maximum(c[:, 2, 2], 0.0), out=sv)
+            store.release()
             out.append(
                 Segment(
                     idx,
                     tg,
                     ts,
-                    rows[sl, H_T].copy(),
-                    pos[sl].copy(),
-                    vel[sl].copy(),
-                    rows[k_stop, H_V] - vel[k_stop],
+                    t,
+                    pos,
+                    vel,
+                    rows[p0 + k_stop, H_V] - vel[k_stop],
                     self.bias.copy(),
                     ok,
-                    np.sqrt(np.maximum(c[:, 0, 0] + c[:, 1, 1], 0.0)),
-                    np.sqrt(np.maximum(c[:, 2, 2], 0.0)),
+                    sh,
+                    sv,
                     c,
                 )
             )
+        self.spans = []
+        store.release()
         return out
