@@ -45,13 +45,20 @@ def register(sub) -> None:
         action="store_true",
         help="print the summary, the stops' figures and the closure report as JSON",
     )
+    p.add_argument(
+        "--in-memory",
+        action="store_true",
+        help="keep the traverse's records (the smoother's epochs, the samples held for the "
+        "closure) in memory, not in files of a temporary directory ($TMPDIR): faster by a "
+        "little, about 1 GB an hour of traverse",
+    )
     add_table_arguments(p)
     p.add_argument("--gnss", metavar="FIXES", help="fixes as for `insd replay --gnss`")
     p.set_defaults(func=main, gnss_utc0=None, gnss_lever_arm=(0.0, 0.0, 0.0), gnss_sigma_floor=0.01)
 
 
 def main(args: argparse.Namespace) -> int:
-    from daq.post.adjust import StopsSink, adjust_config, write_stops
+    from daq.post.adjust import StopsSink, adjust_config, records, write_stops
     from daq.post.postprocess import navigate_file
 
     if os.path.isdir(args.path):
@@ -88,15 +95,17 @@ def main(args: argparse.Namespace) -> int:
         )
     try:
         try:
-            out, reader = navigate_file(
-                args.path,
-                nav,
-                args.marks == "auto",
-                points,
-                sinks,
-                aids=gnss.aids() if gnss else (),
-                loops=True,
-            )
+            with records(args.in_memory) as store:
+                out, reader = navigate_file(
+                    args.path,
+                    nav,
+                    args.marks == "auto",
+                    points,
+                    sinks,
+                    aids=gnss.aids() if gnss else (),
+                    loops=True,
+                    store=store,
+                )
         finally:
             for s in sinks[1:]:
                 s.writer.close()

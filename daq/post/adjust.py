@@ -7,8 +7,10 @@ epochs so that a known point's closure can be spread back over them; the daemon 
 anchor: ``max_history = inf``), so the closure at a control point reaches the whole
 traverse before it: the heading and gyro-bias drift that no stop observes is corrected
 at every stop in between, as the classic inertial survey systems adjusted a traverse
-between two control points. Memory is that of the traverse: about 0.12 MB a second of
-survey between two known points (the filter's epochs; a 10-minute traverse 72 MB).
+between two control points. What grows with the traverse (the filter's epochs, the
+samples' nominal, the samples held until the closure: 0.4 kB a sample) lies in files of
+a temporary directory (:func:`records`, ``daq.post.spill``), so an eight-hour day closed
+only at its ends adjusts in bounded memory.
 
 :class:`StopsSink` collects from the final trajectory what the survey is for, the stops
 (a row per stay: its mean corrected position and 1-sigma) and each known point's
@@ -34,6 +36,21 @@ WHOLE_TRAVERSE = 1e9
 
 #: chi-square, 3 degrees, 99.9 %: a misclosure's test beyond it is a blunder
 CLOSURE_BOUND = 16.27
+
+
+def records(in_memory: bool = False):
+    """Where the adjustment keeps the traverse (a context manager giving an
+    ``ins.buffers.Store``): files in a temporary directory (``daq.post.spill``), or
+    memory."""
+    import contextlib
+
+    if in_memory:
+        from ins.buffers import MEMORY
+
+        return contextlib.nullcontext(MEMORY)
+    from daq.post.spill import DiskStore
+
+    return DiskStore()
 
 
 def adjust_config(nav: NavConfig) -> NavConfig:

@@ -158,15 +158,18 @@ def navigate_file(
     truth: bool = True,
     aids=(),
     loops: bool = False,
+    store=None,
 ) -> tuple[dict, SampleReader]:
     """Navigate the table at ``path`` as it is read (:func:`navigate_chunks` of a
     ``daq.record.tables.SampleReader``); returns the summary and the reader (its ``notes``).
     ``truth``: False when no sink wants a simulated file's truth (not read then, and
-    the summary has no errors); ``aids``: see ``navigate_chunks``. TableError, MarkError
-    or ValueError for what cannot be right."""
+    the summary has no errors); ``aids``, ``store``: see ``navigate_chunks``. TableError,
+    MarkError or ValueError for what cannot be right."""
     reader = SampleReader(path, rows, truth)
     marks = auto_file_marks(path, cfg, rows) if auto_marks else None
-    out, _ = navigate_chunks(reader, cfg, marks, known_points, sinks, aids=aids, loops=loops)
+    out, _ = navigate_chunks(
+        reader, cfg, marks, known_points, sinks, aids=aids, loops=loops, store=store
+    )
     return out, reader
 
 
@@ -181,6 +184,7 @@ def navigate_chunks(
     rate_hz: float | None = None,
     aids=(),
     loops: bool = False,
+    store=None,
 ) -> tuple[dict, SurveyStream]:
     """Navigate a survey given as successive ``daq.record.tables.SampleTable`` chunks, handing
     each final piece to the ``sinks`` (``rows(done: ins.stitch.Stitched, truth (n, 3) or
@@ -191,10 +195,14 @@ def navigate_chunks(
     front (the chunks' ignored). The end point is at the last stop of the marks the
     ``summary`` is told (default: the ones navigated, as pressed). ``aids`` [(t, call)]:
     calls with the navigator at those times (GNSS fixes: ``daq.post.gnssfile``).
-    Returns the summary's figures and the stream."""
+    ``store``: where the smoother's records and the samples held lie (``ins.buffers
+    .Store``; default memory; ``daq.post.spill``: files). Returns the summary's figures
+    and the stream."""
+    from ins.buffers import MEMORY
     from ins.strategies import strategy_class
 
-    stream = SurveyStream(cfg, earth, rate_hz, marks=marks or (), aids=aids)
+    store = MEMORY if store is None else store
+    stream = SurveyStream(cfg, earth, rate_hz, marks=marks or (), aids=aids, store=store)
     kind = strategy_class(cfg.strategy)
     # a known point's closure moves samples already corrected; with none to be had (no
     # coordinates given: a point in the file is refused below) a sample is final as soon
@@ -204,7 +212,7 @@ def navigate_chunks(
         bool(aids) and kind.takes_gnss
     )
     horizon = cfg.max_history + HORIZON_MARGIN if closes else None
-    stitcher = Stitcher(horizon, corrects=kind.corrects)
+    stitcher = Stitcher(horizon, corrects=kind.corrects, store=store)
     if summary is None:
         summary = SummarySink()
         summary.marks(marks or ())
@@ -247,8 +255,10 @@ def navigate_chunks(
             if hasattr(s, "points"):
                 s.points(chunk.points)
         handle(stream.feed(chunk.samples, own, known))
+        store.release()
     handle(stream.close())
-    give(stitcher.take(final=True))
+    for done in stitcher.drain():
+        give(done)
     for s in sinks[1:]:
         if hasattr(s, "close"):
             s.close()
