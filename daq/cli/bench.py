@@ -10,7 +10,7 @@ import tempfile
 
 from daq.bench.benchmarks import RATE, bench_files, bench_nav, bench_smoother, smoother_batches
 
-WHAT = ("nav", "decoders", "files", "day", "publish", "daemon", "soak")
+WHAT = ("nav", "decoders", "files", "day", "adjust", "publish", "daemon", "soak")
 DEFAULT_WHAT = ("nav", "decoders")
 
 
@@ -27,7 +27,9 @@ def register(sub) -> None:
         description="Print samples per second of the navigator (batches of 1, 50 and "
         "100,000), decoder frames per second, the readers' and replay's time per million "
         "samples with replay's peak memory ('files'), a long survey simulated, replayed and "
-        "exported with each one's peak memory ('day', --route; minutes), the navigator "
+        "exported with each one's peak memory ('day', --route; minutes), insd adjust of a "
+        "traverse closed only at its ends: its time against the survey's and its peak "
+        "memory ('adjust', --route, --hours), the navigator "
         "loop's CPU per wake-up and per message ('publish'), and with 'daemon' the live "
         "daemon's cost. A table; --json for machines.",
     )
@@ -43,7 +45,16 @@ def register(sub) -> None:
         f"{' '.join(DEFAULT_WHAT)}); or soak alone (--hours)",
     )
     p.add_argument(
-        "--hours", type=float, default=1.0, help="soak: how long, h (0.01 = 36 s; default: 1)"
+        "--hours",
+        type=float,
+        default=None,
+        help="soak: how long, h (0.01 = 36 s; default: 1); adjust: the route's first H "
+        "hours, to the stay after them (default: all of it)",
+    )
+    p.add_argument(
+        "--in-memory",
+        action="store_true",
+        help="adjust: once more with insd adjust --in-memory (the records in memory)",
     )
     p.add_argument(
         "--laps", type=int, default=8, help="laps of the paper route to navigate (default: 8)"
@@ -59,7 +70,7 @@ def register(sub) -> None:
         "--route",
         default="day8",
         metavar="NAME|FILE.toml",
-        help="day: the survey's route (default: day8, an eight-hour day)",
+        help="day, adjust: the survey's route (default: day8, an eight-hour day)",
     )
     p.add_argument(
         "--seconds", type=float, default=60.0, help="daemon benchmark duration, s (default: 60)"
@@ -120,7 +131,7 @@ def main(args: argparse.Namespace) -> int:
     if "soak" in args.what:  # hours of the daemon: RSS and CPU drift (daq.bench.soak)
         from daq.bench import soak
 
-        return soak.main(args.hours, args.json)
+        return soak.main(1.0 if args.hours is None else args.hours, args.json)
     report: dict = {}
     if "nav" in args.what:
         report["nav"] = bench_nav(args.laps)
@@ -138,6 +149,11 @@ def main(args: argparse.Namespace) -> int:
 
         with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
             report["day"] = bench_day(args.route, tmp)
+    if "adjust" in args.what:
+        from daq.bench.adjust import bench_adjust
+
+        with tempfile.TemporaryDirectory(prefix="insd-bench-") as tmp:
+            report["adjust"] = bench_adjust(args.route, args.hours, tmp, args.in_memory)
     if "publish" in args.what:
         from daq.bench import publish as bench_publish
 
@@ -233,6 +249,26 @@ def rows(report: dict) -> list[tuple[str, str, str, str]]:
                 x["peak_rss_mb"],
                 "MB",
                 note,
+                "{:.0f}",
+            )
+    if "adjust" in report:
+        d = report["adjust"]
+        t = d["targets"]
+        what = f"adjust {d['hours']:.2f} h ({d['samples']:,} samples)"
+        for name, x in d["runs"].items():
+            add(
+                f"{what}, records in {name}",
+                x["seconds"],
+                "s",
+                f"{x['x_duration']:.4f} of the survey's duration (target {t['x_duration']:g})",
+                "{:.1f}",
+            )
+            add(
+                f"{what}, records in {name}: peak memory",
+                x["peak_rss_mb"],
+                "MB",
+                f"VmHWM (target {t['peak_rss_mb']}); anonymous {x['peak_anon_mb']:.0f}, "
+                f"file-backed {x['peak_file_mb']:.0f}",
                 "{:.0f}",
             )
     if "publish" in report:
