@@ -50,7 +50,7 @@ def register(sub) -> None:
         action="store_true",
         help="keep the traverse's records (the smoother's epochs, the samples held for the "
         "closure) in memory, not in files of a temporary directory ($TMPDIR): faster by a "
-        "little, about 1 GB an hour of traverse",
+        "little, about 1.3 GB an hour of traverse",
     )
     add_table_arguments(p)
     p.add_argument("--gnss", metavar="FIXES", help="fixes as for `insd replay --gnss`")
