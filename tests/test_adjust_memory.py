@@ -97,6 +97,34 @@ def test_a_disk_store_grows_an_array_in_its_file_without_copying():
         assert small.base is None  # a small one in memory
 
 
+def test_a_disk_without_room_is_an_error_naming_it_not_a_crash(tmp_path):
+    """On a 4 MB tmpfs: the records' blocks are reserved as the arrays grow, so a full
+    disk is an OSError that says where and what to do (a sparse file would take the
+    process down with SIGBUS at the first write it cannot back)."""
+    import subprocess
+    import uuid
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=4m", f"insd-spill-{uuid.uuid4().hex}", str(disk)],
+        capture_output=True,
+    )
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.decode().strip()}")
+    try:
+        with DiskStore(dir=disk) as store:
+            a = store.empty((1 << 15, 8))  # 2 MB: there is room
+            a[:] = 1.0
+            with pytest.raises(
+                OSError, match="no room for the traverse's records in .*--in-memory"
+            ):
+                store.enlarged(a, 1 << 17, 1 << 15)  # 6 MB more: none
+            assert float(a.sum()) == (1 << 15) * 8  # what was written is still there
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
 def test_the_adjust_benchmark_runs_on_a_short_route(tmp_path):
     from daq.bench.adjust import bench_adjust
     from daq.cli.bench import rows

@@ -67,9 +67,21 @@ class DiskStore(Store):
 
     def _map(self, path: str, shape: tuple, dtype: np.dtype) -> np.ndarray:
         nbytes = max(_nbytes(shape, dtype), 1)  # numpy maps no empty file
-        if self._sizes.get(path, 0) < nbytes:  # longer only: a map of the old length lives
-            with open(path, "a+b") as f:  # sparse: its length costs nothing until written
-                f.truncate(nbytes)
+        old = self._sizes.get(path, 0)
+        if old < nbytes:  # longer only: a map of the old length lives
+            with open(path, "a+b") as f:
+                # the blocks reserved now: a sparse file on a full disk would kill the
+                # process with SIGBUS at the first write into a page it cannot back
+                try:
+                    os.posix_fallocate(f.fileno(), old, nbytes - old)
+                except OSError as e:
+                    raise OSError(
+                        e.errno,
+                        f"no room for the traverse's records in {self.directory} "
+                        f"({(nbytes - old) / 2**20:.0f} MB more, "
+                        f"{sum(self._sizes.values()) / 2**20:.0f} MB there already): free "
+                        "space there, set TMPDIR to a disk with room, or --in-memory",
+                    ) from None
             self._sizes[path] = nbytes
             self.peak_file_mb = max(self.peak_file_mb, sum(self._sizes.values()) / 2**20)
         m = np.memmap(path, dtype, "r+", shape=shape)
