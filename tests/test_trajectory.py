@@ -40,7 +40,7 @@ class Everything:
     def segment(self, seg):
         self.segments.append(seg)
 
-    def known_point(self, name, t, r):
+    def known_point(self, name, t, r, sigma):
         pass
 
 
