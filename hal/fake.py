@@ -18,6 +18,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
+import shutil
+import tempfile
 import threading
 import time
 
@@ -255,6 +258,7 @@ class FakeSource(DelegatingSource):
         self._bus = None
         self._pty: PtyPair | None = None
         self._adapter = None
+        self._dir: str | None = None  # the serial link's directory
 
     def _make_inner(self) -> Source:
         c = self.config
@@ -263,7 +267,11 @@ class FakeSource(DelegatingSource):
         self.board = FakeBoard.from_sim(cal, scenario_of(c), button=c.button, faults=c.faults)
         if c.transport in ("serial", "serial-ascii"):
             proto = "binary" if c.transport == "serial" else "ascii"
-            pty = self.board.serve_pty(proto, c.pace, start=False)
+            # behind a link of its own, as /dev/serial/by-id is: a board that vanishes
+            # comes back on a new pty whose number another may have taken meanwhile
+            self._dir = tempfile.mkdtemp(prefix="insd-fake-")
+            link = os.path.join(self._dir, "board")
+            pty = self.board.serve_pty(proto, c.pace, link=link, start=False)
             self._pty = pty
             return make_source({"kind": c.transport, "port": pty.path, "reconnect_s": 0.1})
         if c.transport == "slcan":
@@ -298,6 +306,9 @@ class FakeSource(DelegatingSource):
         if self._pty is not None:
             self._pty.close()
             self._pty = None
+        if self._dir is not None:
+            shutil.rmtree(self._dir, ignore_errors=True)
+            self._dir = None
 
 
 def scenario_of(config: FakeSourceConfig):
